@@ -1,0 +1,31 @@
+"""STON: string tightening as a self-organising network.
+
+Shortest homotopic paths, smooth paths and convex hulls by the String
+Tightening Self-Organizing Neural Network of Banerjee.  Depends on numpy and
+scipy only.
+
+>>> from ston_core import tighten
+>>> tighten([[0, 0], [1, 1], [2, 0]], []).path.tolist()
+[[0.0, 0.0], [2.0, 0.0]]
+"""
+
+from __future__ import annotations
+
+from . import errors, reference
+from ._api import hull, smooth, tighten
+from ._index import ObstacleIndex
+from ._results import HullResult, ProcessorCounts, TightenResult
+
+__all__ = [
+    "HullResult",
+    "ObstacleIndex",
+    "ProcessorCounts",
+    "TightenResult",
+    "errors",
+    "hull",
+    "reference",
+    "smooth",
+    "tighten",
+]
+
+__version__ = "0.1.0"

@@ -1,0 +1,213 @@
+"""The local moves of one processor, each checked with exact predicates.
+
+For processor ``b`` between neighbours ``a`` and ``c`` with obstacles ``S`` in
+the closed triangle ``(a, b, c)``, the string ``a-b-c`` may be replaced by any
+path from ``a`` to ``c`` that stays in the triangle and keeps every obstacle
+of ``S`` on the far side.  The shortest such path is the arc of
+``conv({a, c} | S)`` that faces ``b`` (the hull of the obstacles on ``b``'s
+side, sec. 4 of the paper).  New processors go just outside each strictly
+convex vertex of that arc, inside the wedge bounded by the extensions of the
+two adjacent hull edges (Appendix, Theorem 3), so no segment of the new string
+meets the hull.  Every placement is verified with exact orientation tests
+before it is accepted; if floating point cannot place a point in its wedge the
+standoff is halved, and if that fails too the processor stays where it is,
+which is always safe.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._predicates import orient, orient1
+
+Move = tuple[NDArray[np.float64], NDArray[np.intp]]
+
+_HALVINGS = 40
+
+
+def _in_closed_triangle1(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], p: NDArray[np.float64]
+) -> bool:
+    s = orient1(a, b, c)
+    if s == 0:
+        return False
+    return orient1(a, b, p) * s >= 0 and orient1(b, c, p) * s >= 0 and orient1(c, a, p) * s >= 0
+
+
+def _hull_ccw(P: NDArray[np.float64]) -> list[int]:
+    """Strictly convex hull vertices of ``P`` in counter-clockwise order (exact)."""
+    order = np.lexsort((P[:, 1], P[:, 0]))
+    lower: list[int] = []
+    for i in order:
+        while len(lower) >= 2 and orient1(P[lower[-2]], P[lower[-1]], P[i]) <= 0:
+            lower.pop()
+        lower.append(int(i))
+    upper: list[int] = []
+    for i in order[::-1]:
+        while len(upper) >= 2 and orient1(P[upper[-2]], P[upper[-1]], P[i]) <= 0:
+            upper.pop()
+        upper.append(int(i))
+    return lower[:-1] + upper[:-1]
+
+
+def _prefilter(a: NDArray[np.float64], c: NDArray[np.float64], S: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Indices of ``S`` that may be hull vertices (Akl-Toussaint throw-away)."""
+    if len(S) <= 32:
+        return np.arange(len(S))
+    ang = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    ext = np.unique(np.argmax(S @ dirs.T, axis=0))
+    poly_pts = np.vstack([a[None], c[None], S[ext]])
+    hull = _hull_ccw(poly_pts)
+    if len(hull) < 3:
+        return np.arange(len(S))
+    inside = np.ones(len(S), dtype=bool)
+    for j in range(len(hull)):
+        u = poly_pts[hull[j]]
+        v = poly_pts[hull[(j + 1) % len(hull)]]
+        inside &= orient(u[None], v[None], S) > 0
+    return np.nonzero(~inside)[0]
+
+
+def facing_arc(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], S: NDArray[np.float64], side: int
+) -> list[int]:
+    """Indices into ``S`` of the strictly convex arc of ``conv({a, c} | S)`` facing ``b``.
+
+    ``side`` is ``orient(a, c, b)``.  The arc runs from ``a`` to ``c``.
+    """
+    cand = _prefilter(a, c, S)
+    P = np.vstack([a[None], c[None], S[cand]])
+    H = _hull_ccw(P)
+    if 0 not in H or 1 not in H:
+        return []
+    ia, ic = H.index(0), H.index(1)
+    step = -1 if side > 0 else 1
+    arc: list[int] = []
+    i = ia
+    n = len(H)
+    while True:
+        i = (i + step) % n
+        if H[i] == 1 or i == ic:
+            break
+        arc.append(int(cand[H[i] - 2]))
+    return arc
+
+
+def _unit(v: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    n = math.hypot(float(v[0]), float(v[1]))
+    if n == 0.0 or not math.isfinite(n):
+        return None
+    return v / n
+
+
+def _place(
+    v: NDArray[np.float64],
+    prev: NDArray[np.float64],
+    nxt: NDArray[np.float64],
+    side: int,
+    standoff: float,
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+) -> NDArray[np.float64] | None:
+    """A point just outside hull vertex ``v``, strictly inside its wedge and in triangle abc."""
+    d1 = _unit(v - prev)
+    d2 = _unit(v - nxt)
+    if d1 is None or d2 is None:
+        return None
+    u = _unit(d1 + d2)
+    if u is None:
+        w = nxt - prev
+        u = _unit(np.array([-w[1], w[0]]) * side)
+        if u is None:
+            return None
+    delta = min(standoff, 0.25 * math.dist(v, prev), 0.25 * math.dist(v, nxt))
+    for _ in range(_HALVINGS):
+        q = v + delta * u
+        if orient1(prev, v, q) == side and orient1(v, nxt, q) == side and _in_closed_triangle1(a, b, c, q):
+            return q
+        delta *= 0.5
+    return None
+
+
+def _path_len(pts: NDArray[np.float64]) -> float:
+    return float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+
+
+def replace(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    S: NDArray[np.float64],
+    S_ids: NDArray[np.intp],
+    standoff: float,
+) -> Move | None:
+    """Processors replacing ``b`` around the obstacles ``S``, or None to keep ``b``."""
+    side = orient1(a, c, b)
+    if side == 0:
+        # a, b and c collinear: by the invariant no obstacle touches a-b-c, so
+        # S is empty and this is never reached; keeping b is the safe answer.
+        return None
+    arc = facing_arc(a, b, c, S, side)
+    if not arc:
+        # Every obstacle lies on the base a-c: one processor just off the
+        # middle one keeps them all on the far side.
+        e = c - a
+        t = (S - a) @ e
+        mid = int(np.argsort(t)[len(t) // 2])
+        m = S[mid]
+        nrm = _unit(np.array([-e[1], e[0]]) * side)
+        if nrm is None:
+            return None
+        delta = min(standoff, 0.25 * math.dist(m, a), 0.25 * math.dist(m, c))
+        for _ in range(_HALVINGS):
+            q = m + delta * nrm
+            if orient1(a, c, q) == side and _in_closed_triangle1(a, b, c, q):
+                new = q[None]
+                if _path_len(np.vstack([a, q, c])) <= _path_len(np.vstack([a, b, c])):
+                    return new, np.array([S_ids[mid]], dtype=np.intp)
+                return None
+            delta *= 0.5
+        return None
+    verts = S[arc]
+    chain = np.vstack([a[None], verts, c[None]])
+    out = np.empty_like(verts)
+    for j in range(len(arc)):
+        q = _place(chain[j + 1], chain[j], chain[j + 2], side, standoff, a, b, c)
+        if q is None:
+            return None
+        out[j] = q
+    old = math.dist(a, b) + math.dist(b, c)
+    if _path_len(np.vstack([a[None], out, c[None]])) > old:
+        return None
+    return out, S_ids[np.asarray(arc, dtype=np.intp)]
+
+
+def pull(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    p: NDArray[np.float64],
+    p_id: int,
+    alpha: float,
+    standoff: float,
+) -> Move | None:
+    """The paper's eq. 4 toward the single obstacle ``p``, stopping at the standoff."""
+    side = orient1(a, c, b)
+    if side == 0:
+        return None
+    target = replace(a, b, c, p[None], np.array([p_id], dtype=np.intp), standoff)
+    nb = b + alpha * (p - b)
+    if target is not None:
+        q = target[0][0]
+        if math.dist(nb, p) <= math.dist(q, p):
+            return target
+    s = orient1(a, nb, c)
+    if s != 0 and orient1(a, nb, p) == s and orient1(nb, c, p) == s and orient1(c, a, p) * s >= 0:
+        if math.dist(a, nb) + math.dist(nb, c) <= math.dist(a, b) + math.dist(b, c):
+            return nb[None], np.array([-1], dtype=np.intp)
+    return target

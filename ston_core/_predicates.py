@@ -1,0 +1,94 @@
+"""Robust orientation predicates.
+
+``orient`` returns the exact sign of the 2-D orientation determinant.  A
+floating-point evaluation is trusted when its magnitude exceeds Shewchuk's
+forward error bound for the two-product form; the few entries below the bound
+are recomputed exactly with rational arithmetic.  Plain floating point gets
+the sign wrong for a large share of points within a few ulps of a line, which
+is exactly where a taut string lives.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+_EPS = np.finfo(float).eps / 2.0  # unit roundoff, 2**-53
+# Shewchuk, "Adaptive Precision Floating-Point Arithmetic and Fast Robust
+# Geometric Predicates" (1997): ccwerrboundA = (3 + 16 eps) eps.
+_ERRBOUND = (3.0 + 16.0 * _EPS) * _EPS
+
+
+def _exact_sign(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> int:
+    fax, fay = Fraction(ax), Fraction(ay)
+    det = (Fraction(bx) - fax) * (Fraction(cy) - fay) - (Fraction(by) - fay) * (Fraction(cx) - fax)
+    return (det > 0) - (det < 0)
+
+
+def orient(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.int8]:
+    """Exact sign of ``cross(b - a, c - a)`` for broadcastable (..., 2) arrays.
+
+    +1 when ``c`` lies left of the directed line ``a -> b``, -1 when right,
+    0 when the three points are exactly collinear.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    c = np.asarray(c, dtype=float)
+    a, b, c = np.broadcast_arrays(a, b, c)
+    ax, ay = a[..., 0], a[..., 1]
+    bx, by = b[..., 0], b[..., 1]
+    cx, cy = c[..., 0], c[..., 1]
+    left = (bx - ax) * (cy - ay)
+    right = (by - ay) * (cx - ax)
+    det = left - right
+    bound = _ERRBOUND * (np.abs(left) + np.abs(right))
+    sign = np.sign(det).astype(np.int8)
+    unsure = ~(np.abs(det) > bound)
+    if np.any(unsure):
+        idx = np.nonzero(unsure)
+        for pos in zip(*idx, strict=True):
+            sign[pos] = _exact_sign(
+                float(ax[pos]),
+                float(ay[pos]),
+                float(bx[pos]),
+                float(by[pos]),
+                float(cx[pos]),
+                float(cy[pos]),
+            )
+    return sign
+
+
+def orient1(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]) -> int:
+    """Scalar form of :func:`orient` for three (2,) points."""
+    left = (b[0] - a[0]) * (c[1] - a[1])
+    right = (b[1] - a[1]) * (c[0] - a[0])
+    det = left - right
+    if abs(det) > _ERRBOUND * (abs(left) + abs(right)):
+        return 1 if det > 0 else -1
+    return _exact_sign(float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(c[0]), float(c[1]))
+
+
+def in_closed_triangle(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], p: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """Whether each ``p`` lies in the closed triangle ``(a, b, c)`` (row-wise).
+
+    A degenerate (collinear) triangle is the segment spanning its three
+    vertices, and a point on it counts as inside.
+    """
+    s = orient(a, b, c).astype(np.int16)
+    o1 = orient(a, b, p).astype(np.int16)
+    o2 = orient(b, c, p).astype(np.int16)
+    o3 = orient(c, a, p).astype(np.int16)
+    inside = (o1 * s >= 0) & (o2 * s >= 0) & (o3 * s >= 0) & (s != 0)
+    degenerate = s == 0
+    if np.any(degenerate):
+        d = np.nonzero(degenerate)[0]
+        on_line = (o1[d] == 0) & (o2[d] == 0) & (o3[d] == 0)
+        lo = np.minimum(np.minimum(a[d], b[d]), c[d])
+        hi = np.maximum(np.maximum(a[d], b[d]), c[d])
+        within = np.all((p[d] >= lo) & (p[d] <= hi), axis=1)
+        inside[d] = on_line & within
+    return inside

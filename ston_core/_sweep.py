@@ -1,0 +1,210 @@
+"""The sweep loop of STON, vectorised by parity.
+
+Processors of one parity never share a segment (their neighbours are of the
+other parity and stay fixed while they move), so updating all odd processors
+at once and then all even ones is the paper's sequential (Gauss-Seidel) sweep
+reordered, with the same per-move guarantees: each move keeps its own
+triangle's obstacles on the same side (Theorem 1) and does not lengthen its
+two segments (Theorem 2).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _chain
+from ._index import ObstacleIndex
+
+
+@dataclass
+class SweepState:
+    """Mutable state of one run, turned into a result by the public API."""
+
+    points: NDArray[np.float64]
+    holds: NDArray[np.intp]
+    closed: bool
+    sweeps: int = 0
+    inserted: int = 0
+    deleted: int = 0
+    stop_reason: str = "max_sweeps"
+    length_history: list[float] = field(default_factory=list)
+    created_history: list[int] = field(default_factory=list)
+    selected_history: list[int] = field(default_factory=list)
+    snapshots: dict[int, NDArray[np.float64]] = field(default_factory=dict)
+
+
+def polyline_length(p: NDArray[np.float64], closed: bool = False) -> float:
+    if len(p) < 2:
+        return 0.0
+    d = np.diff(p, axis=0)
+    total = float(np.sum(np.hypot(d[:, 0], d[:, 1])))
+    if closed:
+        total += math.dist(p[-1], p[0])
+    return total
+
+
+def _classes(k: int, closed: bool) -> list[NDArray[np.intp]]:
+    if closed:
+        if k < 3:
+            return []
+        idx = np.arange(k)
+        even = idx[(idx % 2 == 0) & (idx < k - (k % 2))]
+        odd = idx[idx % 2 == 1]
+        out = [odd, even]
+        if k % 2:
+            out.append(np.array([k - 1]))
+        return out
+    idx = np.arange(1, k - 1)
+    return [idx[idx % 2 == 1], idx[idx % 2 == 0]]
+
+
+def _half_sweep(
+    state: SweepState,
+    cand: NDArray[np.intp],
+    index: ObstacleIndex,
+    *,
+    fast: bool,
+    alpha: float,
+    standoff: float,
+    min_k: int,
+) -> tuple[float, int, int, int, int]:
+    """Update processors ``cand``; returns (max move, created, selected, inserted, deleted)."""
+    P, H = state.points, state.holds
+    k = len(P)
+    prev = (cand - 1) % k
+    nxt = (cand + 1) % k
+    a, b, c = P[prev], P[cand], P[nxt]
+    tri, obs = index.query_triangles(a, b, c)
+    counts = np.bincount(tri, minlength=len(cand))
+    starts = np.concatenate(([0], np.cumsum(counts)))
+    empty = counts == 0
+    keep_count = np.ones(k, dtype=np.intp)
+    new_P = P.copy()
+    new_H = H.copy()
+    moved = 0.0
+    deletions = 0
+    if fast:
+        # An empty triangle may be swept away: the processor is useless and
+        # retires (its neighbours' segment replaces it).  A band keeps min_k.
+        dele = cand[empty]
+        room = max(0, k - min_k)
+        if len(dele) > room:
+            dele_now, rest = dele[:room], dele[room:]
+        else:
+            dele_now, rest = dele, dele[:0]
+        keep_count[dele_now] = 0
+        deletions = len(dele_now)
+        mid_idx = rest
+    else:
+        mid_idx = cand[empty]
+    if len(mid_idx):
+        pos = np.searchsorted(cand, mid_idx)
+        mids = 0.5 * (a[pos] + c[pos])
+        moved = float(np.max(np.hypot(*(mids - b[pos]).T)))
+        new_P[mid_idx] = mids
+        new_H[mid_idx] = -1
+    inserts: dict[int, _chain.Move] = {}
+    pts = index.points
+    selected = 0
+    for j in np.nonzero(~empty)[0]:
+        m = int(cand[j])
+        ids = obs[starts[j] : starts[j + 1]]
+        S = pts[ids]
+        if not fast and len(ids) == 1:
+            mv = _chain.pull(a[j], b[j], c[j], S[0], int(ids[0]), alpha, standoff)
+        else:
+            mv = _chain.replace(a[j], b[j], c[j], S, ids, standoff)
+        if mv is None:
+            continue
+        selected += 1
+        new_pts, new_holds = mv
+        if len(new_pts) == 1:
+            moved = max(moved, math.dist(new_pts[0], b[j]))
+            new_P[m] = new_pts[0]
+            new_H[m] = new_holds[0]
+        else:
+            inserts[m] = mv
+            keep_count[m] = len(new_pts)
+    created = int(np.count_nonzero(empty))
+    inserted = sum(len(v[0]) - 1 for v in inserts.values())
+    if deletions or inserts:
+        total = int(keep_count.sum())
+        offs = np.cumsum(keep_count) - keep_count
+        out_P = np.empty((total, 2))
+        out_H = np.empty(total, dtype=np.intp)
+        single = keep_count == 1
+        out_P[offs[single]] = new_P[single]
+        out_H[offs[single]] = new_H[single]
+        for m, (q, hq) in inserts.items():
+            o = offs[m]
+            out_P[o : o + len(q)] = q
+            out_H[o : o + len(q)] = hq
+        state.points, state.holds = out_P, out_H
+    else:
+        state.points, state.holds = new_P, new_H
+    return moved, created, selected, inserted, deletions
+
+
+def run(
+    state: SweepState,
+    index: ObstacleIndex,
+    *,
+    schedule: str,
+    beta: float,
+    T: float,
+    move_tol: float,
+    max_sweeps: int,
+    deadline: float | None,
+    snapshots: frozenset[int],
+    standoff: float,
+    min_k: int,
+    origin: NDArray[np.float64],
+) -> SweepState:
+    """Sweep until the largest move is below ``move_tol`` or a limit is hit."""
+    fast = schedule == "fast"
+    state.length_history.append(polyline_length(state.points, state.closed))
+    if 0 in snapshots:
+        state.snapshots[0] = state.points + origin
+    while state.sweeps < max_sweeps:
+        if deadline is not None and time.monotonic() >= deadline:
+            state.stop_reason = "deadline"
+            return state
+        t = state.sweeps
+        alpha = min(1.0, beta * (1.0 + t / T))
+        moved = 0.0
+        created = selected = 0
+        changed = False
+        for parity in range(3):
+            classes = _classes(len(state.points), state.closed)
+            if parity >= len(classes):
+                break
+            cand = classes[parity]
+            if len(cand) == 0:
+                continue
+            if deadline is not None and parity and time.monotonic() >= deadline:
+                break
+            mv, cr, se, ins, de = _half_sweep(
+                state, cand, index, fast=fast, alpha=alpha, standoff=standoff, min_k=min_k
+            )
+            moved = max(moved, mv)
+            created += cr
+            selected += se
+            state.inserted += ins
+            state.deleted += de
+            changed |= bool(ins or de)
+        state.sweeps += 1
+        state.length_history.append(polyline_length(state.points, state.closed))
+        state.created_history.append(created)
+        state.selected_history.append(selected)
+        if state.sweeps in snapshots:
+            state.snapshots[state.sweeps] = state.points + origin
+        if not changed and moved < move_tol:
+            state.stop_reason = "converged"
+            return state
+    state.stop_reason = "max_sweeps"
+    return state
