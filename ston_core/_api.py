@@ -77,7 +77,7 @@ def _scale(*arrays: NDArray[np.float64]) -> tuple[float, float]:
 
 
 def _standoff(rel: float, ext: float, mag: float) -> float:
-    return max(rel * ext, 256.0 * math.ulp(max(mag, 1e-300)), 1e-300)
+    return max(rel * ext, 4.0 * math.ulp(max(mag, 1e-300)), 1e-300)
 
 
 def _solve(

@@ -207,7 +207,8 @@ def pull(
         if math.dist(nb, p) <= math.dist(q, p):
             return target
     s = orient1(a, nb, c)
-    if s != 0 and orient1(a, nb, p) == s and orient1(nb, c, p) == s and orient1(c, a, p) * s >= 0:
+    inside = _in_closed_triangle1(a, b, c, nb)
+    if inside and s != 0 and orient1(a, nb, p) == s and orient1(nb, c, p) == s and orient1(c, a, p) * s >= 0:
         if math.dist(a, nb) + math.dist(nb, c) <= math.dist(a, b) + math.dist(b, c):
             return nb[None], np.array([-1], dtype=np.intp)
     return target

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from . import _chain
 from ._index import ObstacleIndex
+from ._predicates import in_closed_triangle
 
 
 @dataclass
@@ -105,6 +106,19 @@ def _half_sweep(
     if len(mid_idx):
         pos = np.searchsorted(cand, mid_idx)
         mids = 0.5 * (a[pos] + c[pos])
+        # The rounded midpoint can land a few ulps across the base a-c, and
+        # then the string would also sweep the sliver (a, m, c).  Move only
+        # when that sliver is empty too; otherwise the processor waits.
+        out = ~in_closed_triangle(a[pos], b[pos], c[pos], mids)
+        if np.any(out):
+            f = np.nonzero(out)[0]
+            hit, _ = index.query_triangles(a[pos[f]], mids[f], c[pos[f]])
+            blocked = f[np.bincount(hit, minlength=len(f)) > 0]
+            if len(blocked):
+                ok = np.ones(len(pos), dtype=bool)
+                ok[blocked] = False
+                pos, mid_idx, mids = pos[ok], mid_idx[ok], mids[ok]
+    if len(mid_idx):
         moved = float(np.max(np.hypot(*(mids - b[pos]).T)))
         new_P[mid_idx] = mids
         new_H[mid_idx] = -1

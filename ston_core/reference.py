@@ -57,7 +57,7 @@ class Reference:
         self.obstacles = np.unique(obs, axis=0) if len(obs) else obs
         allp = np.vstack([self.obstacles, ext])
         lo, hi = allp.min(axis=0), allp.max(axis=0)
-        span = float(max(np.max(hi - lo), 1.0))
+        span = float(np.max(hi - lo)) or 1.0
         pad = 4.0 * span
         box = np.array(
             [
@@ -69,7 +69,10 @@ class Reference:
         )
         self.n_obstacles = len(self.obstacles)
         self.vertices = np.vstack([self.obstacles, box])
-        tri = Delaunay(self.vertices)
+        # Qhull works in absolute tolerances, so triangulate centred
+        # coordinates; every predicate below still uses the exact originals.
+        self._centre = (lo + hi) / 2.0
+        tri = Delaunay(self.vertices - self._centre)
         if len(tri.coplanar):
             raise ReferenceError_(
                 f"Delaunay dropped {len(tri.coplanar)} obstacles as coincident; "
@@ -82,13 +85,15 @@ class Reference:
         cw = orient(V[:, 0], V[:, 1], V[:, 2]) < 0
         simp[cw, 1], simp[cw, 2] = tri.simplices[cw, 2], tri.simplices[cw, 1]
         nbr[cw, 1], nbr[cw, 2] = tri.neighbors[cw, 2], tri.neighbors[cw, 1]
+        if np.any(orient(*(self.vertices[simp[:, i]] for i in range(3))) == 0):
+            raise ReferenceError_("the triangulation has a flat triangle in the original coordinates")
         self.simplices = simp
         self.neighbors = nbr
         self._tri = tri
 
     # -- walking -----------------------------------------------------------
     def _locate(self, p: NDArray[np.float64]) -> int:
-        t = int(self._tri.find_simplex(p))
+        t = int(self._tri.find_simplex(p - self._centre))
         if t >= 0 and self._contains(t, p):
             return t
         V = self.vertices[self.simplices]
@@ -143,13 +148,28 @@ class Reference:
                     raise ReferenceError_(f"lost the route at segment {s}")
                 u, v = tri[(nxt + 1) % 3], tri[(nxt + 2) % 3]
                 t_new = int(self.neighbors[t][nxt])
-                key = (min(u, v), max(u, v), t_new)
-                if stack and stack[-1][0] == key[0] and stack[-1][1] == key[1] and stack[-1][2] != t_new:
-                    stack.pop()
-                else:
-                    stack.append(key)
+                self._push(stack, (min(u, v), max(u, v), t_new))
                 t = t_new
+        # A route whose last point lies on a triangle edge stops in whichever
+        # triangle the walk reached first; step into the canonical one so
+        # routes with the same end point agree.
+        t_end = self._locate(r[-1])
+        if t != t_end:
+            hit = np.nonzero(self.neighbors[t] == t_end)[0]
+            if len(hit) == 0:
+                raise ReferenceError_(f"end point {r[-1].tolist()} lies on an obstacle")
+            e = int(hit[0])
+            tri = self.simplices[t]
+            u, v = tri[(e + 1) % 3], tri[(e + 2) % 3]
+            self._push(stack, (min(u, v), max(u, v), t_end))
         return t0, stack
+
+    @staticmethod
+    def _push(stack: list[tuple[int, int, int]], key: tuple[int, int, int]) -> None:
+        if stack and stack[-1][0] == key[0] and stack[-1][1] == key[1] and stack[-1][2] != key[2]:
+            stack.pop()
+        else:
+            stack.append(key)
 
     def signature(self, route: ArrayLike) -> tuple[int, tuple[tuple[int, int], ...]]:
         """Hashable homotopy invariant of ``route`` (start triangle, reduced edges)."""
