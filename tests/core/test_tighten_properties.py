@@ -1,0 +1,72 @@
+"""Properties of tighten over random obstacles and routes, judged by the exact reference."""
+
+import numpy as np
+import pytest
+from hypothesis import assume, given
+
+from ston_core import tighten
+from ston_core.errors import RouteTouchesObstacleError
+from ston_core.reference import Reference
+
+from .strategies import obstacle_sets, routes
+
+
+def _run(route, obstacles, **kw):
+    try:
+        return tighten(route, obstacles, **kw)
+    except RouteTouchesObstacleError:
+        assume(False)
+        raise
+
+
+def _check_common(route, obstacles, r):
+    assert np.array_equal(r.path[0], route[0]) and np.array_equal(r.path[-1], route[-1])
+    hist = r.length_history
+    assert np.all(np.diff(hist) <= 1e-12 * max(hist[0], 1e-300)), "length grew between sweeps"
+    assert r.length <= r.input_length * (1 + 1e-12) + 1e-15
+    ref = Reference(obstacles, route)
+    assert ref.signature(r.path) == ref.signature(route), "homotopy class changed"
+    return ref
+
+
+@given(obstacle_sets(), routes())
+def test_fast_is_homotopic_monotone_and_exact(obstacles, route):
+    r = _run(route, obstacles)
+    assert r.stop_reason == "converged"
+    ref = _check_common(route, obstacles, r)
+    _, exact = ref.shortest(route)
+    assert r.length >= exact * (1 - 1e-9)
+    assert r.length <= exact * (1 + 1e-6) + 1e-12
+
+
+@given(obstacle_sets(max_n=25), routes())
+def test_paper_schedule_keeps_homotopy_and_shortens(obstacles, route):
+    r = _run(route, obstacles, schedule="paper", max_sweeps=300)
+    _check_common(route, obstacles, r)
+
+
+@given(obstacle_sets(min_n=1), routes())
+def test_verify_reports_the_reference(obstacles, route):
+    r = _run(route, obstacles, verify=True)
+    assert r.homotopy_verified is True
+    assert r.exact_length is not None and r.optimality_gap is not None
+    if r.exact_length > 0:
+        assert r.optimality_gap == pytest.approx(r.length / r.exact_length - 1, abs=1e-15)
+    else:  # a closed route around nothing contracts to its end point
+        assert r.length == 0.0 and r.optimality_gap == 0.0
+    assert -1e-9 <= r.optimality_gap <= 1e-6
+
+
+@given(obstacle_sets(min_n=5), routes())
+def test_near_collinear_obstacles_perturbed_by_ulps(obstacles, route):
+    # Obstacles a few ulps off the straight line between two of them: plain
+    # floating point misjudges their side, exact predicates must not.
+    a, b = obstacles[0], obstacles[1]
+    t = np.linspace(0.1, 0.9, 7)[:, None]
+    line = a + t * (b - a)
+    line = np.nextafter(line, line + np.array([1.0, -1.0]) * (np.arange(7)[:, None] % 3 - 1))
+    obs = np.vstack([obstacles, line])
+    r = _run(route, obs)
+    ref = _check_common(route, obs, r)
+    _, exact = ref.shortest(route)
+    assert r.length <= exact * (1 + 1e-6) + 1e-12
