@@ -3,14 +3,12 @@
 ``orient`` returns the exact sign of the 2-D orientation determinant.  A
 floating-point evaluation is trusted when its magnitude exceeds Shewchuk's
 forward error bound for the two-product form; the few entries below the bound
-are recomputed exactly with rational arithmetic.  Plain floating point gets
+are recomputed exactly in integer arithmetic.  Plain floating point gets
 the sign wrong for a large share of points within a few ulps of a line, which
 is exactly where a taut string lives.
 """
 
 from __future__ import annotations
-
-from fractions import Fraction
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,8 +20,12 @@ _ERRBOUND = (3.0 + 16.0 * _EPS) * _EPS
 
 
 def _exact_sign(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> int:
-    fax, fay = Fraction(ax), Fraction(ay)
-    det = (Fraction(bx) - fax) * (Fraction(cy) - fay) - (Fraction(by) - fay) * (Fraction(cx) - fax)
+    # Every double is n / 2**k; over the largest denominator all six become
+    # integers and the determinant is evaluated exactly in Python ints.
+    ratios = [v.as_integer_ratio() for v in (ax, ay, bx, by, cx, cy)]
+    den = max(d for _, d in ratios)
+    iax, iay, ibx, iby, icx, icy = (n * (den // d) for n, d in ratios)
+    det = (ibx - iax) * (icy - iay) - (iby - iay) * (icx - iax)
     return (det > 0) - (det < 0)
 
 

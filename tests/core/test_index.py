@@ -1,0 +1,54 @@
+"""The grid index answers triangle queries exactly like a brute-force scan."""
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from ston_core import ObstacleIndex
+from ston_core._predicates import in_closed_triangle
+
+
+def _brute(points, a, b, c):
+    pairs = []
+    for t in range(len(a)):
+        k = len(points)
+        rows = [np.repeat(v[t : t + 1], k, 0) for v in (a, b, c)]
+        inside = in_closed_triangle(*rows, points)
+        pairs += [(t, int(i)) for i in np.nonzero(inside)[0]]
+    return sorted(pairs)
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 300), st.sampled_from(["uniform", "clustered", "lattice"]))
+def test_query_matches_brute_force(seed, n, kind):
+    rng = np.random.default_rng(seed)
+    if kind == "uniform":
+        pts = rng.random((n, 2))
+    elif kind == "clustered":
+        pts = 0.5 + 0.01 * rng.standard_normal((n, 2))
+    else:  # obstacles exactly on triangle edges and vertices
+        pts = rng.integers(0, 5, (n, 2)) / 4.0
+    idx = ObstacleIndex(pts)
+    t = 40
+    a = rng.integers(0, 5, (t, 2)) / 4.0
+    b = rng.random((t, 2)) * 1.2 - 0.1
+    c = np.where(rng.random((t, 1)) < 0.2, a, rng.integers(0, 5, (t, 2)) / 4.0)  # some degenerate
+    tri, obs = idx.query_triangles(a, b, c)
+    assert sorted(zip(tri.tolist(), obs.tolist(), strict=True)) == _brute(idx.points, a, b, c)
+    assert np.all(np.diff(tri) >= 0)
+
+
+def test_duplicates_are_merged_and_traced_back():
+    idx = ObstacleIndex([[0, 0], [1, 1], [0, 0], [1, 1], [2, 2]])
+    assert len(idx) == 3
+    assert sorted(idx.points.tolist()) == [[0, 0], [1, 1], [2, 2]]
+    for i, p in enumerate(idx.points):
+        assert [[0, 0], [1, 1], [0, 0], [1, 1], [2, 2]][idx.original_index[i]] == p.tolist()
+
+
+def test_empty_and_single_point_index():
+    a = np.array([[0.0, 0.0]])
+    b = np.array([[1.0, 0.0]])
+    c = np.array([[0.0, 1.0]])
+    assert len(ObstacleIndex(np.zeros((0, 2))).query_triangles(a, b, c)[0]) == 0
+    tri, obs = ObstacleIndex([[0.2, 0.2]]).query_triangles(a, b, c)
+    assert tri.tolist() == [0] and obs.tolist() == [0]
