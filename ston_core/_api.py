@@ -436,7 +436,7 @@ def hull(
     [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
     """
     pts = as_points(points, "points")
-    index = ObstacleIndex(pts)
+    index = ObstacleIndex(_cull_interior(pts))
     u = index.points
     if len(u) < 3:
         raise TooFewPointsError(f"need at least 3 distinct hull points, got {len(u)}")
@@ -478,6 +478,31 @@ def hull(
         length_history=np.asarray(state.length_history),
         snapshots=dict(state.snapshots),
     )
+
+
+def _cull_interior(pts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Drop points strictly inside the polygon of the extreme points in eight
+    directions (Akl and Toussaint).  They lie inside the hull of the rest, so
+    the converged band is the same; the band just never has to look at them.
+    With fewer than three distinct extreme points nothing is dropped, so the
+    degenerate-input checks still see every point."""
+    if len(pts) < 64:
+        return pts
+    dirs = np.array([[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]], dtype=float)
+    ext = pts[np.argmax(pts @ dirs.T, axis=0)]
+    keep = np.ones(len(ext), dtype=bool)
+    keep[1:] = np.any(ext[1:] != ext[:-1], axis=1)
+    poly = ext[keep]
+    if len(poly) > 1 and np.array_equal(poly[0], poly[-1]):
+        poly = poly[:-1]
+    if len(poly) < 3:
+        return pts
+    inside = np.ones(len(pts), dtype=bool)
+    for i in range(len(poly)):
+        a, b = poly[i], poly[(i + 1) % len(poly)]
+        cand = np.nonzero(inside)[0]
+        inside[cand] = orient(a[None], b[None], pts[cand]) > 0
+    return pts[~inside]
 
 
 def _strictly_convex(pts: NDArray[np.float64], holds: NDArray[np.intp]) -> NDArray[np.float64]:

@@ -200,7 +200,15 @@ def pull(
     side = orient1(a, c, b)
     if side == 0:
         return None
-    target = replace(a, b, c, p[None], np.array([p_id], dtype=np.intp), standoff)
+    target: Move | None
+    if orient1(a, c, p) == side:
+        # The usual case: p is strictly on b's side of the base, so it alone is
+        # the facing arc and replace() reduces to one placement.
+        q0 = _place(p, a, c, side, standoff, a, b, c)
+        ok = q0 is not None and math.dist(a, q0) + math.dist(q0, c) <= math.dist(a, b) + math.dist(b, c)
+        target = (q0[None], np.array([p_id], dtype=np.intp)) if ok and q0 is not None else None
+    else:
+        target = replace(a, b, c, p[None], np.array([p_id], dtype=np.intp), standoff)
     nb = b + alpha * (p - b)
     if target is not None:
         q = target[0][0]

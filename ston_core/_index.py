@@ -22,6 +22,10 @@ __all__ = ["ObstacleIndex"]
 _MAX_SIDE = 2048
 
 
+# Queries with at most this many (triangle, obstacle) pairs skip the grid.
+_BRUTE_PAIRS = 4096
+
+
 class ObstacleIndex:
     """Point obstacles deduplicated and bucketed for triangle queries.
 
@@ -57,10 +61,16 @@ class ObstacleIndex:
         raw = as_points(obstacles, "obstacles")
         self.n_input = int(raw.shape[0])
         if raw.shape[0]:
-            uniq, first = np.unique(raw, axis=0, return_index=True)
-            order = np.argsort(first, kind="stable")
-            self.points: NDArray[np.float64] = np.ascontiguousarray(uniq[order])
-            self.original_index: NDArray[np.intp] = first[order]
+            # Sort rows (stable, so each run of duplicates starts with its
+            # first occurrence), keep run heads, then restore input order.
+            key = np.ascontiguousarray(raw).view(np.complex128).ravel()  # sorts by (x, y)
+            srt = np.argsort(key, kind="stable")
+            rows = raw[srt]
+            head = np.ones(len(rows), dtype=bool)
+            head[1:] = np.any(rows[1:] != rows[:-1], axis=1)
+            first = np.sort(srt[head])
+            self.points: NDArray[np.float64] = np.ascontiguousarray(raw[first])
+            self.original_index: NDArray[np.intp] = first
         else:
             self.points = np.zeros((0, 2))
             self.original_index = np.zeros(0, dtype=np.intp)
@@ -124,6 +134,8 @@ class ObstacleIndex:
         t = a.shape[0]
         if t == 0 or len(self) == 0:
             return empty
+        if t * len(self) <= _BRUTE_PAIRS:
+            return self._query_all_pairs(a, b, c)
         h, nx, ny = self.h, self.nx, self.ny
         xs = np.stack([a[:, 0], b[:, 0], c[:, 0]], axis=1)
         ys = np.stack([a[:, 1], b[:, 1], c[:, 1]], axis=1)
@@ -177,3 +189,18 @@ class ObstacleIndex:
         cand_pos = np.repeat(lo_s, lens) + (np.arange(m) - np.repeat(np.cumsum(lens) - lens, lens))
         inside = in_closed_triangle(a[cand_tri], b[cand_tri], c[cand_tri], self.sorted_pts[cand_pos])
         return cand_tri[inside], self.sorted_ids[cand_pos[inside]]
+
+    def _query_all_pairs(
+        self, a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """Every triangle against every obstacle, for tiny queries where the
+        grid's set-up costs more than the pairs (bounded by ``_BRUTE_PAIRS``)."""
+        P = self.points
+        lo = np.minimum(np.minimum(a, b), c)
+        hi = np.maximum(np.maximum(a, b), c)
+        box = np.all((P[None, :, :] >= lo[:, None, :]) & (P[None, :, :] <= hi[:, None, :]), axis=2)
+        tri, obs = np.nonzero(box)
+        if len(tri) == 0:
+            return tri.astype(np.intp), obs.astype(np.intp)
+        inside = in_closed_triangle(a[tri], b[tri], c[tri], P[obs])
+        return tri[inside].astype(np.intp), obs[inside].astype(np.intp)

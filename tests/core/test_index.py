@@ -1,11 +1,14 @@
 """The grid index answers triangle queries exactly like a brute-force scan."""
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ston_core import ObstacleIndex
+from ston_core import ObstacleIndex, _index
 from ston_core._predicates import in_closed_triangle
+
+BRUTE_DEFAULT = _index._BRUTE_PAIRS
 
 
 def _brute(points, a, b, c):
@@ -18,8 +21,18 @@ def _brute(points, a, b, c):
     return sorted(pairs)
 
 
+@pytest.mark.parametrize("path", ["grid", "all_pairs"])
 @given(st.integers(0, 2**32 - 1), st.integers(1, 300), st.sampled_from(["uniform", "clustered", "lattice"]))
-def test_query_matches_brute_force(seed, n, kind):
+def test_query_matches_brute_force(path, seed, n, kind):
+    # Both query paths: the grid, and the all-pairs pass for tiny queries.
+    _index._BRUTE_PAIRS = 0 if path == "grid" else 10**9
+    try:
+        _check_query(seed, n, kind)
+    finally:
+        _index._BRUTE_PAIRS = BRUTE_DEFAULT
+
+
+def _check_query(seed, n, kind):
     rng = np.random.default_rng(seed)
     if kind == "uniform":
         pts = rng.random((n, 2))

@@ -1,0 +1,63 @@
+"""Shared helpers for the benchmark scripts: cases, tables and JSON output."""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def wiggly_route(k: int = 200, waves: float = 40.0) -> np.ndarray:
+    """A k-vertex route across the unit square, weaving up and down."""
+    x = np.linspace(0.0, 1.0, k)
+    return np.c_[x, 0.5 + 0.35 * np.sin(x * waves)]
+
+
+def obstacles(kind: str, n: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    if kind == "uniform":
+        return rng.random((n, 2))
+    if kind == "clustered":
+        centres = rng.random((12, 2))
+        pts = centres[rng.integers(0, 12, n)] + 0.03 * rng.standard_normal((n, 2))
+        return np.clip(pts, 0.0, 1.0)
+    raise ValueError(kind)
+
+
+def timed(fn, *args, **kw) -> tuple[Any, float]:
+    t = time.perf_counter()
+    out = fn(*args, **kw)
+    return out, time.perf_counter() - t
+
+
+def table(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return str(v)
+
+    cells = [[fmt(r.get(c, "")) for c in columns] for r in rows]
+    widths = [max(len(c), *(len(row[i]) for row in cells)) for i, c in enumerate(columns)]
+    line = "| " + " | ".join(c.ljust(w) for c, w in zip(columns, widths, strict=True)) + " |"
+    sep = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
+    body = ["| " + " | ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)) + " |" for row in cells]
+    return "\n".join([line, sep, *body])
+
+
+def write(name: str, rows: list[dict[str, Any]], **meta: Any) -> Path:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}.json"
+    doc = {
+        "machine": {"python": platform.python_version(), "processor": platform.machine()},
+        "numpy": np.__version__,
+        **meta,
+        "rows": rows,
+    }
+    path.write_text(json.dumps(doc, indent=2) + "\n")
+    return path
