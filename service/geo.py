@@ -1,0 +1,202 @@
+"""GeoJSON in: routes, obstacle layers and point sets as numpy arrays.
+
+Parsing is by hand rather than with a pydantic model per feature: a layer of
+10k point features is the common case, and per-feature model validation
+costs several times the JSON parse (see ``bench/bench_service.py``).  Every
+error names its place in the body as a JSON pointer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .problems import Problem, invalid
+
+GEOMETRY_TYPES = ("Point", "MultiPoint", "LineString", "MultiLineString", "Polygon", "MultiPolygon")
+
+
+@dataclass
+class Layer:
+    """Obstacles by kind, each coordinate array tagged with its feature index."""
+
+    points: list[tuple[int, NDArray[np.float64]]] = field(default_factory=list)
+    lines: list[tuple[int, NDArray[np.float64]]] = field(default_factory=list)
+    polygons: list[tuple[int, list[NDArray[np.float64]]]] = field(default_factory=list)
+    # Every coordinate array with its JSON pointer; a Point's pointer names
+    # the position itself rather than an array of positions.
+    sources: list[tuple[NDArray[np.float64], str, bool]] = field(default_factory=list)
+
+    def add(self, kind: str, fid: int, arr: NDArray[np.float64], ptr: str) -> NDArray[np.float64]:
+        self.sources.append((arr, ptr, kind == "Point"))
+        if kind in ("Point", "MultiPoint"):
+            self.points.append((fid, arr))
+        elif kind == "line":
+            self.lines.append((fid, arr))
+        return arr
+
+    def arrays(self) -> list[NDArray[np.float64]]:
+        out = [a for _, a in self.points] + [a for _, a in self.lines]
+        for _, rings in self.polygons:
+            out.extend(rings)
+        return out
+
+    def vertex_count(self) -> int:
+        return sum(len(a) for a in self.arrays())
+
+
+def positions(value: Any, ptr: str, min_len: int = 1) -> NDArray[np.float64]:
+    """A list of GeoJSON positions as an (m, 2) array (altitudes are dropped)."""
+    if not isinstance(value, list):
+        raise invalid(ptr, "must be an array of positions")
+    if len(value) < min_len:
+        raise invalid(ptr, f"needs at least {min_len} positions, got {len(value)}")
+    for i, pos in enumerate(value):
+        if not isinstance(pos, list) or not 2 <= len(pos) <= 3:
+            raise invalid(f"{ptr}/{i}", "a position is an array of 2 or 3 numbers")
+        for j, x in enumerate(pos):
+            if type(x) not in (int, float):
+                raise invalid(f"{ptr}/{i}/{j}", "coordinates must be numbers")
+    arr = np.array([pos[:2] for pos in value], dtype=float)
+    return arr.reshape(-1, 2)
+
+
+def _point(value: Any, ptr: str) -> NDArray[np.float64]:
+    if not isinstance(value, list) or not 2 <= len(value) <= 3:
+        raise invalid(ptr, "a Point's coordinates are one position of 2 or 3 numbers")
+    for j, x in enumerate(value):
+        if type(x) not in (int, float):
+            raise invalid(f"{ptr}/{j}", "coordinates must be numbers")
+    return np.array([value[:2]], dtype=float)
+
+
+def _ring(value: Any, ptr: str) -> NDArray[np.float64]:
+    r = positions(value, ptr, min_len=4)
+    if not np.array_equal(r[0], r[-1]):
+        raise invalid(ptr, "a polygon ring must be closed: its first and last positions must be equal")
+    return r
+
+
+def _geometry(g: Any, ptr: str, fid: int, layer: Layer, allowed: tuple[str, ...]) -> None:
+    if g is None:
+        return  # a Feature may have no geometry
+    if not isinstance(g, dict):
+        raise invalid(ptr, "must be a GeoJSON object")
+    t = g.get("type")
+    if t == "GeometryCollection":
+        geoms = g.get("geometries")
+        if not isinstance(geoms, list):
+            raise invalid(f"{ptr}/geometries", "must be an array of geometries")
+        for i, sub in enumerate(geoms):
+            _geometry(sub, f"{ptr}/geometries/{i}", fid, layer, allowed)
+        return
+    if t not in GEOMETRY_TYPES:
+        raise invalid(f"{ptr}/type", f"unsupported geometry type {t!r}; expected one of {', '.join(allowed)}")
+    if t not in allowed:
+        raise invalid(f"{ptr}/type", f"geometry type {t} is not allowed here")
+    c = g.get("coordinates")
+    cp = f"{ptr}/coordinates"
+    if c is None:
+        raise invalid(cp, "is required")
+    if t == "Point":
+        layer.add("Point", fid, _point(c, cp), cp)
+    elif t == "MultiPoint":
+        layer.add("MultiPoint", fid, positions(c, cp, 0), cp)
+    elif t == "LineString":
+        layer.add("line", fid, positions(c, cp, 2), cp)
+    elif t == "MultiLineString":
+        _list(c, cp)
+        for i, v in enumerate(c):
+            layer.add("line", fid, positions(v, f"{cp}/{i}", 2), f"{cp}/{i}")
+    elif t == "Polygon":
+        _list(c, cp, 1)
+        layer.polygons.append(
+            (fid, [layer.add("ring", fid, _ring(v, f"{cp}/{i}"), f"{cp}/{i}") for i, v in enumerate(c)])
+        )
+    else:
+        _list(c, cp)
+        for i, poly in enumerate(c):
+            _list(poly, f"{cp}/{i}", 1)
+            rings = [
+                layer.add("ring", fid, _ring(v, f"{cp}/{i}/{j}"), f"{cp}/{i}/{j}") for j, v in enumerate(poly)
+            ]
+            layer.polygons.append((fid, rings))
+
+
+def _list(v: Any, ptr: str, min_len: int = 0) -> None:
+    if not isinstance(v, list) or len(v) < min_len:
+        raise invalid(
+            ptr, f"must be an array of at least {min_len} elements" if min_len else "must be an array"
+        )
+
+
+def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Layer:
+    """Any GeoJSON object: FeatureCollection, Feature, GeometryCollection or a geometry."""
+    out = Layer()
+    if not isinstance(obj, dict):
+        raise invalid(ptr, "must be a GeoJSON object")
+    t = obj.get("type")
+    if t == "FeatureCollection":
+        feats = obj.get("features")
+        if not isinstance(feats, list):
+            raise invalid(f"{ptr}/features", "must be an array of features")
+        for i, f in enumerate(feats):
+            fp = f"{ptr}/features/{i}"
+            if not isinstance(f, dict) or f.get("type") != "Feature":
+                raise invalid(fp, "must be a Feature")
+            if "geometry" not in f:
+                raise invalid(f"{fp}/geometry", "is required (it may be null)")
+            _geometry(f["geometry"], f"{fp}/geometry", i, out, allowed)
+    elif t == "Feature":
+        if "geometry" not in obj:
+            raise invalid(f"{ptr}/geometry", "is required (it may be null)")
+        _geometry(obj["geometry"], f"{ptr}/geometry", 0, out, allowed)
+    elif t is None:
+        raise invalid(f"{ptr}/type", "is required")
+    else:
+        _geometry(obj, ptr, 0, out, allowed)
+    return out
+
+
+def route(obj: Any, ptr: str = "/route") -> tuple[NDArray[np.float64], str]:
+    """A LineString geometry, or a Feature holding one; returns coordinates and their pointer."""
+    if not isinstance(obj, dict):
+        raise invalid(ptr, "must be a LineString geometry or a Feature holding one")
+    if obj.get("type") == "Feature":
+        g = obj.get("geometry")
+        gp = f"{ptr}/geometry"
+        if not isinstance(g, dict):
+            raise invalid(gp, "must be a LineString geometry")
+        obj, ptr = g, gp
+    if obj.get("type") != "LineString":
+        raise invalid(f"{ptr}/type", f"the route must be a LineString, got {obj.get('type')!r}")
+    cp = f"{ptr}/coordinates"
+    c = obj.get("coordinates")
+    if not isinstance(c, list):
+        raise invalid(cp, "must be an array of positions")
+    if len(c) < 2:
+        raise invalid(cp, f"need at least 2 route points, got {len(c)}")
+    return positions(c, cp, 2), cp
+
+
+def pointer(ptr: str, single: bool, i: int) -> str:
+    """The pointer of position ``i`` of an array found at ``ptr``."""
+    return ptr if single else f"{ptr}/{i}"
+
+
+def check_lonlat(arr: NDArray[np.float64], ptr: str, single: bool = False) -> None:
+    """Longitudes within [-180, 180] and latitudes within [-90, 90]."""
+    bad = np.nonzero((np.abs(arr[:, 0]) > 180) | (np.abs(arr[:, 1]) > 90))[0]
+    if len(bad):
+        i = int(bad[0])
+        lon, lat = arr[i]
+        if abs(lat) > 90:
+            raise invalid(pointer(ptr, single, i) + "/1", f"latitude {lat} is outside [-90, 90]")
+        raise invalid(pointer(ptr, single, i) + "/0", f"longitude {lon} is outside [-180, 180]")
+
+
+def too_many(n: int, limit: int, ptr: str) -> Problem:
+    return invalid(ptr, f"{n} obstacle vertices is above the limit of {limit}")

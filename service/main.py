@@ -1,0 +1,68 @@
+"""The ASGI app: ``uvicorn service.main:app``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+
+from . import schemas
+from .problems import install
+from .routes import health, hull, paths
+from .settings import get_settings
+
+
+def create_app() -> FastAPI:
+    app = FastAPI(
+        title="STON route service",
+        version="1.0.0",
+        description="Route tightening, smoothing and convex hulls over GeoJSON, by the STON network.",
+    )
+    install(app)
+    app.add_middleware(
+        CORSMiddleware,
+        allow_origins=get_settings().cors_origins,
+        allow_methods=["GET", "POST", "OPTIONS"],
+        allow_headers=["*"],
+        expose_headers=["X-Request-ID", "Retry-After"],
+    )
+    app.include_router(health.router)
+    v1 = APIRouter(prefix="/v1")
+    v1.include_router(paths.router)
+    v1.include_router(hull.router)
+
+    @v1.get("", summary="Limits, defaults and library versions in force", tags=["health"])
+    async def version_info() -> dict[str, Any]:
+        return health.info()
+
+    app.include_router(v1)
+    # The unversioned names map clients already call: aliases of the current version.
+    app.include_router(paths.router, deprecated=False)
+    app.include_router(hull.router)
+    app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
+    return app
+
+
+def _openapi(app: FastAPI) -> dict[str, Any]:
+    if app.openapi_schema:
+        return app.openapi_schema
+    from fastapi.openapi.utils import get_openapi
+
+    doc = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+    comps = doc.setdefault("components", {}).setdefault("schemas", {})
+    for model in (
+        schemas.TightenRequest,
+        schemas.SmoothRequest,
+        schemas.HullRequest,
+        schemas.Problem,
+        schemas.FeatureOut,
+    ):
+        js = model.model_json_schema(ref_template="#/components/schemas/{model}")
+        comps.update(js.pop("$defs", {}))
+        comps[model.__name__] = js
+    app.openapi_schema = doc
+    return doc
+
+
+app = create_app()

@@ -1,0 +1,381 @@
+"""From a parsed request body to a GeoJSON Feature: parse, project, solve, serialise.
+
+Everything here runs in a worker thread, never on the event loop.  The
+solver's own deadline check inside the sweep loop is what stops the work.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from pydantic import BaseModel, ValidationError
+from shapely import LineString, Point, Polygon
+from shapely.strtree import STRtree
+
+import ston_core
+from ston_core.errors import ClearanceError, RouteTouchesObstacleError, StonError
+
+from . import geo
+from .problems import Problem, from_core, invalid
+from .projection import Working, check_finite, choose, parse_crs
+from .schemas import HullOptions, SmoothOptions, TightenOptions
+from .settings import Settings
+
+
+@dataclass
+class Clock:
+    marks: dict[str, float] = field(default_factory=dict)
+    t: float = field(default_factory=time.perf_counter)
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self.marks[stage] = self.marks.get(stage, 0.0) + (now - self.t) * 1e3
+        self.t = now
+
+
+def _options(model: type[BaseModel], raw: Any) -> Any:
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise invalid("/options", "must be an object")
+    try:
+        return model.model_validate(raw)
+    except ValidationError as e:
+        errs = [
+            {"pointer": "/options/" + "/".join(str(p) for p in err["loc"]), "message": err["msg"]}
+            for err in e.errors()
+        ]
+        detail = "; ".join(f"{x['pointer']}: {x['message']}" for x in errs)
+        raise Problem(422, "Invalid request", detail, errors=errs) from None
+
+
+def _body(doc: Any, keys: tuple[str, ...]) -> dict[str, Any]:
+    if not isinstance(doc, dict):
+        raise invalid("", "the body must be a JSON object")
+    for k in keys:
+        if k not in doc:
+            raise invalid(f"/{k}", "is required")
+    extra = sorted(set(doc) - {*keys, "crs", "options"})
+    if extra:
+        raise invalid(f"/{extra[0]}", "is not a known member of the request")
+    return doc
+
+
+def _deadline(opts: Any, settings: Settings) -> tuple[float, int]:
+    ms = opts.deadline_ms if opts.deadline_ms is not None else settings.default_deadline_ms
+    ms = min(ms, settings.max_deadline_ms)
+    return time.monotonic() + ms / 1e3, ms
+
+
+def _length(p: NDArray[np.float64]) -> float:
+    return float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
+
+
+# -- obstacles ------------------------------------------------------------------
+
+
+@dataclass
+class Obstacles:
+    points: NDArray[np.float64]  # point obstacles for the solver (working CRS)
+    fids: NDArray[np.intp]  # feature index of each point
+    shapes: list[tuple[int, Any]]  # (feature index, shapely line or polygon) for the checks
+    warnings: list[str]
+
+
+def _sample(ring: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
+    """The vertices of a polyline plus evenly spaced points on each long edge."""
+    a, b = ring[:-1], ring[1:]
+    seg = np.hypot(*(b - a).T)
+    n = np.maximum(np.ceil(seg / spacing).astype(np.int64), 1)
+    idx = np.repeat(np.arange(len(a)), n)
+    t = (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    pts = a[idx] + t[:, None] * (b - a)[idx]
+    return np.vstack([pts, ring[-1:]])
+
+
+def obstacles(layer: geo.Layer, work: dict[int, NDArray[np.float64]], spacing: float) -> Obstacles:
+    """Point obstacles from every feature: points as they are, lines and rings sampled."""
+    pts: list[NDArray[np.float64]] = [work[id(a)] for _, a in layer.points]
+    fids: list[int] = [fid for fid, a in layer.points for _ in range(len(a))]
+    shapes: list[tuple[int, Any]] = []
+    warnings: list[str] = []
+    for fid, a in layer.lines:
+        w = work[id(a)]
+        pts.append(_sample(w, spacing))
+        fids += [fid] * len(pts[-1])
+        shapes.append((fid, LineString(w)))
+    for fid, rings in layer.polygons:
+        ws = [work[id(r)] for r in rings]
+        for w in ws:
+            pts.append(_sample(w, spacing))
+            fids += [fid] * len(pts[-1])
+        poly = Polygon(ws[0], ws[1:])
+        if not poly.is_valid:
+            reason = shapely.is_valid_reason(poly)
+            poly = shapely.make_valid(poly, method="structure")
+            warnings.append(f"obstacle feature {fid} was an invalid polygon ({reason}) and was repaired")
+            bnd = shapely.get_coordinates(poly.boundary)
+            pts.append(bnd)
+            fids += [fid] * len(bnd)
+        shapes.append((fid, poly))
+    allp = np.vstack(pts) if pts else np.zeros((0, 2))
+    return Obstacles(allp, np.asarray(fids, dtype=np.intp), shapes, warnings)
+
+
+def _violations(line: LineString, obs: Obstacles, tree: STRtree | None, ends: bool) -> tuple[int, str] | None:
+    """The first obstacle feature the line enters or crosses."""
+    if tree is None:
+        return None
+    for k in tree.query(line):
+        fid, shp = obs.shapes[int(k)]
+        if shp.geom_type in ("LineString", "MultiLineString"):
+            if line.intersects(shp):
+                return fid, "crosses or touches obstacle line"
+            continue
+        if line.relate_pattern(shp, "T********"):
+            return fid, "enters the interior of obstacle polygon"
+        if ends:
+            for end in (Point(line.coords[0]), Point(line.coords[-1])):
+                if shp.contains(end):
+                    return fid, "has an end point inside obstacle polygon"
+    return None
+
+
+# -- tighten and smooth ---------------------------------------------------------
+
+
+def _project_all(
+    crs_text: Any, route_xy: NDArray[np.float64], route_ptr: str, layer: geo.Layer
+) -> tuple[Working, NDArray[np.float64], dict[int, NDArray[np.float64]]]:
+    crs = parse_crs(crs_text)
+    srcs: list[tuple[NDArray[np.float64], str, bool]] = [(route_xy, route_ptr, False), *layer.sources]
+    if crs.is_geographic:
+        for arr, ptr, single in srcs:
+            geo.check_lonlat(arr, ptr, single)
+    allxy = np.vstack([a for a, _, _ in srcs])
+    w = choose(crs, allxy)
+    proj = w.forward(allxy)
+    starts = np.cumsum([0] + [len(a) for a, _, _ in srcs])
+    check_finite(
+        proj,
+        [(int(s), p if single else p + "/{}") for s, (_, p, single) in zip(starts, srcs, strict=False)],
+        "coordinate",
+    )
+    work = {id(a): proj[starts[i] : starts[i + 1]] for i, (a, _, _) in enumerate(srcs)}
+    return w, work[id(route_xy)], work
+
+
+def _back(w: Working, path_w: NDArray[np.float64], route_xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    out = w.inverse(path_w)
+    out[0], out[-1] = route_xy[0], route_xy[-1]  # bit-for-bit the request's end points
+    if not np.all(np.isfinite(out)):
+        raise Problem(422, "Projection failed", "the result cannot be projected back to the request CRS")
+    return out
+
+
+def _line_geometry(w: Working, xy: NDArray[np.float64]) -> dict[str, Any]:
+    """A LineString, or a MultiLineString cut at the antimeridian (RFC 7946 3.1.9)."""
+    if not w.geographic:
+        return {"type": "LineString", "coordinates": xy.tolist()}
+    jumps = np.nonzero(np.abs(np.diff(xy[:, 0])) > 180)[0]
+    if len(jumps) == 0:
+        return {"type": "LineString", "coordinates": xy.tolist()}
+    parts, cur = [], [xy[0].tolist()]
+    for i in range(len(xy) - 1):
+        p, q = xy[i], xy[i + 1]
+        if i in set(jumps.tolist()):
+            side = 180.0 if p[0] > 0 else -180.0
+            q_un = q[0] + (360.0 if side > 0 else -360.0)
+            t = (side - p[0]) / (q_un - p[0])
+            lat = float(p[1] + t * (q[1] - p[1]))
+            cur.append([side, lat])
+            parts.append(cur)
+            cur = [[-side, lat]]
+        cur.append(q.tolist())
+    parts.append(cur)
+    return {"type": "MultiLineString", "coordinates": parts}
+
+
+def paths(doc: Any, mode: str, settings: Settings, clock: Clock) -> dict[str, Any]:
+    """``POST /v1/tighten`` and ``/v1/smooth``."""
+    body = _body(doc, ("route", "obstacles"))
+    opts = _options(SmoothOptions if mode == "smooth" else TightenOptions, body.get("options"))
+    route_xy, route_ptr = geo.route(body["route"])
+    if len(route_xy) > settings.max_route_vertices:
+        raise invalid(
+            route_ptr, f"{len(route_xy)} route vertices is above the limit of {settings.max_route_vertices}"
+        )
+    layer = geo.layer(body["obstacles"], "/obstacles")
+    nv = layer.vertex_count()
+    if nv > settings.max_obstacle_vertices:
+        raise geo.too_many(nv, settings.max_obstacle_vertices, "/obstacles")
+    clock.lap("parse")
+    w, route_w, work = _project_all(body.get("crs", "EPSG:4326"), route_xy, route_ptr, layer)
+    clock.lap("project")
+    deadline, deadline_ms = _deadline(opts, settings)
+    every = np.vstack([route_w, *work.values()])
+    extent = float(np.max(every.max(axis=0) - every.min(axis=0))) or 1.0
+    spacing = opts.densify_m or extent / 500.0
+    obs = obstacles(layer, work, spacing)
+    tree = STRtree([s for _, s in obs.shapes]) if obs.shapes else None
+    bad = _violations(LineString(route_w), obs, tree, ends=True) if len(route_w) > 1 else None
+    if bad is not None:
+        raise invalid("/obstacles", f"the route {bad[1]} {bad[0]}", "Route crosses an obstacle")
+    warnings = list(obs.warnings)
+    kw: dict[str, Any] = {
+        "beta": opts.beta,
+        "T": opts.T,
+        "epsilon": opts.epsilon,
+        "max_sweeps": opts.max_sweeps,
+        "deadline": deadline,
+        "snapshots": opts.snapshots,
+        "verify": opts.verify,
+    }
+    for attempt in range(4):
+        try:
+            if mode == "smooth":
+                res = ston_core.smooth(route_w, obs.points, clearance=opts.clearance_m, **kw)
+            else:
+                res = ston_core.tighten(route_w, obs.points, schedule=opts.schedule, **kw)
+        except (RouteTouchesObstacleError, ClearanceError) as e:
+            what = "touches" if isinstance(e, RouteTouchesObstacleError) else "comes within the clearance of"
+            i = e.obstacle_index
+            where = f"obstacle feature {int(obs.fids[i])}" if 0 <= i < len(obs.fids) else "a clearance disc"
+            raise invalid("/route", f"the route {what} {where}: {e}", "Route touches an obstacle") from None
+        except StonError as e:
+            raise from_core(e, "/obstacles") from None
+        hit = _violations(LineString(res.path), obs, tree, ends=False) if len(res.path) > 1 else None
+        if hit is None:
+            break
+        if attempt == 3:
+            raise invalid(
+                "/obstacles",
+                f"the result still {hit[1]} {hit[0]} at a sample spacing of {spacing:.3g} m; "
+                "send a smaller options.densify_m",
+                "Obstacle sampling too coarse",
+            )
+        spacing /= 4.0
+        warnings.append(
+            f"the result touched obstacle feature {hit[0]}; resampled obstacles at {spacing:.3g} m"
+        )
+        obs = obstacles(layer, work, spacing)
+    if res.stop_reason == "deadline":
+        warnings.append(f"stopped at the deadline of {deadline_ms} ms before converging")
+    clock.lap("solve")
+    out_xy = _back(w, res.path, route_xy)
+    diagnostics: dict[str, Any] = {
+        "sweeps": res.sweeps,
+        "converged": res.converged,
+        "stop_reason": res.stop_reason,
+        "processors": {
+            "initial": res.processors.initial,
+            "final": res.processors.final,
+            "inserted": res.processors.inserted,
+            "deleted": res.processors.deleted,
+        },
+        "length_history_m": res.length_history.tolist(),
+        "crs": w.crs.to_string(),
+        "working_crs": w.name(),
+        "obstacle_points": len(obs.points),
+        "sample_spacing_m": spacing,
+        "warnings": warnings,
+    }
+    if opts.verify:
+        gap = res.optimality_gap
+        diagnostics["optimality_gap"] = gap if gap is not None and math.isfinite(gap) else None
+        diagnostics["homotopy_verified"] = res.homotopy_verified
+    if opts.snapshots:
+        diagnostics["snapshots"] = [
+            {"sweep": s, "coordinates": _back(w, p, route_xy).tolist()}
+            for s, p in sorted(res.snapshots.items())
+        ]
+    feature = {
+        "type": "Feature",
+        "geometry": _line_geometry(w, out_xy),
+        "properties": {
+            "length_m": res.length,
+            "input_length_m": _length(route_w),
+            "diagnostics": diagnostics,
+        },
+    }
+    return feature
+
+
+# -- hull -------------------------------------------------------------------------
+
+
+def hull(doc: Any, settings: Settings, clock: Clock) -> dict[str, Any]:
+    """``POST /v1/hull``."""
+    body = _body(doc, ("points",))
+    opts = _options(HullOptions, body.get("options"))
+    layer = geo.layer(body["points"], "/points")
+    nv = layer.vertex_count()
+    if nv > settings.max_obstacle_vertices:
+        raise geo.too_many(nv, settings.max_obstacle_vertices, "/points")
+    if nv == 0:
+        raise invalid("/points", "the hull needs at least 3 distinct points, got none")
+    clock.lap("parse")
+    crs = parse_crs(body.get("crs", "EPSG:4326"))
+    if crs.is_geographic:
+        for arr, ptr, single in layer.sources:
+            geo.check_lonlat(arr, ptr, single)
+    allxy = np.vstack([a for a, _, _ in layer.sources])
+    w = choose(crs, allxy)
+    pts_w = w.forward(allxy)
+    starts = np.cumsum([0] + [len(a) for a, _, _ in layer.sources])
+    check_finite(
+        pts_w,
+        [
+            (int(s), p if single else p + "/{}")
+            for s, (_, p, single) in zip(starts, layer.sources, strict=False)
+        ],
+        "coordinate",
+    )
+    clock.lap("project")
+    deadline, _ = _deadline(opts, settings)
+    try:
+        h = ston_core.hull(
+            pts_w, max_sweeps=opts.max_sweeps or 1000, deadline=deadline, snapshots=opts.snapshots
+        )
+    except StonError as e:
+        raise from_core(e, "/points") from None
+    clock.lap("solve")
+    ring_w = h.vertices
+    poly_w = Polygon(ring_w)
+    # Hull vertices are input points: answer with the request's own coordinates.
+    lookup = {tuple(p): i for i, p in enumerate(pts_w.tolist())}
+    ring = np.array([allxy[lookup[tuple(p)]] for p in ring_w.tolist()])
+    if not shapely.is_ccw(shapely.LinearRing(ring)):
+        ring = ring[::-1]
+    closed = np.vstack([ring, ring[:1]])
+    return {
+        "type": "Feature",
+        "geometry": {"type": "Polygon", "coordinates": [closed.tolist()]},
+        "properties": {
+            "area_m2": float(poly_w.area),
+            "perimeter_m": float(poly_w.length),
+            "diagnostics": {
+                "sweeps": h.sweeps,
+                "converged": h.converged,
+                "stop_reason": h.stop_reason,
+                "processors": {
+                    "initial": h.processors.initial,
+                    "final": h.processors.final,
+                    "inserted": h.processors.inserted,
+                    "deleted": h.processors.deleted,
+                },
+                "length_history_m": h.length_history.tolist(),
+                "vertices": len(ring),
+                "input_points": nv,
+                "crs": w.crs.to_string(),
+                "working_crs": w.name(),
+                "warnings": [],
+            },
+        },
+    }

@@ -1,0 +1,47 @@
+"""OpenAPI fragments shared by the solver routes.
+
+Bodies are parsed by hand (see :mod:`service.geo`), so their schemas are
+declared here rather than inferred from a parameter.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..schemas import EXAMPLE_HULL, EXAMPLE_SMOOTH, EXAMPLE_TIGHTEN
+
+_EXAMPLES = {"TightenRequest": EXAMPLE_TIGHTEN, "SmoothRequest": EXAMPLE_SMOOTH, "HullRequest": EXAMPLE_HULL}
+
+
+def request_body(model: str) -> dict[str, Any]:
+    return {
+        "requestBody": {
+            "required": True,
+            "content": {
+                "application/json": {
+                    "schema": {"$ref": f"#/components/schemas/{model}"},
+                    "example": _EXAMPLES[model],
+                }
+            },
+        }
+    }
+
+
+def _problem(desc: str) -> dict[str, Any]:
+    return {
+        "description": desc,
+        "content": {"application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}},
+    }
+
+
+def responses(ok: str) -> dict[int | str, dict[str, Any]]:
+    return {
+        200: {
+            "description": ok,
+            "content": {"application/geo+json": {"schema": {"$ref": "#/components/schemas/FeatureOut"}}},
+        },
+        400: _problem("Malformed JSON"),
+        413: _problem("Body larger than the limit"),
+        422: _problem("Invalid or unprocessable input, with JSON pointers"),
+        503: _problem("Too many requests in flight; see Retry-After"),
+    }

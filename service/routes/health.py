@@ -1,0 +1,54 @@
+"""Liveness, readiness and the limits in force."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pyproj
+import scipy
+import shapely
+from fastapi import APIRouter
+
+import ston_core
+
+from ..settings import get_settings
+
+router = APIRouter(tags=["health"])
+
+
+@router.get("/healthz", summary="Liveness: the process answers")
+async def healthz() -> dict[str, str]:
+    return {"status": "ok"}
+
+
+@router.get("/readyz", summary="Readiness: the solver is importable and settings load")
+async def readyz() -> dict[str, Any]:
+    get_settings()
+    return {"status": "ready", "ston_core": ston_core.__version__}
+
+
+def info() -> dict[str, Any]:
+    s = get_settings()
+    return {
+        "version": "v1",
+        "endpoints": ["/v1/tighten", "/v1/smooth", "/v1/hull"],
+        "limits": {
+            "max_body_bytes": s.max_body_bytes,
+            "max_obstacle_vertices": s.max_obstacle_vertices,
+            "max_route_vertices": s.max_route_vertices,
+            "default_deadline_ms": s.default_deadline_ms,
+            "max_deadline_ms": s.max_deadline_ms,
+            "max_in_flight": s.max_in_flight,
+        },
+        "defaults": {"crs": "EPSG:4326", "beta": 0.01, "T": 5000, "epsilon": 1e-5, "smooth_epsilon": 1e-3},
+        "versions": {
+            "ston_core": ston_core.__version__,
+            "numpy": np.__version__,
+            "scipy": scipy.__version__,
+            "shapely": shapely.__version__,
+            "geos": shapely.geos_version_string,
+            "pyproj": pyproj.__version__,
+            "proj": pyproj.proj_version_str,
+        },
+    }

@@ -1,0 +1,48 @@
+"""``POST /v1/tighten`` and ``POST /v1/smooth``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Request
+from starlette.responses import Response
+
+from .. import pipeline
+from ..runner import solve
+from ._docs import request_body, responses
+
+router = APIRouter(tags=["paths"])
+
+
+@router.post(
+    "/tighten",
+    summary="Shortest path homotopic to the route among the obstacles",
+    response_class=Response,
+    responses=responses("A Feature with the tightened LineString"),
+    openapi_extra=request_body("TightenRequest"),
+)
+async def tighten(request: Request) -> Response:
+    """STON tightens the route until it is taut around the obstacles it winds
+    between; the result is the shortest path in the route's homotopy class."""
+
+    def work(doc: Any, settings: Any, clock: pipeline.Clock) -> dict[str, Any]:
+        return pipeline.paths(doc, "tighten", settings, clock)
+
+    return await solve(request, work)
+
+
+@router.post(
+    "/smooth",
+    summary="A smooth shorter path, optionally with a clearance",
+    response_class=Response,
+    responses=responses("A Feature with the smoothed LineString"),
+    openapi_extra=request_body("SmoothRequest"),
+)
+async def smooth(request: Request) -> Response:
+    """The same dynamics stopped at a coarser epsilon (paper sec. 5, fig. 10);
+    ``options.clearance_m`` keeps the path that far from every obstacle."""
+
+    def work(doc: Any, settings: Any, clock: pipeline.Clock) -> dict[str, Any]:
+        return pipeline.paths(doc, "smooth", settings, clock)
+
+    return await solve(request, work)

@@ -1,0 +1,124 @@
+"""Request options and the documented shapes of bodies and responses.
+
+Options are validated with these models.  Geometry is parsed by
+:mod:`service.geo`; the GeoJSON models here only document it in OpenAPI.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Options(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    max_sweeps: int | None = Field(None, ge=0, le=10_000_000, description="stop after this many sweeps")
+    deadline_ms: int | None = Field(
+        None, ge=1, description="stop and answer with the string as it stands; capped by the server maximum"
+    )
+    snapshots: list[int] = Field(default_factory=list, max_length=200, description="sweeps to record")
+
+
+class TightenOptions(_Options):
+    beta: float = Field(0.01, gt=0, lt=1, description="learning constant of eq. 5")
+    T: float = Field(5000, gt=0, description="sweeps over which alpha doubles (eq. 5)")
+    epsilon: float = Field(1e-5, gt=0, lt=1, description="convergence: largest move / obstacle extent")
+    schedule: Literal["fast", "paper"] = "fast"
+    verify: bool = Field(False, description="compare with the exact shortest homotopic path")
+    densify_m: float | None = Field(None, gt=0, description="spacing of samples on obstacle lines, metres")
+
+
+class SmoothOptions(TightenOptions):
+    epsilon: float = Field(1e-3, gt=0, lt=1, description="coarser than tighten: stops before taut")
+    clearance_m: float = Field(0.0, ge=0, description="keep the path at least this far from every obstacle")
+    schedule: Literal["paper"] = "paper"
+
+
+class HullOptions(_Options):
+    pass
+
+
+class Geometry(BaseModel):
+    """A GeoJSON object (RFC 7946)."""
+
+    model_config = ConfigDict(extra="allow")
+    type: str
+
+
+class TightenRequest(BaseModel):
+    route: Geometry = Field(description="a LineString, or a Feature holding one")
+    obstacles: Geometry = Field(description="any GeoJSON: points, lines and polygons")
+    crs: str = Field("EPSG:4326", description="CRS of every coordinate in the request and response")
+    options: TightenOptions | None = None
+
+
+class SmoothRequest(TightenRequest):
+    options: SmoothOptions | None = None
+
+
+class HullRequest(BaseModel):
+    points: Geometry = Field(description="any GeoJSON; every vertex counts")
+    crs: str = "EPSG:4326"
+    options: HullOptions | None = None
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details."""
+
+    type: str
+    title: str
+    status: int
+    detail: str
+    errors: list[dict[str, str]] | None = None
+
+
+class FeatureOut(BaseModel):
+    type: Literal["Feature"]
+    geometry: dict[str, Any]
+    properties: dict[str, Any]
+
+
+EXAMPLE_TIGHTEN: dict[str, Any] = {
+    "route": {
+        "type": "LineString",
+        "coordinates": [[13.3880, 52.5160], [13.3905, 52.5185], [13.3930, 52.5160]],
+    },
+    "obstacles": {
+        "type": "FeatureCollection",
+        "features": [
+            {
+                "type": "Feature",
+                "properties": {},
+                "geometry": {"type": "Point", "coordinates": [13.3905, 52.5170]},
+            },
+            {
+                "type": "Feature",
+                "properties": {},
+                "geometry": {
+                    "type": "Polygon",
+                    "coordinates": [
+                        [
+                            [13.3890, 52.5162],
+                            [13.3896, 52.5162],
+                            [13.3896, 52.5166],
+                            [13.3890, 52.5166],
+                            [13.3890, 52.5162],
+                        ]
+                    ],
+                },
+            },
+        ],
+    },
+    "crs": "EPSG:4326",
+    "options": {"snapshots": [1]},
+}
+EXAMPLE_SMOOTH: dict[str, Any] = {**EXAMPLE_TIGHTEN, "options": {"clearance_m": 5.0, "epsilon": 0.001}}
+EXAMPLE_HULL: dict[str, Any] = {
+    "points": {
+        "type": "MultiPoint",
+        "coordinates": [[13.38, 52.51], [13.40, 52.51], [13.39, 52.52], [13.39, 52.515], [13.40, 52.53]],
+    },
+    "crs": "EPSG:4326",
+}

@@ -1,0 +1,31 @@
+"""Service settings: one class, read from ``STON_*`` environment variables."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Limits and defaults in force.  Every field is ``STON_<NAME>`` in the environment."""
+
+    model_config = SettingsConfigDict(env_prefix="STON_")
+
+    host: str = "127.0.0.1"
+    port: int = 8000
+    workers: int = Field(1, ge=1)
+    max_body_bytes: int = Field(20 * 1024 * 1024, ge=1024, description="request bodies above this get 413")
+    max_obstacle_vertices: int = Field(200_000, ge=1, description="obstacle vertices above this get 422")
+    max_route_vertices: int = Field(20_000, ge=2)
+    default_deadline_ms: int = Field(10_000, ge=1)
+    max_deadline_ms: int = Field(30_000, ge=1)
+    max_in_flight: int = Field(8, ge=1, description="solves in flight above this get 503")
+    limit_max_requests: int | None = Field(None, ge=1, description="recycle a worker after this many")
+    cors_origins: list[str] = Field(default_factory=lambda: ["*"])
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

@@ -1,0 +1,10 @@
+import pytest
+from fastapi.testclient import TestClient
+
+from service.main import app
+
+
+@pytest.fixture(scope="session")
+def client():
+    with TestClient(app) as c:
+        yield c

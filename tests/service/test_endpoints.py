@@ -1,0 +1,132 @@
+"""The endpoints through TestClient: status, content type, body."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from pyproj import Transformer
+from shapely import LineString, Polygon
+
+from service.schemas import EXAMPLE_HULL, EXAMPLE_SMOOTH, EXAMPLE_TIGHTEN
+
+
+def _route(coords):
+    return {"type": "LineString", "coordinates": coords}
+
+
+def _fc(*geoms):
+    return {
+        "type": "FeatureCollection",
+        "features": [{"type": "Feature", "properties": {}, "geometry": g} for g in geoms],
+    }
+
+
+@pytest.mark.parametrize("path", ["/v1/tighten", "/tighten"])
+def test_tighten_example(client, path):
+    r = client.post(path, json=EXAMPLE_TIGHTEN)
+    assert r.status_code == 200
+    assert r.headers["content-type"] == "application/geo+json"
+    f = r.json()
+    coords = f["geometry"]["coordinates"]
+    sent = EXAMPLE_TIGHTEN["route"]["coordinates"]
+    assert coords[0] == sent[0] and coords[-1] == sent[-1]  # bit-for-bit end points
+    p = f["properties"]
+    assert p["length_m"] < p["input_length_m"]
+    d = p["diagnostics"]
+    assert d["converged"] and d["stop_reason"] == "converged"
+    assert set(d["elapsed_ms"]) >= {"parse", "project", "solve", "serialise"}
+    assert d["working_crs"].startswith("+proj=aeqd") and d["crs"] == "EPSG:4326"
+    assert d["snapshots"][0]["sweep"] == 1
+    assert d["obstacle_points"] > 2
+
+
+def test_length_equals_geometry_length_in_working_crs(client):
+    r = client.post("/v1/tighten", json=EXAMPLE_TIGHTEN).json()
+    tr = Transformer.from_crs("EPSG:4326", r["properties"]["diagnostics"]["working_crs"], always_xy=True)
+    xy = np.array([tr.transform(*c) for c in r["geometry"]["coordinates"]])
+    assert math.isclose(LineString(xy).length, r["properties"]["length_m"], rel_tol=1e-9)
+
+
+def test_smooth_and_hull_examples(client):
+    s = client.post("/v1/smooth", json=EXAMPLE_SMOOTH)
+    assert s.status_code == 200 and s.headers["content-type"] == "application/geo+json"
+    assert s.json()["properties"]["length_m"] <= s.json()["properties"]["input_length_m"]
+    h = client.post("/hull", json=EXAMPLE_HULL)
+    assert h.status_code == 200
+    ring = h.json()["geometry"]["coordinates"][0]
+    assert ring[0] == ring[-1] and len(ring) >= 4
+    assert Polygon(ring).exterior.is_ccw
+    assert h.json()["properties"]["area_m2"] > 0
+
+
+def test_verify_reports_gap_and_homotopy(client):
+    body = {**EXAMPLE_TIGHTEN, "options": {"verify": True}}
+    d = client.post("/v1/tighten", json=body).json()["properties"]["diagnostics"]
+    assert d["homotopy_verified"] is True and abs(d["optimality_gap"]) < 1e-6
+
+
+def test_route_never_enters_a_building(client):
+    # A 3 x 3 block of footprints in a UTM zone; the route weaves through it.
+    blocks = []
+    for i in range(3):
+        for j in range(3):
+            x0, y0 = 500000 + i * 60, 5800000 + j * 60
+            blocks.append(
+                {
+                    "type": "Polygon",
+                    "coordinates": [[[x0, y0], [x0 + 40, y0], [x0 + 40, y0 + 40], [x0, y0 + 40], [x0, y0]]],
+                }
+            )
+    route = _route(
+        [
+            [499990, 5799990],
+            [500050, 5799990],
+            [500050, 5800170],
+            [500110, 5800170],
+            [500110, 5799990],
+            [500170, 5799990],
+            [500170, 5800170],
+        ]
+    )
+    r = client.post("/v1/tighten", json={"route": route, "obstacles": _fc(*blocks), "crs": "EPSG:32633"})
+    assert r.status_code == 200, r.text
+    line = LineString(r.json()["geometry"]["coordinates"])
+    for b in blocks:
+        assert not line.relate_pattern(Polygon(b["coordinates"][0]), "T********")
+    assert r.json()["properties"]["diagnostics"]["working_crs"] == "EPSG:32633"
+
+
+def test_v1_info_and_health(client):
+    info = client.get("/v1").json()
+    assert {"numpy", "scipy", "shapely", "geos", "pyproj", "proj"} <= set(info["versions"])
+    assert info["limits"]["max_body_bytes"] > 0
+    assert client.get("/healthz").json() == {"status": "ok"}
+    assert client.get("/readyz").status_code == 200
+
+
+def test_cors_preflight(client):
+    r = client.options(
+        "/v1/tighten", headers={"Origin": "https://map.example", "Access-Control-Request-Method": "POST"}
+    )
+    assert r.status_code == 200 and r.headers["access-control-allow-origin"] in ("*", "https://map.example")
+
+
+def test_openapi_lists_versioned_and_alias_paths(client):
+    paths = client.get("/openapi.json").json()["paths"]
+    for p in ("/v1/tighten", "/v1/smooth", "/v1/hull", "/tighten", "/smooth", "/hull"):
+        assert "post" in paths[p]
+        assert "example" in paths[p]["post"]["requestBody"]["content"]["application/json"]
+
+
+def test_openapi_file_is_current(client):
+    from service.openapi_doc import DEFAULT, render
+
+    assert DEFAULT.read_text() == render(), "openapi/openapi.json is stale: run `make openapi`"
+
+
+def test_json_body_round_trip_keeps_precision(client):
+    body = json.loads(json.dumps(EXAMPLE_TIGHTEN))
+    body["route"]["coordinates"][0] = [13.388000000000001, 52.516000000000002]
+    out = client.post("/v1/tighten", json=body).json()["geometry"]["coordinates"]
+    assert out[0] == body["route"]["coordinates"][0]

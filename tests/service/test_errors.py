@@ -1,0 +1,177 @@
+"""Every bad input gets a problem+json 4xx that says what and where; never a 500."""
+
+import pytest
+
+from service.schemas import EXAMPLE_HULL, EXAMPLE_TIGHTEN
+
+PROBLEM = "application/problem+json"
+
+
+def _post(client, body, path="/v1/tighten", **kw):
+    if isinstance(body, (bytes, str)):
+        return client.post(path, content=body, headers={"content-type": "application/json"}, **kw)
+    return client.post(path, json=body, **kw)
+
+
+def _problem(r, status):
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"] == PROBLEM
+    doc = r.json()
+    assert {"type", "title", "status", "detail"} <= set(doc) and doc["status"] == status
+    return doc
+
+
+def _with(**changes):
+    body = dict(EXAMPLE_TIGHTEN)
+    body.update(changes)
+    return body
+
+
+@pytest.mark.parametrize("raw", [b"{", b"", b"[1, 2", b"{'route': 1}", b"[" * 200_000])
+def test_malformed_json_is_400(client, raw):
+    _problem(_post(client, raw), 400)
+
+
+@pytest.mark.parametrize(
+    ("literal", "pointer"),
+    [
+        ("NaN", "/route/coordinates/1/0"),
+        ("Infinity", "/route/coordinates/1/0"),
+        ("-Infinity", "/route/coordinates/1/0"),
+        ("1e999", "/route/coordinates/1/0"),
+    ],
+)
+def test_non_finite_numbers_are_422_with_pointer(client, literal, pointer):
+    raw = '{"route": {"type": "LineString", "coordinates": [[0, 0], [' + literal + ', 1]]}, "obstacles": '
+    raw += '{"type": "MultiPoint", "coordinates": []}}'
+    doc = _problem(_post(client, raw), 422)
+    assert doc["errors"][0]["pointer"] == pointer
+
+
+def test_nan_string_is_a_schema_error(client):
+    body = _with(route={"type": "LineString", "coordinates": [[0, 0], ["NaN", 1]]})
+    doc = _problem(_post(client, body), 422)
+    assert doc["errors"][0]["pointer"] == "/route/coordinates/1/0"
+
+
+@pytest.mark.parametrize(
+    ("change", "pointer", "message"),
+    [
+        ({"route": {"type": "LineString", "coordinates": [[0, 0]]}}, "/route/coordinates", "at least 2"),
+        ({"route": {"type": "Point", "coordinates": [0, 0]}}, "/route/type", "must be a LineString"),
+        (
+            {"route": {"type": "LineString", "coordinates": [[0, 0], [0, 91]]}},
+            "/route/coordinates/1/1",
+            "latitude 91",
+        ),
+        (
+            {"route": {"type": "LineString", "coordinates": [[0, 0], [181, 0]]}},
+            "/route/coordinates/1/0",
+            "longitude 181",
+        ),
+        ({"crs": "EPSG:999999"}, "/crs", "unknown CRS"),
+        ({"obstacles": {"type": "Circle", "coordinates": [0, 0]}}, "/obstacles/type", "unsupported"),
+        ({"options": {"beta": -1}}, "/options/beta", "greater than"),
+        ({"options": {"schedule": "slow"}}, "/options/schedule", ""),
+        ({"options": {"unknown": 1}}, "/options/unknown", ""),
+        (
+            {"obstacles": {"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1]]]}},
+            "/obstacles/coordinates/0",
+            "at least 4",
+        ),
+    ],
+)
+def test_schema_and_semantic_errors_are_422(client, change, pointer, message):
+    doc = _problem(_post(client, _with(**change)), 422)
+    assert doc["errors"][0]["pointer"] == pointer
+    assert message in doc["errors"][0]["message"]
+
+
+def test_route_crossing_a_polygon_names_the_feature(client):
+    square = {"type": "Polygon", "coordinates": [[[1, -1], [2, -1], [2, 1], [1, 1], [1, -1]]]}
+    other = {"type": "Point", "coordinates": [5, 5]}
+    body = {
+        "route": {"type": "LineString", "coordinates": [[0, 0], [3, 0]]},
+        "obstacles": {
+            "type": "FeatureCollection",
+            "features": [
+                {"type": "Feature", "properties": {}, "geometry": other},
+                {"type": "Feature", "properties": {}, "geometry": square},
+            ],
+        },
+        "crs": "EPSG:32633",
+    }
+    doc = _problem(_post(client, body), 422)
+    assert "1" in doc["detail"] and "interior" in doc["detail"]
+
+
+def test_end_point_inside_a_polygon_is_422(client):
+    square = {"type": "Polygon", "coordinates": [[[1, -1], [2, -1], [2, 1], [1, 1], [1, -1]]]}
+    body = {
+        "route": {"type": "LineString", "coordinates": [[0, 3], [1.5, 0]]},
+        "obstacles": square,
+        "crs": "EPSG:32633",
+    }
+    _problem(_post(client, body), 422)
+
+
+def test_route_through_a_point_obstacle_is_422(client):
+    body = {
+        "route": {"type": "LineString", "coordinates": [[0, 0], [2, 0]]},
+        "obstacles": {"type": "Point", "coordinates": [1, 0]},
+        "crs": "EPSG:32633",
+    }
+    doc = _problem(_post(client, body), 422)
+    assert "obstacle feature 0" in doc["detail"]
+
+
+@pytest.mark.parametrize(
+    ("points", "message"),
+    [
+        ({"type": "MultiPoint", "coordinates": []}, "at least 3"),
+        ({"type": "MultiPoint", "coordinates": [[0, 0], [1, 1]]}, "at least 3"),
+        ({"type": "MultiPoint", "coordinates": [[0, 0], [1, 1], [2, 2]]}, "collinear"),
+    ],
+)
+def test_degenerate_hull_is_422(client, points, message):
+    doc = _problem(_post(client, {**EXAMPLE_HULL, "points": points, "crs": "EPSG:32633"}, "/v1/hull"), 422)
+    assert message in doc["detail"]
+
+
+def test_body_over_the_limit_is_413(client, monkeypatch):
+    from service.settings import get_settings
+
+    monkeypatch.setattr(get_settings(), "max_body_bytes", 2048)
+    _problem(_post(client, b"[" + b"0," * 4000 + b"0]"), 413)
+
+    def chunks():
+        for _ in range(100):
+            yield b" " * 100
+
+    r = client.post("/v1/tighten", content=chunks(), headers={"content-type": "application/json"})
+    _problem(r, 413)
+
+
+def test_obstacle_vertex_limit_is_422(client, monkeypatch):
+    from service.settings import get_settings
+
+    monkeypatch.setattr(get_settings(), "max_obstacle_vertices", 3)
+    body = _with(obstacles={"type": "MultiPoint", "coordinates": [[13.0, 52.0]] * 5})
+    doc = _problem(_post(client, body), 422)
+    assert "limit of 3" in doc["detail"]
+
+
+def test_unknown_path_is_problem_404(client):
+    _problem(client.get("/v2/nothing"), 404)
+
+
+def test_invalid_polygon_is_repaired_with_a_warning(client):
+    bowtie = {"type": "Polygon", "coordinates": [[[1, 1], [2, 2], [2, 1], [1, 2], [1, 1]]]}
+    body = {
+        "route": {"type": "LineString", "coordinates": [[0, 0], [1.5, 3.5], [3, 0]]},
+        "obstacles": bowtie,
+        "crs": "EPSG:32633",
+    }
+    r = _post(client, body)
+    assert r.status_code == 200, r.text
+    assert any("repaired" in w for w in r.json()["properties"]["diagnostics"]["warnings"])

@@ -1,0 +1,79 @@
+"""GeoJSON round trips through real pyproj transforms in several CRSs."""
+
+import numpy as np
+import pytest
+from pyproj import Transformer
+from shapely import LineString
+
+
+def _tighten(client, coords, obstacles, crs):
+    body = {
+        "route": {"type": "LineString", "coordinates": coords},
+        "obstacles": {"type": "MultiPoint", "coordinates": obstacles},
+        "crs": crs,
+    }
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def _case_lonlat(lon, lat, d=0.01):
+    route = [[lon - d, lat], [lon, lat + d], [lon + d, lat]]
+    obs = [[lon, lat + d / 4]]
+    return route, obs
+
+
+@pytest.mark.parametrize(
+    ("crs", "lonlat"),
+    [
+        ("EPSG:4326", (13.4, 52.5)),
+        ("EPSG:3857", (13.4, 52.5)),
+        ("EPSG:32633", (15.0, 52.5)),
+        ("EPSG:4326", (-70.0, -33.0)),
+    ],
+)
+def test_round_trip_keeps_end_points_and_wraps_the_obstacle(client, crs, lonlat):
+    route_ll, obs_ll = _case_lonlat(*lonlat)
+    tr = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+    route = [list(tr.transform(*p)) for p in route_ll]
+    obs = [list(tr.transform(*p)) for p in obs_ll]
+    f = _tighten(client, route, obs, crs)
+    c = f["geometry"]["coordinates"]
+    assert c[0] == route[0] and c[-1] == route[-1]
+    # The taut path bends at the obstacle: some vertex lies within a metre of it.
+    to_m = Transformer.from_crs(crs, "EPSG:3857" if crs != "EPSG:4326" else "EPSG:32633", always_xy=True)
+    o = np.array(to_m.transform(*obs[0]))
+    assert min(np.hypot(*(np.array(to_m.transform(*p)) - o)) for p in c[1:-1]) < 1.0
+    assert f["properties"]["length_m"] < f["properties"]["input_length_m"]
+    if crs != "EPSG:4326":
+        assert f["properties"]["diagnostics"]["working_crs"] == crs
+
+
+def test_feet_crs_reports_metres(client):
+    # NAD83 / Texas North Central (ftUS): lengths come back in metres.
+    crs = "EPSG:2276"
+    tr = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+    route = [list(tr.transform(-97.0, 32.8)), list(tr.transform(-96.99, 32.8))]
+    f = _tighten(client, route, [], crs)
+    m = Transformer.from_crs("EPSG:4326", "EPSG:32614", always_xy=True)
+    true = LineString([m.transform(-97.0, 32.8), m.transform(-96.99, 32.8)]).length
+    assert f["properties"]["length_m"] == pytest.approx(true, rel=2e-3)
+
+
+def test_antimeridian_route_is_cut_into_a_multilinestring(client):
+    route = [[179.99, -16.0], [179.995, -15.99], [-179.99, -16.0]]
+    f = _tighten(client, route, [[179.999, -15.995]], "EPSG:4326")
+    g = f["geometry"]
+    assert g["type"] == "MultiLineString"
+    assert g["coordinates"][0][0] == route[0] and g["coordinates"][-1][-1] == route[-1]
+    assert g["coordinates"][0][-1][0] == 180.0 and g["coordinates"][1][0][0] == -180.0
+    # Short way round: about 2 km, not 40 000 km.
+    assert f["properties"]["length_m"] < 3000
+
+
+def test_near_the_pole_the_working_crs_is_metric(client):
+    route = [[0.0, 89.99], [90.0, 89.995], [180.0, 89.99]]
+    f = _tighten(client, route, [[45.0, 89.999]], "EPSG:4326")
+    d = f["properties"]["diagnostics"]
+    assert d["working_crs"].startswith("+proj=aeqd") and "+lat_0=89.99" in d["working_crs"]
+    assert 0 < f["properties"]["length_m"] < f["properties"]["input_length_m"] < 5000
