@@ -150,11 +150,11 @@ def _violations(line: LineString, obs: Obstacles, tree: STRtree | None, ends: bo
 # -- tighten and smooth ---------------------------------------------------------
 
 
-def _project_all(
-    crs_text: Any, route_xy: NDArray[np.float64], route_ptr: str, layer: geo.Layer
-) -> tuple[Working, NDArray[np.float64], dict[int, NDArray[np.float64]]]:
+def _project(
+    crs_text: Any, srcs: list[tuple[NDArray[np.float64], str, bool]]
+) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
+    """Check and project every source array; returns the stacked result and each array's start row."""
     crs = parse_crs(crs_text)
-    srcs: list[tuple[NDArray[np.float64], str, bool]] = [(route_xy, route_ptr, False), *layer.sources]
     if crs.is_geographic:
         for arr, ptr, single in srcs:
             geo.check_lonlat(arr, ptr, single)
@@ -167,6 +167,14 @@ def _project_all(
         [(int(s), p if single else p + "/{}") for s, (_, p, single) in zip(starts, srcs, strict=False)],
         "coordinate",
     )
+    return w, proj, starts
+
+
+def _project_all(
+    crs_text: Any, route_xy: NDArray[np.float64], route_ptr: str, layer: geo.Layer
+) -> tuple[Working, NDArray[np.float64], dict[int, NDArray[np.float64]]]:
+    srcs: list[tuple[NDArray[np.float64], str, bool]] = [(route_xy, route_ptr, False), *layer.sources]
+    w, proj, starts = _project(crs_text, srcs)
     work = {id(a): proj[starts[i] : starts[i + 1]] for i, (a, _, _) in enumerate(srcs)}
     return w, work[id(route_xy)], work
 
@@ -321,22 +329,8 @@ def hull(doc: Any, settings: Settings, clock: Clock) -> dict[str, Any]:
     if nv == 0:
         raise invalid("/points", "the hull needs at least 3 distinct points, got none")
     clock.lap("parse")
-    crs = parse_crs(body.get("crs", "EPSG:4326"))
-    if crs.is_geographic:
-        for arr, ptr, single in layer.sources:
-            geo.check_lonlat(arr, ptr, single)
     allxy = np.vstack([a for a, _, _ in layer.sources])
-    w = choose(crs, allxy)
-    pts_w = w.forward(allxy)
-    starts = np.cumsum([0] + [len(a) for a, _, _ in layer.sources])
-    check_finite(
-        pts_w,
-        [
-            (int(s), p if single else p + "/{}")
-            for s, (_, p, single) in zip(starts, layer.sources, strict=False)
-        ],
-        "coordinate",
-    )
+    w, pts_w, _ = _project(body.get("crs", "EPSG:4326"), layer.sources)
     clock.lap("project")
     deadline, _ = _deadline(opts, settings)
     try:
