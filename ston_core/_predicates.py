@@ -47,7 +47,12 @@ def orient(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.int8]:
     det = left - right
     bound = _ERRBOUND * (np.abs(left) + np.abs(right))
     sign = np.sign(det).astype(np.int8)
-    unsure = ~(np.abs(det) > bound)
+    # A product with an exactly zero factor is exactly zero; when both are,
+    # the sign is exactly 0, as it is when two of the points coincide; neither
+    # needs the exact pass (degenerate triangles and axis-aligned edges would
+    # otherwise all fall below the bound).
+    zero = ((bx == ax) | (cy == ay)) & ((by == ay) | (cx == ax)) | ((bx == cx) & (by == cy))
+    unsure = ~(np.abs(det) > bound) & ~zero
     if np.any(unsure):
         idx = np.nonzero(unsure)
         for pos in zip(*idx, strict=True):

@@ -1,11 +1,10 @@
-"""The sweep loop of STON, vectorised by parity.
+"""The sweep loop of STON, vectorised in passes of non-adjacent processors.
 
-Processors of one parity never share a segment (their neighbours are of the
-other parity and stay fixed while they move), so updating all odd processors
-at once and then all even ones is the paper's sequential (Gauss-Seidel) sweep
-reordered, with the same per-move guarantees: each move keeps its own
-triangle's obstacles on the same side (Theorem 1) and does not lengthen its
-two segments (Theorem 2).
+Processors that share no segment can move at once (their neighbours stay
+fixed while they do), so a sweep updates every other processor, then the
+rest: the paper's sequential (Gauss-Seidel) sweep reordered, with the same
+per-move guarantees.  Each move keeps its own triangle's obstacles on the
+same side (Theorem 1) and does not lengthen its two segments (Theorem 2).
 """
 
 from __future__ import annotations
@@ -49,19 +48,24 @@ def polyline_length(p: NDArray[np.float64], closed: bool = False) -> float:
     return total
 
 
-def _classes(k: int, closed: bool) -> list[NDArray[np.intp]]:
-    if closed:
-        if k < 3:
-            return []
-        idx = np.arange(k)
-        even = idx[(idx % 2 == 0) & (idx < k - (k % 2))]
-        odd = idx[idx % 2 == 1]
-        out = [odd, even]
-        if k % 2:
-            out.append(np.array([k - 1]))
-        return out
-    idx = np.arange(1, k - 1)
-    return [idx[idx % 2 == 1], idx[idx % 2 == 0]]
+def _pick(todo: NDArray[np.bool_], closed: bool) -> NDArray[np.intp]:
+    """Pairwise non-adjacent processors among those still ``todo`` this sweep.
+
+    Within each run of consecutive waiting processors every other one is
+    taken, so a pass updates at least half of those waiting and a sweep
+    needs at most about log2(k) passes (two in the usual case).
+    """
+    u = np.nonzero(todo)[0]
+    if len(u) == 0:
+        return u
+    pos = np.arange(len(u))
+    run_start = np.concatenate(([True], np.diff(u) != 1))
+    first = np.maximum.accumulate(np.where(run_start, pos, 0))
+    sel = u[(pos - first) % 2 == 0]
+    k = len(todo)
+    if closed and len(sel) > 1 and sel[0] == 0 and sel[-1] == k - 1:
+        sel = sel[:-1]  # the band wraps: the last and the first are neighbours
+    return sel
 
 
 def _half_sweep(
@@ -73,8 +77,13 @@ def _half_sweep(
     alpha: float,
     standoff: float,
     min_k: int,
-) -> tuple[float, int, int, int, int]:
-    """Update processors ``cand``; returns (max move, created, selected, inserted, deleted)."""
+) -> tuple[float, int, int, int, int, NDArray[np.intp] | None]:
+    """Update processors ``cand``.
+
+    Returns (max move, created, selected, inserted, deleted, counts), where
+    ``counts`` says how many processors each old one became (0 deleted, 1
+    kept, more replaced), or None when the string kept its processors.
+    """
     P, H = state.points, state.holds
     k = len(P)
     prev = (cand - 1) % k
@@ -159,9 +168,9 @@ def _half_sweep(
             out_P[o : o + len(q)] = q
             out_H[o : o + len(q)] = hq
         state.points, state.holds = out_P, out_H
-    else:
-        state.points, state.holds = new_P, new_H
-    return moved, created, selected, inserted, deletions
+        return moved, created, selected, inserted, deletions, keep_count
+    state.points, state.holds = new_P, new_H
+    return moved, created, selected, inserted, deletions, None
 
 
 def run(
@@ -193,18 +202,30 @@ def run(
         moved = 0.0
         created = selected = 0
         changed = False
-        for parity in range(3):
-            classes = _classes(len(state.points), state.closed)
-            if parity >= len(classes):
+        # Every processor is updated once a sweep, in passes of non-adjacent
+        # ones.  Processors created by a replacement count as updated; the
+        # others keep their place in the queue however the indices shift, so
+        # churn at one end never starves the rest of the string.
+        k = len(state.points)
+        todo = np.ones(k, dtype=bool)
+        if not state.closed:
+            todo[[0, -1]] = False
+        elif k < 3:
+            todo[:] = False
+        passes = 0
+        while todo.any():
+            if deadline is not None and passes and time.monotonic() >= deadline:
                 break
-            cand = classes[parity]
-            if len(cand) == 0:
-                continue
-            if deadline is not None and parity and time.monotonic() >= deadline:
-                break
-            mv, cr, se, ins, de = _half_sweep(
+            cand = _pick(todo, state.closed)
+            mv, cr, se, ins, de, counts = _half_sweep(
                 state, cand, index, fast=fast, alpha=alpha, standoff=standoff, min_k=min_k
             )
+            passes += 1
+            todo[cand] = False
+            if counts is not None:
+                todo = np.repeat(todo, counts)
+            if state.closed and len(state.points) < 3:
+                todo[:] = False
             moved = max(moved, mv)
             created += cr
             selected += se

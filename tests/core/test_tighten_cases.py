@@ -294,3 +294,31 @@ def test_bad_input(route, obstacles, error, message):
 def test_bad_options(kw, message):
     with pytest.raises(StonError, match=message):
         tighten([[0, 0], [1, 1]], [], **kw)
+
+
+def test_churn_at_one_end_does_not_starve_the_rest():
+    # Found by hypothesis: a processor near three collinear obstacles was
+    # replaced by two and one of them retired again every sweep.  With
+    # parity recomputed after each pass, that shift kept the processors
+    # beyond it from ever being updated, and the run hit max_sweeps 16 %
+    # above the shortest length.  Each processor is now visited once a sweep.
+    g = [0.1, 0.1 + 0.8 / 3, 0.1 + 1.6 / 3, 0.9]
+    grid = np.array([[x, y] for x in g for y in g])
+    t = np.linspace(0.1, 0.9, 7)[:, None]
+    line = grid[0] + t * (grid[1] - grid[0])
+    line = np.nextafter(line, line + np.array([1.0, -1.0]) * (np.arange(7)[:, None] % 3 - 1))
+    obs = np.vstack([grid, line])
+    route = np.array(
+        [
+            [-0.08489316, 1.10278686], [0.20219764, 0.69398127], [0.96870981, 1.1674108],
+            [0.02712859, 0.49552652], [0.80355799, 0.27600517], [1.12242884, 0.03882253],
+            [0.73490419, 0.49466651], [0.42588783, 1.13535438], [0.84186257, 0.0333999],
+            [0.90672227, 0.96466116], [0.51856114, -0.16868056], [0.99948055, 0.90920242],
+        ]
+    )  # fmt: skip
+    r = tighten(route, obs, max_sweeps=200)
+    ref = Reference(obs, route)
+    _, exact = ref.shortest(route)
+    assert r.stop_reason == "converged"
+    assert ref.signature(r.path) == ref.signature(route)
+    assert exact * (1 - 1e-9) <= r.length <= exact * (1 + 1e-6)
