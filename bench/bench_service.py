@@ -1,8 +1,13 @@
 """End-to-end cost of a lon/lat request with 10k point obstacles, against its floor.
 
 The floor is what any implementation must pay: an orjson parse, the pyproj
-transform, the core solve and an orjson dump.  The service adds GeoJSON
-checks, obstacle bookkeeping, shapely checks and HTTP handling on top.
+transform (built the fastest way, from a PROJ pipeline), the core solve and
+an orjson dump.  The service adds GeoJSON checks, obstacle bookkeeping,
+shapely checks and HTTP handling (through the in-process ASGI client) on top.
+
+It also times two ways of validating the obstacle layer: the service's own
+walk (``service.geo.layer``) and geojson-pydantic's ``FeatureCollection``
+model, each against the orjson parse of the same body.
 Run ``python bench/bench_service.py``; writes ``bench/results/service.json``.
 """
 
@@ -17,6 +22,7 @@ from fastapi.testclient import TestClient
 from pyproj import Transformer
 
 import ston_core
+from service import geo
 from service.main import app
 
 
@@ -47,7 +53,9 @@ def _floor(raw: bytes) -> bytes:
     doc = orjson.loads(raw)
     route = np.array(doc["route"]["coordinates"])
     obs = np.array([f["geometry"]["coordinates"] for f in doc["obstacles"]["features"]])
-    tr = Transformer.from_crs("EPSG:4326", "+proj=aeqd +lat_0=52.52 +lon_0=13.4 +units=m", always_xy=True)
+    tr = Transformer.from_pipeline(
+        "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step +proj=aeqd +lat_0=52.52 +lon_0=13.4"
+    )
     rx, ry = tr.transform(route[:, 0], route[:, 1])
     ox, oy = tr.transform(obs[:, 0], obs[:, 1])
     res = ston_core.tighten(np.c_[rx, ry], np.c_[ox, oy])
@@ -57,21 +65,31 @@ def _floor(raw: bytes) -> bytes:
     )
 
 
+def _geojson_pydantic(doc: dict) -> object:
+    from geojson_pydantic import FeatureCollection
+
+    return FeatureCollection.model_validate(doc["obstacles"])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     rows = []
+    best = lambda f, *a, **k: min(timed(f, *a, **k)[1] for _ in range(args.repeat))  # noqa: E731
     with TestClient(app) as client:
         for n in (100, 10_000):
             raw = body(n)
             headers = {"content-type": "application/json"}
-            client.post("/v1/tighten", content=raw, headers=headers)
-            svc = min(
-                timed(client.post, "/v1/tighten", content=raw, headers=headers)[1] for _ in range(args.repeat)
-            )
-            flo = min(floor(raw) for _ in range(args.repeat))
-            parse = min(timed(orjson.loads, raw)[1] for _ in range(args.repeat))
+            r = client.post("/v1/tighten", content=raw, headers=headers)
+            assert r.status_code == 200, r.text
+            svc = best(client.post, "/v1/tighten", content=raw, headers=headers)
+            stages = r.json()["properties"]["diagnostics"]["elapsed_ms"]
+            flo = best(floor, raw)
+            parse = best(orjson.loads, raw)
+            doc = orjson.loads(raw)
+            walk = best(geo.layer, doc["obstacles"], "/obstacles")
+            gp = best(_geojson_pydantic, doc)
             rows.append(
                 {
                     "obstacles": n,
@@ -79,7 +97,12 @@ def main() -> None:
                     "service_s": svc,
                     "floor_s": flo,
                     "overhead": svc / flo - 1,
+                    "stages_ms": " ".join(f"{k}={v:.1f}" for k, v in stages.items()),
                     "orjson_parse_s": parse,
+                    "geo_walk_s": walk,
+                    "walk/parse": walk / parse,
+                    "geojson_pydantic_s": gp,
+                    "pydantic/parse": gp / parse,
                 }
             )
     print(table(rows, list(rows[0])))

@@ -8,6 +8,7 @@ error names its place in the body as a JSON pointer.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,27 +17,55 @@ from numpy.typing import NDArray
 
 from .problems import Problem, invalid
 
+_NUM = (int, float)
 GEOMETRY_TYPES = ("Point", "MultiPoint", "LineString", "MultiLineString", "Polygon", "MultiPolygon")
+
+
+@dataclass(frozen=True)
+class Source:
+    """One coordinate array of the body and where its positions sit in it.
+
+    ``ptr`` is the pointer of an array of positions; with ``single`` it is the
+    pointer of the one position itself (a Point).  A bulk source gathers the
+    Point features of a FeatureCollection: ``fids`` holds each row's feature
+    index and ``ptr`` is a template with ``{}`` for it.
+    """
+
+    arr: NDArray[np.float64]
+    ptr: str
+    single: bool = False
+    fids: NDArray[np.intp] | None = None
+
+    def pointer(self, i: int) -> str:
+        if self.fids is not None:
+            return self.ptr.format(int(self.fids[i]))
+        return self.ptr if self.single else f"{self.ptr}/{i}"
 
 
 @dataclass
 class Layer:
     """Obstacles by kind, each coordinate array tagged with its feature index."""
 
-    points: list[tuple[int, NDArray[np.float64]]] = field(default_factory=list)
+    points: list[tuple[NDArray[np.intp], NDArray[np.float64]]] = field(default_factory=list)
     lines: list[tuple[int, NDArray[np.float64]]] = field(default_factory=list)
     polygons: list[tuple[int, list[NDArray[np.float64]]]] = field(default_factory=list)
-    # Every coordinate array with its JSON pointer; a Point's pointer names
-    # the position itself rather than an array of positions.
-    sources: list[tuple[NDArray[np.float64], str, bool]] = field(default_factory=list)
+    sources: list[Source] = field(default_factory=list)
 
     def add(self, kind: str, fid: int, arr: NDArray[np.float64], ptr: str) -> NDArray[np.float64]:
-        self.sources.append((arr, ptr, kind == "Point"))
+        self.sources.append(Source(arr, ptr, kind == "Point"))
         if kind in ("Point", "MultiPoint"):
-            self.points.append((fid, arr))
+            self.points.append((np.full(len(arr), fid, dtype=np.intp), arr))
         elif kind == "line":
             self.lines.append((fid, arr))
         return arr
+
+    def add_bulk_points(self, fids: list[int], coords: list[list[float]], template: str) -> None:
+        if not fids:
+            return
+        arr = np.array(coords, dtype=float).reshape(-1, 2)
+        f = np.asarray(fids, dtype=np.intp)
+        self.sources.append(Source(arr, template, True, f))
+        self.points.append((f, arr))
 
     def arrays(self) -> list[NDArray[np.float64]]:
         out = [a for _, a in self.points] + [a for _, a in self.lines]
@@ -143,13 +172,27 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Laye
         feats = obj.get("features")
         if not isinstance(feats, list):
             raise invalid(f"{ptr}/features", "must be an array of features")
+        # Plain 2-D Point features, the bulk of most layers, are gathered in
+        # one tight loop; anything else takes the general path below.
+        bulk = "Point" in allowed
+        fids: list[int] = []
+        coords: list[list[float]] = []
         for i, f in enumerate(feats):
+            if bulk and type(f) is dict:
+                g = f.get("geometry")
+                if type(g) is dict and g.get("type") == "Point" and f.get("type") == "Feature":
+                    c = g.get("coordinates")
+                    if type(c) is list and len(c) == 2 and type(c[0]) in _NUM and type(c[1]) in _NUM:
+                        fids.append(i)
+                        coords.append(c)
+                        continue
             fp = f"{ptr}/features/{i}"
             if not isinstance(f, dict) or f.get("type") != "Feature":
                 raise invalid(fp, "must be a Feature")
             if "geometry" not in f:
                 raise invalid(f"{fp}/geometry", "is required (it may be null)")
             _geometry(f["geometry"], f"{fp}/geometry", i, out, allowed)
+        out.add_bulk_points(fids, coords, ptr + "/features/{}/geometry/coordinates")
     elif t == "Feature":
         if "geometry" not in obj:
             raise invalid(f"{ptr}/geometry", "is required (it may be null)")
@@ -182,20 +225,25 @@ def route(obj: Any, ptr: str = "/route") -> tuple[NDArray[np.float64], str]:
     return positions(c, cp, 2), cp
 
 
-def pointer(ptr: str, single: bool, i: int) -> str:
-    """The pointer of position ``i`` of an array found at ``ptr``."""
-    return ptr if single else f"{ptr}/{i}"
+def locator(sources: list[Source], starts: NDArray[np.intp]) -> Callable[[int], str]:
+    """Row ``i`` of the stacked ``sources`` (each starting at ``starts``) to its pointer."""
+
+    def where(i: int) -> str:
+        k = int(np.searchsorted(starts, i, side="right")) - 1
+        return sources[k].pointer(i - int(starts[k]))
+
+    return where
 
 
-def check_lonlat(arr: NDArray[np.float64], ptr: str, single: bool = False) -> None:
+def check_lonlat(xy: NDArray[np.float64], where: Callable[[int], str]) -> None:
     """Longitudes within [-180, 180] and latitudes within [-90, 90]."""
-    bad = np.nonzero((np.abs(arr[:, 0]) > 180) | (np.abs(arr[:, 1]) > 90))[0]
+    bad = np.nonzero((np.abs(xy[:, 0]) > 180) | (np.abs(xy[:, 1]) > 90))[0]
     if len(bad):
         i = int(bad[0])
-        lon, lat = arr[i]
+        lon, lat = xy[i]
         if abs(lat) > 90:
-            raise invalid(pointer(ptr, single, i) + "/1", f"latitude {lat} is outside [-90, 90]")
-        raise invalid(pointer(ptr, single, i) + "/0", f"longitude {lon} is outside [-180, 180]")
+            raise invalid(where(i) + "/1", f"latitude {lat} is outside [-90, 90]")
+        raise invalid(where(i) + "/0", f"longitude {lon} is outside [-180, 180]")
 
 
 def too_many(n: int, limit: int, ptr: str) -> Problem:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import gc
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import APIRouter, FastAPI
@@ -13,8 +16,20 @@ from .routes import health, hull, paths
 from .settings import get_settings
 
 
+@asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    # Everything imported so far lives as long as the process: move it out of
+    # the collector's sight, so the full collections that a large request's
+    # many small objects trigger do not walk numpy, scipy and pydantic too
+    # (they cost up to 0.2 s at 10k features before this).
+    gc.collect()
+    gc.freeze()
+    yield
+
+
 def create_app() -> FastAPI:
     app = FastAPI(
+        lifespan=_lifespan,
         title="STON route service",
         version="1.0.0",
         description="Route tightening, smoothing and convex hulls over GeoJSON, by the STON network.",

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+import shapely.affinity
 from numpy.typing import NDArray
 from pydantic import BaseModel, ValidationError
 from shapely import LineString, Point, Polygon
@@ -102,19 +103,19 @@ def _sample(ring: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
 def obstacles(layer: geo.Layer, work: dict[int, NDArray[np.float64]], spacing: float) -> Obstacles:
     """Point obstacles from every feature: points as they are, lines and rings sampled."""
     pts: list[NDArray[np.float64]] = [work[id(a)] for _, a in layer.points]
-    fids: list[int] = [fid for fid, a in layer.points for _ in range(len(a))]
+    fids: list[Any] = [f for f, _ in layer.points]
     shapes: list[tuple[int, Any]] = []
     warnings: list[str] = []
     for fid, a in layer.lines:
         w = work[id(a)]
         pts.append(_sample(w, spacing))
-        fids += [fid] * len(pts[-1])
+        fids.append(np.full(len(pts[-1]), fid, dtype=np.intp))
         shapes.append((fid, LineString(w)))
     for fid, rings in layer.polygons:
         ws = [work[id(r)] for r in rings]
         for w in ws:
             pts.append(_sample(w, spacing))
-            fids += [fid] * len(pts[-1])
+            fids.append(np.full(len(pts[-1]), fid, dtype=np.intp))
         poly = Polygon(ws[0], ws[1:])
         if not poly.is_valid:
             reason = shapely.is_valid_reason(poly)
@@ -122,10 +123,11 @@ def obstacles(layer: geo.Layer, work: dict[int, NDArray[np.float64]], spacing: f
             warnings.append(f"obstacle feature {fid} was an invalid polygon ({reason}) and was repaired")
             bnd = shapely.get_coordinates(poly.boundary)
             pts.append(bnd)
-            fids += [fid] * len(bnd)
+            fids.append(np.full(len(bnd), fid, dtype=np.intp))
         shapes.append((fid, poly))
     allp = np.vstack(pts) if pts else np.zeros((0, 2))
-    return Obstacles(allp, np.asarray(fids, dtype=np.intp), shapes, warnings)
+    fid_arr = np.concatenate(fids) if fids else np.zeros(0, dtype=np.intp)
+    return Obstacles(allp, fid_arr, shapes, warnings)
 
 
 def _violations(line: LineString, obs: Obstacles, tree: STRtree | None, ends: bool) -> tuple[int, str] | None:
@@ -150,32 +152,26 @@ def _violations(line: LineString, obs: Obstacles, tree: STRtree | None, ends: bo
 # -- tighten and smooth ---------------------------------------------------------
 
 
-def _project(
-    crs_text: Any, srcs: list[tuple[NDArray[np.float64], str, bool]]
-) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
+def _project(crs_text: Any, srcs: list[geo.Source]) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
     """Check and project every source array; returns the stacked result and each array's start row."""
     crs = parse_crs(crs_text)
+    allxy = np.vstack([s.arr for s in srcs])
+    starts = np.cumsum([0] + [len(s.arr) for s in srcs])
+    where = geo.locator(srcs, starts)
     if crs.is_geographic:
-        for arr, ptr, single in srcs:
-            geo.check_lonlat(arr, ptr, single)
-    allxy = np.vstack([a for a, _, _ in srcs])
+        geo.check_lonlat(allxy, where)
     w = choose(crs, allxy)
     proj = w.forward(allxy)
-    starts = np.cumsum([0] + [len(a) for a, _, _ in srcs])
-    check_finite(
-        proj,
-        [(int(s), p if single else p + "/{}") for s, (_, p, single) in zip(starts, srcs, strict=False)],
-        "coordinate",
-    )
+    check_finite(proj, where, "coordinate")
     return w, proj, starts
 
 
 def _project_all(
     crs_text: Any, route_xy: NDArray[np.float64], route_ptr: str, layer: geo.Layer
 ) -> tuple[Working, NDArray[np.float64], dict[int, NDArray[np.float64]]]:
-    srcs: list[tuple[NDArray[np.float64], str, bool]] = [(route_xy, route_ptr, False), *layer.sources]
+    srcs = [geo.Source(route_xy, route_ptr), *layer.sources]
     w, proj, starts = _project(crs_text, srcs)
-    work = {id(a): proj[starts[i] : starts[i + 1]] for i, (a, _, _) in enumerate(srcs)}
+    work = {id(s.arr): proj[starts[i] : starts[i + 1]] for i, s in enumerate(srcs)}
     return w, work[id(route_xy)], work
 
 
@@ -318,6 +314,53 @@ def paths(doc: Any, mode: str, settings: Settings, clock: Clock) -> dict[str, An
 # -- hull -------------------------------------------------------------------------
 
 
+def _ccw_rings(geom: Any) -> list[list[list[float]]]:
+    """The polygons of ``geom`` as GeoJSON Polygon coordinates, exteriors counter-clockwise."""
+    polys = [g for g in getattr(geom, "geoms", [geom]) if g.geom_type == "Polygon" and not g.is_empty]
+    return [[shapely.get_coordinates(shapely.orient_polygons(p).exterior).tolist()] for p in polys]
+
+
+def _polygon_geometry(w: Working, ring: NDArray[np.float64]) -> dict[str, Any]:
+    """A Polygon from an open ring, or a MultiPolygon cut at the antimeridian (RFC 7946 3.1.9).
+
+    The ring's order comes from the working plane; in lon/lat it is unwrapped
+    to continuous longitudes, cut at every multiple of 180, and the pieces
+    shifted back.  A ring that winds once around a pole is closed through it.
+    """
+    steps = np.zeros(len(ring))
+    winding = 0.0
+    if w.geographic:
+        d = np.diff(np.r_[ring[:, 0], ring[:1, 0]])
+        wrap = np.where(d > 180, -360.0, np.where(d < -180, 360.0, 0.0))
+        steps[1:] = np.cumsum(wrap[:-1])
+        winding = float(wrap.sum())
+    if not np.any(steps) and winding == 0:
+        geom = Polygon(ring)
+        return {"type": "Polygon", "coordinates": _ccw_rings(geom)[0]}
+    un = np.c_[ring[:, 0] + steps, ring[:, 1]]
+    if winding:
+        # Around a pole: the unwrapped ring ends a whole turn from its start;
+        # close it along the pole.  Counter-clockwise seen from outside the
+        # sphere runs east around the north pole and west around the south.
+        pole = 90.0 if winding > 0 else -90.0
+        lon_close = un[0, 0] + winding
+        un = np.vstack([un, [lon_close, ring[0, 1]], [lon_close, pole], [un[0, 0], pole]])
+    geom = shapely.make_valid(Polygon(un))
+    lo = math.floor((float(un[:, 0].min()) + 180.0) / 360.0)
+    hi = math.floor((float(un[:, 0].max()) + 180.0) / 360.0)
+    pieces = []
+    for k in range(lo, hi + 1):
+        box = shapely.box(-180.0 + 360.0 * k, -90.0, 180.0 + 360.0 * k, 90.0)
+        part = shapely.intersection(geom, box)
+        if not part.is_empty:
+            pieces.append(shapely.affinity.translate(part, xoff=-360.0 * k))
+    # Pieces of one side that meet along a cut (a polar cap's seam) merge again.
+    rings = _ccw_rings(shapely.union_all(pieces))
+    if len(rings) == 1:
+        return {"type": "Polygon", "coordinates": rings[0]}
+    return {"type": "MultiPolygon", "coordinates": rings}
+
+
 def hull(doc: Any, settings: Settings, clock: Clock) -> dict[str, Any]:
     """``POST /v1/hull``."""
     body = _body(doc, ("points",))
@@ -329,7 +372,7 @@ def hull(doc: Any, settings: Settings, clock: Clock) -> dict[str, Any]:
     if nv == 0:
         raise invalid("/points", "the hull needs at least 3 distinct points, got none")
     clock.lap("parse")
-    allxy = np.vstack([a for a, _, _ in layer.sources])
+    allxy = np.vstack([s.arr for s in layer.sources])
     w, pts_w, _ = _project(body.get("crs", "EPSG:4326"), layer.sources)
     clock.lap("project")
     deadline, _ = _deadline(opts, settings)
@@ -345,12 +388,9 @@ def hull(doc: Any, settings: Settings, clock: Clock) -> dict[str, Any]:
     # Hull vertices are input points: answer with the request's own coordinates.
     lookup = {tuple(p): i for i, p in enumerate(pts_w.tolist())}
     ring = np.array([allxy[lookup[tuple(p)]] for p in ring_w.tolist()])
-    if not shapely.is_ccw(shapely.LinearRing(ring)):
-        ring = ring[::-1]
-    closed = np.vstack([ring, ring[:1]])
     return {
         "type": "Feature",
-        "geometry": {"type": "Polygon", "coordinates": [closed.tolist()]},
+        "geometry": _polygon_geometry(w, ring),
         "properties": {
             "area_m2": float(poly_w.area),
             "perimeter_m": float(poly_w.length),

@@ -13,6 +13,7 @@ coordinates scaled to metres when their unit is not the metre (US feet, say).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,7 +73,12 @@ def choose(crs: CRS, coords: NDArray[np.float64]) -> Working:
     if crs.is_projected:
         unit = crs.axis_info[0].unit_conversion_factor if crs.axis_info else 1.0
         return Working(crs, crs, None, float(unit))
-    lon, lat = np.radians(coords[:, 0]), np.radians(coords[:, 1])
+    # The centre in Greenwich radians, whatever the CRS's angular unit and prime meridian.
+    axis = crs.axis_info[0] if crs.axis_info else None
+    per_unit = axis.unit_conversion_factor if axis is not None else math.pi / 180.0
+    pm = crs.prime_meridian
+    pm_rad = float(pm.longitude) * float(pm.unit_conversion_factor) if pm is not None else 0.0
+    lon, lat = coords[:, 0] * per_unit + pm_rad, coords[:, 1] * per_unit
     v = np.column_stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)]).mean(axis=0)
     norm = float(np.linalg.norm(v))
     if norm < 1e-9:  # points spread evenly over the globe: any centre will do
@@ -88,17 +94,30 @@ def choose(crs: CRS, coords: NDArray[np.float64]) -> Working:
     )
     working = CRS.from_proj4(label)
     # Transform in the request CRS's own geographic frame: no datum shift.
-    tr = Transformer.from_crs(crs, working, always_xy=True)
+    tr = _to_aeqd(crs, label)
     return Working(crs, working, tr, 1.0, label)
 
 
-def check_finite(xy: NDArray[np.float64], ptr_of: list[tuple[int, str]], what: str) -> None:
-    """422 naming the first coordinate that projected to inf or NaN.
+def _to_aeqd(crs: CRS, label: str) -> Transformer:
+    """lon/lat in ``crs`` to the AEQD plane ``label``.
 
-    ``ptr_of`` lists (start row, pointer prefix) of each source array in ``xy``.
+    For the usual case (degrees, Greenwich) the transform is written as a PROJ
+    pipeline, which builds about 100 times faster than ``from_crs`` and gives
+    the same numbers; other units or prime meridians go through ``from_crs``.
     """
+    axis = crs.axis_info[0] if crs.axis_info else None
+    degrees = axis is not None and axis.unit_name == "degree"
+    pm = crs.prime_meridian
+    if degrees and pm is not None and pm.longitude == 0:
+        steps = label.replace(" +no_defs", "")
+        return Transformer.from_pipeline(
+            f"+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step {steps}"
+        )
+    return Transformer.from_crs(crs, CRS.from_proj4(label), always_xy=True)
+
+
+def check_finite(xy: NDArray[np.float64], where: Callable[[int], str], what: str) -> None:
+    """422 naming the first row of ``xy`` that projected to inf or NaN; ``where`` gives its pointer."""
     bad = np.nonzero(~np.all(np.isfinite(xy), axis=1))[0]
     if len(bad):
-        i = int(bad[0])
-        start, ptr = max((s, p) for s, p in ptr_of if s <= i)
-        raise invalid(ptr.format(i - start), f"this {what} cannot be projected to the working CRS")
+        raise invalid(where(int(bad[0])), f"this {what} cannot be projected to the working CRS")

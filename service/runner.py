@@ -42,25 +42,53 @@ class Admission:
 admission = Admission()
 
 
+_SERIALISE_MARK = -1.0  # a placeholder no real timing can take
+
+
+def _dump_timed(feature: dict[str, Any], timings: dict[str, float], t0: float) -> bytes:
+    """Encode once, then write the serialise and total times into the bytes.
+
+    The placeholders are encoded with a fixed width, so the splice is a byte
+    replacement of the first occurrence of each, found after the diagnostics key.
+    """
+    timings["serialise"] = _SERIALISE_MARK
+    timings["total"] = _SERIALISE_MARK
+    body = orjson.dumps(feature, option=orjson.OPT_SERIALIZE_NUMPY)
+    serialise = round((time.perf_counter() - t0) * 1e3, 3)
+    timings["serialise"] = serialise
+    timings["total"] = round(sum(v for k, v in timings.items() if k != "total"), 3)
+    key = b'"elapsed_ms":'
+    at = body.rfind(key)
+    head, tail = body[:at], body[at:]
+    tail = tail.replace(b'"serialise":-1.0', b'"serialise":' + orjson.dumps(serialise), 1)
+    tail = tail.replace(b'"total":-1.0', b'"total":' + orjson.dumps(timings["total"]), 1)
+    return head + tail
+
+
+def _parse_and_work(
+    work: Callable[[Any, Settings, Clock], dict[str, Any]], box: list[bytes], settings: Settings, clock: Clock
+) -> dict[str, Any]:
+    doc = parse_json(box.pop())
+    return work(doc, settings, clock)
+
+
 async def solve(request: Request, work: Callable[[Any, Settings, Clock], dict[str, Any]]) -> Response:
     settings = get_settings()
     admission.enter(settings.max_in_flight)
     try:
         clock = Clock()
-        raw = await read_limited(request, settings.max_body_bytes)
-        doc = parse_json(raw)
-        del raw
-        feature = await anyio.to_thread.run_sync(work, doc, settings, clock)
+        # Parsing a large body takes a while too: off the event loop with the
+        # solve.  The bytes travel in a list so the thread can drop the last
+        # reference once they are parsed.
+        box = [await read_limited(request, settings.max_body_bytes)]
+        feature = await anyio.to_thread.run_sync(_parse_and_work, work, box, settings, clock)
         t = time.perf_counter()
         props = feature["properties"]
         timings = {k: round(v, 3) for k, v in clock.marks.items()}
         props["diagnostics"]["elapsed_ms"] = timings
-        body = orjson.dumps(feature, option=orjson.OPT_SERIALIZE_NUMPY)
-        timings["serialise"] = round((time.perf_counter() - t) * 1e3, 3)
-        timings["total"] = round(sum(timings.values()), 3)
-        # Re-encode with the serialise stage filled in; cheap next to the first pass.
-        body = orjson.dumps(feature, option=orjson.OPT_SERIALIZE_NUMPY)
+        body = _dump_timed(feature, timings, t)
         request.state.diagnostics = {"sweeps": props["diagnostics"].get("sweeps"), "elapsed_ms": timings}
-        return Response(body, media_type=GEOJSON)
+        server_timing = ", ".join(f"{k};dur={v}" for k, v in timings.items())
+        return Response(body, media_type=GEOJSON, headers={"Server-Timing": server_timing})
     finally:
         admission.leave()

@@ -175,3 +175,54 @@ def test_invalid_polygon_is_repaired_with_a_warning(client):
     r = _post(client, body)
     assert r.status_code == 200, r.text
     assert any("repaired" in w for w in r.json()["properties"]["diagnostics"]["warnings"])
+
+
+def _point_layer(coords):
+    return {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "properties": {}, "geometry": {"type": "Point", "coordinates": c}}
+            for c in coords
+        ],
+    }
+
+
+ROUTE = {"type": "LineString", "coordinates": [[13.0, 52.0], [13.01, 52.0]]}
+
+
+@pytest.mark.parametrize(
+    ("coords", "pointer", "message"),
+    [
+        (
+            [[13.005, 52.001], [13.005, 52.002], [13.005, 95.0]],
+            "/obstacles/features/2/geometry/coordinates/1",
+            "latitude",
+        ),
+        ([[13.005, 52.001], [190.0, 52.0]], "/obstacles/features/1/geometry/coordinates/0", "longitude"),
+        ([[13.005, 52.001], [True, 52.0]], "/obstacles/features/1/geometry/coordinates/0", "numbers"),
+        ([[13.005, 52.001], ["13", 52.0]], "/obstacles/features/1/geometry/coordinates/0", "numbers"),
+        ([[13.005, 52.001], [13.0]], "/obstacles/features/1/geometry/coordinates", "2 or 3"),
+        # An altitude takes the general path; its latitude is still checked there.
+        (
+            [[13.005, 52.001, 40.0], [13.005, -91.0, 3.0]],
+            "/obstacles/features/1/geometry/coordinates/1",
+            "latitude",
+        ),
+    ],
+)
+def test_point_feature_errors_name_the_feature(client, coords, pointer, message):
+    doc = _problem(_post(client, {"route": ROUTE, "obstacles": _point_layer(coords)}), 422)
+    assert doc["errors"][0]["pointer"] == pointer
+    assert message in doc["errors"][0]["message"]
+
+
+def test_point_features_mixed_with_polygons_keep_their_feature_indices(client):
+    layer = _point_layer([[13.005, 52.001], [13.005, 52.002]])
+    square = [[13.004, 51.999], [13.006, 51.999], [13.006, 51.9995], [13.004, 51.9995], [13.004, 51.999]]
+    layer["features"].insert(
+        1, {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates": [square]}}
+    )
+    # The route runs straight through the polygon, feature 1 of the layer.
+    route = {"type": "LineString", "coordinates": [[13.0, 51.99925], [13.01, 51.99925]]}
+    doc = _problem(_post(client, {"route": route, "obstacles": layer}), 422)
+    assert doc["detail"].endswith("enters the interior of obstacle polygon 1"), doc["detail"]

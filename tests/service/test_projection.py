@@ -77,3 +77,64 @@ def test_near_the_pole_the_working_crs_is_metric(client):
     d = f["properties"]["diagnostics"]
     assert d["working_crs"].startswith("+proj=aeqd") and "+lat_0=89.99" in d["working_crs"]
     assert 0 < f["properties"]["length_m"] < f["properties"]["input_length_m"] < 5000
+
+
+def _hull(client, pts):
+    r = client.post("/v1/hull", json={"points": {"type": "MultiPoint", "coordinates": pts}})
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def _area_ccw(ring):
+    xy = np.asarray(ring)
+    return 0.5 * float(np.sum(xy[:-1, 0] * xy[1:, 1] - xy[1:, 0] * xy[:-1, 1]))
+
+
+def test_hull_across_the_antimeridian_is_cut_into_ccw_parts(client):
+    from shapely.geometry import shape
+
+    doc = _hull(client, [[179.5, 10], [-179.5, 10], [-179.5, 11], [179.5, 11], [179.9, 10.5]])
+    g = doc["geometry"]
+    assert g["type"] == "MultiPolygon" and len(g["coordinates"]) == 2
+    for poly in g["coordinates"]:
+        ring = poly[0]
+        assert ring[0] == ring[-1] and _area_ccw(ring) > 0
+        lons = [p[0] for p in ring]
+        assert max(lons) - min(lons) <= 0.5 + 1e-9  # each part stays on its side
+    # Together the parts cover 1 degree of longitude by 1 of latitude.
+    assert shape(g).area == pytest.approx(1.0, rel=1e-9)
+    # The area is the planar one in the working CRS: about 109.6 km by 110.6 km at 10.5 N.
+    assert doc["properties"]["area_m2"] == pytest.approx(109.5e3 * 110.6e3, rel=0.01)
+
+
+@pytest.mark.parametrize("lat", [85.0, -85.0])
+def test_hull_around_a_pole_is_closed_through_the_pole(client, lat):
+    from shapely.geometry import shape
+
+    pts = [[float(a), lat] for a in range(-180, 180, 30)]
+    g = _hull(client, pts)["geometry"]
+    assert g["type"] == "Polygon"
+    ring = g["coordinates"][0]
+    assert ring[0] == ring[-1] and _area_ccw(ring) > 0
+    assert any(p[1] == (90.0 if lat > 0 else -90.0) for p in ring)
+    poly = shape(g)
+    assert poly.is_valid and poly.area == pytest.approx(360.0 * 5.0, rel=1e-9)
+
+
+def test_geographic_crs_in_grads_from_paris_is_centred_on_the_data(client):
+    # NTF (Paris): grads from the Paris meridian.  The working AEQD must sit
+    # at the data (45 N, 2.34 E of Greenwich) and lengths must be geodesic.
+    from pyproj import CRS, Geod
+
+    route = {"type": "LineString", "coordinates": [[0.0, 50.0], [0.02, 50.0]]}
+    body = {"crs": "EPSG:4807", "route": route, "obstacles": {"type": "MultiPoint", "coordinates": []}}
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 200, r.text
+    props = r.json()["properties"]
+    assert "+lat_0=45.00000" in props["diagnostics"]["working_crs"]
+    assert "+lon_0=2.3462" in props["diagnostics"]["working_crs"]
+    geod = Geod(ellps="clrk80ign")
+    assert CRS("EPSG:4807").ellipsoid.name.startswith("Clarke 1880")
+    lon0 = 2.33722917  # the Paris meridian in degrees east of Greenwich
+    _, _, d = geod.inv(lon0, 45.0, lon0 + 0.018, 45.0)
+    assert props["length_m"] == pytest.approx(d, rel=1e-6)
