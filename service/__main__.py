@@ -24,6 +24,7 @@ def main() -> None:
         limit_max_requests=s.limit_max_requests,
         timeout_graceful_shutdown=30,
         proxy_headers=True,
+        access_log=False,  # the service writes its own JSON access line
     )
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -18,6 +19,9 @@ from numpy.typing import NDArray
 from .problems import Problem, invalid
 
 _NUM = (int, float)
+_NUMSET = {int, float}
+_LIST = {list}
+_DIMS = {2, 3}
 GEOMETRY_TYPES = ("Point", "MultiPoint", "LineString", "MultiLineString", "Polygon", "MultiPolygon")
 
 
@@ -83,6 +87,14 @@ def positions(value: Any, ptr: str, min_len: int = 1) -> NDArray[np.float64]:
         raise invalid(ptr, "must be an array of positions")
     if len(value) < min_len:
         raise invalid(ptr, f"needs at least {min_len} positions, got {len(value)}")
+    # The common case checked at C speed; anything odd takes the loop below,
+    # which finds the offending position for the error.
+    if set(map(type, value)) <= _LIST:
+        lens = set(map(len, value))
+        if lens <= _DIMS and set(map(type, chain.from_iterable(value))) <= _NUMSET:
+            if lens == {2}:
+                return np.array(value, dtype=float).reshape(-1, 2)
+            return np.array([pos[:2] for pos in value], dtype=float).reshape(-1, 2)
     for i, pos in enumerate(value):
         if not isinstance(pos, list) or not 2 <= len(pos) <= 3:
             raise invalid(f"{ptr}/{i}", "a position is an array of 2 or 3 numbers")

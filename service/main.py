@@ -11,6 +11,7 @@ from fastapi import APIRouter, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from . import schemas
+from .observability import RequestContext, configure_logging
 from .problems import install
 from .routes import health, hull, paths
 from .settings import get_settings
@@ -42,6 +43,9 @@ def create_app() -> FastAPI:
         allow_headers=["*"],
         expose_headers=["X-Request-ID", "Retry-After"],
     )
+    configure_logging()
+    # Outermost, so the ID and the log line cover CORS and error answers too.
+    app.add_middleware(RequestContext)
     app.include_router(health.router)
     v1 = APIRouter(prefix="/v1")
     v1.include_router(paths.router)
@@ -71,7 +75,8 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
         schemas.SmoothRequest,
         schemas.HullRequest,
         schemas.Problem,
-        schemas.FeatureOut,
+        schemas.PathFeature,
+        schemas.HullFeature,
     ):
         js = model.model_json_schema(ref_template="#/components/schemas/{model}")
         comps.update(js.pop("$defs", {}))

@@ -100,8 +100,34 @@ def _sample(ring: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
     return np.vstack([pts, ring[-1:]])
 
 
-def obstacles(layer: geo.Layer, work: dict[int, NDArray[np.float64]], spacing: float) -> Obstacles:
-    """Point obstacles from every feature: points as they are, lines and rings sampled."""
+def _sample_count(layer: geo.Layer, work: dict[int, NDArray[np.float64]], spacing: float) -> float:
+    """How many points sampling every line and ring at ``spacing`` would make."""
+    total = float(sum(len(a) for _, a in layer.points))
+    polylines = [a for _, a in layer.lines] + [r for _, rings in layer.polygons for r in rings]
+    for a in polylines:
+        w = work[id(a)]
+        seg = np.hypot(*np.diff(w, axis=0).T)
+        with np.errstate(over="ignore"):
+            total += float(np.sum(np.maximum(np.ceil(seg / spacing), 1.0))) + 1.0
+    return total
+
+
+def obstacles(
+    layer: geo.Layer, work: dict[int, NDArray[np.float64]], spacing: float, limit: int
+) -> Obstacles:
+    """Point obstacles from every feature: points as they are, lines and rings sampled.
+
+    Refused with 422 before any sampling when it would make more than
+    ``limit`` points, so a tiny ``densify_m`` cannot exhaust memory.
+    """
+    n = _sample_count(layer, work, spacing)
+    if n > limit:
+        raise invalid(
+            "/options/densify_m",
+            f"sampling obstacle lines and rings every {spacing:.3g} m makes {n:.3g} obstacle points, "
+            f"above the limit of {limit}; use a larger spacing or fewer features",
+            "Obstacle sampling too fine",
+        )
     pts: list[NDArray[np.float64]] = [work[id(a)] for _, a in layer.points]
     fids: list[Any] = [f for f, _ in layer.points]
     shapes: list[tuple[int, Any]] = []
@@ -226,7 +252,7 @@ def paths(doc: Any, mode: str, settings: Settings, clock: Clock) -> dict[str, An
     every = np.vstack([route_w, *work.values()])
     extent = float(np.max(every.max(axis=0) - every.min(axis=0))) or 1.0
     spacing = opts.densify_m or extent / 500.0
-    obs = obstacles(layer, work, spacing)
+    obs = obstacles(layer, work, spacing, settings.max_obstacle_vertices)
     tree = STRtree([s for _, s in obs.shapes]) if obs.shapes else None
     bad = _violations(LineString(route_w), obs, tree, ends=True) if len(route_w) > 1 else None
     if bad is not None:
@@ -268,7 +294,7 @@ def paths(doc: Any, mode: str, settings: Settings, clock: Clock) -> dict[str, An
         warnings.append(
             f"the result touched obstacle feature {hit[0]}; resampled obstacles at {spacing:.3g} m"
         )
-        obs = obstacles(layer, work, spacing)
+        obs = obstacles(layer, work, spacing, settings.max_obstacle_vertices)
     if res.stop_reason == "deadline":
         warnings.append(f"stopped at the deadline of {deadline_ms} ms before converging")
     clock.lap("solve")
@@ -383,11 +409,25 @@ def hull(doc: Any, settings: Settings, clock: Clock) -> dict[str, Any]:
     except StonError as e:
         raise from_core(e, "/points") from None
     clock.lap("solve")
-    ring_w = h.vertices
+    warnings: list[str] = []
+    if h.converged or (len(h.vertices) >= 3 and h.stop_reason == "max_sweeps"):
+        ring_w = h.vertices
+        # Hull vertices are input points: answer with the request's own coordinates.
+        lookup = {tuple(p): i for i, p in enumerate(pts_w.tolist())}
+        ring = np.array([allxy[lookup[tuple(p)]] for p in ring_w.tolist()])
+    else:
+        # Stopped early: the band as it stands encloses every point.
+        ring_w = h.band
+        ring = w.inverse(ring_w)
+        warnings.append(
+            f"stopped ({h.stop_reason}) before converging: the polygon is the band as it stands, "
+            "which encloses every point but is larger than the hull"
+        )
     poly_w = Polygon(ring_w)
-    # Hull vertices are input points: answer with the request's own coordinates.
-    lookup = {tuple(p): i for i, p in enumerate(pts_w.tolist())}
-    ring = np.array([allxy[lookup[tuple(p)]] for p in ring_w.tolist()])
+    snapshots = [
+        {"sweep": sweep, "coordinates": w.inverse(band).tolist()}
+        for sweep, band in sorted(h.snapshots.items())
+    ]
     return {
         "type": "Feature",
         "geometry": _polygon_geometry(w, ring),
@@ -409,7 +449,8 @@ def hull(doc: Any, settings: Settings, clock: Clock) -> dict[str, Any]:
                 "input_points": nv,
                 "crs": w.crs.to_string(),
                 "working_crs": w.name(),
-                "warnings": [],
+                "warnings": warnings,
+                **({"snapshots": snapshots} if opts.snapshots else {}),
             },
         },
     }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import orjson
@@ -75,7 +76,8 @@ def install(app: FastAPI) -> None:
     """Register handlers so that no error leaves as anything but a problem document."""
 
     @app.exception_handler(Problem)
-    async def _problem(_: Request, exc: Problem) -> Response:
+    async def _problem(request: Request, exc: Problem) -> Response:
+        request.state.problem = exc.detail[:300]
         return problem_response(exc)
 
     @app.exception_handler(RequestValidationError)
@@ -95,6 +97,13 @@ def install(app: FastAPI) -> None:
         )
 
     @app.exception_handler(Exception)
-    async def _crash(_: Request, exc: Exception) -> Response:
-        # Last resort: still a problem document, never a bare traceback.
-        return problem_response(Problem(500, "Internal error", f"{type(exc).__name__}: the server failed"))
+    async def _crash(request: Request, exc: Exception) -> Response:
+        # Last resort: still a problem document, never a bare traceback; the
+        # traceback goes to the error log under the request's ID.
+        rid = getattr(request.state, "request_id", "")
+        logging.getLogger("ston.error").error(
+            "unhandled error", exc_info=exc, extra={"fields": {"request_id": rid}}
+        )
+        return problem_response(
+            Problem(500, "Internal error", f"{type(exc).__name__}: the server failed (request {rid})")
+        )

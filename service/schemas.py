@@ -64,6 +64,11 @@ class HullRequest(BaseModel):
     options: HullOptions | None = None
 
 
+class ProblemError(BaseModel):
+    pointer: str = Field(description="JSON pointer (RFC 6901) into the request body")
+    message: str
+
+
 class Problem(BaseModel):
     """RFC 9457 problem details."""
 
@@ -71,13 +76,106 @@ class Problem(BaseModel):
     title: str
     status: int
     detail: str
-    errors: list[dict[str, str]] | None = None
+    errors: list[ProblemError] | None = None
 
 
-class FeatureOut(BaseModel):
+# -- responses (documentation and conformance tests; the pipeline builds dicts) --
+
+Position = list[float]
+
+
+class LineStringOut(BaseModel):
+    type: Literal["LineString"]
+    coordinates: list[Position] = Field(min_length=2)
+
+
+class MultiLineStringOut(BaseModel):
+    """A route cut at the antimeridian (RFC 7946 3.1.9)."""
+
+    type: Literal["MultiLineString"]
+    coordinates: list[list[Position]] = Field(min_length=2)
+
+
+class PolygonOut(BaseModel):
+    type: Literal["Polygon"]
+    coordinates: list[list[Position]] = Field(min_length=1, max_length=1)
+
+
+class MultiPolygonOut(BaseModel):
+    """A hull cut at the antimeridian (RFC 7946 3.1.9)."""
+
+    type: Literal["MultiPolygon"]
+    coordinates: list[list[list[Position]]] = Field(min_length=2)
+
+
+class ProcessorsOut(BaseModel):
+    initial: int
+    final: int
+    inserted: int
+    deleted: int
+
+
+class SnapshotOut(BaseModel):
+    sweep: int
+    coordinates: list[Position]
+
+
+class _Diagnostics(BaseModel):
+    sweeps: int
+    converged: bool
+    stop_reason: Literal["converged", "max_sweeps", "deadline"]
+    processors: ProcessorsOut
+    length_history_m: list[float]
+    elapsed_ms: dict[str, float] = Field(description="parse, project, solve, serialise and total")
+    crs: str
+    working_crs: str
+    warnings: list[str]
+    snapshots: list[SnapshotOut] | None = Field(None, description="when options.snapshots asks")
+
+
+class PathDiagnostics(_Diagnostics):
+    obstacle_points: int = Field(description="point obstacles the solver saw")
+    sample_spacing_m: float = Field(description="spacing of samples on obstacle lines and rings")
+    optimality_gap: float | None = Field(None, description="length / exact - 1, with options.verify")
+    homotopy_verified: bool | None = Field(None, description="with options.verify")
+
+
+class HullDiagnostics(_Diagnostics):
+    vertices: int
+    input_points: int
+
+
+class PathProperties(BaseModel):
+    length_m: float = Field(description="length of the returned path in the working CRS")
+    input_length_m: float
+    diagnostics: PathDiagnostics
+
+
+class HullProperties(BaseModel):
+    area_m2: float
+    perimeter_m: float
+    diagnostics: HullDiagnostics
+
+
+class PathFeature(BaseModel):
     type: Literal["Feature"]
-    geometry: dict[str, Any]
-    properties: dict[str, Any]
+    geometry: LineStringOut | MultiLineStringOut = Field(discriminator="type")
+    properties: PathProperties
+
+
+class HullFeature(BaseModel):
+    type: Literal["Feature"]
+    geometry: PolygonOut | MultiPolygonOut = Field(discriminator="type")
+    properties: HullProperties
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+
+
+class Ready(BaseModel):
+    status: Literal["ready"]
+    ston_core: str
 
 
 EXAMPLE_TIGHTEN: dict[str, Any] = {

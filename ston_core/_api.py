@@ -477,6 +477,7 @@ def hull(
         processors=ProcessorCounts(band, len(state.points), state.inserted, state.deleted),
         length_history=np.asarray(state.length_history),
         snapshots=dict(state.snapshots),
+        band=state.points.copy(),
     )
 
 

@@ -80,6 +80,10 @@ class HullResult:
         Perimeter of the band after each sweep.
     snapshots : dict of int to ndarray
         The band after each requested sweep.
+    band : ndarray, shape (k, 2)
+        The band's processors as they stand, counter-clockwise.  When the run
+        stops before converging (a deadline, say) this polygon still encloses
+        every point, and is the answer an anytime caller can use.
     """
 
     vertices: NDArray[np.float64]
@@ -89,3 +93,4 @@ class HullResult:
     processors: ProcessorCounts
     length_history: NDArray[np.float64]
     snapshots: dict[int, NDArray[np.float64]] = field(default_factory=dict)
+    band: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))

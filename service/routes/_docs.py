@@ -34,11 +34,11 @@ def _problem(desc: str) -> dict[str, Any]:
     }
 
 
-def responses(ok: str) -> dict[int | str, dict[str, Any]]:
+def responses(ok: str, model: str) -> dict[int | str, dict[str, Any]]:
     return {
         200: {
             "description": ok,
-            "content": {"application/geo+json": {"schema": {"$ref": "#/components/schemas/FeatureOut"}}},
+            "content": {"application/geo+json": {"schema": {"$ref": f"#/components/schemas/{model}"}}},
         },
         400: _problem("Malformed JSON"),
         413: _problem("Body larger than the limit"),

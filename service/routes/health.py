@@ -12,20 +12,21 @@ from fastapi import APIRouter
 
 import ston_core
 
+from ..schemas import Health, Ready
 from ..settings import get_settings
 
 router = APIRouter(tags=["health"])
 
 
 @router.get("/healthz", summary="Liveness: the process answers")
-async def healthz() -> dict[str, str]:
-    return {"status": "ok"}
+async def healthz() -> Health:
+    return Health(status="ok")
 
 
 @router.get("/readyz", summary="Readiness: the solver is importable and settings load")
-async def readyz() -> dict[str, Any]:
+async def readyz() -> Ready:
     get_settings()
-    return {"status": "ready", "ston_core": ston_core.__version__}
+    return Ready(status="ready", ston_core=ston_core.__version__)
 
 
 def info() -> dict[str, Any]:

@@ -16,7 +16,7 @@ router = APIRouter(tags=["hull"])
     "/hull",
     summary="Convex hull of every vertex in the GeoJSON, by STON as an elastic band",
     response_class=Response,
-    responses=responses("A Feature with the hull Polygon, counter-clockwise"),
+    responses=responses("A Feature with the hull Polygon, counter-clockwise", "HullFeature"),
     openapi_extra=request_body("HullRequest"),
 )
 async def hull(request: Request) -> Response:

@@ -18,7 +18,7 @@ router = APIRouter(tags=["paths"])
     "/tighten",
     summary="Shortest path homotopic to the route among the obstacles",
     response_class=Response,
-    responses=responses("A Feature with the tightened LineString"),
+    responses=responses("A Feature with the tightened LineString", "PathFeature"),
     openapi_extra=request_body("TightenRequest"),
 )
 async def tighten(request: Request) -> Response:
@@ -35,7 +35,7 @@ async def tighten(request: Request) -> Response:
     "/smooth",
     summary="A smooth shorter path, optionally with a clearance",
     response_class=Response,
-    responses=responses("A Feature with the smoothed LineString"),
+    responses=responses("A Feature with the smoothed LineString", "PathFeature"),
     openapi_extra=request_body("SmoothRequest"),
 )
 async def smooth(request: Request) -> Response:

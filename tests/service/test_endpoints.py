@@ -130,3 +130,25 @@ def test_json_body_round_trip_keeps_precision(client):
     body["route"]["coordinates"][0] = [13.388000000000001, 52.516000000000002]
     out = client.post("/v1/tighten", json=body).json()["geometry"]["coordinates"]
     assert out[0] == body["route"]["coordinates"][0]
+
+
+def test_hull_stopped_at_the_deadline_encloses_every_point(client):
+    from shapely import MultiPoint
+    from shapely.geometry import shape
+
+    rng = np.random.default_rng(3)
+    pts = (rng.random((60_000, 2)) * 1000.0).tolist()
+    body = {
+        "points": {"type": "MultiPoint", "coordinates": pts},
+        "crs": "EPSG:3857",
+        "options": {"deadline_ms": 1},
+    }
+    r = client.post("/v1/hull", json=body)
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    diag = doc["properties"]["diagnostics"]
+    assert diag["stop_reason"] == "deadline" and not diag["converged"]
+    assert "encloses every point" in diag["warnings"][0]
+    poly = shape(doc["geometry"])
+    assert poly.is_valid and poly.buffer(1e-6).contains(MultiPoint(pts))
+    assert poly.area >= MultiPoint(pts).convex_hull.area

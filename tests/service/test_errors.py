@@ -226,3 +226,10 @@ def test_point_features_mixed_with_polygons_keep_their_feature_indices(client):
     route = {"type": "LineString", "coordinates": [[13.0, 51.99925], [13.01, 51.99925]]}
     doc = _problem(_post(client, {"route": route, "obstacles": layer}), 422)
     assert doc["detail"].endswith("enters the interior of obstacle polygon 1"), doc["detail"]
+
+
+def test_tiny_densify_spacing_is_refused_before_sampling(client):
+    body = _with(options={"densify_m": 5e-324})
+    doc = _problem(_post(client, body), 422)
+    assert doc["errors"][0]["pointer"] == "/options/densify_m"
+    assert "above the limit" in doc["errors"][0]["message"]

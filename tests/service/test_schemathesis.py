@@ -1,0 +1,54 @@
+"""Property-based API tests from the app's own OpenAPI document.
+
+schemathesis generates requests for every operation (bounded and
+derandomised, so a failure reproduces) and checks that no answer is a 5xx,
+that each answer's status, content type and body are the ones the document
+declares.  Generated JSON is always finite; the raw-body tests in
+``test_hostile.py`` cover what it cannot send.
+"""
+
+import pytest
+import schemathesis
+from hypothesis import HealthCheck, settings
+from schemathesis.checks import load_all_checks
+from schemathesis.specs.openapi.checks import (
+    content_type_conformance,
+    response_schema_conformance,
+    status_code_conformance,
+)
+
+from service.main import create_app
+from service.settings import get_settings
+
+load_all_checks()
+schema = schemathesis.openapi.from_asgi("/openapi.json", create_app())
+
+CHECKS = [
+    schemathesis.checks.not_a_server_error,
+    status_code_conformance,
+    content_type_conformance,
+    response_schema_conformance,
+]
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _short_deadlines():
+    # Generated options may ask for millions of sweeps; a short server-side
+    # cap keeps each example fast without changing what is checked.
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("STON_MAX_DEADLINE_MS", "300")
+        get_settings.cache_clear()
+        yield
+    get_settings.cache_clear()
+
+
+@schema.parametrize()
+@settings(
+    max_examples=25,
+    derandomize=True,
+    deadline=None,
+    database=None,
+    suppress_health_check=list(HealthCheck),
+)
+def test_api_conforms_to_its_openapi(case):
+    case.call_and_validate(checks=CHECKS)
