@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from ._predicates import orient, orient1
+from ._predicates import in_closed_triangle, orient, orient1
 
 Move = tuple[NDArray[np.float64], NDArray[np.intp]]
 
@@ -184,7 +184,38 @@ def replace(
     old = math.dist(a, b) + math.dist(b, c)
     if _path_len(np.vstack([a[None], out, c[None]])) > old:
         return None
-    return out, S_ids[np.asarray(arc, dtype=np.intp)]
+    keep = _needed(a, out, c, S)
+    return out[keep], S_ids[np.asarray(arc, dtype=np.intp)[keep]]
+
+
+def _needed(
+    a: NDArray[np.float64], out: NDArray[np.float64], c: NDArray[np.float64], S: NDArray[np.float64]
+) -> NDArray[np.intp]:
+    """Indices of the placed processors the new string needs.
+
+    At a hull vertex that is barely convex, the placed processor can land on
+    the near side of the chord between its new neighbours, so its own
+    triangle holds no obstacle and the next sweep would retire it, and the
+    one after would place it again: churn that never settles.  Such a
+    processor is dropped at once.  Its triangle lies inside ``(a, b, c)``, so
+    only ``S`` can be in it, and an empty one is swept by no obstacle: the
+    homotopy class is kept and the string only gets shorter.  At least one
+    processor stays.
+    """
+    keep: list[int] = []
+    prev = a
+    n = len(out)
+    for j in range(n):
+        nxt = out[j + 1] if j + 1 < n else c
+        q = out[j]
+        k = len(S)
+        hit = in_closed_triangle(
+            np.repeat(prev[None], k, 0), np.repeat(q[None], k, 0), np.repeat(nxt[None], k, 0), S
+        )
+        if hit.any() or (j == n - 1 and not keep):
+            keep.append(j)
+            prev = q
+    return np.asarray(keep, dtype=np.intp)
 
 
 def pull(

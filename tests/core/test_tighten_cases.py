@@ -322,3 +322,28 @@ def test_churn_at_one_end_does_not_starve_the_rest():
     assert r.stop_reason == "converged"
     assert ref.signature(r.path) == ref.signature(route)
     assert exact * (1 - 1e-9) <= r.length <= exact * (1 + 1e-6)
+
+
+def test_barely_convex_placements_do_not_churn():
+    # Found by hypothesis: at a hull vertex that was barely convex the new
+    # processor landed on the near side of its neighbours' chord, was retired
+    # the next sweep and placed again the one after, so the run never
+    # converged although the length was exact.  Such placements are dropped.
+    g = 0.1 + 0.2 * np.arange(5)
+    obs = np.array([[x, y] for x in g for y in g])
+    x = np.linspace(-0.1, 1.1, 22)
+    y = [
+        0.1889671613298316, 0.3690819140099, 0.5455418981211949, 0.7143823383953773,
+        0.8414519803522836, 0.8937360510804535, 0.8743586900407568, 0.7418715394884119,
+        0.5682261148381648, 0.37144517235179514, 0.23610366308487835, 0.11337553401595249,
+        0.12509180314798057, 0.17605589291854237, 0.33222151471226774, 0.5108289702111671,
+        0.6940551703910277, 0.8467352518287372, 0.8916357103060231, 0.8710635973861219,
+        0.7432438126264354, 0.5972206270708621,
+    ]  # fmt: skip
+    route = np.c_[x, y]
+    r = tighten(route, obs, max_sweeps=300)
+    ref = Reference(obs, route)
+    _, exact = ref.shortest(route)
+    assert r.stop_reason == "converged" and r.sweeps < 20
+    assert ref.signature(r.path) == ref.signature(route)
+    assert exact * (1 - 1e-9) <= r.length <= exact * (1 + 1e-6)
