@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test lint format bench install clean serve openapi
+.PHONY: test lint format bench install clean serve openapi fuzz
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,11 @@ format: $(STAMP)
 
 test: lint
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest -q
+
+# The body-parser fuzz harness, far longer than its bounded run in the suite.
+FUZZ_EXAMPLES ?= 20000
+fuzz: $(STAMP)
+	STON_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest -q tests/service/test_fuzz.py
 
 # Serve on $$PORT.  Runtime dependencies only, so a fresh machine needs no dev tools.
 $(VENV)/.installed: pyproject.toml | $(BIN)/python

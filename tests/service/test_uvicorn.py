@@ -1,9 +1,6 @@
 """A real uvicorn process on loopback, called over HTTP; and the deadline stops work."""
 
 import os
-import socket
-import subprocess
-import sys
 import time
 
 import httpx
@@ -12,37 +9,15 @@ import pytest
 
 from service.schemas import EXAMPLE_TIGHTEN
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from ._server import start
 
 
 @pytest.fixture(scope="module")
 def server():
-    port = _free_port()
-    env = {**os.environ, "STON_PORT": str(port), "STON_HOST": "127.0.0.1", "STON_MAX_IN_FLIGHT": "4"}
     # The container's entry command, run outside a container.
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "service"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
-    )
-    base = f"http://127.0.0.1:{port}"
-    for _ in range(200):
-        try:
-            if httpx.get(base + "/healthz", timeout=1).status_code == 200:
-                break
-        except httpx.HTTPError:
-            time.sleep(0.05)
-    else:
-        proc.kill()
-        out = proc.stdout.read().decode()
-        proc.stdout.close()
-        raise AssertionError(out)
-    yield base, proc
-    proc.terminate()
-    proc.wait(10)
-    proc.stdout.close()
+    srv = start({"STON_MAX_IN_FLIGHT": "4"})
+    yield srv.base, srv.proc
+    srv.stop()
 
 
 def test_tighten_over_http(server):

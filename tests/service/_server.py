@@ -1,0 +1,73 @@
+"""Start the service for real: ``python -m service`` (the container's entry command) on loopback."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+
+import httpx
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Server:
+    base: str
+    port: int
+    proc: subprocess.Popen
+
+    def stop(self) -> str:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        out = self.proc.stdout.read().decode(errors="replace") if self.proc.stdout else ""
+        if self.proc.stdout:
+            self.proc.stdout.close()
+        return out
+
+
+def start(env: dict[str, str] | None = None, *args: str) -> Server:
+    port = free_port()
+    full = {**os.environ, "STON_PORT": str(port), "STON_HOST": "127.0.0.1", **(env or {})}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service", *args], env=full, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+    )
+    srv = Server(f"http://127.0.0.1:{port}", port, proc)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(srv.base + "/healthz", timeout=1).status_code == 200:
+                return srv
+        except httpx.HTTPError:
+            time.sleep(0.05)
+        if proc.poll() is not None:
+            break
+    raise AssertionError("the server did not start:\n" + srv.stop())
+
+
+def rss_bytes(pid: int) -> int:
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) * 1024
+    raise AssertionError("no VmRSS")
+
+
+def peak_rss_bytes(pid: int) -> int:
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    raise AssertionError("no VmHWM")
