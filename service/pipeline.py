@@ -186,7 +186,7 @@ def _project(crs_text: Any, srcs: list[geo.Source]) -> tuple[Working, NDArray[np
     where = geo.locator(srcs, starts)
     if crs.is_geographic:
         geo.check_lonlat(allxy, where)
-    w = choose(crs, allxy)
+    w = choose(crs, allxy, where)
     proj = w.forward(allxy)
     check_finite(proj, where, "coordinate")
     return w, proj, starts

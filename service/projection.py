@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,10 +69,21 @@ def parse_crs(text: object) -> CRS:
     return crs
 
 
-def choose(crs: CRS, coords: NDArray[np.float64]) -> Working:
-    """The working CRS for ``coords`` given in ``crs``."""
+MAX_RADIUS_DEG = 90.0  # farthest a coordinate may lie from the AEQD centre
+
+
+def choose(crs: CRS, coords: NDArray[np.float64], where: Callable[[int], str] | None = None) -> Working:
+    """The working CRS for ``coords`` given in ``crs``.
+
+    Refused with 422 naming the coordinate (``where`` gives its pointer):
+    a projected coordinate far outside the CRS's area of use, and lon/lat
+    data reaching more than 90 degrees from their centre, where a plane
+    working CRS would distort lengths by more than half.
+    """
+    where = where or (lambda i: f"/{i}")
     if crs.is_projected:
         unit = crs.axis_info[0].unit_conversion_factor if crs.axis_info else 1.0
+        _check_area_of_use(crs, coords, where)
         return Working(crs, crs, None, float(unit))
     # The centre in Greenwich radians, whatever the CRS's angular unit and prime meridian.
     axis = crs.axis_info[0] if crs.axis_info else None
@@ -86,6 +98,20 @@ def choose(crs: CRS, coords: NDArray[np.float64]) -> Working:
     else:
         lat0 = math.degrees(math.asin(max(-1.0, min(1.0, v[2] / norm))))
         lon0 = math.degrees(math.atan2(v[1], v[0]))
+    c = np.array([math.cos(math.radians(lat0)) * math.cos(math.radians(lon0)),
+                  math.cos(math.radians(lat0)) * math.sin(math.radians(lon0)),
+                  math.sin(math.radians(lat0))])  # fmt: skip
+    cosang = (np.cos(lat) * np.cos(lon)) * c[0] + (np.cos(lat) * np.sin(lon)) * c[1] + np.sin(lat) * c[2]
+    far = int(np.argmin(cosang))
+    if cosang[far] < math.cos(math.radians(MAX_RADIUS_DEG)) - 1e-12:
+        ang = math.degrees(math.acos(max(-1.0, min(1.0, float(cosang[far])))))
+        raise invalid(
+            where(far),
+            f"this coordinate lies {ang:.1f} degrees from the centre of the data "
+            f"(lat {lat0:.4f}, lon {lon0:.4f}); a request may reach at most {MAX_RADIUS_DEG:.0f} degrees, "
+            "beyond which no plane working CRS keeps lengths",
+            "Coordinates cannot be projected",
+        )
     ell = crs.ellipsoid
     a = ell.semi_major_metre if ell else 6378137.0
     rf = ell.inverse_flattening if ell and ell.inverse_flattening else 298.257223563
@@ -96,6 +122,46 @@ def choose(crs: CRS, coords: NDArray[np.float64]) -> Working:
     # Transform in the request CRS's own geographic frame: no datum shift.
     tr = _to_aeqd(crs, label)
     return Working(crs, working, tr, 1.0, label)
+
+
+@lru_cache(maxsize=64)
+def _use_bounds(wkt: str) -> tuple[str, float, float, float, float] | None:
+    """The area of use of a projected CRS, in its own coordinates (cached per CRS)."""
+    crs = CRS.from_wkt(wkt)
+    area = crs.area_of_use
+    if area is None or crs.geodetic_crs is None:
+        return None
+    try:
+        to = Transformer.from_crs(crs.geodetic_crs, crs, always_xy=True)
+        x0, y0, x1, y1 = to.transform_bounds(*area.bounds, densify_pts=21)
+    except Exception:  # pragma: no cover - PROJ cannot bound this CRS: skip the check
+        return None
+    if not all(map(math.isfinite, (x0, y0, x1, y1))):
+        return None
+    return area.name, x0, y0, x1, y1
+
+
+def _check_area_of_use(crs: CRS, xy: NDArray[np.float64], where: Callable[[int], str]) -> None:
+    """422 for a projected coordinate far outside the CRS's area of use.
+
+    The area of use is projected to the CRS and widened by its own size on
+    every side: a UTM zone is often used a little beyond its edges, but a
+    coordinate millions of kilometres out is an error in the request.
+    """
+    bounds = _use_bounds(crs.to_wkt())
+    if bounds is None or len(xy) == 0:
+        return
+    name, x0, y0, x1, y1 = bounds
+    wx, wy = x1 - x0, y1 - y0
+    out = (xy[:, 0] < x0 - wx) | (xy[:, 0] > x1 + wx) | (xy[:, 1] < y0 - wy) | (xy[:, 1] > y1 + wy)
+    if out.any():
+        i = int(np.argmax(out))
+        raise invalid(
+            where(i),
+            f"{xy[i].tolist()} is far outside the area of use of {crs.to_string()} "
+            f"({name}: x {x0:.0f} to {x1:.0f}, y {y0:.0f} to {y1:.0f})",
+            "Coordinates cannot be projected",
+        )
 
 
 def _to_aeqd(crs: CRS, label: str) -> Transformer:

@@ -138,3 +138,36 @@ def test_geographic_crs_in_grads_from_paris_is_centred_on_the_data(client):
     lon0 = 2.33722917  # the Paris meridian in degrees east of Greenwich
     _, _, d = geod.inv(lon0, 45.0, lon0 + 0.018, 45.0)
     assert props["length_m"] == pytest.approx(d, rel=1e-6)
+
+
+def test_a_point_on_the_far_side_of_the_globe_is_422_naming_it(client):
+    body = {
+        "route": {"type": "LineString", "coordinates": [[0.0, 0.0], [0.001, 0.0]]},
+        "obstacles": {"type": "MultiPoint", "coordinates": [[0.0005, 0.0001], [180.0, 0.0]]},
+    }
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 422 and r.headers["content-type"] == "application/problem+json"
+    err = r.json()["errors"][0]
+    assert err["pointer"] == "/obstacles/coordinates/1"
+    assert "degrees from the centre" in err["message"]
+
+
+def test_a_projected_coordinate_outside_the_area_of_use_is_422_naming_it(client):
+    body = {
+        "crs": "EPSG:32633",
+        "route": {"type": "LineString", "coordinates": [[500000.0, 5800000.0], [1e30, 5800000.0]]},
+        "obstacles": {"type": "MultiPoint", "coordinates": [[500050.0, 5800001.0]]},
+    }
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 422
+    err = r.json()["errors"][0]
+    assert err["pointer"] == "/route/coordinates/1" and "area of use of EPSG:32633" in err["message"]
+    # Just beyond the zone's edge is still fine: UTM is often used a little outside it.
+    body["route"]["coordinates"][1] = [900000.0, 5800000.0]
+    assert client.post("/v1/tighten", json=body).status_code == 200
+
+
+def test_a_hull_of_points_spanning_the_globe_is_422(client):
+    pts = [[0, 0], [120, 0], [-120, 0], [0, 60]]
+    r = client.post("/v1/hull", json={"points": {"type": "MultiPoint", "coordinates": pts}})
+    assert r.status_code == 422 and "degrees from the centre" in r.json()["detail"]
