@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test lint format bench install clean serve openapi fuzz
+.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -14,7 +14,24 @@ $(BIN)/python:
 PORT   ?= 8000
 HOST   ?= 0.0.0.0
 
-$(STAMP): pyproject.toml | $(BIN)/python
+# The map page's libraries come from the npm registry at build time and are
+# shipped inside the package (service/static/vendor); nothing loads from a CDN.
+LEAFLET := service/static/vendor/leaflet/leaflet.js
+$(LEAFLET): package.json package-lock.json
+	npm ci --no-audit --no-fund --silent
+	mkdir -p service/static/vendor/leaflet
+	cp -r node_modules/leaflet/dist/leaflet.js node_modules/leaflet/dist/leaflet.css node_modules/leaflet/dist/images node_modules/leaflet/LICENSE service/static/vendor/leaflet/
+	touch $(LEAFLET)
+
+static: $(LEAFLET)
+
+# Headless Chromium for the page test, from Debian's packages (never a
+# browser download of its own).
+browser:
+	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null)
+
+$(STAMP): pyproject.toml $(LEAFLET) | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
 	touch $(STAMP)
 
@@ -29,7 +46,7 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix ston_core service tests bench
 	$(BIN)/ruff format ston_core service tests bench
 
-test: lint
+test: lint browser
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest -q
 
 # The body-parser fuzz harness, far longer than its bounded run in the suite.
@@ -38,7 +55,7 @@ fuzz: $(STAMP)
 	STON_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest -q tests/service/test_fuzz.py
 
 # Serve on $$PORT.  Runtime dependencies only, so a fresh machine needs no dev tools.
-$(VENV)/.installed: pyproject.toml | $(BIN)/python
+$(VENV)/.installed: pyproject.toml $(LEAFLET) | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
 	touch $(VENV)/.installed
 
@@ -54,5 +71,14 @@ bench: $(STAMP)
 	$(BIN)/python bench/paper_experiments.py
 	$(BIN)/python bench/bench_service.py
 
+# The README's pictures, drawn by `ston plot` from the examples.
+gallery: $(STAMP)
+	mkdir -p docs/gallery
+	$(BIN)/ston plot tighten examples/buildings/route.geojson examples/buildings/obstacles.geojson -o docs/gallery/buildings.png --title "Building footprints (tighten)" -q
+	$(BIN)/ston plot tighten examples/scattered/route.geojson examples/scattered/obstacles.geojson -o docs/gallery/scattered.png --title "Scattered obstacles (tighten)" -q
+	$(BIN)/ston plot tighten examples/winding/route.geojson examples/winding/obstacles.geojson -o docs/gallery/winding.png --title "Winding twice around a cluster" -q
+	$(BIN)/ston plot smooth examples/scattered/route.geojson examples/scattered/obstacles.geojson -o docs/gallery/smooth.png --title "Smooth (STON stopped early)" -q
+	$(BIN)/ston plot hull examples/hull/points.geojson -o docs/gallery/hull.png --title "Convex hull as a closed band" -q
+
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis node_modules service/static/vendor

@@ -13,7 +13,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from . import schemas
 from .observability import RequestContext, configure_logging
 from .problems import install
-from .routes import health, hull, paths
+from .routes import health, hull, page, paths
 from .settings import get_settings
 
 
@@ -47,6 +47,9 @@ def create_app() -> FastAPI:
     # Outermost, so the ID and the log line cover CORS and error answers too.
     app.add_middleware(RequestContext)
     app.include_router(health.router)
+    app.include_router(page.router)
+    app.mount("/static", page.static_app(), name="static")
+    app.mount("/examples", page.examples_app(), name="examples")
     v1 = APIRouter(prefix="/v1")
     v1.include_router(paths.router)
     v1.include_router(hull.router)

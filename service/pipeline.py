@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,6 +28,8 @@ from .problems import Problem, from_core, invalid
 from .projection import Working, check_finite, choose, parse_crs
 from .schemas import HullOptions, SmoothOptions, TightenOptions
 from .settings import Settings
+
+Progress = Callable[[int, float], None]
 
 
 @dataclass
@@ -232,8 +235,10 @@ def _line_geometry(w: Working, xy: NDArray[np.float64]) -> dict[str, Any]:
     return {"type": "MultiLineString", "coordinates": parts}
 
 
-def paths(doc: Any, mode: str, settings: Settings, clock: Clock) -> dict[str, Any]:
-    """``POST /v1/tighten`` and ``/v1/smooth``."""
+def paths(
+    doc: Any, mode: str, settings: Settings, clock: Clock, progress: Progress | None = None
+) -> dict[str, Any]:
+    """``POST /v1/tighten`` and ``/v1/smooth``; ``progress(sweep, length_m)`` follows the solve."""
     body = _body(doc, ("route", "obstacles"))
     opts = _options(SmoothOptions if mode == "smooth" else TightenOptions, body.get("options"))
     route_xy, route_ptr = geo.route(body["route"])
@@ -266,6 +271,7 @@ def paths(doc: Any, mode: str, settings: Settings, clock: Clock) -> dict[str, An
         "deadline": deadline,
         "snapshots": opts.snapshots,
         "verify": opts.verify,
+        "callback": progress,
     }
     for attempt in range(4):
         try:
@@ -387,8 +393,8 @@ def _polygon_geometry(w: Working, ring: NDArray[np.float64]) -> dict[str, Any]:
     return {"type": "MultiPolygon", "coordinates": rings}
 
 
-def hull(doc: Any, settings: Settings, clock: Clock) -> dict[str, Any]:
-    """``POST /v1/hull``."""
+def hull(doc: Any, settings: Settings, clock: Clock, progress: Progress | None = None) -> dict[str, Any]:
+    """``POST /v1/hull``; ``progress(sweep, perimeter_m)`` follows the solve."""
     body = _body(doc, ("points",))
     opts = _options(HullOptions, body.get("options"))
     layer = geo.layer(body["points"], "/points")
@@ -404,7 +410,11 @@ def hull(doc: Any, settings: Settings, clock: Clock) -> dict[str, Any]:
     deadline, _ = _deadline(opts, settings)
     try:
         h = ston_core.hull(
-            pts_w, max_sweeps=opts.max_sweeps or 1000, deadline=deadline, snapshots=opts.snapshots
+            pts_w,
+            max_sweeps=opts.max_sweeps or 1000,
+            deadline=deadline,
+            snapshots=opts.snapshots,
+            callback=progress,
         )
     except StonError as e:
         raise from_core(e, "/points") from None

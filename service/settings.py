@@ -24,6 +24,7 @@ class Settings(BaseSettings):
     max_in_flight: int = Field(8, ge=1, description="solves in flight above this get 503")
     limit_max_requests: int | None = Field(None, ge=1, description="recycle a worker after this many")
     cors_origins: list[str] = Field(default_factory=lambda: ["*"])
+    tile_url: str | None = Field(None, description="optional XYZ tile URL for the map page background")
 
 
 @lru_cache

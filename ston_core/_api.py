@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -90,6 +90,7 @@ def _solve(
     epsilon: float,
     max_sweeps: int | None,
     deadline: float | None,
+    callback: Callable[[int, float], None] | None,
     snapshots: Iterable[int],
     verify: bool,
     standoff: float,
@@ -116,6 +117,7 @@ def _solve(
         move_tol=move_tol,
         max_sweeps=int(max_sweeps),
         deadline=deadline,
+        callback=callback,
         snapshots=snaps,
         standoff=_standoff(standoff, ext, mag),
         min_k=2,
@@ -160,6 +162,7 @@ def tighten(
     epsilon: float = 1e-5,
     max_sweeps: int | None = None,
     deadline: float | None = None,
+    callback: Callable[[int, float], None] | None = None,
     schedule: str = "fast",
     snapshots: Iterable[int] = (),
     verify: bool = False,
@@ -199,6 +202,9 @@ def tighten(
     deadline : float, optional
         A :func:`time.monotonic` instant.  STON is anytime: at the deadline
         the current string, valid and homotopic, is returned.
+    callback : callable, optional
+        Called as ``callback(sweep, length)`` after every sweep, for progress
+        display; it must be quick.
     schedule : {"fast", "paper"}
     snapshots : iterable of int
         Sweeps whose string should be kept (0 is the input).
@@ -238,6 +244,7 @@ def tighten(
         epsilon=epsilon,
         max_sweeps=max_sweeps,
         deadline=deadline,
+        callback=callback,
         snapshots=snapshots,
         verify=verify,
         standoff=standoff,
@@ -278,6 +285,7 @@ def smooth(
     T: float = 5000,
     max_sweeps: int | None = None,
     deadline: float | None = None,
+    callback: Callable[[int, float], None] | None = None,
     snapshots: Iterable[int] = (),
     verify: bool = False,
     standoff: float = 1e-10,
@@ -352,6 +360,7 @@ def smooth(
         epsilon=epsilon,
         max_sweeps=max_sweeps,
         deadline=deadline,
+        callback=callback,
         snapshots=snapshots,
         verify=verify,
         standoff=standoff,
@@ -397,6 +406,7 @@ def hull(
     *,
     max_sweeps: int = 1000,
     deadline: float | None = None,
+    callback: Callable[[int, float], None] | None = None,
     snapshots: Iterable[int] = (),
     band: int = 8,
 ) -> HullResult:
@@ -414,6 +424,9 @@ def hull(
     max_sweeps : int
     deadline : float, optional
         :func:`time.monotonic` instant.
+    callback : callable, optional
+        Called as ``callback(sweep, length)`` after every sweep, for progress
+        display; it must be quick.
     snapshots : iterable of int
     band : int
         Processors in the initial band.
@@ -463,6 +476,7 @@ def hull(
         move_tol=1e-6 * ext,
         max_sweeps=int(max_sweeps),
         deadline=deadline,
+        callback=callback,
         snapshots=snaps,
         standoff=_standoff(1e-10, ext, mag),
         min_k=3,

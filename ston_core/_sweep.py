@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -184,6 +185,7 @@ def run(
     max_sweeps: int,
     deadline: float | None,
     snapshots: frozenset[int],
+    callback: Callable[[int, float], None] | None = None,
     standoff: float,
     min_k: int,
     origin: NDArray[np.float64],
@@ -234,6 +236,8 @@ def run(
             changed |= bool(ins or de)
         state.sweeps += 1
         state.length_history.append(polyline_length(state.points, state.closed))
+        if callback is not None:
+            callback(state.sweeps, state.length_history[-1])
         state.created_history.append(created)
         state.selected_history.append(selected)
         if state.sweeps in snapshots:

@@ -6,8 +6,10 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import httpx
 
@@ -24,6 +26,8 @@ class Server:
     port: int
     proc: subprocess.Popen
 
+    log: Any = None  # the server's output: a file, never a pipe that could fill and block it
+
     def stop(self) -> str:
         if self.proc.poll() is None:
             self.proc.terminate()
@@ -32,19 +36,23 @@ class Server:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(5)
-        out = self.proc.stdout.read().decode(errors="replace") if self.proc.stdout else ""
-        if self.proc.stdout:
-            self.proc.stdout.close()
+        if self.log is None:
+            return ""
+        self.log.seek(0)
+        out = self.log.read().decode(errors="replace")
+        self.log.close()
+        self.log = None
         return out
 
 
 def start(env: dict[str, str] | None = None, *args: str) -> Server:
     port = free_port()
     full = {**os.environ, "STON_PORT": str(port), "STON_HOST": "127.0.0.1", **(env or {})}
+    log = tempfile.TemporaryFile()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "service", *args], env=full, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+        [sys.executable, "-m", "service", *args], env=full, stdout=log, stderr=subprocess.STDOUT
     )
-    srv = Server(f"http://127.0.0.1:{port}", port, proc)
+    srv = Server(f"http://127.0.0.1:{port}", port, proc, log)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
         try:

@@ -1,0 +1,240 @@
+"""``ston``: tighten, smooth and hull GeoJSON files from the command line, plot them, or serve.
+
+The commands run the same pipeline as the web service (parsing, CRS
+handling, obstacle sampling and checks), in process.  Errors in the input
+are one line on stderr and exit status 2; a progress bar with the sweep
+and the current length shows on a terminal and stays quiet otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from .settings import Settings
+
+EXIT_INPUT = 2
+
+
+class CliError(Exception):
+    """A problem with the user's files or arguments: reported in one line."""
+
+
+def _read(path: str, what: str) -> Any:
+    try:
+        text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise CliError(f"cannot read {what} {path!r}: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise CliError(f"{what} {path!r} is not UTF-8 text") from None
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except ValueError as e:
+        raise CliError(f"{what} {path!r} is not valid JSON: {e}") from None
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a valid JSON number")
+
+
+@contextmanager
+def _progress(label: str, enabled: bool) -> Iterator[Callable[[int, float], None] | None]:
+    """A rich progress bar on a terminal; None (no output) otherwise."""
+    if not enabled:
+        yield None
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    cols = (
+        TextColumn(f"[bold]{label}"),
+        BarColumn(),
+        TextColumn("sweep {task.completed:.0f}"),
+        TextColumn("length {task.fields[length]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*cols, transient=True) as bar:
+        task = bar.add_task(label, total=None, length="-")
+
+        def update(sweep: int, length: float) -> None:
+            bar.update(task, completed=sweep, length=f"{length:,.2f} m")
+
+        yield update
+
+
+def _options(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
+    opts = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
+    if getattr(args, "snapshots", None):
+        opts["snapshots"] = [int(s) for s in args.snapshots.split(",") if s.strip()]
+    return opts
+
+
+def _run(args: argparse.Namespace) -> dict[str, Any]:
+    from . import pipeline
+    from .problems import Problem
+
+    settings = Settings(
+        max_deadline_ms=max(args.deadline_ms or 0, 10_000_000), default_deadline_ms=10_000_000
+    )
+    show = sys.stderr.isatty() and not args.quiet
+    try:
+        if args.command == "hull":
+            doc = {"points": _read(args.points, "points file"), "crs": args.crs}
+            doc["options"] = _options(args, ("deadline_ms", "max_sweeps"))
+            with _progress("hull", show) as cb:
+                return pipeline.hull(doc, settings, pipeline.Clock(), cb)
+        names: tuple[str, ...] = ("beta", "epsilon", "deadline_ms", "max_sweeps", "densify_m", "verify")
+        names += ("clearance_m",) if args.command == "smooth" else ("schedule",)
+        doc = {
+            "route": _read(args.route, "route file"),
+            "obstacles": _read(args.obstacles, "obstacles file"),
+            "crs": args.crs,
+            "options": _options(args, names),
+        }
+        with _progress(args.command, show) as cb:
+            return pipeline.paths(doc, args.command, settings, pipeline.Clock(), cb)
+    except Problem as p:
+        raise CliError(p.detail) from None
+
+
+def _write(feature: dict[str, Any], out: str | None) -> None:
+    text = json.dumps(feature, allow_nan=False)
+    if out in (None, "-"):
+        sys.stdout.write(text + "\n")
+        return
+    try:
+        Path(out).write_text(text + "\n", encoding="utf-8")
+    except OSError as e:
+        raise CliError(f"cannot write {out!r}: {e.strerror or e}") from None
+
+
+def _summary(feature: dict[str, Any]) -> str:
+    p = feature["properties"]
+    d = p["diagnostics"]
+    if "length_m" in p:
+        head = f"{p['input_length_m']:,.2f} m -> {p['length_m']:,.2f} m"
+    else:
+        head = f"area {p['area_m2']:,.1f} m2, perimeter {p['perimeter_m']:,.2f} m, {d['vertices']} vertices"
+    return f"{head}; {d['sweeps']} sweeps, {d['stop_reason']}, working CRS {d['working_crs'][:40]}"
+
+
+def _serve(args: argparse.Namespace) -> None:
+    import uvicorn
+
+    uvicorn.run("service.main:app", host=args.host, port=args.port, workers=args.workers, access_log=False)
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="ston",
+        description="Tighten, smooth and hull GeoJSON with the STON network (shortest homotopic paths).",
+        epilog="Coordinates are read and written in --crs (default EPSG:4326, lon/lat). "
+        "Exit status: 0 done, 2 bad input or arguments.",
+    )
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def common(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--crs", default="EPSG:4326", help="CRS of every coordinate (default EPSG:4326)")
+        p.add_argument(
+            "--deadline-ms", type=int, dest="deadline_ms", help="stop after this many milliseconds"
+        )
+        p.add_argument("--max-sweeps", type=int, dest="max_sweeps", help="stop after this many sweeps")
+        p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
+
+    def path_opts(p: argparse.ArgumentParser, smooth: bool) -> None:
+        p.add_argument(
+            "route", metavar="ROUTE.geojson", help="a LineString, or a Feature holding one ('-' for stdin)"
+        )
+        p.add_argument("obstacles", metavar="OBSTACLES.geojson", help="any GeoJSON: points, lines, polygons")
+        p.add_argument("--beta", type=float, help="learning constant of eq. 5 (default 0.01)")
+        p.add_argument("--epsilon", type=float, help="convergence tolerance, relative to the obstacle extent")
+        p.add_argument(
+            "--densify-m", type=float, dest="densify_m", help="sample spacing on obstacle lines, metres"
+        )
+        p.add_argument(
+            "--verify", action="store_true", default=None, help="compare with the exact shortest path"
+        )
+        p.add_argument("--snapshots", help="comma-separated sweeps to record, e.g. 1,2,5")
+        if smooth:
+            p.add_argument(
+                "--clearance-m", type=float, dest="clearance_m", help="keep this far from obstacles"
+            )
+        else:
+            p.add_argument(
+                "--schedule", choices=["fast", "paper"], help="fast (default) or the paper's schedule"
+            )
+        common(p)
+
+    t = sub.add_parser(
+        "tighten",
+        help="shortest path homotopic to the route",
+        description="Shortest path homotopic to ROUTE among OBSTACLES.",
+    )
+    path_opts(t, smooth=False)
+    t.add_argument("-o", "--output", help="write the result Feature here (default stdout)")
+    s = sub.add_parser(
+        "smooth",
+        help="a smooth shorter path, with an optional clearance",
+        description="A smooth shorter path (STON stopped early), optionally keeping a clearance.",
+    )
+    path_opts(s, smooth=True)
+    s.add_argument("-o", "--output", help="write the result Feature here (default stdout)")
+    h = sub.add_parser(
+        "hull",
+        help="convex hull of every vertex",
+        description="Convex hull of every vertex in POINTS, by STON as a closed band.",
+    )
+    h.add_argument("points", metavar="POINTS.geojson", help="any GeoJSON ('-' for stdin)")
+    h.add_argument("-o", "--output", help="write the result Feature here (default stdout)")
+    common(h)
+    p = sub.add_parser(
+        "plot",
+        help="draw a PNG like the paper's figures",
+        description="Solve and draw obstacles, the initial path, chosen sweeps and the final path to a PNG.",
+    )
+    p.add_argument("mode", choices=["tighten", "smooth", "hull"], help="what to solve")
+    p.add_argument(
+        "inputs", nargs="+", metavar="FILE", help="ROUTE OBSTACLES for tighten and smooth, POINTS for hull"
+    )
+    p.add_argument("-o", "--output", required=True, help="the PNG to write")
+    p.add_argument("--snapshots", help="sweeps to draw in grey (default 1,2,5)")
+    p.add_argument("--title", help="figure title")
+    p.add_argument("--clearance-m", type=float, dest="clearance_m", help="for smooth")
+    common(p)
+    v = sub.add_parser("serve", help="run the web service", description="Run the web service with uvicorn.")
+    v.add_argument("--host", default="127.0.0.1")
+    v.add_argument("--port", type=int, default=8000)
+    v.add_argument("--workers", type=int, default=1)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "serve":
+            _serve(args)
+            return 0
+        if args.command == "plot":
+            from .plot import plot
+
+            plot(args, _run, _read)
+            return 0
+        feature = _run(args)
+        _write(feature, args.output)
+        if not args.quiet and args.output not in (None, "-"):
+            print(_summary(feature), file=sys.stderr)
+        return 0
+    except CliError as e:
+        print(f"ston: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("ston: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

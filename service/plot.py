@@ -1,0 +1,124 @@
+"""``ston plot``: obstacles, the initial path, chosen sweeps and the final path, as in the paper's figures."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+
+def _geometries(obj: Any) -> list[dict[str, Any]]:
+    """Every geometry in any GeoJSON object."""
+    if not isinstance(obj, dict):
+        return []
+    t = obj.get("type")
+    if t == "FeatureCollection":
+        return [g for f in obj.get("features") or [] for g in _geometries(f)]
+    if t == "Feature":
+        return _geometries(obj.get("geometry"))
+    if t == "GeometryCollection":
+        return [g for sub in obj.get("geometries") or [] for g in _geometries(sub)]
+    return [obj] if "coordinates" in obj else []
+
+
+def _draw_obstacles(ax: Any, obj: Any) -> None:
+    from matplotlib.patches import Polygon as Patch
+
+    for g in _geometries(obj):
+        t, c = g["type"], g["coordinates"]
+        if t == "Point":
+            ax.plot([c[0]], [c[1]], "o", color="#333", ms=3, zorder=3)
+        elif t == "MultiPoint" and c:
+            a = np.asarray(c)[:, :2]
+            ax.plot(a[:, 0], a[:, 1], "o", color="#333", ms=3, zorder=3)
+        elif t in ("LineString", "MultiLineString"):
+            for line in [c] if t == "LineString" else c:
+                a = np.asarray(line)[:, :2]
+                ax.plot(a[:, 0], a[:, 1], "-", color="#333", lw=1.5, zorder=3)
+        elif t in ("Polygon", "MultiPolygon"):
+            for poly in [c] if t == "Polygon" else c:
+                for k, ring in enumerate(poly):
+                    a = np.asarray(ring)[:, :2]
+                    ax.add_patch(
+                        Patch(a, closed=True, fc="white" if k else "#bbb", ec="#555", lw=0.8, zorder=2)
+                    )
+
+
+def _lines(geom: dict[str, Any]) -> list[np.ndarray]:
+    c = geom["coordinates"]
+    if geom["type"] in ("LineString",):
+        return [np.asarray(c)]
+    if geom["type"] in ("MultiLineString", "Polygon"):
+        return [np.asarray(p) for p in c]
+    return [np.asarray(r) for poly in c for r in poly]
+
+
+def plot(
+    args: argparse.Namespace, run: Callable[[argparse.Namespace], dict[str, Any]], read: Callable[..., Any]
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .cli import CliError
+
+    mode = args.mode
+    want = 1 if mode == "hull" else 2
+    if len(args.inputs) != want:
+        raise CliError(f"ston plot {mode} takes {want} file{'s' if want > 1 else ''}, got {len(args.inputs)}")
+    for name in ("beta", "epsilon", "densify_m", "verify", "schedule"):
+        setattr(args, name, getattr(args, name, None))
+    args.command = mode
+    args.snapshots = args.snapshots or "1,2,5"
+    if mode == "hull":
+        args.points = args.inputs[0]
+        layer = read(args.points, "points file")
+    else:
+        args.route, args.obstacles = args.inputs
+        layer = read(args.obstacles, "obstacles file")
+    feature = run(args)
+    diag = feature["properties"]["diagnostics"]
+
+    fig, ax = plt.subplots(figsize=(7, 5.5), dpi=120)
+    _draw_obstacles(ax, layer)
+    if mode != "hull":
+        route = read(args.route, "route file")
+        r = np.asarray(_geometries(route)[0]["coordinates"])[:, :2]
+        ax.plot(r[:, 0], r[:, 1], "--", color="#1f77b4", lw=1.2, label="initial path", zorder=4)
+    for snap in diag.get("snapshots") or []:
+        a = np.asarray(snap["coordinates"])
+        if mode == "hull":
+            a = np.vstack([a, a[:1]])
+        ax.plot(a[:, 0], a[:, 1], "-", color="#999", lw=0.8, zorder=4)
+        ax.annotate(f"sweep {snap['sweep']}", a[len(a) // 2], fontsize=7, color="#777")
+    for k, line in enumerate(_lines(feature["geometry"])):
+        label = ("hull" if mode == "hull" else "final path") if k == 0 else None
+        ax.plot(line[:, 0], line[:, 1], "-", color="#d62728", lw=2.0, label=label, zorder=5)
+    geographic = "4326" in diag["crs"] or "+proj=aeqd" in diag["working_crs"]
+    if geographic:
+        mid = float(np.mean(ax.get_ylim()))
+        ax.set_aspect(1.0 / max(math.cos(math.radians(mid)), 1e-6))
+        ax.set_xlabel("longitude")
+        ax.set_ylabel("latitude")
+    else:
+        ax.set_aspect("equal")
+    props = feature["properties"]
+    if mode == "hull":
+        sub = f"area {props['area_m2']:,.0f} m², {diag['vertices']} vertices, {diag['sweeps']} sweeps"
+    else:
+        sub = f"{props['input_length_m']:,.1f} m → {props['length_m']:,.1f} m in {diag['sweeps']} sweeps"
+    ax.set_title((args.title + "\n" if args.title else "") + sub, fontsize=10)
+    ax.legend(loc="best", fontsize=8)
+    ax.ticklabel_format(useOffset=False)
+    ax.tick_params(labelsize=7)
+    fig.tight_layout()
+    try:
+        fig.savefig(args.output)
+    except OSError as e:
+        raise CliError(f"cannot write {args.output!r}: {e.strerror or e}") from None
+    finally:
+        plt.close(fig)

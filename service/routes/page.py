@@ -1,0 +1,45 @@
+"""``GET /``: the map page, its static files (Leaflet shipped in the package) and the examples."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from fastapi import APIRouter
+from fastapi.staticfiles import StaticFiles
+from starlette.responses import HTMLResponse
+
+from ..problems import Problem
+from ..settings import get_settings
+
+STATIC = Path(__file__).resolve().parents[1] / "static"
+
+
+def examples_dir() -> Path:
+    """The examples: the repository's own folder when run from a checkout, else the packaged copy."""
+    repo = Path(__file__).resolve().parents[2] / "examples"
+    return repo if repo.is_dir() else STATIC / "examples"
+
+
+router = APIRouter(include_in_schema=False)
+
+
+@lru_cache(maxsize=4)
+def _page(tile_url: str) -> str:
+    html = (STATIC / "index.html").read_text(encoding="utf-8")
+    return html.replace("{{TILE_URL}}", tile_url.replace('"', "&quot;").replace("<", "&lt;"))
+
+
+@router.get("/", response_class=HTMLResponse)
+async def page() -> HTMLResponse:
+    if not (STATIC / "vendor" / "leaflet" / "leaflet.js").is_file():
+        raise Problem(503, "Map page not built", "the page's libraries are missing: run `make static`")
+    return HTMLResponse(_page(get_settings().tile_url or ""))
+
+
+def static_app() -> StaticFiles:
+    return StaticFiles(directory=STATIC, check_dir=False)
+
+
+def examples_app() -> StaticFiles:
+    return StaticFiles(directory=examples_dir(), check_dir=False)

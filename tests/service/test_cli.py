@@ -1,0 +1,87 @@
+"""The ``ston`` console script on the example files."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EX = Path(__file__).resolve().parents[2] / "examples"
+
+
+def ston(*args, stdin=None):
+    return subprocess.run(
+        [sys.executable, "-m", "service.cli", *args], capture_output=True, text=True, input=stdin, timeout=120
+    )
+
+
+def test_tighten_an_example_to_a_file(tmp_path):
+    out = tmp_path / "out.geojson"
+    r = ston(
+        "tighten", str(EX / "winding/route.geojson"), str(EX / "winding/obstacles.geojson"), "-o", str(out)
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out.read_text())
+    assert doc["geometry"]["type"] == "LineString"
+    assert doc["properties"]["length_m"] < doc["properties"]["input_length_m"]
+    assert "sweeps" in r.stderr and "\x1b[" not in r.stderr  # a summary line; no progress bar off a terminal
+
+
+def test_hull_to_stdout():
+    r = ston("hull", str(EX / "hull/points.geojson"), "-q")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["geometry"]["type"] == "Polygon" and r.stderr == ""
+
+
+@pytest.mark.parametrize(
+    ("args", "stdin", "message"),
+    [
+        (
+            ["tighten", "/no/such.geojson", str(EX / "winding/obstacles.geojson")],
+            None,
+            "cannot read route file",
+        ),
+        (["tighten", "-", str(EX / "winding/obstacles.geojson")], "{not json", "is not valid JSON"),
+        (
+            ["tighten", "-", str(EX / "winding/obstacles.geojson")],
+            '{"type": "LineString", "coordinates": [[0, 0]]}',
+            "at least 2 route points",
+        ),
+        (
+            ["hull", "-"],
+            '{"type": "MultiPoint", "coordinates": [[0, NaN]]}',
+            "NaN is not a valid JSON number",
+        ),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(args, stdin, message):
+    r = ston(*args, stdin=stdin)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ston: error:") and message in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_help_lists_every_command():
+    r = ston("--help")
+    assert r.returncode == 0
+    for cmd in ("tighten", "smooth", "hull", "plot", "serve"):
+        assert cmd in r.stdout
+    sub = ston("smooth", "--help")
+    assert "--clearance-m" in sub.stdout and "--deadline-ms" in sub.stdout
+
+
+def test_plot_writes_a_png(tmp_path):
+    png = tmp_path / "fig.png"
+    r = ston(
+        "plot",
+        "tighten",
+        str(EX / "buildings/route.geojson"),
+        str(EX / "buildings/obstacles.geojson"),
+        "-o",
+        str(png),
+        "-q",
+    )
+    assert r.returncode == 0, r.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
