@@ -17,11 +17,14 @@ HOST   ?= 0.0.0.0
 # The map page's libraries come from the npm registry at build time and are
 # shipped inside the package (service/static/vendor); nothing loads from a CDN.
 LEAFLET := service/static/vendor/leaflet/leaflet.js
+# Without npm the service still serves the API; the page answers 503 until built.
 $(LEAFLET): package.json package-lock.json
-	npm ci --no-audit --no-fund --silent
-	mkdir -p service/static/vendor/leaflet
-	cp -r node_modules/leaflet/dist/leaflet.js node_modules/leaflet/dist/leaflet.css node_modules/leaflet/dist/images node_modules/leaflet/LICENSE service/static/vendor/leaflet/
-	touch $(LEAFLET)
+	@if command -v npm >/dev/null; then \
+	  npm ci --no-audit --no-fund --silent && \
+	  mkdir -p service/static/vendor/leaflet && \
+	  cp -r node_modules/leaflet/dist/leaflet.js node_modules/leaflet/dist/leaflet.css node_modules/leaflet/dist/images node_modules/leaflet/LICENSE service/static/vendor/leaflet/ && \
+	  touch $(LEAFLET); \
+	else echo "npm not found: the map page at / answers 503 until 'make static' runs with npm"; fi
 
 static: $(LEAFLET)
 

@@ -86,10 +86,11 @@ async def drive(base: str, bodies: list[bytes], concurrency: int, seconds: float
 
 def body_limit_rss(limit: int) -> dict:
     """Peak RSS of a fresh one-worker server before and after one request just under the body limit."""
-    n = 1000
-    while len(body(n, 0)) < limit * 0.97:
-        n = int(n * limit * 0.97 / len(body(n, 0)))
+    n = int(1000 * limit * 0.95 / len(body(1000, 0)))
     raw = body(n, 0)
+    while len(raw) > limit:
+        n = int(n * 0.98)
+        raw = body(n, 0)
     srv = start({"STON_WORKERS": "1", "STON_MAX_OBSTACLE_VERTICES": str(n + 10)})
     try:
         idle = rss_bytes(srv.proc.pid)
@@ -114,7 +115,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=15.0)
     ap.add_argument("--concurrency", type=int, default=8)
+    ap.add_argument("--memory-only", action="store_true", help="only the body-limit RSS measurement")
     args = ap.parse_args()
+    if args.memory_only:
+        mem = body_limit_rss(int(os.environ.get("STON_MAX_BODY_BYTES", 20 * 1024 * 1024)))
+        print(table([mem], list(mem)))
+        return
     small = [body(100, s) for s in range(8)]
     medium = [body(10_000, s) for s in range(4)]
     mixes = {"small": small, "medium": medium, "mixed": small * 2 + medium[:2]}
