@@ -26,10 +26,11 @@ from service import geo
 from service.main import app
 
 
-def body(n: int) -> bytes:
-    rng = np.random.default_rng(0)
+def body(n: int, seed: int = 0, route_vertices: int = 200) -> bytes:
+    """A lon/lat tighten request near Berlin with ``n`` Point features."""
+    rng = np.random.default_rng(seed)
     lon, lat = 13.40, 52.52
-    x = np.linspace(-0.02, 0.02, 200)
+    x = np.linspace(-0.02, 0.02, route_vertices)
     route = np.c_[lon + x, lat + 0.01 * np.sin(x * 600)]
     obs = np.c_[lon + (rng.random(n) - 0.5) * 0.04, lat + (rng.random(n) - 0.5) * 0.02]
     feats = [

@@ -23,29 +23,15 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-import orjson
 from _common import table, write
+from bench_service import body as service_body
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.service._server import peak_rss_bytes, rss_bytes, start
 
 
 def body(n: int, seed: int) -> bytes:
-    rng = np.random.default_rng(seed)
-    lon, lat = 13.40, 52.52
-    x = np.linspace(-0.02, 0.02, 100)
-    route = np.c_[lon + x, lat + 0.01 * np.sin(x * 600)]
-    obs = np.c_[lon + (rng.random(n) - 0.5) * 0.04, lat + (rng.random(n) - 0.5) * 0.02]
-    feats = [
-        {"type": "Feature", "properties": {}, "geometry": {"type": "Point", "coordinates": p}}
-        for p in obs.tolist()
-    ]
-    return orjson.dumps(
-        {
-            "route": {"type": "LineString", "coordinates": route.tolist()},
-            "obstacles": {"type": "FeatureCollection", "features": feats},
-        }
-    )
+    return service_body(n, seed, route_vertices=100)
 
 
 async def drive(base: str, bodies: list[bytes], concurrency: int, seconds: float) -> dict:
