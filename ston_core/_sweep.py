@@ -215,8 +215,10 @@ def run(
         elif k < 3:
             todo[:] = False
         passes = 0
+        cut_short = False
         while todo.any():
             if deadline is not None and passes and time.monotonic() >= deadline:
+                cut_short = True
                 break
             cand = _pick(todo, state.closed)
             mv, cr, se, ins, de, counts = _half_sweep(
@@ -242,6 +244,11 @@ def run(
         state.selected_history.append(selected)
         if state.sweeps in snapshots:
             state.snapshots[state.sweeps] = state.points + origin
+        if cut_short:
+            # Processors not reached this sweep did not move because they were
+            # never looked at; a partial sweep says nothing about eq. 6.
+            state.stop_reason = "deadline"
+            return state
         if not changed and moved < move_tol:
             state.stop_reason = "converged"
             return state

@@ -347,3 +347,43 @@ def test_barely_convex_placements_do_not_churn():
     assert r.stop_reason == "converged" and r.sweeps < 20
     assert ref.signature(r.path) == ref.signature(route)
     assert exact * (1 - 1e-9) <= r.length <= exact * (1 + 1e-6)
+
+
+class _Ticks:
+    """A clock that advances one tick per reading, so a deadline at tick n
+    stops the run at the n-th deadline check, wherever that falls."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        self.t += 1.0
+        return self.t
+
+
+@pytest.mark.parametrize("seed", [2, 19])
+def test_a_sweep_cut_short_by_the_deadline_is_never_called_converged(monkeypatch, seed):
+    # Seeds where a partial sweep once looked quiet: its first pass moved
+    # nothing, while the processors it never reached still had work to do.
+    rng = np.random.default_rng(seed)
+    obs = rng.random((int(rng.integers(5, 300)), 2))
+    k = int(rng.integers(3, 60))
+    route = np.c_[np.linspace(-0.1, 1.1, k), rng.random(k)]
+    full = tighten(route, obs)
+    assert full.converged
+    _, exact = Reference(obs, route).shortest(route)
+    ticks = _Ticks()
+    monkeypatch.setattr("ston_core._sweep.time.monotonic", ticks)
+    claimed = stopped = 0
+    for n in range(1, 3 * full.sweeps + 12):
+        ticks.t = 0.0
+        r = tighten(route, obs, deadline=float(n))
+        if r.converged:
+            claimed += 1
+            assert r.stop_reason == "converged"
+            assert r.length == pytest.approx(exact, rel=1e-9)
+        else:
+            stopped += 1
+            assert r.stop_reason == "deadline"
+            assert r.length >= exact * (1 - 1e-12)
+    assert claimed and stopped  # both outcomes were reached
