@@ -12,7 +12,7 @@ from scipy.spatial import cKDTree
 from ._index import ObstacleIndex
 from ._predicates import orient
 from ._results import HullResult, ProcessorCounts, TightenResult
-from ._sweep import SweepState, polyline_length, run
+from ._sweep import Measure, SweepState, run, string_length
 from ._validate import as_points
 from .errors import (
     ClearanceError,
@@ -95,6 +95,7 @@ def _solve(
     verify: bool,
     standoff: float,
     input_route: NDArray[np.float64],
+    measure: Measure | None,
 ) -> TightenResult:
     snaps = frozenset(int(s) for s in snapshots)
     start, end = input_route[0].copy(), input_route[-1].copy()
@@ -122,10 +123,11 @@ def _solve(
         standoff=_standoff(standoff, ext, mag),
         min_k=2,
         origin=_ZERO,
+        measure=measure,
     )
     path = state.points.copy()
     path[0], path[-1] = start, end
-    length = polyline_length(path)
+    length = string_length(path, False, measure)
     exact = gap = None
     verified = None
     if verify:
@@ -138,7 +140,7 @@ def _solve(
     return TightenResult(
         path=path,
         length=length,
-        input_length=polyline_length(input_route),
+        input_length=string_length(input_route, False, measure),
         sweeps=state.sweeps,
         converged=state.stop_reason == "converged",
         stop_reason=state.stop_reason,
@@ -167,6 +169,7 @@ def tighten(
     snapshots: Iterable[int] = (),
     verify: bool = False,
     standoff: float = 1e-10,
+    measure: Measure | None = None,
 ) -> TightenResult:
     """Shortest path homotopic to ``route`` among point ``obstacles``, by STON.
 
@@ -213,6 +216,12 @@ def tighten(
         whether the homotopy class was kept.
     standoff : float
         Distance kept from held obstacles, relative to the data's extent.
+    measure : callable, optional
+        ``measure(points) -> float``, the length of a polyline given as an
+        (m, 2) array.  It gives ``length``, ``input_length`` and
+        ``length_history`` (Euclidean by default), so a caller working in a
+        projected plane can report lengths on the ground.  It never steers
+        the sweep.
 
     Returns
     -------
@@ -249,6 +258,7 @@ def tighten(
         verify=verify,
         standoff=standoff,
         input_route=r,
+        measure=measure,
     )
 
 
@@ -289,6 +299,7 @@ def smooth(
     snapshots: Iterable[int] = (),
     verify: bool = False,
     standoff: float = 1e-10,
+    measure: Measure | None = None,
 ) -> TightenResult:
     """A smooth, shorter path homotopic to ``route`` (sec. 5, fig. 10).
 
@@ -306,7 +317,7 @@ def smooth(
 
     Parameters
     ----------
-    route, obstacles, beta, T, max_sweeps, deadline, snapshots, verify, standoff
+    route, obstacles, beta, T, max_sweeps, deadline, snapshots, verify, standoff, measure
         As in :func:`tighten`.  ``verify`` compares with the exact path among
         the sampled discs when ``clearance > 0``.
     epsilon : float
@@ -365,6 +376,7 @@ def smooth(
         verify=verify,
         standoff=standoff,
         input_route=r,
+        measure=measure,
     )
 
 
@@ -409,6 +421,7 @@ def hull(
     callback: Callable[[int, float], None] | None = None,
     snapshots: Iterable[int] = (),
     band: int = 8,
+    measure: Measure | None = None,
 ) -> HullResult:
     """Convex hull of ``points`` by STON run as a closed elastic band (fig. 11).
 
@@ -430,6 +443,9 @@ def hull(
     snapshots : iterable of int
     band : int
         Processors in the initial band.
+    measure : callable, optional
+        As in :func:`tighten`, for ``length_history`` (the band's perimeter,
+        measured over the band closed by repeating its first point).
 
     Returns
     -------
@@ -481,6 +497,7 @@ def hull(
         standoff=_standoff(1e-10, ext, mag),
         min_k=3,
         origin=_ZERO,
+        measure=measure,
     )
     verts = _strictly_convex(u, state.holds)
     return HullResult(

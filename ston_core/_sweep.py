@@ -49,6 +49,16 @@ def polyline_length(p: NDArray[np.float64], closed: bool = False) -> float:
     return total
 
 
+Measure = Callable[[NDArray[np.float64]], float]
+
+
+def string_length(points: NDArray[np.float64], closed: bool, measure: Measure | None) -> float:
+    """Length of the string: Euclidean, or by ``measure`` of the polyline (closed bands repeat their start)."""
+    if measure is None:
+        return polyline_length(points, closed)
+    return float(measure(np.vstack([points, points[:1]]) if closed and len(points) else points))
+
+
 def _pick(todo: NDArray[np.bool_], closed: bool) -> NDArray[np.intp]:
     """Pairwise non-adjacent processors among those still ``todo`` this sweep.
 
@@ -189,10 +199,14 @@ def run(
     standoff: float,
     min_k: int,
     origin: NDArray[np.float64],
+    measure: Measure | None = None,
 ) -> SweepState:
-    """Sweep until the largest move is below ``move_tol`` or a limit is hit."""
+    """Sweep until the largest move is below ``move_tol`` or a limit is hit.
+
+    ``measure`` gives the lengths recorded in ``length_history`` (Euclidean
+    when None); it never steers the sweep."""
     fast = schedule == "fast"
-    state.length_history.append(polyline_length(state.points, state.closed))
+    state.length_history.append(string_length(state.points, state.closed, measure))
     if 0 in snapshots:
         state.snapshots[0] = state.points + origin
     while state.sweeps < max_sweeps:
@@ -237,7 +251,7 @@ def run(
             state.deleted += de
             changed |= bool(ins or de)
         state.sweeps += 1
-        state.length_history.append(polyline_length(state.points, state.closed))
+        state.length_history.append(string_length(state.points, state.closed, measure))
         if callback is not None:
             callback(state.sweeps, state.length_history[-1])
         state.created_history.append(created)

@@ -73,11 +73,12 @@ class Reference:
         # coordinates; every predicate below still uses the exact originals.
         self._centre = (lo + hi) / 2.0
         tri = Delaunay(self.vertices - self._centre)
-        if len(tri.coplanar):
-            raise ReferenceError_(
-                f"Delaunay dropped {len(tri.coplanar)} obstacles as coincident; "
-                "obstacles this close cannot be triangulated in double precision"
-            )
+        # Qhull merges points that coincide at its precision (the two copies
+        # of a shared wall's corner, say) and leaves them out of every
+        # triangle.  Each lies within rounding of a vertex that stayed, so
+        # the reference treats the pair as one obstacle; a path cannot pass
+        # between two points that close.
+        self.merged = len(tri.coplanar)
         simp = tri.simplices.copy()
         nbr = tri.neighbors.copy()
         # The walk needs counter-clockwise triangles; neighbours[i] is opposite vertex i.
@@ -85,8 +86,9 @@ class Reference:
         cw = orient(V[:, 0], V[:, 1], V[:, 2]) < 0
         simp[cw, 1], simp[cw, 2] = tri.simplices[cw, 2], tri.simplices[cw, 1]
         nbr[cw, 1], nbr[cw, 2] = tri.neighbors[cw, 2], tri.neighbors[cw, 1]
-        if np.any(orient(*(self.vertices[simp[:, i]] for i in range(3))) == 0):
-            raise ReferenceError_("the triangulation has a flat triangle in the original coordinates")
+        # Qhull's triangulated output may hold triangles that are flat in the
+        # exact coordinates (a collinear run along a wall); flip them away.
+        _flip_flat(self.vertices, simp, nbr)
         self.simplices = simp
         self.neighbors = nbr
         self._tri = tri
@@ -196,6 +198,67 @@ class Reference:
         portals.append((end, end))
         path = _funnel(portals)
         return path, _length(path)
+
+
+def _flip_flat(V: NDArray[np.float64], simp: NDArray[np.intp], nbr: NDArray[np.intp]) -> None:
+    """Remove triangles whose three vertices are exactly collinear, in place.
+
+    In a flat triangle one vertex ``p`` lies strictly between the other two,
+    ``q`` and ``r``.  Flipping the edge ``qr`` with the triangle across it,
+    ``(q, r, d)``, gives ``(p, q, d)`` and ``(p, r, d)``, both proper since
+    ``d`` is off the line.  Every flip removes one flat triangle and makes
+    none, unless the triangle across is flat too; that one waits for a later
+    round, after its other neighbours have been flipped.
+    """
+    for _ in range(len(simp) + 1):
+        o = orient(V[simp[:, 0]], V[simp[:, 1]], V[simp[:, 2]])
+        flat = np.nonzero(o == 0)[0]
+        if len(flat) == 0:
+            return
+        flipped = 0
+        for t in flat:
+            flipped += _flip_one(V, simp, nbr, int(t))
+        if not flipped:
+            break
+    raise ReferenceError_("the triangulation has a flat triangle in the original coordinates")
+
+
+def _flip_one(V: NDArray[np.float64], simp: NDArray[np.intp], nbr: NDArray[np.intp], t: int) -> int:
+    tri = simp[t]
+    if orient1(V[tri[0]], V[tri[1]], V[tri[2]]) != 0:
+        return 0  # already mended by an earlier flip this round
+    # The middle vertex: the other two lie on opposite sides of it.
+    i = next(
+        k for k in range(3) if np.dot(V[tri[(k + 1) % 3]] - V[tri[k]], V[tri[(k + 2) % 3]] - V[tri[k]]) < 0
+    )
+    p, q, r = int(tri[i]), int(tri[(i + 1) % 3]), int(tri[(i + 2) % 3])
+    u = int(nbr[t][i])
+    if u < 0:
+        return 0
+    j = int(np.nonzero(nbr[u] == t)[0][0])
+    d = int(simp[u][j])
+    if orient1(V[q], V[r], V[d]) == 0:
+        return 0  # the triangle across is flat too
+    t_nbr = {int(v): int(n) for v, n in zip(simp[t], nbr[t], strict=True)}
+    u_nbr = {int(v): int(n) for v, n in zip(simp[u], nbr[u], strict=True)}
+    # (p, q, d) takes slot t and (p, r, d) slot u; each entry is (vertex,
+    # neighbour across the edge opposite it).
+    _set(V, simp, nbr, t, [(p, u_nbr[r]), (q, u), (d, t_nbr[r])])
+    _set(V, simp, nbr, u, [(p, u_nbr[q]), (r, t), (d, t_nbr[q])])
+    for x, old, new in ((u_nbr[r], u, t), (t_nbr[q], t, u)):
+        if x >= 0:
+            nbr[x][nbr[x] == old] = new
+    return 1
+
+
+def _set(
+    V: NDArray[np.float64], simp: NDArray[np.intp], nbr: NDArray[np.intp], k: int, rows: list[tuple[int, int]]
+) -> None:
+    """Write triangle ``k`` counter-clockwise from (vertex, opposite neighbour) pairs."""
+    if orient1(V[rows[0][0]], V[rows[1][0]], V[rows[2][0]]) < 0:
+        rows = [rows[0], rows[2], rows[1]]
+    simp[k] = [v for v, _ in rows]
+    nbr[k] = [n for _, n in rows]
 
 
 def _between(p: NDArray[np.float64], q: NDArray[np.float64], x: NDArray[np.float64]) -> bool:

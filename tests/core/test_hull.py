@@ -97,3 +97,10 @@ def test_triangle_and_snapshots():
 def test_bad_hull_input(points, exc, message):
     with pytest.raises(exc, match=message):
         hull(points)
+
+
+def test_measure_closes_the_band():
+    pts = np.random.default_rng(8).random((200, 2))
+    plain = hull(pts)
+    doubled = hull(pts, measure=lambda p: 2.0 * float(np.sum(np.hypot(*np.diff(p, axis=0).T))))
+    assert doubled.length_history[-1] == pytest.approx(2 * plain.length_history[-1], rel=1e-12)

@@ -387,3 +387,17 @@ def test_a_sweep_cut_short_by_the_deadline_is_never_called_converged(monkeypatch
             assert r.stop_reason == "deadline"
             assert r.length >= exact * (1 - 1e-12)
     assert claimed and stopped  # both outcomes were reached
+
+
+def test_measure_gives_the_reported_lengths_and_never_steers():
+    route = np.c_[np.linspace(0, 1, 20), np.sin(np.arange(20))]
+    obs = np.random.default_rng(4).random((50, 2))
+
+    def measure(p):
+        return 2.0 * float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+
+    plain, doubled = tighten(route, obs), tighten(route, obs, measure=measure)
+    assert np.array_equal(plain.path, doubled.path) and plain.sweeps == doubled.sweeps
+    assert doubled.length == pytest.approx(2 * plain.length, rel=1e-15)
+    assert doubled.input_length == pytest.approx(2 * plain.input_length, rel=1e-15)
+    assert np.allclose(doubled.length_history, 2 * plain.length_history, rtol=1e-15)
