@@ -134,7 +134,9 @@ def _solve(
         from .reference import Reference
 
         ref = Reference(index.points, input_route)
-        _, exact = ref.shortest(input_route)
+        exact_path, exact = ref.shortest(input_route)
+        if measure is not None:  # compare like with like: both paths by the caller's measure
+            exact = string_length(exact_path, False, measure)
         verified = ref.signature(input_route) == ref.signature(path)
         gap = (length / exact - 1.0) if exact > 0 else (0.0 if length == 0 else math.inf)
     return TightenResult(

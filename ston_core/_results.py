@@ -46,7 +46,8 @@ class TightenResult:
         The string after each requested sweep (0 is the initial string).
     exact_length, optimality_gap, homotopy_verified
         Filled when ``verify=True`` from :mod:`ston_core.reference`;
-        ``optimality_gap = length / exact_length - 1``.
+        ``optimality_gap = length / exact_length - 1``, both lengths by the
+        run's ``measure`` when one was given.
     """
 
     path: NDArray[np.float64]

@@ -401,3 +401,14 @@ def test_measure_gives_the_reported_lengths_and_never_steers():
     assert doubled.length == pytest.approx(2 * plain.length, rel=1e-15)
     assert doubled.input_length == pytest.approx(2 * plain.input_length, rel=1e-15)
     assert np.allclose(doubled.length_history, 2 * plain.length_history, rtol=1e-15)
+
+
+def test_verify_compares_lengths_by_the_same_measure():
+    route = np.c_[np.linspace(0, 1, 20), np.sin(np.arange(20))]
+    obs = np.random.default_rng(4).random((50, 2))
+    r = tighten(
+        route, obs, verify=True, measure=lambda p: 3.0 * float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+    )
+    _, exact = Reference(obs, route).shortest(route)
+    assert r.exact_length == pytest.approx(3 * exact, rel=1e-12)
+    assert abs(r.optimality_gap) < 1e-9
