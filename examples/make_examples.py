@@ -6,6 +6,10 @@
   crossed by a wandering route.
 - ``winding``: a route that winds twice around a cluster of points.
 - ``hull``: a point cloud for the convex hull.
+- ``terrace``: 144 terraced houses in twelve blocks, each house sharing its
+  side and back walls with its neighbours as OpenStreetMap draws them (one
+  node for both walls, coordinates to 7 decimals, some rings repeating a
+  vertex), with a route along the streets.
 
 Each example has ``route.geojson`` (not for hull) and ``obstacles.geojson``
 (``points.geojson`` for hull), in lon/lat (EPSG:4326).
@@ -112,7 +116,43 @@ def hull() -> None:
     )
 
 
+def terrace() -> None:
+    feats = []
+    nodes: dict[tuple[int, int], list[float]] = {}
+
+    def node(x: int, y: int) -> list[float]:
+        # One node per corner, shared by every house that meets there.
+        return nodes.setdefault((x, y), _ll([[x, y]])[0])
+
+    for bi in range(4):
+        for bj in range(3):
+            x0, y0 = 62 * bi, 38 * bj
+            for row in range(2):
+                for k in range(6):
+                    xa, ya = x0 + 8 * k, y0 + 12 * row
+                    ring = [node(xa, ya), node(xa + 8, ya), node(xa + 8, ya + 12), node(xa, ya + 12)]
+                    if k == 2:  # an OSM quirk: the same node twice in a row
+                        ring.insert(1, ring[0])
+                    n = len(feats)
+                    feats.append(
+                        {
+                            "type": "Feature",
+                            "id": f"way/{1000 + n}",
+                            "properties": {"building": "terrace", "block": f"{bi}{bj}"},
+                            "geometry": {"type": "Polygon", "coordinates": [[*ring, ring[0]]]},
+                        }
+                    )
+    _write("terrace", "obstacles.geojson", {"type": "FeatureCollection", "features": feats})
+    pts = [[-10, 31], [55, 31], [55, 69], [179, 69], [179, -7], [250, -7]]
+    x = np.concatenate(
+        [np.linspace(pts[k], pts[k + 1], 9, endpoint=False) for k in range(len(pts) - 1)] + [[pts[-1]]]
+    )
+    wobble = 1.5 * np.c_[np.sin(1.7 * np.arange(len(x))), np.cos(1.3 * np.arange(len(x)))]
+    _write("terrace", "route.geojson", _route(x + wobble, "along the terraces"))
+
+
 if __name__ == "__main__":
+    terrace()
     buildings()
     scattered()
     winding()

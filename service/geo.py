@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from .problems import Problem, invalid
 
 _NUM = (int, float)
+_ID = (str, int, float)  # RFC 7946 3.2: a feature's id is a string or a number
 _NUMSET = {int, float}
 _LIST = {list}
 _DIMS = {2, 3}
@@ -39,21 +40,45 @@ class Source:
     ptr: str
     single: bool = False
     fids: NDArray[np.intp] | None = None
+    parts: NDArray[np.intp] | None = None  # a joined MultiLineString: the first row of each part
 
     def pointer(self, i: int) -> str:
         if self.fids is not None:
             return self.ptr.format(int(self.fids[i]))
+        if self.parts is not None:
+            k = int(np.searchsorted(self.parts, i, side="right")) - 1
+            # Parts after the first lost their joining position, hence the + 1.
+            return f"{self.ptr}/{k}/{i - int(self.parts[k]) + (k > 0)}"
         return self.ptr if self.single else f"{self.ptr}/{i}"
 
 
 @dataclass
 class Layer:
-    """Obstacles by kind, each coordinate array tagged with its feature index."""
+    """Obstacles by kind, each coordinate array tagged with its feature index.
 
+    ``ptr`` is where the layer sits in the body; ``collection`` says whether
+    it is a FeatureCollection, so that feature ``i`` is
+    ``{ptr}/features/{i}``; ``ids`` holds the ``id`` of features that have one.
+    """
+
+    ptr: str = ""
+    collection: bool = False
     points: list[tuple[NDArray[np.intp], NDArray[np.float64]]] = field(default_factory=list)
     lines: list[tuple[int, NDArray[np.float64]]] = field(default_factory=list)
     polygons: list[tuple[int, list[NDArray[np.float64]]]] = field(default_factory=list)
     sources: list[Source] = field(default_factory=list)
+    ids: dict[int, Any] = field(default_factory=dict)
+
+    def pointer(self, fid: int) -> str:
+        """JSON pointer to feature ``fid``."""
+        return f"{self.ptr}/features/{fid}" if self.collection else self.ptr
+
+    def describe(self, fid: int) -> str:
+        """The feature as a message names it: its index, and its ``id`` when it has one."""
+        name = f"obstacle feature {fid}"
+        if fid in self.ids:
+            name += f" (id {self.ids[fid]!r})"
+        return name
 
     def add(self, kind: str, fid: int, arr: NDArray[np.float64], ptr: str) -> NDArray[np.float64]:
         self.sources.append(Source(arr, ptr, kind == "Point"))
@@ -176,11 +201,12 @@ def _list(v: Any, ptr: str, min_len: int = 0) -> None:
 
 def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Layer:
     """Any GeoJSON object: FeatureCollection, Feature, GeometryCollection or a geometry."""
-    out = Layer()
+    out = Layer(ptr)
     if not isinstance(obj, dict):
         raise invalid(ptr, "must be a GeoJSON object")
     t = obj.get("type")
     if t == "FeatureCollection":
+        out.collection = True
         feats = obj.get("features")
         if not isinstance(feats, list):
             raise invalid(f"{ptr}/features", "must be an array of features")
@@ -197,15 +223,22 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Laye
                     if type(c) is list and len(c) == 2 and type(c[0]) in _NUM and type(c[1]) in _NUM:
                         fids.append(i)
                         coords.append(c)
+                        fid = f.get("id")
+                        if fid is not None and type(fid) in _ID:
+                            out.ids[i] = fid
                         continue
             fp = f"{ptr}/features/{i}"
             if not isinstance(f, dict) or f.get("type") != "Feature":
                 raise invalid(fp, "must be a Feature")
+            if type(f.get("id")) in _ID:
+                out.ids[i] = f["id"]
             if "geometry" not in f:
                 raise invalid(f"{fp}/geometry", "is required (it may be null)")
             _geometry(f["geometry"], f"{fp}/geometry", i, out, allowed)
         out.add_bulk_points(fids, coords, ptr + "/features/{}/geometry/coordinates")
     elif t == "Feature":
+        if type(obj.get("id")) in _ID:
+            out.ids[0] = obj["id"]
         if "geometry" not in obj:
             raise invalid(f"{ptr}/geometry", "is required (it may be null)")
         _geometry(obj["geometry"], f"{ptr}/geometry", 0, out, allowed)
@@ -216,25 +249,81 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Laye
     return out
 
 
-def route(obj: Any, ptr: str = "/route") -> tuple[NDArray[np.float64], str]:
-    """A LineString geometry, or a Feature holding one; returns coordinates and their pointer."""
+def route(obj: Any, ptr: str = "/route") -> Source:
+    """The route: a LineString, a MultiLineString that is one connected path,
+    a Feature holding either, or a FeatureCollection of one such Feature (as
+    ``GeoDataFrame.to_json()`` writes it).  Returns its coordinates as one source."""
     if not isinstance(obj, dict):
         raise invalid(ptr, "must be a LineString geometry or a Feature holding one")
+    if obj.get("type") == "FeatureCollection":
+        feats = obj.get("features")
+        if not isinstance(feats, list) or not feats:
+            raise invalid(f"{ptr}/features", "must be an array holding one route Feature")
+        if len(feats) > 1:
+            raise invalid(
+                f"{ptr}/features",
+                f"holds {len(feats)} features; a request takes one route. Send each route in its own "
+                "request (a batch endpoint for many routes at once is planned)",
+                "One route per request",
+            )
+        obj, ptr = feats[0], f"{ptr}/features/0"
+        if not isinstance(obj, dict) or obj.get("type") != "Feature":
+            raise invalid(ptr, "must be a Feature holding a LineString")
     if obj.get("type") == "Feature":
         g = obj.get("geometry")
         gp = f"{ptr}/geometry"
         if not isinstance(g, dict):
             raise invalid(gp, "must be a LineString geometry")
         obj, ptr = g, gp
-    if obj.get("type") != "LineString":
-        raise invalid(f"{ptr}/type", f"the route must be a LineString, got {obj.get('type')!r}")
+    t = obj.get("type")
+    if t not in ("LineString", "MultiLineString"):
+        raise invalid(f"{ptr}/type", f"the route must be a LineString, got {t!r}")
     cp = f"{ptr}/coordinates"
     c = obj.get("coordinates")
     if not isinstance(c, list):
         raise invalid(cp, "must be an array of positions")
-    if len(c) < 2:
-        raise invalid(cp, f"need at least 2 route points, got {len(c)}")
-    return positions(c, cp, 2), cp
+    if t == "LineString":
+        if len(c) < 2:
+            raise invalid(cp, f"need at least 2 route points, got {len(c)}")
+        return Source(positions(c, cp, 2), cp)
+    return _connected(c, cp)
+
+
+def _connected(parts: list[Any], cp: str) -> Source:
+    """A MultiLineString whose parts join end to start, as one path."""
+    if not parts:
+        raise invalid(cp, "needs at least 1 part")
+    arrs = [positions(p, f"{cp}/{i}", 2) for i, p in enumerate(parts)]
+    for i in range(1, len(arrs)):
+        if not np.array_equal(arrs[i - 1][-1], arrs[i][0]):
+            raise invalid(
+                f"{cp}/{i}/0",
+                f"part {i} starts at {arrs[i][0].tolist()}, not where part {i - 1} ends "
+                f"({arrs[i - 1][-1].tolist()}); a MultiLineString route must be one connected path",
+                "Route is not connected",
+            )
+    sizes = [len(arrs[0])] + [len(a) - 1 for a in arrs[1:]]
+    starts = np.cumsum([0, *sizes[:-1]]).astype(np.intp)
+    return Source(np.vstack([arrs[0], *(a[1:] for a in arrs[1:])]), cp, parts=starts)
+
+
+def legacy_crs(obj: Any, ptr: str) -> str | None:
+    """The CRS named by a GeoJSON 2008 ``crs`` member (as GDAL and QGIS write it), or None."""
+    if not isinstance(obj, dict) or "crs" not in obj:
+        return None
+    c = obj["crs"]
+    if c is None:
+        return None
+    p = f"{ptr}/crs"
+    if not isinstance(c, dict) or c.get("type") not in ("name", "link"):
+        raise invalid(p, 'must be {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::..."}}')
+    if c["type"] == "link":
+        raise invalid(f"{p}/type", "linked CRSs are not supported; name the CRS instead", "Unsupported CRS")
+    props = c.get("properties")
+    name = props.get("name") if isinstance(props, dict) else None
+    if not isinstance(name, str) or not name:
+        raise invalid(f"{p}/properties/name", "must be a CRS name such as 'urn:ogc:def:crs:EPSG::32633'")
+    return name
 
 
 def locator(sources: list[Source], starts: NDArray[np.intp]) -> Callable[[int], str]:

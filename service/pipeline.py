@@ -14,16 +14,14 @@ from typing import Any
 
 import numpy as np
 import shapely
-import shapely.affinity
 from numpy.typing import NDArray
 from pydantic import BaseModel, ValidationError
-from shapely import LineString, Point, Polygon
-from shapely.strtree import STRtree
+from shapely import LineString
 
 import ston_core
-from ston_core.errors import ClearanceError, RouteTouchesObstacleError, StonError
+from ston_core.errors import RouteTouchesObstacleError, StonError
 
-from . import geo
+from . import clearance, geo, obstacles, output
 from .problems import Problem, from_core, invalid
 from .projection import Working, check_finite, choose, parse_crs
 from .schemas import HullOptions, SmoothOptions, TightenOptions
@@ -65,7 +63,7 @@ def _body(doc: Any, keys: tuple[str, ...]) -> dict[str, Any]:
     for k in keys:
         if k not in doc:
             raise invalid(f"/{k}", "is required")
-    extra = sorted(set(doc) - {*keys, "crs", "options"})
+    extra = sorted(set(doc) - {*keys, "crs", "options", "type"})
     if extra:
         raise invalid(f"/{extra[0]}", "is not a known member of the request")
     return doc
@@ -77,108 +75,47 @@ def _deadline(opts: Any, settings: Settings) -> tuple[float, int]:
     return time.monotonic() + ms / 1e3, ms
 
 
-def _length(p: NDArray[np.float64]) -> float:
-    return float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
+def _crs_text(body: dict[str, Any], members: tuple[str, ...]) -> str:
+    """The request's CRS: its ``crs``, or a GeoJSON 2008 ``crs`` member of a
+    GeoJSON object in it (as GDAL and QGIS write files).  Two that name
+    different CRSs are refused, naming both."""
+    named: list[tuple[str, str]] = []
+    top = body.get("crs")
+    if isinstance(top, dict):
+        legacy = geo.legacy_crs(body, "")
+        if legacy is not None:
+            named.append(("/crs", legacy))
+    elif top is not None:
+        named.append(("/crs", top))
+    for m in members:
+        legacy = geo.legacy_crs(body[m], f"/{m}")
+        if legacy is not None:
+            named.append((f"/{m}/crs", legacy))
+    if not named:
+        return "EPSG:4326"
+    first_ptr, first = named[0]
+    crs = parse_crs(first) if first_ptr == "/crs" else _parse_at(first, first_ptr)
+    for ptr, text in named[1:]:
+        other = _parse_at(text, ptr)
+        if not crs.equals(other, ignore_axis_order=True):
+            message = (
+                f"names {other.to_string()}, but {first_ptr} names {crs.to_string()}; "
+                "every coordinate of a request is in one CRS"
+            )
+            raise Problem(
+                422,
+                "Conflicting CRS",
+                f"{ptr}: {message}",
+                errors=[{"pointer": ptr, "message": message}, {"pointer": first_ptr, "message": "conflicts"}],
+            )
+    return first
 
 
-# -- obstacles ------------------------------------------------------------------
-
-
-@dataclass
-class Obstacles:
-    points: NDArray[np.float64]  # point obstacles for the solver (working CRS)
-    fids: NDArray[np.intp]  # feature index of each point
-    shapes: list[tuple[int, Any]]  # (feature index, shapely line or polygon) for the checks
-    warnings: list[str]
-
-
-def _sample(ring: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
-    """The vertices of a polyline plus evenly spaced points on each long edge."""
-    a, b = ring[:-1], ring[1:]
-    seg = np.hypot(*(b - a).T)
-    n = np.maximum(np.ceil(seg / spacing).astype(np.int64), 1)
-    idx = np.repeat(np.arange(len(a)), n)
-    t = (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
-    pts = a[idx] + t[:, None] * (b - a)[idx]
-    return np.vstack([pts, ring[-1:]])
-
-
-def _sample_count(layer: geo.Layer, work: dict[int, NDArray[np.float64]], spacing: float) -> float:
-    """How many points sampling every line and ring at ``spacing`` would make."""
-    total = float(sum(len(a) for _, a in layer.points))
-    polylines = [a for _, a in layer.lines] + [r for _, rings in layer.polygons for r in rings]
-    for a in polylines:
-        w = work[id(a)]
-        seg = np.hypot(*np.diff(w, axis=0).T)
-        with np.errstate(over="ignore"):
-            total += float(np.sum(np.maximum(np.ceil(seg / spacing), 1.0))) + 1.0
-    return total
-
-
-def obstacles(
-    layer: geo.Layer, work: dict[int, NDArray[np.float64]], spacing: float, limit: int
-) -> Obstacles:
-    """Point obstacles from every feature: points as they are, lines and rings sampled.
-
-    Refused with 422 before any sampling when it would make more than
-    ``limit`` points, so a tiny ``densify_m`` cannot exhaust memory.
-    """
-    n = _sample_count(layer, work, spacing)
-    if n > limit:
-        raise invalid(
-            "/options/densify_m",
-            f"sampling obstacle lines and rings every {spacing:.3g} m makes {n:.3g} obstacle points, "
-            f"above the limit of {limit}; use a larger spacing or fewer features",
-            "Obstacle sampling too fine",
-        )
-    pts: list[NDArray[np.float64]] = [work[id(a)] for _, a in layer.points]
-    fids: list[Any] = [f for f, _ in layer.points]
-    shapes: list[tuple[int, Any]] = []
-    warnings: list[str] = []
-    for fid, a in layer.lines:
-        w = work[id(a)]
-        pts.append(_sample(w, spacing))
-        fids.append(np.full(len(pts[-1]), fid, dtype=np.intp))
-        shapes.append((fid, LineString(w)))
-    for fid, rings in layer.polygons:
-        ws = [work[id(r)] for r in rings]
-        for w in ws:
-            pts.append(_sample(w, spacing))
-            fids.append(np.full(len(pts[-1]), fid, dtype=np.intp))
-        poly = Polygon(ws[0], ws[1:])
-        if not poly.is_valid:
-            reason = shapely.is_valid_reason(poly)
-            poly = shapely.make_valid(poly, method="structure")
-            warnings.append(f"obstacle feature {fid} was an invalid polygon ({reason}) and was repaired")
-            bnd = shapely.get_coordinates(poly.boundary)
-            pts.append(bnd)
-            fids.append(np.full(len(bnd), fid, dtype=np.intp))
-        shapes.append((fid, poly))
-    allp = np.vstack(pts) if pts else np.zeros((0, 2))
-    fid_arr = np.concatenate(fids) if fids else np.zeros(0, dtype=np.intp)
-    return Obstacles(allp, fid_arr, shapes, warnings)
-
-
-def _violations(line: LineString, obs: Obstacles, tree: STRtree | None, ends: bool) -> tuple[int, str] | None:
-    """The first obstacle feature the line enters or crosses."""
-    if tree is None:
-        return None
-    for k in tree.query(line):
-        fid, shp = obs.shapes[int(k)]
-        if shp.geom_type in ("LineString", "MultiLineString"):
-            if line.intersects(shp):
-                return fid, "crosses or touches obstacle line"
-            continue
-        if line.relate_pattern(shp, "T********"):
-            return fid, "enters the interior of obstacle polygon"
-        if ends:
-            for end in (Point(line.coords[0]), Point(line.coords[-1])):
-                if shp.contains(end):
-                    return fid, "has an end point inside obstacle polygon"
-    return None
-
-
-# -- tighten and smooth ---------------------------------------------------------
+def _parse_at(text: str, ptr: str) -> Any:
+    try:
+        return parse_crs(text)
+    except Problem as p:
+        raise invalid(ptr, p.errors[0]["message"] if p.errors else p.detail, p.title) from None
 
 
 def _project(crs_text: Any, srcs: list[geo.Source]) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
@@ -196,43 +133,90 @@ def _project(crs_text: Any, srcs: list[geo.Source]) -> tuple[Working, NDArray[np
 
 
 def _project_all(
-    crs_text: Any, route_xy: NDArray[np.float64], route_ptr: str, layer: geo.Layer
+    crs_text: Any, route: geo.Source, layer: geo.Layer
 ) -> tuple[Working, NDArray[np.float64], dict[int, NDArray[np.float64]]]:
-    srcs = [geo.Source(route_xy, route_ptr), *layer.sources]
+    srcs = [route, *layer.sources]
     w, proj, starts = _project(crs_text, srcs)
     work = {id(s.arr): proj[starts[i] : starts[i + 1]] for i, s in enumerate(srcs)}
-    return w, work[id(route_xy)], work
+    return w, work[id(route.arr)], work
 
 
-def _back(w: Working, path_w: NDArray[np.float64], route_xy: NDArray[np.float64]) -> NDArray[np.float64]:
-    out = w.inverse(path_w)
-    out[0], out[-1] = route_xy[0], route_xy[-1]  # bit-for-bit the request's end points
-    if not np.all(np.isfinite(out)):
-        raise Problem(422, "Projection failed", "the result cannot be projected back to the request CRS")
-    return out
+def _at(w: Working, pw: NDArray[np.float64]) -> str:
+    """A working-plane point as a message quotes it: in the request's CRS."""
+    x, y = w.inverse(pw.reshape(1, 2))[0]
+    return (
+        f"[{x:.7g}, {y:.7g}] ({w.crs.to_string()})"
+        if w.geographic
+        else f"[{x:.3f}, {y:.3f}] ({w.crs.to_string()})"
+    )
 
 
-def _line_geometry(w: Working, xy: NDArray[np.float64]) -> dict[str, Any]:
-    """A LineString, or a MultiLineString cut at the antimeridian (RFC 7946 3.1.9)."""
-    if not w.geographic:
-        return {"type": "LineString", "coordinates": xy.tolist()}
-    jumps = np.nonzero(np.abs(np.diff(xy[:, 0])) > 180)[0]
-    if len(jumps) == 0:
-        return {"type": "LineString", "coordinates": xy.tolist()}
-    parts, cur = [], [xy[0].tolist()]
-    for i in range(len(xy) - 1):
-        p, q = xy[i], xy[i + 1]
-        if i in set(jumps.tolist()):
-            side = 180.0 if p[0] > 0 else -180.0
-            q_un = q[0] + (360.0 if side > 0 else -360.0)
-            t = (side - p[0]) / (q_un - p[0])
-            lat = float(p[1] + t * (q[1] - p[1]))
-            cur.append([side, lat])
-            parts.append(cur)
-            cur = [[-side, lat]]
-        cur.append(q.tolist())
-    parts.append(cur)
-    return {"type": "MultiLineString", "coordinates": parts}
+def _route_touches(
+    w: Working, layer: geo.Layer, obs: obstacles.Obstacles, i: int, segment: int | None
+) -> Problem:
+    fid = int(obs.fids[i])
+    where = f"segment {segment} " if segment is not None else ""
+    message = f"the route {where}touches {layer.describe(fid)} at {_at(w, obs.points[i])}"
+    return Problem(
+        422,
+        "Route touches an obstacle",
+        f"/route: {message}",
+        errors=[
+            {"pointer": "/route", "message": message},
+            {"pointer": layer.pointer(fid), "message": "touched"},
+        ],
+    )
+
+
+def _crosses(layer: geo.Layer, bad: tuple[int, str], what: str) -> Problem:
+    fid, how = bad
+    message = f"{what} {how} {layer.describe(fid)}"
+    return Problem(
+        422,
+        "Route crosses an obstacle",
+        f"{layer.pointer(fid)}: {message}",
+        errors=[{"pointer": layer.pointer(fid), "message": message}],
+    )
+
+
+def _solver_obstacles(
+    layer: geo.Layer,
+    work: dict[int, NDArray[np.float64]],
+    shapes: list[tuple[int, Any]],
+    route_w: NDArray[np.float64],
+    w: Working,
+    spacing: float,
+    clearance_m: float,
+    limit: int,
+) -> tuple[obstacles.Obstacles, NDArray[np.float64], list[str]]:
+    """The obstacles the solver sees and the route it starts from.
+
+    Without a clearance they are the features, less the points at the
+    route's ends (a door on a wall).  With one they are the features grown
+    by it, and the route is first pushed out of them on its own side.
+    """
+    if clearance_m <= 0:
+        return (
+            obstacles.sample(layer, work, shapes, spacing, limit).without_near(route_w[[0, -1]]),
+            route_w,
+            [],
+        )
+    r = clearance_m * w.stretch
+    grown = obstacles.grow(layer, work, shapes, r)
+    grown, warnings = clearance.open_ends(grown, route_w, r, layer.describe)
+    plain = clearance.originals(layer, work, shapes)
+    geoms = dict(plain)
+
+    def explain(fa: int, fb: int, p: NDArray[np.float64]) -> Problem:
+        width = float(geoms[fa].distance(geoms[fb])) / w.stretch if fa != fb else 0.0
+        return clearance.gap_problem(fa, fb, width, clearance_m, layer.describe, _at(w, p))
+
+    pushed, moved = clearance.push_out(route_w, grown, plain, r, explain)
+    if moved:
+        warnings.append(
+            f"the route passed closer than clearance_m to obstacles; {moved} of its points were pushed out to it"
+        )
+    return obstacles.sample_grown(grown, spacing, limit), pushed, warnings
 
 
 def paths(
@@ -241,28 +225,37 @@ def paths(
     """``POST /v1/tighten`` and ``/v1/smooth``; ``progress(sweep, length_m)`` follows the solve."""
     body = _body(doc, ("route", "obstacles"))
     opts = _options(SmoothOptions if mode == "smooth" else TightenOptions, body.get("options"))
-    route_xy, route_ptr = geo.route(body["route"])
+    route = geo.route(body["route"])
+    route_xy = route.arr
     if len(route_xy) > settings.max_route_vertices:
         raise invalid(
-            route_ptr, f"{len(route_xy)} route vertices is above the limit of {settings.max_route_vertices}"
+            route.pointer(0).rsplit("/", 1)[0],
+            f"{len(route_xy)} route vertices is above the limit of {settings.max_route_vertices}",
         )
     layer = geo.layer(body["obstacles"], "/obstacles")
     nv = layer.vertex_count()
     if nv > settings.max_obstacle_vertices:
         raise geo.too_many(nv, settings.max_obstacle_vertices, "/obstacles")
+    crs_text = _crs_text(body, ("route", "obstacles"))
     clock.lap("parse")
-    w, route_w, work = _project_all(body.get("crs", "EPSG:4326"), route_xy, route_ptr, layer)
+    w, route_w, work = _project_all(crs_text, route, layer)
     clock.lap("project")
     deadline, deadline_ms = _deadline(opts, settings)
     every = np.vstack([route_w, *work.values()])
     extent = float(np.max(every.max(axis=0) - every.min(axis=0))) or 1.0
+    clearance_m = getattr(opts, "clearance_m", 0.0)
     spacing = opts.densify_m or extent / 500.0
-    obs = obstacles(layer, work, spacing, settings.max_obstacle_vertices)
-    tree = STRtree([s for _, s in obs.shapes]) if obs.shapes else None
-    bad = _violations(LineString(route_w), obs, tree, ends=True) if len(route_w) > 1 else None
+    if clearance_m > 0:
+        spacing = min(spacing, clearance_m / 2)
+    shapes, warnings = obstacles.features(layer, work)
+    plain = obstacles.Obstacles(np.zeros((0, 2)), np.zeros(0, dtype=np.intp), shapes, spacing)
+    bad = obstacles.violation(LineString(route_w), plain, ends=True) if len(route_w) > 1 else None
     if bad is not None:
-        raise invalid("/obstacles", f"the route {bad[1]} {bad[0]}", "Route crosses an obstacle")
-    warnings = list(obs.warnings)
+        raise _crosses(layer, bad, "the route")
+    obs, start_w, more = _solver_obstacles(
+        layer, work, shapes, route_w, w, spacing, clearance_m, settings.max_obstacle_vertices
+    )
+    warnings += more
     kw: dict[str, Any] = {
         "beta": opts.beta,
         "T": opts.T,
@@ -272,39 +265,43 @@ def paths(
         "snapshots": opts.snapshots,
         "verify": opts.verify,
         "callback": progress,
+        "measure": w.ground_length,
     }
     for attempt in range(4):
+        index = ston_core.ObstacleIndex(obs.points)
+        hit = obstacles.touching(start_w, index)
+        if hit is not None:
+            raise _route_touches(w, layer, obs, hit, None)
         try:
             if mode == "smooth":
-                res = ston_core.smooth(route_w, obs.points, clearance=opts.clearance_m, **kw)
+                res = ston_core.smooth(start_w, index, **kw)
             else:
-                res = ston_core.tighten(route_w, obs.points, schedule=opts.schedule, **kw)
-        except (RouteTouchesObstacleError, ClearanceError) as e:
-            what = "touches" if isinstance(e, RouteTouchesObstacleError) else "comes within the clearance of"
-            i = e.obstacle_index
-            where = f"obstacle feature {int(obs.fids[i])}" if 0 <= i < len(obs.fids) else "a clearance disc"
-            raise invalid("/route", f"the route {what} {where}: {e}", "Route touches an obstacle") from None
+                res = ston_core.tighten(start_w, index, schedule=opts.schedule, **kw)
+        except RouteTouchesObstacleError as e:
+            raise _route_touches(w, layer, obs, e.obstacle_index, e.segment_index) from None
         except StonError as e:
             raise from_core(e, "/obstacles") from None
-        hit = _violations(LineString(res.path), obs, tree, ends=False) if len(res.path) > 1 else None
-        if hit is None:
+        hit2 = obstacles.violation(LineString(res.path), obs, ends=False) if len(res.path) > 1 else None
+        if hit2 is None:
             break
         if attempt == 3:
             raise invalid(
-                "/obstacles",
-                f"the result still {hit[1]} {hit[0]} at a sample spacing of {spacing:.3g} m; "
+                layer.pointer(hit2[0]),
+                f"the result still {hit2[1]} {layer.describe(hit2[0])} at a sample spacing of {spacing:.3g} m; "
                 "send a smaller options.densify_m",
                 "Obstacle sampling too coarse",
             )
         spacing /= 4.0
         warnings.append(
-            f"the result touched obstacle feature {hit[0]}; resampled obstacles at {spacing:.3g} m"
+            f"the result touched {layer.describe(hit2[0])}; resampled obstacles at {spacing:.3g} m"
         )
-        obs = obstacles(layer, work, spacing, settings.max_obstacle_vertices)
+        obs, start_w, _ = _solver_obstacles(
+            layer, work, shapes, route_w, w, spacing, clearance_m, settings.max_obstacle_vertices
+        )
     if res.stop_reason == "deadline":
         warnings.append(f"stopped at the deadline of {deadline_ms} ms before converging")
     clock.lap("solve")
-    out_xy = _back(w, res.path, route_xy)
+    out_xy = output.back(w, res.path, route_w, route_xy)
     diagnostics: dict[str, Any] = {
         "sweeps": res.sweeps,
         "converged": res.converged,
@@ -317,7 +314,8 @@ def paths(
         },
         "length_history_m": res.length_history.tolist(),
         "crs": w.crs.to_string(),
-        "working_crs": w.name(),
+        "working_crs": w.label,
+        "working_crs_reason": w.reason,
         "obstacle_points": len(obs.points),
         "sample_spacing_m": spacing,
         "warnings": warnings,
@@ -328,69 +326,18 @@ def paths(
         diagnostics["homotopy_verified"] = res.homotopy_verified
     if opts.snapshots:
         diagnostics["snapshots"] = [
-            {"sweep": s, "coordinates": _back(w, p, route_xy).tolist()}
+            {"sweep": s, "coordinates": output.back(w, p, route_w, route_xy).tolist()}
             for s, p in sorted(res.snapshots.items())
         ]
-    feature = {
+    return {
         "type": "Feature",
-        "geometry": _line_geometry(w, out_xy),
+        "geometry": output.line_geometry(w, out_xy),
         "properties": {
             "length_m": res.length,
-            "input_length_m": _length(route_w),
+            "input_length_m": w.ground_length(route_w),
             "diagnostics": diagnostics,
         },
     }
-    return feature
-
-
-# -- hull -------------------------------------------------------------------------
-
-
-def _ccw_rings(geom: Any) -> list[list[list[float]]]:
-    """The polygons of ``geom`` as GeoJSON Polygon coordinates, exteriors counter-clockwise."""
-    polys = [g for g in getattr(geom, "geoms", [geom]) if g.geom_type == "Polygon" and not g.is_empty]
-    return [[shapely.get_coordinates(shapely.orient_polygons(p).exterior).tolist()] for p in polys]
-
-
-def _polygon_geometry(w: Working, ring: NDArray[np.float64]) -> dict[str, Any]:
-    """A Polygon from an open ring, or a MultiPolygon cut at the antimeridian (RFC 7946 3.1.9).
-
-    The ring's order comes from the working plane; in lon/lat it is unwrapped
-    to continuous longitudes, cut at every multiple of 180, and the pieces
-    shifted back.  A ring that winds once around a pole is closed through it.
-    """
-    steps = np.zeros(len(ring))
-    winding = 0.0
-    if w.geographic:
-        d = np.diff(np.r_[ring[:, 0], ring[:1, 0]])
-        wrap = np.where(d > 180, -360.0, np.where(d < -180, 360.0, 0.0))
-        steps[1:] = np.cumsum(wrap[:-1])
-        winding = float(wrap.sum())
-    if not np.any(steps) and winding == 0:
-        geom = Polygon(ring)
-        return {"type": "Polygon", "coordinates": _ccw_rings(geom)[0]}
-    un = np.c_[ring[:, 0] + steps, ring[:, 1]]
-    if winding:
-        # Around a pole: the unwrapped ring ends a whole turn from its start;
-        # close it along the pole.  Counter-clockwise seen from outside the
-        # sphere runs east around the north pole and west around the south.
-        pole = 90.0 if winding > 0 else -90.0
-        lon_close = un[0, 0] + winding
-        un = np.vstack([un, [lon_close, ring[0, 1]], [lon_close, pole], [un[0, 0], pole]])
-    geom = shapely.make_valid(Polygon(un))
-    lo = math.floor((float(un[:, 0].min()) + 180.0) / 360.0)
-    hi = math.floor((float(un[:, 0].max()) + 180.0) / 360.0)
-    pieces = []
-    for k in range(lo, hi + 1):
-        box = shapely.box(-180.0 + 360.0 * k, -90.0, 180.0 + 360.0 * k, 90.0)
-        part = shapely.intersection(geom, box)
-        if not part.is_empty:
-            pieces.append(shapely.affinity.translate(part, xoff=-360.0 * k))
-    # Pieces of one side that meet along a cut (a polar cap's seam) merge again.
-    rings = _ccw_rings(shapely.union_all(pieces))
-    if len(rings) == 1:
-        return {"type": "Polygon", "coordinates": rings[0]}
-    return {"type": "MultiPolygon", "coordinates": rings}
 
 
 def hull(doc: Any, settings: Settings, clock: Clock, progress: Progress | None = None) -> dict[str, Any]:
@@ -405,7 +352,18 @@ def hull(doc: Any, settings: Settings, clock: Clock, progress: Progress | None =
         raise invalid("/points", "the hull needs at least 3 distinct points, got none")
     clock.lap("parse")
     allxy = np.vstack([s.arr for s in layer.sources])
-    w, pts_w, _ = _project(body.get("crs", "EPSG:4326"), layer.sources)
+    # Collinear points on a projected map are collinear to the user, though
+    # the working plane may bend them a micrometre apart.  (On a lon/lat
+    # grid a line is no line: a parallel near a pole rings it.)
+    crs_text = body.get("crs", "EPSG:4326")
+    if (
+        isinstance(crs_text, str)
+        and parse_crs(crs_text).is_projected
+        and len(np.unique(allxy, axis=0)) >= 3
+        and shapely.MultiPoint(allxy).convex_hull.geom_type != "Polygon"
+    ):
+        raise invalid("/points", "all hull points are collinear in the request's CRS; the hull has no area")
+    w, pts_w, _ = _project(crs_text, layer.sources)
     clock.lap("project")
     deadline, _ = _deadline(opts, settings)
     try:
@@ -415,6 +373,7 @@ def hull(doc: Any, settings: Settings, clock: Clock, progress: Progress | None =
             deadline=deadline,
             snapshots=opts.snapshots,
             callback=progress,
+            measure=w.ground_length,
         )
     except StonError as e:
         raise from_core(e, "/points") from None
@@ -433,17 +392,24 @@ def hull(doc: Any, settings: Settings, clock: Clock, progress: Progress | None =
             f"stopped ({h.stop_reason}) before converging: the polygon is the band as it stands, "
             "which encloses every point but is larger than the hull"
         )
-    poly_w = Polygon(ring_w)
+    area, perimeter = w.ground_area_perimeter(ring_w)
+    if 2 * area < obstacles.TOUCH_M * perimeter:
+        # Collinear in the request's CRS, but not quite in the working plane.
+        raise invalid(
+            "/points",
+            f"all hull points are collinear: the hull is {2 * area / perimeter:.2g} m wide, "
+            f"under {obstacles.TOUCH_M} m; the hull has no area",
+        )
     snapshots = [
         {"sweep": sweep, "coordinates": w.inverse(band).tolist()}
         for sweep, band in sorted(h.snapshots.items())
     ]
     return {
         "type": "Feature",
-        "geometry": _polygon_geometry(w, ring),
+        "geometry": output.polygon_geometry(w, ring),
         "properties": {
-            "area_m2": float(poly_w.area),
-            "perimeter_m": float(poly_w.length),
+            "area_m2": area,
+            "perimeter_m": perimeter,
             "diagnostics": {
                 "sweeps": h.sweeps,
                 "converged": h.converged,
@@ -458,7 +424,8 @@ def hull(doc: Any, settings: Settings, clock: Clock, progress: Progress | None =
                 "vertices": len(ring),
                 "input_points": nv,
                 "crs": w.crs.to_string(),
-                "working_crs": w.name(),
+                "working_crs": w.label,
+                "working_crs_reason": w.reason,
                 "warnings": warnings,
                 **({"snapshots": snapshots} if opts.snapshots else {}),
             },

@@ -1,13 +1,22 @@
-"""The metric working CRS, and transforms to it and back.
+"""The metric working plane, ground lengths, and transforms to it and back.
 
-Geographic input (lon/lat in any datum) is projected to an azimuthal
-equidistant projection centred on the data's spherical centroid (the mean of
-the points as unit vectors).  We chose it over UTM because it needs no
-special cases: it is defined everywhere, including across the antimeridian
-and at the poles, where UTM zones break down; distances from the centre are
-true and distortion over the extent of a route request (tens of kilometres)
-is a few parts per million.  Projected CRSs are used as they are, with
-coordinates scaled to metres when their unit is not the metre (US feet, say).
+Every request is solved in a plane chosen for its data, whatever its CRS:
+an azimuthal equidistant projection on the WGS 84 ellipsoid centred on the
+data's spherical centroid.  Projected input goes through WGS 84 lon/lat into
+that plane and the answer comes back the same way.  AEQD needs no special
+cases: it is defined everywhere, across the antimeridian and at the poles,
+and its scale error at distance r from the centre is about r^2 / 6R^2, under
+1e-6 within 15 km and 1e-4 within 150 km.  Web Mercator at 50 degrees north,
+by comparison, stretches everything by 1.56.
+
+A projected CRS is used as it is only where its own scale error over the
+data is below 1e-6 (a local engineering CRS, say); the decision and its
+reason go into the diagnostics.
+
+Lengths and areas reported to clients never come from the plane: they are
+geodesic lengths and areas on the WGS 84 ellipsoid (``pyproj.Geod``) of the
+returned vertices.  Clearances are kept on the ground by widening them by
+the plane's largest scale factor over the data.
 """
 
 from __future__ import annotations
@@ -19,89 +28,192 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
-from pyproj import CRS, Transformer
+from pyproj import CRS, Geod, Proj, Transformer
 from pyproj.exceptions import CRSError
 
 from .problems import invalid
 
+GEOD = Geod(ellps="WGS84")
+WGS84 = CRS.from_epsg(4326)
+DIRECT_SCALE_ERROR = 1e-6  # a projected CRS is used as it is only below this
+MAX_CRS_CHARS = 16_384  # far above any real WKT2 or PROJJSON, far below what PROJ parses slowly
+MAX_RADIUS_DEG = 90.0  # farthest a coordinate may lie from the AEQD centre
+# The smallest radius of curvature of WGS 84 (the meridian's, at the equator):
+# the AEQD scale bound below uses it so that it is never an underestimate.
+_R_MIN = 6378137.0 * (1 - 0.0066943799901413165)
+
 
 @dataclass(frozen=True)
 class Working:
-    """How coordinates in the request CRS map to the metric working plane."""
+    """How coordinates in the request CRS map to the metric working plane and to the ground."""
 
     crs: CRS
-    working: CRS
-    transformer: Transformer | None  # None: a projected CRS, only scaled
-    scale: float  # metres per unit of a projected CRS
-    label: str = ""
+    label: str  # the working plane, as a PROJ string or the request CRS's name
+    reason: str  # why this plane, for the diagnostics
+    to_lonlat: Transformer | None  # request CRS -> WGS 84 lon/lat; None when it is WGS 84 lon/lat
+    plane: Transformer | None  # WGS 84 lon/lat (degrees) -> AEQD; None when the CRS is used directly
+    scale: float  # metres per unit of a CRS used directly
+    stretch: float  # largest plane distance per ground metre over the data (>= 1)
 
     @property
     def geographic(self) -> bool:
-        return self.transformer is not None
+        return bool(self.crs.is_geographic)
 
-    def name(self) -> str:
-        if self.transformer is None:
-            return self.working.to_string() if self.scale == 1.0 else f"{self.working.to_string()} in metres"
-        return self.label
+    def _ll(self, xy: NDArray[np.float64], inverse: bool = False) -> NDArray[np.float64]:
+        if self.to_lonlat is None:
+            return xy.copy()
+        x, y = self.to_lonlat.transform(xy[:, 0], xy[:, 1], direction="INVERSE" if inverse else "FORWARD")
+        return np.column_stack([x, y])
 
     def forward(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
-        if self.transformer is None:
-            return xy * self.scale if self.scale != 1.0 else xy.copy()
-        x, y = self.transformer.transform(xy[:, 0], xy[:, 1])
+        """Request coordinates to the working plane."""
+        if self.plane is None:
+            return xy * self.scale
+        ll = self._ll(xy)
+        x, y = self.plane.transform(ll[:, 0], ll[:, 1])
         return np.column_stack([x, y])
 
-    def inverse(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
-        if self.transformer is None:
-            return xy / self.scale if self.scale != 1.0 else xy.copy()
-        x, y = self.transformer.transform(xy[:, 0], xy[:, 1], direction="INVERSE")
+    def lonlat(self, pxy: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Working-plane coordinates to WGS 84 lon/lat."""
+        if self.plane is None:
+            return self._ll(pxy / self.scale)
+        x, y = self.plane.transform(pxy[:, 0], pxy[:, 1], direction="INVERSE")
         return np.column_stack([x, y])
+
+    def inverse(self, pxy: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Working-plane coordinates back to the request CRS."""
+        if self.plane is None:
+            return pxy / self.scale
+        return self._ll(self.lonlat(pxy), inverse=True)
+
+    def ground_length(self, pxy: NDArray[np.float64]) -> float:
+        """Geodesic length on WGS 84, in metres, of a polyline given in the working plane."""
+        if len(pxy) < 2:
+            return 0.0
+        ll = self.lonlat(pxy)
+        return float(GEOD.line_length(ll[:, 0], ll[:, 1]))
+
+    def ground_area_perimeter(self, pxy: NDArray[np.float64]) -> tuple[float, float]:
+        """Geodesic area (m^2) and perimeter (m) on WGS 84 of a ring given in the working plane."""
+        ll = self.lonlat(pxy)
+        area, perimeter = GEOD.polygon_area_perimeter(ll[:, 0], ll[:, 1])
+        return abs(float(area)), float(perimeter)
 
 
 def parse_crs(text: object) -> CRS:
     if not isinstance(text, str) or not text.strip():
         raise invalid("/crs", "must be a CRS string such as 'EPSG:4326'")
-    try:
-        crs = CRS.from_user_input(text)
-    except CRSError as e:
-        raise invalid("/crs", f"unknown CRS {text!r}: {e}", "Unknown CRS") from None
+    if len(text) > MAX_CRS_CHARS:
+        raise invalid(
+            "/crs", f"is {len(text)} characters long, above the limit of {MAX_CRS_CHARS}", "Unknown CRS"
+        )
+    crs = _crs(text)
+    if crs is None:
+        raise invalid("/crs", f"unknown CRS {_prefix(text)}", "Unknown CRS")
     if not (crs.is_geographic or crs.is_projected):
-        raise invalid("/crs", f"{text!r} is neither geographic nor projected", "Unsupported CRS")
+        raise invalid("/crs", f"{_prefix(text)} is neither geographic nor projected", "Unsupported CRS")
     return crs
 
 
-MAX_RADIUS_DEG = 90.0  # farthest a coordinate may lie from the AEQD centre
+def _prefix(text: str, n: int = 80) -> str:
+    """A short quotation of client text for a message."""
+    return repr(text if len(text) <= n else text[:n] + "...")
+
+
+@lru_cache(maxsize=32)  # keys are at most MAX_CRS_CHARS long
+def _crs(text: str) -> CRS | None:
+    try:
+        return CRS.from_user_input(text)
+    except CRSError:
+        return None
+
+
+@lru_cache(maxsize=32)
+def _to_wgs84(crs: CRS) -> Transformer | None:
+    """Request CRS to WGS 84 lon/lat, or None when it is WGS 84 lon/lat in degrees already."""
+    if crs.is_geographic and crs.equals(WGS84, ignore_axis_order=True):
+        return None
+    return Transformer.from_crs(crs, WGS84, always_xy=True)
+
+
+@lru_cache(maxsize=32)
+def _proj(crs: CRS) -> Proj | None:
+    try:
+        return Proj(crs)
+    except Exception:  # pragma: no cover - PROJ has no projection object for this CRS
+        return None
+
+
+def _scale_error(crs: CRS, ll: NDArray[np.float64]) -> float:
+    """Largest |scale - 1| of a projected CRS along meridians and parallels over the lon/lat box of ``ll``."""
+    p = _proj(crs)
+    if p is None:
+        return math.inf
+    (x0, y0), (x1, y1) = ll.min(axis=0), ll.max(axis=0)
+    gx, gy = np.meshgrid([x0, (x0 + x1) / 2, x1], [y0, (y0 + y1) / 2, y1])
+    try:
+        f = p.get_factors(gx.ravel(), gy.ravel())
+        err = np.abs(np.r_[np.asarray(f.meridional_scale), np.asarray(f.parallel_scale)] - 1.0)
+    except Exception:  # pragma: no cover - factors undefined here
+        return math.inf
+    return float(np.max(err)) if np.all(np.isfinite(err)) else math.inf
 
 
 def choose(crs: CRS, coords: NDArray[np.float64], where: Callable[[int], str] | None = None) -> Working:
-    """The working CRS for ``coords`` given in ``crs``.
+    """The working plane for ``coords`` given in ``crs``.
 
     Refused with 422 naming the coordinate (``where`` gives its pointer):
-    a projected coordinate far outside the CRS's area of use, and lon/lat
-    data reaching more than 90 degrees from their centre, where a plane
-    working CRS would distort lengths by more than half.
+    a projected coordinate far outside the CRS's area of use, a coordinate
+    that cannot be taken to WGS 84, and data reaching more than 90 degrees
+    from their centre, where no plane keeps lengths.
     """
     where = where or (lambda i: f"/{i}")
     if crs.is_projected:
-        unit = crs.axis_info[0].unit_conversion_factor if crs.axis_info else 1.0
         _check_area_of_use(crs, coords, where)
-        return Working(crs, crs, None, float(unit))
-    # The centre in Greenwich radians, whatever the CRS's angular unit and prime meridian.
-    axis = crs.axis_info[0] if crs.axis_info else None
-    per_unit = axis.unit_conversion_factor if axis is not None else math.pi / 180.0
-    pm = crs.prime_meridian
-    pm_rad = float(pm.longitude) * float(pm.unit_conversion_factor) if pm is not None else 0.0
-    lon, lat = coords[:, 0] * per_unit + pm_rad, coords[:, 1] * per_unit
-    v = np.column_stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)]).mean(axis=0)
+    to_ll = _to_wgs84(crs)
+    ll = coords.copy() if to_ll is None else np.column_stack(to_ll.transform(coords[:, 0], coords[:, 1]))
+    check_finite(ll, where, "coordinate")
+    name = crs.to_string()
+    if crs.is_projected:
+        err = _scale_error(crs, ll)
+        unit = crs.axis_info[0].unit_conversion_factor if crs.axis_info else 1.0
+        if err < DIRECT_SCALE_ERROR:
+            reason = f"{name} is used as it is: its scale error over the data is {err:.1e}, below 1e-6"
+            label = name if unit == 1.0 else f"{name} in metres"
+            stretch = (1 + err) / (1 - err)
+            return Working(crs, label, reason, to_ll, None, float(unit), stretch)
+        why = f"the scale error of {name} over the data is {err:.2g}, above 1e-6"
+    else:
+        why = f"{name} is geographic"
+    lat0, lon0 = _centre(ll, where)
+    label = f"+proj=aeqd +lat_0={lat0:.10f} +lon_0={lon0:.10f} +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+    plane = Transformer.from_pipeline(
+        "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step "
+        + label.replace(" +no_defs", "")
+    )
+    reason = f"{why}: solved in a local azimuthal equidistant plane on WGS 84 centred on the data"
+    w = Working(crs, label, reason, to_ll, plane, 1.0, 1.0)
+    # AEQD keeps radial distances and stretches the others by x / sin x at
+    # x = r / R: the largest stretch over the data bounds every distance in it.
+    p = w.forward(coords) if len(coords) else np.zeros((0, 2))
+    r = float(np.max(np.hypot(p[:, 0], p[:, 1]))) / _R_MIN if len(p) else 0.0
+    stretch = r / math.sin(r) if 1e-9 < r < math.pi else 1.0
+    return Working(crs, label, reason, to_ll, plane, 1.0, stretch)
+
+
+def _centre(ll: NDArray[np.float64], where: Callable[[int], str]) -> tuple[float, float]:
+    """The spherical centroid (lat, lon) of WGS 84 lon/lat points, refusing points over 90 degrees from it."""
+    lon, lat = np.radians(ll[:, 0]), np.radians(ll[:, 1])
+    u = np.column_stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
+    v = u.mean(axis=0)
     norm = float(np.linalg.norm(v))
     if norm < 1e-9:  # points spread evenly over the globe: any centre will do
-        lat0, lon0 = 0.0, 0.0
+        c, lat0, lon0 = np.array([1.0, 0.0, 0.0]), 0.0, 0.0
     else:
-        lat0 = math.degrees(math.asin(max(-1.0, min(1.0, v[2] / norm))))
-        lon0 = math.degrees(math.atan2(v[1], v[0]))
-    c = np.array([math.cos(math.radians(lat0)) * math.cos(math.radians(lon0)),
-                  math.cos(math.radians(lat0)) * math.sin(math.radians(lon0)),
-                  math.sin(math.radians(lat0))])  # fmt: skip
-    cosang = (np.cos(lat) * np.cos(lon)) * c[0] + (np.cos(lat) * np.sin(lon)) * c[1] + np.sin(lat) * c[2]
+        c = v / norm
+        lat0 = math.degrees(math.asin(max(-1.0, min(1.0, float(c[2])))))
+        lon0 = math.degrees(math.atan2(c[1], c[0]))
+    cosang = u @ c
     far = int(np.argmin(cosang))
     if cosang[far] < math.cos(math.radians(MAX_RADIUS_DEG)) - 1e-12:
         ang = math.degrees(math.acos(max(-1.0, min(1.0, float(cosang[far])))))
@@ -112,22 +224,12 @@ def choose(crs: CRS, coords: NDArray[np.float64], where: Callable[[int], str] | 
             "beyond which no plane working CRS keeps lengths",
             "Coordinates cannot be projected",
         )
-    ell = crs.ellipsoid
-    a = ell.semi_major_metre if ell else 6378137.0
-    rf = ell.inverse_flattening if ell and ell.inverse_flattening else 298.257223563
-    label = (
-        f"+proj=aeqd +lat_0={lat0:.10f} +lon_0={lon0:.10f} +x_0=0 +y_0=0 +a={a} +rf={rf} +units=m +no_defs"
-    )
-    working = CRS.from_proj4(label)
-    # Transform in the request CRS's own geographic frame: no datum shift.
-    tr = _to_aeqd(crs, label)
-    return Working(crs, working, tr, 1.0, label)
+    return lat0, lon0
 
 
-@lru_cache(maxsize=64)
-def _use_bounds(wkt: str) -> tuple[str, float, float, float, float] | None:
+@lru_cache(maxsize=32)
+def _use_bounds(crs: CRS) -> tuple[str, float, float, float, float] | None:
     """The area of use of a projected CRS, in its own coordinates (cached per CRS)."""
-    crs = CRS.from_wkt(wkt)
     area = crs.area_of_use
     if area is None or crs.geodetic_crs is None:
         return None
@@ -148,7 +250,7 @@ def _check_area_of_use(crs: CRS, xy: NDArray[np.float64], where: Callable[[int],
     every side: a UTM zone is often used a little beyond its edges, but a
     coordinate millions of kilometres out is an error in the request.
     """
-    bounds = _use_bounds(crs.to_wkt())
+    bounds = _use_bounds(crs)
     if bounds is None or len(xy) == 0:
         return
     name, x0, y0, x1, y1 = bounds
@@ -162,24 +264,6 @@ def _check_area_of_use(crs: CRS, xy: NDArray[np.float64], where: Callable[[int],
             f"({name}: x {x0:.0f} to {x1:.0f}, y {y0:.0f} to {y1:.0f})",
             "Coordinates cannot be projected",
         )
-
-
-def _to_aeqd(crs: CRS, label: str) -> Transformer:
-    """lon/lat in ``crs`` to the AEQD plane ``label``.
-
-    For the usual case (degrees, Greenwich) the transform is written as a PROJ
-    pipeline, which builds about 100 times faster than ``from_crs`` and gives
-    the same numbers; other units or prime meridians go through ``from_crs``.
-    """
-    axis = crs.axis_info[0] if crs.axis_info else None
-    degrees = axis is not None and axis.unit_name == "degree"
-    pm = crs.prime_meridian
-    if degrees and pm is not None and pm.longitude == 0:
-        steps = label.replace(" +no_defs", "")
-        return Transformer.from_pipeline(
-            f"+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step {steps}"
-        )
-    return Transformer.from_crs(crs, CRS.from_proj4(label), always_xy=True)
 
 
 def check_finite(xy: NDArray[np.float64], where: Callable[[int], str], what: str) -> None:

@@ -27,12 +27,19 @@ class TightenOptions(_Options):
     epsilon: float = Field(1e-5, gt=0, lt=1, description="convergence: largest move / obstacle extent")
     schedule: Literal["fast", "paper"] = "fast"
     verify: bool = Field(False, description="compare with the exact shortest homotopic path")
-    densify_m: float | None = Field(None, gt=0, description="spacing of samples on obstacle lines, metres")
+    densify_m: float | None = Field(
+        None, gt=0, description="spacing of samples on obstacle lines and rings, metres in the working plane"
+    )
 
 
 class SmoothOptions(TightenOptions):
     epsilon: float = Field(1e-3, gt=0, lt=1, description="coarser than tighten: stops before taut")
-    clearance_m: float = Field(0.0, ge=0, description="keep the path at least this far from every obstacle")
+    clearance_m: float = Field(
+        0.0,
+        ge=0,
+        description="keep the path at least this many metres on the ground from every obstacle; a route "
+        "passing closer is pushed out to it on its own side, except within this distance of an end point",
+    )
     schedule: Literal["paper"] = "paper"
 
 
@@ -125,10 +132,13 @@ class _Diagnostics(BaseModel):
     converged: bool
     stop_reason: Literal["converged", "max_sweeps", "deadline"]
     processors: ProcessorsOut
-    length_history_m: list[float]
+    length_history_m: list[float] = Field(
+        description="ground length in metres (geodesic on WGS 84) after each sweep; entry 0 is the input"
+    )
     elapsed_ms: dict[str, float] = Field(description="parse, project, solve, serialise and total")
     crs: str
-    working_crs: str
+    working_crs: str = Field(description="the metric plane the request was solved in")
+    working_crs_reason: str = Field(description="why that plane: the request CRS's scale error over the data")
     warnings: list[str]
     snapshots: list[SnapshotOut] | None = Field(None, description="when options.snapshots asks")
 
@@ -146,14 +156,19 @@ class HullDiagnostics(_Diagnostics):
 
 
 class PathProperties(BaseModel):
-    length_m: float = Field(description="length of the returned path in the working CRS")
-    input_length_m: float
+    length_m: float = Field(
+        description="ground length of the returned path in metres: the geodesic length on the WGS 84 "
+        "ellipsoid of the polyline through its vertices, whatever the request's CRS"
+    )
+    input_length_m: float = Field(description="ground length of the request's route, as length_m")
     diagnostics: PathDiagnostics
 
 
 class HullProperties(BaseModel):
-    area_m2: float
-    perimeter_m: float
+    area_m2: float = Field(
+        description="geodesic area of the hull on the WGS 84 ellipsoid, square metres on the ground"
+    )
+    perimeter_m: float = Field(description="geodesic perimeter of the hull on WGS 84, metres on the ground")
     diagnostics: HullDiagnostics
 
 

@@ -12,7 +12,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from ._ground import ground_length
+
 X0, Y0 = 500_000.0, 5_800_000.0  # a UTM 33N position near Berlin
+UTM = "EPSG:32633"
 
 
 def _tighten(client, route, obstacles, **options):
@@ -48,7 +51,10 @@ def test_obstacle_exactly_on_a_processors_triangle_edge(client):
     doc = _ok(_tighten(client, route, [[X0 + 100, Y0]], verify=True))
     props = doc["properties"]
     assert props["diagnostics"]["homotopy_verified"] is True
-    assert props["length_m"] == pytest.approx(200.0, abs=1e-6)
+    # Metres on the ground, not UTM grid metres (which are 0.9996 of them here).
+    assert props["length_m"] == pytest.approx(
+        ground_length([[X0, Y0], [X0 + 100, Y0], [X0 + 200, Y0]], UTM), abs=1e-6
+    )
     ys = np.array(doc["geometry"]["coordinates"])[:, 1]
     assert np.all(ys >= Y0)  # still above the obstacle
 
@@ -77,7 +83,8 @@ def test_all_obstacles_coincident(client):
     route = [[X0, Y0], [X0 + 50, Y0 + 40], [X0 + 100, Y0]]
     obs = np.tile([X0 + 50, Y0 + 10], (1000, 1))
     props = _ok(_tighten(client, route, obs, verify=True))["properties"]
-    assert props["length_m"] == pytest.approx(2 * math.hypot(50, 10), rel=1e-9)
+    taut = [[X0, Y0], [X0 + 50, Y0 + 10], [X0 + 100, Y0]]
+    assert props["length_m"] == pytest.approx(ground_length(taut, UTM), rel=1e-9)
     assert props["diagnostics"]["homotopy_verified"] is True
 
 
@@ -87,7 +94,8 @@ def test_route_start_equals_end_around_an_obstacle(client):
     coords = doc["geometry"]["coordinates"]
     assert coords[0] == coords[-1] == [X0, Y0]
     # Taut, the loop runs out to the obstacle and back.
-    assert doc["properties"]["length_m"] == pytest.approx(120.0, rel=1e-6)
+    taut = [[X0, Y0], [X0 + 60, Y0], [X0, Y0]]
+    assert doc["properties"]["length_m"] == pytest.approx(ground_length(taut, UTM), rel=1e-6)
 
 
 def test_zero_length_route(client):
@@ -105,8 +113,15 @@ def test_obstacles_ten_thousand_kilometres_apart(client):
         "crs": "EPSG:3857",
         "options": {"verify": True},
     }
-    props = _ok(client.post("/v1/tighten", json=body))["properties"]
-    assert props["length_m"] == pytest.approx(2 * math.hypot(9e6, 1e6), rel=1e-9)
+    doc = _ok(client.post("/v1/tighten", json=body))
+    props = doc["properties"]
+    # Exact in the working plane, and the length is that of the returned
+    # vertices on the ground (at this size a segment is a geodesic, not a
+    # straight line on the Mercator map).
+    assert -1e-9 <= props["diagnostics"]["optimality_gap"] <= 1e-9
+    assert props["length_m"] == pytest.approx(
+        ground_length(doc["geometry"]["coordinates"], "EPSG:3857"), rel=1e-9
+    )
     assert props["diagnostics"]["homotopy_verified"] is True
 
 

@@ -94,7 +94,9 @@ def test_route_never_enters_a_building(client):
     line = LineString(r.json()["geometry"]["coordinates"])
     for b in blocks:
         assert not line.relate_pattern(Polygon(b["coordinates"][0]), "T********")
-    assert r.json()["properties"]["diagnostics"]["working_crs"] == "EPSG:32633"
+    # UTM's scale error (4e-4 here) is far above 1e-6: solved on a local AEQD.
+    d = r.json()["properties"]["diagnostics"]
+    assert d["working_crs"].startswith("+proj=aeqd") and "EPSG:32633" in d["working_crs_reason"]
 
 
 def test_v1_info_and_health(client):

@@ -225,7 +225,7 @@ def test_point_features_mixed_with_polygons_keep_their_feature_indices(client):
     # The route runs straight through the polygon, feature 1 of the layer.
     route = {"type": "LineString", "coordinates": [[13.0, 51.99925], [13.01, 51.99925]]}
     doc = _problem(_post(client, {"route": route, "obstacles": layer}), 422)
-    assert doc["detail"].endswith("enters the interior of obstacle polygon 1"), doc["detail"]
+    assert doc["detail"].endswith("enters the interior of obstacle feature 1"), doc["detail"]
 
 
 def test_tiny_densify_spacing_is_refused_before_sampling(client):

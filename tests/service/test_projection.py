@@ -45,8 +45,11 @@ def test_round_trip_keeps_end_points_and_wraps_the_obstacle(client, crs, lonlat)
     o = np.array(to_m.transform(*obs[0]))
     assert min(np.hypot(*(np.array(to_m.transform(*p)) - o)) for p in c[1:-1]) < 1.0
     assert f["properties"]["length_m"] < f["properties"]["input_length_m"]
-    if crs != "EPSG:4326":
-        assert f["properties"]["diagnostics"]["working_crs"] == crs
+    d = f["properties"]["diagnostics"]
+    assert d["working_crs"].startswith(f"+proj=aeqd +lat_0={lonlat[1]:.0f}.") or d["working_crs"].startswith(
+        f"+proj=aeqd +lat_0={lonlat[1] + 1:.0f}."
+    )
+    assert crs in d["working_crs_reason"]
 
 
 def test_feet_crs_reports_metres(client):
@@ -131,13 +134,17 @@ def test_geographic_crs_in_grads_from_paris_is_centred_on_the_data(client):
     r = client.post("/v1/tighten", json=body)
     assert r.status_code == 200, r.text
     props = r.json()["properties"]
-    assert "+lat_0=45.00000" in props["diagnostics"]["working_crs"]
-    assert "+lon_0=2.3462" in props["diagnostics"]["working_crs"]
-    geod = Geod(ellps="clrk80ign")
+    # Centred at the data in WGS 84 degrees: NTF's datum sits a few metres off.
+    wc = props["diagnostics"]["working_crs"]
+    lat0 = float(wc.split("+lat_0=")[1].split()[0])
+    lon0 = float(wc.split("+lon_0=")[1].split()[0])
+    assert lat0 == pytest.approx(45.0, abs=1e-4) and lon0 == pytest.approx(2.3462, abs=1e-3)
+    # Ground metres on WGS 84, from pyproj's own datum shift and geodesic.
     assert CRS("EPSG:4807").ellipsoid.name.startswith("Clarke 1880")
-    lon0 = 2.33722917  # the Paris meridian in degrees east of Greenwich
-    _, _, d = geod.inv(lon0, 45.0, lon0 + 0.018, 45.0)
-    assert props["length_m"] == pytest.approx(d, rel=1e-6)
+    to84 = Transformer.from_crs("EPSG:4807", "EPSG:4326", always_xy=True)
+    (x0, y0), (x1, y1) = (to84.transform(*p) for p in route["coordinates"])
+    _, _, d = Geod(ellps="WGS84").inv(x0, y0, x1, y1)
+    assert props["length_m"] == pytest.approx(d, rel=1e-9)
 
 
 def test_a_point_on_the_far_side_of_the_globe_is_422_naming_it(client):
