@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser
+.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser lock buildah image image-test
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -14,16 +14,14 @@ $(BIN)/python:
 PORT   ?= 8000
 HOST   ?= 0.0.0.0
 
-# The map page's libraries come from the npm registry at build time and are
-# shipped inside the package (service/static/vendor); nothing loads from a CDN.
+# The map page's and the docs' libraries come from the npm registry at build
+# time and are shipped inside the package (service/static/vendor); nothing
+# loads from a CDN.  The image's node stage runs the same script.
 LEAFLET := service/static/vendor/leaflet/leaflet.js
 # Without npm the service still serves the API; the page answers 503 until built.
-$(LEAFLET): package.json package-lock.json
+$(LEAFLET): package.json package-lock.json scripts/vendor-assets.sh
 	@if command -v npm >/dev/null; then \
-	  npm ci --no-audit --no-fund --silent && \
-	  mkdir -p service/static/vendor/leaflet && \
-	  cp -r node_modules/leaflet/dist/leaflet.js node_modules/leaflet/dist/leaflet.css node_modules/leaflet/dist/images node_modules/leaflet/LICENSE service/static/vendor/leaflet/ && \
-	  touch $(LEAFLET); \
+	  npm ci --no-audit --no-fund --omit=peer --silent && sh scripts/vendor-assets.sh && touch $(LEAFLET); \
 	else echo "npm not found: the map page at / answers 503 until 'make static' runs with npm"; fi
 
 static: $(LEAFLET)
@@ -34,8 +32,10 @@ browser:
 	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null)
 
-$(STAMP): pyproject.toml $(LEAFLET) | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
+# Runtime dependencies are held at the versions of requirements.lock, the
+# same the image installs; `make lock` writes it anew from pyproject.toml.
+$(STAMP): pyproject.toml requirements.lock $(LEAFLET) | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[dev,bench]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -51,6 +51,24 @@ format: $(STAMP)
 
 test: lint browser
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest -q
+	$(MAKE) image-test
+
+# The container image, built and started for real.  The official bases cannot
+# be pulled here, so docker/standins.sh makes them from Debian's packages
+# (once: they stay in buildah's storage); the image is built from a clean
+# export of HEAD, and tests/image runs its entry command and checks it over HTTP.
+IMAGE_TAG ?= localhost/ston-service:test
+buildah:
+	@command -v buildah >/dev/null && command -v debootstrap >/dev/null || \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq buildah debootstrap >/dev/null)
+
+image: buildah
+	bash docker/standins.sh
+	ctx=$$(mktemp -d) && git archive HEAD | tar -x -C $$ctx && \
+	  bash docker/build.sh $(IMAGE_TAG) $$ctx; status=$$?; rm -rf $$ctx; exit $$status
+
+image-test: image $(STAMP)
+	STON_IMAGE=$(IMAGE_TAG) $(BIN)/python -m pytest -q -p no:cacheprovider tests/image
 
 # The body-parser fuzz harness, far longer than its bounded run in the suite.
 FUZZ_EXAMPLES ?= 20000
@@ -58,9 +76,16 @@ fuzz: $(STAMP)
 	STON_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest -q tests/service/test_fuzz.py
 
 # Serve on $$PORT.  Runtime dependencies only, so a fresh machine needs no dev tools.
-$(VENV)/.installed: pyproject.toml $(LEAFLET) | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
+$(VENV)/.installed: pyproject.toml requirements.lock $(LEAFLET) | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -c requirements.lock -e .
 	touch $(VENV)/.installed
+
+lock:
+	rm -rf .lock-venv && $(PYTHON) -m venv .lock-venv
+	.lock-venv/bin/python -m pip install --quiet .
+	( echo "# Runtime dependencies of the service, pinned: written by \`make lock\`; the image installs exactly these."; \
+	  .lock-venv/bin/python -m pip freeze --exclude ston ) > requirements.lock
+	rm -rf .lock-venv
 
 serve: $(VENV)/.installed
 	$(BIN)/python -m service --host $(HOST) --port $(PORT)

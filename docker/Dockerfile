@@ -1,26 +1,49 @@
 # The STON route service.  Build from the repository root:
 #   docker build -f docker/Dockerfile -t ston-service .
-FROM python:3.11-slim
+#   buildah bud --format docker -f docker/Dockerfile -t ston-service .
+#
+# Three stages: the page's and the docs' libraries from npm, a virtual
+# environment installed from the committed lock file, and the runtime, which
+# holds neither npm nor a compiler and runs as an unprivileged user.
 
-ENV PYTHONDONTWRITEBYTECODE=1 \
+FROM node:22-slim AS assets
+WORKDIR /src
+COPY package.json package-lock.json ./
+RUN npm ci --no-audit --no-fund --omit=peer
+COPY scripts/vendor-assets.sh scripts/
+RUN sh scripts/vendor-assets.sh node_modules /vendor
+
+FROM python:3.11-slim AS build
+ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+WORKDIR /src
+# Every runtime dependency at the version in the lock file (`make lock`).
+COPY requirements.lock ./
+RUN python -m venv /opt/ston && /opt/ston/bin/pip install --quiet --no-deps -r requirements.lock
+COPY pyproject.toml README.md ./
+COPY ston_core ston_core
+COPY service service
+COPY examples examples
+COPY --from=assets /vendor service/static/vendor
+RUN pip install --quiet hatchling==1.29.0 \
+    && pip wheel --quiet --no-deps --no-build-isolation --wheel-dir /wheels . \
+    && /opt/ston/bin/pip install --quiet --no-deps /wheels/*.whl
+
+FROM python:3.11-slim
+COPY --from=build /opt/ston /opt/ston
+RUN useradd --uid 10001 --no-create-home --shell /usr/sbin/nologin ston
+ENV PATH=/opt/ston/bin:$PATH \
+    PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
-    PIP_NO_CACHE_DIR=1 \
     # One solver thread per worker process: BLAS must not oversubscribe the cores.
     OMP_NUM_THREADS=1 \
     OPENBLAS_NUM_THREADS=1 \
     STON_HOST=0.0.0.0 \
     STON_PORT=8000 \
     STON_WORKERS=2
-
-WORKDIR /app
-COPY pyproject.toml README.md ./
-COPY ston_core ./ston_core
-COPY service ./service
-RUN pip install . && useradd --create-home --uid 10001 ston
-
-USER ston
+WORKDIR /opt/ston
+USER 10001:10001
 EXPOSE 8000
 HEALTHCHECK --interval=15s --timeout=3s --start-period=10s --retries=3 \
     CMD ["python", "-c", "import os, urllib.request; urllib.request.urlopen(f'http://127.0.0.1:{os.environ.get(\"STON_PORT\", \"8000\")}/healthz', timeout=2)"]
-# Workers, host and port come from STON_WORKERS, STON_HOST and STON_PORT.
+# Host, port and workers come from STON_HOST, STON_PORT and STON_WORKERS.
 CMD ["python", "-m", "service"]

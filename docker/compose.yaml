@@ -1,16 +1,24 @@
+# docker compose -f docker/compose.yaml up --build
+# Published on loopback only; put a reverse proxy in front to serve others.
 services:
   ston:
     build:
       context: ..
       dockerfile: docker/Dockerfile
-    image: ston-service:latest
+    image: ston-service:0.1.0
     ports:
-      - "8000:8000"
+      - "127.0.0.1:8000:8000"
     environment:
       STON_WORKERS: "2"
       STON_MAX_IN_FLIGHT: "8"
-      STON_CORS_ORIGINS: '["*"]'
+      # A JSON list of the origins whose pages may call the API, e.g. '["https://maps.example.com"]'.
+      STON_CORS_ORIGINS: "[]"
+    read_only: true
+    tmpfs: [/tmp]
+    cap_drop: [ALL]
+    security_opt: ["no-new-privileges:true"]
     restart: unless-stopped
+    stop_grace_period: 45s
     healthcheck:
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=2)"]
       interval: 15s

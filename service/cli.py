@@ -13,9 +13,11 @@ import json
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
+from . import launcher
 from .settings import Settings
 
 EXIT_INPUT = 2
@@ -122,12 +124,6 @@ def _summary(feature: dict[str, Any]) -> str:
     return f"{head}; {d['sweeps']} sweeps, {d['stop_reason']}, working CRS {d['working_crs'][:40]}"
 
 
-def _serve(args: argparse.Namespace) -> None:
-    import uvicorn
-
-    uvicorn.run("service.main:app", host=args.host, port=args.port, workers=args.workers, access_log=False)
-
-
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="ston",
@@ -135,6 +131,7 @@ def _parser() -> argparse.ArgumentParser:
         epilog="Coordinates are read and written in --crs (default EPSG:4326, lon/lat). "
         "Exit status: 0 done, 2 bad input or arguments.",
     )
+    ap.add_argument("--version", action="version", version=f"%(prog)s {version('ston')}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
@@ -205,10 +202,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--title", help="figure title")
     p.add_argument("--clearance-m", type=float, dest="clearance_m", help="for smooth")
     common(p)
-    v = sub.add_parser("serve", help="run the web service", description="Run the web service with uvicorn.")
-    v.add_argument("--host", default="127.0.0.1")
-    v.add_argument("--port", type=int, default=8000)
-    v.add_argument("--workers", type=int, default=1)
+    v = sub.add_parser(
+        "serve", help="run the web service", description="Run the web service, as `python -m service` does."
+    )
+    launcher.add_arguments(v)
     return ap
 
 
@@ -216,12 +213,17 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "serve":
-            _serve(args)
+            launcher.serve(args.host, args.port, args.workers)
             return 0
         if args.command == "plot":
             from .plot import plot
 
-            plot(args, _run, _read)
+            try:
+                plot(args, _run, _read)
+            except ModuleNotFoundError as e:
+                if e.name is None or not e.name.startswith("matplotlib"):
+                    raise
+                raise CliError("ston plot needs matplotlib: pip install 'ston[cli]'") from None
             return 0
         feature = _run(args)
         _write(feature, args.output)

@@ -13,7 +13,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from . import schemas
 from .observability import RequestContext, configure_logging
 from .problems import install
-from .routes import health, hull, page, paths
+from .routes import docs, health, hull, page, paths
 from .settings import get_settings
 
 
@@ -31,6 +31,8 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
 def create_app() -> FastAPI:
     app = FastAPI(
         lifespan=_lifespan,
+        docs_url=None,  # served from the package's own assets: routes/docs.py
+        redoc_url=None,
         title="STON route service",
         version="1.0.0",
         description="Route tightening, smoothing and convex hulls over GeoJSON, by the STON network.",
@@ -48,6 +50,7 @@ def create_app() -> FastAPI:
     app.add_middleware(RequestContext)
     app.include_router(health.router)
     app.include_router(page.router)
+    app.include_router(docs.router)
     app.mount("/static", page.static_app(), name="static")
     app.mount("/examples", page.examples_app(), name="examples")
     v1 = APIRouter(prefix="/v1")

@@ -1,3 +1,7 @@
+# The STON route service on Kubernetes.  The image name is a placeholder:
+# push the image you built (docker/build.sh or docker build) to your
+# registry and put its name here, e.g. registry.example.com/ston-service:0.1.0.
+# The service keeps no state, so it scales as replicas behind the Service.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -11,25 +15,47 @@ spec:
     metadata:
       labels: {app: ston}
     spec:
-      terminationGracePeriodSeconds: 40
+      # Longer than the longest deadline (STON_MAX_DEADLINE_MS, 30 s) plus
+      # uvicorn's graceful shutdown, so a solve in flight finishes.
+      terminationGracePeriodSeconds: 45
+      automountServiceAccountToken: false
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 10001
+        runAsGroup: 10001
+        seccompProfile: {type: RuntimeDefault}
       containers:
         - name: ston
-          image: ston-service:latest
+          image: REGISTRY/ston-service:0.1.0
+          imagePullPolicy: IfNotPresent
           ports:
-            - containerPort: 8000
+            - {name: http, containerPort: 8000}
           env:
             - {name: STON_WORKERS, value: "2"}
             - {name: STON_MAX_IN_FLIGHT, value: "8"}
+            - {name: STON_CORS_ORIGINS, value: "[]"}
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities: {drop: ["ALL"]}
+          # Measured: about 105 MB per idle worker and a peak near 300 MB for
+          # a request at the body limit (bench/load_test.py --memory-only),
+          # so two workers and the supervisor fit in 1 GiB.
           resources:
             requests: {cpu: "1", memory: 512Mi}
             limits: {cpu: "2", memory: 1Gi}
           readinessProbe:
-            httpGet: {path: /readyz, port: 8000}
+            httpGet: {path: /readyz, port: http}
             periodSeconds: 5
           livenessProbe:
-            httpGet: {path: /healthz, port: 8000}
+            httpGet: {path: /healthz, port: http}
             periodSeconds: 15
             failureThreshold: 3
+          volumeMounts:
+            - {name: tmp, mountPath: /tmp}
+      volumes:
+        - name: tmp
+          emptyDir: {medium: Memory, sizeLimit: 64Mi}
 ---
 apiVersion: v1
 kind: Service
@@ -38,8 +64,16 @@ metadata:
 spec:
   selector: {app: ston}
   ports:
-    - port: 80
-      targetPort: 8000
+    - {port: 80, targetPort: http}
+---
+apiVersion: policy/v1
+kind: PodDisruptionBudget
+metadata:
+  name: ston
+spec:
+  minAvailable: 1
+  selector:
+    matchLabels: {app: ston}
 ---
 apiVersion: autoscaling/v2
 kind: HorizontalPodAutoscaler

@@ -1,5 +1,6 @@
 """The ``ston`` console script on the example files."""
 
+import argparse
 import json
 import subprocess
 import sys
@@ -85,3 +86,30 @@ def test_plot_writes_a_png(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_version_and_plot_without_matplotlib_say_what_to_install(monkeypatch, capsys):
+    from importlib.metadata import version
+
+    from service import cli
+
+    assert ston("--version").stdout.strip() == f"ston {version('ston')}"
+    # As after `make serve`: the runtime install has no matplotlib.
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    assert cli.main(["plot", "hull", str(EX / "hull/points.geojson"), "-o", "x.png"]) == 2
+    err = capsys.readouterr().err
+    assert err == "ston: error: ston plot needs matplotlib: pip install 'ston[cli]'\n"
+
+
+def test_serve_and_python_m_service_share_one_launcher():
+    from service import cli, launcher
+
+    serve = cli._parser().parse_args(["serve"])
+    ap = argparse.ArgumentParser()
+    launcher.add_arguments(ap)
+    module = ap.parse_args([])
+    assert (
+        (serve.host, serve.port, serve.workers)
+        == (module.host, module.port, module.workers)
+        == ("127.0.0.1", 8000, 1)
+    )

@@ -27,6 +27,8 @@ FLAGS = [
     "--no-first-run",
     "--disable-quic",
     "--window-size=1200,800",
+    # No host but this machine resolves: anything fetched from outside fails.
+    "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
 ]
 
 
@@ -99,5 +101,29 @@ def test_load_an_example_tighten_and_play_the_sweeps(browser):
         time.sleep(0.3)
         shot = ARTIFACTS / "map-page.png"
         assert browser.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
+    finally:
+        srv.stop()
+
+
+def _outside(browser, base):
+    """Every resource the page fetched that did not come from the service."""
+    names = browser.execute_script("return performance.getEntriesByType('resource').map(e => e.name)")
+    return [n for n in names if not n.startswith(base)]
+
+
+def test_docs_and_redoc_render_offline(browser):
+    srv = start()
+    try:
+        browser.get(srv.base + "/docs")
+        wait = WebDriverWait(browser, 30)
+        wait.until(lambda b: len(b.find_elements(By.CSS_SELECTOR, ".opblock")) >= 3)
+        paths = {e.text for e in browser.find_elements(By.CSS_SELECTOR, ".opblock-summary-path")}
+        assert {"/v1/tighten", "/v1/smooth", "/v1/hull"} <= paths
+        assert _outside(browser, srv.base) == []
+        ARTIFACTS.mkdir(exist_ok=True)
+        browser.save_screenshot(str(ARTIFACTS / "docs.png"))
+        browser.get(srv.base + "/redoc")
+        wait.until(lambda b: "/v1/tighten" in b.find_element(By.TAG_NAME, "body").text)
+        assert _outside(browser, srv.base) == []
     finally:
         srv.stop()
