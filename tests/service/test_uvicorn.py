@@ -85,5 +85,6 @@ def test_dockerfile_runs_the_entry_command_tested_here():
 
     text = (Path(__file__).resolve().parents[2] / "docker" / "Dockerfile").read_text()
     assert 'CMD ["python", "-m", "service"]' in text
-    assert "USER ston" in text and "HEALTHCHECK" in text and "/healthz" in text
+    # A numeric user, so that Kubernetes can check runAsNonRoot against it.
+    assert "USER 10001" in text and "HEALTHCHECK" in text and "/healthz" in text
     assert "OMP_NUM_THREADS=1" in text and "OPENBLAS_NUM_THREADS=1" in text
