@@ -26,6 +26,7 @@ from ._predicates import in_closed_triangle, orient, orient1
 Move = tuple[NDArray[np.float64], NDArray[np.intp]]
 
 _HALVINGS = 40
+_SCALAR = 24  # below this many points a Python loop of scalar predicates beats numpy's overhead
 
 
 def _in_closed_triangle1(
@@ -134,8 +135,9 @@ def _place(
     return None
 
 
-def _path_len(pts: NDArray[np.float64]) -> float:
-    return float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+def _path_len(*pts: NDArray[np.float64]) -> float:
+    """Length of the polyline through ``pts`` (few points: scalar arithmetic beats numpy here)."""
+    return sum(math.dist(pts[i], pts[i + 1]) for i in range(len(pts) - 1))
 
 
 def replace(
@@ -168,7 +170,7 @@ def replace(
             q = m + delta * nrm
             if orient1(a, c, q) == side and _in_closed_triangle1(a, b, c, q):
                 new = q[None]
-                if _path_len(np.vstack([a, q, c])) <= _path_len(np.vstack([a, b, c])):
+                if _path_len(a, q, c) <= _path_len(a, b, c):
                     return new, np.array([S_ids[mid]], dtype=np.intp)
                 return None
             delta *= 0.5
@@ -182,7 +184,7 @@ def replace(
             return None
         out[j] = q
     old = math.dist(a, b) + math.dist(b, c)
-    if _path_len(np.vstack([a[None], out, c[None]])) > old:
+    if _path_len(a, *out, c) > old:
         return None
     keep = _needed(a, out, c, S)
     return out[keep], S_ids[np.asarray(arc, dtype=np.intp)[keep]]
@@ -208,14 +210,31 @@ def _needed(
     for j in range(n):
         nxt = out[j + 1] if j + 1 < n else c
         q = out[j]
-        k = len(S)
-        hit = in_closed_triangle(
-            np.repeat(prev[None], k, 0), np.repeat(q[None], k, 0), np.repeat(nxt[None], k, 0), S
-        )
-        if hit.any() or (j == n - 1 and not keep):
+        if (j == n - 1 and not keep) or _any_in_triangle(prev, q, nxt, S):
             keep.append(j)
             prev = q
     return np.asarray(keep, dtype=np.intp)
+
+
+def _any_in_triangle(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], S: NDArray[np.float64]
+) -> bool:
+    """Whether any of ``S`` lies in the closed triangle ``(a, b, c)``, as :func:`in_closed_triangle` says."""
+    if len(S) <= _SCALAR:
+        if orient1(a, b, c) != 0:
+            return any(_in_closed_triangle1(a, b, c, p) for p in S)
+        # A flat triangle is the segment spanning its vertices.
+        lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+        return any(
+            orient1(a, b, p) == 0
+            and orient1(b, c, p) == 0
+            and orient1(c, a, p) == 0
+            and bool(np.all((p >= lo) & (p <= hi)))
+            for p in S
+        )
+    k = len(S)
+    hit = in_closed_triangle(np.repeat(a[None], k, 0), np.repeat(b[None], k, 0), np.repeat(c[None], k, 0), S)
+    return bool(hit.any())
 
 
 def pull(

@@ -61,3 +61,19 @@ def test_in_closed_triangle_edges_vertices_and_degenerate():
     k = len(pts2)
     got2 = in_closed_triangle(np.repeat(a2, k, 0), np.repeat(b2, k, 0), np.repeat(c2, k, 0), pts2)
     assert got2.tolist() == [True, False, False]
+
+
+def test_scalar_triangle_test_agrees_with_the_vectorised_one_flat_triangles_included():
+    from ston_core._chain import _any_in_triangle
+
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        a, b = rng.integers(-3, 4, (2, 2)).astype(float)
+        # Flat half the time: c on the line a-b.
+        c = a + rng.integers(-2, 3) * (b - a) if rng.random() < 0.5 else rng.integers(-3, 4, 2).astype(float)
+        S = rng.integers(-3, 4, (int(rng.integers(1, 6)), 2)).astype(float)
+        k = len(S)
+        want = in_closed_triangle(
+            np.repeat(a[None], k, 0), np.repeat(b[None], k, 0), np.repeat(c[None], k, 0), S
+        )
+        assert _any_in_triangle(a, b, c, S) == bool(want.any())
