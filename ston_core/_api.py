@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Iterable
 
 import numpy as np
@@ -12,7 +13,7 @@ from scipy.spatial import cKDTree
 from ._index import ObstacleIndex
 from ._predicates import orient
 from ._results import HullResult, ProcessorCounts, TightenResult
-from ._sweep import Measure, SweepState, run, string_length
+from ._sweep import Limit, Measure, SweepState, limit, run, string_length
 from ._validate import as_points
 from .errors import (
     ClearanceError,
@@ -25,6 +26,7 @@ from .errors import (
 __all__ = ["hull", "smooth", "tighten"]
 
 _SCHEDULES = ("fast", "paper")
+_TRIANGULATE_S = 1.5e-5  # seconds per obstacle to build the exact reference, with room to spare
 _ZERO = np.zeros(2)
 
 
@@ -96,6 +98,7 @@ def _solve(
     standoff: float,
     input_route: NDArray[np.float64],
     measure: Measure | None,
+    stop: Limit | None,
 ) -> TightenResult:
     snaps = frozenset(int(s) for s in snapshots)
     start, end = input_route[0].copy(), input_route[-1].copy()
@@ -124,21 +127,30 @@ def _solve(
         min_k=2,
         origin=_ZERO,
         measure=measure,
+        stop=stop,
     )
     path = state.points.copy()
     path[0], path[-1] = start, end
     length = string_length(path, False, measure)
     exact = gap = None
     verified = None
-    if verify:
-        from .reference import Reference
+    expired = limit(deadline, stop)
+    # The triangulation cannot be interrupted: start verify only when it
+    # should fit before the deadline (about 11 us per obstacle, measured).
+    fits = deadline is None or time.monotonic() + _TRIANGULATE_S * len(index.points) < deadline
+    if verify and fits and (expired is None or not expired()):
+        # Under the same limits as the solve: past them verify is left undone.
+        from .reference import Reference, WalkStopped
 
-        ref = Reference(index.points, input_route)
-        exact_path, exact = ref.shortest(input_route)
-        if measure is not None:  # compare like with like: both paths by the caller's measure
-            exact = string_length(exact_path, False, measure)
-        verified = ref.signature(input_route) == ref.signature(path)
-        gap = (length / exact - 1.0) if exact > 0 else (0.0 if length == 0 else math.inf)
+        try:
+            ref = Reference(index.points, input_route)
+            exact_path, exact = ref.shortest(input_route, expired)
+            if measure is not None:  # compare like with like: both paths by the caller's measure
+                exact = string_length(exact_path, False, measure)
+            verified = ref.signature(input_route, expired) == ref.signature(path, expired)
+            gap = (length / exact - 1.0) if exact > 0 else (0.0 if length == 0 else math.inf)
+        except WalkStopped:
+            exact = gap = verified = None
     return TightenResult(
         path=path,
         length=length,
@@ -172,6 +184,7 @@ def tighten(
     verify: bool = False,
     standoff: float = 1e-10,
     measure: Measure | None = None,
+    stop: Limit | None = None,
 ) -> TightenResult:
     """Shortest path homotopic to ``route`` among point ``obstacles``, by STON.
 
@@ -224,6 +237,11 @@ def tighten(
         ``length_history`` (Euclidean by default), so a caller working in a
         projected plane can report lengths on the ground.  It never steers
         the sweep.
+    stop : callable, optional
+        ``stop() -> bool``, polled with the deadline: when it turns true (the
+        caller no longer wants the answer) the run ends with
+        ``stop_reason == "cancelled"``.  ``verify`` runs under the deadline
+        and ``stop`` too, and past them is left undone (its fields None).
 
     Returns
     -------
@@ -261,6 +279,7 @@ def tighten(
         standoff=standoff,
         input_route=r,
         measure=measure,
+        stop=stop,
     )
 
 
@@ -302,6 +321,7 @@ def smooth(
     verify: bool = False,
     standoff: float = 1e-10,
     measure: Measure | None = None,
+    stop: Limit | None = None,
 ) -> TightenResult:
     """A smooth, shorter path homotopic to ``route`` (sec. 5, fig. 10).
 
@@ -319,7 +339,7 @@ def smooth(
 
     Parameters
     ----------
-    route, obstacles, beta, T, max_sweeps, deadline, snapshots, verify, standoff, measure
+    route, obstacles, beta, T, max_sweeps, deadline, snapshots, verify, standoff, measure, stop
         As in :func:`tighten`.  ``verify`` compares with the exact path among
         the sampled discs when ``clearance > 0``.
     epsilon : float
@@ -379,6 +399,7 @@ def smooth(
         standoff=standoff,
         input_route=r,
         measure=measure,
+        stop=stop,
     )
 
 
@@ -424,6 +445,7 @@ def hull(
     snapshots: Iterable[int] = (),
     band: int = 8,
     measure: Measure | None = None,
+    stop: Limit | None = None,
 ) -> HullResult:
     """Convex hull of ``points`` by STON run as a closed elastic band (fig. 11).
 
@@ -448,6 +470,8 @@ def hull(
     measure : callable, optional
         As in :func:`tighten`, for ``length_history`` (the band's perimeter,
         measured over the band closed by repeating its first point).
+    stop : callable, optional
+        As in :func:`tighten`.
 
     Returns
     -------
@@ -500,6 +524,7 @@ def hull(
         min_k=3,
         origin=_ZERO,
         measure=measure,
+        stop=stop,
     )
     verts = _strictly_convex(u, state.holds)
     return HullResult(

@@ -17,6 +17,7 @@ which is always safe.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +27,7 @@ from ._predicates import in_closed_triangle, orient, orient1
 Move = tuple[NDArray[np.float64], NDArray[np.intp]]
 
 _HALVINGS = 40
+_LONG_ARC = 512  # placements between limit checks on a long arc
 _SCALAR = 24  # below this many points a Python loop of scalar predicates beats numpy's overhead
 
 
@@ -140,6 +142,9 @@ def _path_len(*pts: NDArray[np.float64]) -> float:
     return sum(math.dist(pts[i], pts[i + 1]) for i in range(len(pts) - 1))
 
 
+Count = Callable[[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]], NDArray[np.intp]]
+
+
 def replace(
     a: NDArray[np.float64],
     b: NDArray[np.float64],
@@ -147,8 +152,16 @@ def replace(
     S: NDArray[np.float64],
     S_ids: NDArray[np.intp],
     standoff: float,
+    count: Count | None = None,
+    expired: Callable[[], bool] | None = None,
 ) -> Move | None:
-    """Processors replacing ``b`` around the obstacles ``S``, or None to keep ``b``."""
+    """Processors replacing ``b`` around the obstacles ``S``, or None to keep ``b``.
+
+    ``count(A, B, C)`` gives how many obstacles lie in each closed triangle
+    (an index query); without it the triangles are tested against ``S``.
+    ``expired()`` is polled while a long arc is placed: when it turns true
+    the move is given up and ``b`` stays, which is always safe.
+    """
     side = orient1(a, c, b)
     if side == 0:
         # a, b and c collinear: by the invariant no obstacle touches a-b-c, so
@@ -179,6 +192,8 @@ def replace(
     chain = np.vstack([a[None], verts, c[None]])
     out = np.empty_like(verts)
     for j in range(len(arc)):
+        if expired is not None and j % _LONG_ARC == _LONG_ARC - 1 and expired():
+            return None
         q = _place(chain[j + 1], chain[j], chain[j + 2], side, standoff, a, b, c)
         if q is None:
             return None
@@ -186,13 +201,20 @@ def replace(
     old = math.dist(a, b) + math.dist(b, c)
     if _path_len(a, *out, c) > old:
         return None
-    keep = _needed(a, out, c, S)
+    keep = _needed(a, out, c, S, count, expired)
+    if keep is None:
+        return None
     return out[keep], S_ids[np.asarray(arc, dtype=np.intp)[keep]]
 
 
 def _needed(
-    a: NDArray[np.float64], out: NDArray[np.float64], c: NDArray[np.float64], S: NDArray[np.float64]
-) -> NDArray[np.intp]:
+    a: NDArray[np.float64],
+    out: NDArray[np.float64],
+    c: NDArray[np.float64],
+    S: NDArray[np.float64],
+    count: Count | None = None,
+    expired: Callable[[], bool] | None = None,
+) -> NDArray[np.intp] | None:
     """Indices of the placed processors the new string needs.
 
     At a hull vertex that is barely convex, the placed processor can land on
@@ -203,14 +225,33 @@ def _needed(
     only ``S`` can be in it, and an empty one is swept by no obstacle: the
     homotopy class is kept and the string only gets shorter.  At least one
     processor stays.
+
+    All triangles are first counted at once, as if every processor stayed;
+    usually they do, and a long arc (the hull of a circle of points) costs
+    one index query, not one scan of ``S`` per processor.
     """
+    n = len(out)
+    if count is not None and len(S) > _SCALAR:
+        prev_all = np.vstack([a[None], out[:-1]])
+        next_all = np.vstack([out[1:], c[None]])
+        full = True
+        for lo in range(0, n, _LONG_ARC):  # in chunks, with the limit between them
+            if lo and expired is not None and expired():
+                return None
+            hi = lo + _LONG_ARC
+            full &= bool(np.all(count(prev_all[lo:hi], out[lo:hi], next_all[lo:hi]) > 0))
+        if full:
+            return np.arange(n, dtype=np.intp)
     keep: list[int] = []
     prev = a
-    n = len(out)
     for j in range(n):
         nxt = out[j + 1] if j + 1 < n else c
         q = out[j]
-        if (j == n - 1 and not keep) or _any_in_triangle(prev, q, nxt, S):
+        if count is not None and len(S) > _SCALAR:
+            holds = bool(count(prev[None], q[None], nxt[None])[0] > 0)
+        else:
+            holds = _any_in_triangle(prev, q, nxt, S)
+        if (j == n - 1 and not keep) or holds:
             keep.append(j)
             prev = q
     return np.asarray(keep, dtype=np.intp)

@@ -34,7 +34,7 @@ class TightenResult:
         Completed sweeps.
     converged : bool
         Whether the convergence test held (``stop_reason == "converged"``).
-    stop_reason : {"converged", "max_sweeps", "deadline"}
+    stop_reason : {"converged", "max_sweeps", "deadline", "cancelled"}
     processors : ProcessorCounts
     length_history : ndarray
         Length after each sweep; entry 0 is the initial string.
@@ -47,7 +47,8 @@ class TightenResult:
     exact_length, optimality_gap, homotopy_verified
         Filled when ``verify=True`` from :mod:`ston_core.reference`;
         ``optimality_gap = length / exact_length - 1``, both lengths by the
-        run's ``measure`` when one was given.
+        run's ``measure`` when one was given; None when the run's limits
+        struck before verify finished.
     """
 
     path: NDArray[np.float64]

@@ -13,6 +13,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,6 +80,37 @@ def _pick(todo: NDArray[np.bool_], closed: bool) -> NDArray[np.intp]:
     return sel
 
 
+class Pass(NamedTuple):
+    """What one pass over non-adjacent processors did."""
+
+    moved: float  # the largest move
+    created: int  # processors that saw an empty triangle
+    selected: int  # processors that saw obstacles and moved
+    inserted: int
+    deleted: int
+    counts: NDArray[np.intp] | None  # per old processor, how many it became; None when none changed
+    cut: bool  # the limit struck before every processor of the pass was looked at
+
+
+Limit = Callable[[], bool]
+_CHECK_EVERY = 16  # processors between limit checks inside a pass
+
+
+def limit(deadline: float | None, stop: Limit | None) -> Limit | None:
+    """One check for a :func:`time.monotonic` deadline and a caller's ``stop()``."""
+    if deadline is None and stop is None:
+        return None
+
+    def expired() -> bool:
+        return (deadline is not None and time.monotonic() >= deadline) or (stop is not None and stop())
+
+    return expired
+
+
+def _why(stop: Limit | None) -> str:
+    return "cancelled" if stop is not None and stop() else "deadline"
+
+
 def _half_sweep(
     state: SweepState,
     cand: NDArray[np.intp],
@@ -88,12 +120,13 @@ def _half_sweep(
     alpha: float,
     standoff: float,
     min_k: int,
-) -> tuple[float, int, int, int, int, NDArray[np.intp] | None]:
+    expired: Limit | None = None,
+) -> Pass:
     """Update processors ``cand``.
 
-    Returns (max move, created, selected, inserted, deleted, counts), where
-    ``counts`` says how many processors each old one became (0 deleted, 1
-    kept, more replaced), or None when the string kept its processors.
+    ``expired`` is polled every few processors of the per-processor loop;
+    when it says so the pass stops there, applying the moves made so far
+    (each is valid on its own, as the processors are non-adjacent).
     """
     P, H = state.points, state.holds
     k = len(P)
@@ -144,15 +177,23 @@ def _half_sweep(
         new_H[mid_idx] = -1
     inserts: dict[int, _chain.Move] = {}
     pts = index.points
+
+    def count(A: NDArray[np.float64], B: NDArray[np.float64], C: NDArray[np.float64]) -> NDArray[np.intp]:
+        return np.bincount(index.query_triangles(A, B, C)[0], minlength=len(A))
+
     selected = 0
-    for j in np.nonzero(~empty)[0]:
+    cut = False
+    for n_done, j in enumerate(np.nonzero(~empty)[0]):
+        if expired is not None and n_done % _CHECK_EVERY == _CHECK_EVERY - 1 and expired():
+            cut = True
+            break
         m = int(cand[j])
         ids = obs[starts[j] : starts[j + 1]]
         S = pts[ids]
         if not fast and len(ids) == 1:
             mv = _chain.pull(a[j], b[j], c[j], S[0], int(ids[0]), alpha, standoff)
         else:
-            mv = _chain.replace(a[j], b[j], c[j], S, ids, standoff)
+            mv = _chain.replace(a[j], b[j], c[j], S, ids, standoff, count, expired)
         if mv is None:
             continue
         selected += 1
@@ -179,9 +220,9 @@ def _half_sweep(
             out_P[o : o + len(q)] = q
             out_H[o : o + len(q)] = hq
         state.points, state.holds = out_P, out_H
-        return moved, created, selected, inserted, deletions, keep_count
+        return Pass(moved, created, selected, inserted, deletions, keep_count, cut)
     state.points, state.holds = new_P, new_H
-    return moved, created, selected, inserted, deletions, None
+    return Pass(moved, created, selected, inserted, deletions, None, cut)
 
 
 def run(
@@ -200,18 +241,23 @@ def run(
     min_k: int,
     origin: NDArray[np.float64],
     measure: Measure | None = None,
+    stop: Limit | None = None,
 ) -> SweepState:
     """Sweep until the largest move is below ``move_tol`` or a limit is hit.
 
     ``measure`` gives the lengths recorded in ``length_history`` (Euclidean
-    when None); it never steers the sweep."""
+    when None); it never steers the sweep.  The deadline, and ``stop()``
+    (the caller no longer wants the answer), are checked before every pass
+    and every few processors within one; ``stop`` ends the run with
+    ``stop_reason == "cancelled"``."""
     fast = schedule == "fast"
+    expired = limit(deadline, stop)
     state.length_history.append(string_length(state.points, state.closed, measure))
     if 0 in snapshots:
         state.snapshots[0] = state.points + origin
     while state.sweeps < max_sweeps:
-        if deadline is not None and time.monotonic() >= deadline:
-            state.stop_reason = "deadline"
+        if expired is not None and expired():
+            state.stop_reason = _why(stop)
             return state
         t = state.sweeps
         alpha = min(1.0, beta * (1.0 + t / T))
@@ -231,13 +277,14 @@ def run(
         passes = 0
         cut_short = False
         while todo.any():
-            if deadline is not None and passes and time.monotonic() >= deadline:
+            if expired is not None and passes and expired():
                 cut_short = True
                 break
             cand = _pick(todo, state.closed)
-            mv, cr, se, ins, de, counts = _half_sweep(
-                state, cand, index, fast=fast, alpha=alpha, standoff=standoff, min_k=min_k
+            mv, cr, se, ins, de, counts, cut = _half_sweep(
+                state, cand, index, fast=fast, alpha=alpha, standoff=standoff, min_k=min_k, expired=expired
             )
+            cut_short |= cut
             passes += 1
             todo[cand] = False
             if counts is not None:
@@ -250,6 +297,8 @@ def run(
             state.inserted += ins
             state.deleted += de
             changed |= bool(ins or de)
+            if cut:
+                break
         state.sweeps += 1
         state.length_history.append(string_length(state.points, state.closed, measure))
         if callback is not None:
@@ -261,7 +310,7 @@ def run(
         if cut_short:
             # Processors not reached this sweep did not move because they were
             # never looked at; a partial sweep says nothing about eq. 6.
-            state.stop_reason = "deadline"
+            state.stop_reason = _why(stop)
             return state
         if not changed and moved < move_tol:
             state.stop_reason = "converged"

@@ -27,6 +27,7 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -36,7 +37,14 @@ from ._predicates import orient, orient1
 from ._validate import as_points
 from .errors import ReferenceError_, RouteTouchesObstacleError
 
-__all__ = ["Reference", "homotopy_signature", "shortest_homotopic_path"]
+__all__ = ["Reference", "WalkStopped", "homotopy_signature", "shortest_homotopic_path"]
+
+
+class WalkStopped(RuntimeError):
+    """The walk through the triangulation was stopped by its caller's limit."""
+
+
+_CHECK_STEPS = 256  # triangles walked between limit checks
 
 
 class Reference:
@@ -111,11 +119,14 @@ class Reference:
         u, v, w = self.vertices[self.simplices[t]]
         return orient1(u, v, p) >= 0 and orient1(v, w, p) >= 0 and orient1(w, u, p) >= 0
 
-    def crossings(self, route: ArrayLike) -> tuple[int, list[tuple[int, int, int]]]:
+    def crossings(
+        self, route: ArrayLike, expired: Callable[[], bool] | None = None
+    ) -> tuple[int, list[tuple[int, int, int]]]:
         """The start triangle and the reduced crossing sequence of ``route``.
 
         Each crossing is ``(edge_u, edge_v, triangle_entered)`` with
-        ``edge_u < edge_v`` vertex indices.
+        ``edge_u < edge_v`` vertex indices.  ``expired()`` is polled as the
+        walk goes; when it is true the walk raises :class:`WalkStopped`.
         """
         r = as_points(route, "route", min_points=1)
         t0 = self._locate(r[0])
@@ -129,6 +140,8 @@ class Reference:
             steps = 0
             while not self._contains(t, q):
                 steps += 1
+                if expired is not None and steps % _CHECK_STEPS == 0 and expired():
+                    raise WalkStopped("stopped by the caller's limit")
                 if steps > 4 * len(self.simplices) + 16:
                     raise ReferenceError_("walk did not terminate")
                 tri = self.simplices[t]
@@ -173,17 +186,21 @@ class Reference:
         else:
             stack.append(key)
 
-    def signature(self, route: ArrayLike) -> tuple[int, tuple[tuple[int, int], ...]]:
+    def signature(
+        self, route: ArrayLike, expired: Callable[[], bool] | None = None
+    ) -> tuple[int, tuple[tuple[int, int], ...]]:
         """Hashable homotopy invariant of ``route`` (start triangle, reduced edges)."""
-        t0, seq = self.crossings(route)
+        t0, seq = self.crossings(route, expired)
         return t0, tuple((u, v) for u, v, _ in seq)
 
     # -- funnel ------------------------------------------------------------
-    def shortest(self, route: ArrayLike) -> tuple[NDArray[np.float64], float]:
+    def shortest(
+        self, route: ArrayLike, expired: Callable[[], bool] | None = None
+    ) -> tuple[NDArray[np.float64], float]:
         """The shortest path homotopic to ``route`` and its length."""
         r = as_points(route, "route", min_points=2)
         start, end = r[0], r[-1]
-        t0, seq = self.crossings(r)
+        t0, seq = self.crossings(r, expired)
         V = self.vertices
         portals: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = [(start, start)]
         t = t0

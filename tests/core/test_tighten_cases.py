@@ -375,7 +375,10 @@ def test_a_sweep_cut_short_by_the_deadline_is_never_called_converged(monkeypatch
     ticks = _Ticks()
     monkeypatch.setattr("ston_core._sweep.time.monotonic", ticks)
     claimed = stopped = 0
-    for n in range(1, 3 * full.sweeps + 12):
+    n = 0
+    while claimed < 5:  # every cut point up to the converged run, then a few more
+        n += 1
+        assert n < 10_000
         ticks.t = 0.0
         r = tighten(route, obs, deadline=float(n))
         if r.converged:
@@ -386,7 +389,7 @@ def test_a_sweep_cut_short_by_the_deadline_is_never_called_converged(monkeypatch
             stopped += 1
             assert r.stop_reason == "deadline"
             assert r.length >= exact * (1 - 1e-12)
-    assert claimed and stopped  # both outcomes were reached
+    assert stopped >= full.sweeps  # the deadline fell at many points, within passes too
 
 
 def test_measure_gives_the_reported_lengths_and_never_steers():
