@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import AsyncIterator
 from typing import Any
 
 import orjson
-from starlette.requests import Request
+from starlette.requests import ClientDisconnect, Request
 
 from .problems import Problem
 
@@ -28,12 +29,20 @@ async def read_limited(request: Request, limit: int) -> bytes:
             raise _too_large(limit)
     chunks: list[bytes] = []
     size = 0
-    async for chunk in request.stream():
+    async for chunk in _stream(request):
         size += len(chunk)
         if size > limit:
             raise _too_large(limit)
         chunks.append(chunk)
     return b"".join(chunks)
+
+
+async def _stream(request: Request) -> AsyncIterator[bytes]:
+    try:
+        async for chunk in request.stream():
+            yield chunk
+    except ClientDisconnect:
+        raise Problem(499, "Client closed request", "the client closed the connection mid-body") from None
 
 
 def _too_large(limit: int) -> Problem:
@@ -50,7 +59,11 @@ def parse_json(raw: bytes) -> Any:
     try:
         return orjson.loads(raw)
     except orjson.JSONDecodeError as e:
-        pointer = _locate_non_finite(raw)
+        # Only a number where orjson stopped is worth a second, slower parse
+        # to find its pointer; anything else (a lone surrogate, say) is a 400.
+        text = raw.decode("utf-8", "replace")  # orjson's position counts characters, not bytes
+        at = text[e.pos : e.pos + 1] if 0 <= e.pos < len(text) else ""
+        pointer = _locate_non_finite(raw) if at and at in "NI-+0123456789." else None
         if pointer is not None:
             msg = "NaN, Infinity and numbers beyond the range of a double are not valid JSON numbers"
             raise Problem(

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .problems import Problem, invalid
+from .problems import Problem, invalid, quote
 
 _NUM = (int, float)
 _ID = (str, int, float)  # RFC 7946 3.2: a feature's id is a string or a number
@@ -77,7 +77,7 @@ class Layer:
         """The feature as a message names it: its index, and its ``id`` when it has one."""
         name = f"obstacle feature {fid}"
         if fid in self.ids:
-            name += f" (id {self.ids[fid]!r})"
+            name += f" (id {quote(self.ids[fid])})"
         return name
 
     def add(self, kind: str, fid: int, arr: NDArray[np.float64], ptr: str) -> NDArray[np.float64]:
@@ -160,7 +160,9 @@ def _geometry(g: Any, ptr: str, fid: int, layer: Layer, allowed: tuple[str, ...]
             _geometry(sub, f"{ptr}/geometries/{i}", fid, layer, allowed)
         return
     if t not in GEOMETRY_TYPES:
-        raise invalid(f"{ptr}/type", f"unsupported geometry type {t!r}; expected one of {', '.join(allowed)}")
+        raise invalid(
+            f"{ptr}/type", f"unsupported geometry type {quote(t)}; expected one of {', '.join(allowed)}"
+        )
     if t not in allowed:
         raise invalid(f"{ptr}/type", f"geometry type {t} is not allowed here")
     c = g.get("coordinates")
@@ -277,7 +279,7 @@ def route(obj: Any, ptr: str = "/route") -> Source:
         obj, ptr = g, gp
     t = obj.get("type")
     if t not in ("LineString", "MultiLineString"):
-        raise invalid(f"{ptr}/type", f"the route must be a LineString, got {t!r}")
+        raise invalid(f"{ptr}/type", f"the route must be a LineString, got {quote(t)}")
     cp = f"{ptr}/coordinates"
     c = obj.get("coordinates")
     if not isinstance(c, list):

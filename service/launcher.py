@@ -21,15 +21,37 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     )
 
 
+def _connection_cap(wanted: int) -> int:
+    """Raise the open-file limit as far as allowed and keep the connection cap
+    below it, so that running out of descriptors never stops /healthz."""
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if hard == resource.RLIM_INFINITY or hard > soft:
+        target = 65536 if hard == resource.RLIM_INFINITY else hard
+        try:
+            resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
+            soft = target
+        except (ValueError, OSError):  # pragma: no cover - not allowed here: keep the soft limit
+            pass
+    return max(1, min(wanted, soft - 64))
+
+
 def serve(host: str, port: int, workers: int) -> None:
     import uvicorn
 
+    s = get_settings()
     uvicorn.run(
         "service.main:app",
         host=host,
         port=port,
         workers=workers,
-        limit_max_requests=get_settings().limit_max_requests,
+        http="service.protocol:GuardedH11Protocol",
+        limit_concurrency=_connection_cap(s.max_connections),
+        timeout_keep_alive=s.keep_alive_s,
+        limit_max_requests=s.limit_max_requests,
+        # Workers that recycle at the same moment leave nobody to answer.
+        limit_max_requests_jitter=max(1, s.limit_max_requests // 5) if s.limit_max_requests else 0,
         timeout_graceful_shutdown=30,
         proxy_headers=True,
         access_log=False,  # the service writes its own JSON access line

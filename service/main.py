@@ -14,7 +14,7 @@ from . import schemas
 from .observability import RequestContext, configure_logging
 from .problems import install
 from .routes import docs, health, hull, page, paths
-from .settings import get_settings
+from .settings import Settings, get_settings
 
 
 @asynccontextmanager
@@ -28,23 +28,29 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     yield
 
 
-def create_app() -> FastAPI:
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
     app = FastAPI(
         lifespan=_lifespan,
+        # A redirect to the slash-less path would be built from the Host header.
+        redirect_slashes=False,
         docs_url=None,  # served from the package's own assets: routes/docs.py
         redoc_url=None,
         title="STON route service",
         version="1.0.0",
         description="Route tightening, smoothing and convex hulls over GeoJSON, by the STON network.",
     )
+    app.state.settings = settings
     install(app)
-    app.add_middleware(
-        CORSMiddleware,
-        allow_origins=get_settings().cors_origins,
-        allow_methods=["GET", "POST", "OPTIONS"],
-        allow_headers=["*"],
-        expose_headers=["X-Request-ID", "Retry-After"],
-    )
+    if settings.cors_origins:
+        # Only the configured origins, and only the headers the API reads.
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["GET", "POST"],
+            allow_headers=["Content-Type", "X-Request-ID"],
+            expose_headers=["X-Request-ID", "Retry-After", "Server-Timing"],
+        )
     configure_logging()
     # Outermost, so the ID and the log line cover CORS and error answers too.
     app.add_middleware(RequestContext)

@@ -67,11 +67,53 @@ class Obstacles:
         return out
 
 
+# Repair (GEOS make_valid) grows much faster than the crossings it must
+# node: a 301-point star with 45k crossings takes 1.5 s, a 1001-point one
+# 33 s.  A polygon is repaired only within these bounds; a real footprint
+# that is invalid crosses itself a few times.
+MAX_REPAIR_VERTICES = 10_000
+MAX_REPAIR_CROSSINGS = 1000
+
+
+def _crossings(poly: Polygon, stop_at: int) -> int:
+    """How many pairs of ring edges cross, counting no further than ``stop_at``."""
+    rings = [poly.exterior, *poly.interiors]
+    pts = [shapely.get_coordinates(r) for r in rings]
+    segs = np.concatenate([shapely.linestrings(np.stack([p[:-1], p[1:]], axis=1)) for p in pts])
+    tree = STRtree(segs)
+    found = 0
+    for start in range(0, len(segs), 64):  # in chunks, so a star stops early
+        found += len(tree.query(segs[start : start + 64], predicate="crosses")[0])
+        if found // 2 > stop_at:
+            break
+    return found // 2
+
+
+def _repair_bound(layer: geo.Layer, fid: int, poly: Polygon) -> None:
+    n = len(shapely.get_coordinates(poly))
+    if n > MAX_REPAIR_VERTICES:
+        raise invalid(
+            layer.pointer(fid),
+            f"{layer.describe(fid)} is an invalid polygon of {n} vertices; the service repairs invalid "
+            f"polygons of at most {MAX_REPAIR_VERTICES}: repair it before sending",
+            "Polygon too complex to repair",
+        )
+    k = _crossings(poly, MAX_REPAIR_CROSSINGS)
+    if k > MAX_REPAIR_CROSSINGS:
+        raise invalid(
+            layer.pointer(fid),
+            f"{layer.describe(fid)} crosses itself more than {MAX_REPAIR_CROSSINGS} times; the service "
+            "repairs polygons with fewer self-intersections: repair it before sending",
+            "Polygon too complex to repair",
+        )
+
+
 def features(layer: geo.Layer, work: Work) -> tuple[list[tuple[int, Any]], list[str]]:
     """The layer's lines and polygons as shapely geometries in the working plane.
 
-    Invalid polygons are repaired with ``make_valid`` and a warning.  A ring
-    that has collapsed (A, A, B, A) is repaired into the line it really is.
+    Invalid polygons are repaired with ``make_valid`` and a warning, within
+    the bounds above.  A ring that has collapsed (A, A, B, A) is repaired
+    into the line it really is.
     """
     shapes: list[tuple[int, Any]] = []
     warnings: list[str] = []
@@ -82,6 +124,7 @@ def features(layer: geo.Layer, work: Work) -> tuple[list[tuple[int, Any]], list[
         poly: Any = Polygon(ws[0], ws[1:])
         if not poly.is_valid:
             reason = shapely.is_valid_reason(poly)
+            _repair_bound(layer, fid, poly)
             poly = shapely.make_valid(poly, method="structure")
             warnings.append(f"{layer.describe(fid)} was an invalid polygon ({reason}) and was repaired")
         shapes.extend((fid, part) for part in shapely.get_parts(poly) if not part.is_empty)
@@ -166,10 +209,22 @@ def sample(
 
 
 def grow(
-    layer: geo.Layer, work: Work, shapes: list[tuple[int, Any]], clearance: float
+    layer: geo.Layer, work: Work, shapes: list[tuple[int, Any]], clearance: float, spacing: float, limit: int
 ) -> list[tuple[int, Any]]:
-    """Every feature, points included, grown by ``clearance`` (working-plane metres)."""
+    """Every feature, points included, grown by ``clearance`` (working-plane metres).
+
+    Refused with 422 before growing anything when the grown shapes, sampled
+    at ``spacing``, would make more than ``limit`` obstacle points: a disc
+    per point feature multiplies them by about 33.
+    """
     radius = clearance * CHORD
+    per_disc = 4 * QUAD_SEGS + 1 + 2 * math.pi * radius / spacing
+    n = sum(len(a) for _, a in layer.points) * per_disc
+    for _, shape in shapes:
+        lines = _polylines(shape)
+        n += _count(lines, spacing) + per_disc + sum(len(w) for w in lines) * QUAD_SEGS
+    if n > limit:
+        raise _too_many(n, spacing, limit, grown=True)
     grown: list[tuple[int, Any]] = []
     for fids, a in layer.points:
         discs = shapely.buffer(shapely.points(work[id(a)]), radius, quad_segs=QUAD_SEGS)

@@ -202,7 +202,7 @@ def _solver_obstacles(
             [],
         )
     r = clearance_m * w.stretch
-    grown = obstacles.grow(layer, work, shapes, r)
+    grown = obstacles.grow(layer, work, shapes, r, spacing, limit)
     grown, warnings = clearance.open_ends(grown, route_w, r, layer.describe)
     plain = clearance.originals(layer, work, shapes)
     geoms = dict(plain)
@@ -219,10 +219,21 @@ def _solver_obstacles(
     return obstacles.sample_grown(grown, spacing, limit), pushed, warnings
 
 
+Stop = Callable[[], bool]
+CANCELLED = Problem(499, "Client closed request", "the client closed the connection before the answer")
+
+
 def paths(
-    doc: Any, mode: str, settings: Settings, clock: Clock, progress: Progress | None = None
+    doc: Any,
+    mode: str,
+    settings: Settings,
+    clock: Clock,
+    progress: Progress | None = None,
+    *,
+    stop: Stop | None = None,
 ) -> dict[str, Any]:
-    """``POST /v1/tighten`` and ``/v1/smooth``; ``progress(sweep, length_m)`` follows the solve."""
+    """``POST /v1/tighten`` and ``/v1/smooth``; ``progress(sweep, length_m)`` follows the solve,
+    and ``stop()`` turning true (the client hung up) ends it."""
     body = _body(doc, ("route", "obstacles"))
     opts = _options(SmoothOptions if mode == "smooth" else TightenOptions, body.get("options"))
     route = geo.route(body["route"])
@@ -231,6 +242,15 @@ def paths(
         raise invalid(
             route.pointer(0).rsplit("/", 1)[0],
             f"{len(route_xy)} route vertices is above the limit of {settings.max_route_vertices}",
+        )
+    if len(opts.snapshots) * len(route_xy) > settings.max_snapshot_vertices:
+        fit = max(0, settings.max_snapshot_vertices // len(route_xy))
+        raise invalid(
+            "/options/snapshots",
+            f"{len(opts.snapshots)} snapshots of a {len(route_xy)}-vertex route would be "
+            f"{len(opts.snapshots) * len(route_xy)} vertices, above the limit of "
+            f"{settings.max_snapshot_vertices}; ask for at most {fit}",
+            "Response too large",
         )
     layer = geo.layer(body["obstacles"], "/obstacles")
     nv = layer.vertex_count()
@@ -266,6 +286,7 @@ def paths(
         "verify": opts.verify,
         "callback": progress,
         "measure": w.ground_length,
+        "stop": stop,
     }
     for attempt in range(4):
         index = ston_core.ObstacleIndex(obs.points)
@@ -281,6 +302,8 @@ def paths(
             raise _route_touches(w, layer, obs, e.obstacle_index, e.segment_index) from None
         except StonError as e:
             raise from_core(e, "/obstacles") from None
+        if res.stop_reason == "cancelled":
+            raise CANCELLED
         hit2 = obstacles.violation(LineString(res.path), obs, ends=False) if len(res.path) > 1 else None
         if hit2 is None:
             break
@@ -300,6 +323,11 @@ def paths(
         )
     if res.stop_reason == "deadline":
         warnings.append(f"stopped at the deadline of {deadline_ms} ms before converging")
+    if opts.verify and res.homotopy_verified is None:
+        warnings.append(
+            f"verify did not finish within the deadline of {deadline_ms} ms: "
+            "homotopy_verified and optimality_gap are unknown"
+        )
     clock.lap("solve")
     out_xy = output.back(w, res.path, route_w, route_xy)
     diagnostics: dict[str, Any] = {
@@ -325,9 +353,18 @@ def paths(
         diagnostics["optimality_gap"] = gap if gap is not None and math.isfinite(gap) else None
         diagnostics["homotopy_verified"] = res.homotopy_verified
     if opts.snapshots:
+        snaps = sorted(res.snapshots.items())
+        total = sum(len(p) for _, p in snaps)
+        if total > settings.max_snapshot_vertices:
+            # Processors inserted during the run made them larger than asked:
+            # keep evenly spaced ones and the last.
+            step = math.ceil(total / settings.max_snapshot_vertices)
+            snaps = snaps[::-1][::step][::-1]
+            warnings.append(
+                f"snapshots thinned to every {step}th of those asked, to stay under the size limit"
+            )
         diagnostics["snapshots"] = [
-            {"sweep": s, "coordinates": output.back(w, p, route_w, route_xy).tolist()}
-            for s, p in sorted(res.snapshots.items())
+            {"sweep": s, "coordinates": output.back(w, p, route_w, route_xy).tolist()} for s, p in snaps
         ]
     return {
         "type": "Feature",
@@ -340,8 +377,10 @@ def paths(
     }
 
 
-def hull(doc: Any, settings: Settings, clock: Clock, progress: Progress | None = None) -> dict[str, Any]:
-    """``POST /v1/hull``; ``progress(sweep, perimeter_m)`` follows the solve."""
+def hull(
+    doc: Any, settings: Settings, clock: Clock, progress: Progress | None = None, *, stop: Stop | None = None
+) -> dict[str, Any]:
+    """``POST /v1/hull``; ``progress(sweep, perimeter_m)`` follows the solve, ``stop()`` ends it."""
     body = _body(doc, ("points",))
     opts = _options(HullOptions, body.get("options"))
     layer = geo.layer(body["points"], "/points")
@@ -374,9 +413,12 @@ def hull(doc: Any, settings: Settings, clock: Clock, progress: Progress | None =
             snapshots=opts.snapshots,
             callback=progress,
             measure=w.ground_length,
+            stop=stop,
         )
     except StonError as e:
         raise from_core(e, "/points") from None
+    if h.stop_reason == "cancelled":
+        raise CANCELLED
     clock.lap("solve")
     warnings: list[str] = []
     if h.converged or (len(h.vertices) >= 3 and h.stop_reason == "max_sweeps"):

@@ -52,6 +52,12 @@ class Problem(Exception):
         return doc
 
 
+def quote(value: object, n: int = 80) -> str:
+    """A client's value as a message quotes it: never more than a short prefix of it."""
+    text = repr(value)
+    return text if len(text) <= n else text[:n] + "..."
+
+
 def invalid(pointer: str, message: str, title: str = "Invalid request") -> Problem:
     """A 422 naming one place in the body."""
     return Problem(

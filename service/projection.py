@@ -31,12 +31,13 @@ from numpy.typing import NDArray
 from pyproj import CRS, Geod, Proj, Transformer
 from pyproj.exceptions import CRSError
 
-from .problems import invalid
+from .problems import invalid, quote
 
 GEOD = Geod(ellps="WGS84")
 WGS84 = CRS.from_epsg(4326)
 DIRECT_SCALE_ERROR = 1e-6  # a projected CRS is used as it is only below this
-MAX_CRS_CHARS = 16_384  # far above any real WKT2 or PROJJSON, far below what PROJ parses slowly
+MAX_CRS_CHARS = 8192  # above any real WKT2 or PROJJSON CRS, far below what PROJ parses slowly
+MAX_PROJ_PARAMS = 64  # a PROJ string with more parameters than this is no real CRS
 MAX_RADIUS_DEG = 90.0  # farthest a coordinate may lie from the AEQD centre
 # The smallest radius of curvature of WGS 84 (the meridian's, at the equator):
 # the AEQD scale bound below uses it so that it is never an underestimate.
@@ -107,17 +108,16 @@ def parse_crs(text: object) -> CRS:
         raise invalid(
             "/crs", f"is {len(text)} characters long, above the limit of {MAX_CRS_CHARS}", "Unknown CRS"
         )
+    if text.count("+") > MAX_PROJ_PARAMS:
+        raise invalid("/crs", f"has more than {MAX_PROJ_PARAMS} PROJ parameters", "Unknown CRS")
+    if "pipeline" in text.lower() and "+proj" in text.lower():
+        raise invalid("/crs", "is a PROJ pipeline, an operation rather than a CRS", "Unsupported CRS")
     crs = _crs(text)
     if crs is None:
-        raise invalid("/crs", f"unknown CRS {_prefix(text)}", "Unknown CRS")
+        raise invalid("/crs", f"unknown CRS {quote(text)}", "Unknown CRS")
     if not (crs.is_geographic or crs.is_projected):
-        raise invalid("/crs", f"{_prefix(text)} is neither geographic nor projected", "Unsupported CRS")
+        raise invalid("/crs", f"{quote(text)} is neither geographic nor projected", "Unsupported CRS")
     return crs
-
-
-def _prefix(text: str, n: int = 80) -> str:
-    """A short quotation of client text for a message."""
-    return repr(text if len(text) <= n else text[:n] + "...")
 
 
 @lru_cache(maxsize=32)  # keys are at most MAX_CRS_CHARS long

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -12,9 +13,9 @@ from starlette.requests import Request
 from starlette.responses import Response
 
 from .body import parse_json, read_limited
-from .pipeline import Clock
+from .pipeline import CANCELLED, Clock
 from .problems import Problem
-from .settings import Settings, get_settings
+from .settings import Settings
 
 GEOJSON = "application/geo+json"
 
@@ -65,23 +66,71 @@ def _dump_timed(feature: dict[str, Any], timings: dict[str, float], t0: float) -
     return head + tail
 
 
+Work = Callable[[Any, Settings, Clock, Callable[[], bool]], dict[str, Any]]
+
+
 def _parse_and_work(
-    work: Callable[[Any, Settings, Clock], dict[str, Any]], box: list[bytes], settings: Settings, clock: Clock
+    work: Work, box: list[bytes], settings: Settings, clock: Clock, gone: threading.Event
 ) -> dict[str, Any]:
     doc = parse_json(box.pop())
-    return work(doc, settings, clock)
+    return work(doc, settings, clock, gone.is_set)
 
 
-async def solve(request: Request, work: Callable[[Any, Settings, Clock], dict[str, Any]]) -> Response:
-    settings = get_settings()
-    admission.enter(settings.max_in_flight)
+async def _watch(request: Request, gone: threading.Event) -> None:
+    """Set ``gone`` when the client hangs up, so the solve stops."""
+    while not gone.is_set():
+        if await request.is_disconnected():
+            gone.set()
+            return
+        await anyio.sleep(0.05)
+
+
+JSON_TYPES = ("application/json", "application/geo+json")
+
+
+def _check_media_type(request: Request) -> None:
+    """415 unless the body says it is JSON.  A form or text/plain POST is
+    also what a page on any site may send without a CORS preflight."""
+    media = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if media not in JSON_TYPES:
+        raise Problem(
+            415,
+            "Unsupported media type",
+            f"the body must be sent as {' or '.join(JSON_TYPES)}, not {media[:60] or 'without a Content-Type'}",
+        )
+
+
+async def solve(request: Request, work: Work) -> Response:
+    settings: Settings = request.app.state.settings
+    _check_media_type(request)
+    clock = Clock()
+    # The body is read before a solve slot is taken, so slow uploads hold a
+    # connection but never a slot; the whole body must come within its timeout.
     try:
-        clock = Clock()
+        with anyio.fail_after(settings.body_timeout_s):
+            box = [await read_limited(request, settings.max_body_bytes)]
+    except TimeoutError:
+        raise Problem(
+            408, "Request timeout", f"the request body did not arrive within {settings.body_timeout_s:g} s"
+        ) from None
+    admission.enter(settings.max_in_flight)
+    gone = threading.Event()
+    try:
         # Parsing a large body takes a while too: off the event loop with the
         # solve.  The bytes travel in a list so the thread can drop the last
         # reference once they are parsed.
-        box = [await read_limited(request, settings.max_body_bytes)]
-        feature = await anyio.to_thread.run_sync(_parse_and_work, work, box, settings, clock)
+        failed: Exception | None = None
+        async with anyio.create_task_group() as tg:
+            tg.start_soon(_watch, request, gone)
+            try:
+                feature = await anyio.to_thread.run_sync(_parse_and_work, work, box, settings, clock, gone)
+            except Exception as e:  # raised below, outside the group, so it is not wrapped in a group
+                failed = e
+            tg.cancel_scope.cancel()
+        if failed is not None:
+            raise failed
+        if gone.is_set():
+            raise CANCELLED
         t = time.perf_counter()
         props = feature["properties"]
         timings = {k: round(v, 3) for k, v in clock.marks.items()}

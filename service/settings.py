@@ -19,11 +19,24 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(20 * 1024 * 1024, ge=1024, description="request bodies above this get 413")
     max_obstacle_vertices: int = Field(200_000, ge=1, description="obstacle vertices above this get 422")
     max_route_vertices: int = Field(20_000, ge=2)
+    max_snapshot_vertices: int = Field(
+        1_000_000, ge=1, description="vertices of all snapshots in one answer; more asked gets 422"
+    )
     default_deadline_ms: int = Field(10_000, ge=1)
     max_deadline_ms: int = Field(30_000, ge=1)
     max_in_flight: int = Field(8, ge=1, description="solves in flight above this get 503")
+    header_timeout_s: float = Field(10.0, gt=0, description="request headers must arrive within this")
+    body_timeout_s: float = Field(30.0, gt=0, description="the whole request body must arrive within this")
+    write_timeout_s: float = Field(30.0, gt=0, description="a client that reads nothing this long is dropped")
+    keep_alive_s: int = Field(5, ge=1, description="idle keep-alive connections close after this")
+    max_connections: int = Field(
+        1000, ge=1, description="open connections per worker; more get 503 (capped below the fd limit)"
+    )
     limit_max_requests: int | None = Field(None, ge=1, description="recycle a worker after this many")
-    cors_origins: list[str] = Field(default_factory=lambda: ["*"])
+    cors_origins: list[str] = Field(
+        default_factory=list,
+        description="origins whose pages may call the API (a JSON list); none by default",
+    )
     tile_url: str | None = Field(None, description="optional XYZ tile URL for the map page background")
 
 

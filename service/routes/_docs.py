@@ -21,7 +21,8 @@ def request_body(model: str) -> dict[str, Any]:
                 "application/json": {
                     "schema": {"$ref": f"#/components/schemas/{model}"},
                     "example": _EXAMPLES[model],
-                }
+                },
+                "application/geo+json": {"schema": {"$ref": f"#/components/schemas/{model}"}},
             },
         }
     }
@@ -41,7 +42,9 @@ def responses(ok: str, model: str) -> dict[int | str, dict[str, Any]]:
             "content": {"application/geo+json": {"schema": {"$ref": f"#/components/schemas/{model}"}}},
         },
         400: _problem("Malformed JSON"),
+        408: _problem("The body did not arrive within STON_BODY_TIMEOUT_S"),
         413: _problem("Body larger than the limit"),
+        415: _problem("Body not sent as application/json or application/geo+json"),
         422: _problem("Invalid or unprocessable input, with JSON pointers"),
         503: _problem("Too many requests in flight; see Retry-After"),
     }

@@ -18,11 +18,14 @@ from ..settings import get_settings
 router = APIRouter(tags=["health"])
 
 
+# HEAD too, for load balancers that probe with it; it is GET without a body.
+@router.head("/healthz", include_in_schema=False)
 @router.get("/healthz", summary="Liveness: the process answers")
 async def healthz() -> Health:
     return Health(status="ok")
 
 
+@router.head("/readyz", include_in_schema=False)
 @router.get("/readyz", summary="Readiness: the solver is importable and settings load")
 async def readyz() -> Ready:
     get_settings()

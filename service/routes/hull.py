@@ -22,4 +22,6 @@ router = APIRouter(tags=["hull"])
 async def hull(request: Request) -> Response:
     """The band starts around all points with no fixed processors and
     tightens until taut (paper sec. 5, fig. 11)."""
-    return await solve(request, pipeline.hull)
+    return await solve(
+        request, lambda doc, settings, clock, stop: pipeline.hull(doc, settings, clock, stop=stop)
+    )

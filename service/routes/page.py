@@ -5,12 +5,11 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from fastapi.staticfiles import StaticFiles
 from starlette.responses import HTMLResponse
 
 from ..problems import Problem
-from ..settings import get_settings
 
 STATIC = Path(__file__).resolve().parents[1] / "static"
 
@@ -31,10 +30,10 @@ def _page(tile_url: str) -> str:
 
 
 @router.get("/", response_class=HTMLResponse)
-async def page() -> HTMLResponse:
+async def page(request: Request) -> HTMLResponse:
     if not (STATIC / "vendor" / "leaflet" / "leaflet.js").is_file():
         raise Problem(503, "Map page not built", "the page's libraries are missing: run `make static`")
-    return HTMLResponse(_page(get_settings().tile_url or ""))
+    return HTMLResponse(_page(request.app.state.settings.tile_url or ""))
 
 
 def static_app() -> StaticFiles:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from fastapi import APIRouter, Request
@@ -25,8 +26,8 @@ async def tighten(request: Request) -> Response:
     """STON tightens the route until it is taut around the obstacles it winds
     between; the result is the shortest path in the route's homotopy class."""
 
-    def work(doc: Any, settings: Any, clock: pipeline.Clock) -> dict[str, Any]:
-        return pipeline.paths(doc, "tighten", settings, clock)
+    def work(doc: Any, settings: Any, clock: pipeline.Clock, stop: Callable[[], bool]) -> dict[str, Any]:
+        return pipeline.paths(doc, "tighten", settings, clock, stop=stop)
 
     return await solve(request, work)
 
@@ -42,7 +43,7 @@ async def smooth(request: Request) -> Response:
     """The same dynamics stopped at a coarser epsilon (paper sec. 5, fig. 10);
     ``options.clearance_m`` keeps the path that far from every obstacle."""
 
-    def work(doc: Any, settings: Any, clock: pipeline.Clock) -> dict[str, Any]:
-        return pipeline.paths(doc, "smooth", settings, clock)
+    def work(doc: Any, settings: Any, clock: pipeline.Clock, stop: Callable[[], bool]) -> dict[str, Any]:
+        return pipeline.paths(doc, "smooth", settings, clock, stop=stop)
 
     return await solve(request, work)

@@ -107,11 +107,49 @@ def test_v1_info_and_health(client):
     assert client.get("/readyz").status_code == 200
 
 
-def test_cors_preflight(client):
-    r = client.options(
-        "/v1/tighten", headers={"Origin": "https://map.example", "Access-Control-Request-Method": "POST"}
-    )
-    assert r.status_code == 200 and r.headers["access-control-allow-origin"] in ("*", "https://map.example")
+def test_cors_is_off_unless_origins_are_configured(client):
+    pre = {"Origin": "https://map.example", "Access-Control-Request-Method": "POST"}
+    r = client.options("/v1/tighten", headers=pre)
+    assert "access-control-allow-origin" not in r.headers
+    from fastapi.testclient import TestClient
+
+    from service.main import create_app
+    from service.settings import Settings
+
+    with TestClient(create_app(Settings(cors_origins=["https://map.example"]))) as c:
+        ok = c.options("/v1/tighten", headers={**pre, "Access-Control-Request-Headers": "content-type"})
+        assert ok.status_code == 200 and ok.headers["access-control-allow-origin"] == "https://map.example"
+        other = c.options("/v1/tighten", headers={**pre, "Origin": "https://evil.example"})
+        assert "access-control-allow-origin" not in other.headers
+        odd = c.options("/v1/tighten", headers={**pre, "Access-Control-Request-Headers": "x-anything"})
+        assert odd.status_code == 400
+
+
+@pytest.mark.parametrize(
+    "content_type",
+    ["text/plain", "application/x-www-form-urlencoded", "multipart/form-data; boundary=x", None],
+)
+def test_solver_endpoints_take_only_json(client, content_type):
+    import json
+
+    headers = {"content-type": content_type} if content_type else {}
+    for path in ("/v1/tighten", "/v1/smooth", "/v1/hull"):
+        body = json.dumps(EXAMPLE_HULL if path.endswith("hull") else EXAMPLE_TIGHTEN).encode()
+        r = client.post(path, content=body, headers=headers)
+        assert r.status_code == 415 and r.headers["content-type"] == "application/problem+json"
+    geo = client.post("/v1/tighten", json=EXAMPLE_TIGHTEN, headers={"content-type": "application/geo+json"})
+    assert geo.status_code == 200
+
+
+def test_no_redirect_is_built_from_the_host_header(client):
+    r = client.post("/v1/tighten/", json={}, headers={"host": "evil.example"}, follow_redirects=False)
+    assert r.status_code == 404 and "location" not in r.headers
+
+
+def test_head_on_health_endpoints(client):
+    for path in ("/healthz", "/readyz"):
+        r = client.head(path)
+        assert r.status_code == 200 and r.content == b""
 
 
 def test_openapi_lists_versioned_and_alias_paths(client):

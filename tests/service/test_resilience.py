@@ -105,7 +105,15 @@ def test_workers_are_recycled_after_the_request_limit():
             time.sleep(0.1)
         assert ok >= 30, ok
         assert later - first, "no worker was replaced"
-        assert httpx.get(srv.base + "/healthz", timeout=2).status_code == 200
+        # A worker between lives takes a moment to import numpy and friends.
+        for _ in range(40):
+            try:
+                if httpx.get(srv.base + "/healthz", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                time.sleep(0.5)
+        else:
+            raise AssertionError("/healthz did not answer after the workers were recycled")
     finally:
         srv.stop()
 

@@ -7,7 +7,6 @@ declares.  Generated JSON is always finite; the raw-body tests in
 ``test_hostile.py`` cover what it cannot send.
 """
 
-import pytest
 import schemathesis
 from hypothesis import HealthCheck, settings
 from schemathesis.checks import load_all_checks
@@ -18,10 +17,12 @@ from schemathesis.specs.openapi.checks import (
 )
 
 from service.main import create_app
-from service.settings import get_settings
+from service.settings import Settings
 
 load_all_checks()
-schema = schemathesis.openapi.from_asgi("/openapi.json", create_app())
+# Generated options may ask for millions of sweeps; a short server-side cap
+# on the deadline keeps each example fast without changing what is checked.
+schema = schemathesis.openapi.from_asgi("/openapi.json", create_app(Settings(max_deadline_ms=300)))
 
 CHECKS = [
     schemathesis.checks.not_a_server_error,
@@ -29,17 +30,6 @@ CHECKS = [
     content_type_conformance,
     response_schema_conformance,
 ]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _short_deadlines():
-    # Generated options may ask for millions of sweeps; a short server-side
-    # cap keeps each example fast without changing what is checked.
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("STON_MAX_DEADLINE_MS", "300")
-        get_settings.cache_clear()
-        yield
-    get_settings.cache_clear()
 
 
 @schema.parametrize()
