@@ -49,6 +49,9 @@ def main() -> None:
         lambda s: A.slow_bodies(s.base, s.port, s.proc.pid),
         lambda s: A.idle_connections(s.base, s.port, s.proc.pid),
         lambda s: A.hangup_mid_solve(s.base, s.port, s.proc.pid),
+        lambda s: A.antimeridian_zigzag(s.base, s.proc.pid),
+        lambda s: A.lone_surrogate(s.base, s.proc.pid),
+        lambda s: A.unread_response(s.base, s.port, s.proc.pid),
     ]
     rows = []
     for attack in attacks:

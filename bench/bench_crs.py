@@ -17,6 +17,7 @@ Run ``python bench/bench_crs.py``; writes ``bench/results/crs.json``.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,28 +28,14 @@ from shapely import LineString, Polygon
 
 from service.main import app
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.service._ground import lonlat as _lonlat
+from tests.service._ground import map_positions as _map
+
 TERRACE = Path(__file__).resolve().parents[1] / "examples" / "terrace"
 SHIFT = (-96.80 - 13.3880, 32.78 - 52.5160)
 CRSS = ["EPSG:4326", "EPSG:4269", "EPSG:3857", "EPSG:32614", "EPSG:2276"]
 GEOD = Geod(ellps="WGS84")
-
-
-def _map(obj, f):
-    if isinstance(obj, list) and obj and isinstance(obj[0], int | float):
-        return f(obj)
-    if isinstance(obj, list):
-        return [_map(x, f) for x in obj]
-    if isinstance(obj, dict):
-        return {k: _map(v, f) if isinstance(v, dict | list) else v for k, v in obj.items()}
-    return obj
-
-
-def _lonlat(coords, crs):
-    xy = np.asarray(coords, dtype=float)
-    if crs == "EPSG:4326":
-        return xy
-    x, y = Transformer.from_crs(crs, "EPSG:4326", always_xy=True).transform(*xy.T)
-    return np.c_[x, y]
 
 
 def main() -> None:

@@ -115,34 +115,24 @@ def crs_bomb(base: str, pid: int, params: int = 100_000) -> Outcome:
     return _measured(f"CRS of {len(crs) // 1024} kB", base, pid, lambda: _post(base, "/v1/tighten", body))
 
 
+def _hull(base: str, pid: int, name: str, pts: np.ndarray, deadline_ms: int) -> Outcome:
+    body = {
+        "points": {"type": "MultiPoint", "coordinates": pts.tolist()},
+        "options": {"deadline_ms": deadline_ms},
+    }
+    return _measured(f"{name}, deadline {deadline_ms} ms", base, pid, lambda: _post(base, "/v1/hull", body))
+
+
 def near_collinear_hull(base: str, pid: int, n: int = 20_000, deadline_ms: int = 1000) -> Outcome:
     x = np.linspace(0, 0.01, n)
     pts = np.c_[13.40 + x, 52.52 + 1e-9 * np.sin(x * 1e5)]
-    body = {
-        "points": {"type": "MultiPoint", "coordinates": pts.tolist()},
-        "options": {"deadline_ms": deadline_ms},
-    }
-    return _measured(
-        f"hull of {n} near-collinear points, deadline {deadline_ms} ms",
-        base,
-        pid,
-        lambda: _post(base, "/v1/hull", body),
-    )
+    return _hull(base, pid, f"hull of {n} near-collinear points", pts, deadline_ms)
 
 
 def circle_hull(base: str, pid: int, n: int = 50_000, deadline_ms: int = 1000) -> Outcome:
-    a = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    a = 2 * math.pi * np.arange(n) / n
     pts = np.c_[13.40 + 0.01 * np.cos(a), 52.52 + 0.006 * np.sin(a)]
-    body = {
-        "points": {"type": "MultiPoint", "coordinates": pts.tolist()},
-        "options": {"deadline_ms": deadline_ms},
-    }
-    return _measured(
-        f"hull of {n} points on a circle, deadline {deadline_ms} ms",
-        base,
-        pid,
-        lambda: _post(base, "/v1/hull", body),
-    )
+    return _hull(base, pid, f"hull of {n} points on a circle", pts, deadline_ms)
 
 
 def route_over_an_arc(base: str, pid: int, n: int = 50_000, deadline_ms: int = 1000) -> Outcome:

@@ -21,3 +21,14 @@ def ground_length(coords, crs: str) -> float:
     """Geodesic length on WGS 84 of a polyline given in ``crs``."""
     ll = lonlat(coords, crs)
     return float(GEOD.line_length(ll[:, 0], ll[:, 1]))
+
+
+def map_positions(obj, f):
+    """A GeoJSON object with every position replaced by ``f(position)``."""
+    if isinstance(obj, list) and obj and isinstance(obj[0], int | float):
+        return f(obj)
+    if isinstance(obj, list):
+        return [map_positions(x, f) for x in obj]
+    if isinstance(obj, dict):
+        return {k: map_positions(v, f) if isinstance(v, dict | list) else v for k, v in obj.items()}
+    return obj

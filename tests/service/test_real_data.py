@@ -23,6 +23,7 @@ from shapely import LineString, Polygon
 from ston_core.reference import shortest_homotopic_path
 
 from ._ground import GEOD, ground_length, lonlat
+from ._ground import map_positions as _map
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "terrace"
 OBSTACLES = json.loads((EXAMPLES / "obstacles.geojson").read_text())
@@ -30,17 +31,6 @@ ROUTE = json.loads((EXAMPLES / "route.geojson").read_text())
 # The same district moved to Dallas, so that a Texas state plane (US feet) applies.
 DALLAS = (-96.80 - 13.3880, 32.78 - 52.5160)
 FIVE_CRS = ["EPSG:4326", "EPSG:4269", "EPSG:3857", "EPSG:32614", "EPSG:2276"]
-
-
-def _map(obj, f):
-    """``obj`` with every position replaced by ``f(position)``."""
-    if isinstance(obj, list) and obj and isinstance(obj[0], int | float):
-        return f(obj)
-    if isinstance(obj, list):
-        return [_map(x, f) for x in obj]
-    if isinstance(obj, dict):
-        return {k: _map(v, f) if isinstance(v, dict | list) else v for k, v in obj.items()}
-    return obj
 
 
 def _moved(obj, dlon, dlat):
