@@ -201,7 +201,9 @@ def _solver_obstacles(
             route_w,
             [],
         )
-    r = clearance_m * w.stretch
+    # A part per million more, so that no rounding between planes puts the
+    # path a nanometre inside the clearance on the ground.
+    r = clearance_m * w.stretch * (1 + 1e-6)
     grown = obstacles.grow(layer, work, shapes, r, spacing, limit)
     grown, warnings = clearance.open_ends(grown, route_w, r, layer.describe)
     plain = clearance.originals(layer, work, shapes)

@@ -383,7 +383,7 @@ def test_smooth_pushes_a_route_out_to_the_clearance(client, crs):
     doc = _ok(_post(client, "/v1/smooth", body))
     coords = lonlat(doc["geometry"]["coordinates"], crs)
     # The ends stay where they are; within 2 m of them the clearance gives way.
-    assert min(_clearance_on_the_ground(coords, feats)) >= 2.0 * (1 - 1e-6)
+    assert min(_clearance_on_the_ground(coords, feats)) >= 2.0
     assert any("pushed out" in w for w in doc["properties"]["diagnostics"]["warnings"])
 
 
