@@ -396,10 +396,9 @@ def hull(
     # Collinear points on a projected map are collinear to the user, though
     # the working plane may bend them a micrometre apart.  (On a lon/lat
     # grid a line is no line: a parallel near a pole rings it.)
-    crs_text = body.get("crs", "EPSG:4326")
+    crs_text = _crs_text(body, ("points",))
     if (
-        isinstance(crs_text, str)
-        and parse_crs(crs_text).is_projected
+        parse_crs(crs_text).is_projected
         and len(np.unique(allxy, axis=0)) >= 3
         and shapely.MultiPoint(allxy).convex_hull.geom_type != "Polygon"
     ):

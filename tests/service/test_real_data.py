@@ -401,3 +401,11 @@ def test_smooth_refuses_a_gap_narrower_than_twice_the_clearance(client):
     assert "obstacle feature 0 (id 'way/1')" in detail and "obstacle feature 1 (id 'way/2')" in detail
     assert "3 m apart" in detail and "twice clearance_m (4 m)" in detail
     assert r.json()["errors"][0]["pointer"] == "/options/clearance_m"
+
+
+def test_the_legacy_crs_member_names_the_hull_points_crs_too(client):
+    pts = _in({"type": "MultiPoint", "coordinates": np.vstack(_polygons(OBSTACLES)).tolist()}, "EPSG:32633")
+    legacy = {**pts, "crs": _gdal_crs("urn:ogc:def:crs:EPSG::32633")}
+    a = _ok(_post(client, "/v1/hull", {"points": legacy}))
+    b = _ok(_post(client, "/v1/hull", {"points": pts, "crs": "EPSG:32633"}))
+    assert a["geometry"] == b["geometry"] and a["properties"]["diagnostics"]["crs"] == "EPSG:32633"
