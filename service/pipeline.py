@@ -207,7 +207,9 @@ def _solver_obstacles(
     grown = obstacles.grow(layer, work, shapes, r, spacing, limit)
     grown, warnings = clearance.open_ends(grown, route_w, r, layer.describe)
     plain = clearance.originals(layer, work, shapes)
-    geoms = dict(plain)
+    geoms: dict[int, Any] = {}
+    for fid, g in plain:  # a repaired polygon can come in parts: the gap is to the whole feature
+        geoms[fid] = geoms[fid].union(g) if fid in geoms else g
 
     def explain(fa: int, fb: int, p: NDArray[np.float64]) -> Problem:
         width = float(geoms[fa].distance(geoms[fb])) / w.stretch if fa != fb else 0.0
