@@ -77,6 +77,7 @@ def _options(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]
 
 def _run(args: argparse.Namespace) -> dict[str, Any]:
     from . import pipeline
+    from .observability import Clock
     from .problems import Problem
 
     settings = Settings(
@@ -88,7 +89,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
             doc = {"points": _read(args.points, "points file"), "crs": args.crs}
             doc["options"] = _options(args, ("deadline_ms", "max_sweeps"))
             with _progress("hull", show) as cb:
-                return pipeline.hull(doc, settings, pipeline.Clock(), cb)
+                return pipeline.hull(doc, settings, Clock(), cb)
         names: tuple[str, ...] = ("beta", "epsilon", "deadline_ms", "max_sweeps", "densify_m", "verify")
         names += ("clearance_m",) if args.command == "smooth" else ("schedule",)
         doc = {
@@ -98,7 +99,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
             "options": _options(args, names),
         }
         with _progress(args.command, show) as cb:
-            return pipeline.paths(doc, args.command, settings, pipeline.Clock(), cb)
+            return pipeline.paths(doc, args.command, settings, Clock(), cb)
     except Problem as p:
         raise CliError(p.detail) from None
 

@@ -14,6 +14,7 @@ import re
 import sys
 import time
 import uuid
+from dataclasses import dataclass, field
 from typing import Any
 
 import orjson
@@ -98,3 +99,16 @@ class RequestContext:
             if state.get("problem"):
                 fields["problem"] = state["problem"]
             log.info("request", extra={"fields": fields})
+
+
+@dataclass
+class Clock:
+    """Milliseconds spent in each stage of a request, lap by lap."""
+
+    marks: dict[str, float] = field(default_factory=dict)
+    t: float = field(default_factory=time.perf_counter)
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self.marks[stage] = self.marks.get(stage, 0.0) + (now - self.t) * 1e3
+        self.t = now

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -22,23 +21,13 @@ import ston_core
 from ston_core.errors import RouteTouchesObstacleError, StonError
 
 from . import clearance, geo, obstacles, output
-from .problems import Problem, from_core, invalid
+from .observability import Clock
+from .problems import CANCELLED, Problem, from_core, invalid
 from .projection import Working, check_finite, choose, parse_crs
 from .schemas import HullOptions, SmoothOptions, TightenOptions
 from .settings import Settings
 
 Progress = Callable[[int, float], None]
-
-
-@dataclass
-class Clock:
-    marks: dict[str, float] = field(default_factory=dict)
-    t: float = field(default_factory=time.perf_counter)
-
-    def lap(self, stage: str) -> None:
-        now = time.perf_counter()
-        self.marks[stage] = self.marks.get(stage, 0.0) + (now - self.t) * 1e3
-        self.t = now
 
 
 def _options(model: type[BaseModel], raw: Any) -> Any:
@@ -224,7 +213,6 @@ def _solver_obstacles(
 
 
 Stop = Callable[[], bool]
-CANCELLED = Problem(499, "Client closed request", "the client closed the connection before the answer")
 
 
 def paths(

@@ -52,6 +52,10 @@ class Problem(Exception):
         return doc
 
 
+# A client that hung up gets nothing; the status is what the access log records.
+CANCELLED = Problem(499, "Client closed request", "the client closed the connection before the answer")
+
+
 def quote(value: object, n: int = 80) -> str:
     """A client's value as a message quotes it: never more than a short prefix of it."""
     text = repr(value)

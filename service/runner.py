@@ -13,8 +13,8 @@ from starlette.requests import Request
 from starlette.responses import Response
 
 from .body import parse_json, read_limited
-from .pipeline import CANCELLED, Clock
-from .problems import Problem
+from .observability import Clock
+from .problems import CANCELLED, Problem
 from .settings import Settings
 
 GEOJSON = "application/geo+json"

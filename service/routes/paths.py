@@ -9,6 +9,7 @@ from fastapi import APIRouter, Request
 from starlette.responses import Response
 
 from .. import pipeline
+from ..observability import Clock
 from ..runner import solve
 from ._docs import request_body, responses
 
@@ -26,7 +27,7 @@ async def tighten(request: Request) -> Response:
     """STON tightens the route until it is taut around the obstacles it winds
     between; the result is the shortest path in the route's homotopy class."""
 
-    def work(doc: Any, settings: Any, clock: pipeline.Clock, stop: Callable[[], bool]) -> dict[str, Any]:
+    def work(doc: Any, settings: Any, clock: Clock, stop: Callable[[], bool]) -> dict[str, Any]:
         return pipeline.paths(doc, "tighten", settings, clock, stop=stop)
 
     return await solve(request, work)
@@ -43,7 +44,7 @@ async def smooth(request: Request) -> Response:
     """The same dynamics stopped at a coarser epsilon (paper sec. 5, fig. 10);
     ``options.clearance_m`` keeps the path that far from every obstacle."""
 
-    def work(doc: Any, settings: Any, clock: pipeline.Clock, stop: Callable[[], bool]) -> dict[str, Any]:
+    def work(doc: Any, settings: Any, clock: Clock, stop: Callable[[], bool]) -> dict[str, Any]:
         return pipeline.paths(doc, "smooth", settings, clock, stop=stop)
 
     return await solve(request, work)

@@ -20,7 +20,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from service.body import parse_json
-from service.pipeline import Clock, hull, paths
+from service.observability import Clock
+from service.pipeline import hull, paths
 from service.problems import Problem
 from service.schemas import EXAMPLE_HULL, EXAMPLE_TIGHTEN
 from service.settings import Settings
