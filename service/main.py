@@ -11,8 +11,8 @@ from fastapi import APIRouter, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from . import schemas
+from .handlers import install
 from .observability import RequestContext, configure_logging
-from .problems import install
 from .routes import docs, health, hull, page, paths
 from .settings import Settings, get_settings
 

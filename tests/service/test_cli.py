@@ -113,3 +113,15 @@ def test_serve_and_python_m_service_share_one_launcher():
         == (module.host, module.port, module.workers)
         == ("127.0.0.1", 8000, 1)
     )
+
+
+def test_the_cli_does_not_load_the_web_stack(tmp_path):
+    code = (
+        "import sys; from service import cli; "
+        f"cli.main(['tighten', {str(EX / 'winding/route.geojson')!r}, {str(EX / 'winding/obstacles.geojson')!r}, "
+        f"'-o', {str(tmp_path / 'o.geojson')!r}, '-q']); "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('fastapi', 'uvicorn')))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"

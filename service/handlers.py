@@ -1,0 +1,54 @@
+"""The exception handlers: every error leaves the app as an RFC 9457 problem document."""
+
+from __future__ import annotations
+
+import logging
+
+import orjson
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.responses import Response
+
+from .problems import PROBLEM, Problem
+
+
+def problem_response(p: Problem) -> Response:
+    return Response(orjson.dumps(p.body()), status_code=p.status, media_type=PROBLEM, headers=p.headers)
+
+
+def install(app: FastAPI) -> None:
+    """Register handlers so that no error leaves as anything but a problem document."""
+
+    @app.exception_handler(Problem)
+    async def _problem(request: Request, exc: Problem) -> Response:
+        request.state.problem = exc.detail[:300]
+        return problem_response(exc)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(_: Request, exc: RequestValidationError) -> Response:
+        errs = [
+            {"pointer": "/" + "/".join(str(p) for p in e.get("loc", ())[1:]), "message": str(e.get("msg"))}
+            for e in exc.errors()
+        ]
+        detail = "; ".join(f"{e['pointer']}: {e['message']}" for e in errs) or "invalid request"
+        return problem_response(Problem(422, "Invalid request", detail, errors=errs))
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_: Request, exc: StarletteHTTPException) -> Response:
+        titles = {404: "Not found", 405: "Method not allowed"}
+        return problem_response(
+            Problem(exc.status_code, titles.get(exc.status_code, "HTTP error"), str(exc.detail))
+        )
+
+    @app.exception_handler(Exception)
+    async def _crash(request: Request, exc: Exception) -> Response:
+        # Last resort: still a problem document, never a bare traceback; the
+        # traceback goes to the error log under the request's ID.
+        rid = getattr(request.state, "request_id", "")
+        logging.getLogger("ston.error").error(
+            "unhandled error", exc_info=exc, extra={"fields": {"request_id": rid}}
+        )
+        return problem_response(
+            Problem(500, "Internal error", f"{type(exc).__name__}: the server failed (request {rid})")
+        )
