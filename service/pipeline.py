@@ -415,8 +415,7 @@ def hull(
     if h.converged or (len(h.vertices) >= 3 and h.stop_reason == "max_sweeps"):
         ring_w = h.vertices
         # Hull vertices are input points: answer with the request's own coordinates.
-        lookup = {tuple(p): i for i, p in enumerate(pts_w.tolist())}
-        ring = np.array([allxy[lookup[tuple(p)]] for p in ring_w.tolist()])
+        ring = allxy[h.indices]
     else:
         # Stopped early: the band as it stands encloses every point.
         ring_w = h.band

@@ -13,7 +13,7 @@ from scipy.spatial import cKDTree
 from ._index import ObstacleIndex
 from ._predicates import orient
 from ._results import HullResult, ProcessorCounts, TightenResult
-from ._sweep import Limit, Measure, SweepState, limit, run, string_length
+from ._sweep import Limit, Measure, SweepState, limit, polyline_length, run, string_length
 from ._validate import as_points
 from .errors import (
     ClearanceError,
@@ -491,7 +491,8 @@ def hull(
     [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
     """
     pts = as_points(points, "points")
-    index = ObstacleIndex(_cull_interior(pts))
+    kept = _cull_interior(pts)
+    index = ObstacleIndex(pts[kept])
     u = index.points
     if len(u) < 3:
         raise TooFewPointsError(f"need at least 3 distinct hull points, got {len(u)}")
@@ -526,9 +527,14 @@ def hull(
         measure=measure,
         stop=stop,
     )
-    verts = _strictly_convex(u, state.holds)
+    seq = _strictly_convex(u, state.holds)
+    verts = u[seq]
+    x, y = verts[:, 0], verts[:, 1]
     return HullResult(
         vertices=verts,
+        indices=kept[index.original_index[seq]],
+        area=float(0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)) if len(seq) >= 3 else 0.0,
+        perimeter=polyline_length(verts, closed=True),
         sweeps=state.sweeps,
         converged=state.stop_reason == "converged",
         stop_reason=state.stop_reason,
@@ -539,14 +545,15 @@ def hull(
     )
 
 
-def _cull_interior(pts: NDArray[np.float64]) -> NDArray[np.float64]:
+def _cull_interior(pts: NDArray[np.float64]) -> NDArray[np.intp]:
     """Drop points strictly inside the polygon of the extreme points in eight
     directions (Akl and Toussaint).  They lie inside the hull of the rest, so
     the converged band is the same; the band just never has to look at them.
     With fewer than three distinct extreme points nothing is dropped, so the
-    degenerate-input checks still see every point."""
+    degenerate-input checks still see every point.  Returns the indices kept."""
+    everything = np.arange(len(pts))
     if len(pts) < 64:
-        return pts
+        return everything
     dirs = np.array([[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]], dtype=float)
     ext = pts[np.argmax(pts @ dirs.T, axis=0)]
     keep = np.ones(len(ext), dtype=bool)
@@ -555,17 +562,17 @@ def _cull_interior(pts: NDArray[np.float64]) -> NDArray[np.float64]:
     if len(poly) > 1 and np.array_equal(poly[0], poly[-1]):
         poly = poly[:-1]
     if len(poly) < 3:
-        return pts
+        return everything
     inside = np.ones(len(pts), dtype=bool)
     for i in range(len(poly)):
         a, b = poly[i], poly[(i + 1) % len(poly)]
         cand = np.nonzero(inside)[0]
         inside[cand] = orient(a[None], b[None], pts[cand]) > 0
-    return pts[~inside]
+    return np.nonzero(~inside)[0]
 
 
-def _strictly_convex(pts: NDArray[np.float64], holds: NDArray[np.intp]) -> NDArray[np.float64]:
-    """Held obstacles in band order, without repeats or non-convex turns, CCW."""
+def _strictly_convex(pts: NDArray[np.float64], holds: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Indices of the held obstacles in band order, without repeats or non-convex turns, CCW."""
     ids = [int(h) for h in holds if h >= 0]
     seq: list[int] = []
     for h in ids:
@@ -587,4 +594,4 @@ def _strictly_convex(pts: NDArray[np.float64], holds: NDArray[np.intp]) -> NDArr
     # Start at the lowest-leftmost vertex, as scipy and shapely users expect.
     P = pts[seq]
     first = int(np.lexsort((P[:, 0], P[:, 1]))[0]) if len(P) else 0
-    return np.roll(P, -first, axis=0)
+    return np.roll(np.asarray(seq, dtype=np.intp), -first)

@@ -76,6 +76,11 @@ class HullResult:
     vertices : ndarray, shape (h, 2)
         Convex hull vertices, counter-clockwise, first vertex not repeated,
         with no collinear or interior points.
+    indices : ndarray, shape (h,)
+        Where each vertex is in the input (its first occurrence), as
+        ``scipy.spatial.ConvexHull.vertices``.
+    area, perimeter : float
+        Of the hull polygon, in the input's units (a plane's).
     sweeps, converged, stop_reason, processors
         As in :class:`TightenResult`.
     length_history : ndarray
@@ -89,6 +94,9 @@ class HullResult:
     """
 
     vertices: NDArray[np.float64]
+    indices: NDArray[np.intp]
+    area: float
+    perimeter: float
     sweeps: int
     converged: bool
     stop_reason: str

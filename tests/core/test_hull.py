@@ -104,3 +104,13 @@ def test_measure_closes_the_band():
     plain = hull(pts)
     doubled = hull(pts, measure=lambda p: 2.0 * float(np.sum(np.hypot(*np.diff(p, axis=0).T))))
     assert doubled.length_history[-1] == pytest.approx(2 * plain.length_history[-1], rel=1e-12)
+
+
+def test_indices_area_and_perimeter_agree_with_qhull():
+    pts = np.vstack([np.random.default_rng(9).random((500, 2)), [[0.5, 0.5]] * 3])
+    h = hull(pts)
+    q = ConvexHull(pts)
+    assert set(h.indices.tolist()) == set(q.vertices.tolist())
+    assert np.array_equal(pts[h.indices], h.vertices)
+    assert h.area == pytest.approx(q.volume, rel=1e-12)
+    assert h.perimeter == pytest.approx(q.area, rel=1e-12)
