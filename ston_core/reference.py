@@ -26,7 +26,6 @@ Examples
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
@@ -34,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import Delaunay
 
 from ._predicates import orient, orient1
+from ._sweep import polyline_length
 from ._validate import as_points
 from .errors import ReferenceError_, RouteTouchesObstacleError
 
@@ -214,7 +214,7 @@ class Reference:
             t = t_new
         portals.append((end, end))
         path = _funnel(portals)
-        return path, _length(path)
+        return path, polyline_length(path)
 
 
 def _flip_flat(V: NDArray[np.float64], simp: NDArray[np.intp], nbr: NDArray[np.intp]) -> None:
@@ -342,10 +342,6 @@ def _funnel(portals: list[tuple[NDArray[np.float64], NDArray[np.float64]]]) -> N
     if len(out) == 1 or not _same(out[-1], end):
         out.append(end)
     return np.array(out, dtype=float)
-
-
-def _length(p: NDArray[np.float64]) -> float:
-    return float(sum(math.dist(p[i], p[i + 1]) for i in range(len(p) - 1)))
 
 
 def shortest_homotopic_path(route: ArrayLike, obstacles: ArrayLike) -> tuple[NDArray[np.float64], float]:
