@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from ._index import ObstacleIndex
-from ._predicates import orient
+from ._predicates import ERRBOUND, orient
 from ._results import HullResult, ProcessorCounts, TightenResult
 from ._sweep import Limit, Measure, SweepState, limit, polyline_length, run, string_length
 from ._validate import as_points
@@ -563,12 +563,23 @@ def _cull_interior(pts: NDArray[np.float64]) -> NDArray[np.intp]:
         poly = poly[:-1]
     if len(poly) < 3:
         return everything
+    # Only points certainly inside are dropped: the plain floating-point test
+    # with Shewchuk's error bound decides; a point it cannot decide is kept,
+    # which costs the band a look and never changes the hull.
+    x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
     inside = np.ones(len(pts), dtype=bool)
+    left, right, det = np.empty_like(x), np.empty_like(x), np.empty_like(x)
     for i in range(len(poly)):
-        a, b = poly[i], poly[(i + 1) % len(poly)]
-        cand = np.nonzero(inside)[0]
-        inside[cand] = orient(a[None], b[None], pts[cand]) > 0
-    return np.nonzero(~inside)[0]
+        (ax, ay), (bx, by) = poly[i], poly[(i + 1) % len(poly)]
+        np.multiply(bx - ax, y - ay, out=left)
+        np.multiply(by - ay, x - ax, out=right)
+        np.subtract(left, right, out=det)
+        np.abs(left, out=left)
+        np.abs(right, out=right)
+        left += right
+        left *= ERRBOUND
+        inside &= det > left
+    return np.flatnonzero(~inside)
 
 
 def _strictly_convex(pts: NDArray[np.float64], holds: NDArray[np.intp]) -> NDArray[np.intp]:

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 _EPS = np.finfo(float).eps / 2.0  # unit roundoff, 2**-53
 # Shewchuk, "Adaptive Precision Floating-Point Arithmetic and Fast Robust
 # Geometric Predicates" (1997): ccwerrboundA = (3 + 16 eps) eps.
-_ERRBOUND = (3.0 + 16.0 * _EPS) * _EPS
+ERRBOUND = (3.0 + 16.0 * _EPS) * _EPS
 
 
 def _exact_sign(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> int:
@@ -45,7 +45,7 @@ def orient(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.int8]:
     left = (bx - ax) * (cy - ay)
     right = (by - ay) * (cx - ax)
     det = left - right
-    bound = _ERRBOUND * (np.abs(left) + np.abs(right))
+    bound = ERRBOUND * (np.abs(left) + np.abs(right))
     sign = np.sign(det).astype(np.int8)
     # A product with an exactly zero factor is exactly zero; when both are,
     # the sign is exactly 0, as it is when two of the points coincide; neither
@@ -72,7 +72,7 @@ def orient1(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float6
     left = (b[0] - a[0]) * (c[1] - a[1])
     right = (b[1] - a[1]) * (c[0] - a[0])
     det = left - right
-    if abs(det) > _ERRBOUND * (abs(left) + abs(right)):
+    if abs(det) > ERRBOUND * (abs(left) + abs(right)):
         return 1 if det > 0 else -1
     return _exact_sign(float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(c[0]), float(c[1]))
 
