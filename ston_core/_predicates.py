@@ -69,12 +69,16 @@ def orient(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.int8]:
 
 def orient1(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]) -> int:
     """Scalar form of :func:`orient` for three (2,) points."""
-    left = (b[0] - a[0]) * (c[1] - a[1])
-    right = (b[1] - a[1]) * (c[0] - a[0])
+    # Python floats: arithmetic on numpy scalars costs several times more.
+    ax, ay = a.tolist()
+    bx, by = b.tolist()
+    cx, cy = c.tolist()
+    left = (bx - ax) * (cy - ay)
+    right = (by - ay) * (cx - ax)
     det = left - right
     if abs(det) > ERRBOUND * (abs(left) + abs(right)):
         return 1 if det > 0 else -1
-    return _exact_sign(float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(c[0]), float(c[1]))
+    return _exact_sign(ax, ay, bx, by, cx, cy)
 
 
 def in_closed_triangle(
