@@ -33,6 +33,8 @@ async def swagger() -> HTMLResponse:
         swagger_js_url=f"{_VENDOR}/swagger-ui/swagger-ui-bundle.js",
         swagger_css_url=f"{_VENDOR}/swagger-ui/swagger-ui.css",
         swagger_favicon_url=FAVICON,
+        # Swagger UI's online validator is another host: never asked.
+        swagger_ui_parameters={"validatorUrl": None},
     )
 
 
