@@ -1,0 +1,108 @@
+"""The processor moves on their own: replace, pull and retire, each with its guarantee.
+
+A move may only sweep the processor's own closed triangle (a, b, c), must keep
+every obstacle in it on the far side of the new string, and must not lengthen
+a-b-c (Theorems 1 and 2).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ston_core import ObstacleIndex
+from ston_core._chain import pull, replace
+from ston_core._predicates import in_closed_triangle, orient
+from ston_core._sweep import SweepState, _half_sweep
+
+A, B, C = np.array([0.0, 0.0]), np.array([1.0, 2.0]), np.array([2.0, 0.0])
+
+
+def _length(*pts):
+    return sum(math.dist(pts[i], pts[i + 1]) for i in range(len(pts) - 1))
+
+
+def test_replace_wraps_the_facing_arc_and_shortens():
+    S = np.array([[0.5, 0.8], [1.0, 1.0], [1.5, 0.8], [1.0, 0.3]])
+    new, holds = replace(A, B, C, S, np.arange(4), 1e-9)
+    # The arc of conv({a, c} | S) facing b runs through the first three; (1.0, 0.3) is behind it.
+    assert holds.tolist() == [0, 1, 2]
+    assert _length(A, *new, C) <= _length(A, B, C)
+    assert np.all(
+        in_closed_triangle(
+            np.repeat(A[None], len(new), 0),
+            np.repeat(B[None], len(new), 0),
+            np.repeat(C[None], len(new), 0),
+            new,
+        )
+    )
+    # Each new processor sits just outside its obstacle.
+    assert np.max(np.hypot(*(new - S[holds]).T)) < 1e-8
+    chain = np.vstack([A, new, C])
+    for p in S:  # no obstacle is crossed: each is below (on the far side of) the new chain
+        assert all(
+            orient(chain[i][None], chain[i + 1][None], p[None])[0] < 0
+            for i in range(len(chain) - 1)
+            if min(chain[i][0], chain[i + 1][0]) <= p[0] <= max(chain[i][0], chain[i + 1][0])
+        )
+
+
+def test_replace_keeps_b_when_the_triangle_is_flat():
+    assert replace(A, np.array([1.0, 0.0]), C, np.array([[0.5, 0.0]]), np.arange(1), 1e-9) is None
+
+
+def test_pull_moves_toward_the_single_obstacle_by_alpha():
+    p = np.array([1.0, 0.5])
+    new, holds = pull(A, B, C, p, 7, 0.25, 1e-9)
+    assert holds.tolist() == [-1]  # moved freely, not yet holding the obstacle
+    assert np.allclose(new[0], B + 0.25 * (p - B))
+    assert _length(A, new[0], C) <= _length(A, B, C)
+    assert orient(A[None], new, p[None])[0] == orient(A[None], B[None], p[None])[0]
+
+
+def test_pull_with_alpha_one_stops_at_the_standoff():
+    p = np.array([1.0, 0.5])
+    new, holds = pull(A, B, C, p, 7, 1.0, 1e-6)
+    assert holds.tolist() == [7]
+    d = math.dist(new[0], p)
+    assert 0 < d <= 1e-6 * 1.01
+    # Still on b's side: the obstacle stays inside the string's bend.
+    assert orient(A[None], new, C[None])[0] == orient(A[None], B[None], C[None])[0]
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_an_empty_triangle_retires_its_processor_or_takes_the_midpoint(fast):
+    pts = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 0.0], [3.0, 1.0], [4.0, 0.0]])
+    state = SweepState(points=pts.copy(), holds=np.full(5, -1, dtype=np.intp), closed=False)
+    index = ObstacleIndex(np.array([[10.0, 10.0]]))
+    out = _half_sweep(state, np.array([1, 3]), index, fast=fast, alpha=0.01, standoff=1e-9, min_k=2)
+    assert out.created == 2 and not out.cut
+    if fast:
+        assert out.deleted == 2 and out.counts.tolist() == [1, 0, 1, 0, 1]
+        assert state.points.tolist() == [[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]]
+    else:
+        assert out.deleted == 0 and out.counts is None
+        assert state.points[[1, 3]].tolist() == [[1.0, 0.0], [3.0, 0.0]]  # the neighbours' midpoints
+
+
+def test_a_pass_stops_when_its_limit_strikes():
+    rng = np.random.default_rng(1)
+    obs = rng.random((400, 2))
+    k = 200
+    pts = np.c_[np.linspace(-0.1, 1.1, k), 0.5 + 0.45 * np.sin(np.arange(k))]
+    state = SweepState(points=pts.copy(), holds=np.full(k, -1, dtype=np.intp), closed=False)
+    calls = []
+    out = _half_sweep(
+        state,
+        np.arange(1, k - 1, 2),
+        ObstacleIndex(obs),
+        fast=True,
+        alpha=0.01,
+        standoff=1e-9,
+        min_k=2,
+        expired=lambda: calls.append(1) is None,
+    )
+    assert out.cut and calls  # it looked at the limit and stopped early
+    assert out.selected < len(np.arange(1, k - 1, 2))
