@@ -51,9 +51,11 @@ class Obstacles:
     fids: NDArray[np.intp]
     shapes: list[tuple[int, Any]]
     spacing: float
+    tree: STRtree | None = None  # of ``shapes``: pass one built for the same shapes to reuse it
 
     def __post_init__(self) -> None:
-        self.tree = STRtree([s for _, s in self.shapes]) if self.shapes else None
+        if self.tree is None and self.shapes:
+            self.tree = STRtree([s for _, s in self.shapes])
 
     def without_near(self, ends: NDArray[np.float64]) -> Obstacles:
         """The same obstacles less the points within TOUCH_M of ``ends`` (a door on a wall)."""
@@ -62,9 +64,7 @@ class Obstacles:
             keep &= np.hypot(*(self.points - e).T) >= TOUCH_M
         if keep.all():
             return self
-        out = Obstacles(self.points[keep], self.fids[keep], self.shapes, self.spacing)
-        out.tree = self.tree
-        return out
+        return Obstacles(self.points[keep], self.fids[keep], self.shapes, self.spacing, self.tree)
 
 
 # Repair (GEOS make_valid) grows much faster than the crossings it must
@@ -187,25 +187,35 @@ def _too_many(n: float, spacing: float, limit: int, grown: bool = False) -> Prob
 
 
 def sample(
-    layer: geo.Layer, work: Work, shapes: list[tuple[int, Any]], spacing: float, limit: int
+    shapes: list[tuple[int, Any]],
+    spacing: float,
+    limit: int,
+    *,
+    points: Iterable[tuple[NDArray[np.intp], NDArray[np.float64]]] = (),
+    grown: bool = False,
+    tree: STRtree | None = None,
 ) -> Obstacles:
-    """Point obstacles from every feature: points as they are, lines and rings sampled.
+    """Point obstacles: ``points`` (feature indices, coordinates) as they
+    are, and every line and ring of ``shapes`` sampled at ``spacing``.  The
+    shapes (the features, or the features ``grown`` by a clearance) are what
+    paths keep out of; ``tree`` is theirs when one was built already.
 
     Refused with 422 before any sampling when it would make more than
     ``limit`` points, so a tiny ``densify_m`` cannot exhaust memory.
     """
+    points = list(points)
     lines = [(fid, w) for fid, s in shapes for w in _polylines(s)]
-    n = sum(len(a) for _, a in layer.points) + _count((w for _, w in lines), spacing)
+    n = sum(len(a) for _, a in points) + _count((w for _, w in lines), spacing)
     if n > limit:
-        raise _too_many(n, spacing, limit)
-    pts = [work[id(a)] for _, a in layer.points]
-    fids = [f for f, _ in layer.points]
+        raise _too_many(n, spacing, limit, grown)
+    pts = [a for _, a in points]
+    fids = [f for f, _ in points]
     for fid, w in lines:
         pts.append(_sample(w, spacing))
         fids.append(np.full(len(pts[-1]), fid, dtype=np.intp))
     allp = np.vstack(pts) if pts else np.zeros((0, 2))
     fid_arr = np.concatenate(fids) if fids else np.zeros(0, dtype=np.intp)
-    return Obstacles(allp, fid_arr, shapes, spacing)
+    return Obstacles(allp, fid_arr, shapes, spacing, tree)
 
 
 def grow(
@@ -231,19 +241,6 @@ def grow(
         grown.extend(zip(fids.tolist(), discs.tolist(), strict=True))
     grown.extend((fid, shapely.buffer(s, radius, quad_segs=QUAD_SEGS)) for fid, s in shapes)
     return grown
-
-
-def sample_grown(grown: list[tuple[int, Any]], spacing: float, limit: int) -> Obstacles:
-    """Point obstacles on the boundaries of grown features; the grown shapes are what paths keep out of."""
-    lines = [(fid, w) for fid, s in grown for w in _polylines(s)]
-    n = _count((w for _, w in lines), spacing)
-    if n > limit:
-        raise _too_many(n, spacing, limit, grown=True)
-    pts = [_sample(w, spacing) for _, w in lines]
-    fids = [np.full(len(p), fid, dtype=np.intp) for (fid, _), p in zip(lines, pts, strict=True)]
-    allp = np.vstack(pts) if pts else np.zeros((0, 2))
-    fid_arr = np.concatenate(fids) if fids else np.zeros(0, dtype=np.intp)
-    return Obstacles(allp, fid_arr, grown, spacing)
 
 
 def touching(route: NDArray[np.float64], index: ston_core.ObstacleIndex) -> int | None:

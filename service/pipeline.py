@@ -157,9 +157,9 @@ def _route_touches(
     )
 
 
-def _crosses(layer: geo.Layer, bad: tuple[int, str], what: str) -> Problem:
+def _crosses(layer: geo.Layer, bad: tuple[int, str]) -> Problem:
     fid, how = bad
-    message = f"{what} {how} {layer.describe(fid)}"
+    message = f"the route {how} {layer.describe(fid)}"
     return Problem(
         422,
         "Route crosses an obstacle",
@@ -168,7 +168,7 @@ def _crosses(layer: geo.Layer, bad: tuple[int, str], what: str) -> Problem:
     )
 
 
-def _solver_obstacles(
+def _solver_shapes(
     layer: geo.Layer,
     work: dict[int, NDArray[np.float64]],
     shapes: list[tuple[int, Any]],
@@ -177,19 +177,16 @@ def _solver_obstacles(
     spacing: float,
     clearance_m: float,
     limit: int,
-) -> tuple[obstacles.Obstacles, NDArray[np.float64], list[str]]:
-    """The obstacles the solver sees and the route it starts from.
+) -> tuple[list[tuple[int, Any]] | None, NDArray[np.float64], list[str]]:
+    """What the string keeps out of, and the route it starts from: done once,
+    whatever the sample spacing.
 
-    Without a clearance they are the features, less the points at the
-    route's ends (a door on a wall).  With one they are the features grown
-    by it, and the route is first pushed out of them on its own side.
+    Without a clearance these are the features themselves (None).  With one
+    they are the features grown by it, and the route is first pushed out of
+    them on its own side.
     """
     if clearance_m <= 0:
-        return (
-            obstacles.sample(layer, work, shapes, spacing, limit).without_near(route_w[[0, -1]]),
-            route_w,
-            [],
-        )
+        return None, route_w, []
     # A part per million more, so that no rounding between planes puts the
     # path a nanometre inside the clearance on the ground.
     r = clearance_m * w.stretch * (1 + 1e-6)
@@ -209,7 +206,26 @@ def _solver_obstacles(
         warnings.append(
             f"the route passed closer than clearance_m to obstacles; {moved} of its points were pushed out to it"
         )
-    return obstacles.sample_grown(grown, spacing, limit), pushed, warnings
+    return grown, pushed, warnings
+
+
+def _solver_obstacles(
+    layer: geo.Layer,
+    work: dict[int, NDArray[np.float64]],
+    features: obstacles.Obstacles,
+    grown: list[tuple[int, Any]] | None,
+    route_w: NDArray[np.float64],
+    spacing: float,
+    limit: int,
+    tree: Any = None,
+) -> obstacles.Obstacles:
+    """The point obstacles the solver sees at ``spacing``: the features less
+    the points at the route's ends (a door on a wall), or the grown shapes."""
+    if grown is not None:
+        return obstacles.sample(grown, spacing, limit, grown=True, tree=tree)
+    points = [(f, work[id(a)]) for f, a in layer.points]
+    sampled = obstacles.sample(features.shapes, spacing, limit, points=points, tree=features.tree)
+    return sampled.without_near(route_w[[0, -1]])
 
 
 Stop = Callable[[], bool]
@@ -263,11 +279,11 @@ def paths(
     plain = obstacles.Obstacles(np.zeros((0, 2)), np.zeros(0, dtype=np.intp), shapes, spacing)
     bad = obstacles.violation(LineString(route_w), plain, ends=True) if len(route_w) > 1 else None
     if bad is not None:
-        raise _crosses(layer, bad, "the route")
-    obs, start_w, more = _solver_obstacles(
-        layer, work, shapes, route_w, w, spacing, clearance_m, settings.max_obstacle_vertices
-    )
+        raise _crosses(layer, bad)
+    limit = settings.max_obstacle_vertices
+    grown, start_w, more = _solver_shapes(layer, work, shapes, route_w, w, spacing, clearance_m, limit)
     warnings += more
+    obs = _solver_obstacles(layer, work, plain, grown, route_w, spacing, limit)
     kw: dict[str, Any] = {
         "beta": opts.beta,
         "T": opts.T,
@@ -310,9 +326,7 @@ def paths(
         warnings.append(
             f"the result touched {layer.describe(hit2[0])}; resampled obstacles at {spacing:.3g} m"
         )
-        obs, start_w, _ = _solver_obstacles(
-            layer, work, shapes, route_w, w, spacing, clearance_m, settings.max_obstacle_vertices
-        )
+        obs = _solver_obstacles(layer, work, plain, grown, route_w, spacing, limit, obs.tree)
     if res.stop_reason == "deadline":
         warnings.append(f"stopped at the deadline of {deadline_ms} ms before converging")
     if opts.verify and res.homotopy_verified is None:
