@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser lock buildah image image-test
+.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -49,7 +49,13 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix ston_core service tests bench
 	$(BIN)/ruff format ston_core service tests bench
 
-test: lint browser
+# PostgreSQL with PostGIS for the layer store tests, from Debian's packages;
+# the suite starts a throwaway cluster of its own (tests/layers/_postgres.py).
+postgis:
+	@ls /usr/share/postgresql/*/extension/postgis.control >/dev/null 2>&1 || \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql-15-postgis-3 >/dev/null)
+
+test: lint browser postgis
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest -q
 	$(MAKE) image-test
 

@@ -8,6 +8,7 @@ error names its place in the body as a JSON pointer.
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from itertools import chain
@@ -68,17 +69,30 @@ class Layer:
     polygons: list[tuple[int, list[NDArray[np.float64]]]] = field(default_factory=list)
     sources: list[Source] = field(default_factory=list)
     ids: dict[int, Any] = field(default_factory=dict)
+    # Features that are not this body's own (a stored layer's, or several
+    # layers joined): feature ``fid`` to its pointer and its description.
+    names: Callable[[int], tuple[str, str]] | None = None
 
     def pointer(self, fid: int) -> str:
         """JSON pointer to feature ``fid``."""
+        if self.names is not None:
+            return self.names(fid)[0]
         return f"{self.ptr}/features/{fid}" if self.collection else self.ptr
 
     def describe(self, fid: int) -> str:
         """The feature as a message names it: its index, and its ``id`` when it has one."""
+        if self.names is not None:
+            return self.names(fid)[1]
         name = f"obstacle feature {fid}"
         if fid in self.ids:
             name += f" (id {quote(self.ids[fid])})"
         return name
+
+    def span(self) -> int:
+        """One past the largest feature index."""
+        fids = [int(f.max()) for f, _ in self.points if len(f)]
+        fids += [f for f, _ in self.lines] + [f for f, _ in self.polygons]
+        return max(fids, default=-1) + 1
 
     def add(self, kind: str, fid: int, arr: NDArray[np.float64], ptr: str) -> NDArray[np.float64]:
         self.sources.append(Source(arr, ptr, kind == "Point"))
@@ -248,6 +262,30 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Laye
         raise invalid(f"{ptr}/type", "is required")
     else:
         _geometry(obj, ptr, 0, out, allowed)
+    return out
+
+
+def join(parts: list[Layer], ptr: str) -> Layer:
+    """Several layers as one, their features numbered one after another;
+    each feature keeps its own pointer and description."""
+    if len(parts) == 1:
+        return parts[0]
+    out = Layer(ptr)
+    starts: list[int] = []
+    at = 0
+    for part in parts:
+        starts.append(at)
+        out.points += [(f + at, a) for f, a in part.points]
+        out.lines += [(f + at, a) for f, a in part.lines]
+        out.polygons += [(f + at, r) for f, r in part.polygons]
+        out.sources += part.sources
+        at += max(part.span(), 1)
+
+    def names(fid: int) -> tuple[str, str]:
+        k = bisect.bisect_right(starts, fid) - 1
+        return parts[k].pointer(fid - starts[k]), parts[k].describe(fid - starts[k])
+
+    out.names = names
     return out
 
 

@@ -12,8 +12,9 @@ from fastapi.middleware.cors import CORSMiddleware
 
 from . import schemas
 from .handlers import install
+from .layers import Layers, open_store
 from .observability import RequestContext, configure_logging
-from .routes import docs, health, hull, page, paths
+from .routes import docs, health, hull, layers, page, paths
 from .settings import Settings, get_settings
 
 
@@ -26,6 +27,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     gc.collect()
     gc.freeze()
     yield
+    app.state.layers.close()
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -41,6 +43,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Route tightening, smoothing and convex hulls over GeoJSON, by the STON network.",
     )
     app.state.settings = settings
+    url = settings.database_url.get_secret_value() if settings.database_url else None
+    app.state.layers = Layers(open_store(settings.data_dir, url), settings.layer_cache_bytes)
     install(app)
     if settings.cors_origins:
         # Only the configured origins, and only the headers the API reads.
@@ -62,6 +66,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     v1 = APIRouter(prefix="/v1")
     v1.include_router(paths.router)
     v1.include_router(hull.router)
+    v1.include_router(layers.router)
 
     @v1.get("", summary="Limits, defaults and library versions in force", tags=["health"])
     async def version_info() -> dict[str, Any]:
@@ -89,6 +94,8 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
         schemas.Problem,
         schemas.PathFeature,
         schemas.HullFeature,
+        schemas.LayerBody,
+        schemas.Layer,
     ):
         js = model.model_json_schema(ref_template="#/components/schemas/{model}")
         comps.update(js.pop("$defs", {}))

@@ -7,104 +7,40 @@ solver's own deadline check inside the sweep loop is what stops the work.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import shapely
 from numpy.typing import NDArray
-from pydantic import BaseModel, ValidationError
 from shapely import LineString
 
 import ston_core
 from ston_core.errors import RouteTouchesObstacleError, StonError
 
-from . import clearance, geo, obstacles, output
+from . import clearance, geo, obstacles, output, request
+from .layers import Layers, refs
 from .observability import Clock
 from .problems import CANCELLED, Problem, from_core, invalid
-from .projection import Working, check_finite, choose, parse_crs
+from .projection import Working, check_finite, choose, parse_crs, to_wgs84
 from .schemas import HullOptions, SmoothOptions, TightenOptions
 from .settings import Settings
 
 Progress = Callable[[int, float], None]
 
 
-def _options(model: type[BaseModel], raw: Any) -> Any:
-    if raw is None:
-        raw = {}
-    if not isinstance(raw, dict):
-        raise invalid("/options", "must be an object")
-    try:
-        return model.model_validate(raw)
-    except ValidationError as e:
-        errs = [
-            {"pointer": "/options/" + "/".join(str(p) for p in err["loc"]), "message": err["msg"]}
-            for err in e.errors()
-        ]
-        detail = "; ".join(f"{x['pointer']}: {x['message']}" for x in errs)
-        raise Problem(422, "Invalid request", detail, errors=errs) from None
-
-
-def _body(doc: Any, keys: tuple[str, ...]) -> dict[str, Any]:
-    if not isinstance(doc, dict):
-        raise invalid("", "the body must be a JSON object")
-    for k in keys:
-        if k not in doc:
-            raise invalid(f"/{k}", "is required")
-    extra = sorted(set(doc) - {*keys, "crs", "options", "type"})
-    if extra:
-        raise invalid(f"/{extra[0]}", "is not a known member of the request")
-    return doc
-
-
-def _deadline(opts: Any, settings: Settings) -> tuple[float, int]:
-    ms = opts.deadline_ms if opts.deadline_ms is not None else settings.default_deadline_ms
-    ms = min(ms, settings.max_deadline_ms)
-    return time.monotonic() + ms / 1e3, ms
-
-
-def _crs_text(body: dict[str, Any], members: tuple[str, ...]) -> str:
-    """The request's CRS: its ``crs``, or a GeoJSON 2008 ``crs`` member of a
-    GeoJSON object in it (as GDAL and QGIS write files).  Two that name
-    different CRSs are refused, naming both."""
-    named: list[tuple[str, str]] = []
-    top = body.get("crs")
-    if isinstance(top, dict):
-        legacy = geo.legacy_crs(body, "")
-        if legacy is not None:
-            named.append(("/crs", legacy))
-    elif top is not None:
-        named.append(("/crs", top))
-    for m in members:
-        legacy = geo.legacy_crs(body[m], f"/{m}")
-        if legacy is not None:
-            named.append((f"/{m}/crs", legacy))
-    if not named:
-        return "EPSG:4326"
-    first_ptr, first = named[0]
-    crs = parse_crs(first) if first_ptr == "/crs" else _parse_at(first, first_ptr)
-    for ptr, text in named[1:]:
-        other = _parse_at(text, ptr)
-        if not crs.equals(other, ignore_axis_order=True):
-            message = (
-                f"names {other.to_string()}, but {first_ptr} names {crs.to_string()}; "
-                "every coordinate of a request is in one CRS"
-            )
-            raise Problem(
-                422,
-                "Conflicting CRS",
-                f"{ptr}: {message}",
-                errors=[{"pointer": ptr, "message": message}, {"pointer": first_ptr, "message": "conflicts"}],
-            )
-    return first
-
-
-def _parse_at(text: str, ptr: str) -> Any:
-    try:
-        return parse_crs(text)
-    except Problem as p:
-        raise invalid(ptr, p.errors[0]["message"] if p.errors else p.detail, p.title) from None
+def _lonlat(crs_text: str, route: geo.Source) -> NDArray[np.float64]:
+    """The route in WGS 84 lon/lat, checked, to find what a stored layer holds near it."""
+    crs = parse_crs(crs_text)
+    if crs.is_geographic:
+        geo.check_lonlat(route.arr, route.pointer)
+    to_ll = to_wgs84(crs)
+    if to_ll is None:
+        return route.arr
+    x, y = to_ll.transform(route.arr[:, 0], route.arr[:, 1])
+    ll = np.column_stack([x, y])
+    check_finite(ll, route.pointer, "coordinate")
+    return ll
 
 
 def _project(crs_text: Any, srcs: list[geo.Source]) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
@@ -239,11 +175,13 @@ def paths(
     progress: Progress | None = None,
     *,
     stop: Stop | None = None,
+    layers: Layers | None = None,
 ) -> dict[str, Any]:
     """``POST /v1/tighten`` and ``/v1/smooth``; ``progress(sweep, length_m)`` follows the solve,
-    and ``stop()`` turning true (the client hung up) ends it."""
-    body = _body(doc, ("route", "obstacles"))
-    opts = _options(SmoothOptions if mode == "smooth" else TightenOptions, body.get("options"))
+    and ``stop()`` turning true (the client hung up) ends it.  ``layers`` resolves
+    references to stored obstacle layers."""
+    body = request.body(doc, ("route", "obstacles"))
+    opts = request.options(SmoothOptions if mode == "smooth" else TightenOptions, body.get("options"))
     route = geo.route(body["route"])
     route_xy = route.arr
     if len(route_xy) > settings.max_route_vertices:
@@ -260,18 +198,25 @@ def paths(
             f"{settings.max_snapshot_vertices}; ask for at most {fit}",
             "Response too large",
         )
-    layer = geo.layer(body["obstacles"], "/obstacles")
+    crs_text = request.crs_text(body, ("route", "obstacles"))
+    clearance_m = getattr(opts, "clearance_m", 0.0)
+    layer, fetched = refs.obstacles(
+        body["obstacles"],
+        "/obstacles",
+        crs=parse_crs(crs_text),
+        route_ll=lambda: _lonlat(crs_text, route),
+        grow_m=clearance_m,
+        layers=layers,
+    )
     nv = layer.vertex_count()
     if nv > settings.max_obstacle_vertices:
         raise geo.too_many(nv, settings.max_obstacle_vertices, "/obstacles")
-    crs_text = _crs_text(body, ("route", "obstacles"))
     clock.lap("parse")
     w, route_w, work = _project_all(crs_text, route, layer)
     clock.lap("project")
-    deadline, deadline_ms = _deadline(opts, settings)
+    deadline, deadline_ms = request.deadline(opts, settings)
     every = np.vstack([route_w, *work.values()])
     extent = float(np.max(every.max(axis=0) - every.min(axis=0))) or 1.0
-    clearance_m = getattr(opts, "clearance_m", 0.0)
     spacing = opts.densify_m or extent / 500.0
     if clearance_m > 0:
         spacing = min(spacing, clearance_m / 2)
@@ -354,6 +299,8 @@ def paths(
         "sample_spacing_m": spacing,
         "warnings": warnings,
     }
+    if fetched:
+        diagnostics["layers"] = fetched
     if opts.verify:
         gap = res.optimality_gap
         diagnostics["optimality_gap"] = gap if gap is not None and math.isfinite(gap) else None
@@ -387,8 +334,8 @@ def hull(
     doc: Any, settings: Settings, clock: Clock, progress: Progress | None = None, *, stop: Stop | None = None
 ) -> dict[str, Any]:
     """``POST /v1/hull``; ``progress(sweep, perimeter_m)`` follows the solve, ``stop()`` ends it."""
-    body = _body(doc, ("points",))
-    opts = _options(HullOptions, body.get("options"))
+    body = request.body(doc, ("points",))
+    opts = request.options(HullOptions, body.get("options"))
     layer = geo.layer(body["points"], "/points")
     nv = layer.vertex_count()
     if nv > settings.max_obstacle_vertices:
@@ -400,7 +347,7 @@ def hull(
     # Collinear points on a projected map are collinear to the user, though
     # the working plane may bend them a micrometre apart.  (On a lon/lat
     # grid a line is no line: a parallel near a pole rings it.)
-    crs_text = _crs_text(body, ("points",))
+    crs_text = request.crs_text(body, ("points",))
     if (
         parse_crs(crs_text).is_projected
         and len(np.unique(allxy, axis=0)) >= 3
@@ -409,7 +356,7 @@ def hull(
         raise invalid("/points", "all hull points are collinear in the request's CRS; the hull has no area")
     w, pts_w, _ = _project(crs_text, layer.sources)
     clock.lap("project")
-    deadline, _ = _deadline(opts, settings)
+    deadline, _ = request.deadline(opts, settings)
     try:
         h = ston_core.hull(
             pts_w,

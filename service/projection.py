@@ -129,7 +129,7 @@ def _crs(text: str) -> CRS | None:
 
 
 @lru_cache(maxsize=32)
-def _to_wgs84(crs: CRS) -> Transformer | None:
+def to_wgs84(crs: CRS) -> Transformer | None:
     """Request CRS to WGS 84 lon/lat, or None when it is WGS 84 lon/lat in degrees already."""
     if crs.is_geographic and crs.equals(WGS84, ignore_axis_order=True):
         return None
@@ -170,7 +170,7 @@ def choose(crs: CRS, coords: NDArray[np.float64], where: Callable[[int], str] | 
     where = where or (lambda i: f"/{i}")
     if crs.is_projected:
         _check_area_of_use(crs, coords, where)
-    to_ll = _to_wgs84(crs)
+    to_ll = to_wgs84(crs)
     ll = coords.copy() if to_ll is None else np.column_stack(to_ll.transform(coords[:, 0], coords[:, 1]))
     check_finite(ll, where, "coordinate")
     name = crs.to_string()

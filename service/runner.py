@@ -100,19 +100,26 @@ def _check_media_type(request: Request) -> None:
         )
 
 
-async def solve(request: Request, work: Work) -> Response:
+async def read_body(request: Request, limit: int) -> bytes:
+    """A JSON body of at most ``limit`` bytes, whole within the body timeout.
+
+    Bodies are read before a solve slot is taken, so slow uploads hold a
+    connection but never a slot."""
     settings: Settings = request.app.state.settings
     _check_media_type(request)
-    clock = Clock()
-    # The body is read before a solve slot is taken, so slow uploads hold a
-    # connection but never a slot; the whole body must come within its timeout.
     try:
         with anyio.fail_after(settings.body_timeout_s):
-            box = [await read_limited(request, settings.max_body_bytes)]
+            return await read_limited(request, limit)
     except TimeoutError:
         raise Problem(
             408, "Request timeout", f"the request body did not arrive within {settings.body_timeout_s:g} s"
         ) from None
+
+
+async def solve(request: Request, work: Work) -> Response:
+    settings: Settings = request.app.state.settings
+    clock = Clock()
+    box = [await read_body(request, settings.max_body_bytes)]
     admission.enter(settings.max_in_flight)
     gone = threading.Event()
     try:

@@ -54,9 +54,20 @@ class Geometry(BaseModel):
     type: str
 
 
+class LayerRef(BaseModel):
+    """A stored obstacle layer, by name; only its features near the route are used."""
+
+    model_config = ConfigDict(extra="forbid")
+    layer: str = Field(pattern=r"^[a-z0-9][a-z0-9_-]{0,63}$", description="the layer's name")
+    version: str | None = Field(None, description="answer 409 unless the layer is at this version")
+
+
 class TightenRequest(BaseModel):
     route: Geometry = Field(description="a LineString, or a Feature holding one")
-    obstacles: Geometry = Field(description="any GeoJSON: points, lines and polygons")
+    obstacles: Geometry | LayerRef | list[Geometry | LayerRef] = Field(
+        description='any GeoJSON (points, lines and polygons), a stored layer {"layer": name}, '
+        "or a list of up to 16 of either"
+    )
     crs: str = Field("EPSG:4326", description="CRS of every coordinate in the request and response")
     options: TightenOptions | None = None
 
@@ -72,7 +83,8 @@ class HullRequest(BaseModel):
 
 
 class ProblemError(BaseModel):
-    pointer: str = Field(description="JSON pointer (RFC 6901) into the request body")
+    pointer: str | None = Field(None, description="JSON pointer (RFC 6901) into the request body")
+    parameter: str | None = Field(None, description="the path or query parameter at fault")
     message: str
 
 
@@ -143,8 +155,19 @@ class _Diagnostics(BaseModel):
     snapshots: list[SnapshotOut] | None = Field(None, description="when options.snapshots asks")
 
 
+class LayerFetch(BaseModel):
+    name: str
+    version: str
+    store: Literal["geopackage", "postgis"]
+    features_fetched: int = Field(description="features that meet the route's grown hull")
+    fetch_ms: float
+    tiles: int = Field(description="cache tiles the grown hull covers")
+    tiles_cached: int = Field(description="of those, found in this worker's cache")
+
+
 class PathDiagnostics(_Diagnostics):
     obstacle_points: int = Field(description="point obstacles the solver saw")
+    layers: list[LayerFetch] | None = Field(None, description="what came from each stored layer")
     sample_spacing_m: float = Field(description="spacing of samples on obstacle lines and rings")
     optimality_gap: float | None = Field(None, description="length / exact - 1, with options.verify")
     homotopy_verified: bool | None = Field(None, description="with options.verify")
@@ -188,9 +211,18 @@ class Health(BaseModel):
     status: Literal["ok"]
 
 
+class LayerStore(BaseModel):
+    store: Literal["geopackage", "postgis"]
+    ok: bool
+    detail: str | None = None
+
+
 class Ready(BaseModel):
-    status: Literal["ready"]
+    status: Literal["ready", "degraded"] = Field(
+        description="degraded: the layer store is unreachable; requests with inline obstacles are served"
+    )
     ston_core: str
+    layers: LayerStore
 
 
 EXAMPLE_TIGHTEN: dict[str, Any] = {
@@ -235,3 +267,27 @@ EXAMPLE_HULL: dict[str, Any] = {
     },
     "crs": "EPSG:4326",
 }
+
+
+class LayerBody(BaseModel):
+    """A GeoJSON FeatureCollection of points, lines and polygons, in any CRS
+    (``crs`` as on requests, or the GeoJSON 2008 member)."""
+
+    model_config = ConfigDict(extra="allow")
+    type: Literal["FeatureCollection"]
+    features: list[dict[str, Any]]
+    crs: str | dict[str, Any] | None = None
+
+
+class Layer(BaseModel):
+    """A stored layer's metadata."""
+
+    name: str
+    version: str = Field(description="a hash of the stored features; also the ETag")
+    features: int
+    vertices: int
+    geometry_types: dict[str, int]
+    bbox: list[float] = Field(description="min lon, min lat, max lon, max lat (WGS 84)")
+    created: str = Field(description="when this version was stored, ISO 8601 UTC")
+    repairs: dict[str, Any] = Field(description="made_valid, duplicates_merged, empty_dropped, and which")
+    store: Literal["geopackage", "postgis"]

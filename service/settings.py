@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-from pydantic import Field
+from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -38,6 +38,18 @@ class Settings(BaseSettings):
         description="origins whose pages may call the API (a JSON list); none by default",
     )
     tile_url: str | None = Field(None, description="optional XYZ tile URL for the map page background")
+    data_dir: str = Field("./data", description="where the embedded store keeps layers (GeoPackage files)")
+    database_url: SecretStr | None = Field(
+        None, description="postgresql://... : keep layers in PostGIS, shared by every replica, instead"
+    )
+    admin_token: SecretStr | None = Field(
+        None, description="layer writes need 'Authorization: Bearer <token>'; without one they answer 403"
+    )
+    layer_cache_bytes: int = Field(256 * 1024 * 1024, ge=0, description="each worker's layer tile cache")
+    max_layer_features: int = Field(2_000_000, ge=1, description="layers above this get 413")
+    max_layer_body_bytes: int = Field(
+        200 * 1024 * 1024, ge=1024, description="PUT /v1/layers bodies above this get 413"
+    )
 
 
 @lru_cache

@@ -1,6 +1,10 @@
 import os
+import tempfile
 
 from hypothesis import HealthCheck, settings
+
+# Layers written by tests go to a directory of their own, never ./data.
+os.environ.setdefault("STON_DATA_DIR", tempfile.mkdtemp(prefix="ston-test-data-"))
 
 # CI runs are derandomised so a failure reproduces; locally, explore more.
 settings.register_profile(

@@ -28,7 +28,18 @@ def request_body(model: str) -> dict[str, Any]:
     }
 
 
-def _problem(desc: str) -> dict[str, Any]:
+def request_body_ref(model: str) -> dict[str, Any]:
+    """A JSON request body documented by a component schema, without an example."""
+    schema = {"$ref": f"#/components/schemas/{model}"}
+    return {
+        "requestBody": {
+            "required": True,
+            "content": {"application/json": {"schema": schema}, "application/geo+json": {"schema": schema}},
+        }
+    }
+
+
+def problem(desc: str) -> dict[str, Any]:
     return {
         "description": desc,
         "content": {"application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}},
@@ -41,10 +52,11 @@ def responses(ok: str, model: str) -> dict[int | str, dict[str, Any]]:
             "description": ok,
             "content": {"application/geo+json": {"schema": {"$ref": f"#/components/schemas/{model}"}}},
         },
-        400: _problem("Malformed JSON"),
-        408: _problem("The body did not arrive within STON_BODY_TIMEOUT_S"),
-        413: _problem("Body larger than the limit"),
-        415: _problem("Body not sent as application/json or application/geo+json"),
-        422: _problem("Invalid or unprocessable input, with JSON pointers"),
-        503: _problem("Too many requests in flight; see Retry-After"),
+        400: problem("Malformed JSON"),
+        408: problem("The body did not arrive within STON_BODY_TIMEOUT_S"),
+        409: problem("A referenced layer is not at the version the request names"),
+        413: problem("Body larger than the limit"),
+        415: problem("Body not sent as application/json or application/geo+json"),
+        422: problem("Invalid or unprocessable input, with JSON pointers"),
+        503: problem("Too many requests in flight, or the layer store unreachable; see Retry-After"),
     }

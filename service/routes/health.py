@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import anyio
 import numpy as np
 import pyproj
 import scipy
 import shapely
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 
 import ston_core
 
@@ -27,16 +28,18 @@ async def healthz() -> Health:
 
 @router.head("/readyz", include_in_schema=False)
 @router.get("/readyz", summary="Readiness: the solver is importable and settings load")
-async def readyz() -> Ready:
-    get_settings()
-    return Ready(status="ready", ston_core=ston_core.__version__)
+async def readyz(request: Request) -> Ready:
+    """Degraded, not unready, when the layer store is unreachable: requests
+    with inline obstacles are still served, and layer requests answer 503."""
+    state = await anyio.to_thread.run_sync(request.app.state.layers.store.state)
+    return Ready(status="ready" if state["ok"] else "degraded", ston_core=ston_core.__version__, layers=state)
 
 
 def info() -> dict[str, Any]:
     s = get_settings()
     return {
         "version": "v1",
-        "endpoints": ["/v1/tighten", "/v1/smooth", "/v1/hull"],
+        "endpoints": ["/v1/tighten", "/v1/smooth", "/v1/hull", "/v1/layers"],
         "limits": {
             "max_body_bytes": s.max_body_bytes,
             "max_obstacle_vertices": s.max_obstacle_vertices,

@@ -28,7 +28,7 @@ async def tighten(request: Request) -> Response:
     between; the result is the shortest path in the route's homotopy class."""
 
     def work(doc: Any, settings: Any, clock: Clock, stop: Callable[[], bool]) -> dict[str, Any]:
-        return pipeline.paths(doc, "tighten", settings, clock, stop=stop)
+        return pipeline.paths(doc, "tighten", settings, clock, stop=stop, layers=request.app.state.layers)
 
     return await solve(request, work)
 
@@ -45,6 +45,6 @@ async def smooth(request: Request) -> Response:
     ``options.clearance_m`` keeps the path that far from every obstacle."""
 
     def work(doc: Any, settings: Any, clock: Clock, stop: Callable[[], bool]) -> dict[str, Any]:
-        return pipeline.paths(doc, "smooth", settings, clock, stop=stop)
+        return pipeline.paths(doc, "smooth", settings, clock, stop=stop, layers=request.app.state.layers)
 
     return await solve(request, work)

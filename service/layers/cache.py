@@ -1,0 +1,155 @@
+"""Each worker's cache of layer features, by tile, bounded in bytes.
+
+A tile is a square of the layer's own ``tile_deg`` in lon/lat; it holds the
+features whose shapes meet it, as parsed shapely geometries.  Keys carry the
+layer's version, and every request reads the version in force from the
+store first, so a PUT that has answered is seen by the next request of
+every worker and replica: an old version's tiles are never looked up again
+and age out of the LRU.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+from .model import LayerMeta
+from .store import Rows, Store, VersionGone
+
+MAX_TILES = 1024  # a region over more tiles than this is fetched whole, past the cache
+_OVERHEAD = 200  # bytes per cached feature beyond its WKB: the geometry object, the id
+
+
+@dataclass
+class Tile:
+    fids: NDArray[np.int64]
+    ids: list[bytes]
+    geoms: NDArray[np.object_]
+    nbytes: int
+
+
+@dataclass
+class Fetched:
+    """The features of a region: row numbers in the layer, ids as JSON, lon/lat shapes."""
+
+    meta: LayerMeta
+    fids: NDArray[np.int64]
+    ids: list[bytes]
+    geoms: NDArray[np.object_]
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def _tile(rows: Rows) -> Tile:
+    geoms = shapely.from_wkb(rows.wkb) if rows.wkb else np.empty(0, dtype=object)
+    nbytes = sum(len(w) for w in rows.wkb) + _OVERHEAD * len(rows.wkb)
+    return Tile(rows.fids, rows.ids, np.asarray(geoms, dtype=object), nbytes)
+
+
+class TileCache:
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+        self._tiles: OrderedDict[tuple[Any, ...], Tile] = OrderedDict()
+        self._lock = threading.Lock()
+        self.bytes = self.hits = self.misses = 0
+
+    def get(self, key: tuple[Any, ...]) -> Tile | None:
+        with self._lock:
+            t = self._tiles.get(key)
+            if t is None:
+                self.misses += 1
+                return None
+            self._tiles.move_to_end(key)
+            self.hits += 1
+            return t
+
+    def put(self, key: tuple[Any, ...], tile: Tile) -> None:
+        if tile.nbytes > self.max_bytes:
+            return
+        with self._lock:
+            old = self._tiles.pop(key, None)
+            if old is not None:
+                self.bytes -= old.nbytes
+            self._tiles[key] = tile
+            self.bytes += tile.nbytes
+            while self.bytes > self.max_bytes:
+                _, gone = self._tiles.popitem(last=False)
+                self.bytes -= gone.nbytes
+
+    def stats(self) -> dict[str, Any]:
+        with self._lock:
+            looked = self.hits + self.misses
+            return {
+                "tiles": len(self._tiles),
+                "bytes": self.bytes,
+                "max_bytes": self.max_bytes,
+                "hits": self.hits,
+                "misses": self.misses,
+                "hit_rate": self.hits / looked if looked else None,
+            }
+
+
+def region(store: Store, cache: TileCache, meta: LayerMeta, area: Any) -> Fetched:
+    """The features of ``meta``'s version that meet ``area`` (a lon/lat shapely
+    polygon), through the cache; raises VersionGone when that version is gone."""
+    t0 = time.perf_counter()
+    x0, y0, x1, y1 = (float(v) for v in area.bounds)
+    d = meta.tile_deg
+    ix = range(math.floor(x0 / d), math.floor(x1 / d) + 1)
+    iy = range(math.floor(y0 / d), math.floor(y1 / d) + 1)
+    info: dict[str, Any] = {"name": meta.name, "version": meta.version, "store": store.kind}
+    if len(ix) * len(iy) > MAX_TILES:
+        tiles = [_tile(store.rows(meta, (x0, y0, x1, y1)))]
+        info["tiles"] = info["tiles_cached"] = 0
+    else:
+        keys = {(i, j): (store.kind, meta.name, meta.version, i, j) for i in ix for j in iy}
+        have = {ij: cache.get(k) for ij, k in keys.items()}
+        missing = [ij for ij, t in have.items() if t is None]
+        if missing:
+            for ij, t in _fetch_tiles(store, meta, missing).items():
+                cache.put(keys[ij], t)
+                have[ij] = t
+        tiles = [t for t in have.values() if t is not None]
+        info["tiles"] = len(keys)
+        info["tiles_cached"] = len(keys) - len(missing)
+    fids = np.concatenate([t.fids for t in tiles]) if tiles else np.empty(0, dtype=np.int64)
+    geoms = np.concatenate([t.geoms for t in tiles]) if tiles else np.empty(0, dtype=object)
+    ids = [i for t in tiles for i in t.ids]
+    # A feature on a tile edge is in both tiles: keep it once.
+    fids, first = np.unique(fids, return_index=True)
+    geoms = geoms[first]
+    hit = shapely.intersects(geoms, area) if len(geoms) else np.zeros(0, dtype=bool)
+    info["features_fetched"] = int(hit.sum())
+    info["fetch_ms"] = round((time.perf_counter() - t0) * 1e3, 3)
+    return Fetched(meta, fids[hit], [ids[int(k)] for k in first[hit]], geoms[hit], info)
+
+
+def _fetch_tiles(
+    store: Store, meta: LayerMeta, missing: list[tuple[int, int]]
+) -> dict[tuple[int, int], Tile]:
+    """One store query over the box of the missing tiles, shared out among them."""
+    d = meta.tile_deg
+    i0 = min(i for i, _ in missing)
+    i1 = max(i for i, _ in missing)
+    j0 = min(j for _, j in missing)
+    j1 = max(j for _, j in missing)
+    rows = store.rows(meta, (i0 * d, j0 * d, (i1 + 1) * d, (j1 + 1) * d))
+    geoms = np.asarray(shapely.from_wkb(rows.wkb), dtype=object) if rows.wkb else np.empty(0, dtype=object)
+    boxes = shapely.box(*np.array([(i * d, j * d, (i + 1) * d, (j + 1) * d) for i, j in missing]).T)
+    tile_of, row = shapely.STRtree(geoms).query(boxes, predicate="intersects")
+    out: dict[tuple[int, int], Tile] = {}
+    for k, ij in enumerate(missing):
+        sel = row[tile_of == k]
+        nbytes = sum(len(rows.wkb[r]) for r in sel) + _OVERHEAD * len(sel)
+        out[ij] = Tile(rows.fids[sel], [rows.ids[r] for r in sel], geoms[sel], nbytes)
+    return out
+
+
+__all__ = ["Fetched", "TileCache", "VersionGone", "region"]

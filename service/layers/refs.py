@@ -1,0 +1,171 @@
+"""A request's ``obstacles``: inline GeoJSON, ``{"layer": name}``, or a list mixing both.
+
+From a stored layer only the features that can matter are fetched: the
+shortest path homotopic to a route lies in the route's convex hull, so
+those meeting the hull, grown by the clearance and a margin, are all the
+solver needs.  The hull is taken in lon/lat, where a straight edge bows
+away from the working plane's straight edge by about L^2 tan(lat) / 8R
+over a length L; the margin covers twice that, plus a metre.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import orjson
+import shapely
+from numpy.typing import NDArray
+from pyproj import CRS
+
+from .. import geo
+from ..problems import Problem, invalid, quote
+from ..projection import to_wgs84
+from . import Layers, check_name
+from .cache import Fetched
+
+MAX_ITEMS = 16  # members of an obstacles list
+_R = 6_371_008.8
+_M_PER_DEG_LAT = 110_574.0  # the least, at the equator
+
+
+def is_reference(item: Any) -> bool:
+    return isinstance(item, dict) and "layer" in item and "type" not in item
+
+
+def obstacles(
+    value: Any,
+    ptr: str,
+    *,
+    crs: CRS,
+    route_ll: Callable[[], NDArray[np.float64]],
+    grow_m: float,
+    layers: Layers | None,
+) -> tuple[geo.Layer, list[dict[str, Any]]]:
+    """The obstacle layer of a request, in its CRS, and what was fetched from each stored layer."""
+    if not isinstance(value, list):
+        if not is_reference(value):
+            return geo.layer(value, ptr), []
+        items, ptrs = [value], [ptr]
+    else:
+        if not value:
+            raise invalid(ptr, "must hold at least one layer reference or GeoJSON object")
+        if len(value) > MAX_ITEMS:
+            raise invalid(ptr, f"holds {len(value)} items, above the limit of {MAX_ITEMS}")
+        items, ptrs = value, [f"{ptr}/{k}" for k in range(len(value))]
+    parts: list[geo.Layer] = []
+    fetched: list[dict[str, Any]] = []
+    area = None
+    for item, p in zip(items, ptrs, strict=True):
+        if not is_reference(item):
+            parts.append(geo.layer(item, p))
+            continue
+        if layers is None:
+            raise invalid(p, "layer references are not enabled on this server", "Layers not enabled")
+        if area is None:
+            area = _area(route_ll(), grow_m, p)
+        f = _fetch(item, p, layers, area)
+        parts.append(_part(f, p, crs))
+        fetched.append(f.info)
+    return geo.join(parts, ptr), fetched
+
+
+def _fetch(ref: dict[str, Any], ptr: str, layers: Layers, area: Any) -> Fetched:
+    extra = sorted(set(ref) - {"layer", "version"})
+    if extra:
+        raise invalid(f"{ptr}/{extra[0]}", "is not a member of a layer reference (layer, version)")
+    name = ref["layer"]
+    if not isinstance(name, str):
+        raise invalid(f"{ptr}/layer", "must be a layer name")
+    try:
+        check_name(name)
+    except Problem as e:
+        raise invalid(f"{ptr}/layer", e.errors[0]["message"], e.title) from None
+    pinned = ref.get("version")
+    if pinned is not None and not isinstance(pinned, str):
+        raise invalid(f"{ptr}/version", "must be a layer version string")
+    meta = layers.current(name)
+    if meta is None:
+        raise invalid(
+            f"{ptr}/layer",
+            f"no layer named {name!r} is stored; PUT /v1/layers/{name} creates it",
+            "Unknown layer",
+        )
+    f = layers.region(meta, area)
+    if pinned is not None and pinned != f.meta.version:
+        raise Problem(
+            409,
+            "Layer version conflict",
+            f"{ptr}/version: layer {name!r} is at version {f.meta.version}, not {quote(pinned)}",
+            errors=[{"pointer": f"{ptr}/version", "message": f"the version in force is {f.meta.version}"}],
+        )
+    return f
+
+
+def _area(route_ll: NDArray[np.float64], grow_m: float, ptr: str) -> Any:
+    """The route's lon/lat convex hull grown by ``grow_m`` metres and the margin."""
+    lon, lat = route_ll[:, 0], route_ll[:, 1]
+    if float(lon.max() - lon.min()) > 180:
+        raise invalid(
+            ptr,
+            "a route across the antimeridian cannot use a stored layer yet; send its obstacles inline",
+            "Unsupported route for layers",
+        )
+    top = min(float(np.abs(lat).max()), 89.0)
+    span_m = math.hypot(
+        float(lon.max() - lon.min()) * 111_320 * math.cos(math.radians(top)),
+        float(lat.max() - lat.min()) * _M_PER_DEG_LAT,
+    )
+    margin = 1.0 + span_m**2 * max(1.0, math.tan(math.radians(top))) / (4 * _R)
+    metres_per_deg = min(_M_PER_DEG_LAT, 111_320 * math.cos(math.radians(top)))
+    # Buffer chords lie inside the true offset: 1.05 covers quad_segs=4.
+    return shapely.MultiPoint(route_ll).convex_hull.buffer(
+        (grow_m + margin) / metres_per_deg * 1.05, quad_segs=4
+    )
+
+
+def _part(f: Fetched, ptr: str, crs: CRS) -> geo.Layer:
+    """Fetched lon/lat features as an obstacle layer in the request's CRS."""
+    geoms = f.geoms
+    t = to_wgs84(crs)
+    if t is not None:
+        geoms = shapely.transform(
+            geoms, lambda xy: np.column_stack(t.transform(xy[:, 0], xy[:, 1], direction="INVERSE"))
+        )
+    owner = np.arange(len(geoms))
+    while len(geoms):
+        multi = np.isin(shapely.get_type_id(geoms), [4, 5, 6, 7])
+        if not multi.any():
+            break
+        parts, k = shapely.get_parts(geoms[multi], return_index=True)
+        geoms = np.concatenate([geoms[~multi], parts])
+        owner = np.concatenate([owner[~multi], owner[multi][k]])
+    keep = ~shapely.is_empty(geoms)
+    geoms, owner = geoms[keep], owner[keep]
+    out = geo.Layer(ptr)
+    kinds = shapely.get_type_id(geoms)
+    pts = kinds == 0
+    if pts.any():
+        arr = shapely.get_coordinates(geoms[pts])
+        out.points.append((owner[pts].astype(np.intp), arr))
+        out.sources.append(geo.Source(arr, ptr, True))
+    for g, fid in zip(geoms[(kinds == 1) | (kinds == 2)], owner[(kinds == 1) | (kinds == 2)], strict=True):
+        arr = shapely.get_coordinates(g)
+        out.lines.append((int(fid), arr))
+        out.sources.append(geo.Source(arr, ptr, True))
+    for g, fid in zip(geoms[kinds == 3], owner[kinds == 3], strict=True):
+        rings = [shapely.get_coordinates(r) for r in shapely.get_rings(g)]
+        out.polygons.append((int(fid), rings))
+        out.sources += [geo.Source(r, ptr, True) for r in rings]
+    name = f.meta.name
+
+    def names(fid: int) -> tuple[str, str]:
+        row = int(f.fids[fid])
+        fid_value = orjson.loads(f.ids[fid])
+        label = f"feature {row}" + (f" (id {quote(fid_value)})" if fid_value is not None else "")
+        return ptr, f"{label} of layer {name!r}"
+
+    out.names = names
+    return out

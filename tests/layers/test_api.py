@@ -1,0 +1,296 @@
+"""``/v1/layers`` and layer references in requests, against both stores."""
+
+from __future__ import annotations
+
+import numpy as np
+import orjson
+import pytest
+import shapely
+
+from ._city import feature_collection, houses
+from .conftest import TOKEN
+
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+def _route(n_side: int = 20) -> dict:
+    """Along the street between house rows 2 and 3, round the east end of row 2,
+    and back along the street below, wavering within each street."""
+    east, mid = 13.4 + n_side * 1e-4 + 1e-4, 13.4 + n_side * 1e-4 / 2
+    return {
+        "type": "LineString",
+        "coordinates": [
+            [13.3999, 52.50052],
+            [mid, 52.50058],
+            [east, 52.50052],
+            [east, 52.50038],
+            [mid, 52.50032],
+        ],
+    }
+
+
+def _put(client, name, fc, **kw):
+    return client.put(
+        f"/v1/layers/{name}",
+        content=orjson.dumps(fc),
+        headers={**AUTH, "Content-Type": "application/json"},
+        **kw,
+    )
+
+
+def test_layer_lifecycle(make_app):
+    c = make_app()
+    fc = feature_collection(houses(8))
+    r = _put(c, "city", fc)
+    assert r.status_code == 201, r.text
+    meta = r.json()
+    assert r.headers["etag"] == f'"{meta["version"]}"' and r.headers["location"] == "/v1/layers/city"
+    assert meta["features"] == 64 and meta["store"] == make_app.kind
+    assert _put(c, "city", fc).status_code == 200
+    got = c.get("/v1/layers/city")
+    assert got.status_code == 200 and got.json() == meta
+    assert c.get("/v1/layers/city", headers={"If-None-Match": got.headers["etag"]}).status_code == 304
+    assert [m["name"] for m in c.get("/v1/layers").json()["layers"]] == ["city"]
+    assert c.delete("/v1/layers/city", headers=AUTH).status_code == 204
+    assert c.get("/v1/layers/city").status_code == 404
+    assert c.delete("/v1/layers/city", headers=AUTH).status_code == 404
+
+
+def test_features_in_view(make_app):
+    c = make_app()
+    p = houses(10)
+    _put(c, "city", feature_collection(p))
+    box = (13.4003, 52.5005, 13.4006, 52.5011)
+    r = c.get("/v1/layers/city/features", params={"bbox": ",".join(map(str, box))})
+    assert r.status_code == 200 and r.headers["content-type"] == "application/geo+json"
+    doc = r.json()
+    expect = {p.ids[k] for k in np.nonzero(shapely.intersects(p.geoms, shapely.box(*box)))[0]}
+    assert {f["id"] for f in doc["features"]} == expect and not doc["truncated"]
+    assert doc["features"][0]["properties"]["tag"] == "h"
+    few = c.get("/v1/layers/city/features", params={"limit": 3}).json()
+    assert few["numberReturned"] == 3 and few["truncated"]
+    for bad in ("1,2,3", "a,b,c,d", "13.5,52,13.4,53", "0,0,0,91", "nan,0,1,1"):
+        r = c.get("/v1/layers/city/features", params={"bbox": bad})
+        assert r.status_code == 422, bad
+        assert r.json()["errors"][0]["parameter"] == "bbox"
+
+
+def test_writes_need_the_token(make_app):
+    c = make_app()
+    fc = feature_collection(houses(2))
+    r = c.put("/v1/layers/city", json=fc)
+    assert r.status_code == 401 and r.headers["www-authenticate"].startswith("Bearer")
+    assert c.put("/v1/layers/city", json=fc, headers={"Authorization": "Bearer wrong"}).status_code == 401
+    assert c.delete("/v1/layers/city", headers={"Authorization": "Basic x"}).status_code == 401
+    assert c.get("/v1/layers/city").status_code == 404  # nothing was written
+    off = make_app(admin_token=None)
+    r = off.put("/v1/layers/city", json=fc, headers=AUTH)
+    assert r.status_code == 403 and "STON_ADMIN_TOKEN" in r.json()["detail"]
+
+
+@pytest.mark.parametrize("name", ["City", "-x", "_x", "a" * 65, "a.b", "a b", "é"])
+def test_bad_names_are_refused(make_app, name):
+    c = make_app()
+    for r in (
+        c.put(f"/v1/layers/{name}", json=feature_collection(houses(2)), headers=AUTH),
+        c.get(f"/v1/layers/{name}"),
+        c.delete(f"/v1/layers/{name}", headers=AUTH),
+    ):
+        assert r.status_code == 422, r.text
+        assert r.json()["errors"][0]["parameter"] == "name"
+
+
+@pytest.mark.parametrize("path", ["..", "a%2Fb", "..%2F..%2Fetc"])
+def test_names_never_reach_a_path(make_app, path):
+    c = make_app()
+    r = c.put(f"/v1/layers/{path}", json=feature_collection(houses(2)), headers=AUTH)
+    assert r.status_code in (404, 405, 422), r.text
+    assert c.get("/v1/layers").json()["layers"] == []
+
+
+def test_import_repairs_and_refusals(make_app):
+    c = make_app()
+    bowtie = {
+        "type": "Polygon",
+        "coordinates": [[[13.4, 52.5], [13.401, 52.501], [13.401, 52.5], [13.4, 52.501], [13.4, 52.5]]],
+    }
+    square = {
+        "type": "Polygon",
+        "coordinates": [[[13.41, 52.5], [13.411, 52.5], [13.411, 52.501], [13.41, 52.5]]],
+    }
+    same = {
+        "type": "Polygon",
+        "coordinates": [[[13.411, 52.5], [13.411, 52.501], [13.41, 52.5], [13.411, 52.5]]],
+    }
+    fc = {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "id": "bow", "properties": {}, "geometry": bowtie},
+            {"type": "Feature", "id": "sq", "properties": None, "geometry": square},
+            {"type": "Feature", "id": "sq-again", "properties": {}, "geometry": same},
+            {"type": "Feature", "properties": {}, "geometry": None},
+        ],
+    }
+    meta = _put(c, "fixed", fc).json()
+    assert meta["features"] == 2
+    assert meta["repairs"]["made_valid"] == 1 and meta["repairs"]["made_valid_features"] == ["bow"]
+    assert meta["repairs"]["duplicates_merged"] == 1 and meta["repairs"]["duplicate_features"] == ["sq-again"]
+    assert meta["repairs"]["empty_dropped"] == 1
+    fc["features"][1]["geometry"]["coordinates"][0][1] = [213.0, 52.5]
+    r = _put(c, "fixed", fc)
+    assert (
+        r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/features/1/geometry/coordinates/0/1/0"
+    )
+    assert c.get("/v1/layers/fixed").json()["version"] == meta["version"]  # the refused PUT changed nothing
+    utm = {**feature_collection(houses(2)), "crs": "EPSG:4326"}
+    assert _put(c, "ok", utm).status_code == 201
+    big = make_app(max_layer_features=3)
+    r = _put(big, "big", feature_collection(houses(2)))
+    assert r.status_code == 413 and "3" in r.json()["detail"]
+
+
+def test_a_projected_layer_is_stored_in_lon_lat(make_app):
+    from pyproj import Transformer
+
+    c = make_app()
+    p = houses(3)
+    fc = feature_collection(p)
+    t = Transformer.from_crs(4326, 25833, always_xy=True)
+    for f in fc["features"]:
+        ring = np.array(f["geometry"]["coordinates"][0])
+        f["geometry"]["coordinates"] = [np.column_stack(t.transform(ring[:, 0], ring[:, 1])).tolist()]
+    fc["crs"] = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::25833"}}
+    meta = _put(c, "utm", fc).json()
+    assert meta["bbox"] == pytest.approx([13.4, 52.5, 13.4003, 52.5005], abs=1e-9)
+
+
+def _near(p, route, metres):
+    """The features within about ``metres`` of the route's convex hull."""
+    hull = shapely.MultiPoint(route["coordinates"]).convex_hull.buffer(
+        metres / 111_320 / np.cos(np.radians(52.5))
+    )
+    return np.nonzero(shapely.intersects(p.geoms, hull))[0]
+
+
+def _subset(p, keep):
+    return feature_collection(type(p)(p.geoms[keep], [p.ids[k] for k in keep], [p.props[k] for k in keep]))
+
+
+def test_a_layer_reference_answers_as_its_features_inline(make_app):
+    c = make_app()
+    p = houses(20)
+    _put(c, "city", feature_collection(p))
+    route = _route()
+    keep = _near(p, route, 0)
+    inline = _subset(p, keep)
+    a = c.post("/v1/tighten", json={"route": route, "obstacles": {"layer": "city"}})
+    b = c.post("/v1/tighten", json={"route": route, "obstacles": inline})
+    assert a.status_code == b.status_code == 200, (a.text, b.text)
+    pa, pb = a.json()["properties"], b.json()["properties"]
+    assert pa["length_m"] == pytest.approx(pb["length_m"], rel=1e-9)
+    assert pa["length_m"] < pa["input_length_m"]
+    fetched = pa["diagnostics"]["layers"][0]
+    assert fetched["name"] == "city" and fetched["store"] == make_app.kind
+    # Those meeting the hull, and none much farther than the margin of a metre or so.
+    assert len(keep) <= fetched["features_fetched"] <= len(_near(p, route, 3)) < len(p)
+    assert fetched["version"] == c.get("/v1/layers/city").json()["version"]
+    again = c.post("/v1/tighten", json={"route": route, "obstacles": {"layer": "city"}}).json()
+    cached = again["properties"]["diagnostics"]["layers"][0]
+    assert cached["tiles_cached"] == cached["tiles"] > 0
+    assert again["properties"]["length_m"] == pa["length_m"]
+
+
+def test_mixed_obstacles_and_messages_name_the_layer_feature(make_app):
+    c = make_app()
+    p = houses(20)
+    _put(c, "city", feature_collection(p))
+    route = _route()
+    extra = {"type": "Point", "coordinates": [13.401, 52.50045]}
+    r = c.post("/v1/smooth", json={"route": route, "obstacles": [extra, {"layer": "city"}]})
+    assert r.status_code == 200, r.text
+    # A route straight through a house: the message names the house by its
+    # row and id, in the layer, and points at the reference.
+    through = {"type": "LineString", "coordinates": [[13.40005, 52.4999], [13.40005, 52.50005]]}
+    r = c.post("/v1/tighten", json={"route": through, "obstacles": [extra, {"layer": "city"}]})
+    assert r.status_code == 422
+    doc = r.json()
+    assert doc["errors"][0]["pointer"] == "/obstacles/1"
+    assert "feature 0 (id 'h0') of layer 'city'" in doc["detail"]
+
+
+def test_reference_errors(make_app):
+    c = make_app()
+    _put(c, "city", feature_collection(houses(4)))
+    route = _route(4)
+    version = c.get("/v1/layers/city").json()["version"]
+
+    def post(obstacles):
+        return c.post("/v1/tighten", json={"route": route, "obstacles": obstacles})
+
+    assert post({"layer": "city", "version": version}).status_code == 200
+    r = post({"layer": "city", "version": "0" * 16})
+    assert r.status_code == 409 and version in r.json()["detail"]
+    r = post({"layer": "nowhere"})
+    assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/obstacles/layer"
+    r = post([{"type": "Point", "coordinates": [0, 0]}, {"layer": "Bad Name"}])
+    assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/obstacles/1/layer"
+    r = post({"layer": "city", "colour": "red"})
+    assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/obstacles/colour"
+    assert post([]).status_code == 422
+    assert post([{"layer": "city"}] * 17).status_code == 422
+
+
+def test_a_put_is_seen_by_every_worker_at_once(make_app):
+    """Two workers (two apps, each with its own cache) on one store: after a
+    PUT has answered on one, the other never serves the old version."""
+    a, b = make_app(), make_app()
+    _put(a, "city", feature_collection(houses(20)))
+    route = _route()
+    first = b.post("/v1/tighten", json={"route": route, "obstacles": {"layer": "city"}}).json()
+    v1 = first["properties"]["diagnostics"]["layers"][0]["version"]
+    # The new version has lost the east half of row 2, which the route rounds.
+    all_ = houses(20)
+    x0, y0 = shapely.bounds(all_.geoms)[:, 0], shapely.bounds(all_.geoms)[:, 1]
+    keep = np.nonzero(~((np.round((y0 - 52.5) / 1e-4) == 4) & (x0 >= 13.401)))[0]
+    v2 = _put(a, "city", _subset(all_, keep)).json()["version"]
+    second = b.post("/v1/tighten", json={"route": route, "obstacles": {"layer": "city"}}).json()
+    used = second["properties"]["diagnostics"]["layers"][0]
+    assert used["version"] == v2 != v1
+    assert used["features_fetched"] < first["properties"]["diagnostics"]["layers"][0]["features_fetched"]
+
+
+def test_readyz_names_the_store(make_app):
+    r = make_app().get("/readyz")
+    assert r.status_code == 200
+    assert r.json()["layers"] == {"store": make_app.kind, "ok": True, "detail": None}
+
+
+def test_store_down_gives_503_while_inline_requests_go_on(request, tmp_path):
+    from fastapi.testclient import TestClient
+
+    from service.main import create_app
+    from service.settings import Settings
+
+    cluster = request.getfixturevalue("postgres")
+    with TestClient(
+        create_app(Settings(data_dir=str(tmp_path), database_url=cluster.url, admin_token=TOKEN))
+    ) as c:
+        _put(c, "down", feature_collection(houses(4)))
+        route = _route(4)
+        inline = feature_collection(houses(4))
+        cluster.stop()
+        try:
+            r = c.post("/v1/tighten", json={"route": route, "obstacles": {"layer": "down"}})
+            assert r.status_code == 503 and r.headers["retry-after"] == "5"
+            assert r.headers["content-type"] == "application/problem+json"
+            assert "unreachable" in r.json()["detail"]
+            assert c.get("/v1/layers/down").status_code == 503
+            ok = c.post("/v1/tighten", json={"route": route, "obstacles": inline})
+            assert ok.status_code == 200
+            ready = c.get("/readyz").json()
+            assert ready["status"] == "degraded" and ready["layers"]["ok"] is False
+        finally:
+            cluster.start()
+        r = c.post("/v1/tighten", json={"route": route, "obstacles": {"layer": "down"}})
+        assert r.status_code == 200, r.text
+        assert c.get("/readyz").json()["status"] == "ready"
