@@ -17,7 +17,7 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
-from . import launcher
+from . import cli_layer, launcher
 from .settings import Settings
 
 EXIT_INPUT = 2
@@ -92,14 +92,18 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
                 return pipeline.hull(doc, settings, Clock(), cb)
         names: tuple[str, ...] = ("beta", "epsilon", "deadline_ms", "max_sweeps", "densify_m", "verify")
         names += ("clearance_m",) if args.command == "smooth" else ("schedule",)
+        name = getattr(args, "layer", None)  # ston plot has no --layer
+        if (args.obstacles is None) == (name is None):
+            raise CliError("give an OBSTACLES file or --layer NAME, not both and not neither")
+        layers = cli_layer.local_layers(args.data_dir, args.database_url) if name else None
         doc = {
             "route": _read(args.route, "route file"),
-            "obstacles": _read(args.obstacles, "obstacles file"),
+            "obstacles": {"layer": name} if name else _read(args.obstacles, "obstacles file"),
             "crs": args.crs,
             "options": _options(args, names),
         }
         with _progress(args.command, show) as cb:
-            return pipeline.paths(doc, args.command, settings, Clock(), cb)
+            return pipeline.paths(doc, args.command, settings, Clock(), cb, layers=layers)
     except Problem as p:
         raise CliError(p.detail) from None
 
@@ -147,7 +151,14 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument(
             "route", metavar="ROUTE.geojson", help="a LineString, or a Feature holding one ('-' for stdin)"
         )
-        p.add_argument("obstacles", metavar="OBSTACLES.geojson", help="any GeoJSON: points, lines, polygons")
+        p.add_argument(
+            "obstacles", metavar="OBSTACLES.geojson", nargs="?", help="any GeoJSON: points, lines, polygons"
+        )
+        p.add_argument("--layer", help="a stored obstacle layer in place of OBSTACLES (see `ston layer`)")
+        p.add_argument("--data-dir", dest="data_dir", help="the layer store's directory (STON_DATA_DIR)")
+        p.add_argument(
+            "--database-url", dest="database_url", help="a PostGIS layer store (STON_DATABASE_URL)"
+        )
         p.add_argument("--beta", type=float, help="learning constant of eq. 5 (default 0.01)")
         p.add_argument("--epsilon", type=float, help="convergence tolerance, relative to the obstacle extent")
         p.add_argument(
@@ -203,6 +214,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--title", help="figure title")
     p.add_argument("--clearance-m", type=float, dest="clearance_m", help="for smooth")
     common(p)
+    cli_layer.add_parser(sub)
     v = sub.add_parser(
         "serve", help="run the web service", description="Run the web service, as `python -m service` does."
     )
@@ -215,6 +227,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "serve":
             launcher.serve(args.host, args.port, args.workers)
+            return 0
+        if args.command == "layer":
+            cli_layer.run(args)
             return 0
         if args.command == "plot":
             from .plot import plot
@@ -231,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.quiet and args.output not in (None, "-"):
             print(_summary(feature), file=sys.stderr)
         return 0
-    except CliError as e:
+    except (CliError, cli_layer.LayerCliError) as e:
         print(f"ston: error: {e}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:

@@ -1,0 +1,205 @@
+"""``ston layer``: import, list and remove obstacle layers, in a local store or on a server.
+
+Locally the store is the one the service would open: GeoPackage files under
+``--data-dir`` (``STON_DATA_DIR``), or PostGIS with ``--database-url``
+(``STON_DATABASE_URL``).  With ``--server`` the layer goes over HTTP, with
+the bearer token of ``--token`` or ``STON_ADMIN_TOKEN``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from .settings import Settings
+
+
+class LayerCliError(Exception):
+    pass
+
+
+def add_parser(sub: Any) -> None:
+    lp = sub.add_parser(
+        "layer",
+        help="import, list and remove obstacle layers",
+        description="Obstacle layers stored once and referenced by name (see the README).",
+    )
+    lsub = lp.add_subparsers(dest="layer_command", required=True, metavar="ACTION")
+
+    def where(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--data-dir", dest="data_dir", help="local GeoPackage store (default STON_DATA_DIR or ./data)"
+        )
+        p.add_argument("--database-url", dest="database_url", help="local PostGIS store (STON_DATABASE_URL)")
+        p.add_argument("--server", help="a STON service's base URL, e.g. http://localhost:8000")
+        p.add_argument("--token", help="bearer token for writes to --server (default STON_ADMIN_TOKEN)")
+
+    imp = lsub.add_parser(
+        "import",
+        help="store the features of a file as a layer",
+        description="Read FILE with GDAL (GeoPackage, Shapefile, FlatGeobuf, GeoJSON, an OSM extract's "
+        "multipolygons, ...), repair it and store it as layer NAME.",
+    )
+    imp.add_argument("name", metavar="NAME")
+    imp.add_argument("file", metavar="FILE")
+    imp.add_argument("--layer", help="the file's layer to read (e.g. multipolygons of an .osm.pbf)")
+    imp.add_argument("--crs", help="the file's CRS, when it does not say")
+    imp.add_argument("--id-field", dest="id_field", help="the attribute that holds each feature's id")
+    imp.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    where(imp)
+    ls = lsub.add_parser("ls", help="list the layers")
+    where(ls)
+    rm = lsub.add_parser("rm", help="remove a layer")
+    rm.add_argument("name", metavar="NAME")
+    where(rm)
+
+
+def local_layers(data_dir: str | None, database_url: str | None) -> Any:
+    """The store the service would open with these settings, wrapped for requests."""
+    from .layers import Layers, open_store
+
+    s = Settings()
+    url = database_url or (s.database_url.get_secret_value() if s.database_url else None)
+    return Layers(open_store(data_dir or s.data_dir, url), s.layer_cache_bytes)
+
+
+def run(args: argparse.Namespace) -> None:
+    from .layers import check_name
+    from .problems import Problem
+
+    try:
+        if args.layer_command in ("import", "rm"):
+            check_name(args.name)
+        if args.layer_command == "import":
+            _import(args)
+        elif args.layer_command == "ls":
+            metas = (
+                _remote(args, "GET", "")["layers"]
+                if args.server
+                else [m.doc() for m in _local(args).store.list()]
+            )
+            for m in metas:
+                types = ", ".join(f"{k} {v}" for k, v in m["geometry_types"].items())
+                print(f"{m['name']}\t{m['version']}\t{m['features']} features\t{types}\t{m['created']}")
+        else:
+            if args.server:
+                _remote(args, "DELETE", f"/{args.name}")
+            elif not _local(args).store.delete(args.name):
+                raise LayerCliError(f"no layer named {args.name!r}")
+            print(f"removed layer {args.name}", file=sys.stderr)
+    except Problem as p:
+        raise LayerCliError(p.detail) from None
+
+
+def _local(args: argparse.Namespace) -> Any:
+    layers = local_layers(args.data_dir, args.database_url)
+    state = layers.store.state()
+    if not state["ok"]:
+        raise LayerCliError(state["detail"])
+    return layers
+
+
+@contextmanager
+def _bar(enabled: bool) -> Iterator[Callable[[str, int, int], None] | None]:
+    if not enabled:
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        transient=True,
+    ) as bar:
+        tasks: dict[str, Any] = {}
+
+        def update(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total or None)
+            bar.update(tasks[stage], completed=done, total=total or None)
+
+        yield update
+
+
+def _import(args: argparse.Namespace) -> None:
+    from .layers.imports import from_file
+
+    s = Settings()
+    t0 = time.perf_counter()
+    with _bar(sys.stderr.isatty() and not args.quiet) as progress:
+        prepared = from_file(
+            args.file,
+            args.layer,
+            s.max_layer_features,
+            crs=args.crs,
+            id_field=args.id_field,
+            progress=progress,
+        )
+        read_s = time.perf_counter() - t0
+        if progress:
+            progress("write", 0, len(prepared))
+        if args.server:
+            meta = _remote(args, "PUT", f"/{args.name}", _collection(prepared))
+        else:
+            layers = _local(args)
+            meta = layers.call(layers.store.put, args.name, prepared)[0].doc()
+        if progress:
+            progress("write", len(prepared), len(prepared))
+    total = time.perf_counter() - t0
+    rate = meta["features"] / total if total > 0 else 0.0
+    print(json.dumps(meta, indent=2))
+    print(
+        f"imported {meta['features']} features into {meta['store']} layer {meta['name']} "
+        f"in {total:.1f} s ({rate:,.0f} rows/s; read and repair {read_s:.1f} s)",
+        file=sys.stderr,
+    )
+
+
+def _collection(prepared: Any) -> dict[str, Any]:
+    import orjson
+    import shapely
+
+    return {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "id": i, "properties": orjson.loads(p), "geometry": orjson.loads(g)}
+            for i, p, g in zip(prepared.ids, prepared.props, shapely.to_geojson(prepared.geoms), strict=True)
+        ],
+    }
+
+
+def _remote(args: argparse.Namespace, method: str, path: str, body: Any = None) -> Any:
+    url = args.server.rstrip("/") + "/v1/layers" + path
+    headers = {"Accept": "application/json"}
+    data = None
+    if body is not None:
+        data = json.dumps(body).encode()
+        headers["Content-Type"] = "application/json"
+    if method != "GET":
+        token = args.token or os.environ.get("STON_ADMIN_TOKEN")
+        if not token:
+            raise LayerCliError("writes to a server need --token or STON_ADMIN_TOKEN")
+        headers["Authorization"] = f"Bearer {token}"
+    req = urllib.request.Request(url, data=data, method=method, headers=headers)
+    try:
+        with urllib.request.urlopen(req, timeout=600) as r:
+            raw = r.read()
+    except urllib.error.HTTPError as e:
+        try:
+            detail = json.loads(e.read())["detail"]
+        except (ValueError, KeyError):
+            detail = e.reason
+        raise LayerCliError(f"{method} {url}: {e.code} {detail}") from None
+    except urllib.error.URLError as e:
+        raise LayerCliError(f"{method} {url}: {e.reason}") from None
+    return json.loads(raw) if raw else None
