@@ -199,10 +199,11 @@ def tighten(
     obstacle, so an obstacle it holds always stays strictly inside its
     triangle and cannot slip away in floating point.
 
-    Convergence (eq. 6) is read as: in one sweep no processor was inserted or
-    retired and the largest movement of any processor is below
-    ``epsilon * D``, where ``D`` is the largest extent of the obstacles along
-    one axis (the route's extent when there are fewer than two obstacles).
+    Convergence (eq. 6) is read as: in one sweep the largest movement of the
+    string is below ``epsilon * D``, counting a processor retired, or replaced
+    by several, as moving the string by its distance from the string before.
+    ``D`` is the largest extent of the obstacles along one axis (the route's
+    extent when there are fewer than two obstacles).
 
     Parameters
     ----------

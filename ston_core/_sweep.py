@@ -111,6 +111,31 @@ def _why(stop: Limit | None) -> str:
     return "cancelled" if stop is not None and stop() else "deadline"
 
 
+def _to_segment(
+    p: NDArray[np.float64], a: NDArray[np.float64], c: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Distance from each point p to its segment a-c."""
+    ac = c - a
+    den = np.einsum("ij,ij->i", ac, ac)
+    t = np.clip(np.einsum("ij,ij->i", p - a, ac) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+    return np.hypot(*(p - a - t[:, None] * ac).T)
+
+
+def _displacement(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], q: NDArray[np.float64]
+) -> float:
+    """How far replacing b by the chain q moved the string a-b-c: the larger of
+    the farthest new point from the old string and of b from the new one."""
+    old_a, old_c = np.array([a, b]), np.array([b, c])
+    far_new = np.minimum(
+        _to_segment(q, np.repeat(old_a[:1], len(q), 0), np.repeat(old_a[1:], len(q), 0)),
+        _to_segment(q, np.repeat(old_c[:1], len(q), 0), np.repeat(old_c[1:], len(q), 0)),
+    )
+    chain = np.vstack([a, q, c])
+    far_b = _to_segment(np.repeat(b[None], len(chain) - 1, 0), chain[:-1], chain[1:]).min()
+    return float(max(far_new.max(), far_b))
+
+
 def _half_sweep(
     state: SweepState,
     cand: NDArray[np.intp],
@@ -153,6 +178,10 @@ def _half_sweep(
             dele_now, rest = dele, dele[:0]
         keep_count[dele_now] = 0
         deletions = len(dele_now)
+        if deletions:
+            # A retirement moves the string from b to the base a-c.
+            d = np.searchsorted(cand, dele_now)
+            moved = float(np.max(_to_segment(b[d], a[d], c[d])))
         mid_idx = rest
     else:
         mid_idx = cand[empty]
@@ -172,7 +201,7 @@ def _half_sweep(
                 ok[blocked] = False
                 pos, mid_idx, mids = pos[ok], mid_idx[ok], mids[ok]
     if len(mid_idx):
-        moved = float(np.max(np.hypot(*(mids - b[pos]).T)))
+        moved = max(moved, float(np.max(np.hypot(*(mids - b[pos]).T))))
         new_P[mid_idx] = mids
         new_H[mid_idx] = -1
     inserts: dict[int, _chain.Move] = {}
@@ -205,6 +234,7 @@ def _half_sweep(
         else:
             inserts[m] = mv
             keep_count[m] = len(new_pts)
+            moved = max(moved, _displacement(a[j], b[j], c[j], new_pts))
     created = int(np.count_nonzero(empty))
     inserted = sum(len(v[0]) - 1 for v in inserts.values())
     if deletions or inserts:
@@ -263,7 +293,6 @@ def run(
         alpha = min(1.0, beta * (1.0 + t / T))
         moved = 0.0
         created = selected = 0
-        changed = False
         # Every processor is updated once a sweep, in passes of non-adjacent
         # ones.  Processors created by a replacement count as updated; the
         # others keep their place in the queue however the indices shift, so
@@ -296,7 +325,6 @@ def run(
             selected += se
             state.inserted += ins
             state.deleted += de
-            changed |= bool(ins or de)
             if cut:
                 break
         state.sweeps += 1
@@ -312,7 +340,11 @@ def run(
             # never looked at; a partial sweep says nothing about eq. 6.
             state.stop_reason = _why(stop)
             return state
-        if not changed and moved < move_tol:
+        # Eq. 6: the largest movement, retirements and insertions included
+        # (each moves the string by its distance from the string before), is
+        # below the tolerance.  Churn that moves nothing, a processor retired
+        # and put back at collinear corners sweep after sweep, is converged.
+        if moved < move_tol:
             state.stop_reason = "converged"
             return state
     state.stop_reason = "max_sweeps"

@@ -409,3 +409,21 @@ def test_the_legacy_crs_member_names_the_hull_points_crs_too(client):
     a = _ok(_post(client, "/v1/hull", {"points": legacy}))
     b = _ok(_post(client, "/v1/hull", {"points": pts, "crs": "EPSG:32633"}))
     assert a["geometry"] == b["geometry"] and a["properties"]["diagnostics"]["crs"] == "EPSG:32633"
+
+
+def test_collinear_corners_converge(client):
+    """Row houses along a street put many obstacle corners on one line.  A
+    processor there could be retired and put back sweep after sweep, moving
+    the string by nothing, and the run never converged (it hit the
+    deadline).  Churn that moves the string less than the tolerance is
+    convergence (eq. 6)."""
+    body = json.loads((Path(__file__).parent / "data" / "collinear-corners.json").read_text())
+    body["options"] = {"densify_m": 1.0, "deadline_ms": 20_000}
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 200, r.text
+    d = r.json()["properties"]["diagnostics"]
+    assert d["stop_reason"] == "converged" and d["sweeps"] < 20, (d["stop_reason"], d["sweeps"])
+    assert d["processors"]["final"] < d["processors"]["initial"]
+    body["options"]["verify"] = True
+    exact = client.post("/v1/tighten", json=body).json()["properties"]["diagnostics"]
+    assert exact["homotopy_verified"] is True and abs(exact["optimality_gap"]) < 1e-9
