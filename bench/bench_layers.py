@@ -11,7 +11,7 @@ Routes are 50 vertices over about 1 km of streets.
    40 routes: with ``{"layer": ...}`` against a layer of 1e3 houses and one
    of 1e6 (the 1e3 are the 1e6's houses around the routes), and with
    exactly the houses that meet each route's hull sent inline.  Medians of
-   three passes after a warm-up pass, all in one run.
+   five passes after a warm-up pass, all in one run.
 3. Load: 400 requests (200 routes spread over the city, twice) from two
    client threads, new connection each, against 1 and 2 uvicorn workers:
    p50, p99, throughput and the tile cache's hit rate.
@@ -105,15 +105,19 @@ def _timed(client: httpx.Client, body: bytes) -> tuple[float, dict]:
     return dt, r.json()["properties"]
 
 
-def _latency(base: str, bodies: dict[str, list[bytes]], passes: int = 3) -> dict[str, float]:
+def _latency(base: str, bodies: dict[str, list[bytes]], passes: int = 5) -> dict[str, float]:
+    """Medians; each route's variants are sent one after another, so the
+    machine's noise falls on all of them alike."""
     out: dict[str, list[float]] = {k: [] for k in bodies}
+    n = len(next(iter(bodies.values())))
     with httpx.Client(base_url=base, timeout=60) as c:
         for bs in bodies.values():  # warm-up: the cache, the CRS, the code
             for b in bs:
                 _timed(c, b)
         for _ in range(passes):
-            for k, bs in bodies.items():
-                out[k] += [_timed(c, b)[0] for b in bs]
+            for i in range(n):
+                for k, bs in bodies.items():
+                    out[k].append(_timed(c, bs[i])[0])
     return {k: statistics.median(v) for k, v in out.items()}
 
 

@@ -30,7 +30,8 @@ RUN pip install --quiet hatchling==1.29.0 \
 
 FROM python:3.11-slim
 COPY --from=build /opt/ston /opt/ston
-RUN useradd --uid 10001 --no-create-home --shell /usr/sbin/nologin ston
+RUN useradd --uid 10001 --no-create-home --shell /usr/sbin/nologin ston \
+    && mkdir -p /var/lib/ston && chown 10001:10001 /var/lib/ston
 ENV PATH=/opt/ston/bin:$PATH \
     PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
@@ -39,7 +40,10 @@ ENV PATH=/opt/ston/bin:$PATH \
     OPENBLAS_NUM_THREADS=1 \
     STON_HOST=0.0.0.0 \
     STON_PORT=8000 \
-    STON_WORKERS=2
+    STON_WORKERS=2 \
+    # The embedded layer store; mount a volume here, or set STON_DATABASE_URL.
+    STON_DATA_DIR=/var/lib/ston
+VOLUME /var/lib/ston
 WORKDIR /opt/ston
 USER 10001:10001
 EXPOSE 8000

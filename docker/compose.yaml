@@ -1,4 +1,5 @@
 # docker compose -f docker/compose.yaml up --build
+# With PostGIS as the layer store: add -f docker/compose.postgis.yaml.
 # Published on loopback only; put a reverse proxy in front to serve others.
 services:
   ston:
@@ -13,8 +14,12 @@ services:
       STON_MAX_IN_FLIGHT: "8"
       # A JSON list of the origins whose pages may call the API, e.g. '["https://maps.example.com"]'.
       STON_CORS_ORIGINS: "[]"
+      # Layer writes (PUT/DELETE /v1/layers) need this bearer token; unset, they answer 403.
+      STON_ADMIN_TOKEN: ${STON_ADMIN_TOKEN:-}
     read_only: true
     tmpfs: [/tmp]
+    volumes:
+      - ston-layers:/var/lib/ston  # the embedded GeoPackage store
     cap_drop: [ALL]
     security_opt: ["no-new-privileges:true"]
     restart: unless-stopped
@@ -25,3 +30,6 @@ services:
       timeout: 3s
       retries: 3
       start_period: 10s
+
+volumes:
+  ston-layers:

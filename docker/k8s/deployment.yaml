@@ -1,7 +1,13 @@
 # The STON route service on Kubernetes.  The image name is a placeholder:
 # push the image you built (docker/build.sh or docker build) to your
 # registry and put its name here, e.g. registry.example.com/ston-service:0.1.0.
-# The service keeps no state, so it scales as replicas behind the Service.
+# Layers are kept in PostGIS, shared by every replica: create the Secret
+#   kubectl create secret generic ston \
+#     --from-literal=database-url='postgresql://ston:PASSWORD@postgis.db:5432/ston' \
+#     --from-literal=admin-token="$(openssl rand -hex 32)"
+# Without it, each replica keeps layers in its own emptyDir, which replicas
+# do not share: run one replica then, or set the Secret.  Apart from the
+# layers, the service keeps no state and scales as replicas behind the Service.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -34,6 +40,10 @@ spec:
             - {name: STON_WORKERS, value: "2"}
             - {name: STON_MAX_IN_FLIGHT, value: "8"}
             - {name: STON_CORS_ORIGINS, value: "[]"}
+            - name: STON_DATABASE_URL
+              valueFrom: {secretKeyRef: {name: ston, key: database-url, optional: true}}
+            - name: STON_ADMIN_TOKEN
+              valueFrom: {secretKeyRef: {name: ston, key: admin-token, optional: true}}
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
@@ -53,9 +63,12 @@ spec:
             failureThreshold: 3
           volumeMounts:
             - {name: tmp, mountPath: /tmp}
+            - {name: layers, mountPath: /var/lib/ston}
       volumes:
         - name: tmp
           emptyDir: {medium: Memory, sizeLimit: 64Mi}
+        - name: layers
+          emptyDir: {sizeLimit: 2Gi}
 ---
 apiVersion: v1
 kind: Service

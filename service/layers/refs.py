@@ -155,10 +155,16 @@ def _part(f: Fetched, ptr: str, crs: CRS) -> geo.Layer:
         arr = shapely.get_coordinates(g)
         out.lines.append((int(fid), arr))
         out.sources.append(geo.Source(arr, ptr, True))
-    for g, fid in zip(geoms[kinds == 3], owner[kinds == 3], strict=True):
-        rings = [shapely.get_coordinates(r) for r in shapely.get_rings(g)]
-        out.polygons.append((int(fid), rings))
-        out.sources += [geo.Source(r, ptr, True) for r in rings]
+    polys = kinds == 3
+    if polys.any():
+        rings, poly_of = shapely.get_rings(geoms[polys], return_index=True)
+        coords, ring_of = shapely.get_coordinates(rings, return_index=True)
+        arrs = np.split(coords, np.cumsum(np.bincount(ring_of, minlength=len(rings)))[:-1])
+        firsts = np.searchsorted(poly_of, np.arange(int(polys.sum()) + 1))
+        for k, fid in enumerate(owner[polys]):
+            ring_arrs = arrs[firsts[k] : firsts[k + 1]]
+            out.polygons.append((int(fid), ring_arrs))
+            out.sources += [geo.Source(r, ptr, True) for r in ring_arrs]
     name = f.meta.name
 
     def names(fid: int) -> tuple[str, str]:

@@ -36,7 +36,7 @@ def test_k8s_termination_outlasts_the_longest_deadline_and_memory_fits_the_worke
     pod = kinds["Deployment"]["spec"]["template"]["spec"]
     assert pod["terminationGracePeriodSeconds"] > Settings().max_deadline_ms / 1000
     (c,) = pod["containers"]
-    env = {e["name"]: e["value"] for e in c["env"]}
+    env = {e["name"]: e.get("value") for e in c["env"]}
     limit = c["resources"]["limits"]["memory"]
     mib = int(re.fullmatch(r"(\d+)(Mi|Gi)", limit)[1]) * (1024 if limit.endswith("Gi") else 1)
     # 300 MB per worker at the body limit (measured), plus the supervisor.
@@ -63,3 +63,21 @@ def test_dockerfile_is_multi_stage_from_the_lock_as_non_root():
     assert 'CMD ["python", "-m", "service"]' in final and "HEALTHCHECK" in final
     ignore = (DOCKER.parent / ".dockerignore").read_text().split()
     assert {".git", ".venv", "node_modules"} <= set(ignore)
+
+
+def test_layer_store_wiring():
+    """k8s takes the PostGIS URL and the admin token from a Secret, never a
+    literal; compose keeps the embedded store on a volume and its PostGIS
+    override points the service at the database it starts."""
+    (c,) = _k8s()["Deployment"]["spec"]["template"]["spec"]["containers"]
+    env = {e["name"]: e for e in c["env"]}
+    for name, key in (("STON_DATABASE_URL", "database-url"), ("STON_ADMIN_TOKEN", "admin-token")):
+        assert "value" not in env[name]
+        assert env[name]["valueFrom"]["secretKeyRef"] == {"name": "ston", "key": key, "optional": True}
+    assert {"name": "layers", "mountPath": "/var/lib/ston"} in c["volumeMounts"]
+    compose = yaml.safe_load((DOCKER / "compose.yaml").read_text())
+    assert "ston-layers:/var/lib/ston" in compose["services"]["ston"]["volumes"]
+    pg = yaml.safe_load((DOCKER / "compose.postgis.yaml").read_text())["services"]
+    assert pg["ston"]["environment"]["STON_DATABASE_URL"].startswith("postgresql://ston:")
+    assert pg["ston"]["depends_on"]["postgis"]["condition"] == "service_healthy"
+    assert "STON_DATA_DIR=/var/lib/ston" in (DOCKER / "Dockerfile").read_text()

@@ -82,6 +82,8 @@ def server(container):
                 "chroot",
                 "--env",
                 f"STON_PORT={port}",
+                "--env",
+                "STON_ADMIN_TOKEN=image-test",
                 ctr,
                 "--",
                 *config["Cmd"],
@@ -125,6 +127,40 @@ def test_healthz_and_a_tighten(server):
     assert r.status_code == 200 and r.headers["content-type"] == "application/geo+json"
     props = r.json()["properties"]
     assert props["length_m"] < props["input_length_m"]
+
+
+def test_a_layer_in_the_image_store(server):
+    """GDAL (through pyogrio) works in the image, and the store's directory
+    is writable by the service's own user."""
+    base = server[0]
+    house = [
+        [13.3900, 52.5165],
+        [13.3910, 52.5165],
+        [13.3910, 52.5175],
+        [13.3900, 52.5175],
+        [13.3900, 52.5165],
+    ]
+    layer = {
+        "type": "FeatureCollection",
+        "features": [
+            {
+                "type": "Feature",
+                "id": "h1",
+                "properties": {},
+                "geometry": {"type": "Polygon", "coordinates": [house]},
+            }
+        ],
+    }
+    auth = {"Authorization": "Bearer image-test"}
+    r = httpx.put(base + "/v1/layers/block", json=layer, headers=auth, timeout=30)
+    assert r.status_code == 201, r.text
+    assert r.json()["store"] == "geopackage"
+    body = {**EXAMPLE, "obstacles": {"layer": "block"}}
+    r = httpx.post(base + "/v1/tighten", json=body, timeout=30)
+    assert r.status_code == 200, r.text
+    assert r.json()["properties"]["diagnostics"]["layers"][0]["features_fetched"] == 1
+    assert httpx.get(base + "/readyz", timeout=10).json()["layers"]["ok"] is True
+    assert httpx.delete(base + "/v1/layers/block", headers=auth, timeout=30).status_code == 204
 
 
 def test_the_map_page_with_leaflet_from_the_image(server):
