@@ -51,6 +51,8 @@ class GeoPackageStore:
         old = self.meta(name)
         created = datetime.now(timezone.utc).isoformat(timespec="seconds")
         meta = prepared.meta(name, created, self.kind)
+        if old is not None and old.version == meta.version:
+            return old, False  # the same features: the version in force stands, created time and all
         target = d / f"{meta.version}.gpkg"
         if not target.exists():
             tmp = d / f"{meta.version}-{uuid.uuid4().hex}{_PARTIAL}.gpkg"

@@ -76,7 +76,11 @@ class PostGISStore:
         tbl = f"ston_layer_{meta.version}_{uuid.uuid4().hex[:8]}"
         with self._conn() as c, c.transaction():
             c.execute("SELECT pg_advisory_xact_lock(hashtext(%s))", (name,))
-            old = c.execute("SELECT tbl, previous_tbl FROM ston_layers WHERE name = %s", (name,)).fetchone()
+            old = c.execute(
+                "SELECT tbl, previous_tbl, meta FROM ston_layers WHERE name = %s", (name,)
+            ).fetchone()
+            if old is not None and old[2]["version"] == meta.version:
+                return LayerMeta.load(old[2]), False  # the same features: the version in force stands
             t = sql.Identifier(tbl)
             c.execute(
                 sql.SQL(

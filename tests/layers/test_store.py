@@ -156,3 +156,10 @@ def _writing(store) -> bool:
             "WHERE a.query ILIKE 'COPY%' AND a.pid <> pg_backend_pid()"
         ).fetchone()
     return bool(row[0])
+
+
+def test_the_same_features_again_leave_the_version_as_it_was(store):
+    first, _ = store.put("city", houses(3))
+    time.sleep(1.1)  # a new second, so a rewritten created time would show
+    again, created = store.put("city", houses(3))
+    assert not created and again == first == store.meta("city")
