@@ -17,7 +17,7 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
-from . import cli_layer, launcher
+from . import cli_batch, cli_layer, launcher
 from .settings import Settings
 
 EXIT_INPUT = 2
@@ -215,6 +215,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--clearance-m", type=float, dest="clearance_m", help="for smooth")
     common(p)
     cli_layer.add_parser(sub)
+    cli_batch.add_parser(sub)
     v = sub.add_parser(
         "serve", help="run the web service", description="Run the web service, as `python -m service` does."
     )
@@ -231,6 +232,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "layer":
             cli_layer.run(args)
             return 0
+        if args.command == "batch":
+            cli_batch.run(args)
+            return 0
         if args.command == "plot":
             from .plot import plot
 
@@ -246,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.quiet and args.output not in (None, "-"):
             print(_summary(feature), file=sys.stderr)
         return 0
-    except (CliError, cli_layer.LayerCliError) as e:
+    except (CliError, cli_layer.LayerCliError, cli_batch.BatchCliError) as e:
         print(f"ston: error: {e}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:

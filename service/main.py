@@ -14,7 +14,7 @@ from . import schemas
 from .handlers import install
 from .layers import Layers, open_store
 from .observability import RequestContext, configure_logging
-from .routes import docs, health, hull, layers, page, paths
+from .routes import batch, docs, health, hull, layers, page, paths
 from .settings import Settings, get_settings
 
 
@@ -67,6 +67,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     v1.include_router(paths.router)
     v1.include_router(hull.router)
     v1.include_router(layers.router)
+    v1.include_router(batch.router)
 
     @v1.get("", summary="Limits, defaults and library versions in force", tags=["health"])
     async def version_info() -> dict[str, Any]:
@@ -96,6 +97,9 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
         schemas.HullFeature,
         schemas.LayerBody,
         schemas.Layer,
+        schemas.TightenBatch,
+        schemas.SmoothBatch,
+        schemas.BatchAnswer,
     ):
         js = model.model_json_schema(ref_template="#/components/schemas/{model}")
         comps.update(js.pop("$defs", {}))

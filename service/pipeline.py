@@ -20,6 +20,7 @@ from ston_core.errors import RouteTouchesObstacleError, StonError
 
 from . import clearance, geo, obstacles, output, request
 from .layers import Layers, refs
+from .layers.local import Local
 from .observability import Clock
 from .problems import CANCELLED, Problem, from_core, invalid
 from .projection import Working, check_finite, choose, parse_crs, to_wgs84
@@ -176,13 +177,16 @@ def paths(
     *,
     stop: Stop | None = None,
     layers: Layers | None = None,
+    shared: dict[str, Local] | None = None,
+    route_ptr: str = "/route",
 ) -> dict[str, Any]:
     """``POST /v1/tighten`` and ``/v1/smooth``; ``progress(sweep, length_m)`` follows the solve,
     and ``stop()`` turning true (the client hung up) ends it.  ``layers`` resolves
-    references to stored obstacle layers."""
+    references to stored obstacle layers; ``shared`` and ``route_ptr`` serve a
+    batch: its inline obstacles parsed once, and where its route sits."""
     body = request.body(doc, ("route", "obstacles"))
     opts = request.options(SmoothOptions if mode == "smooth" else TightenOptions, body.get("options"))
-    route = geo.route(body["route"])
+    route = geo.route(body["route"], route_ptr)
     route_xy = route.arr
     if len(route_xy) > settings.max_route_vertices:
         raise invalid(
@@ -207,6 +211,7 @@ def paths(
         route_ll=lambda: _lonlat(crs_text, route),
         grow_m=clearance_m,
         layers=layers,
+        shared=shared,
     )
     nv = layer.vertex_count()
     if nv > settings.max_obstacle_vertices:

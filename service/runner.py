@@ -21,23 +21,34 @@ GEOJSON = "application/geo+json"
 
 
 class Admission:
-    """Counts solves in flight; above the limit a request is refused at once with 503."""
+    """Counts solves in flight; above the limit a request is refused at once with 503.
+
+    A batch takes a slot per route (``try_enter`` between routes, from its
+    worker thread), hence the lock."""
 
     def __init__(self) -> None:
         self.in_flight = 0
+        self._lock = threading.Lock()
+
+    def try_enter(self, limit: int) -> bool:
+        with self._lock:
+            if self.in_flight >= limit:
+                return False
+            self.in_flight += 1
+            return True
 
     def enter(self, limit: int) -> None:
-        if self.in_flight >= limit:
+        if not self.try_enter(limit):
             raise Problem(
                 503,
                 "Service busy",
                 f"{self.in_flight} requests are being solved, the limit is {limit}; retry shortly",
                 headers={"Retry-After": "1"},
             )
-        self.in_flight += 1
 
     def leave(self) -> None:
-        self.in_flight -= 1
+        with self._lock:
+            self.in_flight -= 1
 
 
 admission = Admission()
@@ -76,7 +87,7 @@ def _parse_and_work(
     return work(doc, settings, clock, gone.is_set)
 
 
-async def _watch(request: Request, gone: threading.Event) -> None:
+async def watch(request: Request, gone: threading.Event) -> None:
     """Set ``gone`` when the client hangs up, so the solve stops."""
     while not gone.is_set():
         if await request.is_disconnected():
@@ -128,7 +139,7 @@ async def solve(request: Request, work: Work) -> Response:
         # reference once they are parsed.
         failed: Exception | None = None
         async with anyio.create_task_group() as tg:
-            tg.start_soon(_watch, request, gone)
+            tg.start_soon(watch, request, gone)
             try:
                 feature = await anyio.to_thread.run_sync(_parse_and_work, work, box, settings, clock, gone)
             except Exception as e:  # raised below, outside the group, so it is not wrapped in a group

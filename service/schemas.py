@@ -291,3 +291,50 @@ class Layer(BaseModel):
     created: str = Field(description="when this version was stored, ISO 8601 UTC")
     repairs: dict[str, Any] = Field(description="made_valid, duplicates_merged, empty_dropped, and which")
     store: Literal["geopackage", "postgis"]
+
+
+class RouteFeatures(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    type: Literal["FeatureCollection"]
+    features: list[dict[str, Any]] = Field(
+        description="LineString features; each one's id and properties come back with its answer, and "
+        "properties.ston_options overrides the batch's options for it"
+    )
+
+
+class TightenBatch(BaseModel):
+    routes: RouteFeatures
+    obstacles: Geometry | LayerRef | list[Geometry | LayerRef] = Field(
+        description="as on /v1/tighten: inline GeoJSON, a stored layer, or a list of either"
+    )
+    crs: str = "EPSG:4326"
+    options: TightenOptions | None = None
+    deadline_ms: int | None = Field(
+        None,
+        ge=1,
+        description="for the whole batch, capped by STON_MAX_BATCH_DEADLINE_MS; routes not "
+        "started by then are answered as skipped",
+    )
+
+
+class SmoothBatch(TightenBatch):
+    options: SmoothOptions | None = None
+
+
+class BatchSummary(BaseModel):
+    routes: int
+    solved: int
+    failed: int
+    skipped: int
+    elapsed_ms: float
+    failures: list[dict[str, Any]] = Field(description="the first 100: index, id, status, title, detail")
+    skipped_indices: list[int]
+
+
+class BatchAnswer(BaseModel):
+    type: Literal["FeatureCollection"]
+    features: list[dict[str, Any]] = Field(
+        description="per route: the single answer's geometry and properties, or geometry null and "
+        "properties.problem (RFC 9457)"
+    )
+    summary: BatchSummary

@@ -25,6 +25,7 @@ from ..problems import Problem, invalid, quote
 from ..projection import to_wgs84
 from . import Layers, check_name
 from .cache import Fetched
+from .local import Local
 
 MAX_ITEMS = 16  # members of an obstacles list
 _R = 6_371_008.8
@@ -43,10 +44,14 @@ def obstacles(
     route_ll: Callable[[], NDArray[np.float64]],
     grow_m: float,
     layers: Layers | None,
+    shared: dict[str, Local] | None = None,
 ) -> tuple[geo.Layer, list[dict[str, Any]]]:
-    """The obstacle layer of a request, in its CRS, and what was fetched from each stored layer."""
+    """The obstacle layer of a request, in its CRS, and what was fetched from each stored layer.
+
+    ``shared`` holds inline items already parsed for a batch, by pointer: from
+    those, too, only the features near the route are taken."""
     if not isinstance(value, list):
-        if not is_reference(value):
+        if not is_reference(value) and not (shared and ptr in shared):
             return geo.layer(value, ptr), []
         items, ptrs = [value], [ptr]
     else:
@@ -60,7 +65,12 @@ def obstacles(
     area = None
     for item, p in zip(items, ptrs, strict=True):
         if not is_reference(item):
-            parts.append(geo.layer(item, p))
+            if shared and p in shared:
+                if area is None:
+                    area = _area(route_ll(), grow_m, p)
+                parts.append(shared[p].near(area))
+            else:
+                parts.append(geo.layer(item, p))
             continue
         if layers is None:
             raise invalid(p, "layer references are not enabled on this server", "Layers not enabled")
@@ -128,7 +138,14 @@ def _area(route_ll: NDArray[np.float64], grow_m: float, ptr: str) -> Any:
 
 def _part(f: Fetched, ptr: str, crs: CRS) -> geo.Layer:
     """Fetched lon/lat features as an obstacle layer in the request's CRS."""
-    geoms = f.geoms
+    return as_layer(f.geoms, f.fids, f.ids, f"layer {f.meta.name!r}", ptr, crs)
+
+
+def as_layer(
+    geoms: NDArray[np.object_], rows: NDArray[np.int64], ids: list[bytes], source: str, ptr: str, crs: CRS
+) -> geo.Layer:
+    """Lon/lat shapely features as an obstacle layer in ``crs``; messages name
+    feature k as ``feature {rows[k]} (id ...) of {source}``."""
     t = to_wgs84(crs)
     if t is not None:
         geoms = shapely.transform(
@@ -165,13 +182,12 @@ def _part(f: Fetched, ptr: str, crs: CRS) -> geo.Layer:
             ring_arrs = arrs[firsts[k] : firsts[k + 1]]
             out.polygons.append((int(fid), ring_arrs))
             out.sources += [geo.Source(r, ptr, True) for r in ring_arrs]
-    name = f.meta.name
 
     def names(fid: int) -> tuple[str, str]:
-        row = int(f.fids[fid])
-        fid_value = orjson.loads(f.ids[fid])
+        row = int(rows[fid])
+        fid_value = orjson.loads(ids[fid])
         label = f"feature {row}" + (f" (id {quote(fid_value)})" if fid_value is not None else "")
-        return ptr, f"{label} of layer {name!r}"
+        return ptr, f"{label} of {source}"
 
     out.names = names
     return out

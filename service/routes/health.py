@@ -39,7 +39,14 @@ def info() -> dict[str, Any]:
     s = get_settings()
     return {
         "version": "v1",
-        "endpoints": ["/v1/tighten", "/v1/smooth", "/v1/hull", "/v1/layers"],
+        "endpoints": [
+            "/v1/tighten",
+            "/v1/smooth",
+            "/v1/hull",
+            "/v1/layers",
+            "/v1/tighten/batch",
+            "/v1/smooth/batch",
+        ],
         "limits": {
             "max_body_bytes": s.max_body_bytes,
             "max_obstacle_vertices": s.max_obstacle_vertices,

@@ -294,3 +294,21 @@ def test_store_down_gives_503_while_inline_requests_go_on(request, tmp_path):
         r = c.post("/v1/tighten", json={"route": route, "obstacles": {"layer": "down"}})
         assert r.status_code == 200, r.text
         assert c.get("/readyz").json()["status"] == "ready"
+
+
+def test_smooth_fetches_what_its_clearance_can_reach(make_app):
+    """A house beyond the route's hull but within the clearance of it is fetched."""
+    c = make_app()
+    _put(c, "city", feature_collection(houses(20)))
+    route = _route()
+
+    def fetched(clearance):
+        body = {"route": route, "obstacles": {"layer": "city"}, "options": {"clearance_m": clearance}}
+        r = c.post("/v1/smooth", json=body)
+        assert r.status_code in (200, 422), r.text
+        if r.status_code == 422:  # a street narrower than twice the clearance: the answer is a gap
+            return None
+        return r.json()["properties"]["diagnostics"]["layers"][0]["features_fetched"]
+
+    # Rows 1 and 3 face the route's streets across 2 m or more of roadway.
+    assert fetched(0.5) < fetched(3.0)

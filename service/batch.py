@@ -1,0 +1,209 @@
+"""Many routes against one obstacle set: ``POST /v1/tighten/batch`` and ``/v1/smooth/batch``.
+
+The obstacles are parsed once.  Inline ones are indexed once, in lon/lat, and
+each route takes the features near it, as a stored layer's are fetched
+(through the worker's tile cache), so a batch route is answered as a single
+request whose obstacles are the features meeting its grown hull.
+
+A route that fails gets its own problem object and does not fail the batch.
+Routes not started by the batch's deadline are reported as skipped.  Each
+route is admitted like a single solve: between routes the batch gives its
+slot back and waits for one, so other clients are not shut out by it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+from . import geo, pipeline, request
+from .layers import Layers, refs
+from .layers.local import Local
+from .observability import Clock
+from .problems import CANCELLED, Problem, invalid
+from .projection import parse_crs
+from .schemas import SmoothOptions, TightenOptions
+from .settings import Settings
+
+SUMMARY_FAILURES = 100  # failures listed in the summary; every one is in its own feature
+
+
+@dataclass
+class Batch:
+    mode: str
+    routes: list[Any]
+    obstacles: Any
+    crs: Any
+    options: dict[str, Any]
+    deadline: float
+    shared: dict[str, Local] = field(default_factory=dict)
+    index: list[int] | None = None  # each route's place in the whole input, when this is a part of it
+
+
+def parse(doc: Any, mode: str, settings: Settings) -> Batch:
+    """Check the batch as a whole; each route is checked when its turn comes."""
+    if not isinstance(doc, dict):
+        raise invalid("", "the body must be a JSON object")
+    for k in ("routes", "obstacles"):
+        if k not in doc:
+            raise invalid(f"/{k}", "is required")
+    extra = sorted(set(doc) - {"routes", "obstacles", "crs", "options", "deadline_ms"})
+    if extra:
+        raise invalid(f"/{extra[0]}", "is not a known member of a batch")
+    fc = doc["routes"]
+    if (
+        not isinstance(fc, dict)
+        or fc.get("type") != "FeatureCollection"
+        or not isinstance(fc.get("features"), list)
+    ):
+        raise invalid("/routes", "must be a FeatureCollection of LineString features")
+    routes = fc["features"]
+    if not routes:
+        raise invalid("/routes/features", "holds no routes")
+    if len(routes) > settings.max_batch_routes:
+        raise invalid(
+            "/routes/features",
+            f"{len(routes)} routes is above the batch limit of {settings.max_batch_routes}",
+            "Batch too large",
+        )
+    raw = doc.get("options") or {}
+    if not isinstance(raw, dict):
+        raise invalid("/options", "must be an object")
+    request.options(SmoothOptions if mode == "smooth" else TightenOptions, raw)  # 422 for the whole batch
+    ms = doc.get("deadline_ms", settings.max_batch_deadline_ms)
+    if type(ms) is not int or ms < 1:
+        raise invalid("/deadline_ms", "must be a whole number of milliseconds, at least 1")
+    ms = min(ms, settings.max_batch_deadline_ms)
+    crs_text = request.crs_text(doc, ("obstacles",))
+    b = Batch(mode, routes, doc["obstacles"], crs_text, raw, time.monotonic() + ms / 1e3)
+    crs = parse_crs(crs_text)
+    value = doc["obstacles"]
+    items = value if isinstance(value, list) else [value]
+    for n, item in enumerate(items):
+        if refs.is_reference(item):
+            continue
+        ptr = f"/obstacles/{n}" if isinstance(value, list) else "/obstacles"
+        layer = geo.layer(item, ptr)
+        nv = layer.vertex_count()
+        if nv > settings.max_obstacle_vertices:
+            raise geo.too_many(nv, settings.max_obstacle_vertices, ptr)
+        b.shared[ptr] = Local(layer, crs)
+    return b
+
+
+def _route_options(b: Batch, i: int, feature: dict[str, Any]) -> dict[str, Any]:
+    props = feature.get("properties")
+    own = props.get("ston_options") if isinstance(props, dict) else None
+    if own is None:
+        return b.options
+    if not isinstance(own, dict):
+        raise invalid(f"/routes/features/{i}/properties/ston_options", "must be an object")
+    merged = {**b.options, **own}
+    try:
+        request.options(SmoothOptions if b.mode == "smooth" else TightenOptions, merged)
+    except Problem as p:
+        # Point at the member where it was given: this route's own options.
+        here = f"/routes/features/{i}/properties/ston_options"
+        for e in p.errors:
+            key = e["pointer"].removeprefix("/options/").split("/")[0]
+            if key in own:
+                e["pointer"] = here + e["pointer"].removeprefix("/options")
+        p.detail = "; ".join(f"{e['pointer']}: {e['message']}" for e in p.errors)
+        raise
+    return merged
+
+
+def _answer(
+    feature: Any, props: dict[str, Any], result: dict[str, Any] | None, problem: Problem | None
+) -> dict[str, Any]:
+    own = {k: v for k, v in props.items() if k != "ston_options"}
+    out: dict[str, Any] = {"type": "Feature"}
+    if isinstance(feature, dict) and "id" in feature:
+        out["id"] = feature["id"]
+    if result is not None:
+        out["geometry"] = result["geometry"]
+        out["properties"] = {**own, **result["properties"]}
+    else:
+        assert problem is not None
+        out["geometry"] = None
+        out["properties"] = {**own, "problem": problem.body()}
+    return out
+
+
+Wait = Callable[[], bool]  # take a solve slot for the next route; False when the batch must stop
+
+
+def run(
+    b: Batch,
+    settings: Settings,
+    layers: Layers | None,
+    *,
+    stop: Callable[[], bool],
+    slot: Wait,
+) -> Iterator[dict[str, Any]]:
+    """Answer each route in input order, then the summary (a Feature with no geometry)."""
+    t0 = time.monotonic()
+    counts = {"solved": 0, "failed": 0, "skipped": 0}
+    failures: list[dict[str, Any]] = []
+    skipped: list[int] = []
+    for k, feature in enumerate(b.routes):
+        i = b.index[k] if b.index is not None else k
+        props = feature.get("properties") if isinstance(feature, dict) else None
+        props = props if isinstance(props, dict) else {}
+        if stop():
+            raise CANCELLED
+        if time.monotonic() >= b.deadline or not slot():
+            counts["skipped"] += 1
+            skipped.append(i)
+            p = Problem(503, "Skipped", "the batch's deadline came before this route was started")
+            yield _answer(feature, props, None, p)
+            continue
+        try:
+            opts = _route_options(b, i, feature)
+            if math.isfinite(b.deadline):
+                left_ms = max(1, int((b.deadline - time.monotonic()) * 1e3))
+                own_ms = opts.get("deadline_ms") or settings.default_deadline_ms
+                opts = {**opts, "deadline_ms": min(own_ms, left_ms)}
+            doc = {"route": feature, "obstacles": b.obstacles, "crs": b.crs, "options": opts}
+            clock = Clock()
+            result = pipeline.paths(
+                doc,
+                b.mode,
+                settings,
+                clock,
+                stop=stop,
+                layers=layers,
+                shared=b.shared,
+                route_ptr=f"/routes/features/{i}",
+            )
+            result["properties"]["diagnostics"]["elapsed_ms"] = {
+                k: round(v, 3) for k, v in clock.marks.items()
+            }
+            counts["solved"] += 1
+            yield _answer(feature, props, result, None)
+        except Problem as p:
+            if p is CANCELLED:
+                raise
+            counts["failed"] += 1
+            if len(failures) < SUMMARY_FAILURES:
+                failures.append(
+                    {
+                        "index": i,
+                        "id": feature.get("id") if isinstance(feature, dict) else None,
+                        "status": p.status,
+                        "title": p.title,
+                        "detail": p.detail,
+                    }
+                )
+            yield _answer(feature, props, None, p)
+    summary = {
+        "routes": len(b.routes),
+        **counts,
+        "elapsed_ms": round((time.monotonic() - t0) * 1e3, 3),
+        "failures": failures,
+        "skipped_indices": skipped,
+    }
+    yield {"type": "Feature", "geometry": None, "properties": {"ston_summary": summary}}

@@ -1,0 +1,310 @@
+"""``ston batch``: a file of routes against one obstacle set, in and out through GDAL.
+
+Routes and results go through pyogrio, so any format GDAL writes works: GPX
+tracks and routes, GeoPackage, FlatGeobuf, GeoJSON, GeoJSONSeq, Shapefile.
+Each result keeps the route's attributes and adds ``ston_index`` (its row
+in the input), ``length_before_m``, ``length_m``, ``sweeps``,
+``stop_reason`` and ``error``; a failed route keeps its own geometry and
+goes to the error report as well.  Results are written in input order, in
+chunks where the format can append, so ``--resume`` after an interruption
+skips the routes already written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import orjson
+import pyogrio
+import pyogrio.raw
+import shapely
+
+from .fleet import Item, Spec, run_dask, run_local
+from .projection import parse_crs, to_wgs84
+
+CHUNK = 200  # results written per append
+_APPENDS = {"GPKG", "ESRI Shapefile", "GeoJSONSeq", "SQLite", "CSV"}
+_OUT_FIELDS = ["ston_index", "length_before_m", "length_m", "sweeps", "stop_reason", "error"]
+
+
+class BatchCliError(Exception):
+    pass
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "batch",
+        help="tighten or smooth a file of routes",
+        description="Tighten or smooth every route of ROUTES (GPX, GeoPackage, GeoJSON, FlatGeobuf, ...) "
+        "against one obstacle set, writing OUTPUT in the format its name says.",
+    )
+    p.add_argument("mode", choices=["tighten", "smooth"])
+    p.add_argument("routes", metavar="ROUTES")
+    p.add_argument("output", metavar="OUTPUT")
+    p.add_argument(
+        "--routes-layer", dest="routes_layer", help="the routes file's layer (GPX: tracks or routes)"
+    )
+    p.add_argument("--obstacles", help="an obstacles file GDAL reads")
+    p.add_argument("--obstacles-layer", dest="obstacles_layer", help="its layer")
+    p.add_argument("--layer", help="a stored obstacle layer instead (see `ston layer`)")
+    p.add_argument("--data-dir", dest="data_dir", help="the layer store's directory (STON_DATA_DIR)")
+    p.add_argument("--database-url", dest="database_url", help="a PostGIS layer store (STON_DATABASE_URL)")
+    p.add_argument("--format", dest="driver", help="GDAL driver for OUTPUT (default: from its name)")
+    p.add_argument("--errors", help="the error report, CSV (default OUTPUT's name + .errors.csv)")
+    p.add_argument("--resume", action="store_true", help="skip routes already in OUTPUT")
+    p.add_argument("--workers", type=int, help="run on a Dask LocalCluster of this many processes")
+    p.add_argument("--scheduler", help="run on an existing Dask cluster, e.g. tcp://scheduler:8786")
+    p.add_argument("--schedule", choices=["fast", "paper"], help="tighten's schedule")
+    p.add_argument("--clearance-m", type=float, dest="clearance_m", help="smooth's clearance")
+    p.add_argument("--max-sweeps", type=int, dest="max_sweeps")
+    p.add_argument("--deadline-ms", type=int, dest="deadline_ms", help="per route")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+
+
+def _read_routes(path: str, layer: str | None) -> tuple[list[Item], CRS_T, list[str], dict[str, list[Any]]]:
+    try:
+        if layer is None and path.lower().endswith(".gpx"):
+            # A GPS device writes tracks; a route planner, routes.
+            counts = {
+                n: pyogrio.read_info(path, layer=n, force_feature_count=True)["features"]
+                for n in ("tracks", "routes")
+            }
+            layer = "tracks" if counts["tracks"] > 0 else "routes"
+        info = pyogrio.read_info(path, layer=layer)
+        _, _, wkb, data = pyogrio.raw.read(path, layer=layer, force_2d=True)
+    except pyogrio.errors.DataSourceError as e:
+        raise BatchCliError(f"cannot read routes {path!r}: {e}") from None
+    crs = parse_crs(info.get("crs") or "EPSG:4326")
+    fields = [str(f) for f in info["fields"]]
+    geoms = shapely.from_wkb(wkb)
+    t = to_wgs84(crs)
+    if t is not None:
+        geoms = shapely.transform(geoms, lambda xy: np.column_stack(t.transform(xy[:, 0], xy[:, 1])))
+    columns = {f: list(data[k]) for k, f in enumerate(fields)}
+    items: list[Item] = []
+    for i, g in enumerate(geoms):
+        props = {f: _plain(columns[f][i]) for f in fields}
+        geometry = orjson.loads(shapely.to_geojson(g)) if g is not None else None
+        items.append((i, {"type": "Feature", "properties": props, "geometry": geometry}))
+    return items, crs, fields, columns
+
+
+CRS_T = Any
+
+
+def _plain(v: Any) -> Any:
+    if v is None or (isinstance(v, float) and v != v):
+        return None
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, (str, int, float, bool)):
+        return v
+    return str(v)
+
+
+def _done(path: Path) -> set[int]:
+    try:
+        _, _, _, data = pyogrio.raw.read(path, columns=["ston_index"], read_geometry=False)
+    except (pyogrio.errors.DataSourceError, pyogrio.errors.FieldError):
+        raise BatchCliError(f"{path} has no ston_index column: it is not the output of ston batch") from None
+    return {int(v) for v in data[0]}
+
+
+class _Writer:
+    """Results in input order: contiguous runs are written as they are complete."""
+
+    def __init__(
+        self, path: Path, driver: str, crs: Any, fields: list[str], append: bool, skip: set[int]
+    ) -> None:
+        self.path, self.driver, self.crs, self.fields = path, driver, crs, fields
+        self.can_append = driver in _APPENDS
+        self.exists = append
+        self.pending: dict[int, tuple[Any, dict[str, Any]]] = {}
+        self.buffer: list[tuple[Any, dict[str, Any]]] = []
+        self.skip = skip
+        self.next = 0
+        self.back = to_wgs84(crs)
+
+    def add(self, index: int, geometry: Any, row: dict[str, Any]) -> None:
+        self.pending[index] = (geometry, row)
+        while self.next in self.pending or self.next in self.skip:
+            if self.next in self.pending:
+                self.buffer.append(self.pending.pop(self.next))
+            self.next += 1
+        if self.can_append and len(self.buffer) >= CHUNK:
+            self.flush()
+
+    def flush(self) -> None:
+        if not self.buffer:
+            return
+        geoms = [shapely.from_geojson(orjson.dumps(g)) if g else None for g, _ in self.buffer]
+        geoms_arr = np.array(geoms, dtype=object)
+        if self.back is not None:
+            t = self.back
+            geoms_arr = shapely.transform(
+                geoms_arr, lambda xy: np.column_stack(t.transform(xy[:, 0], xy[:, 1], direction="INVERSE"))
+            )
+        names = self.fields + _OUT_FIELDS
+        data = [np.array([r.get(n) for _, r in self.buffer], dtype=object) for n in names]
+        for k, n in enumerate(names):
+            if n in ("ston_index", "sweeps"):
+                data[k] = np.array([-1 if v is None else v for v in data[k]], dtype=np.int64)
+            elif n in ("length_before_m", "length_m"):
+                data[k] = np.array([np.nan if v is None else v for v in data[k]], dtype=float)
+        options = (
+            {"dataset_options": {"GPX_USE_EXTENSIONS": "YES"}}
+            if self.driver == "GPX" and not self.exists
+            else {}
+        )
+        pyogrio.raw.write(
+            self.path,
+            np.array(shapely.to_wkb(geoms_arr), dtype=object),
+            data,
+            names,
+            driver=self.driver,
+            crs=self.crs.to_wkt(),
+            geometry_type="LineString",
+            promote_to_multi=False,
+            append=self.exists,
+            **options,
+        )
+        self.exists = True
+        self.buffer = []
+
+
+@contextmanager
+def _bar(total: int, enabled: bool) -> Iterator[Callable[[], None] | None]:
+    if not enabled:
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(
+        TextColumn("[bold]batch"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]}"),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("batch", total=total, rate="")
+        t0 = time.perf_counter()
+
+        def step() -> None:
+            bar.advance(task)
+            done = bar.tasks[0].completed
+            bar.update(task, rate=f"{done / max(time.perf_counter() - t0, 1e-9):.1f} routes/s")
+
+        yield step
+
+
+def run(args: argparse.Namespace) -> None:
+    if (args.obstacles is None) == (args.layer is None):
+        raise BatchCliError("give --obstacles FILE or --layer NAME, not both and not neither")
+    if args.workers is not None and args.scheduler is not None:
+        raise BatchCliError("give --workers or --scheduler, not both")
+    items, crs, fields, _ = _read_routes(args.routes, args.routes_layer)
+    out = Path(args.output)
+    try:
+        driver = args.driver or pyogrio.detect_write_driver(str(out))
+    except ValueError as e:
+        raise BatchCliError(f"{out}: {e}; name the format with --format") from None
+    skip: set[int] = set()
+    if args.resume and out.exists():
+        skip = _done(out)
+        if driver not in _APPENDS:
+            raise BatchCliError(
+                f"--resume needs a format that can append ({', '.join(sorted(_APPENDS))}), not {driver}"
+            )
+    elif out.exists():
+        out.unlink()
+    todo = [it for it in items if it[0] not in skip]
+    options = {
+        k: v
+        for k in ("schedule", "clearance_m", "max_sweeps", "deadline_ms")
+        if (v := getattr(args, k)) is not None
+    }
+    if args.mode == "tighten" and "clearance_m" in options:
+        raise BatchCliError("--clearance-m is smooth's option")
+    spec = Spec(
+        args.mode, options, args.obstacles, args.obstacles_layer, args.layer, args.data_dir, args.database_url
+    )
+    writer = _Writer(out, driver, crs, fields, bool(skip), skip)
+    errors_path = Path(args.errors or f"{out}.errors.csv")
+    failures: list[list[Any]] = []
+    t0 = time.perf_counter()
+    with _bar(len(todo), sys.stderr.isatty() and not args.quiet) as step, _cluster(args) as client:
+        answers = run_dask(spec, todo, client) if client is not None else run_local(spec, todo)
+        inputs = dict(todo)
+        for index, answer in answers:
+            props = answer["properties"]
+            problem = props.get("problem")
+            row = {f: props.get(f) for f in fields}
+            row["ston_index"] = index
+            if problem is None:
+                d = props["diagnostics"]
+                row |= {
+                    "length_before_m": props["input_length_m"],
+                    "length_m": props["length_m"],
+                    "sweeps": d["sweeps"],
+                    "stop_reason": d["stop_reason"],
+                }
+                geometry = answer["geometry"]
+            else:
+                row["error"] = problem["detail"]
+                geometry = inputs[index]["geometry"]
+                failures.append([index, problem["status"], problem["title"], problem["detail"]])
+            writer.add(index, geometry, row)
+            if step:
+                step()
+    writer.flush()
+    if failures:
+        with errors_path.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["ston_index", "status", "title", "detail"])
+            w.writerows(sorted(failures))
+    dt = time.perf_counter() - t0
+    print(
+        f"{len(todo) - len(failures)} routes solved, {len(failures)} failed"
+        + (f" (see {errors_path})" if failures else "")
+        + (f", {len(skip)} already done" if skip else "")
+        + f", in {dt:.1f} s ({len(todo) / max(dt, 1e-9):.1f} routes/s); wrote {out}",
+        file=sys.stderr,
+    )
+
+
+@contextmanager
+def _cluster(args: argparse.Namespace) -> Iterator[Any]:
+    if args.workers is None and args.scheduler is None:
+        yield None
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ModuleNotFoundError:
+        raise BatchCliError(
+            "--workers and --scheduler need dask.distributed: pip install 'ston[fleet]'"
+        ) from None
+    if args.scheduler is not None:
+        with Client(args.scheduler) as client:
+            yield client
+        return
+    with (
+        LocalCluster(
+            n_workers=args.workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=":0",
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        yield client

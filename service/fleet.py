@@ -1,0 +1,134 @@
+"""Batches beyond one request: routes partitioned by space, solved in this
+process or on a Dask cluster (``ston batch --workers N`` / ``--scheduler``).
+
+A partition is a list of ``(index, route feature)`` in lon/lat.  Solving one
+is a pure function of the partition and a :class:`Spec`, so a Dask worker
+that dies takes nothing with it: the scheduler reruns its partitions
+elsewhere, and each route is answered once, keyed by its index.  Each
+process builds the obstacles of a spec once (a file's features, indexed; or
+a stored layer's store and tile cache) and keeps them across the
+partitions it runs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pyproj import CRS
+
+from . import batch
+from .settings import Settings
+
+Item = tuple[int, dict[str, Any]]
+_BUILT: dict[tuple[Any, ...], tuple[Any, dict[str, Any], Any]] = {}  # per process, by Spec.source()
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What every partition shares: the mode, the options, and where the obstacles come from."""
+
+    mode: str
+    options: dict[str, Any] = field(default_factory=dict)
+    obstacles_file: str | None = None
+    obstacles_layer: str | None = None  # the file's layer
+    layer: str | None = None  # a stored layer
+    data_dir: str | None = None
+    database_url: str | None = None
+
+    def source(self) -> tuple[Any, ...]:
+        return (self.obstacles_file, self.obstacles_layer, self.layer, self.data_dir, self.database_url)
+
+
+def _settings() -> Settings:
+    return Settings(default_deadline_ms=600_000, max_deadline_ms=600_000, max_obstacle_vertices=50_000_000)
+
+
+def _obstacles(spec: Spec) -> tuple[Any, dict[str, Any], Any]:
+    key = spec.source()
+    if key not in _BUILT:
+        if spec.layer is not None:
+            from .cli_layer import local_layers
+
+            _BUILT[key] = ({"layer": spec.layer}, {}, local_layers(spec.data_dir, spec.database_url))
+        else:
+            from .layers.imports import from_file
+            from .layers.local import Local
+            from .layers.refs import as_layer
+
+            assert spec.obstacles_file is not None
+            p = from_file(spec.obstacles_file, spec.obstacles_layer, 50_000_000)
+            wgs84 = CRS.from_epsg(4326)
+            rows = np.arange(len(p), dtype=np.int64)
+            layer = as_layer(p.geoms, rows, p.id_json(), spec.obstacles_file, "/obstacles", wgs84)
+            empty = {"type": "FeatureCollection", "features": []}  # stands in: the features are shared
+            _BUILT[key] = (empty, {"/obstacles": Local(layer, wgs84)}, None)
+    return _BUILT[key]
+
+
+def solve(spec: Spec, items: list[Item]) -> list[tuple[int, dict[str, Any]]]:
+    """Answer one partition; the same on any process, bit for bit."""
+    value, shared, layers = _obstacles(spec)
+    b = batch.Batch(
+        spec.mode,
+        [f for _, f in items],
+        value,
+        "EPSG:4326",
+        spec.options,
+        math.inf,
+        shared=shared,
+        index=[i for i, _ in items],
+    )
+    answers = list(batch.run(b, _settings(), layers, stop=lambda: False, slot=lambda: True))[:-1]
+    return [(i, a) for (i, _), a in zip(items, answers, strict=True)]
+
+
+def partitions(items: list[Item], count: int) -> list[list[Item]]:
+    """``count`` partitions of nearby routes: by the Morton order of their mid-points."""
+    if not items:
+        return []
+    mids = np.array([_mid(f) for _, f in items])
+    lo, span = mids.min(axis=0), np.ptp(mids, axis=0)
+    q = ((mids - lo) / np.where(span > 0, span, 1.0) * 65535).astype(np.uint64)
+    order = np.argsort(_interleave(q[:, 0]) | (_interleave(q[:, 1]) << np.uint64(1)), kind="stable")
+    size = math.ceil(len(items) / max(1, count))
+    return [[items[int(k)] for k in order[s : s + size]] for s in range(0, len(items), size)]
+
+
+def _mid(feature: dict[str, Any]) -> tuple[float, float]:
+    g = feature.get("geometry") or {}
+    c = g.get("coordinates") or [[0.0, 0.0]]
+    if g.get("type") == "MultiLineString":
+        c = [p for part in c for p in part] or [[0.0, 0.0]]
+    a = np.asarray(c, dtype=float).reshape(-1, 2) if c else np.zeros((1, 2))
+    return float(a[:, 0].mean()), float(a[:, 1].mean())
+
+
+def _interleave(v: np.ndarray) -> np.ndarray:
+    """Spread the 16 low bits of each value to the even bits."""
+    v = v & np.uint64(0xFFFF)
+    for shift, mask in ((8, 0x00FF00FF), (4, 0x0F0F0F0F), (2, 0x33333333), (1, 0x55555555)):
+        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+    return v
+
+
+def run_local(spec: Spec, items: list[Item]) -> Iterator[tuple[int, dict[str, Any]]]:
+    for part in partitions(items, max(1, len(items) // 64)):
+        yield from solve(spec, part)
+
+
+def run_dask(
+    spec: Spec, items: list[Item], client: Any, per_worker: int = 4
+) -> Iterator[tuple[int, dict[str, Any]]]:
+    """On a Dask cluster: a few partitions per worker, answered as they finish."""
+    from distributed import as_completed
+
+    workers = max(1, len(client.scheduler_info().get("workers", {})))
+    futures = [
+        client.submit(solve, spec, part, pure=False) for part in partitions(items, workers * per_worker)
+    ]
+    for fut in as_completed(futures):
+        yield from fut.result()

@@ -1,0 +1,169 @@
+"""``POST /v1/tighten/batch`` and ``POST /v1/smooth/batch``.
+
+With ``Accept: application/geo+json-seq`` (RFC 8142) the answer streams: an
+RS (0x1E), a Feature and a newline per route as each is solved, then the
+summary.  Otherwise it is one FeatureCollection in input order with the
+summary as its ``summary`` member.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import AsyncIterator
+from typing import Any
+
+import anyio
+import orjson
+from fastapi import APIRouter, Request
+from starlette.responses import Response, StreamingResponse
+
+from .. import batch
+from ..body import parse_json
+from ..problems import Problem
+from ..runner import GEOJSON, admission, read_body, watch
+from ..settings import Settings
+from ._docs import problem, request_body_ref
+
+router = APIRouter(tags=["batch"])
+GEOJSON_SEQ = "application/geo+json-seq"
+RS = b"\x1e"
+
+
+def _responses(what: str) -> dict[int | str, dict[str, Any]]:
+    return {
+        200: {
+            "description": f"One Feature per route ({what}), in input order, then a summary",
+            "content": {
+                GEOJSON: {"schema": {"$ref": "#/components/schemas/BatchAnswer"}},
+                GEOJSON_SEQ: {"schema": {"type": "string", "description": "RFC 8142 GeoJSON text sequence"}},
+            },
+        },
+        400: problem("Malformed JSON"),
+        408: problem("The body did not arrive within STON_BODY_TIMEOUT_S"),
+        413: problem("Body larger than the limit"),
+        415: problem("Body not sent as application/json or application/geo+json"),
+        422: problem("The batch as a whole is invalid (a route's own errors are in its Feature)"),
+        503: problem("Too many requests in flight, or the layer store unreachable; see Retry-After"),
+    }
+
+
+def _dump(rec: dict[str, Any]) -> bytes:
+    return orjson.dumps(rec, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
+async def _batch(request: Request, mode: str) -> Response:
+    settings: Settings = request.app.state.settings
+    layers = request.app.state.layers
+    raw = [await read_body(request, settings.max_body_bytes)]
+    admission.enter(settings.max_in_flight)
+    held = [True]
+    gone = threading.Event()
+    released = threading.Event()
+
+    def release() -> None:
+        if held[0] and not released.is_set():
+            released.set()
+            admission.leave()
+
+    try:
+        b = await anyio.to_thread.run_sync(lambda: batch.parse(parse_json(raw.pop()), mode, settings))
+    except BaseException:
+        release()
+        raise
+    first = [True]
+
+    def slot() -> bool:
+        """The first route has the batch's slot; each later one waits for a slot of its own."""
+        if first[0]:
+            first[0] = False
+            return True
+        admission.leave()
+        held[0] = False
+        while not gone.is_set() and time.monotonic() < b.deadline:
+            if admission.try_enter(settings.max_in_flight):
+                held[0] = True
+                return True
+            time.sleep(0.005)
+        return False
+
+    def records() -> Any:
+        return batch.run(b, settings, layers, stop=gone.is_set, slot=slot)
+
+    if GEOJSON_SEQ in request.headers.get("accept", ""):
+        return StreamingResponse(_stream(records, gone, release), media_type=GEOJSON_SEQ)
+    failed: BaseException | None = None
+    out: list[dict[str, Any]] = []
+    try:
+        async with anyio.create_task_group() as tg:
+            tg.start_soon(watch, request, gone)
+            try:
+                out = await anyio.to_thread.run_sync(lambda: list(records()))
+            except BaseException as e:  # raised below, outside the group
+                failed = e
+            tg.cancel_scope.cancel()
+    finally:
+        release()
+    if failed is not None:
+        raise failed
+    summary = out.pop()["properties"]["ston_summary"]
+    doc = {"type": "FeatureCollection", "features": out, "summary": summary}
+    return Response(_dump(doc), media_type=GEOJSON)
+
+
+async def _stream(records: Any, gone: threading.Event, release: Any) -> AsyncIterator[bytes]:
+    """Each record as it is made; the client hanging up stops the work."""
+    q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=64)
+
+    def work() -> None:
+        try:
+            for rec in records():
+                q.put(("rec", rec))
+        except Problem as p:
+            q.put(("problem", p))
+        except BaseException as e:  # the stream has begun: the failure becomes its last record
+            q.put(("problem", Problem(500, "Internal error", f"{type(e).__name__}: the batch failed")))
+        finally:
+            release()
+            q.put(("end", None))
+
+    threading.Thread(target=work, name="ston-batch", daemon=True).start()
+    try:
+        while True:
+            kind, rec = await anyio.to_thread.run_sync(q.get, abandon_on_cancel=True)
+            if kind == "end":
+                return
+            if kind == "problem":
+                if rec.status == 499:
+                    return
+                rec = {"type": "Feature", "geometry": None, "properties": {"problem": rec.body()}}
+            yield RS + _dump(rec) + b"\n"
+    finally:
+        gone.set()
+
+
+@router.post(
+    "/tighten/batch",
+    summary="Tighten many routes against one obstacle set",
+    response_class=Response,
+    responses=_responses("tighten"),
+    openapi_extra=request_body_ref("TightenBatch"),
+)
+async def tighten_batch(request: Request) -> Response:
+    """The obstacles (inline, or a stored layer) are parsed and indexed once;
+    each route is answered as ``/v1/tighten`` answers it, with its feature's
+    ``id`` and ``properties``, or with ``properties.problem`` when it fails."""
+    return await _batch(request, "tighten")
+
+
+@router.post(
+    "/smooth/batch",
+    summary="Smooth many routes against one obstacle set",
+    response_class=Response,
+    responses=_responses("smooth"),
+    openapi_extra=request_body_ref("SmoothBatch"),
+)
+async def smooth_batch(request: Request) -> Response:
+    """As ``/v1/tighten/batch``, with ``/v1/smooth``'s options."""
+    return await _batch(request, "smooth")
