@@ -155,10 +155,7 @@ def _parser() -> argparse.ArgumentParser:
             "obstacles", metavar="OBSTACLES.geojson", nargs="?", help="any GeoJSON: points, lines, polygons"
         )
         p.add_argument("--layer", help="a stored obstacle layer in place of OBSTACLES (see `ston layer`)")
-        p.add_argument("--data-dir", dest="data_dir", help="the layer store's directory (STON_DATA_DIR)")
-        p.add_argument(
-            "--database-url", dest="database_url", help="a PostGIS layer store (STON_DATABASE_URL)"
-        )
+        cli_layer.store_arguments(p)
         p.add_argument("--beta", type=float, help="learning constant of eq. 5 (default 0.01)")
         p.add_argument("--epsilon", type=float, help="convergence tolerance, relative to the obstacle extent")
         p.add_argument(

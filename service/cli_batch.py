@@ -27,6 +27,7 @@ import pyogrio
 import pyogrio.raw
 import shapely
 
+from .cli_layer import store_arguments
 from .fleet import Item, Spec, run_dask, run_local
 from .projection import parse_crs, to_wgs84
 
@@ -55,8 +56,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--obstacles", help="an obstacles file GDAL reads")
     p.add_argument("--obstacles-layer", dest="obstacles_layer", help="its layer")
     p.add_argument("--layer", help="a stored obstacle layer instead (see `ston layer`)")
-    p.add_argument("--data-dir", dest="data_dir", help="the layer store's directory (STON_DATA_DIR)")
-    p.add_argument("--database-url", dest="database_url", help="a PostGIS layer store (STON_DATABASE_URL)")
+    store_arguments(p)
     p.add_argument("--format", dest="driver", help="GDAL driver for OUTPUT (default: from its name)")
     p.add_argument("--errors", help="the error report, CSV (default OUTPUT's name + .errors.csv)")
     p.add_argument("--resume", action="store_true", help="skip routes already in OUTPUT")

@@ -26,6 +26,14 @@ class LayerCliError(Exception):
     pass
 
 
+def store_arguments(p: argparse.ArgumentParser) -> None:
+    """Where a local layer store is: ``--data-dir`` or ``--database-url``."""
+    p.add_argument(
+        "--data-dir", dest="data_dir", help="local GeoPackage store (default STON_DATA_DIR or ./data)"
+    )
+    p.add_argument("--database-url", dest="database_url", help="local PostGIS store (STON_DATABASE_URL)")
+
+
 def add_parser(sub: Any) -> None:
     lp = sub.add_parser(
         "layer",
@@ -35,10 +43,7 @@ def add_parser(sub: Any) -> None:
     lsub = lp.add_subparsers(dest="layer_command", required=True, metavar="ACTION")
 
     def where(p: argparse.ArgumentParser) -> None:
-        p.add_argument(
-            "--data-dir", dest="data_dir", help="local GeoPackage store (default STON_DATA_DIR or ./data)"
-        )
-        p.add_argument("--database-url", dest="database_url", help="local PostGIS store (STON_DATABASE_URL)")
+        store_arguments(p)
         p.add_argument("--server", help="a STON service's base URL, e.g. http://localhost:8000")
         p.add_argument("--token", help="bearer token for writes to --server (default STON_ADMIN_TOKEN)")
 

@@ -302,8 +302,8 @@ def route(obj: Any, ptr: str = "/route") -> Source:
         if len(feats) > 1:
             raise invalid(
                 f"{ptr}/features",
-                f"holds {len(feats)} features; a request takes one route. Send each route in its own "
-                "request (a batch endpoint for many routes at once is planned)",
+                f"holds {len(feats)} features; a request takes one route. Send many at once as the "
+                "routes of POST /v1/tighten/batch or /v1/smooth/batch",
                 "One route per request",
             )
         obj, ptr = feats[0], f"{ptr}/features/0"

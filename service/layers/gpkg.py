@@ -29,7 +29,7 @@ import pyogrio.raw
 import shapely
 
 from .model import LayerMeta, Prepared
-from .store import Rows, VersionGone
+from .store import Box, Rows, VersionGone
 
 _PARTIAL = ".partial"
 
@@ -93,14 +93,7 @@ class GeoPackageStore:
         shutil.rmtree(trash, ignore_errors=True)
         return True
 
-    def rows(
-        self,
-        meta: LayerMeta,
-        bbox: tuple[float, float, float, float],
-        *,
-        props: bool = False,
-        limit: int | None = None,
-    ) -> Rows:
+    def rows(self, meta: LayerMeta, bbox: Box, *, props: bool = False, limit: int | None = None) -> Rows:
         path = self._dir(meta.name) / f"{meta.version}.gpkg"
         columns = ["feature_id", "properties"] if props else ["feature_id"]
         try:

@@ -26,7 +26,7 @@ from psycopg import sql
 from psycopg_pool import ConnectionPool, PoolTimeout
 
 from .model import LayerMeta, Prepared, StoreUnavailable
-from .store import Rows, VersionGone
+from .store import Box, Rows, VersionGone
 
 _SCHEMA = """
 CREATE EXTENSION IF NOT EXISTS postgis;
@@ -132,14 +132,7 @@ class PostGISStore:
                     c.execute(sql.SQL("DROP TABLE IF EXISTS {}").format(sql.Identifier(t)))
         return True
 
-    def rows(
-        self,
-        meta: LayerMeta,
-        bbox: tuple[float, float, float, float],
-        *,
-        props: bool = False,
-        limit: int | None = None,
-    ) -> Rows:
+    def rows(self, meta: LayerMeta, bbox: Box, *, props: bool = False, limit: int | None = None) -> Rows:
         with self._conn() as c:
             found = c.execute(
                 "SELECT tbl FROM ston_layers WHERE name = %s AND version = %s "

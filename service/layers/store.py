@@ -10,6 +10,8 @@ from numpy.typing import NDArray
 
 from .model import LayerMeta, Prepared
 
+Box = tuple[float, float, float, float]  # lon/lat: min lon, min lat, max lon, max lat
+
 
 class VersionGone(Exception):
     """The version a reader was sent to has been replaced twice since: read the layer again."""
@@ -37,14 +39,7 @@ class Store(Protocol):
 
     def delete(self, name: str) -> bool: ...
 
-    def rows(
-        self,
-        meta: LayerMeta,
-        bbox: tuple[float, float, float, float],
-        *,
-        props: bool = False,
-        limit: int | None = None,
-    ) -> Rows:
+    def rows(self, meta: LayerMeta, bbox: Box, *, props: bool = False, limit: int | None = None) -> Rows:
         """Features of ``meta``'s version whose geometry meets the lon/lat box, through the spatial index."""
 
     def state(self) -> dict[str, Any]:

@@ -143,27 +143,32 @@ async def _stream(records: Any, gone: threading.Event, release: Any) -> AsyncIte
         gone.set()
 
 
-@router.post(
-    "/tighten/batch",
-    summary="Tighten many routes against one obstacle set",
-    response_class=Response,
-    responses=_responses("tighten"),
-    openapi_extra=request_body_ref("TightenBatch"),
-)
-async def tighten_batch(request: Request) -> Response:
-    """The obstacles (inline, or a stored layer) are parsed and indexed once;
-    each route is answered as ``/v1/tighten`` answers it, with its feature's
-    ``id`` and ``properties``, or with ``properties.problem`` when it fails."""
-    return await _batch(request, "tighten")
+def _endpoint(mode: str, summary: str, description: str) -> None:
+    async def endpoint(request: Request) -> Response:
+        return await _batch(request, mode)
+
+    endpoint.__name__ = f"{mode}_batch"
+    router.add_api_route(
+        f"/{mode}/batch",
+        endpoint,
+        methods=["POST"],
+        summary=summary,
+        description=description,
+        response_class=Response,
+        responses=_responses(mode),
+        openapi_extra=request_body_ref(f"{mode.capitalize()}Batch"),
+    )
 
 
-@router.post(
-    "/smooth/batch",
-    summary="Smooth many routes against one obstacle set",
-    response_class=Response,
-    responses=_responses("smooth"),
-    openapi_extra=request_body_ref("SmoothBatch"),
+_endpoint(
+    "tighten",
+    "Tighten many routes against one obstacle set",
+    "The obstacles (inline, or a stored layer) are parsed and indexed once; each route is answered as "
+    "`/v1/tighten` answers it, with its feature's `id` and `properties`, or with `properties.problem` "
+    "when it fails.",
 )
-async def smooth_batch(request: Request) -> Response:
-    """As ``/v1/tighten/batch``, with ``/v1/smooth``'s options."""
-    return await _batch(request, "smooth")
+_endpoint(
+    "smooth",
+    "Smooth many routes against one obstacle set",
+    "As `/v1/tighten/batch`, with `/v1/smooth`'s options.",
+)
