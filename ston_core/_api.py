@@ -92,7 +92,7 @@ def _solve(
     epsilon: float,
     max_sweeps: int | None,
     deadline: float | None,
-    callback: Callable[[int, float], None] | None,
+    callback: Callable[[int, float, NDArray[np.float64]], None] | None,
     snapshots: Iterable[int],
     verify: bool,
     standoff: float,
@@ -178,7 +178,7 @@ def tighten(
     epsilon: float = 1e-5,
     max_sweeps: int | None = None,
     deadline: float | None = None,
-    callback: Callable[[int, float], None] | None = None,
+    callback: Callable[[int, float, NDArray[np.float64]], None] | None = None,
     schedule: str = "fast",
     snapshots: Iterable[int] = (),
     verify: bool = False,
@@ -222,8 +222,9 @@ def tighten(
         A :func:`time.monotonic` instant.  STON is anytime: at the deadline
         the current string, valid and homotopic, is returned.
     callback : callable, optional
-        Called as ``callback(sweep, length)`` after every sweep, for progress
-        display; it must be quick.
+        Called as ``callback(sweep, length, string)`` after every sweep (the
+        string is a copy of its vertices), for progress and live display; it
+        must be quick.
     schedule : {"fast", "paper"}
     snapshots : iterable of int
         Sweeps whose string should be kept (0 is the input).
@@ -317,7 +318,7 @@ def smooth(
     T: float = 5000,
     max_sweeps: int | None = None,
     deadline: float | None = None,
-    callback: Callable[[int, float], None] | None = None,
+    callback: Callable[[int, float, NDArray[np.float64]], None] | None = None,
     snapshots: Iterable[int] = (),
     verify: bool = False,
     standoff: float = 1e-10,
@@ -442,7 +443,7 @@ def hull(
     *,
     max_sweeps: int = 1000,
     deadline: float | None = None,
-    callback: Callable[[int, float], None] | None = None,
+    callback: Callable[[int, float, NDArray[np.float64]], None] | None = None,
     snapshots: Iterable[int] = (),
     band: int = 8,
     measure: Measure | None = None,
@@ -463,8 +464,9 @@ def hull(
     deadline : float, optional
         :func:`time.monotonic` instant.
     callback : callable, optional
-        Called as ``callback(sweep, length)`` after every sweep, for progress
-        display; it must be quick.
+        Called as ``callback(sweep, length, string)`` after every sweep (the
+        string is a copy of its vertices), for progress and live display; it
+        must be quick.
     snapshots : iterable of int
     band : int
         Processors in the initial band.

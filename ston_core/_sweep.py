@@ -111,6 +111,10 @@ def _why(stop: Limit | None) -> str:
     return "cancelled" if stop is not None and stop() else "deadline"
 
 
+CHURN_SWEEPS = 3
+_STEADY = 1e-12  # relative length change of a sweep that moved nothing
+
+
 def _to_segment(
     p: NDArray[np.float64], a: NDArray[np.float64], c: NDArray[np.float64]
 ) -> NDArray[np.float64]:
@@ -266,7 +270,7 @@ def run(
     max_sweeps: int,
     deadline: float | None,
     snapshots: frozenset[int],
-    callback: Callable[[int, float], None] | None = None,
+    callback: Callable[[int, float, NDArray[np.float64]], None] | None = None,
     standoff: float,
     min_k: int,
     origin: NDArray[np.float64],
@@ -285,6 +289,7 @@ def run(
     state.length_history.append(string_length(state.points, state.closed, measure))
     if 0 in snapshots:
         state.snapshots[0] = state.points + origin
+    churn = 0  # sweeps running of steady churn
     while state.sweeps < max_sweeps:
         if expired is not None and expired():
             state.stop_reason = _why(stop)
@@ -305,6 +310,7 @@ def run(
             todo[:] = False
         passes = 0
         cut_short = False
+        changed = False
         while todo.any():
             if expired is not None and passes and expired():
                 cut_short = True
@@ -325,12 +331,13 @@ def run(
             selected += se
             state.inserted += ins
             state.deleted += de
+            changed |= bool(ins or de)
             if cut:
                 break
         state.sweeps += 1
         state.length_history.append(string_length(state.points, state.closed, measure))
         if callback is not None:
-            callback(state.sweeps, state.length_history[-1])
+            callback(state.sweeps, state.length_history[-1], state.points + origin)
         state.created_history.append(created)
         state.selected_history.append(selected)
         if state.sweeps in snapshots:
@@ -340,11 +347,16 @@ def run(
             # never looked at; a partial sweep says nothing about eq. 6.
             state.stop_reason = _why(stop)
             return state
-        # Eq. 6: the largest movement, retirements and insertions included
-        # (each moves the string by its distance from the string before), is
-        # below the tolerance.  Churn that moves nothing, a processor retired
-        # and put back at collinear corners sweep after sweep, is converged.
-        if moved < move_tol:
+        # Eq. 6: no processor inserted or retired, and the largest movement
+        # below the tolerance.  Churn that moves nothing (a processor retired
+        # and put back at collinear corners sweep after sweep, each moving the
+        # string by less than the tolerance) with the length steady for
+        # CHURN_SWEEPS sweeps running is converged too; otherwise it would run
+        # to the deadline.
+        length = state.length_history[-1]
+        steady = abs(state.length_history[-2] - length) <= _STEADY * max(length, 1e-300)
+        churn = churn + 1 if moved < move_tol and changed and steady else 0
+        if moved < move_tol and (not changed or churn >= CHURN_SWEEPS):
             state.stop_reason = "converged"
             return state
     state.stop_reason = "max_sweeps"
