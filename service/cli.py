@@ -45,7 +45,7 @@ def _reject_constant(name: str) -> float:
 
 
 @contextmanager
-def _progress(label: str, enabled: bool) -> Iterator[Callable[[int, float], None] | None]:
+def _progress(label: str, enabled: bool) -> Iterator[Callable[[int, float, Any], None] | None]:
     """A rich progress bar on a terminal; None (no output) otherwise."""
     if not enabled:
         yield None
@@ -62,7 +62,7 @@ def _progress(label: str, enabled: bool) -> Iterator[Callable[[int, float], None
     with Progress(*cols, transient=True) as bar:
         task = bar.add_task(label, total=None, length="-")
 
-        def update(sweep: int, length: float) -> None:
+        def update(sweep: int, length: float, _coordinates: Any = None) -> None:
             bar.update(task, completed=sweep, length=f"{length:,.2f} m")
 
         yield update

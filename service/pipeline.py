@@ -27,7 +27,23 @@ from .projection import Working, check_finite, choose, parse_crs, to_wgs84
 from .schemas import HullOptions, SmoothOptions, TightenOptions
 from .settings import Settings
 
-Progress = Callable[[int, float], None]
+# ``progress(sweep, length_m, coordinates)``: ``coordinates()`` gives the
+# string after that sweep in the request's CRS, computed only when called.
+Progress = Callable[[int, float, Callable[[], list[Any]]], None]
+
+
+def _frames(
+    progress: Progress | None, w: Working
+) -> Callable[[int, float, NDArray[np.float64]], None] | None:
+    """The core's per-sweep callback, for ``progress``: the string's coordinates on demand."""
+    if progress is None:
+        return None
+    report = progress
+
+    def callback(sweep: int, length: float, pts: NDArray[np.float64]) -> None:
+        report(sweep, length, lambda: w.inverse(pts).tolist())
+
+    return callback
 
 
 def _lonlat(crs_text: str, route: geo.Source) -> NDArray[np.float64]:
@@ -180,7 +196,7 @@ def paths(
     shared: dict[str, Local] | None = None,
     route_ptr: str = "/route",
 ) -> dict[str, Any]:
-    """``POST /v1/tighten`` and ``/v1/smooth``; ``progress(sweep, length_m)`` follows the solve,
+    """``POST /v1/tighten`` and ``/v1/smooth``; ``progress`` follows the solve,
     and ``stop()`` turning true (the client hung up) ends it.  ``layers`` resolves
     references to stored obstacle layers; ``shared`` and ``route_ptr`` serve a
     batch: its inline obstacles parsed once, and where its route sits."""
@@ -242,7 +258,7 @@ def paths(
         "deadline": deadline,
         "snapshots": opts.snapshots,
         "verify": opts.verify,
-        "callback": progress,
+        "callback": _frames(progress, w),
         "measure": w.ground_length,
         "stop": stop,
     }
@@ -338,7 +354,7 @@ def paths(
 def hull(
     doc: Any, settings: Settings, clock: Clock, progress: Progress | None = None, *, stop: Stop | None = None
 ) -> dict[str, Any]:
-    """``POST /v1/hull``; ``progress(sweep, perimeter_m)`` follows the solve, ``stop()`` ends it."""
+    """``POST /v1/hull``; ``progress`` follows the solve (the band's perimeter), ``stop()`` ends it."""
     body = request.body(doc, ("points",))
     opts = request.options(HullOptions, body.get("options"))
     layer = geo.layer(body["points"], "/points")
@@ -368,7 +384,7 @@ def hull(
             max_sweeps=opts.max_sweeps or 1000,
             deadline=deadline,
             snapshots=opts.snapshots,
-            callback=progress,
+            callback=_frames(progress, w),
             measure=w.ground_length,
             stop=stop,
         )

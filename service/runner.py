@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import logging
+import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 import anyio
 import orjson
 from starlette.requests import Request
-from starlette.responses import Response
+from starlette.responses import Response, StreamingResponse
 
 from .body import parse_json, read_limited
 from .observability import Clock
@@ -18,6 +20,9 @@ from .problems import CANCELLED, Problem
 from .settings import Settings
 
 GEOJSON = "application/geo+json"
+GEOJSON_SEQ = "application/geo+json-seq"  # RFC 8142
+RS = b"\x1e"
+MAX_FRAMES = 200  # frames of one streamed solve before they are thinned
 
 
 class Admission:
@@ -159,3 +164,118 @@ async def solve(request: Request, work: Work) -> Response:
         return Response(body, media_type=GEOJSON, headers={"Server-Timing": server_timing})
     finally:
         admission.leave()
+
+
+Emit = Callable[[Any], None]
+
+
+class Relay:
+    """Records made in a worker thread, sent as an RFC 8142 text sequence.
+
+    ``work(emit)`` runs in its own thread; what it emits goes out as RS, JSON,
+    LF.  A Problem raised before the first record is answered as a problem
+    document with its own status; one raised later becomes the last record.
+    The client hanging up sets ``gone``, which the work polls to stop.
+    """
+
+    def __init__(
+        self, work: Callable[[Emit], None], release: Callable[[], None], gone: threading.Event | None = None
+    ) -> None:
+        self.gone = gone or threading.Event()
+        self._q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=256)
+        self._work, self._release = work, release
+
+    def _put(self, item: tuple[str, Any]) -> None:
+        while not self.gone.is_set():
+            try:
+                self._q.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+
+    def _run(self) -> None:
+        try:
+            self._work(lambda rec: self._put(("rec", rec)))
+        except Problem as p:
+            self._put(("problem", p))
+        except BaseException as e:
+            logging.getLogger("ston.error").error("stream failed", exc_info=e)
+            self._put(("problem", Problem(500, "Internal error", f"{type(e).__name__}: the server failed")))
+        finally:
+            self._release()
+            self._put(("end", None))
+
+    async def response(self) -> Response:
+        threading.Thread(target=self._run, name="ston-stream", daemon=True).start()
+        try:
+            first = await anyio.to_thread.run_sync(self._q.get, abandon_on_cancel=True)
+        except BaseException:
+            self.gone.set()
+            raise
+        if first[0] == "problem":
+            self.gone.set()
+            raise first[1]
+        return StreamingResponse(self._body(first), media_type=GEOJSON_SEQ)
+
+    async def _body(self, first: tuple[str, Any]) -> AsyncIterator[bytes]:
+        item = first
+        try:
+            while item[0] != "end":
+                kind, rec = item
+                if kind == "problem":
+                    if rec.status == 499:
+                        return
+                    rec = {"type": "Feature", "geometry": None, "properties": {"problem": rec.body()}}
+                yield RS + orjson.dumps(rec, option=orjson.OPT_SERIALIZE_NUMPY) + b"\n"
+                item = await anyio.to_thread.run_sync(self._q.get, abandon_on_cancel=True)
+        finally:
+            self.gone.set()
+
+
+def wants_stream(request: Request) -> bool:
+    return GEOJSON_SEQ in request.headers.get("accept", "")
+
+
+StreamWork = Callable[
+    [Any, Settings, Clock, Callable[[], bool], Callable[[int, float, Any], None]], dict[str, Any]
+]
+
+
+async def solve_stream(request: Request, work: StreamWork) -> Response:
+    """The anytime algorithm over the wire: the string after every sweep (or
+    every ``options.stream_every``), thinned to every k-th past MAX_FRAMES,
+    then the answer as ``solve`` gives it."""
+    settings: Settings = request.app.state.settings
+    clock = Clock()
+    box = [await read_body(request, settings.max_body_bytes)]
+    admission.enter(settings.max_in_flight)
+    relay: Relay
+
+    def run(emit: Emit) -> None:
+        doc = parse_json(box.pop())
+        opts = doc.get("options") if isinstance(doc, dict) else None
+        every = opts.get("stream_every", 1) if isinstance(opts, dict) else 1
+        state = {"every": every if type(every) is int and every >= 1 else 1, "frames": 0}
+
+        def progress(sweep: int, length: float, coordinates: Callable[[], Any]) -> None:
+            if sweep % state["every"]:
+                return
+            emit(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "LineString", "coordinates": coordinates()},
+                    "properties": {"sweep": sweep, "length_m": length},
+                }
+            )
+            state["frames"] += 1
+            if state["frames"] % MAX_FRAMES == 0:
+                state["every"] *= 2  # a long run: every other frame from here on
+
+        feature = work(doc, settings, clock, relay.gone.is_set, progress)
+        props = feature["properties"]
+        props["diagnostics"]["elapsed_ms"] = {k: round(v, 3) for k, v in clock.marks.items()}
+        props["diagnostics"]["stream"] = {"frames": state["frames"], "every": state["every"]}
+        emit(feature)
+
+    relay = Relay(run, admission.leave)
+    return await relay.response()

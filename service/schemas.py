@@ -19,6 +19,13 @@ class _Options(BaseModel):
         None, ge=1, description="stop and answer with the string as it stands; capped by the server maximum"
     )
     snapshots: list[int] = Field(default_factory=list, max_length=200, description="sweeps to record")
+    stream_every: int = Field(
+        1,
+        ge=1,
+        le=100_000,
+        description="with Accept: application/geo+json-seq, send the string every this many sweeps "
+        "(doubled after each 200 frames, so long runs are thinned, never cut off)",
+    )
 
 
 class TightenOptions(_Options):

@@ -8,27 +8,23 @@ summary as its ``summary`` member.
 
 from __future__ import annotations
 
-import queue
 import threading
 import time
-from collections.abc import AsyncIterator
+from collections.abc import Callable
 from typing import Any
 
 import anyio
 import orjson
 from fastapi import APIRouter, Request
-from starlette.responses import Response, StreamingResponse
+from starlette.responses import Response
 
 from .. import batch
 from ..body import parse_json
-from ..problems import Problem
-from ..runner import GEOJSON, admission, read_body, watch
+from ..runner import GEOJSON, GEOJSON_SEQ, Relay, admission, read_body, wants_stream, watch
 from ..settings import Settings
 from ._docs import problem, request_body_ref
 
 router = APIRouter(tags=["batch"])
-GEOJSON_SEQ = "application/geo+json-seq"
-RS = b"\x1e"
 
 
 def _responses(what: str) -> dict[int | str, dict[str, Any]]:
@@ -91,8 +87,13 @@ async def _batch(request: Request, mode: str) -> Response:
     def records() -> Any:
         return batch.run(b, settings, layers, stop=gone.is_set, slot=slot)
 
-    if GEOJSON_SEQ in request.headers.get("accept", ""):
-        return StreamingResponse(_stream(records, gone, release), media_type=GEOJSON_SEQ)
+    if wants_stream(request):
+
+        def relay(emit: Callable[[Any], None]) -> None:
+            for rec in records():
+                emit(rec)
+
+        return await Relay(relay, release, gone).response()
     failed: BaseException | None = None
     out: list[dict[str, Any]] = []
     try:
@@ -110,37 +111,6 @@ async def _batch(request: Request, mode: str) -> Response:
     summary = out.pop()["properties"]["ston_summary"]
     doc = {"type": "FeatureCollection", "features": out, "summary": summary}
     return Response(_dump(doc), media_type=GEOJSON)
-
-
-async def _stream(records: Any, gone: threading.Event, release: Any) -> AsyncIterator[bytes]:
-    """Each record as it is made; the client hanging up stops the work."""
-    q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=64)
-
-    def work() -> None:
-        try:
-            for rec in records():
-                q.put(("rec", rec))
-        except Problem as p:
-            q.put(("problem", p))
-        except BaseException as e:  # the stream has begun: the failure becomes its last record
-            q.put(("problem", Problem(500, "Internal error", f"{type(e).__name__}: the batch failed")))
-        finally:
-            release()
-            q.put(("end", None))
-
-    threading.Thread(target=work, name="ston-batch", daemon=True).start()
-    try:
-        while True:
-            kind, rec = await anyio.to_thread.run_sync(q.get, abandon_on_cancel=True)
-            if kind == "end":
-                return
-            if kind == "problem":
-                if rec.status == 499:
-                    return
-                rec = {"type": "Feature", "geometry": None, "properties": {"problem": rec.body()}}
-            yield RS + _dump(rec) + b"\n"
-    finally:
-        gone.set()
 
 
 def _endpoint(mode: str, summary: str, description: str) -> None:

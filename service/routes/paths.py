@@ -10,10 +10,25 @@ from starlette.responses import Response
 
 from .. import pipeline
 from ..observability import Clock
-from ..runner import solve
+from ..runner import solve, solve_stream, wants_stream
 from ._docs import request_body, responses
 
 router = APIRouter(tags=["paths"])
+
+
+async def _solve(request: Request, mode: str) -> Response:
+    """One answer, or with ``Accept: application/geo+json-seq`` the string
+    after every sweep as it tightens, then the answer."""
+    layers = request.app.state.layers
+
+    def work(
+        doc: Any, settings: Any, clock: Clock, stop: Callable[[], bool], progress: Any = None
+    ) -> dict[str, Any]:
+        return pipeline.paths(doc, mode, settings, clock, progress, stop=stop, layers=layers)
+
+    if wants_stream(request):
+        return await solve_stream(request, work)
+    return await solve(request, work)
 
 
 @router.post(
@@ -27,10 +42,7 @@ async def tighten(request: Request) -> Response:
     """STON tightens the route until it is taut around the obstacles it winds
     between; the result is the shortest path in the route's homotopy class."""
 
-    def work(doc: Any, settings: Any, clock: Clock, stop: Callable[[], bool]) -> dict[str, Any]:
-        return pipeline.paths(doc, "tighten", settings, clock, stop=stop, layers=request.app.state.layers)
-
-    return await solve(request, work)
+    return await _solve(request, "tighten")
 
 
 @router.post(
@@ -44,7 +56,4 @@ async def smooth(request: Request) -> Response:
     """The same dynamics stopped at a coarser epsilon (paper sec. 5, fig. 10);
     ``options.clearance_m`` keeps the path that far from every obstacle."""
 
-    def work(doc: Any, settings: Any, clock: Clock, stop: Callable[[], bool]) -> dict[str, Any]:
-        return pipeline.paths(doc, "smooth", settings, clock, stop=stop, layers=request.app.state.layers)
-
-    return await solve(request, work)
+    return await _solve(request, "smooth")
