@@ -179,8 +179,10 @@ def run(
                 shared=b.shared,
                 route_ptr=f"/routes/features/{i}",
             )
+            marks = {k: round(v, 3) for k, v in clock.marks.items()}
             result["properties"]["diagnostics"]["elapsed_ms"] = {
-                k: round(v, 3) for k, v in clock.marks.items()
+                **marks,
+                "total": round(sum(marks.values()), 3),
             }
             counts["solved"] += 1
             yield _answer(feature, props, result, None)

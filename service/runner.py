@@ -273,7 +273,8 @@ async def solve_stream(request: Request, work: StreamWork) -> Response:
 
         feature = work(doc, settings, clock, relay.gone.is_set, progress)
         props = feature["properties"]
-        props["diagnostics"]["elapsed_ms"] = {k: round(v, 3) for k, v in clock.marks.items()}
+        marks = {k: round(v, 3) for k, v in clock.marks.items()}
+        props["diagnostics"]["elapsed_ms"] = {**marks, "total": round(sum(marks.values()), 3)}
         props["diagnostics"]["stream"] = {"frames": state["frames"], "every": state["every"]}
         emit(feature)
 

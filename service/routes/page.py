@@ -23,17 +23,22 @@ def examples_dir() -> Path:
 router = APIRouter(include_in_schema=False)
 
 
+def _attr(text: str) -> str:
+    return text.replace("&", "&amp;").replace('"', "&quot;").replace("<", "&lt;")
+
+
 @lru_cache(maxsize=4)
-def _page(tile_url: str) -> str:
+def _page(tile_url: str, attribution: str) -> str:
     html = (STATIC / "index.html").read_text(encoding="utf-8")
-    return html.replace("{{TILE_URL}}", tile_url.replace('"', "&quot;").replace("<", "&lt;"))
+    return html.replace("{{TILE_URL}}", _attr(tile_url)).replace("{{TILE_ATTRIBUTION}}", _attr(attribution))
 
 
 @router.get("/", response_class=HTMLResponse)
 async def page(request: Request) -> HTMLResponse:
     if not (STATIC / "vendor" / "leaflet" / "leaflet.js").is_file():
         raise Problem(503, "Map page not built", "the page's libraries are missing: run `make static`")
-    return HTMLResponse(_page(request.app.state.settings.tile_url or ""))
+    settings = request.app.state.settings
+    return HTMLResponse(_page(settings.tile_url or "", settings.tile_attribution or ""))
 
 
 def static_app() -> StaticFiles:

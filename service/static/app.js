@@ -4,29 +4,113 @@
   const $ = (id) => document.getElementById(id);
   const map = L.map("map", { zoomSnap: 0.25 }).setView([52.5167, 13.39], 17);
   const tileUrl = document.body.dataset.tileUrl;
-  if (tileUrl && tileUrl.indexOf("{{") < 0) L.tileLayer(tileUrl, { maxZoom: 22 }).addTo(map);
+  const tiles = tileUrl && tileUrl.indexOf("{{") < 0;
+  if (tiles) {
+    const attribution = document.body.dataset.tileAttribution;
+    L.tileLayer(tileUrl, { maxZoom: 22, attribution: attribution && attribution.indexOf("{{") < 0 ? attribution : "" }).addTo(map);
+  }
+  L.control.scale({ metric: true, imperial: false, maxWidth: 160 }).addTo(map);
 
-  // A graticule, since no tile server may be reachable.
+  // A labelled graticule, in a pane under the tiles when there are tiles.
+  map.createPane("grid").style.zIndex = 150;
   const grid = L.layerGroup().addTo(map);
   function drawGraticule() {
     grid.clearLayers();
     const b = map.getBounds();
+    // A round step (1, 2 or 5 times a power of ten) with lines at least ~110 px apart.
     const span = Math.max(b.getEast() - b.getWest(), 1e-9);
-    let step = Math.pow(10, Math.floor(Math.log10(span / 8)));
-    if (span / step > 16) step *= 2;
-    const opts = { color: "#c8c8c0", weight: 1, interactive: false, className: "graticule" };
-    for (let x = Math.floor(b.getWest() / step) * step; x <= b.getEast(); x += step)
+    const raw = span / Math.max(1, map.getSize().x / 110);
+    const pow = Math.pow(10, Math.floor(Math.log10(raw)));
+    const step = [1, 2, 5, 10].map((k) => k * pow).find((v) => v >= raw);
+    const digits = Math.max(0, -Math.floor(Math.log10(step)));
+    const opts = { color: "#c8c8c0", weight: 1, interactive: false, className: "graticule", pane: "grid" };
+    const label = (ll, text, anchor) =>
+      L.marker(ll, { interactive: false, pane: "grid", icon: L.divIcon({ className: "ston-grid-label", html: text, iconAnchor: anchor }) }).addTo(grid);
+    for (let x = Math.ceil(b.getWest() / step) * step; x <= b.getEast(); x += step) {
       L.polyline([[b.getSouth(), x], [b.getNorth(), x]], opts).addTo(grid);
-    for (let y = Math.floor(b.getSouth() / step) * step; y <= b.getNorth(); y += step)
+      label([b.getSouth(), x], `${x.toFixed(digits)}°`, [-2, 14]);
+    }
+    for (let y = Math.ceil(b.getSouth() / step) * step; y <= b.getNorth(); y += step) {
       L.polyline([[y, b.getWest()], [y, b.getEast()]], opts).addTo(grid);
+      label([y, b.getWest()], `${y.toFixed(digits)}°`, [-2, 12]);
+    }
   }
   map.on("moveend", drawGraticule);
   drawGraticule();
 
-  const state = { route: [], points: [], polygons: [], layerGeo: null, draft: [], tool: null, result: null };
+  // Where the cursor is: the page sends lon/lat (EPSG:4326), so that is the request's CRS.
+  const Readout = L.Control.extend({
+    onAdd: () => { const d = L.DomUtil.create("div", "ston-readout"); d.id = "readout"; d.textContent = "lon, lat (EPSG:4326)"; return d; },
+  });
+  new Readout({ position: "bottomleft" }).addTo(map);
+  map.on("mousemove", (e) => { $("readout").textContent = `${e.latlng.lng.toFixed(6)}, ${e.latlng.lat.toFixed(6)} (EPSG:4326 lon, lat)`; });
+
+  const Legend = L.Control.extend({
+    onAdd: () => {
+      const d = L.DomUtil.create("div", "ston-legend");
+      d.innerHTML = [
+        '<i style="border-top: 2px dashed #1f77b4"></i>route as sent',
+        '<i style="border-color: #d62728"></i>result',
+        '<i style="border-top: 2px solid #2ca02c; opacity: .7"></i>string at a sweep',
+        '<i class="box"></i>obstacles',
+        '<i style="border-color: #ff7f0e"></i>feature named by an error',
+      ].join("<br>");
+      return d;
+    },
+  });
+  new Legend({ position: "topright" }).addTo(map);
+
+  const state = { route: [], points: [], polygons: [], layerGeo: null, draft: [], tool: null, result: null, frames: [], server: "" };
   const inputLayer = L.layerGroup().addTo(map);
-  const resultLayer = L.layerGroup().addTo(map);
+  const serverLayer = L.layerGroup().addTo(map);
+  // Panes keep the order, whatever is drawn when: the string at a sweep under the result.
+  map.createPane("snap").style.zIndex = 410;
+  map.createPane("result").style.zIndex = 420;
+  map.createPane("problem").style.zIndex = 430;
   const snapLayer = L.layerGroup().addTo(map);
+  const resultLayer = L.layerGroup().addTo(map);
+  const errorLayer = L.layerGroup().addTo(map);
+  L.control.layers(null, { obstacles: inputLayer, "server layer": serverLayer, "string at a sweep": snapLayer, result: resultLayer }, { position: "topright" }).addTo(map);
+
+  const mode = () => document.querySelector('input[name="mode"]:checked').value;
+  function setMode() {
+    document.body.classList.remove("mode-tighten", "mode-smooth", "mode-hull");
+    document.body.classList.add(`mode-${mode()}`);
+  }
+  document.querySelectorAll('input[name="mode"]').forEach((r) => r.addEventListener("change", setMode));
+  $("speed").addEventListener("input", () => { $("speed-label").textContent = `${$("speed").value} frames/s`; });
+
+  // A server layer as the obstacles: its features in view are drawn, the route only is sent.
+  async function listLayers() {
+    try {
+      const r = await fetch("/v1/layers");
+      if (!r.ok) return;
+      for (const m of (await r.json()).layers) {
+        const o = document.createElement("option");
+        o.value = m.name; o.textContent = `${m.name} (${m.features} features)`;
+        $("layer").appendChild(o);
+      }
+    } catch (err) { /* no layers: the picker stays empty */ }
+  }
+  async function drawServerLayer() {
+    serverLayer.clearLayers();
+    if (!state.server) return;
+    const b = map.getBounds();
+    const bbox = [b.getWest(), b.getSouth(), b.getEast(), b.getNorth()].map((v, i) => Math.max(-180 + 90 * (i % 2), Math.min(180 - 90 * (i % 2), v)).toFixed(7)).join(",");
+    const r = await fetch(`/v1/layers/${state.server}/features?bbox=${bbox}&limit=5000`);
+    if (!r.ok) return;
+    L.geoJSON(await r.json(), { style: { color: "#555", weight: 1, fillColor: "#999", fillOpacity: 0.5, className: "ston-server-feature" } }).addTo(serverLayer);
+  }
+  $("layer").addEventListener("change", async (e) => {
+    state.server = e.target.value;
+    if (state.server) {
+      const r = await fetch(`/v1/layers/${state.server}`);
+      if (r.ok) { const bb = (await r.json()).bbox; map.fitBounds([[bb[1], bb[0]], [bb[3], bb[2]]]); }
+    }
+    drawServerLayer();
+  });
+  map.on("moveend", drawServerLayer);
+  listLayers();
 
   function redrawInput() {
     inputLayer.clearLayers();
@@ -62,8 +146,11 @@
   document.querySelectorAll("[data-tool]").forEach((b) => b.addEventListener("click", () => setTool(b.dataset.tool)));
   $("finish").addEventListener("click", finishPolygon);
   $("clear").addEventListener("click", () => {
-    Object.assign(state, { route: [], points: [], polygons: [], layerGeo: null, draft: [] });
+    Object.assign(state, { route: [], points: [], polygons: [], layerGeo: null, draft: [], server: "" });
+    $("example").value = ""; $("layer").value = ""; $("file").value = "";
+    serverLayer.clearLayers();
     clearResult();
+    showErrors(null);
     redrawInput();
   });
   map.on("click", (e) => {
@@ -102,20 +189,25 @@
   }
   async function loadExample(name) {
     clearResult();
+    showErrors(null);
     Object.assign(state, { route: [], points: [], polygons: [], layerGeo: null });
     if (name === "hull") {
       load(await (await fetch(`/examples/hull/points.geojson`)).json(), "obstacles");
       document.querySelector('input[value="hull"]').checked = true;
+      setMode();
       return;
     }
     load(await (await fetch(`/examples/${name}/obstacles.geojson`)).json(), "obstacles");
     load(await (await fetch(`/examples/${name}/route.geojson`)).json(), "route");
     document.querySelector('input[value="tighten"]').checked = true;
+    setMode();
   }
   $("example").addEventListener("change", (e) => e.target.value && loadExample(e.target.value));
   function readFile(file) {
     file.text().then((t) => {
-      try { load(JSON.parse(t)); showErrors(null); }
+      showErrors(null);
+      $("example").value = "";
+      try { load(JSON.parse(t)); }
       catch (err) { $("err-general").textContent = `${file.name}: not valid GeoJSON (${err.message})`; }
     });
   }
@@ -140,7 +232,9 @@
   // Errors: each problem+json pointer is shown next to the input it concerns.
   function showErrors(problem) {
     document.querySelectorAll(".error").forEach((el) => (el.textContent = ""));
+    errorLayer.clearLayers();
     if (!problem) return;
+    highlight(problem);
     const errs = problem.errors && problem.errors.length ? problem.errors : [{ pointer: "", message: problem.detail }];
     for (const e of errs) {
       const top = (e.pointer || "").split("/")[1] || "";
@@ -151,65 +245,132 @@
     }
   }
 
-  function clearResult() {
-    resultLayer.clearLayers(); snapLayer.clearLayers(); state.result = null; $("result").hidden = true; stopPlay();
+  // The obstacle feature an error names (/obstacles/features/N), outlined on the map.
+  function highlight(problem) {
+    const feats = state.layerGeo && state.layerGeo.type === "FeatureCollection" ? state.layerGeo.features : [];
+    for (const e of problem.errors || []) {
+      const m = /^\/(obstacles|points)\/features\/(\d+)/.exec(e.pointer || "");
+      const f = m && feats[Number(m[2])];
+      if (f) L.geoJSON(f, { pane: "problem", style: { color: "#ff7f0e", weight: 4, fillOpacity: 0.2, className: "ston-error-feature" } }).addTo(errorLayer);
+    }
   }
-  const fmt = (m) => (m >= 1000 ? `${(m / 1000).toFixed(3)} km` : `${m.toFixed(2)} m`);
 
+  function clearResult() {
+    resultLayer.clearLayers(); snapLayer.clearLayers(); state.result = null; state.frames = []; $("result").hidden = true; stopPlay();
+  }
+  function requestObstacles() {
+    const inline = obstacles();
+    if (!state.server) return inline;
+    return inline.features.length ? [inline, { layer: state.server }] : { layer: state.server };
+  }
+
+  // RFC 8142 records from a streamed answer: RS, a JSON text, LF.
+  async function* records(response) {
+    const reader = response.body.getReader(), dec = new TextDecoder();
+    let buf = "";
+    for (;;) {
+      const { value, done } = await reader.read();
+      if (done) break;
+      buf += dec.decode(value, { stream: true });
+      let nl;
+      while ((nl = buf.indexOf("\n")) >= 0) {
+        const text = buf.slice(0, nl).replace(/^\x1e/, "");
+        buf = buf.slice(nl + 1);
+        if (text.trim()) yield JSON.parse(text);
+      }
+    }
+  }
+
+  let controller = null;
   async function run() {
-    const mode = document.querySelector('input[name="mode"]:checked').value;
-    const options = { snapshots: Array.from({ length: 200 }, (_, i) => i) };
-    for (const k of ["epsilon", "deadline_ms"].concat(mode === "smooth" ? ["clearance_m"] : [])) {
+    const m = mode();
+    const options = {};
+    for (const k of ["epsilon", "deadline_ms"].concat(m === "smooth" ? ["clearance_m"] : [])) {
       const v = $(`opt-${k}`).value;
       if (v !== "") options[k] = Number(v);
     }
+    if (m === "tighten") options.schedule = $("opt-schedule").value;
     let body;
-    if (mode === "hull") body = { points: obstacles(), options };
-    else body = { route: { type: "LineString", coordinates: state.route }, obstacles: obstacles(), options };
-    $("run").disabled = true; $("busy").hidden = false; showErrors(null);
+    if (m === "hull") body = { points: obstacles(), options: { ...options, snapshots: Array.from({ length: 200 }, (_, i) => i) } };
+    else body = { route: { type: "LineString", coordinates: state.route }, obstacles: requestObstacles(), options };
+    if (controller) controller.abort(); // a run in flight stops on the server too
+    controller = new AbortController();
+    $("run").disabled = true; $("busy").hidden = false; showErrors(null); clearResult();
+    $("sweep-label").dataset.live = "0";
+    const live = m !== "hull";
     try {
-      const r = await fetch(`/v1/${mode}`, { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) });
-      const doc = await r.json();
-      if (!r.ok) { clearResult(); showErrors(doc); return; }
-      showResult(doc, mode);
+      const r = await fetch(`/v1/${m}`, {
+        method: "POST",
+        headers: { "content-type": "application/json", accept: live ? "application/geo+json-seq" : "application/geo+json" },
+        body: JSON.stringify(body),
+        signal: controller.signal,
+      });
+      if (!r.ok) { showErrors(await r.json()); return; }
+      if (!live) { const doc = await r.json(); showResult(doc, m, (doc.properties.diagnostics.snapshots || []).map((x) => ({ ...x, length_m: null }))); return; }
+      const frames = [{ sweep: 0, coordinates: state.route, length_m: null }];
+      for await (const rec of records(r)) {
+        if (rec.properties && rec.properties.problem) { showErrors(rec.properties.problem); return; }
+        if (rec.properties && rec.properties.diagnostics) { showResult(rec, m, frames); return; }
+        frames.push({ sweep: rec.properties.sweep, coordinates: rec.geometry.coordinates, length_m: rec.properties.length_m });
+        drawFrame(frames[frames.length - 1], m, true);
+        $("sweep-label").dataset.frames = String(frames.length - 1);
+        drawChart(frames.slice(1).map((f) => f.length_m));
+      }
     } catch (err) {
-      showErrors({ title: "Request failed", detail: String(err) });
+      if (err.name !== "AbortError") showErrors({ title: "Request failed", detail: String(err) });
     } finally {
       $("run").disabled = false; $("busy").hidden = true;
     }
   }
   $("run").addEventListener("click", run);
+  window.addEventListener("pagehide", () => controller && controller.abort());
 
-  function showResult(doc, mode) {
-    clearResult();
+  const fmt = (m) => (m >= 1000 ? `${(m / 1000).toFixed(3)} km` : `${m.toFixed(2)} m`);
+  const fmtArea = (a) => (a >= 1e6 ? `${(a / 1e6).toFixed(3)} km²` : `${a.toFixed(1)} m²`);
+  function showResult(doc, m, frames) {
     state.result = doc;
-    L.geoJSON(doc, { style: { color: "#d62728", weight: 3, className: "ston-result", fill: mode === "hull", fillOpacity: 0.1 } }).addTo(resultLayer);
+    state.frames = frames;
+    resultLayer.clearLayers();
+    L.geoJSON(doc, { pane: "result", style: { color: "#d62728", weight: 4, className: "ston-result", fill: m === "hull", fillOpacity: 0.1 } }).addTo(resultLayer);
     const p = doc.properties, d = p.diagnostics;
-    $("d-before").textContent = mode === "hull" ? `${d.input_points} points` : fmt(p.input_length_m);
-    $("d-after").textContent = mode === "hull" ? `area ${p.area_m2.toFixed(1)} m², perimeter ${fmt(p.perimeter_m)}` : fmt(p.length_m);
-    $("d-sweeps").textContent = d.sweeps;
-    $("d-processors").textContent = `${d.processors.initial} → ${d.processors.final} (+${d.processors.inserted} −${d.processors.deleted})`;
+    if (m === "hull") {
+      $("d-points").textContent = `${d.input_points} points`;
+      $("d-vertices").textContent = `${d.vertices} vertices`;
+      $("d-area").textContent = fmtArea(p.area_m2);
+      $("d-perimeter").textContent = fmt(p.perimeter_m);
+    } else {
+      $("d-before").textContent = fmt(p.input_length_m);
+      $("d-after").textContent = fmt(p.length_m);
+    }
+    $("d-sweeps").textContent = `${d.sweeps}` + (d.stream && d.stream.every > 1 ? ` (shown: every ${d.stream.every}th at the end)` : "");
+    const pr = d.processors;
+    $("d-processors").textContent = `${pr.initial} in, ${pr.final} out (${pr.inserted} inserted, ${pr.deleted} retired)`;
     $("d-elapsed").textContent = `${d.elapsed_ms.total.toFixed(1)} ms (solve ${d.elapsed_ms.solve.toFixed(1)} ms)`;
     $("d-stop").textContent = d.stop_reason + (d.warnings.length ? ` — ${d.warnings.join("; ")}` : "");
-    const snaps = d.snapshots || [];
-    $("sweep").max = Math.max(snaps.length - 1, 0);
+    $("sweep").max = Math.max(frames.length - 1, 0);
     $("sweep").value = $("sweep").max;
     showSnapshot();
     drawChart(d.length_history_m);
     $("download").href = URL.createObjectURL(new Blob([JSON.stringify(doc)], { type: "application/geo+json" }));
     $("result").hidden = false;
+    const all = L.featureGroup([...inputLayer.getLayers(), ...resultLayer.getLayers()]);
+    if (all.getLayers().length && all.getBounds().isValid()) map.fitBounds(all.getBounds().pad(0.08));
+  }
+
+  function drawFrame(f, m, live) {
+    snapLayer.clearLayers();
+    if (!f || !f.coordinates || !f.coordinates.length) return;
+    const ll = f.coordinates.map((c) => [c[1], c[0]]);
+    if (m === "hull") ll.push(ll[0]);
+    L.polyline(ll, { color: "#2ca02c", weight: 2, opacity: 0.7, className: "ston-snapshot", pane: "snap" }).addTo(snapLayer);
+    $("sweep-label").textContent = `sweep ${f.sweep}${live ? " (live)" : ""}`;
+    if (live) $("sweep-label").dataset.live = String(Number($("sweep-label").dataset.live || 0) + 1);
   }
 
   function showSnapshot() {
-    snapLayer.clearLayers();
-    const snaps = (state.result && state.result.properties.diagnostics.snapshots) || [];
-    const s = snaps[Number($("sweep").value)];
-    if (!s) return;
-    const ll = s.coordinates.map((c) => [c[1], c[0]]);
-    if (document.querySelector('input[name="mode"]:checked').value === "hull") ll.push(ll[0]);
-    L.polyline(ll, { color: "#2a2", weight: 2, className: "ston-snapshot" }).addTo(snapLayer);
-    $("sweep-label").textContent = `sweep ${s.sweep}`;
-    drawChart(state.result.properties.diagnostics.length_history_m, s.sweep);
+    const f = state.frames[Number($("sweep").value)];
+    drawFrame(f, mode(), false);
+    if (state.result && f) drawChart(state.result.properties.diagnostics.length_history_m, f.sweep);
   }
   $("sweep").addEventListener("input", showSnapshot);
 
@@ -226,7 +387,7 @@
       if (v > max) return stopPlay();
       $("sweep").value = v;
       showSnapshot();
-    }, 350);
+    }, 1000 / Number($("speed").value));
   });
 
   function drawChart(hist, mark) {
@@ -240,7 +401,7 @@
     hist.forEach((v, i) => (i ? g.lineTo(X(i), Y(v)) : g.moveTo(X(i), Y(v))));
     g.stroke();
     g.fillStyle = "#333"; g.font = "10px sans-serif";
-    g.fillText("length", 2, 12); g.fillText("sweep", c.width - 40, c.height - 4);
+    g.fillText(`length (m) ${lo.toFixed(1)}–${hi.toFixed(1)}`, 34, 12); g.fillText("sweep", c.width - 40, c.height - 4);
     if (mark !== undefined && mark <= n) { g.fillStyle = "#2a2"; g.fillRect(X(mark) - 1, 8, 2, c.height - 26); }
   }
 })();

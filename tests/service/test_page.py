@@ -127,3 +127,117 @@ def test_docs_and_redoc_render_offline(browser):
         assert _outside(browser, srv.base) == []
     finally:
         srv.stop()
+
+
+def test_the_map_reads_at_a_glance_live_stream_panels_errors_and_clear(browser, tmp_path):
+    """Legend, scale and readout; a paper-schedule run animated live from the
+    stream; the hull panel's own rows; an error outlining its feature; Clear;
+    nothing fetched from outside.  Screenshots at 1400x900 and 1024x700."""
+    import json
+
+    import httpx
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    data = tmp_path / "data"
+    srv = start({"STON_DATA_DIR": str(data), "STON_ADMIN_TOKEN": "page"})
+    try:
+        examples = Path(__file__).resolve().parents[2] / "examples"
+        layer = json.loads((examples / "buildings" / "obstacles.geojson").read_text())
+        assert (
+            httpx.put(
+                srv.base + "/v1/layers/mitte", json=layer, headers={"Authorization": "Bearer page"}
+            ).status_code
+            == 201
+        )
+        browser.set_window_size(1400, 900)
+        browser.get(srv.base + "/")
+        wait = WebDriverWait(browser, 60)
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, ".leaflet-container")))
+        assert browser.find_element(By.CSS_SELECTOR, ".ston-legend").text.startswith("route as sent")
+        assert browser.find_element(By.CSS_SELECTOR, ".leaflet-control-scale-line").text.endswith("m")
+        assert browser.find_elements(By.CSS_SELECTOR, ".ston-grid-label")
+        ActionChains(browser).move_to_element_with_offset(
+            browser.find_element(By.ID, "map"), 40, 40
+        ).perform()
+        assert "EPSG:4326" in browser.find_element(By.ID, "readout").text
+        # The server's layers are offered as obstacles, and drawn in view.
+        wait.until(lambda b: len(b.find_elements(By.CSS_SELECTOR, "#layer option")) == 2)
+        Select(browser.find_element(By.ID, "layer")).select_by_value("mitte")
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-server-feature")))
+        browser.find_element(By.ID, "clear").click()
+        assert not browser.find_elements(By.CSS_SELECTOR, "path.ston-server-feature")
+
+        # Live: the winding example on the paper's schedule, frame by frame.
+        Select(browser.find_element(By.ID, "example")).select_by_value("winding")
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-input-route")))
+        assert not browser.find_element(By.ID, "opt-clearance_m").is_displayed()  # tighten has none
+        Select(browser.find_element(By.ID, "opt-schedule")).select_by_value("paper")
+        browser.find_element(By.ID, "opt-deadline_ms").send_keys("20000")
+        browser.find_element(By.ID, "run").click()
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-result")))
+        label = browser.find_element(By.ID, "sweep-label")
+        frames = int(label.get_attribute("data-frames"))
+        # Each frame was drawn as it came, before the answer.
+        assert frames >= 10 and int(label.get_attribute("data-live")) == frames, frames
+        sweeps = int(browser.find_element(By.ID, "d-sweeps").text.split()[0])
+        assert int(browser.find_element(By.ID, "sweep").get_attribute("max")) == frames and sweeps >= frames
+        # The result is drawn over the string at a sweep, whatever came last.
+        z = browser.execute_script(
+            "const z = (s) => Number(getComputedStyle(document.querySelector(s).closest('.leaflet-pane')).zIndex);"
+            "return [z('path.ston-snapshot'), z('path.ston-result')]"
+        )
+        assert z[1] > z[0], z
+        side = browser.find_element(By.ID, "side")
+        assert browser.execute_script("return arguments[0].scrollHeight <= arguments[0].clientHeight", side)
+        ARTIFACTS.mkdir(exist_ok=True)
+        assert browser.save_screenshot(str(ARTIFACTS / "map-live-1400x900.png"))
+
+        # The hull's panel: points in, vertices out, area, perimeter.
+        Select(browser.find_element(By.ID, "example")).select_by_value("hull")
+        wait.until(lambda b: b.find_element(By.CSS_SELECTOR, 'input[value="hull"]').is_selected())
+        browser.find_element(By.ID, "run").click()
+        wait.until(lambda b: b.find_element(By.ID, "d-area").text)
+        assert browser.find_element(By.ID, "d-points").text.endswith(" points")
+        assert browser.find_element(By.ID, "d-vertices").text.endswith(" vertices")
+        assert browser.find_element(By.ID, "d-area").text.endswith("m²")
+        assert browser.find_element(By.ID, "d-perimeter").text.endswith("m")
+        assert not browser.find_element(By.ID, "d-before").is_displayed()
+
+        # An error names a feature, and the map outlines it.
+        bad = {"type": "FeatureCollection", "features": [*layer["features"]]}
+        ring = layer["features"][0]["geometry"]["coordinates"][0]
+        cx = sum(p[0] for p in ring[:-1]) / (len(ring) - 1)
+        cy = sum(p[1] for p in ring[:-1]) / (len(ring) - 1)
+        bad["features"].append(
+            {
+                "type": "Feature",
+                "properties": {},
+                "geometry": {"type": "LineString", "coordinates": [[cx, cy], [cx + 0.002, cy + 0.002]]},
+            }
+        )
+        f = tmp_path / "through.geojson"
+        f.write_text(json.dumps(bad))
+        browser.find_element(By.ID, "file").send_keys(str(f))
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-input-route")))
+        browser.find_element(By.CSS_SELECTOR, 'input[value="tighten"]').click()
+        browser.find_element(By.ID, "run").click()
+        wait.until(
+            lambda b: b.find_element(By.ID, "err-obstacles").text or b.find_element(By.ID, "err-general").text
+        )
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-error-feature")))
+        browser.set_window_size(1024, 700)
+        time.sleep(0.3)
+        assert browser.save_screenshot(str(ARTIFACTS / "map-error-1024x700.png"))
+
+        # Clear resets everything.
+        browser.find_element(By.ID, "clear").click()
+        assert (
+            Select(browser.find_element(By.ID, "example")).first_selected_option.get_attribute("value") == ""
+        )
+        assert not browser.find_elements(
+            By.CSS_SELECTOR, "path.ston-error-feature, path.ston-result, path.ston-input-route"
+        )
+        assert all(not e.text for e in browser.find_elements(By.CSS_SELECTOR, ".error"))
+        assert _outside(browser, srv.base) == []
+    finally:
+        srv.stop()
