@@ -57,6 +57,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--obstacles-layer", dest="obstacles_layer", help="its layer")
     p.add_argument("--layer", help="a stored obstacle layer instead (see `ston layer`)")
     store_arguments(p)
+    p.add_argument("--server", help="take --layer from this STON service, e.g. http://localhost:8000")
     p.add_argument("--format", dest="driver", help="GDAL driver for OUTPUT (default: from its name)")
     p.add_argument("--errors", help="the error report, CSV (default OUTPUT's name + .errors.csv)")
     p.add_argument("--resume", action="store_true", help="skip routes already in OUTPUT")
@@ -235,9 +236,10 @@ def run(args: argparse.Namespace) -> None:
     }
     if args.mode == "tighten" and "clearance_m" in options:
         raise BatchCliError("--clearance-m is smooth's option")
-    spec = Spec(
-        args.mode, options, args.obstacles, args.obstacles_layer, args.layer, args.data_dir, args.database_url
-    )
+    if args.server and not args.layer:
+        raise BatchCliError("--server gives a layer: name it with --layer")
+    where = (args.obstacles, args.obstacles_layer, args.layer, args.data_dir, args.database_url, args.server)
+    spec = Spec(args.mode, options, *where)
     writer = _Writer(out, driver, crs, fields, bool(skip), skip)
     errors_path = Path(args.errors or f"{out}.errors.csv")
     failures: list[list[Any]] = []

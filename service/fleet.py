@@ -38,9 +38,17 @@ class Spec:
     layer: str | None = None  # a stored layer
     data_dir: str | None = None
     database_url: str | None = None
+    server: str | None = None  # a STON service whose layer ``layer`` is
 
     def source(self) -> tuple[Any, ...]:
-        return (self.obstacles_file, self.obstacles_layer, self.layer, self.data_dir, self.database_url)
+        return (
+            self.obstacles_file,
+            self.obstacles_layer,
+            self.layer,
+            self.data_dir,
+            self.database_url,
+            self.server,
+        )
 
 
 def _settings() -> Settings:
@@ -69,9 +77,53 @@ def _obstacles(spec: Spec) -> tuple[Any, dict[str, Any], Any]:
     return _BUILT[key]
 
 
+SERVER_LIMIT = 10_000  # features one GET /v1/layers/{name}/features answers
+_MARGIN_DEG = 0.001  # about 100 m: beyond any route's grown hull for clearances under 50 m
+
+
+def _from_server(spec: Spec, items: list[Item]) -> tuple[Any, dict[str, Any], Any]:
+    """A server layer's features in the box of the partition's routes, as inline obstacles."""
+    import urllib.parse
+    import urllib.request
+
+    import orjson
+
+    from .layers.local import Local
+    from .layers.refs import as_layer
+
+    pts = np.array([p for _, f in items for p in _coords(f)] or [[0.0, 0.0]])
+    lo, hi = pts.min(axis=0) - _MARGIN_DEG, pts.max(axis=0) + _MARGIN_DEG
+    bbox = ",".join(f"{v:.7f}" for v in (max(lo[0], -180), max(lo[1], -90), min(hi[0], 180), min(hi[1], 90)))
+    assert spec.server is not None and spec.layer is not None
+    url = f"{spec.server.rstrip('/')}/v1/layers/{urllib.parse.quote(spec.layer)}/features?bbox={bbox}&limit={SERVER_LIMIT}"
+    with urllib.request.urlopen(url, timeout=120) as r:
+        doc = orjson.loads(r.read())
+    if doc["truncated"]:
+        raise RuntimeError(
+            f"layer {spec.layer!r} on {spec.server} has more than {SERVER_LIMIT} features near these routes; "
+            "import it into a local store (ston layer import) or use its PostGIS with --database-url"
+        )
+    import shapely
+
+    geoms = np.array(
+        [shapely.from_geojson(orjson.dumps(f["geometry"])) for f in doc["features"]], dtype=object
+    )
+    ids = [orjson.dumps(f.get("id")) for f in doc["features"]]
+    wgs84 = CRS.from_epsg(4326)
+    rows = np.arange(len(geoms), dtype=np.int64)
+    layer = as_layer(geoms, rows, ids, f"layer {spec.layer!r} on {spec.server}", "/obstacles", wgs84)
+    return {"type": "FeatureCollection", "features": []}, {"/obstacles": Local(layer, wgs84)}, None
+
+
+def _coords(feature: dict[str, Any]) -> list[Any]:
+    g = feature.get("geometry") or {}
+    c = g.get("coordinates") or []
+    return [p for part in c for p in part] if g.get("type") == "MultiLineString" else list(c)
+
+
 def solve(spec: Spec, items: list[Item]) -> list[tuple[int, dict[str, Any]]]:
     """Answer one partition; the same on any process, bit for bit."""
-    value, shared, layers = _obstacles(spec)
+    value, shared, layers = _from_server(spec, items) if spec.server else _obstacles(spec)
     b = batch.Batch(
         spec.mode,
         [f for _, f in items],

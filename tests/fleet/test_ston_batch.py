@@ -222,3 +222,39 @@ def test_the_cli_on_a_local_cluster(tmp_path):
     a, b = _read(one), _read(two)
     assert a["length_m"] == b["length_m"] and a["ston_index"] == b["ston_index"]
     assert [g.wkb for g in a["geometry"]] == [g.wkb for g in b["geometry"]]
+
+
+def test_obstacles_from_a_servers_layer(tmp_path):
+    """--layer with --server: the layer's features near the routes come over
+    HTTP, and the answers are those of the same features from a file."""
+    import httpx
+
+    from tests.service import _server
+
+    srv = _server.start({"STON_DATA_DIR": str(tmp_path / "data"), "STON_ADMIN_TOKEN": "t"})
+    try:
+        headers = {"Authorization": "Bearer t", "Content-Type": "application/json"}
+        r = httpx.put(srv.base + "/v1/layers/block", content=Path(OBSTACLES).read_bytes(), headers=headers)
+        assert r.status_code == 201, r.text
+        _write(tmp_path / "routes.gpkg", _routes(3), "GPKG")
+        remote, local = tmp_path / "remote.gpkg", tmp_path / "local.gpkg"
+        args = [
+            "batch",
+            "tighten",
+            str(tmp_path / "routes.gpkg"),
+            str(remote),
+            "--layer",
+            "block",
+            "--server",
+            srv.base,
+        ]
+        assert main([*args, "-q"]) == 0
+    finally:
+        srv.stop()
+    assert (
+        main(["batch", "tighten", str(tmp_path / "routes.gpkg"), str(local), "--obstacles", OBSTACLES, "-q"])
+        == 0
+    )
+    a, b = _read(remote), _read(local)
+    assert a["error"] == b["error"] == [None] * 3
+    assert [float(v) for v in a["length_m"]] == pytest.approx([float(v) for v in b["length_m"]], rel=1e-9)
