@@ -158,7 +158,7 @@ def _solve(
         sweeps=state.sweeps,
         converged=state.stop_reason == "converged",
         stop_reason=state.stop_reason,
-        processors=ProcessorCounts(len(input_route), len(path), state.inserted, state.deleted),
+        processors=ProcessorCounts(len(route), len(path), state.inserted, state.deleted),
         length_history=np.asarray(state.length_history),
         created_history=np.asarray(state.created_history, dtype=np.intp),
         selected_history=np.asarray(state.selected_history, dtype=np.intp),

@@ -12,7 +12,9 @@ __all__ = ["HullResult", "ProcessorCounts", "TightenResult"]
 
 @dataclass(frozen=True)
 class ProcessorCounts:
-    """How many processors the string had and how that changed."""
+    """How many processors the string had and how that changed:
+    ``final == initial + inserted - deleted``.  ``initial`` counts the string
+    the sweeps start from (smooth first spreads processors along the route)."""
 
     initial: int
     final: int

@@ -106,3 +106,21 @@ def test_a_pass_stops_when_its_limit_strikes():
     )
     assert out.cut and calls  # it looked at the limit and stopped early
     assert out.selected < len(np.arange(1, k - 1, 2))
+
+
+def test_processor_counts_add_up_in_every_mode():
+    import ston_core
+
+    rng = np.random.default_rng(4)
+    obstacles = rng.random((300, 2))
+    route = np.c_[np.linspace(0, 1, 40), 0.5 + 0.3 * np.sin(np.linspace(0, 12, 40))]
+    for r in (
+        ston_core.tighten(route, obstacles),
+        ston_core.tighten(route, obstacles, schedule="paper", max_sweeps=200),
+        ston_core.smooth(route, obstacles, max_sweeps=200),
+    ):
+        p = r.processors
+        assert p.final == p.initial + p.inserted - p.deleted, p
+    h = ston_core.hull(rng.random((500, 2)))
+    p = h.processors
+    assert p.final == p.initial + p.inserted - p.deleted, p
