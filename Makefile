@@ -110,8 +110,8 @@ gallery: $(STAMP)
 	mkdir -p docs/gallery
 	$(BIN)/ston plot tighten examples/buildings/route.geojson examples/buildings/obstacles.geojson -o docs/gallery/buildings.png --title "Building footprints (tighten)" -q
 	$(BIN)/ston plot tighten examples/scattered/route.geojson examples/scattered/obstacles.geojson -o docs/gallery/scattered.png --title "Scattered obstacles (tighten)" -q
-	$(BIN)/ston plot tighten examples/winding/route.geojson examples/winding/obstacles.geojson -o docs/gallery/winding.png --title "Winding twice around a cluster" -q
-	$(BIN)/ston plot smooth examples/scattered/route.geojson examples/scattered/obstacles.geojson -o docs/gallery/smooth.png --title "Smooth (STON stopped early)" -q
+	$(BIN)/ston plot tighten examples/winding/route.geojson examples/winding/obstacles.geojson -o docs/gallery/winding.png --schedule paper --title "Winding twice around a cluster (the paper's schedule)" -q
+	$(BIN)/ston plot smooth examples/scattered/route.geojson examples/scattered/obstacles.geojson -o docs/gallery/smooth.png --clearance-m 3 --title "Smooth with a 3 m clearance (STON stopped early)" -q
 	$(BIN)/ston plot hull examples/hull/points.geojson -o docs/gallery/hull.png --title "Convex hull as a closed band" -q
 
 clean:

@@ -207,7 +207,10 @@ def _parser() -> argparse.ArgumentParser:
         "inputs", nargs="+", metavar="FILE", help="ROUTE OBSTACLES for tighten and smooth, POINTS for hull"
     )
     p.add_argument("-o", "--output", required=True, help="the PNG to write")
-    p.add_argument("--snapshots", help="sweeps to draw in grey (default 1,2,5)")
+    p.add_argument("--snapshots", help="sweeps to draw, coloured by sweep (default every sweep up to 199)")
+    p.add_argument(
+        "--schedule", choices=["fast", "paper"], help="tighten's schedule (paper shows the gradual run)"
+    )
     p.add_argument("--title", help="figure title")
     p.add_argument("--clearance-m", type=float, dest="clearance_m", help="for smooth")
     common(p)

@@ -56,6 +56,35 @@ def _lines(geom: dict[str, Any]) -> list[np.ndarray]:
     return [np.asarray(r) for poly in c for r in poly]
 
 
+def _clearance_band(ax: Any, lines: list[np.ndarray], clearance_m: float, crs_text: str) -> None:
+    """The band within clearance_m of the path, on the ground: buffered in a
+    local AEQD on WGS 84 and drawn back in the plot's CRS."""
+    import shapely
+    from matplotlib.patches import Polygon as Patch
+    from pyproj import CRS, Transformer
+
+    from .projection import to_wgs84
+
+    t = to_wgs84(CRS.from_user_input(crs_text))
+    for line in lines:
+        ll = line[:, :2] if t is None else np.column_stack(t.transform(line[:, 0], line[:, 1]))
+        lon0, lat0 = ll.mean(axis=0)
+        aeqd = Transformer.from_crs(
+            4326, f"+proj=aeqd +lat_0={lat0} +lon_0={lon0} +ellps=WGS84", always_xy=True
+        )
+        xy = np.column_stack(aeqd.transform(ll[:, 0], ll[:, 1]))
+        band = shapely.LineString(xy).buffer(clearance_m)
+        for ring in [band.exterior, *band.interiors]:
+            rc = np.asarray(ring.coords)
+            bx, by = aeqd.transform(rc[:, 0], rc[:, 1], direction="INVERSE")
+            if t is not None:
+                bx, by = t.transform(bx, by, direction="INVERSE")
+            ax.add_patch(
+                Patch(np.column_stack([bx, by]), closed=True, fc="#d62728", ec="none", alpha=0.12, zorder=5)
+            )
+    ax.plot([], [], "s", color="#d62728", alpha=0.25, label=f"clearance {clearance_m:g} m")
+
+
 def plot(
     args: argparse.Namespace, run: Callable[[argparse.Namespace], dict[str, Any]], read: Callable[..., Any]
 ) -> None:
@@ -73,7 +102,8 @@ def plot(
     for name in ("beta", "epsilon", "densify_m", "verify", "schedule"):
         setattr(args, name, getattr(args, name, None))
     args.command = mode
-    args.snapshots = args.snapshots or "1,2,5"
+    # Every sweep up to 200, coloured by sweep: the paper's figures, without a label per line.
+    args.snapshots = args.snapshots or ",".join(str(k) for k in range(1, 200))
     if mode == "hull":
         args.points = args.inputs[0]
         layer = read(args.points, "points file")
@@ -89,15 +119,30 @@ def plot(
         route = read(args.route, "route file")
         r = np.asarray(_geometries(route)[0]["coordinates"])[:, :2]
         ax.plot(r[:, 0], r[:, 1], "--", color="#1f77b4", lw=1.2, label="initial path", zorder=4)
-    for snap in diag.get("snapshots") or []:
-        a = np.asarray(snap["coordinates"])
-        if mode == "hull":
-            a = np.vstack([a, a[:1]])
-        ax.plot(a[:, 0], a[:, 1], "-", color="#999", lw=0.8, zorder=4)
-        ax.annotate(f"sweep {snap['sweep']}", a[len(a) // 2], fontsize=7, color="#777")
-    for k, line in enumerate(_lines(feature["geometry"])):
+    snaps = diag.get("snapshots") or []
+    if snaps:
+        from matplotlib import cm, colors
+
+        sweeps = [s["sweep"] for s in snaps]
+        norm = colors.Normalize(vmin=min(sweeps), vmax=max(max(sweeps), min(sweeps) + 1))
+        cmap = matplotlib.colormaps["viridis"]
+        for snap in snaps:
+            a = np.asarray(snap["coordinates"])
+            if mode == "hull":
+                a = np.vstack([a, a[:1]])
+            ax.plot(a[:, 0], a[:, 1], "-", color=cmap(norm(snap["sweep"])), lw=0.7, alpha=0.8, zorder=4)
+        bar = fig.colorbar(
+            cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, fraction=0.035, pad=0.02, shrink=0.75
+        )
+        bar.set_label("sweep", fontsize=8)
+        bar.ax.tick_params(labelsize=7)
+    final = _lines(feature["geometry"])
+    clearance = getattr(args, "clearance_m", None)
+    if mode == "smooth" and clearance:
+        _clearance_band(ax, final, float(clearance), diag["crs"])
+    for k, line in enumerate(final):
         label = ("hull" if mode == "hull" else "final path") if k == 0 else None
-        ax.plot(line[:, 0], line[:, 1], "-", color="#d62728", lw=2.0, label=label, zorder=5)
+        ax.plot(line[:, 0], line[:, 1], "-", color="#d62728", lw=2.0, label=label, zorder=6)
     geographic = "4326" in diag["crs"] or "+proj=aeqd" in diag["working_crs"]
     if geographic:
         mid = float(np.mean(ax.get_ylim()))
@@ -112,7 +157,8 @@ def plot(
     else:
         sub = f"{props['input_length_m']:,.1f} m → {props['length_m']:,.1f} m in {diag['sweeps']} sweeps"
     ax.set_title((args.title + "\n" if args.title else "") + sub, fontsize=10)
-    ax.legend(loc="best", fontsize=8)
+    # Outside the data, under the axes.
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3, fontsize=8, frameon=False)
     ax.ticklabel_format(useOffset=False)
     ax.tick_params(labelsize=7)
     fig.tight_layout()

@@ -125,3 +125,43 @@ def test_the_cli_does_not_load_the_web_stack(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+def test_plot_smooth_draws_its_clearance_and_the_paper_schedule(tmp_path):
+    png = tmp_path / "smooth.png"
+    r = ston(
+        "plot", "smooth", str(EX / "scattered/route.geojson"), str(EX / "scattered/obstacles.geojson"),
+        "-o", str(png), "--clearance-m", "3", "-q",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert png.stat().st_size > 20_000
+    r = ston(
+        "plot", "tighten", str(EX / "winding/route.geojson"), str(EX / "winding/obstacles.geojson"),
+        "-o", str(tmp_path / "w.png"), "--schedule", "paper", "-q",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+
+
+def test_the_clearance_band_is_measured_on_the_ground():
+    """A band 3 m wide either side of a lon/lat line at 60 N: its edge lies 3 m
+    from the line on the ground, not 3 m of a degree-stretched map."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    import shapely
+    from pyproj import Transformer
+
+    from service.plot import _clearance_band
+
+    line = np.array([[10.0, 60.0], [10.002, 60.0005], [10.004, 60.0]])
+    fig, ax = plt.subplots()
+    _clearance_band(ax, [line], 3.0, "EPSG:4326")
+    (patch,) = ax.patches
+    to_m = Transformer.from_crs(4326, "+proj=aeqd +lat_0=60 +lon_0=10.002 +ellps=WGS84", always_xy=True)
+    edge = np.column_stack(to_m.transform(*patch.get_xy().T))
+    path = shapely.LineString(np.column_stack(to_m.transform(line[:, 0], line[:, 1])))
+    d = shapely.distance(shapely.points(edge), path)
+    assert d.min() > 2.9 and d.max() < 3.05, (d.min(), d.max())
+    plt.close(fig)
