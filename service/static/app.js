@@ -257,6 +257,9 @@
 
   function clearResult() {
     resultLayer.clearLayers(); snapLayer.clearLayers(); state.result = null; state.frames = []; $("result").hidden = true; stopPlay();
+    document.querySelectorAll("#diagnostics td").forEach((td) => (td.textContent = ""));
+    $("sweep-label").textContent = "";
+    drawChart([]);
   }
   function requestObstacles() {
     const inline = obstacles();
@@ -281,7 +284,7 @@
     }
   }
 
-  let controller = null;
+  let controller = null, pacer = null;
   async function run() {
     const m = mode();
     const options = {};
@@ -294,6 +297,7 @@
     if (m === "hull") body = { points: obstacles(), options: { ...options, snapshots: Array.from({ length: 200 }, (_, i) => i) } };
     else body = { route: { type: "LineString", coordinates: state.route }, obstacles: requestObstacles(), options };
     if (controller) controller.abort(); // a run in flight stops on the server too
+    clearInterval(pacer);
     controller = new AbortController();
     $("run").disabled = true; $("busy").hidden = false; showErrors(null); clearResult();
     $("sweep-label").dataset.live = "0";
@@ -307,15 +311,29 @@
       });
       if (!r.ok) { showErrors(await r.json()); return; }
       if (!live) { const doc = await r.json(); showResult(doc, m, (doc.properties.diagnostics.snapshots || []).map((x) => ({ ...x, length_m: null }))); return; }
+      // Frames are drawn at the chosen speed as they come, so a fast run can still be watched.
       const frames = [{ sweep: 0, coordinates: state.route, length_m: null }];
+      let shown = 0, answer = null;
+      $("result").hidden = false; // the sweep and the chart show as it runs; the numbers come with the answer
+      const finish = new Promise((resolve) => {
+        clearInterval(pacer);
+        pacer = setInterval(() => {
+          if (shown + 1 < frames.length) {
+            shown += 1;
+            drawFrame(frames[shown], m, true);
+            drawChart(frames.slice(1, shown + 1).map((f) => f.length_m));
+          } else if (answer) { clearInterval(pacer); resolve(); }
+        }, 1000 / Number($("speed").value));
+      });
       for await (const rec of records(r)) {
-        if (rec.properties && rec.properties.problem) { showErrors(rec.properties.problem); return; }
-        if (rec.properties && rec.properties.diagnostics) { showResult(rec, m, frames); return; }
+        if (rec.properties && rec.properties.problem) { clearInterval(pacer); showErrors(rec.properties.problem); return; }
+        if (rec.properties && rec.properties.diagnostics) { answer = rec; break; }
         frames.push({ sweep: rec.properties.sweep, coordinates: rec.geometry.coordinates, length_m: rec.properties.length_m });
-        drawFrame(frames[frames.length - 1], m, true);
         $("sweep-label").dataset.frames = String(frames.length - 1);
-        drawChart(frames.slice(1).map((f) => f.length_m));
       }
+      if (!answer) { clearInterval(pacer); return; }
+      await finish;
+      showResult(answer, m, frames);
     } catch (err) {
       if (err.name !== "AbortError") showErrors({ title: "Request failed", detail: String(err) });
     } finally {

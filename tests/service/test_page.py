@@ -173,7 +173,12 @@ def test_the_map_reads_at_a_glance_live_stream_panels_errors_and_clear(browser, 
         assert not browser.find_element(By.ID, "opt-clearance_m").is_displayed()  # tighten has none
         Select(browser.find_element(By.ID, "opt-schedule")).select_by_value("paper")
         browser.find_element(By.ID, "opt-deadline_ms").send_keys("20000")
+        speed = browser.find_element(By.ID, "speed")  # the fastest, to keep the test short
+        browser.execute_script(
+            "arguments[0].value = arguments[0].max; arguments[0].dispatchEvent(new Event('input'))", speed
+        )
         browser.find_element(By.ID, "run").click()
+        wait.until(lambda b: "(live)" in b.find_element(By.ID, "sweep-label").text)  # paced: seen as it plays
         wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-result")))
         label = browser.find_element(By.ID, "sweep-label")
         frames = int(label.get_attribute("data-frames"))
@@ -181,6 +186,12 @@ def test_the_map_reads_at_a_glance_live_stream_panels_errors_and_clear(browser, 
         assert frames >= 10 and int(label.get_attribute("data-live")) == frames, frames
         sweeps = int(browser.find_element(By.ID, "d-sweeps").text.split()[0])
         assert int(browser.find_element(By.ID, "sweep").get_attribute("max")) == frames and sweeps >= frames
+        # Past 200 sweeps the stream is thinned, not cut off: fewer frames than sweeps, the last near the end.
+        assert (
+            sweeps > 200
+            and frames < sweeps
+            and "shown: every" in browser.find_element(By.ID, "d-sweeps").text
+        )
         # The result is drawn over the string at a sweep, whatever came last.
         z = browser.execute_script(
             "const z = (s) => Number(getComputedStyle(document.querySelector(s).closest('.leaflet-pane')).zIndex);"
@@ -191,6 +202,28 @@ def test_the_map_reads_at_a_glance_live_stream_panels_errors_and_clear(browser, 
         assert browser.execute_script("return arguments[0].scrollHeight <= arguments[0].clientHeight", side)
         ARTIFACTS.mkdir(exist_ok=True)
         assert browser.save_screenshot(str(ARTIFACTS / "map-live-1400x900.png"))
+
+        # Smooth's panel: lengths with units, processor counts that add up, its clearance field.
+        browser.find_element(By.CSS_SELECTOR, 'input[value="smooth"]').click()
+        assert browser.find_element(By.ID, "opt-clearance_m").is_displayed()
+        assert not browser.find_element(By.ID, "opt-schedule").is_displayed()
+        browser.find_element(By.ID, "run").click()
+        wait.until(
+            lambda b: (
+                b.find_element(By.ID, "d-stop").text
+                and "(live)" not in b.find_element(By.ID, "sweep-label").text
+            )
+        )
+        assert browser.find_element(By.ID, "d-after").text.endswith(" m")
+        import re
+
+        got = re.fullmatch(
+            r"(\d+) in, (\d+) out \((\d+) inserted, (\d+) retired\)",
+            browser.find_element(By.ID, "d-processors").text,
+        )
+        assert got, browser.find_element(By.ID, "d-processors").text
+        a, b, ins, ret = map(int, got.groups())
+        assert b == a + ins - ret
 
         # The hull's panel: points in, vertices out, area, perimeter.
         Select(browser.find_element(By.ID, "example")).select_by_value("hull")
