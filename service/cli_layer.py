@@ -58,6 +58,7 @@ def add_parser(sub: Any) -> None:
     imp.add_argument("--layer", help="the file's layer to read (e.g. multipolygons of an .osm.pbf)")
     imp.add_argument("--crs", help="the file's CRS, when it does not say")
     imp.add_argument("--id-field", dest="id_field", help="the attribute that holds each feature's id")
+    imp.add_argument("--where", help='an OGR SQL filter, e.g. "building IS NOT NULL"')
     imp.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     where(imp)
     ls = lsub.add_parser("ls", help="list the layers")
@@ -148,6 +149,7 @@ def _import(args: argparse.Namespace) -> None:
             s.max_layer_features,
             crs=args.crs,
             id_field=args.id_field,
+            where=args.where,
             progress=progress,
         )
         read_s = time.perf_counter() - t0

@@ -75,6 +75,7 @@ def from_file(
     *,
     crs: str | None = None,
     id_field: str | None = None,
+    where: str | None = None,
     progress: Progress | None = None,
 ) -> Prepared:
     """Every feature of one layer of a file GDAL reads, with its attributes as properties."""
@@ -93,19 +94,25 @@ def from_file(
     fields = [str(f) for f in info["fields"]]
     # Files that count their features are read in chunks, for the progress bar;
     # streams that do not (an OSM extract) in one go.
+    if where is not None:
+        total = -1  # a filtered count is not known before reading
     chunks = range(0, total, CHUNK) if total > 0 else [0]
     wkb_parts: list[Any] = []
     field_parts: list[list[Any]] = []
     fid_parts: list[Any] = []
     for start in chunks:
-        _, fids, wkb, data = pyogrio.raw.read(
-            src,
-            layer=layer,
-            skip_features=start,
-            max_features=CHUNK if total > 0 else None,
-            return_fids=True,
-            force_2d=True,
-        )
+        try:
+            _, fids, wkb, data = pyogrio.raw.read(
+                src,
+                layer=layer,
+                skip_features=start,
+                max_features=CHUNK if total > 0 else None,
+                return_fids=True,
+                force_2d=True,
+                where=where,
+            )
+        except pyogrio.errors.DataSourceError as e:
+            raise Problem(422, "Unreadable file", f"{src}: {e}") from None
         wkb_parts.append(wkb)
         field_parts.append(data)
         fid_parts.append(fids)
@@ -115,16 +122,13 @@ def from_file(
     fids = np.concatenate(fid_parts)
     columns = [np.concatenate([d[k] for d in field_parts]) for k in range(len(fields))]
     name = _where(src, layer)
-    geoms = np.empty(len(wkb), dtype=object)
-    for k, w in enumerate(wkb):
-        if w is None:
-            continue
-        try:
-            geoms[k] = shapely.from_wkb(w)
-        except shapely.errors.GEOSException as e:
-            raise Problem(
-                422, "Unsupported geometry type", f"{name} feature {int(fids[k])}: unreadable geometry ({e})"
-            ) from None
+    # Real extracts hold broken shapes (an OpenStreetMap ring of two nodes):
+    # GEOS mends what it can; what it cannot is dropped and reported.
+    geoms = np.asarray(shapely.from_wkb(wkb, on_invalid="fix"), dtype=object)
+    broken = [
+        int(fids[k])
+        for k in np.nonzero(shapely.is_missing(geoms) & np.array([w is not None for w in wkb]))[0]
+    ]
     if progress:
         progress("repair", 0, len(geoms))
     geoms = _to_lonlat(geoms, target)
@@ -137,6 +141,10 @@ def from_file(
         for k in range(len(geoms))
     ]
     out = prepare(geoms, ids, props, lambda i: f"{name} feature {int(fids[i])}", limit)
+    if broken:
+        out.repairs["empty_dropped"] -= len(broken)
+        out.repairs["unreadable_dropped"] = len(broken)
+        out.repairs["unreadable_features"] = broken[:20]
     if progress:
         progress("repair", len(geoms), len(geoms))
     return out

@@ -148,6 +148,7 @@
   $("clear").addEventListener("click", () => {
     Object.assign(state, { route: [], points: [], polygons: [], layerGeo: null, draft: [], server: "" });
     $("example").value = ""; $("layer").value = ""; $("file").value = "";
+    attribute(null);
     serverLayer.clearLayers();
     clearResult();
     showErrors(null);
@@ -187,9 +188,18 @@
     const b = L.geoJSON(obj).getBounds();
     if (b.isValid()) map.fitBounds(b.pad(0.1));
   }
+  // Examples cut from open data carry their licence's attribution while they are on the map.
+  const ATTRIBUTION = { "osm-finland": '&copy; <a href="https://www.openstreetmap.org/copyright">OpenStreetMap</a> contributors (ODbL)' };
+  let shownAttribution = null;
+  function attribute(name) {
+    if (shownAttribution) map.attributionControl.removeAttribution(shownAttribution);
+    shownAttribution = ATTRIBUTION[name] || null;
+    if (shownAttribution) map.attributionControl.addAttribution(shownAttribution);
+  }
   async function loadExample(name) {
     clearResult();
     showErrors(null);
+    attribute(name);
     Object.assign(state, { route: [], points: [], polygons: [], layerGeo: null });
     if (name === "hull") {
       load(await (await fetch(`/examples/hull/points.geojson`)).json(), "obstacles");

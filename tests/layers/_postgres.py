@@ -49,7 +49,11 @@ class Cluster:
         cmd = [str(self.bin / tool), *args]
         if self._user:
             cmd = ["runuser", "-u", self._user, "--", *cmd]
-        subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        if done.returncode:
+            raise RuntimeError(
+                f"{tool} failed ({done.returncode}): {done.stderr.strip() or done.stdout.strip()}"
+            )
 
     def start(self) -> None:
         opts = (
@@ -63,6 +67,6 @@ class Cluster:
     def destroy(self) -> None:
         try:
             self.stop()
-        except subprocess.CalledProcessError:
+        except RuntimeError:
             pass
         shutil.rmtree(self.dir, ignore_errors=True)

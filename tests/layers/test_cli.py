@@ -4,6 +4,7 @@ real service on loopback with two worker processes."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import httpx
 import numpy as np
@@ -173,3 +174,31 @@ def test_against_a_server_with_two_workers(tmp_path, capsys):
     finally:
         log = srv.stop()
     assert "Traceback" not in log, log
+
+
+def test_a_real_openstreetmap_extract(tmp_path, capsys):
+    """The multipolygons of a real .osm.pbf (examples/osm-finland): its broken
+    rings are mended or dropped and reported, never a failed import."""
+    pbf = Path(__file__).resolve().parents[2] / "examples" / "osm-finland" / "town.osm.pbf"
+    data = str(tmp_path / "data")
+    args = [
+        "layer",
+        "import",
+        "town",
+        str(pbf),
+        "--layer",
+        "multipolygons",
+        "--where",
+        "building IS NOT NULL",
+    ]
+    assert main([*args, "--data-dir", data, "-q"]) == 0
+    meta = json.loads(capsys.readouterr().out)
+    assert meta["features"] > 2000 and "MultiPolygon" in meta["geometry_types"]
+    assert meta["bbox"][0] > 26.9 and meta["bbox"][3] < 60.6
+    assert sum(meta["repairs"].get(k, 0) for k in ("made_valid", "unreadable_dropped")) >= 1
+    route = tmp_path / "route.geojson"
+    route.write_text((pbf.parent / "route.geojson").read_text())
+    out = tmp_path / "out.geojson"
+    assert main(["tighten", str(route), "--layer", "town", "--data-dir", data, "-o", str(out), "-q"]) == 0
+    props = json.loads(out.read_text())["properties"]
+    assert props["length_m"] < props["input_length_m"] and props["diagnostics"]["stop_reason"] == "converged"

@@ -167,6 +167,16 @@ def test_the_map_reads_at_a_glance_live_stream_panels_errors_and_clear(browser, 
         browser.find_element(By.ID, "clear").click()
         assert not browser.find_elements(By.CSS_SELECTOR, "path.ston-server-feature")
 
+        # The real example carries its data's attribution while it is shown.
+        Select(browser.find_element(By.ID, "example")).select_by_value("osm-finland")
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-input-route")))
+        attribution = browser.find_element(By.CSS_SELECTOR, ".leaflet-control-attribution")
+        assert "OpenStreetMap" in attribution.text and "ODbL" in attribution.text
+        browser.find_element(By.ID, "clear").click()
+        assert (
+            "OpenStreetMap" not in browser.find_element(By.CSS_SELECTOR, ".leaflet-control-attribution").text
+        )
+
         # Live: the winding example on the paper's schedule, frame by frame.
         Select(browser.find_element(By.ID, "example")).select_by_value("winding")
         wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-input-route")))

@@ -427,3 +427,22 @@ def test_collinear_corners_converge(client):
     body["options"]["verify"] = True
     exact = client.post("/v1/tighten", json=body).json()["properties"]["diagnostics"]
     assert exact["homotopy_verified"] is True and abs(exact["optimality_gap"]) < 1e-9
+
+
+def test_real_openstreetmap_buildings_tighten_exactly(client):
+    """examples/osm-finland: real footprints as OpenStreetMap draws them
+    (shared walls, odd vertices, a mended ring) and a real street."""
+    ex = Path(__file__).resolve().parents[2] / "examples" / "osm-finland"
+    body = {
+        "route": json.loads((ex / "route.geojson").read_text()),
+        "obstacles": json.loads((ex / "obstacles.geojson").read_text()),
+        "options": {"verify": True},
+    }
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 200, r.text
+    p = r.json()["properties"]
+    d = p["diagnostics"]
+    assert d["homotopy_verified"] is True and abs(d["optimality_gap"]) < 1e-9
+    assert p["length_m"] < p["input_length_m"]
+    smooth = client.post("/v1/smooth", json={**body, "options": {"clearance_m": 2.0}})
+    assert smooth.status_code == 200, smooth.text
