@@ -6,9 +6,10 @@ each route takes the features near it, as a stored layer's are fetched
 request whose obstacles are the features meeting its grown hull.
 
 A route that fails gets its own problem object and does not fail the batch.
-Routes not started by the batch's deadline are reported as skipped.  Each
-route is admitted like a single solve: between routes the batch gives its
-slot back and waits for one, so other clients are not shut out by it.
+Routes not started by the batch's deadline are reported as skipped.  A
+batch solves one route at a time and holds one solve slot while it does;
+between routes it gives the slot back and takes one again, waiting while
+the service is full, so it counts as the work it is doing, never as more.
 """
 
 from __future__ import annotations
