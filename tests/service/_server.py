@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -79,3 +80,22 @@ def rss_bytes(pid: int) -> int:
 
 def peak_rss_bytes(pid: int) -> int:
     return _status_bytes(pid, "VmHWM")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User and system CPU time of a process so far."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def records(response: httpx.Response):
+    """RFC 8142 records as they arrive: RS, a JSON text, LF (str.splitlines would split at RS too)."""
+    buf = b""
+    for chunk in response.iter_bytes():
+        buf += chunk
+        while b"\n" in buf:
+            text, buf = buf.split(b"\n", 1)
+            assert text.startswith(b"\x1e"), text[:40]
+            yield json.loads(text[1:])
+    assert buf == b""

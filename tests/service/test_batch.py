@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -17,6 +16,7 @@ from service.main import create_app
 from service.settings import Settings
 
 from . import _server
+from ._server import cpu_seconds, records
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 OBSTACLES = json.loads((EXAMPLES / "buildings" / "obstacles.geojson").read_text())
@@ -157,12 +157,6 @@ def test_routes_not_started_by_the_deadline_are_skipped_not_lost(client):
         assert f["id"] == f"r{k}" and f["properties"]["problem"]["title"] == "Skipped"
 
 
-def _cpu_seconds(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 @pytest.fixture(scope="module")
 def server():
     srv = _server.start({"STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-batch-srv-")})
@@ -179,31 +173,20 @@ def _slow_batch(n):
     )
 
 
-def _records(r):
-    """RFC 8142 records as they arrive: RS, a JSON text, LF (str.splitlines would split at RS too)."""
-    buf = b""
-    for chunk in r.iter_bytes():
-        buf += chunk
-        while b"\n" in buf:
-            text, buf = buf.split(b"\n", 1)
-            assert text.startswith(b"\x1e")
-            yield json.loads(text[1:])
-
-
 def test_over_http_the_first_answers_come_while_later_routes_are_solved(server):
     """The server does most of the batch's work after the client has its first
     record: the stream is not an answer buffered whole."""
     pid = server.proc.pid
-    c0 = _cpu_seconds(pid)
+    c0 = cpu_seconds(pid)
     with httpx.stream(
         "POST", server.base + "/v1/tighten/batch", json=_slow_batch(8), headers={"Accept": SEQ}, timeout=120
     ) as r:
         assert r.status_code == 200 and r.headers["content-type"] == SEQ
-        recs = _records(r)
+        recs = records(r)
         first = next(recs)
-        c1 = _cpu_seconds(pid)
+        c1 = cpu_seconds(pid)
         rest = list(recs)
-    c2 = _cpu_seconds(pid)
+    c2 = cpu_seconds(pid)
     assert first["id"] == "r0" and rest[-1]["properties"]["ston_summary"]["solved"] == 8
     assert c2 - c1 > 0.5 * (c2 - c0), (c0, c1, c2)
 
@@ -213,9 +196,9 @@ def test_closing_the_stream_stops_the_batch(server):
     with httpx.stream(
         "POST", server.base + "/v1/tighten/batch", json=_slow_batch(60), headers={"Accept": SEQ}, timeout=120
     ) as r:
-        assert next(_records(r))["id"] == "r0"
+        assert next(records(r))["id"] == "r0"
     time.sleep(0.5)  # the hang-up reaches the worker at its next check
-    before = _cpu_seconds(pid)
+    before = cpu_seconds(pid)
     time.sleep(1.0)
-    assert _cpu_seconds(pid) - before < 0.3
+    assert cpu_seconds(pid) - before < 0.3
     assert httpx.get(server.base + "/healthz", timeout=5).status_code == 200

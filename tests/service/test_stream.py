@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
 import httpx
 import pytest
 
-from ._server import start
+from ._server import cpu_seconds, records, start
 
 SEQ = "application/geo+json-seq"
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -20,23 +19,11 @@ WINDING = {
 }
 
 
-def _records(r):
-    """Records as they arrive: RS, a JSON text, LF (str.splitlines would split at RS too)."""
-    buf = b""
-    for chunk in r.iter_bytes():
-        buf += chunk
-        while b"\n" in buf:
-            text, buf = buf.split(b"\n", 1)
-            assert text.startswith(b"\x1e"), text[:40]
-            yield json.loads(text[1:])
-    assert buf == b""
-
-
 def _stream(client, path, body):
     with client.stream("POST", path, json=body, headers={"Accept": SEQ}) as r:
         assert r.status_code == 200, r.read()
         assert r.headers["content-type"] == SEQ
-        return list(_records(r))
+        return list(records(r))
 
 
 def test_a_paper_run_streams_every_sweep_then_the_answer(client):
@@ -77,12 +64,6 @@ def test_an_invalid_request_is_a_problem_not_a_stream(client):
     assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/options/stream_every"
 
 
-def _cpu_seconds(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 @pytest.fixture(scope="module")
 def server():
     srv = start()
@@ -96,15 +77,15 @@ def _long():
 
 def test_over_http_the_first_frame_comes_before_the_solve_ends(server):
     pid = server.proc.pid
-    c0 = _cpu_seconds(pid)
+    c0 = cpu_seconds(pid)
     with httpx.stream(
         "POST", server.base + "/v1/tighten", json=_long(), headers={"Accept": SEQ}, timeout=120
     ) as r:
-        recs = _records(r)
+        recs = records(r)
         first = next(recs)
-        c1 = _cpu_seconds(pid)
+        c1 = cpu_seconds(pid)
         rest = list(recs)
-    c2 = _cpu_seconds(pid)
+    c2 = cpu_seconds(pid)
     final = rest[-1]["properties"]["diagnostics"]
     assert first["properties"]["sweep"] == 1 and final["sweeps"] >= rest[-2]["properties"]["sweep"] > 100
     # Most of the solve's work came after the client had its first frame.
@@ -116,9 +97,9 @@ def test_closing_the_page_mid_stream_stops_the_work(server):
     with httpx.stream(
         "POST", server.base + "/v1/tighten", json=_long(), headers={"Accept": SEQ}, timeout=120
     ) as r:
-        assert next(_records(r))["properties"]["sweep"] == 1
+        assert next(records(r))["properties"]["sweep"] == 1
     time.sleep(0.5)
-    before = _cpu_seconds(pid)
+    before = cpu_seconds(pid)
     time.sleep(1.0)
-    assert _cpu_seconds(pid) - before < 0.3
+    assert cpu_seconds(pid) - before < 0.3
     assert httpx.get(server.base + "/healthz", timeout=5).status_code == 200

@@ -1,6 +1,5 @@
 """A real uvicorn process on loopback, called over HTTP; and the deadline stops work."""
 
-import os
 import time
 
 import httpx
@@ -9,7 +8,7 @@ import pytest
 
 from service.schemas import EXAMPLE_TIGHTEN
 
-from ._server import start
+from ._server import cpu_seconds, start
 
 
 @pytest.fixture(scope="module")
@@ -41,12 +40,6 @@ def _heavy(deadline_ms):
     }
 
 
-def _cpu_seconds(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def test_deadline_answers_in_time_and_stops_the_work(server):
     base, proc = server
     body = _heavy(300)
@@ -56,9 +49,9 @@ def test_deadline_answers_in_time_and_stops_the_work(server):
     assert d["stop_reason"] == "deadline" and not d["converged"]
     assert r.json()["properties"]["length_m"] <= r.json()["properties"]["input_length_m"]
     # No thread goes on burning CPU after the answer.
-    before = _cpu_seconds(proc.pid)
+    before = cpu_seconds(proc.pid)
     time.sleep(1.0)
-    assert _cpu_seconds(proc.pid) - before < 0.3
+    assert cpu_seconds(proc.pid) - before < 0.3
 
 
 def test_healthz_answers_while_solving(server):
