@@ -180,11 +180,7 @@ def run(
                 shared=b.shared,
                 route_ptr=f"/routes/features/{i}",
             )
-            marks = {k: round(v, 3) for k, v in clock.marks.items()}
-            result["properties"]["diagnostics"]["elapsed_ms"] = {
-                **marks,
-                "total": round(sum(marks.values()), 3),
-            }
+            result["properties"]["diagnostics"]["elapsed_ms"] = clock.elapsed_ms()
             counts["solved"] += 1
             yield _answer(feature, props, result, None)
         except Problem as p:

@@ -112,3 +112,8 @@ class Clock:
         now = time.perf_counter()
         self.marks[stage] = self.marks.get(stage, 0.0) + (now - self.t) * 1e3
         self.t = now
+
+    def elapsed_ms(self) -> dict[str, float]:
+        """Each stage's milliseconds, rounded, and their total: ``diagnostics.elapsed_ms``."""
+        marks = {k: round(v, 3) for k, v in self.marks.items()}
+        return {**marks, "total": round(sum(marks.values()), 3)}

@@ -273,8 +273,7 @@ async def solve_stream(request: Request, work: StreamWork) -> Response:
 
         feature = work(doc, settings, clock, relay.gone.is_set, progress)
         props = feature["properties"]
-        marks = {k: round(v, 3) for k, v in clock.marks.items()}
-        props["diagnostics"]["elapsed_ms"] = {**marks, "total": round(sum(marks.values()), 3)}
+        props["diagnostics"]["elapsed_ms"] = clock.elapsed_ms()
         props["diagnostics"]["stream"] = {"frames": state["frames"], "every": state["every"]}
         emit(feature)
 
