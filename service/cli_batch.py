@@ -26,6 +26,7 @@ import orjson
 import pyogrio
 import pyogrio.raw
 import shapely
+from pyproj import CRS
 
 from .cli_layer import store_arguments
 from .fleet import Item, Spec, run_dask, run_local
@@ -70,7 +71,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 
-def _read_routes(path: str, layer: str | None) -> tuple[list[Item], CRS_T, list[str], dict[str, list[Any]]]:
+def _read_routes(path: str, layer: str | None) -> tuple[list[Item], CRS, list[str], dict[str, list[Any]]]:
     try:
         if layer is None and path.lower().endswith(".gpx"):
             # A GPS device writes tracks; a route planner, routes.
@@ -96,9 +97,6 @@ def _read_routes(path: str, layer: str | None) -> tuple[list[Item], CRS_T, list[
         geometry = orjson.loads(shapely.to_geojson(g)) if g is not None else None
         items.append((i, {"type": "Feature", "properties": props, "geometry": geometry}))
     return items, crs, fields, columns
-
-
-CRS_T = Any
 
 
 def _plain(v: Any) -> Any:
