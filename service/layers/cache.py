@@ -47,10 +47,12 @@ class Fetched:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-def _tile(rows: Rows) -> Tile:
-    geoms = shapely.from_wkb(rows.wkb) if rows.wkb else np.empty(0, dtype=object)
-    nbytes = sum(len(w) for w in rows.wkb) + _OVERHEAD * len(rows.wkb)
-    return Tile(rows.fids, rows.ids, np.asarray(geoms, dtype=object), nbytes)
+def _tile(rows: Rows, sel: NDArray[np.intp] | None = None) -> Tile:
+    """The rows (or rows ``sel`` of them) as a tile, its size counted for the cache."""
+    if sel is None:
+        sel = np.arange(len(rows.fids))
+    nbytes = sum(len(rows.wkb[r]) for r in sel) + _OVERHEAD * len(sel)
+    return Tile(rows.fids[sel], [rows.ids[r] for r in sel], rows.shapes()[sel], nbytes)
 
 
 class TileCache:
@@ -141,15 +143,9 @@ def _fetch_tiles(
     j0 = min(j for _, j in missing)
     j1 = max(j for _, j in missing)
     rows = store.rows(meta, (i0 * d, j0 * d, (i1 + 1) * d, (j1 + 1) * d))
-    geoms = np.asarray(shapely.from_wkb(rows.wkb), dtype=object) if rows.wkb else np.empty(0, dtype=object)
     boxes = shapely.box(*np.array([(i * d, j * d, (i + 1) * d, (j + 1) * d) for i, j in missing]).T)
-    tile_of, row = shapely.STRtree(geoms).query(boxes, predicate="intersects")
-    out: dict[tuple[int, int], Tile] = {}
-    for k, ij in enumerate(missing):
-        sel = row[tile_of == k]
-        nbytes = sum(len(rows.wkb[r]) for r in sel) + _OVERHEAD * len(sel)
-        out[ij] = Tile(rows.fids[sel], [rows.ids[r] for r in sel], geoms[sel], nbytes)
-    return out
+    tile_of, row = shapely.STRtree(rows.shapes()).query(boxes, predicate="intersects")
+    return {ij: _tile(rows, row[tile_of == k]) for k, ij in enumerate(missing)}
 
 
 __all__ = ["Fetched", "TileCache", "VersionGone", "region"]

@@ -112,6 +112,7 @@ class GeoPackageStore:
             [s.encode() for s in fields[0][hit]],
             list(wkb[hit]),
             [s.encode() for s in fields[1][hit]] if props else None,
+            np.asarray(geoms, dtype=object)[hit],
         )
 
     def state(self) -> dict[str, Any]:

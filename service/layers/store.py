@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+import shapely
 from numpy.typing import NDArray
 
 from .model import LayerMeta, Prepared
@@ -19,12 +20,23 @@ class VersionGone(Exception):
 
 @dataclass
 class Rows:
-    """Stored features: row numbers (the feature's index in the layer), ids as JSON, WKB."""
+    """Stored features: row numbers (the feature's index in the layer), ids as JSON, WKB.
+
+    A store that parsed the shapes already (to test them against the box)
+    passes them as ``geoms``, so nobody parses the WKB twice."""
 
     fids: NDArray[np.int64]
     ids: list[bytes]
     wkb: list[bytes]
     props: list[bytes] | None = None
+    geoms: NDArray[np.object_] | None = None
+
+    def shapes(self) -> NDArray[np.object_]:
+        """The shapes as shapely geometries, parsed at most once."""
+        if self.geoms is None:
+            parsed = shapely.from_wkb(self.wkb) if self.wkb else []
+            self.geoms = np.asarray(parsed, dtype=object)
+        return self.geoms
 
 
 class Store(Protocol):
