@@ -59,6 +59,11 @@ class Admission:
 admission = Admission()
 
 
+def dump(doc: Any) -> bytes:
+    """An answer's JSON, numpy values included."""
+    return orjson.dumps(doc, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
 _SERIALISE_MARK = -1.0  # a placeholder no real timing can take
 
 
@@ -70,7 +75,7 @@ def _dump_timed(feature: dict[str, Any], timings: dict[str, float], t0: float) -
     """
     timings["serialise"] = _SERIALISE_MARK
     timings["total"] = _SERIALISE_MARK
-    body = orjson.dumps(feature, option=orjson.OPT_SERIALIZE_NUMPY)
+    body = dump(feature)
     serialise = round((time.perf_counter() - t0) * 1e3, 3)
     timings["serialise"] = serialise
     timings["total"] = round(sum(v for k, v in timings.items() if k != "total"), 3)
@@ -226,7 +231,7 @@ class Relay:
                     if rec.status == 499:
                         return
                     rec = {"type": "Feature", "geometry": None, "properties": {"problem": rec.body()}}
-                yield RS + orjson.dumps(rec, option=orjson.OPT_SERIALIZE_NUMPY) + b"\n"
+                yield RS + dump(rec) + b"\n"
                 item = await anyio.to_thread.run_sync(self._q.get, abandon_on_cancel=True)
         finally:
             self.gone.set()

@@ -14,13 +14,12 @@ from collections.abc import Callable
 from typing import Any
 
 import anyio
-import orjson
 from fastapi import APIRouter, Request
 from starlette.responses import Response
 
 from .. import batch
 from ..body import parse_json
-from ..runner import GEOJSON, GEOJSON_SEQ, Relay, admission, read_body, wants_stream, watch
+from ..runner import GEOJSON, GEOJSON_SEQ, Relay, admission, dump, read_body, wants_stream, watch
 from ..settings import Settings
 from ._docs import problem, request_body_ref
 
@@ -43,10 +42,6 @@ def _responses(what: str) -> dict[int | str, dict[str, Any]]:
         422: problem("The batch as a whole is invalid (a route's own errors are in its Feature)"),
         503: problem("Too many requests in flight, or the layer store unreachable; see Retry-After"),
     }
-
-
-def _dump(rec: dict[str, Any]) -> bytes:
-    return orjson.dumps(rec, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 async def _batch(request: Request, mode: str) -> Response:
@@ -110,7 +105,7 @@ async def _batch(request: Request, mode: str) -> Response:
         raise failed
     summary = out.pop()["properties"]["ston_summary"]
     doc = {"type": "FeatureCollection", "features": out, "summary": summary}
-    return Response(_dump(doc), media_type=GEOJSON)
+    return Response(dump(doc), media_type=GEOJSON)
 
 
 def _endpoint(mode: str, summary: str, description: str) -> None:

@@ -187,7 +187,7 @@ async def layer_features(
         box = _bbox(bbox, meta)
         rows = layers.call(layers.store.rows, meta, box, props=True, limit=limit + 1)
         more = len(rows.fids) > limit
-        geoms = shapely.from_wkb(rows.wkb[:limit]) if rows.wkb else []
+        geoms = rows.shapes()[:limit]
         feats = [
             {
                 "type": "Feature",
