@@ -12,9 +12,10 @@ scipy only.
 from __future__ import annotations
 
 from . import errors, reference
-from ._api import hull, smooth, tighten
+from ._hull import hull
 from ._index import ObstacleIndex
 from ._results import HullResult, ProcessorCounts, TightenResult
+from ._tighten import smooth, tighten
 
 __all__ = [
     "HullResult",

@@ -103,3 +103,13 @@ def in_closed_triangle(
         within = np.all((p[d] >= lo) & (p[d] <= hi), axis=1)
         inside[d] = on_line & within
     return inside
+
+
+def in_closed_triangle1(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], p: NDArray[np.float64]
+) -> bool:
+    """Scalar form of :func:`in_closed_triangle` for a triangle with area (a flat one holds nothing)."""
+    s = orient1(a, b, c)
+    if s == 0:
+        return False
+    return orient1(a, b, p) * s >= 0 and orient1(b, c, p) * s >= 0 and orient1(c, a, p) * s >= 0

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ._types import StopReason
+
 __all__ = ["HullResult", "ProcessorCounts", "TightenResult"]
 
 
@@ -58,7 +60,7 @@ class TightenResult:
     input_length: float
     sweeps: int
     converged: bool
-    stop_reason: str
+    stop_reason: StopReason
     processors: ProcessorCounts
     length_history: NDArray[np.float64]
     created_history: NDArray[np.intp]
@@ -101,7 +103,7 @@ class HullResult:
     perimeter: float
     sweeps: int
     converged: bool
-    stop_reason: str
+    stop_reason: StopReason
     processors: ProcessorCounts
     length_history: NDArray[np.float64]
     snapshots: dict[int, NDArray[np.float64]] = field(default_factory=dict)

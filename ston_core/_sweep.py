@@ -11,16 +11,17 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _chain
+from . import _moves
+from ._geometry import polyline_length
 from ._index import ObstacleIndex
 from ._predicates import in_closed_triangle
+from ._types import Callback, Limit, Measure, Schedule, StopReason
 
 
 @dataclass
@@ -33,24 +34,41 @@ class SweepState:
     sweeps: int = 0
     inserted: int = 0
     deleted: int = 0
-    stop_reason: str = "max_sweeps"
+    stop_reason: StopReason = "max_sweeps"
     length_history: list[float] = field(default_factory=list)
     created_history: list[int] = field(default_factory=list)
     selected_history: list[int] = field(default_factory=list)
     snapshots: dict[int, NDArray[np.float64]] = field(default_factory=dict)
 
 
-def polyline_length(p: NDArray[np.float64], closed: bool = False) -> float:
-    if len(p) < 2:
-        return 0.0
-    d = np.diff(p, axis=0)
-    total = float(np.sum(np.hypot(d[:, 0], d[:, 1])))
-    if closed:
-        total += math.dist(p[-1], p[0])
-    return total
+@dataclass(frozen=True)
+class Params:
+    """How one run sweeps and when it stops.
+
+    ``move_tol`` is eq. 6's tolerance in the plane's units, ``standoff`` the
+    distance a processor keeps from an obstacle it holds, ``min_k`` the
+    fewest processors the string keeps (2 for a path, 3 for a band).
+    ``measure`` gives the lengths recorded, ``callback(sweep, length,
+    string)`` follows the run; neither steers it.
+    """
+
+    schedule: Schedule
+    beta: float
+    T: float
+    move_tol: float
+    max_sweeps: int
+    standoff: float
+    min_k: int
+    deadline: float | None = None
+    stop: Limit | None = None
+    snapshots: frozenset[int] = frozenset()
+    callback: Callback | None = None
+    measure: Measure | None = None
 
 
-Measure = Callable[[NDArray[np.float64]], float]
+def standoff_for(rel: float, extent: float, magnitude: float) -> float:
+    """The standoff ``rel`` times the data's extent, and never below a few ulps of its largest coordinate."""
+    return max(rel * extent, 4.0 * math.ulp(max(magnitude, 1e-300)), 1e-300)
 
 
 def string_length(points: NDArray[np.float64], closed: bool, measure: Measure | None) -> float:
@@ -92,7 +110,6 @@ class Pass(NamedTuple):
     cut: bool  # the limit struck before every processor of the pass was looked at
 
 
-Limit = Callable[[], bool]
 _CHECK_EVERY = 16  # processors between limit checks inside a pass
 
 
@@ -107,7 +124,7 @@ def limit(deadline: float | None, stop: Limit | None) -> Limit | None:
     return expired
 
 
-def _why(stop: Limit | None) -> str:
+def _why(stop: Limit | None) -> StopReason:
     return "cancelled" if stop is not None and stop() else "deadline"
 
 
@@ -208,7 +225,7 @@ def _half_sweep(
         moved = max(moved, float(np.max(np.hypot(*(mids - b[pos]).T))))
         new_P[mid_idx] = mids
         new_H[mid_idx] = -1
-    inserts: dict[int, _chain.Move] = {}
+    inserts: dict[int, _moves.Move] = {}
     pts = index.points
 
     def count(A: NDArray[np.float64], B: NDArray[np.float64], C: NDArray[np.float64]) -> NDArray[np.intp]:
@@ -224,9 +241,9 @@ def _half_sweep(
         ids = obs[starts[j] : starts[j + 1]]
         S = pts[ids]
         if not fast and len(ids) == 1:
-            mv = _chain.pull(a[j], b[j], c[j], S[0], int(ids[0]), alpha, standoff)
+            mv = _moves.pull(a[j], b[j], c[j], S[0], int(ids[0]), alpha, standoff)
         else:
-            mv = _chain.replace(a[j], b[j], c[j], S, ids, standoff, count, expired)
+            mv = _moves.replace(a[j], b[j], c[j], S, ids, standoff, count, expired)
         if mv is None:
             continue
         selected += 1
@@ -259,36 +276,25 @@ def _half_sweep(
     return Pass(moved, created, selected, inserted, deletions, None, cut)
 
 
-def run(
-    state: SweepState,
-    index: ObstacleIndex,
-    *,
-    schedule: str,
-    beta: float,
-    T: float,
-    move_tol: float,
-    max_sweeps: int,
-    deadline: float | None,
-    snapshots: frozenset[int],
-    callback: Callable[[int, float, NDArray[np.float64]], None] | None = None,
-    standoff: float,
-    min_k: int,
-    origin: NDArray[np.float64],
-    measure: Measure | None = None,
-    stop: Limit | None = None,
-) -> SweepState:
-    """Sweep until the largest move is below ``move_tol`` or a limit is hit.
+def run(state: SweepState, index: ObstacleIndex, params: Params) -> SweepState:
+    """Sweep until the largest move is below ``params.move_tol`` or a limit is hit.
 
-    ``measure`` gives the lengths recorded in ``length_history`` (Euclidean
-    when None); it never steers the sweep.  The deadline, and ``stop()``
-    (the caller no longer wants the answer), are checked before every pass
-    and every few processors within one; ``stop`` ends the run with
-    ``stop_reason == "cancelled"``."""
+    The deadline, and ``stop()`` (the caller no longer wants the answer),
+    are checked before every pass and every few processors within one;
+    ``stop`` ends the run with ``stop_reason == "cancelled"``."""
+    schedule, beta, T, move_tol = params.schedule, params.beta, params.T, params.move_tol
+    max_sweeps, snapshots, callback, measure = (
+        params.max_sweeps,
+        params.snapshots,
+        params.callback,
+        params.measure,
+    )
+    standoff, min_k, stop = params.standoff, params.min_k, params.stop
     fast = schedule == "fast"
-    expired = limit(deadline, stop)
+    expired = limit(params.deadline, stop)
     state.length_history.append(string_length(state.points, state.closed, measure))
     if 0 in snapshots:
-        state.snapshots[0] = state.points + origin
+        state.snapshots[0] = state.points.copy()
     churn = 0  # sweeps running of steady churn
     while state.sweeps < max_sweeps:
         if expired is not None and expired():
@@ -337,11 +343,11 @@ def run(
         state.sweeps += 1
         state.length_history.append(string_length(state.points, state.closed, measure))
         if callback is not None:
-            callback(state.sweeps, state.length_history[-1], state.points + origin)
+            callback(state.sweeps, state.length_history[-1], state.points.copy())
         state.created_history.append(created)
         state.selected_history.append(selected)
         if state.sweeps in snapshots:
-            state.snapshots[state.sweeps] = state.points + origin
+            state.snapshots[state.sweeps] = state.points.copy()
         if cut_short:
             # Processors not reached this sweep did not move because they were
             # never looked at; a partial sweep says nothing about eq. 6.

@@ -32,8 +32,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import Delaunay
 
+from ._geometry import polyline_length
 from ._predicates import orient, orient1
-from ._sweep import polyline_length
 from ._validate import as_points
 from .errors import ReferenceError_, RouteTouchesObstacleError
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from ston_core import ObstacleIndex
-from ston_core._chain import pull, replace
+from ston_core._moves import pull, replace
 from ston_core._predicates import in_closed_triangle, orient
 from ston_core._sweep import SweepState, _half_sweep
 

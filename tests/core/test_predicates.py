@@ -64,7 +64,7 @@ def test_in_closed_triangle_edges_vertices_and_degenerate():
 
 
 def test_scalar_triangle_test_agrees_with_the_vectorised_one_flat_triangles_included():
-    from ston_core._chain import _any_in_triangle
+    from ston_core._moves import _any_in_triangle
 
     rng = np.random.default_rng(12)
     for _ in range(300):

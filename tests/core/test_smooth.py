@@ -68,6 +68,17 @@ def test_clearance_error_names_the_obstacle():
     assert e.value.obstacle_index == 1
 
 
+def test_a_route_through_a_disc_sample_names_the_disc_obstacle():
+    # A route tangent to the sampled circle of obstacle 1 passes through one of
+    # its samples: the error names obstacle 1, not the sample's row.
+    from ston_core._tighten import _disc_samples
+
+    _, radius = _disc_samples(0.1)
+    with pytest.raises(RouteTouchesObstacleError, match="clearance disc of obstacle 1") as e:
+        smooth([[radius, -1.0], [radius, 1.0]], [[9.0, 9.0], [0.0, 0.0]], clearance=0.1)
+    assert e.value.obstacle_index == 1
+
+
 def test_clearance_zero_means_plain_smooth():
     a = smooth([[0, 0], [1, 2], [2, 0]], [[1, 0.5]], clearance=0.0)
     b = smooth([[0, 0], [1, 2], [2, 0]], [[1, 0.5]])

@@ -1,62 +1,49 @@
-"""Public entry points: tighten, smooth and hull."""
+"""The path entry points: tighten and smooth."""
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from ._index import ObstacleIndex
-from ._predicates import ERRBOUND, orient
-from ._results import HullResult, ProcessorCounts, TightenResult
-from ._sweep import Limit, Measure, SweepState, limit, polyline_length, run, string_length
-from ._validate import as_points
-from .errors import (
-    ClearanceError,
-    DegenerateInputError,
-    RouteTouchesObstacleError,
-    StonError,
-    TooFewPointsError,
-)
+from ._results import ProcessorCounts, TightenResult
+from ._sweep import Params, SweepState, limit, run, standoff_for, string_length
+from ._types import Callback, Limit, Measure, Schedule
+from ._validate import as_points, check_options, extent_and_magnitude
+from .errors import ClearanceError, RouteTouchesObstacleError, StonError
 
-__all__ = ["hull", "smooth", "tighten"]
+__all__ = ["smooth", "tighten"]
 
-_SCHEDULES = ("fast", "paper")
 _TRIANGULATE_S = 1.5e-5  # seconds per obstacle to build the exact reference, with room to spare
-_ZERO = np.zeros(2)
 
 
 def _index_of(obstacles: ArrayLike | ObstacleIndex) -> ObstacleIndex:
     return obstacles if isinstance(obstacles, ObstacleIndex) else ObstacleIndex(obstacles)
 
 
-def _check_options(beta: float, T: float, epsilon: float, schedule: str, max_sweeps: int | None) -> None:
-    if not (math.isfinite(beta) and 0.0 < beta <= 1.0):
-        raise StonError(f"beta must be in (0, 1], got {beta}")
-    if not (math.isfinite(T) and T > 0):
-        raise StonError(f"T must be positive, got {T}")
-    if not (math.isfinite(epsilon) and epsilon > 0):
-        raise StonError(f"epsilon must be positive, got {epsilon}")
-    if schedule not in _SCHEDULES:
-        raise StonError(f"schedule must be one of {_SCHEDULES}, got {schedule!r}")
-    if max_sweeps is not None and (int(max_sweeps) != max_sweeps or max_sweeps < 0):
-        raise StonError(f"max_sweeps must be a non-negative integer, got {max_sweeps}")
+def _check_route_clear(
+    route: NDArray[np.float64], index: ObstacleIndex, owner: NDArray[np.intp] | None = None
+) -> None:
+    """Raise if an obstacle lies exactly on the route (its homotopy class is undefined).
 
-
-def _check_route_clear(route: NDArray[np.float64], index: ObstacleIndex) -> None:
-    """Raise if an obstacle lies exactly on the route (its homotopy class is undefined)."""
+    ``owner[i]`` is the caller's obstacle that the index's point ``i`` stands
+    for (a sample of a clearance disc stands for the disc's centre)."""
     a, b = route[:-1], route[1:]
     tri, obs = index.query_triangles(a, b, b)
     if len(tri):
         s, o = int(tri[0]), int(obs[0])
         orig = int(index.original_index[o])
+        what = f"obstacle {orig} {index.points[o].tolist()}"
+        if owner is not None:
+            orig = int(owner[orig])
+            what = f"the clearance disc of obstacle {orig}, at {index.points[o].tolist()},"
         raise RouteTouchesObstacleError(
-            f"obstacle {orig} {index.points[o].tolist()} lies on route segment {s}; "
-            "a route through an obstacle has no homotopy class",
+            f"{what} lies on route segment {s}; a route through an obstacle has no homotopy class",
             orig,
             s,
         )
@@ -71,64 +58,59 @@ def _dedupe_consecutive(route: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
-def _scale(*arrays: NDArray[np.float64]) -> tuple[float, float]:
-    pts = np.vstack([a for a in arrays if len(a)])
-    ext = float(np.max(pts.max(axis=0) - pts.min(axis=0)))
-    mag = float(np.max(np.abs(pts)))
-    return ext, mag
-
-
-def _standoff(rel: float, ext: float, mag: float) -> float:
-    return max(rel * ext, 4.0 * math.ulp(max(mag, 1e-300)), 1e-300)
+def _params(
+    route: NDArray[np.float64],
+    index: ObstacleIndex,
+    *,
+    schedule: Schedule,
+    epsilon: float,
+    standoff: float,
+    max_sweeps: int | None,
+    beta: float,
+    T: float,
+    deadline: float | None,
+    stop: Limit | None,
+    snapshots: Iterable[int],
+    callback: Callback | None,
+    measure: Measure | None,
+) -> Params:
+    """The run's parameters, its tolerances scaled to the data (see :func:`tighten`)."""
+    ext, mag = extent_and_magnitude(route, index.points)
+    D = index.extent if index.extent > 0 else ext
+    if max_sweeps is None:
+        max_sweeps = 10_000 if schedule == "fast" else int(10 * T)
+    return Params(
+        schedule=schedule,
+        beta=beta,
+        T=T,
+        move_tol=epsilon * (D if D > 0 else 1.0),
+        max_sweeps=int(max_sweeps),
+        standoff=standoff_for(standoff, ext, mag),
+        min_k=2,
+        deadline=deadline,
+        stop=stop,
+        snapshots=frozenset(int(s) for s in snapshots),
+        callback=callback,
+        measure=measure,
+    )
 
 
 def _solve(
     route: NDArray[np.float64],
     index: ObstacleIndex,
+    params: Params,
     *,
-    schedule: str,
-    beta: float,
-    T: float,
-    epsilon: float,
-    max_sweeps: int | None,
-    deadline: float | None,
-    callback: Callable[[int, float, NDArray[np.float64]], None] | None,
-    snapshots: Iterable[int],
     verify: bool,
-    standoff: float,
     input_route: NDArray[np.float64],
-    measure: Measure | None,
-    stop: Limit | None,
 ) -> TightenResult:
-    snaps = frozenset(int(s) for s in snapshots)
+    deadline, stop, measure = params.deadline, params.stop, params.measure
     start, end = input_route[0].copy(), input_route[-1].copy()
     work = _dedupe_consecutive(route)
-    ext, mag = _scale(work, index.points)
-    D = index.extent if index.extent > 0 else ext
-    move_tol = epsilon * (D if D > 0 else 1.0)
-    if max_sweeps is None:
-        max_sweeps = 10_000 if schedule == "fast" else int(10 * T)
     state = SweepState(points=work.copy(), holds=np.full(len(work), -1, dtype=np.intp), closed=False)
     if len(work) < 2:
         state.points = np.vstack([start, end])
         state.holds = np.full(2, -1, dtype=np.intp)
-    run(
-        state,
-        index,
-        schedule=schedule,
-        beta=beta,
-        T=T,
-        move_tol=move_tol,
-        max_sweeps=int(max_sweeps),
-        deadline=deadline,
-        callback=callback,
-        snapshots=snaps,
-        standoff=_standoff(standoff, ext, mag),
-        min_k=2,
-        origin=_ZERO,
-        measure=measure,
-        stop=stop,
-    )
+    run(state, index, params)
     path = state.points.copy()
     path[0], path[-1] = start, end
     length = string_length(path, False, measure)
@@ -178,8 +160,8 @@ def tighten(
     epsilon: float = 1e-5,
     max_sweeps: int | None = None,
     deadline: float | None = None,
-    callback: Callable[[int, float, NDArray[np.float64]], None] | None = None,
-    schedule: str = "fast",
+    callback: Callback | None = None,
+    schedule: Schedule = "fast",
     snapshots: Iterable[int] = (),
     verify: bool = False,
     standoff: float = 1e-10,
@@ -264,25 +246,24 @@ def tighten(
     """
     r = as_points(route, "route", min_points=2)
     index = _index_of(obstacles)
-    _check_options(beta, T, epsilon, schedule, max_sweeps)
+    check_options(beta, T, epsilon, schedule, max_sweeps)
     _check_route_clear(r, index)
-    return _solve(
-        r,
+    params = _params(
+        _dedupe_consecutive(r),
         index,
         schedule=schedule,
+        epsilon=epsilon,
+        standoff=standoff,
+        max_sweeps=max_sweeps,
         beta=beta,
         T=T,
-        epsilon=epsilon,
-        max_sweeps=max_sweeps,
         deadline=deadline,
-        callback=callback,
-        snapshots=snapshots,
-        verify=verify,
-        standoff=standoff,
-        input_route=r,
-        measure=measure,
         stop=stop,
+        snapshots=snapshots,
+        callback=callback,
+        measure=measure,
     )
+    return _solve(r, index, params, verify=verify, input_route=r)
 
 
 def _disc_samples(clearance: float, tol: float = 1e-3) -> tuple[int, float]:
@@ -318,7 +299,7 @@ def smooth(
     T: float = 5000,
     max_sweeps: int | None = None,
     deadline: float | None = None,
-    callback: Callable[[int, float, NDArray[np.float64]], None] | None = None,
+    callback: Callback | None = None,
     snapshots: Iterable[int] = (),
     verify: bool = False,
     standoff: float = 1e-10,
@@ -367,7 +348,7 @@ def smooth(
     True
     """
     r = as_points(route, "route", min_points=2)
-    _check_options(beta, T, epsilon, "paper", max_sweeps)
+    check_options(beta, T, epsilon, "paper", max_sweeps)
     if not (math.isfinite(clearance) and clearance >= 0):
         raise StonError(f"clearance must be a non-negative number, got {clearance}")
     if int(processors) != processors or processors < 1:
@@ -382,27 +363,28 @@ def smooth(
         ang = np.arange(n_s) * (2 * math.pi / n_s)
         ring = np.stack([np.cos(ang), np.sin(ang)], axis=1) * radius
         index = ObstacleIndex((centres[:, None, :] + ring[None]).reshape(-1, 2))
+        owner = np.repeat(orig, n_s)
     else:
         index = _index_of(obstacles)
-    _check_route_clear(r, index)
+        owner = None
+    _check_route_clear(r, index, owner)
     dense = _densify(_dedupe_consecutive(r), int(processors))
-    return _solve(
-        dense,
+    params = _params(
+        _dedupe_consecutive(dense),
         index,
         schedule="paper",
+        epsilon=epsilon,
+        standoff=standoff,
+        max_sweeps=max_sweeps,
         beta=beta,
         T=T,
-        epsilon=epsilon,
-        max_sweeps=max_sweeps,
         deadline=deadline,
-        callback=callback,
-        snapshots=snapshots,
-        verify=verify,
-        standoff=standoff,
-        input_route=r,
-        measure=measure,
         stop=stop,
+        snapshots=snapshots,
+        callback=callback,
+        measure=measure,
     )
+    return _solve(dense, index, params, verify=verify, input_route=r)
 
 
 def _check_clearance(
@@ -436,176 +418,3 @@ def _check_clearance(
                 f"inside the clearance {clearance:.6g}",
                 o,
             )
-
-
-def hull(
-    points: ArrayLike,
-    *,
-    max_sweeps: int = 1000,
-    deadline: float | None = None,
-    callback: Callable[[int, float, NDArray[np.float64]], None] | None = None,
-    snapshots: Iterable[int] = (),
-    band: int = 8,
-    measure: Measure | None = None,
-    stop: Limit | None = None,
-) -> HullResult:
-    """Convex hull of ``points`` by STON run as a closed elastic band (fig. 11).
-
-    The band starts as a regular polygon of ``band`` processors around all the
-    points, with no fixed processors, and tightens until it is taut around
-    them.  The hull vertices are the obstacles the converged band holds, with
-    collinear ones dropped by exact orientation tests.
-
-    Parameters
-    ----------
-    points : array_like, shape (n, 2)
-        At least 3 distinct, not all collinear.
-    max_sweeps : int
-    deadline : float, optional
-        :func:`time.monotonic` instant.
-    callback : callable, optional
-        Called as ``callback(sweep, length, string)`` after every sweep (the
-        string is a copy of its vertices), for progress and live display; it
-        must be quick.
-    snapshots : iterable of int
-    band : int
-        Processors in the initial band.
-    measure : callable, optional
-        As in :func:`tighten`, for ``length_history`` (the band's perimeter,
-        measured over the band closed by repeating its first point).
-    stop : callable, optional
-        As in :func:`tighten`.
-
-    Returns
-    -------
-    HullResult
-
-    Raises
-    ------
-    TooFewPointsError
-        Fewer than 3 distinct points.
-    DegenerateInputError
-        All points collinear.
-
-    Examples
-    --------
-    >>> from ston_core import hull
-    >>> hull([[0, 0], [2, 0], [1, 1], [2, 2], [0, 2]]).vertices.tolist()
-    [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
-    """
-    pts = as_points(points, "points")
-    kept = _cull_interior(pts)
-    index = ObstacleIndex(pts[kept])
-    u = index.points
-    if len(u) < 3:
-        raise TooFewPointsError(f"need at least 3 distinct hull points, got {len(u)}")
-    far = int(np.argmax(np.hypot(*(u - u[0]).T)))
-    if not np.any(orient(u[0][None], u[far][None], u) != 0):
-        raise DegenerateInputError("all hull points are collinear; the hull has no area")
-    if int(band) != band or band < 3:
-        raise StonError(f"band must be an integer >= 3, got {band}")
-    centre = 0.5 * (u.min(axis=0) + u.max(axis=0))
-    rad = float(np.max(np.hypot(*(u - centre).T)))
-    ext, mag = _scale(u)
-    R = 2.0 * rad / math.cos(math.pi / band) + ext
-    ang = np.arange(band) * (2 * math.pi / band)
-    ring = centre + R * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    state = SweepState(points=ring, holds=np.full(band, -1, dtype=np.intp), closed=True)
-    snaps = frozenset(int(s) for s in snapshots)
-    # Held processors only re-centre within their standoff once the band is taut.
-    run(
-        state,
-        index,
-        schedule="fast",
-        beta=0.01,
-        T=5000.0,
-        move_tol=1e-6 * ext,
-        max_sweeps=int(max_sweeps),
-        deadline=deadline,
-        callback=callback,
-        snapshots=snaps,
-        standoff=_standoff(1e-10, ext, mag),
-        min_k=3,
-        origin=_ZERO,
-        measure=measure,
-        stop=stop,
-    )
-    seq = _strictly_convex(u, state.holds)
-    verts = u[seq]
-    x, y = verts[:, 0], verts[:, 1]
-    return HullResult(
-        vertices=verts,
-        indices=kept[index.original_index[seq]],
-        area=float(0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)) if len(seq) >= 3 else 0.0,
-        perimeter=polyline_length(verts, closed=True),
-        sweeps=state.sweeps,
-        converged=state.stop_reason == "converged",
-        stop_reason=state.stop_reason,
-        processors=ProcessorCounts(band, len(state.points), state.inserted, state.deleted),
-        length_history=np.asarray(state.length_history),
-        snapshots=dict(state.snapshots),
-        band=state.points.copy(),
-    )
-
-
-def _cull_interior(pts: NDArray[np.float64]) -> NDArray[np.intp]:
-    """Drop points strictly inside the polygon of the extreme points in eight
-    directions (Akl and Toussaint).  They lie inside the hull of the rest, so
-    the converged band is the same; the band just never has to look at them.
-    With fewer than three distinct extreme points nothing is dropped, so the
-    degenerate-input checks still see every point.  Returns the indices kept."""
-    everything = np.arange(len(pts))
-    if len(pts) < 64:
-        return everything
-    dirs = np.array([[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]], dtype=float)
-    ext = pts[np.argmax(pts @ dirs.T, axis=0)]
-    keep = np.ones(len(ext), dtype=bool)
-    keep[1:] = np.any(ext[1:] != ext[:-1], axis=1)
-    poly = ext[keep]
-    if len(poly) > 1 and np.array_equal(poly[0], poly[-1]):
-        poly = poly[:-1]
-    if len(poly) < 3:
-        return everything
-    # Only points certainly inside are dropped: the plain floating-point test
-    # with Shewchuk's error bound decides; a point it cannot decide is kept,
-    # which costs the band a look and never changes the hull.
-    x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
-    inside = np.ones(len(pts), dtype=bool)
-    left, right, det = np.empty_like(x), np.empty_like(x), np.empty_like(x)
-    for i in range(len(poly)):
-        (ax, ay), (bx, by) = poly[i], poly[(i + 1) % len(poly)]
-        np.multiply(bx - ax, y - ay, out=left)
-        np.multiply(by - ay, x - ax, out=right)
-        np.subtract(left, right, out=det)
-        np.abs(left, out=left)
-        np.abs(right, out=right)
-        left += right
-        left *= ERRBOUND
-        inside &= det > left
-    return np.flatnonzero(~inside)
-
-
-def _strictly_convex(pts: NDArray[np.float64], holds: NDArray[np.intp]) -> NDArray[np.intp]:
-    """Indices of the held obstacles in band order, without repeats or non-convex turns, CCW."""
-    ids = [int(h) for h in holds if h >= 0]
-    seq: list[int] = []
-    for h in ids:
-        if not seq or seq[-1] != h:
-            seq.append(h)
-    while len(seq) > 1 and seq[0] == seq[-1]:
-        seq.pop()
-    changed = True
-    while changed and len(seq) >= 3:
-        changed = False
-        P = pts[seq]
-        o = orient(np.roll(P, 1, axis=0), P, np.roll(P, -1, axis=0))
-        if np.any(o <= 0):
-            keep = o > 0
-            if not keep.any():
-                break
-            seq = [s for s, k in zip(seq, keep, strict=True) if k]
-            changed = True
-    # Start at the lowest-leftmost vertex, as scipy and shapely users expect.
-    P = pts[seq]
-    first = int(np.lexsort((P[:, 0], P[:, 1]))[0]) if len(P) else 0
-    return np.roll(np.asarray(seq, dtype=np.intp), -first)

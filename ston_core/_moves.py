@@ -22,57 +22,14 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from ._predicates import in_closed_triangle, orient, orient1
+from ._geometry import cull_interior, monotone_chain, polyline_length
+from ._predicates import in_closed_triangle, in_closed_triangle1, orient1
 
 Move = tuple[NDArray[np.float64], NDArray[np.intp]]
 
 _HALVINGS = 40
 _LONG_ARC = 512  # placements between limit checks on a long arc
 _SCALAR = 24  # below this many points a Python loop of scalar predicates beats numpy's overhead
-
-
-def _in_closed_triangle1(
-    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], p: NDArray[np.float64]
-) -> bool:
-    s = orient1(a, b, c)
-    if s == 0:
-        return False
-    return orient1(a, b, p) * s >= 0 and orient1(b, c, p) * s >= 0 and orient1(c, a, p) * s >= 0
-
-
-def _hull_ccw(P: NDArray[np.float64]) -> list[int]:
-    """Strictly convex hull vertices of ``P`` in counter-clockwise order (exact)."""
-    order = np.lexsort((P[:, 1], P[:, 0]))
-    lower: list[int] = []
-    for i in order:
-        while len(lower) >= 2 and orient1(P[lower[-2]], P[lower[-1]], P[i]) <= 0:
-            lower.pop()
-        lower.append(int(i))
-    upper: list[int] = []
-    for i in order[::-1]:
-        while len(upper) >= 2 and orient1(P[upper[-2]], P[upper[-1]], P[i]) <= 0:
-            upper.pop()
-        upper.append(int(i))
-    return lower[:-1] + upper[:-1]
-
-
-def _prefilter(a: NDArray[np.float64], c: NDArray[np.float64], S: NDArray[np.float64]) -> NDArray[np.intp]:
-    """Indices of ``S`` that may be hull vertices (Akl-Toussaint throw-away)."""
-    if len(S) <= 32:
-        return np.arange(len(S))
-    ang = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
-    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    ext = np.unique(np.argmax(S @ dirs.T, axis=0))
-    poly_pts = np.vstack([a[None], c[None], S[ext]])
-    hull = _hull_ccw(poly_pts)
-    if len(hull) < 3:
-        return np.arange(len(S))
-    inside = np.ones(len(S), dtype=bool)
-    for j in range(len(hull)):
-        u = poly_pts[hull[j]]
-        v = poly_pts[hull[(j + 1) % len(hull)]]
-        inside &= orient(u[None], v[None], S) > 0
-    return np.nonzero(~inside)[0]
 
 
 def facing_arc(
@@ -82,9 +39,9 @@ def facing_arc(
 
     ``side`` is ``orient(a, c, b)``.  The arc runs from ``a`` to ``c``.
     """
-    cand = _prefilter(a, c, S)
+    cand = cull_interior(S, extra=np.vstack([a, c]), directions=16, below=33)
     P = np.vstack([a[None], c[None], S[cand]])
-    H = _hull_ccw(P)
+    H = monotone_chain(P)
     if 0 not in H or 1 not in H:
         return []
     ia, ic = H.index(0), H.index(1)
@@ -128,18 +85,27 @@ def _place(
         u = _unit(np.array([-w[1], w[0]]) * side)
         if u is None:
             return None
-    delta = min(standoff, 0.25 * math.dist(v, prev), 0.25 * math.dist(v, nxt))
+    return _step_out(
+        v,
+        u,
+        min(standoff, 0.25 * math.dist(v, prev), 0.25 * math.dist(v, nxt)),
+        lambda q: (
+            orient1(prev, v, q) == side and orient1(v, nxt, q) == side and in_closed_triangle1(a, b, c, q)
+        ),
+    )
+
+
+def _step_out(
+    v: NDArray[np.float64], u: NDArray[np.float64], delta: float, ok: Callable[[NDArray[np.float64]], bool]
+) -> NDArray[np.float64] | None:
+    """The first of ``v + delta u``, ``v + delta u / 2``, ... that is ``ok``: the
+    standoff halved until floating point places the point where it must be."""
     for _ in range(_HALVINGS):
         q = v + delta * u
-        if orient1(prev, v, q) == side and orient1(v, nxt, q) == side and _in_closed_triangle1(a, b, c, q):
+        if ok(q):
             return q
         delta *= 0.5
     return None
-
-
-def _path_len(*pts: NDArray[np.float64]) -> float:
-    """Length of the polyline through ``pts`` (few points: scalar arithmetic beats numpy here)."""
-    return sum(math.dist(pts[i], pts[i + 1]) for i in range(len(pts) - 1))
 
 
 Count = Callable[[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]], NDArray[np.intp]]
@@ -178,16 +144,15 @@ def replace(
         nrm = _unit(np.array([-e[1], e[0]]) * side)
         if nrm is None:
             return None
-        delta = min(standoff, 0.25 * math.dist(m, a), 0.25 * math.dist(m, c))
-        for _ in range(_HALVINGS):
-            q = m + delta * nrm
-            if orient1(a, c, q) == side and _in_closed_triangle1(a, b, c, q):
-                new = q[None]
-                if _path_len(a, q, c) <= _path_len(a, b, c):
-                    return new, np.array([S_ids[mid]], dtype=np.intp)
-                return None
-            delta *= 0.5
-        return None
+        q = _step_out(
+            m,
+            nrm,
+            min(standoff, 0.25 * math.dist(m, a), 0.25 * math.dist(m, c)),
+            lambda q: orient1(a, c, q) == side and in_closed_triangle1(a, b, c, q),
+        )
+        if q is None or math.dist(a, q) + math.dist(q, c) > math.dist(a, b) + math.dist(b, c):
+            return None
+        return q[None], np.array([S_ids[mid]], dtype=np.intp)
     verts = S[arc]
     chain = np.vstack([a[None], verts, c[None]])
     out = np.empty_like(verts)
@@ -199,7 +164,7 @@ def replace(
             return None
         out[j] = q
     old = math.dist(a, b) + math.dist(b, c)
-    if _path_len(a, *out, c) > old:
+    if polyline_length(np.vstack([a, out, c])) > old:
         return None
     keep = _needed(a, out, c, S, count, expired)
     if keep is None:
@@ -263,7 +228,7 @@ def _any_in_triangle(
     """Whether any of ``S`` lies in the closed triangle ``(a, b, c)``, as :func:`in_closed_triangle` says."""
     if len(S) <= _SCALAR:
         if orient1(a, b, c) != 0:
-            return any(_in_closed_triangle1(a, b, c, p) for p in S)
+            return any(in_closed_triangle1(a, b, c, p) for p in S)
         # A flat triangle is the segment spanning its vertices.
         lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
         return any(
@@ -306,7 +271,7 @@ def pull(
         if math.dist(nb, p) <= math.dist(q, p):
             return target
     s = orient1(a, nb, c)
-    inside = _in_closed_triangle1(a, b, c, nb)
+    inside = in_closed_triangle1(a, b, c, nb)
     if inside and s != 0 and orient1(a, nb, p) == s and orient1(nb, c, p) == s and orient1(c, a, p) * s >= 0:
         if math.dist(a, nb) + math.dist(nb, c) <= math.dist(a, b) + math.dist(b, c):
             return nb[None], np.array([-1], dtype=np.intp)
