@@ -170,9 +170,8 @@ def run(
                 opts = {**opts, "deadline_ms": min(own_ms, left_ms)}
             doc = {"route": feature, "obstacles": b.obstacles, "crs": b.crs, "options": opts}
             clock = Clock()
-            result = pipeline.paths(
+            result = pipeline.PATHS[b.mode](
                 doc,
-                b.mode,
                 settings,
                 clock,
                 stop=stop,

@@ -17,10 +17,14 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
+from ston_core.errors import EngineError
+
 from . import cli_batch, cli_layer, launcher
+from .problems import from_core
 from .settings import Settings
 
 EXIT_INPUT = 2
+EXIT_SOFTWARE = 70  # sysexits EX_SOFTWARE: the solver failed, not the input
 
 
 class CliError(Exception):
@@ -103,7 +107,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
             "options": _options(args, names),
         }
         with _progress(args.command, show) as cb:
-            return pipeline.paths(doc, args.command, settings, Clock(), cb, layers=layers)
+            return pipeline.PATHS[args.command](doc, settings, Clock(), cb, layers=layers)
     except Problem as p:
         raise CliError(p.detail) from None
 
@@ -253,6 +257,9 @@ def main(argv: list[str] | None = None) -> int:
     except (CliError, cli_layer.LayerCliError, cli_batch.BatchCliError) as e:
         print(f"ston: error: {e}", file=sys.stderr)
         return EXIT_INPUT
+    except EngineError as e:
+        print(f"ston: error: {from_core(e).detail}", file=sys.stderr)
+        return EXIT_SOFTWARE
     except KeyboardInterrupt:
         print("ston: interrupted", file=sys.stderr)
         return 130

@@ -10,7 +10,9 @@ from fastapi.exceptions import RequestValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import Response
 
-from .problems import PROBLEM, Problem
+from ston_core.errors import EngineError
+
+from .problems import PROBLEM, Problem, from_core
 
 
 def problem_response(p: Problem) -> Response:
@@ -49,6 +51,8 @@ def install(app: FastAPI) -> None:
         logging.getLogger("ston.error").error(
             "unhandled error", exc_info=exc, extra={"fields": {"request_id": rid}}
         )
+        if isinstance(exc, EngineError):  # the solver's own failure: its row of the error table
+            return problem_response(from_core(exc))
         return problem_response(
             Problem(500, "Internal error", f"{type(exc).__name__}: the server failed (request {rid})")
         )

@@ -1,9 +1,10 @@
-"""GeoJSON out: answers in the request's CRS, cut at the antimeridian (RFC 7946 3.1.9)."""
+"""GeoJSON out: answers in the request's CRS, cut at the antimeridian (RFC 7946 3.1.9),
+with the diagnostics that say how they were found."""
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
@@ -11,8 +12,16 @@ import shapely.affinity
 from numpy.typing import NDArray
 from shapely import Polygon
 
+import ston_core
+
+from .parse import HullRequest, PathRequest
+from .plane import Plane
 from .problems import Problem
 from .projection import Working
+from .settings import Settings
+
+if TYPE_CHECKING:
+    from .solve import SolvedHull, SolvedPath
 
 
 def back(
@@ -105,3 +114,80 @@ def polygon_geometry(w: Working, ring: NDArray[np.float64]) -> dict[str, Any]:
     if len(rings) == 1:
         return {"type": "Polygon", "coordinates": rings[0]}
     return {"type": "MultiPolygon", "coordinates": rings}
+
+
+def _run(
+    res: ston_core.TightenResult | ston_core.HullResult, w: Working, warnings: list[str]
+) -> dict[str, Any]:
+    """The diagnostics every solve reports: how the run went, and in which planes."""
+    p = res.processors
+    return {
+        "sweeps": res.sweeps,
+        "converged": res.converged,
+        "stop_reason": res.stop_reason,
+        "processors": {"initial": p.initial, "final": p.final, "inserted": p.inserted, "deleted": p.deleted},
+        "length_history_m": res.length_history.tolist(),
+        "crs": w.crs.to_string(),
+        "working_crs": w.label,
+        "working_crs_reason": w.reason,
+        "warnings": warnings,
+    }
+
+
+def path_feature(req: PathRequest, pl: Plane, solved: SolvedPath, settings: Settings) -> dict[str, Any]:
+    """The answer of tighten and smooth: the path as a Feature, lengths on the ground."""
+    res, w, warnings = solved.result, pl.w, solved.warnings
+    diagnostics = _run(res, w, warnings)
+    diagnostics["obstacle_points"] = solved.obstacle_points
+    diagnostics["sample_spacing_m"] = solved.spacing
+    if req.fetched:
+        diagnostics["layers"] = req.fetched
+    if req.opts.verify:
+        gap = res.optimality_gap
+        diagnostics["optimality_gap"] = gap if gap is not None and math.isfinite(gap) else None
+        diagnostics["homotopy_verified"] = res.homotopy_verified
+    if req.opts.snapshots:
+        snaps = sorted(res.snapshots.items())
+        total = sum(len(p) for _, p in snaps)
+        if total > settings.max_snapshot_vertices:
+            # Processors inserted during the run made them larger than asked:
+            # keep evenly spaced ones and the last.
+            step = math.ceil(total / settings.max_snapshot_vertices)
+            snaps = snaps[::-1][::step][::-1]
+            warnings.append(
+                f"snapshots thinned to every {step}th of those asked, to stay under the size limit"
+            )
+        diagnostics["snapshots"] = [
+            {"sweep": s, "coordinates": back(w, p, pl.route, req.route.arr).tolist()} for s, p in snaps
+        ]
+    return {
+        "type": "Feature",
+        "geometry": line_geometry(w, back(w, res.path, pl.route, req.route.arr)),
+        "properties": {
+            "length_m": res.length,
+            "input_length_m": w.ground_length(pl.route),
+            "diagnostics": diagnostics,
+        },
+    }
+
+
+def hull_feature(req: HullRequest, w: Working, solved: SolvedHull) -> dict[str, Any]:
+    """The answer of hull: the polygon as a Feature, its area and perimeter on the ground."""
+    h = solved.result
+    diagnostics = _run(h, w, solved.warnings)
+    diagnostics["vertices"] = len(solved.ring)
+    diagnostics["input_points"] = req.layer.vertex_count()
+    if req.opts.snapshots:
+        diagnostics["snapshots"] = [
+            {"sweep": sweep, "coordinates": w.inverse(band).tolist()}
+            for sweep, band in sorted(h.snapshots.items())
+        ]
+    return {
+        "type": "Feature",
+        "geometry": polygon_geometry(w, solved.ring),
+        "properties": {
+            "area_m2": solved.area_m2,
+            "perimeter_m": solved.perimeter_m,
+            "diagnostics": diagnostics,
+        },
+    }

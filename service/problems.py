@@ -5,9 +5,16 @@ The handlers that answer them over HTTP are in :mod:`service.handlers`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
-from ston_core.errors import ClearanceError, RouteTouchesObstacleError, StonError
+from ston_core.errors import (
+    ClearanceError,
+    EngineError,
+    RouteTouchesObstacleError,
+    StonError,
+)
 
 PROBLEM = "application/problem+json"
 _BASE = "https://ston.example/problems/"
@@ -65,10 +72,64 @@ def invalid(pointer: str, message: str, title: str = "Invalid request") -> Probl
     )
 
 
-def from_core(e: StonError, pointer: str) -> Problem:
-    """Core errors are input errors: 422, pointing at the part of the body they concern."""
-    if isinstance(e, RouteTouchesObstacleError):
-        return invalid("/route", str(e), "Route touches an obstacle")
-    if isinstance(e, ClearanceError):
-        return invalid("/route", str(e), "Route inside the clearance")
-    return invalid(pointer, str(e))
+@dataclass(frozen=True)
+class Obstacle:
+    """An obstacle as a message names it, in the request's own terms."""
+
+    pointer: str  # JSON pointer to its feature, e.g. ``/obstacles/features/3``
+    name: str  # e.g. ``feature 3 (id 'h3') of layer 'city'``
+    at: str = ""  # the point concerned, in the request's CRS
+
+
+# Core exception -> (status, title, where it points when nothing better is known).
+# The first row whose class matches wins; StonError catches the rest of the input errors.
+ERRORS: tuple[tuple[type[Exception], int, str, str | None], ...] = (
+    (RouteTouchesObstacleError, 422, "Route touches an obstacle", "/route"),
+    (ClearanceError, 422, "Route inside the clearance", "/route"),
+    (StonError, 422, "Invalid request", None),
+    (EngineError, 500, "Solver failure", None),
+)
+
+
+def from_core(
+    e: StonError | EngineError, pointer: str = "", locate: Callable[[int], Obstacle] | None = None
+) -> Problem:
+    """The problem answering a core exception, from :data:`ERRORS`.
+
+    ``pointer`` is the part of the body the call concerned; ``locate(i)``
+    names the obstacle behind the solver's obstacle point ``i``, for the
+    errors that carry one."""
+    status, title, where = next(row[1:] for row in ERRORS if isinstance(e, row[0]))
+    if status >= 500:
+        return Problem(
+            status, title, f"the solver failed on this input ({type(e).__name__}: {e}); please report it"
+        )
+    obstacle = getattr(e, "obstacle_index", None)
+    if locate is None or obstacle is None:
+        return invalid(where or pointer, str(e), title)
+    how = "touches" if isinstance(e, RouteTouchesObstacleError) else "comes within the clearance of"
+    return touches(locate(int(obstacle)), getattr(e, "segment_index", None), how, title)
+
+
+def touches(
+    ob: Obstacle, segment: int | None = None, how: str = "touches", title: str = "Route touches an obstacle"
+) -> Problem:
+    """The route, at ``segment`` when it is known, meets an obstacle: 422 naming both."""
+    message = f"the route {f'segment {segment} ' if segment is not None else ''}{how} {ob.name} at {ob.at}"
+    return Problem(
+        422,
+        title,
+        f"/route: {message}",
+        errors=[{"pointer": "/route", "message": message}, {"pointer": ob.pointer, "message": "touched"}],
+    )
+
+
+def crosses(ob: Obstacle, how: str) -> Problem:
+    """The route as sent crosses or runs inside an obstacle (``how`` says which)."""
+    message = f"the route {how} {ob.name}"
+    return Problem(
+        422,
+        "Route crosses an obstacle",
+        f"{ob.pointer}: {message}",
+        errors=[{"pointer": ob.pointer, "message": message}],
+    )

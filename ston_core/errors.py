@@ -1,7 +1,11 @@
 """Exceptions raised by :mod:`ston_core` for input it cannot honour.
 
-Every class derives from :class:`StonError`, itself a :class:`ValueError`, so
+Input errors derive from :class:`StonError`, itself a :class:`ValueError`, so
 callers may catch either.  Messages name the offending array and index.
+
+A failure of the engine itself on input it should handle (a walk of the exact
+reference that does not terminate) is an :class:`EngineError`, a
+:class:`RuntimeError`: a bug to report, not something the caller can fix.
 """
 
 from __future__ import annotations
@@ -9,9 +13,11 @@ from __future__ import annotations
 __all__ = [
     "ClearanceError",
     "DegenerateInputError",
+    "EngineError",
     "InvalidShapeError",
     "NonFiniteError",
     "ReferenceError_",
+    "ReferenceFailure",
     "RouteTouchesObstacleError",
     "StonError",
     "TooFewPointsError",
@@ -56,4 +62,12 @@ class ClearanceError(StonError):
 
 
 class ReferenceError_(StonError):
-    """The exact reference could not triangulate the obstacles."""
+    """The exact reference was given input it cannot take (an end point on an obstacle)."""
+
+
+class EngineError(RuntimeError):
+    """The engine failed on input it should have handled."""
+
+
+class ReferenceFailure(EngineError):
+    """The exact reference lost its way: its walk did not terminate or left the triangulation."""

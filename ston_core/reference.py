@@ -35,7 +35,7 @@ from scipy.spatial import Delaunay
 from ._geometry import polyline_length
 from ._predicates import orient, orient1
 from ._validate import as_points
-from .errors import ReferenceError_, RouteTouchesObstacleError
+from .errors import ReferenceError_, ReferenceFailure, RouteTouchesObstacleError
 
 __all__ = ["Reference", "WalkStopped", "homotopy_signature", "shortest_homotopic_path"]
 
@@ -112,7 +112,7 @@ class Reference:
         o2 = orient(V[:, 2], V[:, 0], p[None])
         hit = np.nonzero((o0 >= 0) & (o1 >= 0) & (o2 >= 0))[0]
         if len(hit) == 0:
-            raise ReferenceError_(f"point {p.tolist()} is outside the reference box")
+            raise ReferenceFailure(f"point {p.tolist()} is outside the reference box")
         return int(hit[0])
 
     def _contains(self, t: int, p: NDArray[np.float64]) -> bool:
@@ -143,7 +143,7 @@ class Reference:
                 if expired is not None and steps % _CHECK_STEPS == 0 and expired():
                     raise WalkStopped("stopped by the caller's limit")
                 if steps > 4 * len(self.simplices) + 16:
-                    raise ReferenceError_("walk did not terminate")
+                    raise ReferenceFailure("walk did not terminate")
                 tri = self.simplices[t]
                 nxt = -1
                 for e in range(3):
@@ -160,7 +160,7 @@ class Reference:
                         nxt = e
                         break
                 if nxt < 0:
-                    raise ReferenceError_(f"lost the route at segment {s}")
+                    raise ReferenceFailure(f"lost the route at segment {s}")
                 u, v = tri[(nxt + 1) % 3], tri[(nxt + 2) % 3]
                 t_new = int(self.neighbors[t][nxt])
                 self._push(stack, (min(u, v), max(u, v), t_new))
@@ -237,7 +237,7 @@ def _flip_flat(V: NDArray[np.float64], simp: NDArray[np.intp], nbr: NDArray[np.i
             flipped += _flip_one(V, simp, nbr, int(t))
         if not flipped:
             break
-    raise ReferenceError_("the triangulation has a flat triangle in the original coordinates")
+    raise ReferenceFailure("the triangulation has a flat triangle in the original coordinates")
 
 
 def _flip_one(V: NDArray[np.float64], simp: NDArray[np.intp], nbr: NDArray[np.intp], t: int) -> int:

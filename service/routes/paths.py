@@ -24,7 +24,7 @@ async def _solve(request: Request, mode: str) -> Response:
     def work(
         doc: Any, settings: Any, clock: Clock, stop: Callable[[], bool], progress: Any = None
     ) -> dict[str, Any]:
-        return pipeline.paths(doc, mode, settings, clock, progress, stop=stop, layers=layers)
+        return pipeline.PATHS[mode](doc, settings, clock, progress, stop=stop, layers=layers)
 
     if wants_stream(request):
         return await solve_stream(request, work)

@@ -101,6 +101,36 @@ def test_version_and_plot_without_matplotlib_say_what_to_install(monkeypatch, ca
     assert err == "ston: error: ston plot needs matplotlib: pip install 'ston[cli]'\n"
 
 
+def test_a_solver_failure_exits_70_with_one_line(monkeypatch, capsys, tmp_path):
+    from service import cli
+    from ston_core import reference
+    from ston_core.errors import ReferenceFailure
+
+    def lost(*_a, **_k):
+        raise ReferenceFailure("walk did not terminate")
+
+    monkeypatch.setattr(reference.Reference, "shortest", lost)
+    out = tmp_path / "out.geojson"
+    assert (
+        cli.main(
+            [
+                "tighten",
+                "--verify",
+                str(EX / "winding/route.geojson"),
+                str(EX / "winding/obstacles.geojson"),
+                "-o",
+                str(out),
+            ]
+        )
+        == cli.EXIT_SOFTWARE
+    )
+    err = capsys.readouterr().err
+    assert err.startswith(
+        "ston: error: the solver failed on this input (ReferenceFailure: walk did not terminate)"
+    )
+    assert err.count("\n") == 1 and not out.exists()
+
+
 def test_serve_and_python_m_service_share_one_launcher():
     from service import cli, launcher
 

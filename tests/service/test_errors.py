@@ -233,3 +233,24 @@ def test_tiny_densify_spacing_is_refused_before_sampling(client):
     doc = _problem(_post(client, body), 422)
     assert doc["errors"][0]["pointer"] == "/options/densify_m"
     assert "above the limit" in doc["errors"][0]["message"]
+
+
+def test_a_solver_failure_is_a_500_problem_not_a_422(monkeypatch):
+    # The exact reference losing its way is the engine's fault, not the
+    # request's: the error table answers it 500, with a problem document.
+    from fastapi.testclient import TestClient
+
+    from service.main import create_app
+    from ston_core import reference
+    from ston_core.errors import ReferenceFailure
+
+    def lost(*_a, **_k):
+        raise ReferenceFailure("walk did not terminate")
+
+    monkeypatch.setattr(reference.Reference, "shortest", lost)
+    body = _with(options={"verify": True})
+    with TestClient(create_app(), raise_server_exceptions=False) as c:
+        doc = _problem(_post(c, body), 500)
+    assert doc["title"] == "Solver failure"
+    assert doc["type"].endswith("/solver-failure")
+    assert "ReferenceFailure: walk did not terminate" in doc["detail"]

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 
 from service.body import parse_json
 from service.observability import Clock
-from service.pipeline import hull, paths
+from service.pipeline import PATHS, hull
 from service.problems import Problem
 from service.schemas import EXAMPLE_HULL, EXAMPLE_TIGHTEN
 from service.settings import Settings
@@ -89,7 +89,7 @@ def _run(raw: bytes, endpoint: str) -> None:
         if endpoint == "hull":
             out = hull(doc, SETTINGS, Clock())
         else:
-            out = paths(doc, endpoint, SETTINGS, Clock())
+            out = PATHS[endpoint](doc, SETTINGS, Clock())
     except Problem as p:
         assert 400 <= p.status < 500, (p.status, p.detail)
         assert p.detail

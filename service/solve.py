@@ -1,0 +1,252 @@
+"""The solve stage: the request in the working plane, through the core, and checked.
+
+Everything here runs in a worker thread, never on the event loop.  The
+solver's own deadline check inside the sweep loop is what stops the work.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from shapely import LineString
+
+import ston_core
+from ston_core.errors import StonError
+
+from . import clearance, obstacles, request
+from .parse import HullRequest, PathRequest
+from .plane import Plane, quote
+from .problems import CANCELLED, Obstacle, Problem, crosses, from_core, invalid, touches
+from .projection import Working
+from .settings import Settings
+
+# ``progress(sweep, length_m, coordinates)``: ``coordinates()`` gives the
+# string after that sweep in the request's CRS, computed only when called.
+Progress = Callable[[int, float, Callable[[], list[Any]]], None]
+Stop = Callable[[], bool]
+# ston_core.tighten or ston_core.smooth, with the endpoint's own options bound.
+Solver = Callable[..., ston_core.TightenResult]
+_RESAMPLINGS = 4
+
+
+@dataclass(frozen=True)
+class SolvedPath:
+    """The core's result, with what the service did to get it."""
+
+    result: ston_core.TightenResult
+    obstacle_points: int  # point obstacles the last solve saw
+    spacing: float  # their sample spacing in the working plane
+    warnings: list[str]
+
+
+def _frames(
+    progress: Progress | None, w: Working
+) -> Callable[[int, float, NDArray[np.float64]], None] | None:
+    """The core's per-sweep callback, for ``progress``: the string's coordinates on demand."""
+    if progress is None:
+        return None
+    report = progress
+
+    def callback(sweep: int, length: float, pts: NDArray[np.float64]) -> None:
+        report(sweep, length, lambda: w.inverse(pts).tolist())
+
+    return callback
+
+
+def _solver_shapes(
+    req: PathRequest,
+    pl: Plane,
+    shapes: list[tuple[int, Any]],
+    spacing: float,
+    limit: int,
+) -> tuple[list[tuple[int, Any]] | None, NDArray[np.float64], list[str]]:
+    """What the string keeps out of, and the route it starts from: done once,
+    whatever the sample spacing.
+
+    Without a clearance these are the features themselves (None).  With one
+    they are the features grown by it, and the route is first pushed out of
+    them on its own side.
+    """
+    layer, w, clearance_m = req.layer, pl.w, req.clearance_m
+    if clearance_m <= 0:
+        return None, pl.route, []
+    # A part per million more, so that no rounding between planes puts the
+    # path a nanometre inside the clearance on the ground.
+    r = clearance_m * w.stretch * (1 + 1e-6)
+    grown = obstacles.grow(layer, pl.arrays, shapes, r, spacing, limit)
+    grown, warnings = clearance.open_ends(grown, pl.route, r, layer.describe)
+    plain = clearance.originals(layer, pl.arrays, shapes)
+    geoms: dict[int, Any] = {}
+    for fid, g in plain:  # a repaired polygon can come in parts: the gap is to the whole feature
+        geoms[fid] = geoms[fid].union(g) if fid in geoms else g
+
+    def explain(fa: int, fb: int, p: NDArray[np.float64]) -> Problem:
+        width = float(geoms[fa].distance(geoms[fb])) / w.stretch if fa != fb else 0.0
+        return clearance.gap_problem(fa, fb, width, clearance_m, layer.describe, quote(w, p))
+
+    pushed, moved = clearance.push_out(pl.route, grown, plain, r, explain)
+    if moved:
+        warnings.append(
+            f"the route passed closer than clearance_m to obstacles; {moved} of its points were pushed out to it"
+        )
+    return grown, pushed, warnings
+
+
+def _solver_obstacles(
+    req: PathRequest,
+    pl: Plane,
+    features: obstacles.Obstacles,
+    grown: list[tuple[int, Any]] | None,
+    spacing: float,
+    limit: int,
+    tree: Any = None,
+) -> obstacles.Obstacles:
+    """The point obstacles the solver sees at ``spacing``: the features less
+    the points at the route's ends (a door on a wall), or the grown shapes."""
+    if grown is not None:
+        return obstacles.sample(grown, spacing, limit, grown=True, tree=tree)
+    points = [(f, pl.arrays[id(a)]) for f, a in req.layer.points]
+    sampled = obstacles.sample(features.shapes, spacing, limit, points=points, tree=features.tree)
+    return sampled.without_near(pl.route[[0, -1]])
+
+
+def path(
+    req: PathRequest,
+    pl: Plane,
+    settings: Settings,
+    solver: Solver,
+    progress: Progress | None = None,
+    stop: Stop | None = None,
+) -> SolvedPath:
+    """The path among the obstacles, the samples of their outlines refined
+    until the result crosses none of the outlines themselves."""
+    opts, layer = req.opts, req.layer
+    deadline, deadline_ms = request.deadline(opts, settings)
+    every = np.vstack([pl.route, *pl.arrays.values()])
+    extent = float(np.max(every.max(axis=0) - every.min(axis=0))) or 1.0
+    spacing = opts.densify_m or extent / 500.0
+    if req.clearance_m > 0:
+        spacing = min(spacing, req.clearance_m / 2)
+    shapes, warnings = obstacles.features(layer, pl.arrays)
+    plain = obstacles.Obstacles(np.zeros((0, 2)), np.zeros(0, dtype=np.intp), shapes, spacing)
+    bad = obstacles.violation(LineString(pl.route), plain, ends=True) if len(pl.route) > 1 else None
+    if bad is not None:
+        raise crosses(Obstacle(layer.pointer(bad[0]), layer.describe(bad[0])), bad[1])
+    limit = settings.max_obstacle_vertices
+    grown, start_w, more = _solver_shapes(req, pl, shapes, spacing, limit)
+    warnings += more
+    obs = _solver_obstacles(req, pl, plain, grown, spacing, limit)
+
+    def locate(i: int) -> Obstacle:
+        fid = int(obs.fids[i])
+        return Obstacle(layer.pointer(fid), layer.describe(fid), quote(pl.w, obs.points[i]))
+
+    for attempt in range(_RESAMPLINGS):
+        index = ston_core.ObstacleIndex(obs.points)
+        hit = obstacles.touching(start_w, index)
+        if hit is not None:
+            raise touches(locate(hit))
+        try:
+            res = solver(
+                start_w,
+                index,
+                beta=opts.beta,
+                T=opts.T,
+                epsilon=opts.epsilon,
+                max_sweeps=opts.max_sweeps,
+                deadline=deadline,
+                snapshots=opts.snapshots,
+                verify=opts.verify,
+                callback=_frames(progress, pl.w),
+                measure=pl.w.ground_length,
+                stop=stop,
+            )
+        except StonError as e:
+            raise from_core(e, "/obstacles", locate) from None
+        if res.stop_reason == "cancelled":
+            raise CANCELLED
+        hit2 = obstacles.violation(LineString(res.path), obs, ends=False) if len(res.path) > 1 else None
+        if hit2 is None:
+            break
+        if attempt == _RESAMPLINGS - 1:
+            raise invalid(
+                layer.pointer(hit2[0]),
+                f"the result still {hit2[1]} {layer.describe(hit2[0])} at a sample spacing of {spacing:.3g} m; "
+                "send a smaller options.densify_m",
+                "Obstacle sampling too coarse",
+            )
+        spacing /= 4.0
+        warnings.append(
+            f"the result touched {layer.describe(hit2[0])}; resampled obstacles at {spacing:.3g} m"
+        )
+        obs = _solver_obstacles(req, pl, plain, grown, spacing, limit, obs.tree)
+    if res.stop_reason == "deadline":
+        warnings.append(f"stopped at the deadline of {deadline_ms} ms before converging")
+    if opts.verify and res.homotopy_verified is None:
+        warnings.append(
+            f"verify did not finish within the deadline of {deadline_ms} ms: "
+            "homotopy_verified and optimality_gap are unknown"
+        )
+    return SolvedPath(res, len(obs.points), spacing, warnings)
+
+
+@dataclass(frozen=True)
+class SolvedHull:
+    """The core's hull, and the ring the answer gives: the hull, or the band as it stands."""
+
+    result: ston_core.HullResult
+    ring: NDArray[np.float64]  # in the request's CRS
+    area_m2: float
+    perimeter_m: float
+    warnings: list[str]
+
+
+def hull(
+    req: HullRequest,
+    w: Working,
+    pts_w: NDArray[np.float64],
+    settings: Settings,
+    progress: Progress | None = None,
+    stop: Stop | None = None,
+) -> SolvedHull:
+    deadline, _ = request.deadline(req.opts, settings)
+    try:
+        h = ston_core.hull(
+            pts_w,
+            max_sweeps=req.opts.max_sweeps or 1000,
+            deadline=deadline,
+            snapshots=req.opts.snapshots,
+            callback=_frames(progress, w),
+            measure=w.ground_length,
+            stop=stop,
+        )
+    except StonError as e:
+        raise from_core(e, "/points") from None
+    if h.stop_reason == "cancelled":
+        raise CANCELLED
+    warnings: list[str] = []
+    if h.converged or (len(h.vertices) >= 3 and h.stop_reason == "max_sweeps"):
+        ring_w = h.vertices
+        # Hull vertices are input points: answer with the request's own coordinates.
+        ring = req.points[h.indices]
+    else:
+        # Stopped early: the band as it stands encloses every point.
+        ring_w = h.band
+        ring = w.inverse(ring_w)
+        warnings.append(
+            f"stopped ({h.stop_reason}) before converging: the polygon is the band as it stands, "
+            "which encloses every point but is larger than the hull"
+        )
+    area, perimeter = w.ground_area_perimeter(ring_w)
+    if 2 * area < obstacles.TOUCH_M * perimeter:
+        # Collinear in the request's CRS, but not quite in the working plane.
+        raise invalid(
+            "/points",
+            f"all hull points are collinear: the hull is {2 * area / perimeter:.2g} m wide, "
+            f"under {obstacles.TOUCH_M} m; the hull has no area",
+        )
+    return SolvedHull(h, ring, area, perimeter, warnings)
