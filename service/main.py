@@ -7,14 +7,14 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
-from fastapi import APIRouter, FastAPI
+from fastapi import APIRouter, FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 
-from . import schemas
 from .handlers import install
 from .layers import Layers, open_store
 from .observability import RequestContext, configure_logging
-from .routes import batch, docs, health, hull, layers, page, paths
+from .routes import _docs, batch, docs, health, layers, page, solvers
+from .runner import Admission
 from .settings import Settings, get_settings
 
 
@@ -43,6 +43,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Route tightening, smoothing and convex hulls over GeoJSON, by the STON network.",
     )
     app.state.settings = settings
+    app.state.admission = Admission()  # solves in flight in this worker, against settings.max_in_flight
     url = settings.database_url.get_secret_value() if settings.database_url else None
     app.state.layers = Layers(open_store(settings.data_dir, url), settings.layer_cache_bytes)
     install(app)
@@ -64,19 +65,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.mount("/static", page.static_app(), name="static")
     app.mount("/examples", page.examples_app(), name="examples")
     v1 = APIRouter(prefix="/v1")
-    v1.include_router(paths.router)
-    v1.include_router(hull.router)
+    v1.include_router(solvers.router)
     v1.include_router(layers.router)
     v1.include_router(batch.router)
 
     @v1.get("", summary="Limits, defaults and library versions in force", tags=["health"])
-    async def version_info() -> dict[str, Any]:
-        return health.info()
+    async def version_info(request: Request) -> dict[str, Any]:
+        return health.info(request.app)
 
     app.include_router(v1)
     # The unversioned names map clients already call: aliases of the current version.
-    app.include_router(paths.router, deprecated=False)
-    app.include_router(hull.router)
+    app.include_router(solvers.router)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
 
@@ -87,23 +86,7 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
     from fastapi.openapi.utils import get_openapi
 
     doc = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
-    comps = doc.setdefault("components", {}).setdefault("schemas", {})
-    for model in (
-        schemas.TightenRequest,
-        schemas.SmoothRequest,
-        schemas.HullRequest,
-        schemas.Problem,
-        schemas.PathFeature,
-        schemas.HullFeature,
-        schemas.LayerBody,
-        schemas.Layer,
-        schemas.TightenBatch,
-        schemas.SmoothBatch,
-        schemas.BatchAnswer,
-    ):
-        js = model.model_json_schema(ref_template="#/components/schemas/{model}")
-        comps.update(js.pop("$defs", {}))
-        comps[model.__name__] = js
+    doc.setdefault("components", {}).setdefault("schemas", {}).update(_docs.components())
     app.openapi_schema = doc
     return doc
 

@@ -12,6 +12,8 @@ from .problems import Problem, invalid
 from .projection import parse_crs
 from .settings import Settings
 
+DEFAULT_CRS = "EPSG:4326"  # RFC 7946: GeoJSON without a crs is WGS 84 lon/lat
+
 
 def options(model: type[BaseModel], raw: Any) -> Any:
     if raw is None:
@@ -64,7 +66,7 @@ def crs_text(body: dict[str, Any], members: tuple[str, ...]) -> str:
         if legacy is not None:
             named.append((f"/{m}/crs", legacy))
     if not named:
-        return "EPSG:4326"
+        return DEFAULT_CRS
     first_ptr, first = named[0]
     crs = parse_crs(first) if first_ptr == "/crs" else _parse_at(first, first_ptr)
     for ptr, text in named[1:]:

@@ -56,9 +56,6 @@ class Admission:
             self.in_flight -= 1
 
 
-admission = Admission()
-
-
 def dump(doc: Any) -> bytes:
     """An answer's JSON, numpy values included."""
     return orjson.dumps(doc, option=orjson.OPT_SERIALIZE_NUMPY)
@@ -139,6 +136,7 @@ async def read_body(request: Request, limit: int) -> bytes:
 
 async def solve(request: Request, work: Work) -> Response:
     settings: Settings = request.app.state.settings
+    admission: Admission = request.app.state.admission
     clock = Clock()
     box = [await read_body(request, settings.max_body_bytes)]
     admission.enter(settings.max_in_flight)
@@ -251,6 +249,7 @@ async def solve_stream(request: Request, work: StreamWork) -> Response:
     every ``options.stream_every``), thinned to every k-th past MAX_FRAMES,
     then the answer as ``solve`` gives it."""
     settings: Settings = request.app.state.settings
+    admission: Admission = request.app.state.admission
     clock = Clock()
     box = [await read_body(request, settings.max_body_bytes)]
     admission.enter(settings.max_in_flight)

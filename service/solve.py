@@ -214,10 +214,12 @@ def hull(
     stop: Stop | None = None,
 ) -> SolvedHull:
     deadline, _ = request.deadline(req.opts, settings)
+    # Without options.max_sweeps, the core's own default.
+    sweeps = {} if req.opts.max_sweeps is None else {"max_sweeps": req.opts.max_sweeps}
     try:
         h = ston_core.hull(
             pts_w,
-            max_sweeps=req.opts.max_sweeps or 1000,
+            **sweeps,
             deadline=deadline,
             snapshots=req.opts.snapshots,
             callback=_frames(progress, w),

@@ -17,11 +17,11 @@ import anyio
 from fastapi import APIRouter, Request
 from starlette.responses import Response
 
-from .. import batch
+from .. import batch, schemas
 from ..body import parse_json
-from ..runner import GEOJSON, GEOJSON_SEQ, Relay, admission, dump, read_body, wants_stream, watch
+from ..runner import GEOJSON, GEOJSON_SEQ, Relay, dump, read_body, wants_stream, watch
 from ..settings import Settings
-from ._docs import problem, request_body_ref
+from ._docs import problem, ref, request_body
 
 router = APIRouter(tags=["batch"])
 
@@ -31,7 +31,7 @@ def _responses(what: str) -> dict[int | str, dict[str, Any]]:
         200: {
             "description": f"One Feature per route ({what}), in input order, then a summary",
             "content": {
-                GEOJSON: {"schema": {"$ref": "#/components/schemas/BatchAnswer"}},
+                GEOJSON: {"schema": ref(schemas.BatchAnswer)},
                 GEOJSON_SEQ: {"schema": {"type": "string", "description": "RFC 8142 GeoJSON text sequence"}},
             },
         },
@@ -47,6 +47,7 @@ def _responses(what: str) -> dict[int | str, dict[str, Any]]:
 async def _batch(request: Request, mode: str) -> Response:
     settings: Settings = request.app.state.settings
     layers = request.app.state.layers
+    admission = request.app.state.admission
     raw = [await read_body(request, settings.max_body_bytes)]
     admission.enter(settings.max_in_flight)
     held = [True]
@@ -121,7 +122,7 @@ def _endpoint(mode: str, summary: str, description: str) -> None:
         description=description,
         response_class=Response,
         responses=_responses(mode),
-        openapi_extra=request_body_ref(f"{mode.capitalize()}Batch"),
+        openapi_extra=request_body(schemas.SmoothBatch if mode == "smooth" else schemas.TightenBatch),
     )
 
 

@@ -9,12 +9,13 @@ import numpy as np
 import pyproj
 import scipy
 import shapely
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, FastAPI, Request
 
 import ston_core
 
-from ..schemas import Health, Ready
-from ..settings import get_settings
+from ..request import DEFAULT_CRS
+from ..schemas import Health, Ready, SmoothOptions, TightenOptions
+from ..settings import Settings
 
 router = APIRouter(tags=["health"])
 
@@ -35,18 +36,17 @@ async def readyz(request: Request) -> Ready:
     return Ready(status="ready" if state["ok"] else "degraded", ston_core=ston_core.__version__, layers=state)
 
 
-def info() -> dict[str, Any]:
-    s = get_settings()
+def _default(model: type[TightenOptions], name: str) -> Any:
+    return model.model_fields[name].default
+
+
+def info(app: FastAPI) -> dict[str, Any]:
+    """What ``GET /v1`` answers: the app's own limits, the option models' defaults, and its routes."""
+    s: Settings = app.state.settings
+    paths = sorted({p for r in app.routes if (p := str(getattr(r, "path", ""))).startswith("/v1/")})
     return {
         "version": "v1",
-        "endpoints": [
-            "/v1/tighten",
-            "/v1/smooth",
-            "/v1/hull",
-            "/v1/layers",
-            "/v1/tighten/batch",
-            "/v1/smooth/batch",
-        ],
+        "endpoints": [p for p in paths if "{" not in p],
         "limits": {
             "max_body_bytes": s.max_body_bytes,
             "max_obstacle_vertices": s.max_obstacle_vertices,
@@ -55,7 +55,13 @@ def info() -> dict[str, Any]:
             "max_deadline_ms": s.max_deadline_ms,
             "max_in_flight": s.max_in_flight,
         },
-        "defaults": {"crs": "EPSG:4326", "beta": 0.01, "T": 5000, "epsilon": 1e-5, "smooth_epsilon": 1e-3},
+        "defaults": {
+            "crs": DEFAULT_CRS,
+            "beta": _default(TightenOptions, "beta"),
+            "T": _default(TightenOptions, "T"),
+            "epsilon": _default(TightenOptions, "epsilon"),
+            "smooth_epsilon": _default(SmoothOptions, "epsilon"),
+        },
         "versions": {
             "ston_core": ston_core.__version__,
             "numpy": np.__version__,

@@ -15,13 +15,14 @@ import shapely
 from fastapi import APIRouter, Query, Request
 from starlette.responses import Response
 
+from .. import schemas
 from ..body import parse_json
 from ..layers import LayerMeta, Layers, check_name
 from ..layers.imports import from_geojson
 from ..problems import Problem
-from ..runner import GEOJSON, admission, read_body
+from ..runner import GEOJSON, read_body
 from ..settings import Settings
-from ._docs import problem, request_body_ref
+from ._docs import problem, ref, request_body
 
 router = APIRouter(prefix="/layers", tags=["layers"])
 
@@ -78,7 +79,7 @@ _WRITE: dict[int | str, dict[str, Any]] = {
 }
 _META = {
     "description": "The layer's metadata",
-    "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Layer"}}},
+    "content": {"application/json": {"schema": ref(schemas.Layer)}},
 }
 
 
@@ -96,7 +97,7 @@ _META = {
         415: problem("Body not sent as application/json or application/geo+json"),
         422: problem("Invalid features or layer name, with JSON pointers"),
     },
-    openapi_extra=request_body_ref("LayerBody"),
+    openapi_extra=request_body(schemas.LayerBody),
 )
 async def put_layer(request: Request, name: str) -> Response:
     """The features are repaired once, here (``make_valid``, duplicates merged),
@@ -107,7 +108,7 @@ async def put_layer(request: Request, name: str) -> Response:
     settings: Settings = request.app.state.settings
     layers = _layers(request)
     box = [await read_body(request, settings.max_layer_body_bytes)]
-    admission.enter(settings.max_in_flight)
+    request.app.state.admission.enter(settings.max_in_flight)
     try:
 
         def work() -> tuple[LayerMeta, bool]:
@@ -116,7 +117,7 @@ async def put_layer(request: Request, name: str) -> Response:
 
         meta, created = await anyio.to_thread.run_sync(work)
     finally:
-        admission.leave()
+        request.app.state.admission.leave()
     return _json(meta.doc(), 201 if created else 200, meta.version, Location=f"/v1/layers/{name}")
 
 

@@ -138,26 +138,32 @@ def test_degenerate_hull_is_422(client, points, message):
     assert message in doc["detail"]
 
 
-def test_body_over_the_limit_is_413(client, monkeypatch):
-    from service.settings import get_settings
+def _app_with(**settings):
+    """A client of an app with its own settings: no global is patched."""
+    from fastapi.testclient import TestClient
 
-    monkeypatch.setattr(get_settings(), "max_body_bytes", 2048)
-    _problem(_post(client, b"[" + b"0," * 4000 + b"0]"), 413)
+    from service.main import create_app
+    from service.settings import Settings
 
-    def chunks():
-        for _ in range(100):
-            yield b" " * 100
-
-    r = client.post("/v1/tighten", content=chunks(), headers={"content-type": "application/json"})
-    _problem(r, 413)
+    return TestClient(create_app(Settings(**settings)))
 
 
-def test_obstacle_vertex_limit_is_422(client, monkeypatch):
-    from service.settings import get_settings
+def test_body_over_the_limit_is_413():
+    with _app_with(max_body_bytes=2048) as client:
+        _problem(_post(client, b"[" + b"0," * 4000 + b"0]"), 413)
 
-    monkeypatch.setattr(get_settings(), "max_obstacle_vertices", 3)
-    body = _with(obstacles={"type": "MultiPoint", "coordinates": [[13.0, 52.0]] * 5})
-    doc = _problem(_post(client, body), 422)
+        def chunks():
+            for _ in range(100):
+                yield b" " * 100
+
+        r = client.post("/v1/tighten", content=chunks(), headers={"content-type": "application/json"})
+        _problem(r, 413)
+
+
+def test_obstacle_vertex_limit_is_422():
+    with _app_with(max_obstacle_vertices=3) as client:
+        body = _with(obstacles={"type": "MultiPoint", "coordinates": [[13.0, 52.0]] * 5})
+        doc = _problem(_post(client, body), 422)
     assert "limit of 3" in doc["detail"]
 
 
