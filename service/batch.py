@@ -170,15 +170,10 @@ def run(
                 opts = {**opts, "deadline_ms": min(own_ms, left_ms)}
             doc = {"route": feature, "obstacles": b.obstacles, "crs": b.crs, "options": opts}
             clock = Clock()
-            result = pipeline.PATHS[b.mode](
-                doc,
-                settings,
-                clock,
-                stop=stop,
-                layers=layers,
-                shared=b.shared,
-                route_ptr=f"/routes/features/{i}",
+            call = pipeline.Call(
+                settings, clock, stop=stop, layers=layers, shared=b.shared, route_ptr=f"/routes/features/{i}"
             )
+            result = pipeline.PATHS[b.mode](doc, call)
             result["properties"]["diagnostics"]["elapsed_ms"] = clock.elapsed_ms()
             counts["solved"] += 1
             yield _answer(feature, props, result, None)

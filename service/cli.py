@@ -93,7 +93,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
             doc = {"points": _read(args.points, "points file"), "crs": args.crs}
             doc["options"] = _options(args, ("deadline_ms", "max_sweeps"))
             with _progress("hull", show) as cb:
-                return pipeline.hull(doc, settings, Clock(), cb)
+                return pipeline.hull(doc, pipeline.Call(settings, Clock(), cb))
         names: tuple[str, ...] = ("beta", "epsilon", "deadline_ms", "max_sweeps", "densify_m", "verify")
         names += ("clearance_m",) if args.command == "smooth" else ("schedule",)
         name = getattr(args, "layer", None)  # ston plot has no --layer
@@ -107,7 +107,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
             "options": _options(args, names),
         }
         with _progress(args.command, show) as cb:
-            return pipeline.PATHS[args.command](doc, settings, Clock(), cb, layers=layers)
+            return pipeline.PATHS[args.command](doc, pipeline.Call(settings, Clock(), cb, layers=layers))
     except Problem as p:
         raise CliError(p.detail) from None
 

@@ -1,13 +1,15 @@
 """The solver endpoints' work, stage by stage: parse, project, solve, serialise.
 
-Each function takes a parsed JSON body and gives the GeoJSON Feature that
-answers it, or raises a :class:`~service.problems.Problem`.  ``progress``
-follows the solve and ``stop()`` turning true (the client hung up) ends it.
-They run in a worker thread, never on the event loop.
+Each function takes a parsed JSON body and the :class:`Call` it runs with,
+and gives the GeoJSON Feature that answers it, or raises a
+:class:`~service.problems.Problem`.  They run in a worker thread, never on
+the event loop.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
 
@@ -22,63 +24,55 @@ from .settings import Settings
 from .solve import Progress, Stop
 
 
-def tighten(
-    doc: Any,
-    settings: Settings,
-    clock: Clock,
-    progress: Progress | None = None,
-    *,
-    stop: Stop | None = None,
-    layers: Layers | None = None,
-    shared: dict[str, Local] | None = None,
-    route_ptr: str = "/route",
+@dataclass(frozen=True)
+class Call:
+    """What a solve runs with besides its body."""
+
+    settings: Settings
+    clock: Clock = field(default_factory=Clock)
+    progress: Progress | None = None  # follows the solve
+    stop: Stop | None = None  # true once the client hung up
+    layers: Layers | None = None  # resolves references to stored obstacle layers
+    shared: dict[str, Local] | None = None  # a batch's inline obstacles, parsed once
+    route_ptr: str = "/route"  # where the route sits in the body (a batch's routes sit elsewhere)
+
+
+def _path(
+    doc: Any, call: Call, model: type[TightenOptions], solver: Callable[[Any], solve.Solver]
 ) -> dict[str, Any]:
-    """``POST /v1/tighten``: the shortest path homotopic to the route.  ``layers``
-    resolves stored obstacle layers; ``shared`` and ``route_ptr`` serve a batch."""
-    req = parse.path(doc, TightenOptions, settings, layers=layers, shared=shared, route_ptr=route_ptr)
-    clock.lap("parse")
+    """The stages of a path solve; ``solver(options)`` is the core function to run."""
+    req = parse.path(
+        doc, model, call.settings, layers=call.layers, shared=call.shared, route_ptr=call.route_ptr
+    )
+    call.clock.lap("parse")
     pl = plane.place(req.crs_text, req.route, req.layer)
-    clock.lap("project")
-    solver = partial(ston_core.tighten, schedule=req.opts.schedule)
-    solved = solve.path(req, pl, settings, solver, progress, stop)
-    clock.lap("solve")
-    return output.path_feature(req, pl, solved, settings)
+    call.clock.lap("project")
+    solved = solve.path(req, pl, call.settings, solver(req.opts), call.progress, call.stop)
+    call.clock.lap("solve")
+    return output.path_feature(req, pl, solved, call.settings)
 
 
-def smooth(
-    doc: Any,
-    settings: Settings,
-    clock: Clock,
-    progress: Progress | None = None,
-    *,
-    stop: Stop | None = None,
-    layers: Layers | None = None,
-    shared: dict[str, Local] | None = None,
-    route_ptr: str = "/route",
-) -> dict[str, Any]:
-    """``POST /v1/smooth``: a smooth shorter path, kept ``clearance_m`` from
-    every obstacle on the ground.  Arguments as in :func:`tighten`."""
-    req = parse.path(doc, SmoothOptions, settings, layers=layers, shared=shared, route_ptr=route_ptr)
-    clock.lap("parse")
-    pl = plane.place(req.crs_text, req.route, req.layer)
-    clock.lap("project")
-    # The service grows the obstacles by the clearance on the ground itself,
-    # so the core smooths among the grown outlines with no clearance of its own.
-    solved = solve.path(req, pl, settings, ston_core.smooth, progress, stop)
-    clock.lap("solve")
-    return output.path_feature(req, pl, solved, settings)
+def tighten(doc: Any, call: Call) -> dict[str, Any]:
+    """``POST /v1/tighten``: the shortest path homotopic to the route."""
+    return _path(doc, call, TightenOptions, lambda opts: partial(ston_core.tighten, schedule=opts.schedule))
 
 
-def hull(
-    doc: Any, settings: Settings, clock: Clock, progress: Progress | None = None, *, stop: Stop | None = None
-) -> dict[str, Any]:
+def smooth(doc: Any, call: Call) -> dict[str, Any]:
+    """``POST /v1/smooth``: a smooth shorter path, kept ``clearance_m`` from every obstacle on the ground.
+
+    The service grows the obstacles by the clearance on the ground itself, so
+    the core smooths among the grown outlines with no clearance of its own."""
+    return _path(doc, call, SmoothOptions, lambda _opts: ston_core.smooth)
+
+
+def hull(doc: Any, call: Call) -> dict[str, Any]:
     """``POST /v1/hull``: the convex hull of every vertex; ``progress`` follows the band's perimeter."""
-    req = parse.hull(doc, settings)
-    clock.lap("parse")
+    req = parse.hull(doc, call.settings)
+    call.clock.lap("parse")
     w, pts_w, _ = plane.project(req.crs_text, req.layer.sources)
-    clock.lap("project")
-    solved = solve.hull(req, w, pts_w, settings, progress, stop)
-    clock.lap("solve")
+    call.clock.lap("project")
+    solved = solve.hull(req, w, pts_w, call.settings, call.progress, call.stop)
+    call.clock.lap("solve")
     return output.hull_feature(req, w, solved)
 
 

@@ -61,20 +61,23 @@ def _dedupe_consecutive(route: NDArray[np.float64]) -> NDArray[np.float64]:
 def _params(
     route: NDArray[np.float64],
     index: ObstacleIndex,
-    *,
     schedule: Schedule,
-    epsilon: float,
-    standoff: float,
-    max_sweeps: int | None,
     beta: float,
     T: float,
+    epsilon: float,
+    max_sweeps: int | None,
+    standoff: float,
     deadline: float | None,
     stop: Limit | None,
     snapshots: Iterable[int],
     callback: Callback | None,
     measure: Measure | None,
+    /,
 ) -> Params:
-    """The run's parameters, its tolerances scaled to the data (see :func:`tighten`)."""
+    """The run's parameters, its tolerances scaled to the data (see :func:`tighten`).
+
+    Positional, in the order of :func:`tighten`'s options, which both path
+    entry points pass on unchanged."""
     ext, mag = extent_and_magnitude(route, index.points)
     D = index.extent if index.extent > 0 else ext
     if max_sweeps is None:
@@ -248,21 +251,8 @@ def tighten(
     index = _index_of(obstacles)
     check_options(beta, T, epsilon, schedule, max_sweeps)
     _check_route_clear(r, index)
-    params = _params(
-        _dedupe_consecutive(r),
-        index,
-        schedule=schedule,
-        epsilon=epsilon,
-        standoff=standoff,
-        max_sweeps=max_sweeps,
-        beta=beta,
-        T=T,
-        deadline=deadline,
-        stop=stop,
-        snapshots=snapshots,
-        callback=callback,
-        measure=measure,
-    )
+    asked = (beta, T, epsilon, max_sweeps, standoff, deadline, stop, snapshots, callback, measure)
+    params = _params(_dedupe_consecutive(r), index, schedule, *asked)
     return _solve(r, index, params, verify=verify, input_route=r)
 
 
@@ -369,21 +359,8 @@ def smooth(
         owner = None
     _check_route_clear(r, index, owner)
     dense = _densify(_dedupe_consecutive(r), int(processors))
-    params = _params(
-        _dedupe_consecutive(dense),
-        index,
-        schedule="paper",
-        epsilon=epsilon,
-        standoff=standoff,
-        max_sweeps=max_sweeps,
-        beta=beta,
-        T=T,
-        deadline=deadline,
-        stop=stop,
-        snapshots=snapshots,
-        callback=callback,
-        measure=measure,
-    )
+    asked = (beta, T, epsilon, max_sweeps, standoff, deadline, stop, snapshots, callback, measure)
+    params = _params(_dedupe_consecutive(dense), index, "paper", *asked)
     return _solve(dense, index, params, verify=verify, input_route=r)
 
 

@@ -13,10 +13,11 @@ from starlette.responses import Response
 
 from .. import pipeline, schemas
 from ..observability import Clock
+from ..pipeline import Call
 from ..runner import solve, solve_stream, wants_stream
 from ._docs import request_body, responses
 
-Work = Callable[..., dict[str, Any]]  # a pipeline function: (doc, settings, clock, progress, *, stop, ...)
+Work = Callable[[Any, Call], dict[str, Any]]  # a pipeline function
 
 
 @dataclass(frozen=True)
@@ -39,12 +40,12 @@ class SolverEndpoint:
 
     def register(self, router: APIRouter) -> None:
         async def endpoint(request: Request) -> Response:
-            extra = {"layers": request.app.state.layers} if self.layers else {}
+            layers = request.app.state.layers if self.layers else None
 
             def run(
                 doc: Any, settings: Any, clock: Clock, stop: Callable[[], bool], progress: Any = None
             ) -> dict[str, Any]:
-                return self.work(doc, settings, clock, progress, stop=stop, **extra)
+                return self.work(doc, Call(settings, clock, progress, stop, layers))
 
             if self.streams and wants_stream(request):
                 return await solve_stream(request, run)

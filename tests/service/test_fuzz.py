@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 
 from service.body import parse_json
 from service.observability import Clock
-from service.pipeline import PATHS, hull
+from service.pipeline import PATHS, Call, hull
 from service.problems import Problem
 from service.schemas import EXAMPLE_HULL, EXAMPLE_TIGHTEN
 from service.settings import Settings
@@ -87,9 +87,9 @@ def _run(raw: bytes, endpoint: str) -> None:
     try:
         doc = parse_json(raw)
         if endpoint == "hull":
-            out = hull(doc, SETTINGS, Clock())
+            out = hull(doc, Call(SETTINGS, Clock()))
         else:
-            out = PATHS[endpoint](doc, SETTINGS, Clock())
+            out = PATHS[endpoint](doc, Call(SETTINGS, Clock()))
     except Problem as p:
         assert 400 <= p.status < 500, (p.status, p.detail)
         assert p.detail
