@@ -227,6 +227,39 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _plot(args: argparse.Namespace) -> None:
+    """``ston plot``: solve as the matching command would, then draw the answer."""
+    mode = args.mode
+    want = 1 if mode == "hull" else 2
+    if len(args.inputs) != want:
+        raise CliError(f"ston plot {mode} takes {want} file{'s' if want > 1 else ''}, got {len(args.inputs)}")
+    try:  # before the solve: say what to install at once
+        import matplotlib  # noqa: F401
+
+        from .plot import draw
+    except ModuleNotFoundError as e:
+        if e.name is None or not e.name.startswith("matplotlib"):
+            raise
+        raise CliError("ston plot needs matplotlib: pip install 'ston[cli]'") from None
+    for name in ("beta", "epsilon", "densify_m", "verify", "schedule"):
+        setattr(args, name, getattr(args, name, None))
+    args.command = mode
+    # Every sweep up to 200, coloured by sweep: the paper's figures, without a label per line.
+    args.snapshots = args.snapshots or ",".join(str(k) for k in range(1, 200))
+    if mode == "hull":
+        args.points = args.inputs[0]
+        obstacles, route = _read(args.points, "points file"), None
+    else:
+        args.route, args.obstacles = args.inputs
+        obstacles, route = _read(args.obstacles, "obstacles file"), _read(args.route, "route file")
+    feature = _run(args)
+    clearance = getattr(args, "clearance_m", None) if mode == "smooth" else None
+    try:
+        draw(feature, obstacles, args.output, route=route, clearance_m=clearance, title=args.title)
+    except OSError as e:
+        raise CliError(f"cannot write {args.output!r}: {e.strerror or e}") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -240,14 +273,7 @@ def main(argv: list[str] | None = None) -> int:
             cli_batch.run(args)
             return 0
         if args.command == "plot":
-            from .plot import plot
-
-            try:
-                plot(args, _run, _read)
-            except ModuleNotFoundError as e:
-                if e.name is None or not e.name.startswith("matplotlib"):
-                    raise
-                raise CliError("ston plot needs matplotlib: pip install 'ston[cli]'") from None
+            _plot(args)
             return 0
         feature = _run(args)
         _write(feature, args.output)

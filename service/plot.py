@@ -1,10 +1,8 @@
-"""``ston plot``: obstacles, the initial path, chosen sweeps and the final path, as in the paper's figures."""
+"""Obstacles, the initial path, chosen sweeps and the final path of an answer, as in the paper's figures."""
 
 from __future__ import annotations
 
-import argparse
 import math
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -85,38 +83,34 @@ def _clearance_band(ax: Any, lines: list[np.ndarray], clearance_m: float, crs_te
     ax.plot([], [], "s", color="#d62728", alpha=0.25, label=f"clearance {clearance_m:g} m")
 
 
-def plot(
-    args: argparse.Namespace, run: Callable[[argparse.Namespace], dict[str, Any]], read: Callable[..., Any]
+def draw(
+    feature: dict[str, Any],
+    obstacles: Any,
+    output: str,
+    *,
+    route: Any = None,
+    clearance_m: float | None = None,
+    title: str | None = None,
 ) -> None:
+    """Draw an answer of the service as the paper's figures do, to the PNG ``output``.
+
+    ``feature`` is what tighten, smooth or hull answered (a hull when its
+    geometry is a polygon); ``obstacles`` the GeoJSON it ran among (the points,
+    for a hull) and ``route`` the route it started from.  The snapshots in its
+    diagnostics are drawn coloured by sweep, and smooth's ``clearance_m`` as a
+    band on the ground.  Raises OSError when the file cannot be written.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .cli import CliError
-
-    mode = args.mode
-    want = 1 if mode == "hull" else 2
-    if len(args.inputs) != want:
-        raise CliError(f"ston plot {mode} takes {want} file{'s' if want > 1 else ''}, got {len(args.inputs)}")
-    for name in ("beta", "epsilon", "densify_m", "verify", "schedule"):
-        setattr(args, name, getattr(args, name, None))
-    args.command = mode
-    # Every sweep up to 200, coloured by sweep: the paper's figures, without a label per line.
-    args.snapshots = args.snapshots or ",".join(str(k) for k in range(1, 200))
-    if mode == "hull":
-        args.points = args.inputs[0]
-        layer = read(args.points, "points file")
-    else:
-        args.route, args.obstacles = args.inputs
-        layer = read(args.obstacles, "obstacles file")
-    feature = run(args)
     diag = feature["properties"]["diagnostics"]
+    is_hull = feature["geometry"]["type"] in ("Polygon", "MultiPolygon")
 
     fig, ax = plt.subplots(figsize=(7, 5.5), dpi=120)
-    _draw_obstacles(ax, layer)
-    if mode != "hull":
-        route = read(args.route, "route file")
+    _draw_obstacles(ax, obstacles)
+    if route is not None:
         r = np.asarray(_geometries(route)[0]["coordinates"])[:, :2]
         ax.plot(r[:, 0], r[:, 1], "--", color="#1f77b4", lw=1.2, label="initial path", zorder=4)
     snaps = diag.get("snapshots") or []
@@ -128,7 +122,7 @@ def plot(
         cmap = matplotlib.colormaps["viridis"]
         for snap in snaps:
             a = np.asarray(snap["coordinates"])
-            if mode == "hull":
+            if is_hull:
                 a = np.vstack([a, a[:1]])
             ax.plot(a[:, 0], a[:, 1], "-", color=cmap(norm(snap["sweep"])), lw=0.7, alpha=0.8, zorder=4)
         bar = fig.colorbar(
@@ -137,11 +131,10 @@ def plot(
         bar.set_label("sweep", fontsize=8)
         bar.ax.tick_params(labelsize=7)
     final = _lines(feature["geometry"])
-    clearance = getattr(args, "clearance_m", None)
-    if mode == "smooth" and clearance:
-        _clearance_band(ax, final, float(clearance), diag["crs"])
+    if clearance_m:
+        _clearance_band(ax, final, float(clearance_m), diag["crs"])
     for k, line in enumerate(final):
-        label = ("hull" if mode == "hull" else "final path") if k == 0 else None
+        label = ("hull" if is_hull else "final path") if k == 0 else None
         ax.plot(line[:, 0], line[:, 1], "-", color="#d62728", lw=2.0, label=label, zorder=6)
     geographic = "4326" in diag["crs"] or "+proj=aeqd" in diag["working_crs"]
     if geographic:
@@ -152,19 +145,17 @@ def plot(
     else:
         ax.set_aspect("equal")
     props = feature["properties"]
-    if mode == "hull":
+    if is_hull:
         sub = f"area {props['area_m2']:,.0f} m², {diag['vertices']} vertices, {diag['sweeps']} sweeps"
     else:
         sub = f"{props['input_length_m']:,.1f} m → {props['length_m']:,.1f} m in {diag['sweeps']} sweeps"
-    ax.set_title((args.title + "\n" if args.title else "") + sub, fontsize=10)
+    ax.set_title((title + "\n" if title else "") + sub, fontsize=10)
     # Outside the data, under the axes.
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3, fontsize=8, frameon=False)
     ax.ticklabel_format(useOffset=False)
     ax.tick_params(labelsize=7)
     fig.tight_layout()
     try:
-        fig.savefig(args.output)
-    except OSError as e:
-        raise CliError(f"cannot write {args.output!r}: {e.strerror or e}") from None
+        fig.savefig(output)
     finally:
         plt.close(fig)
