@@ -10,7 +10,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from ._predicates import ERRBOUND, orient1
+from ._predicates import ERRBOUND, orient_xy
 
 
 def polyline_length(p: NDArray[np.float64], closed: bool = False) -> float:
@@ -29,18 +29,22 @@ def polyline_length(p: NDArray[np.float64], closed: bool = False) -> float:
 
 def monotone_chain(P: NDArray[np.float64]) -> list[int]:
     """Strictly convex hull vertices of ``P`` in counter-clockwise order (Andrew's monotone chain)."""
-    order = np.lexsort((P[:, 1], P[:, 0]))
-    lower: list[int] = []
-    for i in order:
-        while len(lower) >= 2 and orient1(P[lower[-2]], P[lower[-1]], P[i]) <= 0:
-            lower.pop()
-        lower.append(int(i))
-    upper: list[int] = []
-    for i in order[::-1]:
-        while len(upper) >= 2 and orient1(P[upper[-2]], P[upper[-1]], P[i]) <= 0:
-            upper.pop()
-        upper.append(int(i))
-    return lower[:-1] + upper[:-1]
+    order = np.lexsort((P[:, 1], P[:, 0])).tolist()
+    xy = P.tolist()
+
+    def chain(seq: list[int]) -> list[int]:
+        out: list[int] = []
+        for i in seq:
+            x, y = xy[i]
+            while len(out) >= 2:
+                (ax, ay), (bx, by) = xy[out[-2]], xy[out[-1]]
+                if orient_xy(ax, ay, bx, by, x, y) > 0:
+                    break
+                out.pop()
+            out.append(i)
+        return out
+
+    return chain(order)[:-1] + chain(order[::-1])[:-1]
 
 
 def cull_interior(

@@ -23,13 +23,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._geometry import cull_interior, monotone_chain, polyline_length
-from ._predicates import in_closed_triangle, in_closed_triangle1, orient1
+from ._predicates import in_closed_triangle, in_closed_triangle1, in_triangle_xy, orient1, orient_xy
 
 Move = tuple[NDArray[np.float64], NDArray[np.intp]]
 
 _HALVINGS = 40
 _LONG_ARC = 512  # placements between limit checks on a long arc
 _SCALAR = 24  # below this many points a Python loop of scalar predicates beats numpy's overhead
+_PAIRS = 4096  # up to this many (triangle, obstacle) pairs, testing them all beats an index query
+_CULL = 64  # from this many obstacles the Akl-Toussaint throw-away pays for itself
 
 
 def facing_arc(
@@ -39,8 +41,12 @@ def facing_arc(
 
     ``side`` is ``orient(a, c, b)``.  The arc runs from ``a`` to ``c``.
     """
-    cand = cull_interior(S, extra=np.vstack([a, c]), directions=16, below=33)
-    P = np.vstack([a[None], c[None], S[cand]])
+    if len(S) >= _CULL:
+        cand = cull_interior(S, extra=np.vstack([a, c]), directions=16, below=_CULL)
+        P = np.vstack([a[None], c[None], S[cand]])
+    else:
+        cand = np.arange(len(S))
+        P = np.vstack([a[None], c[None], S])
     H = monotone_chain(P)
     if 0 not in H or 1 not in H:
         return []
@@ -57,11 +63,11 @@ def facing_arc(
     return arc
 
 
-def _unit(v: NDArray[np.float64]) -> NDArray[np.float64] | None:
-    n = math.hypot(float(v[0]), float(v[1]))
+def _unit(x: float, y: float) -> tuple[float, float] | None:
+    n = math.hypot(x, y)
     if n == 0.0 or not math.isfinite(n):
         return None
-    return v / n
+    return x / n, y / n
 
 
 def _place(
@@ -75,35 +81,40 @@ def _place(
     c: NDArray[np.float64],
 ) -> NDArray[np.float64] | None:
     """A point just outside hull vertex ``v``, strictly inside its wedge and in triangle abc."""
-    d1 = _unit(v - prev)
-    d2 = _unit(v - nxt)
+    (vx, vy), (px, py), (nx, ny) = v.tolist(), prev.tolist(), nxt.tolist()
+    d1 = _unit(vx - px, vy - py)
+    d2 = _unit(vx - nx, vy - ny)
     if d1 is None or d2 is None:
         return None
-    u = _unit(d1 + d2)
+    u = _unit(d1[0] + d2[0], d1[1] + d2[1])
     if u is None:
-        w = nxt - prev
-        u = _unit(np.array([-w[1], w[0]]) * side)
+        u = _unit(-(ny - py) * side, (nx - px) * side)
         if u is None:
             return None
-    return _step_out(
-        v,
-        u,
-        min(standoff, 0.25 * math.dist(v, prev), 0.25 * math.dist(v, nxt)),
-        lambda q: (
-            orient1(prev, v, q) == side and orient1(v, nxt, q) == side and in_closed_triangle1(a, b, c, q)
-        ),
-    )
+    (ax, ay), (bx, by), (cx, cy) = a.tolist(), b.tolist(), c.tolist()
+    s = orient_xy(ax, ay, bx, by, cx, cy)
+
+    def ok(qx: float, qy: float) -> bool:
+        return (
+            orient_xy(px, py, vx, vy, qx, qy) == side
+            and orient_xy(vx, vy, nx, ny, qx, qy) == side
+            and in_triangle_xy(ax, ay, bx, by, cx, cy, s, qx, qy)
+        )
+
+    delta = min(standoff, 0.25 * math.hypot(vx - px, vy - py), 0.25 * math.hypot(vx - nx, vy - ny))
+    return _step_out(vx, vy, u, delta, ok)
 
 
 def _step_out(
-    v: NDArray[np.float64], u: NDArray[np.float64], delta: float, ok: Callable[[NDArray[np.float64]], bool]
+    vx: float, vy: float, u: tuple[float, float], delta: float, ok: Callable[[float, float], bool]
 ) -> NDArray[np.float64] | None:
     """The first of ``v + delta u``, ``v + delta u / 2``, ... that is ``ok``: the
     standoff halved until floating point places the point where it must be."""
+    ux, uy = u
     for _ in range(_HALVINGS):
-        q = v + delta * u
-        if ok(q):
-            return q
+        qx, qy = vx + delta * ux, vy + delta * uy
+        if ok(qx, qy):
+            return np.array([qx, qy])
         delta *= 0.5
     return None
 
@@ -133,6 +144,10 @@ def replace(
         # a, b and c collinear: by the invariant no obstacle touches a-b-c, so
         # S is empty and this is never reached; keeping b is the safe answer.
         return None
+    if len(S) == 1 and orient1(a, c, S[0]) == side:
+        # The usual case: one obstacle strictly on b's side of the base is the
+        # whole facing arc, and one placement is the whole move.
+        return _around_one(a, b, c, S[0], int(S_ids[0]), side, standoff)
     arc = facing_arc(a, b, c, S, side)
     if not arc:
         # Every obstacle lies on the base a-c: one processor just off the
@@ -141,14 +156,20 @@ def replace(
         t = (S - a) @ e
         mid = int(np.argsort(t)[len(t) // 2])
         m = S[mid]
-        nrm = _unit(np.array([-e[1], e[0]]) * side)
+        nrm = _unit(-float(e[1]) * side, float(e[0]) * side)
         if nrm is None:
             return None
+        (ax, ay), (bx, by), (cx, cy) = a.tolist(), b.tolist(), c.tolist()
+        s = orient_xy(ax, ay, bx, by, cx, cy)
         q = _step_out(
-            m,
+            float(m[0]),
+            float(m[1]),
             nrm,
             min(standoff, 0.25 * math.dist(m, a), 0.25 * math.dist(m, c)),
-            lambda q: orient1(a, c, q) == side and in_closed_triangle1(a, b, c, q),
+            lambda qx, qy: (
+                orient_xy(ax, ay, cx, cy, qx, qy) == side
+                and in_triangle_xy(ax, ay, bx, by, cx, cy, s, qx, qy)
+            ),
         )
         if q is None or math.dist(a, q) + math.dist(q, c) > math.dist(a, b) + math.dist(b, c):
             return None
@@ -170,6 +191,23 @@ def replace(
     if keep is None:
         return None
     return out[keep], S_ids[np.asarray(arc, dtype=np.intp)[keep]]
+
+
+def _around_one(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    p: NDArray[np.float64],
+    p_id: int,
+    side: int,
+    standoff: float,
+) -> Move | None:
+    """``b`` replaced by one processor just outside ``p``, strictly on b's side
+    of the base a-c, when that does not lengthen a-b-c."""
+    q = _place(p, a, c, side, standoff, a, b, c)
+    if q is None or math.dist(a, q) + math.dist(q, c) > math.dist(a, b) + math.dist(b, c):
+        return None
+    return q[None], np.array([p_id], dtype=np.intp)
 
 
 def _needed(
@@ -196,15 +234,25 @@ def _needed(
     one index query, not one scan of ``S`` per processor.
     """
     n = len(out)
-    if count is not None and len(S) > _SCALAR:
+    if len(S) > _SCALAR and (count is not None or n * len(S) <= _PAIRS):
         prev_all = np.vstack([a[None], out[:-1]])
         next_all = np.vstack([out[1:], c[None]])
-        full = True
-        for lo in range(0, n, _LONG_ARC):  # in chunks, with the limit between them
-            if lo and expired is not None and expired():
-                return None
-            hi = lo + _LONG_ARC
-            full &= bool(np.all(count(prev_all[lo:hi], out[lo:hi], next_all[lo:hi]) > 0))
+        if n * len(S) <= _PAIRS:
+            # A short arc: every triangle against every obstacle of S, in one
+            # vectorised test, costs less than an index query.
+            k = len(S)
+            hit = in_closed_triangle(
+                np.repeat(prev_all, k, 0), np.repeat(out, k, 0), np.repeat(next_all, k, 0), np.tile(S, (n, 1))
+            )
+            full = bool(hit.reshape(n, k).any(axis=1).all())
+        else:
+            assert count is not None
+            full = True
+            for lo in range(0, n, _LONG_ARC):  # in chunks, with the limit between them
+                if lo and expired is not None and expired():
+                    return None
+                hi = lo + _LONG_ARC
+                full &= bool(np.all(count(prev_all[lo:hi], out[lo:hi], next_all[lo:hi]) > 0))
         if full:
             return np.arange(n, dtype=np.intp)
     keep: list[int] = []
@@ -227,8 +275,10 @@ def _any_in_triangle(
 ) -> bool:
     """Whether any of ``S`` lies in the closed triangle ``(a, b, c)``, as :func:`in_closed_triangle` says."""
     if len(S) <= _SCALAR:
-        if orient1(a, b, c) != 0:
-            return any(in_closed_triangle1(a, b, c, p) for p in S)
+        (ax, ay), (bx, by), (cx, cy) = a.tolist(), b.tolist(), c.tolist()
+        s = orient_xy(ax, ay, bx, by, cx, cy)
+        if s != 0:
+            return any(in_triangle_xy(ax, ay, bx, by, cx, cy, s, px, py) for px, py in S.tolist())
         # A flat triangle is the segment spanning its vertices.
         lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
         return any(
@@ -256,15 +306,7 @@ def pull(
     side = orient1(a, c, b)
     if side == 0:
         return None
-    target: Move | None
-    if orient1(a, c, p) == side:
-        # The usual case: p is strictly on b's side of the base, so it alone is
-        # the facing arc and replace() reduces to one placement.
-        q0 = _place(p, a, c, side, standoff, a, b, c)
-        ok = q0 is not None and math.dist(a, q0) + math.dist(q0, c) <= math.dist(a, b) + math.dist(b, c)
-        target = (q0[None], np.array([p_id], dtype=np.intp)) if ok and q0 is not None else None
-    else:
-        target = replace(a, b, c, p[None], np.array([p_id], dtype=np.intp), standoff)
+    target = replace(a, b, c, p[None], np.array([p_id], dtype=np.intp), standoff)
     nb = b + alpha * (p - b)
     if target is not None:
         q = target[0][0]

@@ -67,18 +67,23 @@ def orient(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.int8]:
     return sign
 
 
-def orient1(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]) -> int:
-    """Scalar form of :func:`orient` for three (2,) points."""
+def orient_xy(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> int:
+    """Scalar form of :func:`orient` on Python floats, for the per-processor loops."""
     # Python floats: arithmetic on numpy scalars costs several times more.
-    ax, ay = a.tolist()
-    bx, by = b.tolist()
-    cx, cy = c.tolist()
     left = (bx - ax) * (cy - ay)
     right = (by - ay) * (cx - ax)
     det = left - right
     if abs(det) > ERRBOUND * (abs(left) + abs(right)):
         return 1 if det > 0 else -1
     return _exact_sign(ax, ay, bx, by, cx, cy)
+
+
+def orient1(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]) -> int:
+    """Scalar form of :func:`orient` for three (2,) points."""
+    ax, ay = a.tolist()
+    bx, by = b.tolist()
+    cx, cy = c.tolist()
+    return orient_xy(ax, ay, bx, by, cx, cy)
 
 
 def in_closed_triangle(
@@ -109,7 +114,22 @@ def in_closed_triangle1(
     a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], p: NDArray[np.float64]
 ) -> bool:
     """Scalar form of :func:`in_closed_triangle` for a triangle with area (a flat one holds nothing)."""
-    s = orient1(a, b, c)
+    ax, ay = a.tolist()
+    bx, by = b.tolist()
+    cx, cy = c.tolist()
+    px, py = p.tolist()
+    return in_triangle_xy(ax, ay, bx, by, cx, cy, orient_xy(ax, ay, bx, by, cx, cy), px, py)
+
+
+def in_triangle_xy(
+    ax: float, ay: float, bx: float, by: float, cx: float, cy: float, s: int, px: float, py: float
+) -> bool:
+    """Whether ``p`` lies in the closed triangle ``(a, b, c)`` of orientation ``s``
+    (its :func:`orient_xy`, computed once by a caller that tests many points)."""
     if s == 0:
         return False
-    return orient1(a, b, p) * s >= 0 and orient1(b, c, p) * s >= 0 and orient1(c, a, p) * s >= 0
+    return (
+        orient_xy(ax, ay, bx, by, px, py) * s >= 0
+        and orient_xy(bx, by, cx, cy, px, py) * s >= 0
+        and orient_xy(cx, cy, ax, ay, px, py) * s >= 0
+    )
