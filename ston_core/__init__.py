@@ -15,7 +15,8 @@ from . import errors, reference
 from ._hull import hull
 from ._index import ObstacleIndex
 from ._results import HullResult, ProcessorCounts, TightenResult
-from ._tighten import smooth, tighten
+from ._smooth import smooth
+from ._tighten import tighten
 
 __all__ = [
     "HullResult",

@@ -71,7 +71,7 @@ def test_clearance_error_names_the_obstacle():
 def test_a_route_through_a_disc_sample_names_the_disc_obstacle():
     # A route tangent to the sampled circle of obstacle 1 passes through one of
     # its samples: the error names obstacle 1, not the sample's row.
-    from ston_core._tighten import _disc_samples
+    from ston_core._smooth import _disc_samples
 
     _, radius = _disc_samples(0.1)
     with pytest.raises(RouteTouchesObstacleError, match="clearance disc of obstacle 1") as e:
