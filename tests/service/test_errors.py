@@ -260,3 +260,34 @@ def test_a_solver_failure_is_a_500_problem_not_a_422(monkeypatch):
     assert doc["title"] == "Solver failure"
     assert doc["type"].endswith("/solver-failure")
     assert "ReferenceFailure: walk did not terminate" in doc["detail"]
+
+
+def test_every_row_of_the_error_table():
+    from service.problems import ERRORS, Obstacle, from_core
+    from ston_core.errors import (
+        ClearanceError,
+        DegenerateInputError,
+        EngineError,
+        ReferenceFailure,
+        RouteTouchesObstacleError,
+        StonError,
+    )
+
+    def locate(i):
+        return Obstacle(f"/obstacles/features/{i}", f"feature {i}", "[1, 2] (EPSG:3857)")
+
+    touch = from_core(RouteTouchesObstacleError("obstacle 4 lies on segment 2", 4, 2), "/obstacles", locate)
+    assert (touch.status, touch.title) == (422, "Route touches an obstacle")
+    assert touch.detail == "/route: the route segment 2 touches feature 4 at [1, 2] (EPSG:3857)"
+    assert [e["pointer"] for e in touch.errors] == ["/route", "/obstacles/features/4"]
+    near = from_core(ClearanceError("segment 0 passes 0.1 from obstacle 7", 7), "/obstacles", locate)
+    assert (near.status, near.title) == (422, "Route inside the clearance")
+    assert "comes within the clearance of feature 7" in near.detail
+    # Without a locator the core's own message is kept, at the row's pointer.
+    bare = from_core(ClearanceError("segment 0 passes 0.1 from obstacle 7", 7), "/obstacles")
+    assert bare.detail == "/route: segment 0 passes 0.1 from obstacle 7"
+    flat = from_core(DegenerateInputError("all hull points are collinear"), "/points")
+    assert (flat.status, flat.errors[0]["pointer"]) == (422, "/points")
+    failed = from_core(ReferenceFailure("walk did not terminate"))
+    assert (failed.status, failed.title) == (500, "Solver failure")
+    assert [row[0] for row in ERRORS] == [RouteTouchesObstacleError, ClearanceError, StonError, EngineError]
