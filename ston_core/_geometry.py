@@ -38,7 +38,13 @@ def monotone_chain(P: NDArray[np.float64]) -> list[int]:
             x, y = xy[i]
             while len(out) >= 2:
                 (ax, ay), (bx, by) = xy[out[-2]], xy[out[-1]]
-                if orient_xy(ax, ay, bx, by, x, y) > 0:
+                # orient_xy inlined (this loop is the hot spot of a move): the
+                # plain determinant decides when its error bound allows.
+                left = (bx - ax) * (y - ay)
+                right = (by - ay) * (x - ax)
+                det = left - right
+                bound = ERRBOUND * (abs(left) + abs(right))
+                if det > bound or (det >= -bound and orient_xy(ax, ay, bx, by, x, y) > 0):
                     break
                 out.pop()
             out.append(i)

@@ -43,10 +43,9 @@ def facing_arc(
     """
     if len(S) >= _CULL:
         cand = cull_interior(S, extra=np.vstack([a, c]), directions=16, below=_CULL)
-        P = np.vstack([a[None], c[None], S[cand]])
     else:
         cand = np.arange(len(S))
-        P = np.vstack([a[None], c[None], S])
+    P = np.vstack([a[None], c[None], S[cand]])
     H = monotone_chain(P)
     if 0 not in H or 1 not in H:
         return []
@@ -187,7 +186,7 @@ def replace(
     old = math.dist(a, b) + math.dist(b, c)
     if polyline_length(np.vstack([a, out, c])) > old:
         return None
-    keep = _needed(a, out, c, S, count, expired)
+    keep = _needed(a, out, c, S, count, expired, verts)
     if keep is None:
         return None
     return out[keep], S_ids[np.asarray(arc, dtype=np.intp)[keep]]
@@ -217,6 +216,7 @@ def _needed(
     S: NDArray[np.float64],
     count: Count | None = None,
     expired: Callable[[], bool] | None = None,
+    verts: NDArray[np.float64] | None = None,
 ) -> NDArray[np.intp] | None:
     """Indices of the placed processors the new string needs.
 
@@ -231,12 +231,20 @@ def _needed(
 
     All triangles are first counted at once, as if every processor stayed;
     usually they do, and a long arc (the hull of a circle of points) costs
-    one index query, not one scan of ``S`` per processor.
+    one index query, not one scan of ``S`` per processor.  ``verts[j]``, the
+    obstacle processor ``j`` was placed at, is tried first: a triangle that
+    holds it holds an obstacle, whatever else it holds.
     """
     n = len(out)
+    prev_all = np.vstack([a[None], out[:-1]])
+    next_all = np.vstack([out[1:], c[None]])
+    if (
+        verts is not None
+        and 1 < n <= _LONG_ARC  # a long arc goes in chunks below, with the limit between them
+        and bool(np.all(in_closed_triangle(prev_all, out, next_all, verts)))
+    ):
+        return np.arange(n, dtype=np.intp)
     if len(S) > _SCALAR and (count is not None or n * len(S) <= _PAIRS):
-        prev_all = np.vstack([a[None], out[:-1]])
-        next_all = np.vstack([out[1:], c[None]])
         if n * len(S) <= _PAIRS:
             # A short arc: every triangle against every obstacle of S, in one
             # vectorised test, costs less than an index query.
