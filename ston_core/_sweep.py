@@ -101,7 +101,7 @@ def _pick(todo: NDArray[np.bool_], closed: bool) -> NDArray[np.intp]:
 class Pass(NamedTuple):
     """What one pass over non-adjacent processors did."""
 
-    moved: float  # the largest move
+    moved: float  # the largest move (or at least the caller's ``enough``)
     created: int  # processors that saw an empty triangle
     selected: int  # processors that saw obstacles and moved
     inserted: int
@@ -167,12 +167,16 @@ def _half_sweep(
     standoff: float,
     min_k: int,
     expired: Limit | None = None,
+    enough: float = math.inf,
 ) -> Pass:
     """Update processors ``cand``.
 
     ``expired`` is polled every few processors of the per-processor loop;
     when it says so the pass stops there, applying the moves made so far
-    (each is valid on its own, as the processors are non-adjacent).
+    (each is valid on its own, as the processors are non-adjacent).  Once
+    the pass has moved the string by ``enough``, the displacement of a
+    replacement by several processors (the costly one to measure) is not
+    measured: ``Pass.moved`` is then at least ``enough``, not the largest move.
     """
     P, H = state.points, state.holds
     k = len(P)
@@ -255,7 +259,8 @@ def _half_sweep(
         else:
             inserts[m] = mv
             keep_count[m] = len(new_pts)
-            moved = max(moved, _displacement(a[j], b[j], c[j], new_pts))
+            if moved < enough:  # past it the exact size of this move changes nothing
+                moved = max(moved, _displacement(a[j], b[j], c[j], new_pts))
     created = int(np.count_nonzero(empty))
     inserted = sum(len(v[0]) - 1 for v in inserts.values())
     if deletions or inserts:
@@ -323,7 +328,17 @@ def run(state: SweepState, index: ObstacleIndex, params: Params) -> SweepState:
                 break
             cand = _pick(todo, state.closed)
             mv, cr, se, ins, de, counts, cut = _half_sweep(
-                state, cand, index, fast=fast, alpha=alpha, standoff=standoff, min_k=min_k, expired=expired
+                state,
+                cand,
+                index,
+                fast=fast,
+                alpha=alpha,
+                standoff=standoff,
+                min_k=min_k,
+                expired=expired,
+                # Once this sweep moved the string by the tolerance, how much
+                # more it moved it cannot change eq. 6's verdict.
+                enough=move_tol if moved < move_tol else 0.0,
             )
             cut_short |= cut
             passes += 1
