@@ -69,18 +69,20 @@ def _unit(x: float, y: float) -> tuple[float, float] | None:
     return x / n, y / n
 
 
+Tri = tuple[float, float, float, float, float, float, int]  # (ax, ay, bx, by, cx, cy, orient(a, b, c))
+
+
+def _tri(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]) -> Tri:
+    """Triangle ``(a, b, c)`` as floats with its orientation, computed once for all its placements."""
+    (ax, ay), (bx, by), (cx, cy) = a.tolist(), b.tolist(), c.tolist()
+    return ax, ay, bx, by, cx, cy, orient_xy(ax, ay, bx, by, cx, cy)
+
+
 def _place(
-    v: NDArray[np.float64],
-    prev: NDArray[np.float64],
-    nxt: NDArray[np.float64],
-    side: int,
-    standoff: float,
-    a: NDArray[np.float64],
-    b: NDArray[np.float64],
-    c: NDArray[np.float64],
+    v: list[float], prev: list[float], nxt: list[float], side: int, standoff: float, tri: Tri
 ) -> NDArray[np.float64] | None:
-    """A point just outside hull vertex ``v``, strictly inside its wedge and in triangle abc."""
-    (vx, vy), (px, py), (nx, ny) = v.tolist(), prev.tolist(), nxt.tolist()
+    """A point just outside hull vertex ``v``, strictly inside its wedge and in triangle ``tri``."""
+    (vx, vy), (px, py), (nx, ny) = v, prev, nxt
     d1 = _unit(vx - px, vy - py)
     d2 = _unit(vx - nx, vy - ny)
     if d1 is None or d2 is None:
@@ -90,8 +92,7 @@ def _place(
         u = _unit(-(ny - py) * side, (nx - px) * side)
         if u is None:
             return None
-    (ax, ay), (bx, by), (cx, cy) = a.tolist(), b.tolist(), c.tolist()
-    s = orient_xy(ax, ay, bx, by, cx, cy)
+    ax, ay, bx, by, cx, cy, s = tri
 
     def ok(qx: float, qy: float) -> bool:
         return (
@@ -158,8 +159,7 @@ def replace(
         nrm = _unit(-float(e[1]) * side, float(e[0]) * side)
         if nrm is None:
             return None
-        (ax, ay), (bx, by), (cx, cy) = a.tolist(), b.tolist(), c.tolist()
-        s = orient_xy(ax, ay, bx, by, cx, cy)
+        ax, ay, bx, by, cx, cy, s = _tri(a, b, c)
         q = _step_out(
             float(m[0]),
             float(m[1]),
@@ -174,12 +174,13 @@ def replace(
             return None
         return q[None], np.array([S_ids[mid]], dtype=np.intp)
     verts = S[arc]
-    chain = np.vstack([a[None], verts, c[None]])
+    chain = [a.tolist(), *verts.tolist(), c.tolist()]
+    tri = _tri(a, b, c)
     out = np.empty_like(verts)
     for j in range(len(arc)):
         if expired is not None and j % _LONG_ARC == _LONG_ARC - 1 and expired():
             return None
-        q = _place(chain[j + 1], chain[j], chain[j + 2], side, standoff, a, b, c)
+        q = _place(chain[j + 1], chain[j], chain[j + 2], side, standoff, tri)
         if q is None:
             return None
         out[j] = q
@@ -203,7 +204,7 @@ def _around_one(
 ) -> Move | None:
     """``b`` replaced by one processor just outside ``p``, strictly on b's side
     of the base a-c, when that does not lengthen a-b-c."""
-    q = _place(p, a, c, side, standoff, a, b, c)
+    q = _place(p.tolist(), a.tolist(), c.tolist(), side, standoff, _tri(a, b, c))
     if q is None or math.dist(a, q) + math.dist(q, c) > math.dist(a, b) + math.dist(b, c):
         return None
     return q[None], np.array([p_id], dtype=np.intp)
@@ -238,11 +239,7 @@ def _needed(
     n = len(out)
     prev_all = np.vstack([a[None], out[:-1]])
     next_all = np.vstack([out[1:], c[None]])
-    if (
-        verts is not None
-        and 1 < n <= _LONG_ARC  # a long arc goes in chunks below, with the limit between them
-        and bool(np.all(in_closed_triangle(prev_all, out, next_all, verts)))
-    ):
+    if verts is not None and 1 < n <= _LONG_ARC and _hold_their_own(prev_all, out, next_all, verts):
         return np.arange(n, dtype=np.intp)
     if len(S) > _SCALAR and (count is not None or n * len(S) <= _PAIRS):
         if n * len(S) <= _PAIRS:
@@ -276,6 +273,21 @@ def _needed(
             keep.append(j)
             prev = q
     return np.asarray(keep, dtype=np.intp)
+
+
+def _hold_their_own(
+    A: NDArray[np.float64], B: NDArray[np.float64], C: NDArray[np.float64], V: NDArray[np.float64]
+) -> bool:
+    """Whether every closed triangle ``(A[j], B[j], C[j])`` holds ``V[j]`` (at most
+    ``_LONG_ARC`` of them: a long arc is counted in chunks, with the limit between)."""
+    if len(A) > _SCALAR:
+        return bool(np.all(in_closed_triangle(A, B, C, V)))
+    rows = zip(A.tolist(), B.tolist(), C.tolist(), V.tolist(), strict=True)
+    for (ax, ay), (bx, by), (cx, cy), (vx, vy) in rows:
+        s = orient_xy(ax, ay, bx, by, cx, cy)
+        if not in_triangle_xy(ax, ay, bx, by, cx, cy, s, vx, vy):
+            return False
+    return True
 
 
 def _any_in_triangle(
