@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._geometry import cull_interior, monotone_chain, polyline_length
-from ._predicates import in_closed_triangle, in_closed_triangle1, in_triangle_xy, orient1, orient_xy
+from ._predicates import ERRBOUND, in_closed_triangle, in_closed_triangle1, in_triangle_xy, orient1, orient_xy
 
 Move = tuple[NDArray[np.float64], NDArray[np.intp]]
 
@@ -43,6 +43,8 @@ def facing_arc(
     """
     if len(S) >= _CULL:
         cand = cull_interior(S, extra=np.vstack([a, c]), directions=16, below=_CULL)
+    elif len(S) > 8:
+        cand = _beyond_apex(a, c, S, side)
     else:
         cand = np.arange(len(S))
     P = np.vstack([a[None], c[None], S[cand]])
@@ -67,6 +69,37 @@ def _unit(x: float, y: float) -> tuple[float, float] | None:
     if n == 0.0 or not math.isfinite(n):
         return None
     return x / n, y / n
+
+
+def _beyond_apex(
+    a: NDArray[np.float64], c: NDArray[np.float64], S: NDArray[np.float64], side: int
+) -> NDArray[np.intp]:
+    """Indices of ``S`` not certainly inside the triangle of the base a-c and the
+    obstacle farthest from it: only those can be on the facing arc.
+
+    The farthest one is found in floating point and may not be the farthest,
+    but it is one of ``S``, so whatever its triangle holds strictly is inside
+    the hull.  Strictly inside is decided by the plain determinants with
+    Shewchuk's error bound; a point they cannot decide is kept.  Scalar code:
+    below ``_CULL`` points it beats numpy's overhead.
+    """
+    (ax, ay), (cx, cy) = a.tolist(), c.tolist()
+    xy = S.tolist()
+    ex, ey = cx - ax, cy - ay
+    k = max(range(len(xy)), key=lambda i: side * (ex * (xy[i][1] - ay) - ey * (xy[i][0] - ax)))
+    mx, my = xy[k]
+    keep = []
+    for i, (px, py) in enumerate(xy):
+        inside = True
+        for ux, uy, vx, vy in ((ax, ay, mx, my), (mx, my, cx, cy)):
+            left = (vx - ux) * (py - uy)
+            right = (vy - uy) * (px - ux)
+            if (right - left) * side <= ERRBOUND * (abs(left) + abs(right)):
+                inside = False
+                break
+        if not inside:
+            keep.append(i)
+    return np.asarray(keep, dtype=np.intp)
 
 
 Tri = tuple[float, float, float, float, float, float, int]  # (ax, ay, bx, by, cx, cy, orient(a, b, c))

@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
 
 from ston_core import ObstacleIndex
 from ston_core._moves import pull, replace
@@ -124,3 +126,42 @@ def test_processor_counts_add_up_in_every_mode():
     h = ston_core.hull(rng.random((500, 2)))
     p = h.processors
     assert p.final == p.initial + p.inserted - p.deleted, p
+
+
+def _arc_by_full_hull(a, c, S, side):
+    """The facing arc from the hull of every point: what the culls must not change."""
+    from ston_core._geometry import monotone_chain
+
+    P = np.vstack([a[None], c[None], S])
+    H = monotone_chain(P)
+    ia, n = H.index(0), len(H)
+    step = -1 if side > 0 else 1
+    arc, i = [], ia
+    while True:
+        i = (i + step) % n
+        if H[i] == 1:
+            return P[arc]
+        arc.append(H[i])
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(2, 140), st.sampled_from(["inside", "edges", "grid"]))
+def test_the_facing_arc_is_that_of_the_whole_hull(seed, n, kind):
+    # Sizes on both sides of the two culls (the scalar one from 9 points, the
+    # Akl-Toussaint one from 64), with points on the edges and repeated.
+    from ston_core._moves import facing_arc
+
+    rng = np.random.default_rng(seed)
+    a, b, c = rng.standard_normal((3, 2))
+    side = int(orient(a[None], c[None], b[None])[0])
+    assume(side != 0)
+    w = rng.dirichlet([1, 1, 1], n)
+    if kind == "edges":
+        w[rng.random(n) < 0.5, rng.integers(0, 3)] = 0.0
+        w /= w.sum(axis=1, keepdims=True)
+    S = w @ np.vstack([a, b, c])
+    if kind == "grid":
+        S = np.round(S * 4) / 4
+    S = S[np.all(in_closed_triangle(*(np.repeat(p[None], len(S), 0) for p in (a, b, c)), S)[:, None], axis=1)]
+    assume(len(S) >= 2)
+    got = S[facing_arc(a, b, c, S, side)]
+    assert got.tolist() == _arc_by_full_hull(a, c, S, side).tolist()
