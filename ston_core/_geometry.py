@@ -27,10 +27,16 @@ def polyline_length(p: NDArray[np.float64], closed: bool = False) -> float:
     return total
 
 
-def monotone_chain(P: NDArray[np.float64]) -> list[int]:
-    """Strictly convex hull vertices of ``P`` in counter-clockwise order (Andrew's monotone chain)."""
-    order = np.lexsort((P[:, 1], P[:, 0])).tolist()
-    xy = P.tolist()
+def monotone_chain(P: NDArray[np.float64] | list[list[float]]) -> list[int]:
+    """Strictly convex hull vertices of ``P`` in counter-clockwise order (Andrew's monotone chain).
+
+    ``P`` is an (n, 2) array or, from a caller that has them, its rows as lists."""
+    xy = P.tolist() if isinstance(P, np.ndarray) else P
+    if len(xy) > 64:
+        arr = np.asarray(P)
+        order = np.lexsort((arr[:, 1], arr[:, 0])).tolist()
+    else:  # the same order (by x, then y, stable), without numpy's overhead
+        order = sorted(range(len(xy)), key=xy.__getitem__)
 
     def chain(seq: list[int]) -> list[int]:
         out: list[int] = []

@@ -47,8 +47,7 @@ def facing_arc(
         cand = _beyond_apex(a, c, S, side)
     else:
         cand = np.arange(len(S))
-    P = np.vstack([a[None], c[None], S[cand]])
-    H = monotone_chain(P)
+    H = monotone_chain([a.tolist(), c.tolist(), *S[cand].tolist()])
     if 0 not in H or 1 not in H:
         return []
     ia, ic = H.index(0), H.index(1)

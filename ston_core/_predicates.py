@@ -128,6 +128,11 @@ def in_triangle_xy(
     (its :func:`orient_xy`, computed once by a caller that tests many points)."""
     if s == 0:
         return False
+    if (px == bx and py == by) or (px == ax and py == ay) or (px == cx and py == cy):
+        # A vertex: on two edges, where the determinants are exactly zero and
+        # the error bound would send both to the exact test.  (A processor
+        # placed again where it stands lands here.)
+        return True
     return (
         orient_xy(ax, ay, bx, by, px, py) * s >= 0
         and orient_xy(bx, by, cx, cy, px, py) * s >= 0
