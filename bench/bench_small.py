@@ -3,7 +3,8 @@
 Rows: a 200-vertex route among 1e3 obstacles; routes winding 1 to 10 times
 around a cluster of 300; and 1e4 to 1e6 obstacles, to see that nothing was
 lost where the core already wins.  Each pair is timed side by side, the two
-interleaved, and the median of the repeats is kept.
+interleaved, and the best of the repeats is kept (noise only
+ever adds time, so the minimum is the steadiest estimate, as timeit advises).
 
 Run ``python bench/bench_small.py [--quick] [--profile ROW]``.  Prints a
 Markdown table and writes ``bench/results/small.json``; ``--profile`` prints
@@ -15,7 +16,6 @@ from __future__ import annotations
 import argparse
 import cProfile
 import pstats
-import statistics
 import time
 
 import numpy as np
@@ -39,10 +39,10 @@ def winding(turns: int, n: int = 300, vertices_per_turn: int = 40, seed: int = 1
 
 
 def cases(quick: bool):
-    rows = [("wiggly 200 / uniform 1e3", wiggly_route(), obstacles("uniform", 1000), 7)]
+    rows = [("wiggly 200 / uniform 1e3", wiggly_route(), obstacles("uniform", 1000), 15)]
     for turns in (1, 2, 5, 10):
         route, obs = winding(turns)
-        rows.append((f"winding x{turns} / 300", route, obs, 7))
+        rows.append((f"winding x{turns} / 300", route, obs, 15))
     if not quick:
         for n, reps in ((10_000, 3), (100_000, 1), (1_000_000, 1)):
             rows.append((f"wiggly 200 / uniform {n:.0e}", wiggly_route(), obstacles("uniform", n), reps))
@@ -80,7 +80,7 @@ def main() -> None:
             t_ston.append(t)
             (_, exact), t = _time(shortest_homotopic_path, route, obs)
             t_exact.append(t)
-        ston_s, exact_s = statistics.median(t_ston), statistics.median(t_exact)
+        ston_s, exact_s = min(t_ston), min(t_exact)
         rows.append(
             {
                 "case": name,

@@ -85,19 +85,18 @@ def _beyond_apex(
     (ax, ay), (cx, cy) = a.tolist(), c.tolist()
     xy = S.tolist()
     ex, ey = cx - ax, cy - ay
-    k = max(range(len(xy)), key=lambda i: side * (ex * (xy[i][1] - ay) - ey * (xy[i][0] - ax)))
-    mx, my = xy[k]
+    far = [side * (ex * (y - ay) - ey * (x - ax)) for x, y in xy]
+    mx, my = xy[far.index(max(far))]
+    e1x, e1y, e2x, e2y = mx - ax, my - ay, cx - mx, cy - my
     keep = []
     for i, (px, py) in enumerate(xy):
-        inside = True
-        for ux, uy, vx, vy in ((ax, ay, mx, my), (mx, my, cx, cy)):
-            left = (vx - ux) * (py - uy)
-            right = (vy - uy) * (px - ux)
-            if (right - left) * side <= ERRBOUND * (abs(left) + abs(right)):
-                inside = False
-                break
-        if not inside:
-            keep.append(i)
+        # Strictly right of a->m and of m->c (for side +1): inside the triangle.
+        left, right = e1x * (py - ay), e1y * (px - ax)
+        if (right - left) * side > ERRBOUND * (abs(left) + abs(right)):
+            left, right = e2x * (py - my), e2y * (px - mx)
+            if (right - left) * side > ERRBOUND * (abs(left) + abs(right)):
+                continue
+        keep.append(i)
     return np.asarray(keep, dtype=np.intp)
 
 
