@@ -52,7 +52,9 @@ def install(app: FastAPI) -> None:
             "unhandled error", exc_info=exc, extra={"fields": {"request_id": rid}}
         )
         if isinstance(exc, EngineError):  # the solver's own failure: its row of the error table
-            return problem_response(from_core(exc))
+            failed = from_core(exc)
+            failed.detail += f" (request {rid})"
+            return problem_response(failed)
         return problem_response(
             Problem(500, "Internal error", f"{type(exc).__name__}: the server failed (request {rid})")
         )

@@ -260,6 +260,7 @@ def test_a_solver_failure_is_a_500_problem_not_a_422(monkeypatch):
     assert doc["title"] == "Solver failure"
     assert doc["type"].endswith("/solver-failure")
     assert "ReferenceFailure: walk did not terminate" in doc["detail"]
+    assert "(request " in doc["detail"]  # what a bug report should quote
 
 
 def test_every_row_of_the_error_table():
