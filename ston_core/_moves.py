@@ -103,6 +103,14 @@ def _beyond_apex(
 Tri = tuple[float, float, float, float, float, float, int]  # (ax, ay, bx, by, cx, cy, orient(a, b, c))
 
 
+def _no_longer(ax: float, ay: float, qx: float, qy: float, cx: float, cy: float, tri: Tri) -> bool:
+    """Whether a-q-c is no longer than a-b-c, ``tri`` being (a, b, c)."""
+    bx, by = tri[2], tri[3]
+    return math.hypot(ax - qx, ay - qy) + math.hypot(qx - cx, qy - cy) <= math.hypot(
+        ax - bx, ay - by
+    ) + math.hypot(bx - cx, by - cy)
+
+
 def _tri(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]) -> Tri:
     """Triangle ``(a, b, c)`` as floats with its orientation, computed once for all its placements."""
     (ax, ay), (bx, by), (cx, cy) = a.tolist(), b.tolist(), c.tolist()
@@ -111,7 +119,7 @@ def _tri(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64])
 
 def _place(
     v: list[float], prev: list[float], nxt: list[float], side: int, standoff: float, tri: Tri
-) -> NDArray[np.float64] | None:
+) -> tuple[float, float] | None:
     """A point just outside hull vertex ``v``, strictly inside its wedge and in triangle ``tri``."""
     (vx, vy), (px, py), (nx, ny) = v, prev, nxt
     d1 = _unit(vx - px, vy - py)
@@ -138,14 +146,14 @@ def _place(
 
 def _step_out(
     vx: float, vy: float, u: tuple[float, float], delta: float, ok: Callable[[float, float], bool]
-) -> NDArray[np.float64] | None:
+) -> tuple[float, float] | None:
     """The first of ``v + delta u``, ``v + delta u / 2``, ... that is ``ok``: the
     standoff halved until floating point places the point where it must be."""
     ux, uy = u
     for _ in range(_HALVINGS):
         qx, qy = vx + delta * ux, vy + delta * uy
         if ok(qx, qy):
-            return np.array([qx, qy])
+            return qx, qy
         delta *= 0.5
     return None
 
@@ -190,7 +198,8 @@ def replace(
         nrm = _unit(-float(e[1]) * side, float(e[0]) * side)
         if nrm is None:
             return None
-        ax, ay, bx, by, cx, cy, s = _tri(a, b, c)
+        tri = _tri(a, b, c)
+        ax, ay, bx, by, cx, cy, s = tri
         q = _step_out(
             float(m[0]),
             float(m[1]),
@@ -201,9 +210,9 @@ def replace(
                 and in_triangle_xy(ax, ay, bx, by, cx, cy, s, qx, qy)
             ),
         )
-        if q is None or math.dist(a, q) + math.dist(q, c) > math.dist(a, b) + math.dist(b, c):
+        if q is None or not _no_longer(ax, ay, *q, cx, cy, tri):
             return None
-        return q[None], np.array([S_ids[mid]], dtype=np.intp)
+        return np.array([q]), np.array([S_ids[mid]], dtype=np.intp)
     verts = S[arc]
     chain = [a.tolist(), *verts.tolist(), c.tolist()]
     tri = _tri(a, b, c)
@@ -215,7 +224,8 @@ def replace(
         if q is None:
             return None
         out[j] = q
-    old = math.dist(a, b) + math.dist(b, c)
+    ax, ay, bx, by, cx, cy, _ = tri
+    old = math.hypot(ax - bx, ay - by) + math.hypot(bx - cx, by - cy)
     if polyline_length(np.vstack([a, out, c])) > old:
         return None
     keep = _needed(a, out, c, S, count, expired, verts)
@@ -235,10 +245,11 @@ def _around_one(
 ) -> Move | None:
     """``b`` replaced by one processor just outside ``p``, strictly on b's side
     of the base a-c, when that does not lengthen a-b-c."""
-    q = _place(p.tolist(), a.tolist(), c.tolist(), side, standoff, _tri(a, b, c))
-    if q is None or math.dist(a, q) + math.dist(q, c) > math.dist(a, b) + math.dist(b, c):
+    tri = _tri(a, b, c)
+    q = _place(p.tolist(), [tri[0], tri[1]], [tri[4], tri[5]], side, standoff, tri)
+    if q is None or not _no_longer(tri[0], tri[1], *q, tri[4], tri[5], tri):
         return None
-    return q[None], np.array([p_id], dtype=np.intp)
+    return np.array([q]), np.array([p_id], dtype=np.intp)
 
 
 def _needed(
