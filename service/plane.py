@@ -19,8 +19,9 @@ from .projection import Working, check_finite, choose, parse_crs, to_wgs84
 class Plane:
     """The route and the obstacle layer in the working plane ``w``.
 
-    ``arrays`` maps ``id()`` of each source array of the layer to its rows in
-    the plane, which is how the obstacle modules look them up."""
+    ``arrays`` maps ``id()`` of every source array, the route's and each of
+    the layer's, to its rows in the plane, which is how the obstacle modules
+    look them up."""
 
     w: Working
     route: NDArray[np.float64]

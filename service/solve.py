@@ -126,7 +126,7 @@ def path(
     until the result crosses none of the outlines themselves."""
     opts, layer = req.opts, req.layer
     deadline, deadline_ms = request.deadline(opts, settings)
-    every = np.vstack([pl.route, *pl.arrays.values()])
+    every = np.vstack(list(pl.arrays.values()))  # the route's rows among them
     extent = float(np.max(every.max(axis=0) - every.min(axis=0))) or 1.0
     spacing = opts.densify_m or extent / 500.0
     if req.clearance_m > 0:

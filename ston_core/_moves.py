@@ -279,11 +279,14 @@ def _needed(
     holds it holds an obstacle, whatever else it holds.
     """
     n = len(out)
-    prev_all = np.vstack([a[None], out[:-1]])
-    next_all = np.vstack([out[1:], c[None]])
-    if verts is not None and 1 < n <= _LONG_ARC and _hold_their_own(prev_all, out, next_all, verts):
+    own = verts is not None and 1 < n <= _LONG_ARC
+    wide = len(S) > _SCALAR and (count is not None or n * len(S) <= _PAIRS)
+    if own or wide:  # the new string's triangles, all at once
+        prev_all = np.vstack([a[None], out[:-1]])
+        next_all = np.vstack([out[1:], c[None]])
+    if own and verts is not None and _hold_their_own(prev_all, out, next_all, verts):
         return np.arange(n, dtype=np.intp)
-    if len(S) > _SCALAR and (count is not None or n * len(S) <= _PAIRS):
+    if wide:
         if n * len(S) <= _PAIRS:
             # A short arc: every triangle against every obstacle of S, in one
             # vectorised test, costs less than an index query.
