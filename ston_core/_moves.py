@@ -103,12 +103,17 @@ def _beyond_apex(
 Tri = tuple[float, float, float, float, float, float, int]  # (ax, ay, bx, by, cx, cy, orient(a, b, c))
 
 
-def _no_longer(ax: float, ay: float, qx: float, qy: float, cx: float, cy: float, tri: Tri) -> bool:
+def _bend_length(tri: Tri) -> float:
+    """Length of the string a-b-c of ``tri``, the one a move must not exceed."""
+    ax, ay, bx, by, cx, cy, _ = tri
+    return math.hypot(ax - bx, ay - by) + math.hypot(bx - cx, by - cy)
+
+
+def _no_longer(q: tuple[float, float], tri: Tri) -> bool:
     """Whether a-q-c is no longer than a-b-c, ``tri`` being (a, b, c)."""
-    bx, by = tri[2], tri[3]
-    return math.hypot(ax - qx, ay - qy) + math.hypot(qx - cx, qy - cy) <= math.hypot(
-        ax - bx, ay - by
-    ) + math.hypot(bx - cx, by - cy)
+    ax, ay, _, _, cx, cy, _ = tri
+    qx, qy = q
+    return math.hypot(ax - qx, ay - qy) + math.hypot(qx - cx, qy - cy) <= _bend_length(tri)
 
 
 def _tri(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]) -> Tri:
@@ -178,7 +183,9 @@ def replace(
     ``expired()`` is polled while a long arc is placed: when it turns true
     the move is given up and ``b`` stays, which is always safe.
     """
-    side = orient1(a, c, b)
+    tri = _tri(a, b, c)
+    ax, ay, bx, by, cx, cy, s = tri
+    side = orient_xy(ax, ay, cx, cy, bx, by)
     if side == 0:
         # a, b and c collinear: by the invariant no obstacle touches a-b-c, so
         # S is empty and this is never reached; keeping b is the safe answer.
@@ -186,7 +193,7 @@ def replace(
     if len(S) == 1 and orient1(a, c, S[0]) == side:
         # The usual case: one obstacle strictly on b's side of the base is the
         # whole facing arc, and one placement is the whole move.
-        return _around_one(a, b, c, S[0], int(S_ids[0]), side, standoff)
+        return _around_one(S[0], int(S_ids[0]), side, standoff, tri)
     arc = facing_arc(a, b, c, S, side)
     if not arc:
         # Every obstacle lies on the base a-c: one processor just off the
@@ -198,8 +205,6 @@ def replace(
         nrm = _unit(-float(e[1]) * side, float(e[0]) * side)
         if nrm is None:
             return None
-        tri = _tri(a, b, c)
-        ax, ay, bx, by, cx, cy, s = tri
         q = _step_out(
             float(m[0]),
             float(m[1]),
@@ -210,12 +215,11 @@ def replace(
                 and in_triangle_xy(ax, ay, bx, by, cx, cy, s, qx, qy)
             ),
         )
-        if q is None or not _no_longer(ax, ay, *q, cx, cy, tri):
+        if q is None or not _no_longer(q, tri):
             return None
         return np.array([q]), np.array([S_ids[mid]], dtype=np.intp)
     verts = S[arc]
-    chain = [a.tolist(), *verts.tolist(), c.tolist()]
-    tri = _tri(a, b, c)
+    chain = [[ax, ay], *verts.tolist(), [cx, cy]]
     out = np.empty_like(verts)
     for j in range(len(arc)):
         if expired is not None and j % _LONG_ARC == _LONG_ARC - 1 and expired():
@@ -224,9 +228,7 @@ def replace(
         if q is None:
             return None
         out[j] = q
-    ax, ay, bx, by, cx, cy, _ = tri
-    old = math.hypot(ax - bx, ay - by) + math.hypot(bx - cx, by - cy)
-    if polyline_length(np.vstack([a, out, c])) > old:
+    if polyline_length(np.vstack([a, out, c])) > _bend_length(tri):
         return None
     keep = _needed(a, out, c, S, count, expired, verts)
     if keep is None:
@@ -234,20 +236,11 @@ def replace(
     return out[keep], S_ids[np.asarray(arc, dtype=np.intp)[keep]]
 
 
-def _around_one(
-    a: NDArray[np.float64],
-    b: NDArray[np.float64],
-    c: NDArray[np.float64],
-    p: NDArray[np.float64],
-    p_id: int,
-    side: int,
-    standoff: float,
-) -> Move | None:
-    """``b`` replaced by one processor just outside ``p``, strictly on b's side
-    of the base a-c, when that does not lengthen a-b-c."""
-    tri = _tri(a, b, c)
+def _around_one(p: NDArray[np.float64], p_id: int, side: int, standoff: float, tri: Tri) -> Move | None:
+    """``b`` of ``tri`` replaced by one processor just outside ``p``, strictly on
+    b's side of the base a-c, when that does not lengthen a-b-c."""
     q = _place(p.tolist(), [tri[0], tri[1]], [tri[4], tri[5]], side, standoff, tri)
-    if q is None or not _no_longer(tri[0], tri[1], *q, tri[4], tri[5], tri):
+    if q is None or not _no_longer(q, tri):
         return None
     return np.array([q]), np.array([p_id], dtype=np.intp)
 
