@@ -22,8 +22,9 @@ __all__ = ["ObstacleIndex"]
 _MAX_SIDE = 2048
 
 
-# Queries with at most this many (triangle, obstacle) pairs skip the grid.
-_BRUTE_PAIRS = 4096
+# Queries with at most this many (triangle, obstacle) pairs skip the grid: its
+# set-up costs about as much as testing 3e4 pairs against their bounding boxes.
+_BRUTE_PAIRS = 16384
 
 
 class ObstacleIndex:
@@ -198,7 +199,8 @@ class ObstacleIndex:
         P = self.points
         lo = np.minimum(np.minimum(a, b), c)
         hi = np.maximum(np.maximum(a, b), c)
-        box = np.all((P[None, :, :] >= lo[:, None, :]) & (P[None, :, :] <= hi[:, None, :]), axis=2)
+        px, py = P[:, 0], P[:, 1]
+        box = (px >= lo[:, :1]) & (px <= hi[:, :1]) & (py >= lo[:, 1:]) & (py <= hi[:, 1:])
         tri, obs = np.nonzero(box)
         if len(tri) == 0:
             return tri.astype(np.intp), obs.astype(np.intp)

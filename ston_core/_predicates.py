@@ -38,32 +38,28 @@ def orient(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.int8]:
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     c = np.asarray(c, dtype=float)
-    a, b, c = np.broadcast_arrays(a, b, c)
+    if not a.shape == b.shape == c.shape:
+        a, b, c = np.broadcast_arrays(a, b, c)
     ax, ay = a[..., 0], a[..., 1]
     bx, by = b[..., 0], b[..., 1]
     cx, cy = c[..., 0], c[..., 1]
     left = (bx - ax) * (cy - ay)
     right = (by - ay) * (cx - ax)
     det = left - right
-    bound = ERRBOUND * (np.abs(left) + np.abs(right))
     sign = np.sign(det).astype(np.int8)
-    # A product with an exactly zero factor is exactly zero; when both are,
-    # the sign is exactly 0, as it is when two of the points coincide; neither
-    # needs the exact pass (degenerate triangles and axis-aligned edges would
-    # otherwise all fall below the bound).
-    zero = ((bx == ax) | (cy == ay)) & ((by == ay) | (cx == ax)) | ((bx == cx) & (by == cy))
-    unsure = ~(np.abs(det) > bound) & ~zero
-    if np.any(unsure):
-        idx = np.nonzero(unsure)
-        for pos in zip(*idx, strict=True):
-            sign[pos] = _exact_sign(
-                float(ax[pos]),
-                float(ay[pos]),
-                float(bx[pos]),
-                float(by[pos]),
-                float(cx[pos]),
-                float(cy[pos]),
-            )
+    unsure = ~(np.abs(det) > ERRBOUND * (np.abs(left) + np.abs(right)))
+    if not unsure.any():
+        return sign
+    for pos in zip(*np.nonzero(unsure), strict=True):
+        pax, pay, pbx, pby, pcx, pcy = (float(v[pos]) for v in (ax, ay, bx, by, cx, cy))
+        # A product with an exactly zero factor is exactly zero; when both
+        # are, the sign is exactly 0, as it is when two of the points
+        # coincide; neither needs the exact pass (degenerate triangles and
+        # axis-aligned edges would otherwise all fall below the bound).
+        if ((pbx == pax or pcy == pay) and (pby == pay or pcx == pax)) or (pbx == pcx and pby == pcy):
+            sign[pos] = 0
+        else:
+            sign[pos] = _exact_sign(pax, pay, pbx, pby, pcx, pcy)
     return sign
 
 
@@ -87,20 +83,27 @@ def orient1(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float6
 
 
 def in_closed_triangle(
-    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], p: NDArray[np.float64]
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    p: NDArray[np.float64],
+    s: NDArray[np.int8] | None = None,
 ) -> NDArray[np.bool_]:
     """Whether each ``p`` lies in the closed triangle ``(a, b, c)`` (row-wise).
 
     A degenerate (collinear) triangle is the segment spanning its three
-    vertices, and a point on it counts as inside.
+    vertices, and a point on it counts as inside.  ``s``, each triangle's
+    :func:`orient`, may come from a caller that tests one triangle many times.
     """
-    s = orient(a, b, c).astype(np.int16)
-    o1 = orient(a, b, p).astype(np.int16)
-    o2 = orient(b, c, p).astype(np.int16)
-    o3 = orient(c, a, p).astype(np.int16)
+    if s is None:
+        s = orient(a, b, c)
+    o1 = orient(a, b, p)
+    o2 = orient(b, c, p)
+    o3 = orient(c, a, p)
+    # Signs are -1, 0 or 1: a product of two is too, and int8 holds it.
     inside = (o1 * s >= 0) & (o2 * s >= 0) & (o3 * s >= 0) & (s != 0)
     degenerate = s == 0
-    if np.any(degenerate):
+    if degenerate.any():
         d = np.nonzero(degenerate)[0]
         on_line = (o1[d] == 0) & (o2[d] == 0) & (o3[d] == 0)
         lo = np.minimum(np.minimum(a[d], b[d]), c[d])
