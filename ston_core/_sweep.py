@@ -111,6 +111,7 @@ class Pass(NamedTuple):
 
 
 _CHECK_EVERY = 16  # processors between limit checks inside a pass
+_BATCH = 16  # from this many processors seeing obstacles, placing the simple ones at once beats a loop
 
 
 def limit(deadline: float | None, stop: Limit | None) -> Limit | None:
@@ -236,8 +237,21 @@ def _half_sweep(
         return np.bincount(index.query_triangles(A, B, C)[0], minlength=len(A))
 
     selected = 0
+    rows = np.nonzero(~empty)[0]
+    if fast and len(rows) >= _BATCH:
+        # Processors whose facing arc is one obstacle, placed all at once; the
+        # few this does not settle go through the loop below with the rest.
+        sub = np.repeat(np.arange(len(rows)), counts[rows])
+        decided, moves, q, apex = _moves.around_apex(a[rows], b[rows], c[rows], sub, pts[obs], standoff)
+        go = rows[moves]
+        if len(go):
+            moved = max(moved, float(np.max(np.hypot(*(q[moves] - b[go]).T))))
+            new_P[cand[go]] = q[moves]
+            new_H[cand[go]] = obs[apex[moves]]
+            selected += len(go)
+        rows = rows[~decided]
     cut = False
-    for n_done, j in enumerate(np.nonzero(~empty)[0]):
+    for n_done, j in enumerate(rows):
         if expired is not None and n_done % _CHECK_EVERY == _CHECK_EVERY - 1 and expired():
             cut = True
             break

@@ -91,7 +91,7 @@ def test_an_empty_triangle_retires_its_processor_or_takes_the_midpoint(fast):
 
 def test_a_pass_stops_when_its_limit_strikes():
     rng = np.random.default_rng(1)
-    obs = rng.random((400, 2))
+    obs = rng.random((4000, 2))  # a dozen in each triangle: arcs of several obstacles, placed one by one
     k = 200
     pts = np.c_[np.linspace(-0.1, 1.1, k), 0.5 + 0.45 * np.sin(np.arange(k))]
     state = SweepState(points=pts.copy(), holds=np.full(k, -1, dtype=np.intp), closed=False)
@@ -165,3 +165,53 @@ def test_the_facing_arc_is_that_of_the_whole_hull(seed, n, kind):
     assume(len(S) >= 2)
     got = S[facing_arc(a, b, c, S, side)]
     assert got.tolist() == _arc_by_full_hull(a, c, S, side).tolist()
+
+
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["apex", "any", "grid"]))
+def test_the_batched_placement_agrees_with_replace(seed, kind):
+    # Rows whose facing arc is one apex (the settled string's usual case) and
+    # rows of any arc: what around_apex settles, replace settles the same way.
+    from ston_core._moves import around_apex
+
+    rng = np.random.default_rng(seed)
+    n = 40
+    a, b, c = (rng.standard_normal((n, 2)) for _ in range(3))
+    counts = rng.integers(1, 6, n)
+    tri = np.repeat(np.arange(n), counts)
+    w = rng.dirichlet([1, 1, 1], len(tri))
+    if kind == "apex":
+        # The first obstacle of a row is its apex, the others lie in (a, apex, c).
+        first = np.searchsorted(tri, np.arange(n))
+        wa = w[first]
+        apex = (wa[:, :1] * a + wa[:, 1:2] * b + wa[:, 2:] * c)[tri]
+        S = w[:, :1] * a[tri] + w[:, 1:2] * apex + w[:, 2:] * c[tri]
+        S[first] = apex[first]
+    else:
+        S = w[:, :1] * a[tri] + w[:, 1:2] * b[tri] + w[:, 2:] * c[tri]
+    if kind == "grid":  # obstacles on the triangles' edges and corners, and repeated
+        S = np.round(S * 2) / 2
+        a, b, c = np.round(a * 2) / 2, np.round(b * 2) / 2, np.round(c * 2) / 2
+    inside = in_closed_triangle(a[tri], b[tri], c[tri], S)
+    rows = np.unique(tri[inside])
+    assume(len(rows) > 0)
+    keep = inside & np.isin(tri, rows)
+    S, tri = S[keep], np.searchsorted(rows, tri[keep])
+    a, b, c = a[rows], b[rows], c[rows]
+    decided, moves, q, apex = around_apex(a, b, c, tri, S, 1e-6)
+    if kind == "apex":
+        assert decided.mean() > 0.5  # most of them are settled here
+    for j in np.nonzero(decided)[0]:
+        mine = np.nonzero(tri == j)[0]
+        got = replace(a[j], b[j], c[j], S[mine], mine, 1e-6)
+        if not moves[j]:
+            assert got is None
+            continue
+        assert got is not None and len(got[0]) == 1
+        assert np.allclose(got[0][0], q[j], rtol=0, atol=1e-12)
+        assert S[got[1][0]].tolist() == S[apex[j]].tolist()
+        # Its own guarantees: in the triangle, no longer, and the apex kept on b's side.
+        assert in_closed_triangle(a[j][None], b[j][None], c[j][None], q[j][None])[0]
+        assert _length(a[j], q[j], c[j]) <= _length(a[j], b[j], c[j])
+        side = orient(a[j][None], c[j][None], b[j][None])[0]
+        assert orient(a[j][None], c[j][None], S[apex[j]][None])[0] == side
+        assert orient(a[j][None], q[j][None], c[j][None])[0] == orient(a[j][None], b[j][None], c[j][None])[0]
