@@ -28,7 +28,6 @@ from ._predicates import (
     in_closed_triangle,
     in_closed_triangle1,
     in_triangle_xy,
-    orient,
     orient1,
     orient_xy,
 )
@@ -251,65 +250,6 @@ def _around_one(p: NDArray[np.float64], p_id: int, side: int, standoff: float, t
     if q is None or not _no_longer(q, tri):
         return None
     return np.array([q]), np.array([p_id], dtype=np.intp)
-
-
-def around_apex(
-    a: NDArray[np.float64],
-    b: NDArray[np.float64],
-    c: NDArray[np.float64],
-    tri: NDArray[np.intp],
-    S: NDArray[np.float64],
-    standoff: float,
-) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64], NDArray[np.intp]]:
-    """:func:`replace` for many processors at once, where one obstacle is the
-    whole facing arc: processor ``b[j]``, between ``a[j]`` and ``c[j]``, sees
-    the obstacles ``S[tri == j]`` (``tri`` sorted, every row present).
-
-    The arc is the single apex ``p`` when every other obstacle lies in the
-    closed triangle ``(a, p, c)``; the apex tried is the obstacle farthest
-    from the base on b's side, in floating point, and the containment is
-    decided exactly.  Then the first standoff is tried for all at once, with
-    the same wedge, triangle and length checks as the scalar placement.
-
-    Returns ``(decided, moves, q, apex)``.  Where ``decided``, the move is
-    settled: ``b[j]`` goes to ``q[j]``, holding ``S[apex[j]]``, if
-    ``moves[j]``, and stays otherwise.  A processor this does not settle (an
-    arc of several obstacles, a degenerate wedge, or a standoff floating
-    point cannot place) is left to :func:`replace`.  On a string that has
-    settled nearly every processor wraps one obstacle, and this is the
-    whole sweep.
-    """
-    n = len(a)
-    side = orient(a, c, b)
-    s = orient(a, b, c)
-    e = c - a
-    at, ct = a[tri], c[tri]
-    height = side[tri] * (e[tri, 0] * (S[:, 1] - at[:, 1]) - e[tri, 1] * (S[:, 0] - at[:, 0]))
-    starts = np.searchsorted(tri, np.arange(n))
-    apex = np.lexsort((-height, tri))[starts]
-    p = S[apex]
-    pt = p[tri]
-    # Every obstacle in the closed triangle (a, p, c), none at a or c.
-    hull = in_closed_triangle(at, pt, ct, S) & np.any(S != at, axis=1) & np.any(S != ct, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        e1, e2 = p - a, p - c
-        n1, n2 = np.hypot(*e1.T), np.hypot(*e2.T)
-        d = e1 / n1[:, None] + e2 / n2[:, None]
-        nu = np.hypot(*d.T)
-        u = d / nu[:, None]
-        delta = np.minimum(np.minimum(standoff, 0.25 * n1), 0.25 * n2)
-        q = p + delta[:, None] * u
-        bend = np.hypot(*(a - b).T) + np.hypot(*(b - c).T)
-        no_longer = np.hypot(*(a - q).T) + np.hypot(*(q - c).T) <= bend
-    tried = np.logical_and.reduceat(hull, starts) & (side != 0) & (n1 > 0) & (n2 > 0) & (nu > 0)
-    tried &= np.isfinite(nu) & np.all(np.isfinite(q), axis=1)
-    t = np.nonzero(tried)[0]
-    st, at, pt, ct, qt = side[t], a[t], p[t], c[t], q[t]
-    ok = (orient(at, ct, pt) == st) & (orient(at, pt, qt) == st) & (orient(pt, ct, qt) == st)
-    ok &= in_closed_triangle(at, b[t], ct, qt, s[t])
-    placed = np.zeros(n, dtype=bool)
-    placed[t[ok]] = True
-    return placed, placed & no_longer, q, apex
 
 
 def _needed(

@@ -50,17 +50,29 @@ def orient(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.int8]:
     unsure = ~(np.abs(det) > ERRBOUND * (np.abs(left) + np.abs(right)))
     if not unsure.any():
         return sign
-    for pos in zip(*np.nonzero(unsure), strict=True):
-        pax, pay, pbx, pby, pcx, pcy = (float(v[pos]) for v in (ax, ay, bx, by, cx, cy))
-        # A product with an exactly zero factor is exactly zero; when both
-        # are, the sign is exactly 0, as it is when two of the points
-        # coincide; neither needs the exact pass (degenerate triangles and
-        # axis-aligned edges would otherwise all fall below the bound).
-        if ((pbx == pax or pcy == pay) and (pby == pay or pcx == pax)) or (pbx == pcx and pby == pcy):
-            sign[pos] = 0
-        else:
-            sign[pos] = _exact_sign(pax, pay, pbx, pby, pcx, pcy)
+    # A product with an exactly zero factor is exactly zero; when both are,
+    # the determinant is exactly 0, as it is when two of the points coincide,
+    # and so is its sign already; neither needs the exact pass (degenerate
+    # triangles and axis-aligned edges would otherwise all fall below the bound).
+    zero = ((bx == ax) | (cy == ay)) & ((by == ay) | (cx == ax)) | ((bx == cx) & (by == cy))
+    for pos in zip(*np.nonzero(unsure & ~zero), strict=True):
+        sign[pos] = _exact_sign(*(float(v[pos]) for v in (ax, ay, bx, by, cx, cy)))
     return sign
+
+
+def orients(
+    *triples: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+) -> list[NDArray[np.int8]]:
+    """:func:`orient` of several ``(a, b, c)`` triples of (n_i, 2) arrays in one
+    evaluation: for the short arrays of a pass, numpy's per-call overhead is
+    most of the cost, and one call on the stacked rows pays it once."""
+    a, b, c = (np.concatenate([t[k] for t in triples]) for k in range(3))
+    sign = orient(a, b, c)
+    out, lo = [], 0
+    for t in triples:
+        out.append(sign[lo : lo + len(t[0])])
+        lo += len(t[0])
+    return out
 
 
 def orient_xy(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> int:
@@ -96,10 +108,9 @@ def in_closed_triangle(
     :func:`orient`, may come from a caller that tests one triangle many times.
     """
     if s is None:
-        s = orient(a, b, c)
-    o1 = orient(a, b, p)
-    o2 = orient(b, c, p)
-    o3 = orient(c, a, p)
+        s, o1, o2, o3 = orients((a, b, c), (a, b, p), (b, c, p), (c, a, p))
+    else:
+        o1, o2, o3 = orients((a, b, p), (b, c, p), (c, a, p))
     # Signs are -1, 0 or 1: a product of two is too, and int8 holds it.
     inside = (o1 * s >= 0) & (o2 * s >= 0) & (o3 * s >= 0) & (s != 0)
     degenerate = s == 0

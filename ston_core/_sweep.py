@@ -17,11 +17,11 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _moves
+from . import _batch, _moves
 from ._geometry import polyline_length
 from ._index import ObstacleIndex
 from ._predicates import in_closed_triangle
-from ._types import Callback, Limit, Measure, Schedule, StopReason
+from ._types import CHECK_EVERY, Callback, Limit, Measure, Schedule, StopReason
 
 
 @dataclass
@@ -110,8 +110,8 @@ class Pass(NamedTuple):
     cut: bool  # the limit struck before every processor of the pass was looked at
 
 
-_CHECK_EVERY = 16  # processors between limit checks inside a pass
-_BATCH = 16  # from this many processors seeing obstacles, placing the simple ones at once beats a loop
+_BATCH = 16  # from this many processors seeing obstacles, moving them at once beats a loop
+_BATCH_PAIRS = 128  # or from this many (processor, obstacle) pairs, when the vectorised culls pay
 
 
 def limit(deadline: float | None, stop: Limit | None) -> Limit | None:
@@ -238,30 +238,32 @@ def _half_sweep(
 
     selected = 0
     rows = np.nonzero(~empty)[0]
-    if fast and len(rows) >= _BATCH:
-        # Processors whose facing arc is one obstacle, placed all at once; the
-        # few this does not settle go through the loop below with the rest.
-        sub = np.repeat(np.arange(len(rows)), counts[rows])
-        decided, moves, q, apex = _moves.around_apex(a[rows], b[rows], c[rows], sub, pts[obs], standoff)
-        go = rows[moves]
-        if len(go):
-            moved = max(moved, float(np.max(np.hypot(*(q[moves] - b[go]).T))))
-            new_P[cand[go]] = q[moves]
-            new_H[cand[go]] = obs[apex[moves]]
-            selected += len(go)
-        rows = rows[~decided]
+    settled: dict[int, _moves.Move | None] = {}
+    if fast and (len(rows) >= _BATCH or len(obs) >= _BATCH_PAIRS):
+        # Settle what can be settled for all at once; the rest go through the
+        # loop below, one processor at a time.
+        done = _batch.settle(a, b, c, rows, counts, obs, pts[obs], standoff, count, expired)
+        if len(done.rows):
+            moved = max(moved, float(np.max(np.hypot(*(done.points - b[done.rows]).T))))
+            new_P[cand[done.rows]] = done.points
+            new_H[cand[done.rows]] = done.holds
+            selected += len(done.rows)
+        settled, rows = done.moves, done.left
     cut = False
-    for n_done, j in enumerate(rows):
-        if expired is not None and n_done % _CHECK_EVERY == _CHECK_EVERY - 1 and expired():
-            cut = True
-            break
-        m = int(cand[j])
-        ids = obs[starts[j] : starts[j + 1]]
-        S = pts[ids]
-        if not fast and len(ids) == 1:
-            mv = _moves.pull(a[j], b[j], c[j], S[0], int(ids[0]), alpha, standoff)
+    for n_done, j in enumerate(rows.tolist()):
+        if j in settled:
+            mv = settled[j]
         else:
-            mv = _moves.replace(a[j], b[j], c[j], S, ids, standoff, count, expired)
+            if expired is not None and n_done % CHECK_EVERY == CHECK_EVERY - 1 and expired():
+                cut = True
+                break
+            ids = obs[starts[j] : starts[j + 1]]
+            S = pts[ids]
+            if not fast and len(ids) == 1:
+                mv = _moves.pull(a[j], b[j], c[j], S[0], int(ids[0]), alpha, standoff)
+            else:
+                mv = _moves.replace(a[j], b[j], c[j], S, ids, standoff, count, expired)
+        m = int(cand[j])
         if mv is None:
             continue
         selected += 1

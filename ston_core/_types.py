@@ -13,3 +13,5 @@ StopReason = Literal["converged", "max_sweeps", "deadline", "cancelled"]
 Measure = Callable[[NDArray[np.float64]], float]  # the length of an (m, 2) polyline
 Limit = Callable[[], bool]  # true once the run should end
 Callback = Callable[[int, float, NDArray[np.float64]], None]  # (sweep, length, string)
+
+CHECK_EVERY = 16  # processors looked at one by one between two looks at a Limit

@@ -168,15 +168,15 @@ def test_the_facing_arc_is_that_of_the_whole_hull(seed, n, kind):
 
 
 @given(st.integers(0, 2**32 - 1), st.sampled_from(["apex", "any", "grid"]))
-def test_the_batched_placement_agrees_with_replace(seed, kind):
+def test_the_batched_moves_agree_with_replace(seed, kind):
     # Rows whose facing arc is one apex (the settled string's usual case) and
-    # rows of any arc: what around_apex settles, replace settles the same way.
-    from ston_core._moves import around_apex
+    # rows of any arc: what the batched moves settle, replace settles the same way.
+    from ston_core._batch import around_apex, replace_each
 
     rng = np.random.default_rng(seed)
     n = 40
     a, b, c = (rng.standard_normal((n, 2)) for _ in range(3))
-    counts = rng.integers(1, 6, n)
+    counts = rng.integers(1, 12, n)
     tri = np.repeat(np.arange(n), counts)
     w = rng.dirichlet([1, 1, 1], len(tri))
     if kind == "apex":
@@ -197,12 +197,24 @@ def test_the_batched_placement_agrees_with_replace(seed, kind):
     keep = inside & np.isin(tri, rows)
     S, tri = S[keep], np.searchsorted(rows, tri[keep])
     a, b, c = a[rows], b[rows], c[rows]
-    decided, moves, q, apex = around_apex(a, b, c, tri, S, 1e-6)
+    ids = np.arange(len(S))
+    decided, moves, q, apex, maybe = around_apex(a, b, c, tri, S, 1e-6)
     if kind == "apex":
         assert decided.mean() > 0.5  # most of them are settled here
-    for j in np.nonzero(decided)[0]:
+    settled = replace_each(a, b, c, tri, S, ids, 1e-6, maybe=maybe)
+    if kind == "any":
+        assert len(settled) > 0.5 * len(a)
+    for j in range(len(a)):
         mine = np.nonzero(tri == j)[0]
         got = replace(a[j], b[j], c[j], S[mine], mine, 1e-6)
+        if j in settled:  # the same processors at the same obstacles
+            if got is None or settled[j] is None:
+                assert got is None and settled[j] is None
+            else:
+                assert np.allclose(settled[j][0], got[0], rtol=0, atol=1e-12)
+                assert S[settled[j][1]].tolist() == S[got[1]].tolist()
+        if not decided[j]:
+            continue
         if not moves[j]:
             assert got is None
             continue
@@ -215,3 +227,18 @@ def test_the_batched_placement_agrees_with_replace(seed, kind):
         side = orient(a[j][None], c[j][None], b[j][None])[0]
         assert orient(a[j][None], c[j][None], S[apex[j]][None])[0] == side
         assert orient(a[j][None], q[j][None], c[j][None])[0] == orient(a[j][None], b[j][None], c[j][None])[0]
+
+
+def test_a_barely_convex_vertex_is_dropped_in_a_batch_as_alone():
+    # The middle obstacle is a hull vertex by 1e-12; its processor lands
+    # below the chord of its neighbours, its triangle is empty, and the next
+    # sweep would retire it: both forms drop it at once.
+    from ston_core._batch import replace_each
+
+    a, b, c = np.array([0.0, 0.0]), np.array([1.0, 2.0]), np.array([2.0, 0.0])
+    S = np.array([[0.5, 0.5], [1.0, 0.5 + 1e-12], [1.5, 0.5]])
+    alone = replace(a, b, c, S, np.arange(3), 1e-6)
+    batch = replace_each(a[None], b[None], c[None], np.zeros(3, dtype=np.intp), S, np.arange(3), 1e-6)
+    assert alone is not None and alone[1].tolist() == [0, 2]
+    assert batch[0] is not None and batch[0][1].tolist() == [0, 2]
+    assert batch[0][0].tolist() == alone[0].tolist()
