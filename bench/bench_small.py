@@ -71,8 +71,15 @@ def main() -> None:
         print(f"{name}: 5 runs")
         pstats.Stats(prof).sort_stats("tottime").print_stats(25)
         return
+    rows = measure(cases(args.quick))
+    print(table(rows, list(rows[0])))
+    print(f"wrote {write('small', rows)}")
+
+
+def measure(rows_in) -> list[dict]:
+    """Each case's tighten and exact funnel, timed side by side (also run by bench_tighten.py)."""
     rows = []
-    for name, route, obs, reps in cases(args.quick):
+    for name, route, obs, reps in rows_in:
         tighten(route, obs)  # warm imports and caches once
         t_ston, t_exact = [], []
         for _ in range(reps):
@@ -95,8 +102,7 @@ def main() -> None:
             }
         )
         print(f"done {name}", flush=True)
-    print(table(rows, list(rows[0])))
-    print(f"wrote {write('small', rows)}")
+    return rows
 
 
 if __name__ == "__main__":

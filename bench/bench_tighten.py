@@ -1,8 +1,9 @@
 """Tighten: the default schedule against the paper's, the exact reference and
-a literal pure-Python STON, on a 200-vertex wiggly route.
+a literal pure-Python STON, on a 200-vertex wiggly route; then the rows of
+``bench_small.py``, the small and winding routes, against the exact funnel.
 
-Run ``make bench`` or ``python bench/bench_tighten.py [--quick]``.  Prints a
-Markdown table and writes ``bench/results/tighten.json``.
+Run ``make bench`` or ``python bench/bench_tighten.py [--quick]``.  Prints two
+Markdown tables and writes ``bench/results/tighten.json`` and ``small.json``.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import bench_small
 import literal_ston
 from _common import obstacles, table, timed, wiggly_route, write
 
@@ -69,6 +71,9 @@ def main() -> None:
     print(table(rows, cols))
     path = write("tighten", rows, budget_s=args.budget, route_vertices=len(route))
     print(f"wrote {path}")
+    small = bench_small.measure(bench_small.cases(args.quick))
+    print(table(small, list(small[0])))
+    print(f"wrote {write('small', small)}")
 
 
 if __name__ == "__main__":

@@ -179,28 +179,32 @@ def _parser() -> argparse.ArgumentParser:
             )
         common(p)
 
-    t = sub.add_parser(
-        "tighten",
-        help="shortest path homotopic to the route",
-        description="Shortest path homotopic to ROUTE among OBSTACLES.",
+    solvers = (
+        (
+            "tighten",
+            "shortest path homotopic to the route",
+            "Shortest path homotopic to ROUTE among OBSTACLES.",
+        ),
+        (
+            "smooth",
+            "a smooth shorter path, with an optional clearance",
+            "A smooth shorter path (STON stopped early), optionally keeping a clearance.",
+        ),
+        (
+            "hull",
+            "convex hull of every vertex",
+            "Convex hull of every vertex in POINTS, by STON as a closed band.",
+        ),
     )
-    path_opts(t, smooth=False)
-    t.add_argument("-o", "--output", help="write the result Feature here (default stdout)")
-    s = sub.add_parser(
-        "smooth",
-        help="a smooth shorter path, with an optional clearance",
-        description="A smooth shorter path (STON stopped early), optionally keeping a clearance.",
-    )
-    path_opts(s, smooth=True)
-    s.add_argument("-o", "--output", help="write the result Feature here (default stdout)")
-    h = sub.add_parser(
-        "hull",
-        help="convex hull of every vertex",
-        description="Convex hull of every vertex in POINTS, by STON as a closed band.",
-    )
-    h.add_argument("points", metavar="POINTS.geojson", help="any GeoJSON ('-' for stdin)")
-    h.add_argument("-o", "--output", help="write the result Feature here (default stdout)")
-    common(h)
+    for name, summary, description in solvers:
+        p = sub.add_parser(name, help=summary, description=description)
+        if name == "hull":
+            p.add_argument("points", metavar="POINTS.geojson", help="any GeoJSON ('-' for stdin)")
+            p.add_argument("-o", "--output", help="write the result Feature here (default stdout)")
+            common(p)
+        else:
+            path_opts(p, smooth=name == "smooth")
+            p.add_argument("-o", "--output", help="write the result Feature here (default stdout)")
     p = sub.add_parser(
         "plot",
         help="draw a PNG like the paper's figures",
