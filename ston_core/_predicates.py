@@ -29,6 +29,9 @@ def _exact_sign(ax: float, ay: float, bx: float, by: float, cx: float, cy: float
     return (det > 0) - (det < 0)
 
 
+_CHUNK = 4096  # rows at a time: temporaries of 128 KiB and more are mapped afresh by malloc, and cost 5x
+
+
 def orient(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.int8]:
     """Exact sign of ``cross(b - a, c - a)`` for broadcastable (..., 2) arrays.
 
@@ -40,6 +43,16 @@ def orient(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.int8]:
     c = np.asarray(c, dtype=float)
     if not a.shape == b.shape == c.shape:
         a, b, c = np.broadcast_arrays(a, b, c)
+    if a.ndim != 2 or len(a) <= _CHUNK:
+        return _orient(a, b, c)
+    out = np.empty(len(a), dtype=np.int8)
+    for lo in range(0, len(a), _CHUNK):
+        hi = lo + _CHUNK
+        out[lo:hi] = _orient(a[lo:hi], b[lo:hi], c[lo:hi])
+    return out
+
+
+def _orient(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]) -> NDArray[np.int8]:
     ax, ay = a[..., 0], a[..., 1]
     bx, by = b[..., 0], b[..., 1]
     cx, cy = c[..., 0], c[..., 1]
@@ -66,6 +79,8 @@ def orients(
     """:func:`orient` of several ``(a, b, c)`` triples of (n_i, 2) arrays in one
     evaluation: for the short arrays of a pass, numpy's per-call overhead is
     most of the cost, and one call on the stacked rows pays it once."""
+    if sum(len(t[0]) for t in triples) > _CHUNK:  # long enough that the overhead is nothing
+        return [orient(*t) for t in triples]
     a, b, c = (np.concatenate([t[k] for t in triples]) for k in range(3))
     sign = orient(a, b, c)
     out, lo = [], 0

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ston_core._predicates import in_closed_triangle, orient
+from ston_core._predicates import _CHUNK, in_closed_triangle, orient, orients
 
 
 def _exact(a, b, c):
@@ -34,6 +34,17 @@ def test_orient_matches_rationals_near_lines(seed):
     got = orient(a, b, c)
     want = np.array([_exact(a[i], b[i], c[i]) for i in range(len(a))])
     assert np.array_equal(got, want)
+
+
+def test_long_arrays_are_decided_in_chunks_as_a_whole_and_several_triples_as_one():
+    a, b, c = _near_line(7, n=2 * _CHUNK + 7)
+    want = np.array([_exact(a[i], b[i], c[i]) for i in range(len(a))])
+    assert np.array_equal(orient(a, b, c), want)
+    assert np.array_equal(orient(a[:1], b[:1], c), [_exact(a[0], b[0], p) for p in c])  # broadcast
+    short, long_ = (a[:50], b[:50], c[:50]), (a, b, c)
+    for triples in ((short, short[::-1]), (short, long_)):  # stacked, and one by one
+        got = orients(*triples)
+        assert [g.tolist() for g in got] == [orient(*t).tolist() for t in triples]
 
 
 def test_naive_cross_products_misjudge_points_near_a_line():
