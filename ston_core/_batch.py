@@ -201,8 +201,9 @@ def settle(
 ) -> Settled:
     """The moves of processors ``rows`` of a pass, as far as they can be made at once.
 
-    Processor ``i`` lies between ``a[i]`` and ``c[i]`` and sees the
-    ``counts[i]`` obstacles ``obs`` numbers next (``S`` their points).  Those
+    Processor ``i`` lies between ``a[i]`` and ``c[i]`` and sees
+    ``counts[i]`` obstacles, the next ones numbered in ``obs`` (``S`` holds
+    their points, pair by pair).  Those
     whose facing arc is one obstacle are placed together, then the arcs of
     those whose arc may hold several (:func:`replace_each`).
     """

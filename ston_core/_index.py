@@ -22,8 +22,9 @@ __all__ = ["ObstacleIndex"]
 _MAX_SIDE = 2048
 
 
-# Queries with at most this many (triangle, obstacle) pairs skip the grid: its
-# set-up costs about as much as testing 3e4 pairs against their bounding boxes.
+# Queries with at most this many (triangle, obstacle) pairs skip the grid and
+# test every pair's bounding box (measured, the two cost the same at 2e4 to
+# 4e4 pairs; the grid gains when the triangles are large).
 _BRUTE_PAIRS = 16384
 
 
