@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._predicates import in_closed_triangle
+from ._predicates import in_closed_triangle, orient
 from ._validate import as_points
 
 __all__ = ["ObstacleIndex"]
@@ -189,7 +189,8 @@ class ObstacleIndex:
             return empty
         cand_tri = np.repeat(tri, lens)
         cand_pos = np.repeat(lo_s, lens) + (np.arange(m) - np.repeat(np.cumsum(lens) - lens, lens))
-        inside = in_closed_triangle(a[cand_tri], b[cand_tri], c[cand_tri], self.sorted_pts[cand_pos])
+        s = orient(a, b, c)[cand_tri]  # each triangle's orientation once, not once per candidate
+        inside = in_closed_triangle(a[cand_tri], b[cand_tri], c[cand_tri], self.sorted_pts[cand_pos], s)
         return cand_tri[inside], self.sorted_ids[cand_pos[inside]]
 
     def _query_all_pairs(
@@ -205,5 +206,5 @@ class ObstacleIndex:
         tri, obs = np.nonzero(box)
         if len(tri) == 0:
             return tri.astype(np.intp), obs.astype(np.intp)
-        inside = in_closed_triangle(a[tri], b[tri], c[tri], P[obs])
+        inside = in_closed_triangle(a[tri], b[tri], c[tri], P[obs], orient(a, b, c)[tri])
         return tri[inside].astype(np.intp), obs[inside].astype(np.intp)
