@@ -23,14 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._geometry import cull_interior, monotone_chain, polyline_length
-from ._predicates import (
-    ERRBOUND,
-    in_closed_triangle,
-    in_closed_triangle1,
-    in_triangle_xy,
-    orient1,
-    orient_xy,
-)
+from ._predicates import ERRBOUND, in_closed_triangle, in_closed_triangle1, in_triangle_xy, orient1, orient_xy
 
 Move = tuple[NDArray[np.float64], NDArray[np.intp]]
 
