@@ -14,8 +14,9 @@ services:
       STON_MAX_IN_FLIGHT: "8"
       # A JSON list of the origins whose pages may call the API, e.g. '["https://maps.example.com"]'.
       STON_CORS_ORIGINS: "[]"
-      # Layer writes (PUT/DELETE /v1/layers) need this bearer token; unset, they answer 403.
-      STON_ADMIN_TOKEN: ${STON_ADMIN_TOKEN:-}
+      # Layer writes (PUT/DELETE /v1/layers) need this bearer token.  Compose refuses to
+      # start without one: an empty token must never be the one that opens writes.
+      STON_ADMIN_TOKEN: ${STON_ADMIN_TOKEN:?set STON_ADMIN_TOKEN to a long random token, such as openssl rand -hex 32 makes}
     read_only: true
     tmpfs: [/tmp]
     volumes:

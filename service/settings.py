@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import logging
 from functools import lru_cache
+from typing import Any
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -50,6 +52,21 @@ class Settings(BaseSettings):
     admin_token: SecretStr | None = Field(
         None, description="layer writes need 'Authorization: Bearer <token>'; without one they answer 403"
     )
+
+    @field_validator("admin_token", mode="before")
+    @classmethod
+    def _blank_token_is_none(cls, value: Any) -> Any:
+        """An empty or blank token is no token: writes stay closed, and the start-up log says so."""
+        raw = value.get_secret_value() if isinstance(value, SecretStr) else value
+        if isinstance(raw, str):
+            if not raw.strip():
+                logging.getLogger("ston.error").warning(
+                    "STON_ADMIN_TOKEN is set but empty: layer writes are disabled (they answer 403)"
+                )
+                return None
+            return raw.strip()
+        return value
+
     layer_cache_bytes: int = Field(256 * 1024 * 1024, ge=0, description="each worker's layer tile cache")
     max_layer_features: int = Field(2_000_000, ge=1, description="layers above this get 413")
     max_layer_body_bytes: int = Field(

@@ -88,6 +88,30 @@ def test_writes_need_the_token(make_app):
     assert r.status_code == 403 and "STON_ADMIN_TOKEN" in r.json()["detail"]
 
 
+@pytest.mark.parametrize("blank", ["", "   ", "\t\n"])
+def test_an_empty_token_is_no_token(make_app, blank, caplog):
+    """A blank STON_ADMIN_TOKEN (compose's ``${STON_ADMIN_TOKEN:-}`` when unset)
+    must not make an empty bearer token the key to writes."""
+    with caplog.at_level("WARNING", logger="ston.error"):
+        c = make_app(admin_token=blank)
+    assert any("STON_ADMIN_TOKEN is set but empty" in r.getMessage() for r in caplog.records)
+    fc = feature_collection(houses(2))
+    for auth in ("Bearer", "Bearer ", f"Bearer {blank}", "bearer  "):
+        r = c.put("/v1/layers/city", json=fc, headers={"Authorization": auth})
+        assert r.status_code == 403, (auth, r.text)
+        assert c.delete("/v1/layers/city", headers={"Authorization": auth}).status_code == 403
+    assert c.get("/v1/layers/city").status_code == 404
+
+
+def test_compose_will_not_start_without_a_token():
+    import yaml
+
+    from tests.deploy.test_manifests import DOCKER
+
+    env = yaml.safe_load((DOCKER / "compose.yaml").read_text())["services"]["ston"]["environment"]
+    assert env["STON_ADMIN_TOKEN"].startswith("${STON_ADMIN_TOKEN:?")
+
+
 @pytest.mark.parametrize("name", ["City", "-x", "_x", "a" * 65, "a.b", "a b", "é"])
 def test_bad_names_are_refused(make_app, name):
     c = make_app()
