@@ -5,6 +5,26 @@ fixed while they do), so a sweep updates every other processor, then the
 rest: the paper's sequential (Gauss-Seidel) sweep reordered, with the same
 per-move guarantees.  Each move keeps its own triangle's obstacles on the
 same side (Theorem 1) and does not lengthen its two segments (Theorem 2).
+
+What each move of processor b, between a and c, sweeps, all decided with
+the exact predicates of :mod:`._predicates` on the floats themselves:
+
+- a retirement (fast schedule) replaces a-b-c by a-c, and is made only when
+  the closed triangle (a, b, c) holds no obstacle;
+- a midpoint move (paper schedule, empty triangle) puts b at the midpoint of
+  a-c, nudged toward b until it lies in the closed triangle, so the new
+  string stays in it;
+- a replacement (:func:`._moves.replace`) puts new processors in the closed
+  triangle, each strictly inside the wedge of its hull vertex of {a, c} and
+  the obstacles in the triangle, so the new string misses that hull except
+  at a and c;
+- a pull (:func:`._moves.pull`) moves b to a point of the closed triangle
+  that keeps its one obstacle strictly on the far side of the new string.
+
+So every new segment lies in the closed triangle (a, b, c) and meets the
+hull of {a, c} and the triangle's obstacles only at a and c.  A caller whose
+obstacles are the vertices of polygons relies on exactly this: see the
+service's ``obstacles`` module for why such a string never enters a polygon.
 """
 
 from __future__ import annotations
@@ -158,6 +178,27 @@ def _displacement(
     return float(max(far_new.max(), far_b))
 
 
+def _into_triangle(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], m: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Each ``m`` moved toward its ``b`` by as few ulps as it takes to lie in the
+    closed triangle ``(a, b, c)``, and which of them got there."""
+    out = m.copy()
+    inside = in_closed_triangle(a, b, c, m)
+    t = 2.0**-52
+    for _ in range(_NUDGES):
+        if inside.all():
+            break
+        i = np.nonzero(~inside)[0]
+        out[i] = m[i] + t * (b[i] - m[i])
+        inside[i] = in_closed_triangle(a[i], b[i], c[i], out[i])
+        t *= 4.0
+    return out, inside
+
+
+_NUDGES = 16  # up to 2**-22 of the way to b: far beyond any rounding of a midpoint
+
+
 def _half_sweep(
     state: SweepState,
     cand: NDArray[np.intp],
@@ -213,19 +254,12 @@ def _half_sweep(
         mid_idx = cand[empty]
     if len(mid_idx):
         pos = np.searchsorted(cand, mid_idx)
-        mids = 0.5 * (a[pos] + c[pos])
-        # The rounded midpoint can land a few ulps across the base a-c, and
-        # then the string would also sweep the sliver (a, m, c).  Move only
-        # when that sliver is empty too; otherwise the processor waits.
-        out = ~in_closed_triangle(a[pos], b[pos], c[pos], mids)
-        if np.any(out):
-            f = np.nonzero(out)[0]
-            hit, _ = index.query_triangles(a[pos[f]], mids[f], c[pos[f]])
-            blocked = f[np.bincount(hit, minlength=len(f)) > 0]
-            if len(blocked):
-                ok = np.ones(len(pos), dtype=bool)
-                ok[blocked] = False
-                pos, mid_idx, mids = pos[ok], mid_idx[ok], mids[ok]
+        # The rounded midpoint can land a few ulps across the base a-c.  It is
+        # nudged toward b until the exact test puts it in the closed triangle,
+        # so the new string a-m-c lies in (a, b, c), whose emptiness is what
+        # was checked; a processor whose midpoint never gets there waits.
+        mids, inside = _into_triangle(a[pos], b[pos], c[pos], 0.5 * (a[pos] + c[pos]))
+        pos, mid_idx, mids = pos[inside], mid_idx[inside], mids[inside]
     if len(mid_idx):
         moved = max(moved, float(np.max(np.hypot(*(mids - b[pos]).T))))
         new_P[mid_idx] = mids
