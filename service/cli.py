@@ -163,7 +163,10 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--beta", type=float, help="learning constant of eq. 5 (default 0.01)")
         p.add_argument("--epsilon", type=float, help="convergence tolerance, relative to the obstacle extent")
         p.add_argument(
-            "--densify-m", type=float, dest="densify_m", help="sample spacing on obstacle lines, metres"
+            "--densify-m",
+            type=float,
+            dest="densify_m",
+            help="ignored (deprecated): obstacles are solved on their vertices",
         )
         p.add_argument(
             "--verify", action="store_true", default=None, help="compare with the exact shortest path"

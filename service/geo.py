@@ -72,6 +72,9 @@ class Layer:
     # Features that are not this body's own (a stored layer's, or several
     # layers joined): feature ``fid`` to its pointer and its description.
     names: Callable[[int], tuple[str, str]] | None = None
+    # Lines, rings and multipoints seen by the walk, converted all at once by resolve().
+    _pending: list[tuple[str, int, Any, str, int]] = field(default_factory=list, repr=False)
+    _rings_of: list[tuple[int, list[int]]] = field(default_factory=list, repr=False)
 
     def pointer(self, fid: int) -> str:
         """JSON pointer to feature ``fid``."""
@@ -101,6 +104,56 @@ class Layer:
         elif kind == "line":
             self.lines.append((fid, arr))
         return arr
+
+    def defer(self, kind: str, fid: int, value: Any, ptr: str, min_len: int) -> int:
+        """A list of positions to convert later, with all the others at once; its number."""
+        if not isinstance(value, list):
+            raise invalid(ptr, "must be an array of positions")
+        self._pending.append((kind, fid, value, ptr, min_len))
+        return len(self._pending) - 1
+
+    def defer_polygon(self, fid: int, rings: list[int]) -> None:
+        self._rings_of.append((fid, rings))
+
+    def resolve(self) -> None:
+        """Convert every deferred list of positions, in one numpy call when they are all
+        plain pairs of numbers (the common case); anything odd is converted part by part,
+        which names the offending position."""
+        pend = self._pending
+        if not pend:
+            return
+        values = [v for _, _, v, _, _ in pend]
+        lens = np.fromiter(map(len, values), dtype=np.intp, count=len(values))
+        flat = list(chain.from_iterable(values))
+        fast = set(map(type, flat)) <= _LIST and set(map(len, flat)) <= {2}
+        if fast:
+            numbers = list(chain.from_iterable(flat))
+            fast = set(map(type, numbers)) <= _NUMSET
+        mins = np.fromiter((m for *_, m in pend), dtype=np.intp, count=len(pend))
+        kinds = [k for k, *_ in pend]
+        if fast and not (lens < mins).any():
+            arr = np.fromiter(numbers, dtype=float, count=len(numbers)).reshape(-1, 2)
+            ends = np.cumsum(lens)
+            starts = ends - lens
+            arrays = [arr[a:b] for a, b in zip(starts.tolist(), ends.tolist(), strict=True)]
+        else:
+            arrays = [positions(v, ptr, m) for _, _, v, ptr, m in pend]
+            arr = np.vstack(arrays) if arrays else np.zeros((0, 2))
+            ends = np.cumsum(lens)
+            starts = ends - lens
+        r = np.nonzero(np.fromiter((k == "ring" for k in kinds), dtype=bool, count=len(kinds)))[0]
+        if len(r):
+            open_ = r[np.any(arr[starts[r]] != arr[ends[r] - 1], axis=1)]
+            if len(open_):
+                raise invalid(
+                    pend[int(open_[0])][3],
+                    "a polygon ring must be closed: its first and last positions must be equal",
+                )
+        for a, (kind, fid, _, ptr, _) in zip(arrays, pend, strict=True):
+            self.add(kind, fid, a, ptr)
+        for fid, rings in self._rings_of:
+            self.polygons.append((fid, [arrays[k] for k in rings]))
+        self._pending, self._rings_of = [], []
 
     def add_bulk_points(self, fids: list[int], coords: list[list[float]], template: str) -> None:
         if not fids:
@@ -153,13 +206,6 @@ def _point(value: Any, ptr: str) -> NDArray[np.float64]:
     return np.array([value[:2]], dtype=float)
 
 
-def _ring(value: Any, ptr: str) -> NDArray[np.float64]:
-    r = positions(value, ptr, min_len=4)
-    if not np.array_equal(r[0], r[-1]):
-        raise invalid(ptr, "a polygon ring must be closed: its first and last positions must be equal")
-    return r
-
-
 def _geometry(g: Any, ptr: str, fid: int, layer: Layer, allowed: tuple[str, ...]) -> None:
     if g is None:
         return  # a Feature may have no geometry
@@ -186,26 +232,27 @@ def _geometry(g: Any, ptr: str, fid: int, layer: Layer, allowed: tuple[str, ...]
     if t == "Point":
         layer.add("Point", fid, _point(c, cp), cp)
     elif t == "MultiPoint":
-        layer.add("MultiPoint", fid, positions(c, cp, 0), cp)
+        layer.defer("MultiPoint", fid, c, cp, 0)
     elif t == "LineString":
-        layer.add("line", fid, positions(c, cp, 2), cp)
+        layer.defer("line", fid, c, cp, 2)
     elif t == "MultiLineString":
         _list(c, cp)
         for i, v in enumerate(c):
-            layer.add("line", fid, positions(v, f"{cp}/{i}", 2), f"{cp}/{i}")
+            layer.defer("line", fid, v, f"{cp}/{i}", 2)
     elif t == "Polygon":
         _list(c, cp, 1)
-        layer.polygons.append(
-            (fid, [layer.add("ring", fid, _ring(v, f"{cp}/{i}"), f"{cp}/{i}") for i, v in enumerate(c)])
-        )
+        rings = []
+        for i, v in enumerate(c):
+            rings.append(layer.defer("ring", fid, v, f"{cp}/{i}", 4))
+        layer.defer_polygon(fid, rings)
     else:
         _list(c, cp)
         for i, poly in enumerate(c):
             _list(poly, f"{cp}/{i}", 1)
-            rings = [
-                layer.add("ring", fid, _ring(v, f"{cp}/{i}/{j}"), f"{cp}/{i}/{j}") for j, v in enumerate(poly)
-            ]
-            layer.polygons.append((fid, rings))
+            rings = []
+            for j, v in enumerate(poly):
+                rings.append(layer.defer("ring", fid, v, f"{cp}/{i}/{j}", 4))
+            layer.defer_polygon(fid, rings)
 
 
 def _list(v: Any, ptr: str, min_len: int = 0) -> None:
@@ -252,16 +299,19 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Laye
                 raise invalid(f"{fp}/geometry", "is required (it may be null)")
             _geometry(f["geometry"], f"{fp}/geometry", i, out, allowed)
         out.add_bulk_points(fids, coords, ptr + "/features/{}/geometry/coordinates")
+        out.resolve()
     elif t == "Feature":
         if type(obj.get("id")) in _ID:
             out.ids[0] = obj["id"]
         if "geometry" not in obj:
             raise invalid(f"{ptr}/geometry", "is required (it may be null)")
         _geometry(obj["geometry"], f"{ptr}/geometry", 0, out, allowed)
+        out.resolve()
     elif t is None:
         raise invalid(f"{ptr}/type", "is required")
     else:
         _geometry(obj, ptr, 0, out, allowed)
+        out.resolve()
     return out
 
 

@@ -1,70 +1,143 @@
-"""Obstacle features as the solver sees them, and the shapely checks on routes and paths.
+"""Obstacle features as the solver sees them: their vertices, and the certificate every answer carries.
 
 The solver knows point obstacles only.  Point features are used as they
-are; lines and polygon rings are sampled: their vertices plus evenly spaced
-points on long edges.  Each edge is sampled from its lexicographically
-smaller end, so a wall shared by two buildings gives the same points from
-both (merged by the index) rather than two near-copies a rounding apart.
+are; lines and polygon rings (holes included) reach it as their vertices
+and nothing else.  No edge is sampled, and none needs to be:
 
-Samples can leave gaps, so every path is checked against the features
-themselves with shapely and resampled finer when it enters one.
+**Theorem.**  Let the obstacles be the closed edges of lines and rings and
+their vertices.  A string that starts from a route meeting no edge except
+at its two end points (a door on a wall), swept by the moves of
+:mod:`ston_core` with the vertices as its point obstacles, meets no edge
+except at its end points after every move.  So it never enters a polygon.
+
+*Lemma* (the fact to build on).  Let a-b-c be three consecutive processors,
+``T`` the closed triangle (a, b, c), not flat, ``S`` the obstacle vertices
+in ``T``, and ``H`` the convex hull of {a, c} and ``S``.  If the string
+meets no edge but at its end points, every edge piece inside ``T`` lies in
+``H``.  *Proof.*  An edge meets ``T`` in one segment (both are convex).
+Each end of that segment is an end of the edge, so a vertex in ``T`` and in
+``S`` (or the route end a or c itself), or a point where the edge leaves
+``T``.  It cannot leave through a-b or b-c, which it does not meet (a
+vertex lying there would be in ``S``, and processors sit on no edge: see
+below), so it leaves through the base a-c, which lies in ``H``.  Both ends
+are in ``H``, and so is the segment between them.
+
+*The moves.*  :mod:`ston_core._sweep` says which region each move sweeps,
+and decides with exact orientation tests on the floats every point it
+places.  Processors of a pass are pairwise non-adjacent, so each move is
+made against a fixed a and c, whatever the others do.
+
+- *Retire* (fast schedule): the closed ``T`` holds no vertex (the index's
+  query is exact and closed), so ``H`` is the segment a-c and the new
+  segment a-c is ``H``; an edge meeting it would meet ``H``... and lie in it,
+  so along a-c with both ends at a and c: it would pass through a processor.
+  A flat ``T`` is the segment spanning a, b and c, and a-c lies inside the
+  old string.
+- *Midpoint* (paper schedule, empty ``T``): b goes to the midpoint of a-c,
+  nudged toward b by ulps until the exact test puts it in the closed ``T``,
+  so the new string lies in ``T`` and meets ``H`` = a-c only at a and c.
+- *Replace* (obstacles in ``T``): b becomes processors q1..qn, each placed
+  strictly inside the wedge of the extensions of the two hull edges at its
+  hull vertex, and in the closed ``T`` (all decided exactly).  Each new
+  segment q_j q_j+1 lies strictly beyond the line of the hull edge
+  v_j v_j+1, and a-q1, qn-c meet ``H`` only at a and c: the new string
+  misses ``H`` but at its ends, so by the lemma it meets no edge.  The
+  vertices on the base a-c only: one processor just off the middle one, on
+  b's side, and the same holds.  Processors that a later check drops sweep
+  their own empty triangle: a retirement.
+- *Pull* (paper schedule, one obstacle p): b moves toward p to a point of
+  the closed ``T`` with p strictly inside the new triangle's side: the new
+  string a-b'-c misses ``H`` = triangle (a, p, c) but at a and c.
+
+Every new processor lies in ``T`` outside ``H``, where no edge runs, so no
+processor sits on an edge: the induction closes.  The shortest path
+homotopic to a route among polygons bends only at their vertices, and the
+string converges to it.
+
+*Ends and touching.*  The vertices within ``TOUCH_M`` of a route end are
+left out (a door at a corner), and a door may lie anywhere on a wall.  A
+door's end may project a nanometre inside its wall: then the first segment
+crosses that wall within a nanometre of the door, and so does the answer's,
+never deeper.  Any other vertex within ``TOUCH_M`` of the route is refused
+with 422, as a route through an obstacle has no homotopy class.
+
+*The certificate.*  Every answer is still checked with shapely against the
+features themselves (:func:`violation`): by the theorem it cannot fire, and
+if it ever did the answer would be a problem document naming the feature,
+never a silently wrong path.
 
 With a clearance, every feature is grown by it first (a shapely buffer
-whose chords lie outside the true offset) and the grown shapes stand in for
-the features: the string keeps out of them, so it keeps the clearance.
+whose chords lie outside the true offset), and the grown shapes are the
+obstacles in the same way, through their vertices.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import shapely
 import shapely.ops
 from numpy.typing import NDArray
-from shapely import LineString, Point, Polygon
 from shapely.strtree import STRtree
 
 import ston_core
 
 from . import geo
-from .problems import Problem, invalid
+from .problems import invalid
 
 TOUCH_M = 1e-6  # closer than this to the route, an obstacle is on it
 QUAD_SEGS = 8  # buffer segments per quarter circle
-# Buffer radius per unit of clearance: each chord of the buffer's arcs then
-# lies outside the circle of the clearance itself.
-CHORD = 1.0 / math.cos(math.pi / (4 * QUAD_SEGS))
+# Buffer radius per unit of clearance, so that each chord of the buffer's arcs
+# lies outside the circle of the clearance itself.  GEOS divides a corner's
+# arc into a rounded number of equal steps, each up to 1.5 times the quarter
+# circle's pi / (2 QUAD_SEGS), so a chord spans up to 3 pi / (4 QUAD_SEGS):
+# with the radius widened only for the nominal step, buffers of footprints
+# dipped 0.6% inside the clearance (measured on 3000 random polygons).
+CHORD = 1.0 / math.cos(3 * math.pi / (8 * QUAD_SEGS))
 
 Work = dict[int, NDArray[np.float64]]
 
 
 @dataclass
+class Outlines:
+    """The lines and polygons a path must keep out of, each tagged with its feature."""
+
+    geoms: NDArray[np.object_]
+    fids: NDArray[np.intp]
+    tree: STRtree | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.tree is None and len(self.geoms):
+            self.tree = STRtree(self.geoms)
+
+    @classmethod
+    def of(cls, pairs: list[tuple[int, Any]]) -> Outlines:
+        geoms = np.empty(len(pairs), dtype=object)
+        geoms[:] = [g for _, g in pairs]
+        return cls(geoms, np.fromiter((f for f, _ in pairs), dtype=np.intp, count=len(pairs)))
+
+    def pairs(self) -> list[tuple[int, Any]]:
+        return list(zip(self.fids.tolist(), self.geoms.tolist(), strict=True))
+
+
+@dataclass(frozen=True)
 class Obstacles:
-    """Point obstacles for the solver, each tagged with its feature, and the
-    shapes a path must keep out of (lines and polygons, grown by any clearance)."""
+    """Point obstacles for the solver, each tagged with its feature."""
 
     points: NDArray[np.float64]
     fids: NDArray[np.intp]
-    shapes: list[tuple[int, Any]]
-    spacing: float
-    tree: STRtree | None = None  # of ``shapes``: pass one built for the same shapes to reuse it
-
-    def __post_init__(self) -> None:
-        if self.tree is None and self.shapes:
-            self.tree = STRtree([s for _, s in self.shapes])
 
     def without_near(self, ends: NDArray[np.float64]) -> Obstacles:
-        """The same obstacles less the points within TOUCH_M of ``ends`` (a door on a wall)."""
+        """The same obstacles less those within TOUCH_M of ``ends`` (a door at a corner)."""
         keep = np.ones(len(self.points), dtype=bool)
         for e in ends:
             keep &= np.hypot(*(self.points - e).T) >= TOUCH_M
         if keep.all():
             return self
-        return Obstacles(self.points[keep], self.fids[keep], self.shapes, self.spacing, self.tree)
+        return Obstacles(self.points[keep], self.fids[keep])
 
 
 # Repair (GEOS make_valid) grows much faster than the crossings it must
@@ -75,10 +148,9 @@ MAX_REPAIR_VERTICES = 10_000
 MAX_REPAIR_CROSSINGS = 1000
 
 
-def _crossings(poly: Polygon, stop_at: int) -> int:
+def _crossings(poly: Any, stop_at: int) -> int:
     """How many pairs of ring edges cross, counting no further than ``stop_at``."""
-    rings = [poly.exterior, *poly.interiors]
-    pts = [shapely.get_coordinates(r) for r in rings]
+    pts = [shapely.get_coordinates(r) for r in (poly.exterior, *poly.interiors)]
     segs = np.concatenate([shapely.linestrings(np.stack([p[:-1], p[1:]], axis=1)) for p in pts])
     tree = STRtree(segs)
     found = 0
@@ -89,7 +161,7 @@ def _crossings(poly: Polygon, stop_at: int) -> int:
     return found // 2
 
 
-def _repair_bound(layer: geo.Layer, fid: int, poly: Polygon) -> None:
+def _repair_bound(layer: geo.Layer, fid: int, poly: Any) -> None:
     n = len(shapely.get_coordinates(poly))
     if n > MAX_REPAIR_VERTICES:
         raise invalid(
@@ -108,138 +180,94 @@ def _repair_bound(layer: geo.Layer, fid: int, poly: Polygon) -> None:
         )
 
 
-def features(layer: geo.Layer, work: Work) -> tuple[list[tuple[int, Any]], list[str]]:
-    """The layer's lines and polygons as shapely geometries in the working plane.
+def features(layer: geo.Layer, work: Work) -> tuple[Outlines, list[str]]:
+    """The layer's lines and polygons as shapely geometries in the working plane, built at once.
 
     Invalid polygons are repaired with ``make_valid`` and a warning, within
     the bounds above.  A ring that has collapsed (A, A, B, A) is repaired
     into the line it really is.
     """
-    shapes: list[tuple[int, Any]] = []
+    geoms: list[Any] = [shapely.linestrings(work[id(a)]) for _, a in layer.lines]
+    fids: list[int] = [f for f, _ in layer.lines]
     warnings: list[str] = []
-    for fid, a in layer.lines:
-        shapes.append((fid, LineString(work[id(a)])))
-    for fid, rings in layer.polygons:
-        ws = [work[id(r)] for r in rings]
-        poly: Any = Polygon(ws[0], ws[1:])
-        if not poly.is_valid:
-            reason = shapely.is_valid_reason(poly)
-            _repair_bound(layer, fid, poly)
-            poly = shapely.make_valid(poly, method="structure")
+    if layer.polygons:
+        rings = [work[id(r)] for _, rs in layer.polygons for r in rs]
+        ring_of = np.repeat(np.arange(len(layer.polygons)), [len(rs) for _, rs in layer.polygons])
+        lengths = [len(r) for r in rings]
+        lr = shapely.linearrings(np.concatenate(rings), indices=np.repeat(np.arange(len(rings)), lengths))
+        polys = shapely.polygons(lr, indices=ring_of)
+        bad = np.nonzero(~shapely.is_valid(polys))[0]
+        pf = [f for f, _ in layer.polygons]
+        out: list[Any] = list(polys)
+        for k in bad.tolist():
+            fid = pf[k]
+            reason = shapely.is_valid_reason(polys[k])
+            _repair_bound(layer, fid, polys[k])
+            out[k] = shapely.make_valid(polys[k], method="structure")
             warnings.append(f"{layer.describe(fid)} was an invalid polygon ({reason}) and was repaired")
-        shapes.extend((fid, part) for part in shapely.get_parts(poly) if not part.is_empty)
-    return shapes, warnings
+        if len(bad):
+            parts, owner = shapely.get_parts(np.asarray(out, dtype=object), return_index=True)
+            keep = ~shapely.is_empty(parts)
+            geoms += list(parts[keep])
+            fids += [pf[int(k)] for k in owner[keep]]
+        else:
+            geoms += out
+            fids += pf
+    arr = np.empty(len(geoms), dtype=object)
+    arr[:] = geoms
+    return Outlines(arr, np.asarray(fids, dtype=np.intp)), warnings
 
 
-def _sample(ring: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
-    """The vertices of a polyline plus evenly spaced points on each long edge,
-    each edge sampled from its lexicographically smaller end."""
-    a, b = ring[:-1], ring[1:]
-    swap = (b[:, 0] < a[:, 0]) | ((b[:, 0] == a[:, 0]) & (b[:, 1] < a[:, 1]))
-    s = np.where(swap[:, None], b, a)
-    e = np.where(swap[:, None], a, b)
-    n = np.maximum(np.ceil(np.hypot(*(e - s).T) / spacing).astype(np.int64), 1) - 1
-    if not n.any():
-        return ring
-    idx = np.repeat(np.arange(len(s)), n)
-    k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n) + 1
-    t = k / np.repeat(n + 1, n)
-    return np.vstack([ring, s[idx] + t[:, None] * (e - s)[idx]])
-
-
-def _polylines(shape: Any) -> list[NDArray[np.float64]]:
-    """Every ring and line of a shapely geometry, as coordinate arrays."""
-    out = []
-    for part in shapely.get_parts(shape):
-        if part.geom_type == "Polygon":
-            out.append(shapely.get_coordinates(part.exterior))
-            out.extend(shapely.get_coordinates(r) for r in part.interiors)
-        elif part.geom_type == "LineString":
-            out.append(shapely.get_coordinates(part))
-        elif part.geom_type == "Point":
-            out.append(shapely.get_coordinates(part))
-    return out
-
-
-def _count(polylines: Iterable[NDArray[np.float64]], spacing: float) -> float:
-    total = 0.0
-    for w in polylines:
-        seg = np.hypot(*np.diff(w, axis=0).T)
-        with np.errstate(over="ignore"):
-            total += float(np.sum(np.maximum(np.ceil(seg / spacing), 1.0))) + 1.0
-    return total
-
-
-def _too_many(n: float, spacing: float, limit: int, grown: bool = False) -> Problem:
-    if grown:
-        return invalid(
-            "/options/clearance_m",
-            f"obstacles grown by the clearance and sampled every {spacing:.3g} m make {n:.3g} obstacle "
-            f"points, above the limit of {limit}; send fewer features or a larger options.densify_m",
-            "Obstacle sampling too fine",
-        )
-    return invalid(
-        "/options/densify_m",
-        f"sampling obstacle lines and rings every {spacing:.3g} m makes {n:.3g} obstacle points, "
-        f"above the limit of {limit}; use a larger spacing or fewer features",
-        "Obstacle sampling too fine",
-    )
-
-
-def sample(
-    shapes: list[tuple[int, Any]],
-    spacing: float,
-    limit: int,
-    *,
-    points: Iterable[tuple[NDArray[np.intp], NDArray[np.float64]]] = (),
-    grown: bool = False,
-    tree: STRtree | None = None,
-) -> Obstacles:
-    """Point obstacles: ``points`` (feature indices, coordinates) as they
-    are, and every line and ring of ``shapes`` sampled at ``spacing``.  The
-    shapes (the features, or the features ``grown`` by a clearance) are what
-    paths keep out of; ``tree`` is theirs when one was built already.
-
-    Refused with 422 before any sampling when it would make more than
-    ``limit`` points, so a tiny ``densify_m`` cannot exhaust memory.
-    """
-    points = list(points)
-    lines = [(fid, w) for fid, s in shapes for w in _polylines(s)]
-    n = sum(len(a) for _, a in points) + _count((w for _, w in lines), spacing)
-    if n > limit:
-        raise _too_many(n, spacing, limit, grown)
+def vertices(points: list[tuple[NDArray[np.intp], NDArray[np.float64]]], outlines: Outlines) -> Obstacles:
+    """Point obstacles: ``points`` (feature indices, coordinates) as they are, and every
+    vertex of the outlines (a ring's closing vertex once)."""
     pts = [a for _, a in points]
     fids = [f for f, _ in points]
-    for fid, w in lines:
-        pts.append(_sample(w, spacing))
-        fids.append(np.full(len(pts[-1]), fid, dtype=np.intp))
+    if len(outlines.geoms):
+        xy, which = shapely.get_coordinates(outlines.geoms, return_index=True)
+        pts.append(xy)
+        fids.append(outlines.fids[which])
     allp = np.vstack(pts) if pts else np.zeros((0, 2))
-    fid_arr = np.concatenate(fids) if fids else np.zeros(0, dtype=np.intp)
-    return Obstacles(allp, fid_arr, shapes, spacing, tree)
+    fid_arr = np.concatenate(fids).astype(np.intp) if fids else np.zeros(0, dtype=np.intp)
+    return Obstacles(allp, fid_arr)
+
+
+def grown_vertex_estimate(layer: geo.Layer, outlines: Outlines, clearance: float) -> float:
+    """About how many vertices the features grown by ``clearance`` will have, before any is grown."""
+    per_disc = 4 * QUAD_SEGS + 1
+    n = float(sum(len(a) for _, a in layer.points) * per_disc)
+    if len(outlines.geoms):
+        n += float(shapely.get_num_coordinates(outlines.geoms).sum()) * (QUAD_SEGS + 1) + per_disc * len(
+            outlines.geoms
+        )
+    return n
 
 
 def grow(
-    layer: geo.Layer, work: Work, shapes: list[tuple[int, Any]], clearance: float, spacing: float, limit: int
+    layer: geo.Layer, work: Work, outlines: Outlines, clearance: float, limit: int
 ) -> list[tuple[int, Any]]:
     """Every feature, points included, grown by ``clearance`` (working-plane metres).
 
-    Refused with 422 before growing anything when the grown shapes, sampled
-    at ``spacing``, would make more than ``limit`` obstacle points: a disc
-    per point feature multiplies them by about 33.
+    Refused with 422 before growing anything when the grown shapes would have
+    more than ``limit`` vertices: a disc per point feature multiplies them by
+    about 33.
     """
-    radius = clearance * CHORD
-    per_disc = 4 * QUAD_SEGS + 1 + 2 * math.pi * radius / spacing
-    n = sum(len(a) for _, a in layer.points) * per_disc
-    for _, shape in shapes:
-        lines = _polylines(shape)
-        n += _count(lines, spacing) + per_disc + sum(len(w) for w in lines) * QUAD_SEGS
+    n = grown_vertex_estimate(layer, outlines, clearance)
     if n > limit:
-        raise _too_many(n, spacing, limit, grown=True)
+        raise invalid(
+            "/options/clearance_m",
+            f"obstacles grown by the clearance would have about {n:.3g} vertices, above the limit of "
+            f"{limit}; send fewer features",
+            "Too many obstacle vertices",
+        )
+    radius = clearance * CHORD
     grown: list[tuple[int, Any]] = []
     for fids, a in layer.points:
         discs = shapely.buffer(shapely.points(work[id(a)]), radius, quad_segs=QUAD_SEGS)
         grown.extend(zip(fids.tolist(), discs.tolist(), strict=True))
-    grown.extend((fid, shapely.buffer(s, radius, quad_segs=QUAD_SEGS)) for fid, s in shapes)
+    if len(outlines.geoms):
+        buffers = shapely.buffer(outlines.geoms, radius, quad_segs=QUAD_SEGS)
+        grown.extend(zip(outlines.fids.tolist(), buffers.tolist(), strict=True))
     return grown
 
 
@@ -258,26 +286,57 @@ def touching(route: NDArray[np.float64], index: ston_core.ObstacleIndex) -> int 
     return int(index.original_index[hit[0]]) if len(hit) else None
 
 
-def violation(line: LineString, obs: Obstacles, ends: bool) -> tuple[int, str] | None:
-    """The first feature the line enters or crosses, and how.
+@dataclass(frozen=True)
+class Violation:
+    """A feature a line enters or crosses: which one, how, and where (working plane)."""
+
+    fid: int
+    how: str
+    at: NDArray[np.float64]
+
+
+def violation(line: NDArray[np.float64], outlines: Outlines, ends: bool) -> Violation | None:
+    """The first feature the polyline ``line`` enters or crosses, how, and the first point it does.
 
     Its end points may lie on a feature's boundary (a door on a wall): the
-    line is judged without the TOUCH_M-long pieces at its ends, and with
-    ``ends`` an end counts as inside only when more than TOUCH_M inside.
+    line is judged without the TOUCH_M-long pieces at its ends, a part of it
+    counts as inside a polygon only deeper than TOUCH_M, and with ``ends``
+    an end counts as inside only when more than TOUCH_M inside.
     """
-    if obs.tree is None or line.length <= 4 * TOUCH_M:
+    if outlines.tree is None or len(line) < 2:
         return None
-    inner = shapely.ops.substring(line, 2 * TOUCH_M, line.length - 2 * TOUCH_M)
-    for k in obs.tree.query(line):
-        fid, shp = obs.shapes[int(k)]
-        if shp.geom_type in ("LineString", "MultiLineString"):
-            if inner.intersects(shp):
-                return fid, "crosses or touches"
+    whole = shapely.linestrings(line)
+    if whole.length <= 4 * TOUCH_M:
+        return None
+    # Only the shapes the line meets at all (a prepared test in GEOS): usually none.
+    cand = outlines.tree.query(whole, predicate="intersects")
+    if not len(cand):
+        return None
+    inner = shapely.ops.substring(whole, 2 * TOUCH_M, whole.length - 2 * TOUCH_M)
+    geoms = outlines.geoms[cand]
+    lines = np.isin(shapely.get_type_id(geoms), [1, 2, 5])
+    hit_line = lines & shapely.intersects(inner, geoms)
+    hit_poly = ~lines & shapely.relate_pattern(inner, geoms, "T********")
+    found: list[tuple[float, int, str, NDArray[np.float64]]] = []
+    for k in np.nonzero(hit_line | hit_poly)[0].tolist():
+        g = geoms[k]
+        if hit_line[k]:
+            at = shapely.get_coordinates(shapely.intersection(inner, g))[:1]
+            found.append((float(whole.project(shapely.points(at[0]))), k, "crosses or touches", at[0]))
             continue
-        if inner.relate_pattern(shp, "T********"):
-            return fid, "enters the interior of"
-        if ends:
-            for end in (Point(line.coords[0]), Point(line.coords[-1])):
-                if shp.contains(end) and shp.boundary.distance(end) > TOUCH_M:
-                    return fid, "has an end point inside"
-    return None
+        deep = shapely.buffer(g, -TOUCH_M)
+        if deep.is_empty or not shapely.intersects(inner, deep):
+            continue
+        at = shapely.get_coordinates(shapely.intersection(inner, deep))[:1]
+        found.append((float(whole.project(shapely.points(at[0]))), k, "enters the interior of", at[0]))
+    if ends:
+        end_pts = shapely.points(line[[0, -1]])
+        for k in np.nonzero(~lines)[0].tolist():
+            g = geoms[k]
+            for p, along, xy in zip(end_pts, (0.0, whole.length), line[[0, -1]], strict=True):
+                if g.contains(p) and g.boundary.distance(p) > TOUCH_M:
+                    found.append((along, k, "has an end point inside", xy))
+    if not found:
+        return None
+    _, k, how, at = min(found, key=lambda f: f[0])
+    return Violation(int(outlines.fids[cand[k]]), how, np.asarray(at, dtype=float))

@@ -139,7 +139,7 @@ def path_feature(req: PathRequest, pl: Plane, solved: SolvedPath, settings: Sett
     res, w, warnings = solved.result, pl.w, solved.warnings
     diagnostics = _run(res, w, warnings)
     diagnostics["obstacle_points"] = solved.obstacle_points
-    diagnostics["sample_spacing_m"] = solved.spacing
+    diagnostics["sample_spacing_m"] = None  # deprecated: nothing is sampled
     if req.fetched:
         diagnostics["layers"] = req.fetched
     if req.opts.verify:

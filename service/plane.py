@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import geo
-from .projection import Working, check_finite, choose, parse_crs, to_wgs84
+from .projection import Working, check_finite, choose, parse_crs, to_lonlat
 
 
 @dataclass(frozen=True)
@@ -36,29 +36,29 @@ def quote(w: Working, pw: NDArray[np.float64]) -> str:
 
 
 def lonlat(crs_text: str, route: geo.Source) -> NDArray[np.float64]:
-    """The route in WGS 84 lon/lat, checked, to find what a stored layer holds near it."""
+    """The route in WGS 84 lon/lat, checked, to find what the obstacles hold near it."""
     crs = parse_crs(crs_text)
     if crs.is_geographic:
         geo.check_lonlat(route.arr, route.pointer)
-    to_ll = to_wgs84(crs)
-    if to_ll is None:
-        return route.arr
-    x, y = to_ll.transform(route.arr[:, 0], route.arr[:, 1])
-    ll = np.column_stack([x, y])
-    check_finite(ll, route.pointer, "coordinate")
-    return ll
+    return to_lonlat(crs, route.arr, route.pointer)
 
 
-def project(crs_text: str, srcs: list[geo.Source]) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
-    """Check and project every source array; returns the stacked result and each array's start row."""
+def project(
+    crs_text: str, srcs: list[geo.Source], centre_on_first: bool = False
+) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
+    """Check and project every source array; returns the stacked result and each array's start row.
+
+    The plane is centred on the first source (a path's route) with
+    ``centre_on_first``, else on all of them."""
     crs = parse_crs(crs_text)
     allxy = np.vstack([s.arr for s in srcs])
     starts = np.cumsum([0] + [len(s.arr) for s in srcs])
     where = geo.locator(srcs, starts)
     if crs.is_geographic:
         geo.check_lonlat(allxy, where)
-    w = choose(crs, allxy, where)
-    proj = w.forward(allxy)
+    ll = to_lonlat(crs, allxy, where)
+    w = choose(crs, allxy, where, len(srcs[0].arr) if centre_on_first else 0, ll=ll)
+    proj = w.forward(allxy, ll=ll)
     check_finite(proj, where, "coordinate")
     return w, proj, starts
 
@@ -66,6 +66,6 @@ def project(crs_text: str, srcs: list[geo.Source]) -> tuple[Working, NDArray[np.
 def place(crs_text: str, route: geo.Source, layer: geo.Layer) -> Plane:
     """The route and every array of the layer in one working plane, chosen for all of them."""
     srcs = [route, *layer.sources]
-    w, proj, starts = project(crs_text, srcs)
+    w, proj, starts = project(crs_text, srcs, centre_on_first=True)
     arrays = {id(s.arr): proj[starts[i] : starts[i + 1]] for i, s in enumerate(srcs)}
     return Plane(w, arrays[id(route.arr)], arrays)

@@ -136,7 +136,7 @@ def draw(
     for k, line in enumerate(final):
         label = ("hull" if is_hull else "final path") if k == 0 else None
         ax.plot(line[:, 0], line[:, 1], "-", color="#d62728", lw=2.0, label=label, zorder=6)
-    geographic = "4326" in diag["crs"] or "+proj=aeqd" in diag["working_crs"]
+    geographic = "4326" in diag["crs"] or "+proj=gnom" in diag["working_crs"]
     if geographic:
         mid = float(np.mean(ax.get_ylim()))
         ax.set_aspect(1.0 / max(math.cos(math.radians(mid)), 1e-6))

@@ -125,11 +125,26 @@ def touches(
 
 
 def crosses(ob: Obstacle, how: str) -> Problem:
-    """The route as sent crosses or runs inside an obstacle (``how`` says which)."""
-    message = f"the route {how} {ob.name}"
+    """The route as sent crosses or runs inside an obstacle (``how`` says which), first at ``ob.at``."""
+    message = f"the route {how} {ob.name}" + (f" at {ob.at}" if ob.at else "")
     return Problem(
         422,
         "Route crosses an obstacle",
+        f"{ob.pointer}: {message}",
+        errors=[{"pointer": ob.pointer, "message": message}],
+    )
+
+
+def uncertified(ob: Obstacle, how: str) -> Problem:
+    """The solver's answer failed the shapely check it must pass: never sent as a path.
+
+    By the theorem of :mod:`service.obstacles` this cannot happen; if it
+    does, it is the service's fault, and the feature and point are named so
+    the case can become a test."""
+    message = f"the solver's path {how} {ob.name} at {ob.at}; the answer is withheld: please report it"
+    return Problem(
+        500,
+        "Path failed its check",
         f"{ob.pointer}: {message}",
         errors=[{"pointer": ob.pointer, "message": message}],
     )

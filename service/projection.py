@@ -1,13 +1,19 @@
 """The metric working plane, ground lengths, and transforms to it and back.
 
 Every request is solved in a plane chosen for its data, whatever its CRS:
-an azimuthal equidistant projection on the WGS 84 ellipsoid centred on the
-data's spherical centroid.  Projected input goes through WGS 84 lon/lat into
-that plane and the answer comes back the same way.  AEQD needs no special
-cases: it is defined everywhere, across the antimeridian and at the poles,
-and its scale error at distance r from the centre is about r^2 / 6R^2, under
-1e-6 within 15 km and 1e-4 within 150 km.  Web Mercator at 50 degrees north,
-by comparison, stretches everything by 1.56.
+the ellipsoidal gnomonic projection of WGS 84 (Karney's, in PROJ) centred on
+the route's spherical centroid (on all the points of a hull).  Its straight
+lines are geodesics: exactly those through the centre, and the others to
+within metres over thousands of kilometres, so an orientation test in the
+plane is a test of which side of the geodesic a point lies.  It needs no
+special cases across the antimeridian or at the poles.  Projected input goes
+through WGS 84 lon/lat into that plane and the answer comes back the same
+way.  The plane is centred on the route, not on the obstacles: the path lies
+in the route's hull, and land far away must not move the plane.
+
+(The azimuthal equidistant plane used before keeps radial distances, but its
+other straight lines stray from the geodesics, and PROJ's implementation
+snaps every point within about 0.6 mm of its centre onto it.)
 
 A projected CRS is used as it is only where its own scale error over the
 data is below 1e-6 (a local engineering CRS, say); the decision and its
@@ -15,8 +21,8 @@ reason go into the diagnostics.
 
 Lengths and areas reported to clients never come from the plane: they are
 geodesic lengths and areas on the WGS 84 ellipsoid (``pyproj.Geod``) of the
-returned vertices.  Clearances are kept on the ground by widening them by
-the plane's largest scale factor over the data.
+returned vertices.  The gnomonic's scale is never below 1, and clearances
+are kept on the ground by widening them by its largest scale over the data.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,10 +45,8 @@ WGS84 = CRS.from_epsg(4326)
 DIRECT_SCALE_ERROR = 1e-6  # a projected CRS is used as it is only below this
 MAX_CRS_CHARS = 8192  # above any real WKT2 or PROJJSON CRS, far below what PROJ parses slowly
 MAX_PROJ_PARAMS = 64  # a PROJ string with more parameters than this is no real CRS
-MAX_RADIUS_DEG = 90.0  # farthest a coordinate may lie from the AEQD centre
-# The smallest radius of curvature of WGS 84 (the meridian's, at the equator):
-# the AEQD scale bound below uses it so that it is never an underestimate.
-_R_MIN = 6378137.0 * (1 - 0.0066943799901413165)
+GNOMONIC_REACH_DEG = 75.0  # farthest the data may lie from a gnomonic plane's centre (its scale is 15 there)
+MAX_RADIUS_DEG = 90.0  # farthest a coordinate may lie from the centre of the data at all
 
 
 @dataclass(frozen=True)
@@ -52,7 +57,9 @@ class Working:
     label: str  # the working plane, as a PROJ string or the request CRS's name
     reason: str  # why this plane, for the diagnostics
     to_lonlat: Transformer | None  # request CRS -> WGS 84 lon/lat; None when it is WGS 84 lon/lat
-    plane: Transformer | None  # WGS 84 lon/lat (degrees) -> AEQD; None when the CRS is used directly
+    plane: (
+        Transformer | None
+    )  # WGS 84 lon/lat (degrees) -> the gnomonic plane; None when the CRS is used directly
     scale: float  # metres per unit of a CRS used directly
     stretch: float  # largest plane distance per ground metre over the data (>= 1)
 
@@ -66,11 +73,12 @@ class Working:
         x, y = self.to_lonlat.transform(xy[:, 0], xy[:, 1], direction="INVERSE" if inverse else "FORWARD")
         return np.column_stack([x, y])
 
-    def forward(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Request coordinates to the working plane."""
+    def forward(self, xy: NDArray[np.float64], ll: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """Request coordinates to the working plane (``ll``: their lon/lat, when known already)."""
         if self.plane is None:
             return xy * self.scale
-        ll = self._ll(xy)
+        if ll is None:
+            ll = self._ll(xy)
         x, y = self.plane.transform(ll[:, 0], ll[:, 1])
         return np.column_stack([x, y])
 
@@ -128,7 +136,31 @@ def _crs(text: str) -> CRS | None:
         return None
 
 
-@lru_cache(maxsize=32)
+_T = TypeVar("_T")
+
+
+def _per_crs(fn: Callable[[CRS], _T]) -> Callable[[CRS], _T]:
+    """Cache ``fn`` by the CRS object itself, not by its hash: a pyproj CRS
+    hashes by writing its WKT, which costs a fifth of a millisecond a call.
+    Request CRSs come from the parse cache above, so the same text gives the
+    same object; the cache keeps what it holds alive, and at most 64 of them."""
+    memo: dict[int, tuple[CRS, _T]] = {}
+
+    def cached(crs: CRS) -> _T:
+        hit = memo.get(id(crs))
+        if hit is not None and hit[0] is crs:
+            return hit[1]
+        value = fn(crs)
+        if len(memo) >= 64:
+            memo.pop(next(iter(memo)))
+        memo[id(crs)] = (crs, value)
+        return value
+
+    cached.__doc__ = fn.__doc__
+    return cached
+
+
+@_per_crs
 def to_wgs84(crs: CRS) -> Transformer | None:
     """Request CRS to WGS 84 lon/lat, or None when it is WGS 84 lon/lat in degrees already."""
     if crs.is_geographic and crs.equals(WGS84, ignore_axis_order=True):
@@ -136,7 +168,7 @@ def to_wgs84(crs: CRS) -> Transformer | None:
     return Transformer.from_crs(crs, WGS84, always_xy=True)
 
 
-@lru_cache(maxsize=32)
+@_per_crs
 def _proj(crs: CRS) -> Proj | None:
     try:
         return Proj(crs)
@@ -159,8 +191,34 @@ def _scale_error(crs: CRS, ll: NDArray[np.float64]) -> float:
     return float(np.max(err)) if np.all(np.isfinite(err)) else math.inf
 
 
-def choose(crs: CRS, coords: NDArray[np.float64], where: Callable[[int], str] | None = None) -> Working:
-    """The working plane for ``coords`` given in ``crs``.
+def to_lonlat(crs: CRS, coords: NDArray[np.float64], where: Callable[[int], str]) -> NDArray[np.float64]:
+    """Coordinates in ``crs`` as WGS 84 lon/lat, once; 422 naming the first that cannot go there.
+
+    A projected coordinate far outside the CRS's area of use is refused as
+    such, before PROJ makes an infinity of it.  (Geographic coordinates are
+    range-checked by :func:`service.geo.check_lonlat` first.)"""
+    if crs.is_projected:
+        check_area_of_use(crs, coords, where)
+    t = to_wgs84(crs)
+    ll = coords.copy() if t is None else np.column_stack(t.transform(coords[:, 0], coords[:, 1]))
+    check_finite(ll, where, "coordinate")
+    return ll
+
+
+def choose(
+    crs: CRS,
+    coords: NDArray[np.float64],
+    where: Callable[[int], str] | None = None,
+    centre_rows: int = 0,
+    ll: NDArray[np.float64] | None = None,
+) -> Working:
+    """The working plane for ``coords`` given in ``crs``, centred on its first
+    ``centre_rows`` rows (the route's; all of them when 0); ``ll`` is their
+    WGS 84 lon/lat when the caller has it already.
+
+    A path's plane is centred on its route, not on its obstacles: the path
+    lies in the route's hull, and obstacles far away must not move the plane
+    and with it the answer.
 
     Refused with 422 naming the coordinate (``where`` gives its pointer):
     a projected coordinate far outside the CRS's area of use, a coordinate
@@ -168,11 +226,9 @@ def choose(crs: CRS, coords: NDArray[np.float64], where: Callable[[int], str] | 
     from their centre, where no plane keeps lengths.
     """
     where = where or (lambda i: f"/{i}")
-    if crs.is_projected:
-        _check_area_of_use(crs, coords, where)
     to_ll = to_wgs84(crs)
-    ll = coords.copy() if to_ll is None else np.column_stack(to_ll.transform(coords[:, 0], coords[:, 1]))
-    check_finite(ll, where, "coordinate")
+    if ll is None:
+        ll = to_lonlat(crs, coords, where)
     name = crs.to_string()
     if crs.is_projected:
         err = _scale_error(crs, ll)
@@ -185,27 +241,64 @@ def choose(crs: CRS, coords: NDArray[np.float64], where: Callable[[int], str] | 
         why = f"the scale error of {name} over the data is {err:.2g}, above 1e-6"
     else:
         why = f"{name} is geographic"
-    lat0, lon0 = _centre(ll, where)
+    lat0, lon0, reach = _centre(ll, where, centre_rows)
+    on = "the route" if centre_rows else "the data"
+    if reach <= GNOMONIC_REACH_DEG:
+        label = (
+            f"+proj=gnom +lat_0={lat0:.10f} +lon_0={lon0:.10f} +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+        )
+        reason = (
+            f"{why}: solved in an ellipsoidal gnomonic plane on WGS 84 centred on {on}, "
+            "where straight lines are geodesics"
+        )
+        return Working(crs, label, reason, to_ll, _plane(label), 1.0, _gnomonic_stretch(reach))
+    # Beyond one gnomonic plane's reach: the azimuthal equidistant plane, which
+    # is defined to 90 degrees and more, centred on all the data.
+    lat0, lon0, reach = _centre(ll, where, 0, MAX_RADIUS_DEG)
     label = f"+proj=aeqd +lat_0={lat0:.10f} +lon_0={lon0:.10f} +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
-    plane = Transformer.from_pipeline(
+    reason = (
+        f"{why}, and the data reach {reach:.0f} degrees from {on}, beyond the {GNOMONIC_REACH_DEG:.0f} "
+        "degrees of one gnomonic plane: solved in an azimuthal equidistant plane on WGS 84 centred on the "
+        "data, whose straight lines are geodesics only through its centre"
+    )
+    # AEQD keeps radial distances and stretches the others by x / sin x at
+    # x = r / R: the largest stretch over the data bounds every distance in it.
+    x = math.radians(reach) * (6_371_008.8 / 6_335_439.0)
+    stretch = x / math.sin(x) if 1e-9 < x < math.pi else 1.0
+    return Working(crs, label, reason, to_ll, _plane(label), 1.0, stretch)
+
+
+@lru_cache(maxsize=256)
+def _plane(label: str) -> Transformer:
+    return Transformer.from_pipeline(
         "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step "
         + label.replace(" +no_defs", "")
     )
-    reason = f"{why}: solved in a local azimuthal equidistant plane on WGS 84 centred on the data"
-    w = Working(crs, label, reason, to_ll, plane, 1.0, 1.0)
-    # AEQD keeps radial distances and stretches the others by x / sin x at
-    # x = r / R: the largest stretch over the data bounds every distance in it.
-    p = w.forward(coords) if len(coords) else np.zeros((0, 2))
-    r = float(np.max(np.hypot(p[:, 0], p[:, 1]))) / _R_MIN if len(p) else 0.0
-    stretch = r / math.sin(r) if 1e-9 < r < math.pi else 1.0
-    return Working(crs, label, reason, to_ll, plane, 1.0, stretch)
 
 
-def _centre(ll: NDArray[np.float64], where: Callable[[int], str]) -> tuple[float, float]:
-    """The spherical centroid (lat, lon) of WGS 84 lon/lat points, refusing points over 90 degrees from it."""
+def _gnomonic_stretch(reach_deg: float) -> float:
+    """A bound on the gnomonic's largest scale factor within ``reach_deg`` of its centre.
+
+    On the sphere it is 1 / cos^2 of the angular distance, and the scale is
+    never below 1, so plane distances are never shorter than ground ones.
+    On WGS 84 (measured with pyproj against ``Geod`` 10 m steps, out to 8000
+    km from centres at 0 to 90 degrees of latitude) it stays under the same
+    bound with the distance taken over the smallest radius of curvature and
+    a part in a hundred of sin^2 more; ``reach_deg`` is a spherical angle, so
+    it is widened by that radius's ratio to the mean one first."""
+    c = min(math.radians(reach_deg) * (6_371_008.8 / 6_335_439.0), math.radians(89.0))
+    return (1.0 + 0.01 * math.sin(c) ** 2) / math.cos(c) ** 2 * (1.0 + 1e-9)
+
+
+def _centre(
+    ll: NDArray[np.float64], where: Callable[[int], str], rows: int = 0, limit: float | None = None
+) -> tuple[float, float, float]:
+    """The spherical centroid (lat, lon) of the first ``rows`` WGS 84 lon/lat points
+    (all when 0), and the farthest any point lies from it in degrees; with
+    ``limit``, refusing points farther than that from it."""
     lon, lat = np.radians(ll[:, 0]), np.radians(ll[:, 1])
     u = np.column_stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
-    v = u.mean(axis=0)
+    v = u[: rows or len(u)].mean(axis=0)
     norm = float(np.linalg.norm(v))
     if norm < 1e-9:  # points spread evenly over the globe: any centre will do
         c, lat0, lon0 = np.array([1.0, 0.0, 0.0]), 0.0, 0.0
@@ -215,19 +308,19 @@ def _centre(ll: NDArray[np.float64], where: Callable[[int], str]) -> tuple[float
         lon0 = math.degrees(math.atan2(c[1], c[0]))
     cosang = u @ c
     far = int(np.argmin(cosang))
-    if cosang[far] < math.cos(math.radians(MAX_RADIUS_DEG)) - 1e-12:
-        ang = math.degrees(math.acos(max(-1.0, min(1.0, float(cosang[far])))))
+    ang = math.degrees(math.acos(max(-1.0, min(1.0, float(cosang[far])))))
+    if limit is not None and ang > limit + 1e-9:
         raise invalid(
             where(far),
             f"this coordinate lies {ang:.1f} degrees from the centre of the data "
-            f"(lat {lat0:.4f}, lon {lon0:.4f}); a request may reach at most {MAX_RADIUS_DEG:.0f} degrees, "
+            f"(lat {lat0:.4f}, lon {lon0:.4f}); a request may reach at most {limit:.0f} degrees, "
             "beyond which no plane working CRS keeps lengths",
             "Coordinates cannot be projected",
         )
-    return lat0, lon0
+    return lat0, lon0, ang
 
 
-@lru_cache(maxsize=32)
+@_per_crs
 def _use_bounds(crs: CRS) -> tuple[str, float, float, float, float] | None:
     """The area of use of a projected CRS, in its own coordinates (cached per CRS)."""
     area = crs.area_of_use
@@ -243,7 +336,7 @@ def _use_bounds(crs: CRS) -> tuple[str, float, float, float, float] | None:
     return area.name, x0, y0, x1, y1
 
 
-def _check_area_of_use(crs: CRS, xy: NDArray[np.float64], where: Callable[[int], str]) -> None:
+def check_area_of_use(crs: CRS, xy: NDArray[np.float64], where: Callable[[int], str]) -> None:
     """422 for a projected coordinate far outside the CRS's area of use.
 
     The area of use is projected to the CRS and widened by its own size on

@@ -90,6 +90,7 @@ Work = Callable[[Any, Settings, Clock, Callable[[], bool]], dict[str, Any]]
 def _parse_and_work(
     work: Work, box: list[bytes], settings: Settings, clock: Clock, gone: threading.Event
 ) -> dict[str, Any]:
+    clock.lap("read")  # the body read, a solve slot taken, and the hand-over to this thread
     doc = parse_json(box.pop())
     return work(doc, settings, clock, gone.is_set)
 
@@ -256,6 +257,7 @@ async def solve_stream(request: Request, work: StreamWork) -> Response:
     relay: Relay
 
     def run(emit: Emit) -> None:
+        clock.lap("read")
         doc = parse_json(box.pop())
         opts = doc.get("options") if isinstance(doc, dict) else None
         every = opts.get("stream_every", 1) if isinstance(opts, dict) else 1

@@ -35,7 +35,11 @@ class TightenOptions(_Options):
     schedule: Literal["fast", "paper"] = "fast"
     verify: bool = Field(False, description="compare with the exact shortest homotopic path")
     densify_m: float | None = Field(
-        None, gt=0, description="spacing of samples on obstacle lines and rings, metres in the working plane"
+        None,
+        gt=0,
+        deprecated=True,
+        description="ignored, and to be removed: lines and polygons are solved exactly on their vertices, "
+        "with no samples between them; a request that sends it gets a warning saying so",
     )
 
 
@@ -154,7 +158,10 @@ class _Diagnostics(BaseModel):
     length_history_m: list[float] = Field(
         description="ground length in metres (geodesic on WGS 84) after each sweep; entry 0 is the input"
     )
-    elapsed_ms: dict[str, float] = Field(description="parse, project, solve, serialise and total")
+    elapsed_ms: dict[str, float] = Field(
+        description="read (the body, a solve slot and the hand-over to a worker thread), parse, project, "
+        "solve, serialise and total"
+    )
     crs: str
     working_crs: str = Field(description="the metric plane the request was solved in")
     working_crs_reason: str = Field(description="why that plane: the request CRS's scale error over the data")
@@ -173,9 +180,16 @@ class LayerFetch(BaseModel):
 
 
 class PathDiagnostics(_Diagnostics):
-    obstacle_points: int = Field(description="point obstacles the solver saw")
+    obstacle_points: int = Field(
+        description="distinct point obstacles the solver saw: the vertices of the obstacle lines and "
+        "polygons (or of the shapes grown by the clearance) and the point features"
+    )
     layers: list[LayerFetch] | None = Field(None, description="what came from each stored layer")
-    sample_spacing_m: float = Field(description="spacing of samples on obstacle lines and rings")
+    sample_spacing_m: float | None = Field(
+        None,
+        deprecated=True,
+        description="always null, and to be removed: obstacles are no longer sampled",
+    )
     optimality_gap: float | None = Field(None, description="length / exact - 1, with options.verify")
     homotopy_verified: bool | None = Field(None, description="with options.verify")
 

@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from shapely import LineString
 
 import ston_core
 from ston_core.errors import StonError
@@ -20,7 +19,7 @@ from ston_core.errors import StonError
 from . import clearance, obstacles, request
 from .parse import HullRequest, PathRequest
 from .plane import Plane, quote
-from .problems import CANCELLED, Obstacle, Problem, crosses, from_core, invalid, touches
+from .problems import CANCELLED, Obstacle, Problem, crosses, from_core, invalid, touches, uncertified
 from .projection import Working
 from .settings import Settings
 
@@ -30,7 +29,6 @@ Progress = Callable[[int, float, Callable[[], list[Any]]], None]
 Stop = Callable[[], bool]
 # ston_core.tighten or ston_core.smooth, with the endpoint's own options bound.
 Solver = Callable[..., ston_core.TightenResult]
-_RESAMPLINGS = 4
 
 
 @dataclass(frozen=True)
@@ -38,8 +36,7 @@ class SolvedPath:
     """The core's result, with what the service did to get it."""
 
     result: ston_core.TightenResult
-    obstacle_points: int  # point obstacles the last solve saw
-    spacing: float  # their sample spacing in the working plane
+    obstacle_points: int  # distinct point obstacles (vertices and point features) the solver saw
     warnings: list[str]
 
 
@@ -58,14 +55,9 @@ def _frames(
 
 
 def _solver_shapes(
-    req: PathRequest,
-    pl: Plane,
-    shapes: list[tuple[int, Any]],
-    spacing: float,
-    limit: int,
-) -> tuple[list[tuple[int, Any]] | None, NDArray[np.float64], list[str]]:
-    """What the string keeps out of, and the route it starts from: done once,
-    whatever the sample spacing.
+    req: PathRequest, pl: Plane, outlines: obstacles.Outlines, limit: int
+) -> tuple[obstacles.Outlines | None, NDArray[np.float64], list[str]]:
+    """What the string keeps out of, and the route it starts from.
 
     Without a clearance these are the features themselves (None).  With one
     they are the features grown by it, and the route is first pushed out of
@@ -77,7 +69,8 @@ def _solver_shapes(
     # A part per million more, so that no rounding between planes puts the
     # path a nanometre inside the clearance on the ground.
     r = clearance_m * w.stretch * (1 + 1e-6)
-    grown = obstacles.grow(layer, pl.arrays, shapes, r, spacing, limit)
+    shapes = outlines.pairs()
+    grown = obstacles.grow(layer, pl.arrays, outlines, r, limit)
     grown, warnings = clearance.open_ends(grown, pl.route, r, layer.describe)
     plain = clearance.originals(layer, pl.arrays, shapes)
     geoms: dict[int, Any] = {}
@@ -93,25 +86,13 @@ def _solver_shapes(
         warnings.append(
             f"the route passed closer than clearance_m to obstacles; {moved} of its points were pushed out to it"
         )
-    return grown, pushed, warnings
+    return obstacles.Outlines.of(grown), pushed, warnings
 
 
-def _solver_obstacles(
-    req: PathRequest,
-    pl: Plane,
-    features: obstacles.Obstacles,
-    grown: list[tuple[int, Any]] | None,
-    spacing: float,
-    limit: int,
-    tree: Any = None,
-) -> obstacles.Obstacles:
-    """The point obstacles the solver sees at ``spacing``: the features less
-    the points at the route's ends (a door on a wall), or the grown shapes."""
-    if grown is not None:
-        return obstacles.sample(grown, spacing, limit, grown=True, tree=tree)
-    points = [(f, pl.arrays[id(a)]) for f, a in req.layer.points]
-    sampled = obstacles.sample(features.shapes, spacing, limit, points=points, tree=features.tree)
-    return sampled.without_near(pl.route[[0, -1]])
+DENSIFY_IGNORED = (
+    "options.densify_m is ignored and will be removed: lines and polygons are solved exactly on their "
+    "vertices, with no samples between them"
+)
 
 
 def path(
@@ -122,68 +103,59 @@ def path(
     progress: Progress | None = None,
     stop: Stop | None = None,
 ) -> SolvedPath:
-    """The path among the obstacles, the samples of their outlines refined
-    until the result crosses none of the outlines themselves."""
+    """The path among the obstacles: the core on the vertices of their outlines,
+    and the answer checked against the outlines themselves."""
     opts, layer = req.opts, req.layer
     deadline, deadline_ms = request.deadline(opts, settings)
-    every = np.vstack(list(pl.arrays.values()))  # the route's rows among them
-    extent = float(np.max(every.max(axis=0) - every.min(axis=0))) or 1.0
-    spacing = opts.densify_m or extent / 500.0
-    if req.clearance_m > 0:
-        spacing = min(spacing, req.clearance_m / 2)
-    shapes, warnings = obstacles.features(layer, pl.arrays)
-    plain = obstacles.Obstacles(np.zeros((0, 2)), np.zeros(0, dtype=np.intp), shapes, spacing)
-    bad = obstacles.violation(LineString(pl.route), plain, ends=True) if len(pl.route) > 1 else None
+    outlines, warnings = obstacles.features(layer, pl.arrays)
+    if "densify_m" in opts.model_fields_set:
+        warnings.insert(0, DENSIFY_IGNORED)
+
+    def named(fid: int, at: NDArray[np.float64]) -> Obstacle:
+        return Obstacle(layer.pointer(fid), layer.describe(fid), quote(pl.w, at))
+
+    bad = obstacles.violation(pl.route, outlines, ends=True)
     if bad is not None:
-        raise crosses(Obstacle(layer.pointer(bad[0]), layer.describe(bad[0])), bad[1])
-    limit = settings.max_obstacle_vertices
-    grown, start_w, more = _solver_shapes(req, pl, shapes, spacing, limit)
+        raise crosses(named(bad.fid, bad.at), bad.how)
+    grown, start_w, more = _solver_shapes(req, pl, outlines, settings.max_obstacle_vertices)
     warnings += more
-    obs = _solver_obstacles(req, pl, plain, grown, spacing, limit)
+    if grown is None:
+        points = [(f, pl.arrays[id(a)]) for f, a in layer.points]
+        obs = obstacles.vertices(points, outlines).without_near(pl.route[[0, -1]])
+        keep_out = outlines
+    else:
+        obs = obstacles.vertices([], grown)
+        keep_out = grown
 
     def locate(i: int) -> Obstacle:
-        fid = int(obs.fids[i])
-        return Obstacle(layer.pointer(fid), layer.describe(fid), quote(pl.w, obs.points[i]))
+        return named(int(obs.fids[i]), obs.points[i])
 
-    for attempt in range(_RESAMPLINGS):
-        index = ston_core.ObstacleIndex(obs.points)
-        hit = obstacles.touching(start_w, index)
-        if hit is not None:
-            raise touches(locate(hit))
-        try:
-            res = solver(
-                start_w,
-                index,
-                beta=opts.beta,
-                T=opts.T,
-                epsilon=opts.epsilon,
-                max_sweeps=opts.max_sweeps,
-                deadline=deadline,
-                snapshots=opts.snapshots,
-                verify=opts.verify,
-                callback=_frames(progress, pl.w),
-                measure=pl.w.ground_length,
-                stop=stop,
-            )
-        except StonError as e:
-            raise from_core(e, "/obstacles", locate) from None
-        if res.stop_reason == "cancelled":
-            raise CANCELLED
-        hit2 = obstacles.violation(LineString(res.path), obs, ends=False) if len(res.path) > 1 else None
-        if hit2 is None:
-            break
-        if attempt == _RESAMPLINGS - 1:
-            raise invalid(
-                layer.pointer(hit2[0]),
-                f"the result still {hit2[1]} {layer.describe(hit2[0])} at a sample spacing of {spacing:.3g} m; "
-                "send a smaller options.densify_m",
-                "Obstacle sampling too coarse",
-            )
-        spacing /= 4.0
-        warnings.append(
-            f"the result touched {layer.describe(hit2[0])}; resampled obstacles at {spacing:.3g} m"
+    index = ston_core.ObstacleIndex(obs.points)
+    hit = obstacles.touching(start_w, index)
+    if hit is not None:
+        raise touches(locate(hit))
+    try:
+        res = solver(
+            start_w,
+            index,
+            beta=opts.beta,
+            T=opts.T,
+            epsilon=opts.epsilon,
+            max_sweeps=opts.max_sweeps,
+            deadline=deadline,
+            snapshots=opts.snapshots,
+            verify=opts.verify,
+            callback=_frames(progress, pl.w),
+            measure=pl.w.ground_length,
+            stop=stop,
         )
-        obs = _solver_obstacles(req, pl, plain, grown, spacing, limit, obs.tree)
+    except StonError as e:
+        raise from_core(e, "/obstacles", locate) from None
+    if res.stop_reason == "cancelled":
+        raise CANCELLED
+    cert = obstacles.violation(res.path, keep_out, ends=False)
+    if cert is not None:
+        raise uncertified(named(cert.fid, cert.at), cert.how)
     if res.stop_reason == "deadline":
         warnings.append(f"stopped at the deadline of {deadline_ms} ms before converging")
     if opts.verify and res.homotopy_verified is None:
@@ -191,7 +163,7 @@ def path(
             f"verify did not finish within the deadline of {deadline_ms} ms: "
             "homotopy_verified and optimality_gap are unknown"
         )
-    return SolvedPath(res, len(obs.points), spacing, warnings)
+    return SolvedPath(res, len(index.points), warnings)
 
 
 @dataclass(frozen=True)

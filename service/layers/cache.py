@@ -100,17 +100,20 @@ class TileCache:
 
 def region(store: Store, cache: TileCache, meta: LayerMeta, area: Any) -> Fetched:
     """The features of ``meta``'s version that meet ``area`` (a lon/lat shapely
-    polygon), through the cache; raises VersionGone when that version is gone."""
+    polygon, or the pieces of one cut at the antimeridian), through the cache;
+    raises VersionGone when that version is gone."""
     t0 = time.perf_counter()
-    x0, y0, x1, y1 = (float(v) for v in area.bounds)
     d = meta.tile_deg
-    ix = range(math.floor(x0 / d), math.floor(x1 / d) + 1)
-    iy = range(math.floor(y0 / d), math.floor(y1 / d) + 1)
     info: dict[str, Any] = {"name": meta.name, "version": meta.version, "store": store.kind}
-    if len(ix) * len(iy) > MAX_TILES:
-        tiles = [_tile(store.rows(meta, (x0, y0, x1, y1)))]
-        info["tiles"] = info["tiles_cached"] = 0
-    else:
+    tiles: list[Tile] = []
+    info["tiles"] = info["tiles_cached"] = 0
+    for piece in getattr(area, "geoms", [area]):
+        x0, y0, x1, y1 = (float(v) for v in piece.bounds)
+        ix = range(math.floor(x0 / d), math.floor(x1 / d) + 1)
+        iy = range(math.floor(y0 / d), math.floor(y1 / d) + 1)
+        if len(ix) * len(iy) > MAX_TILES:
+            tiles.append(_tile(store.rows(meta, (x0, y0, x1, y1))))
+            continue
         keys = {(i, j): (store.kind, meta.name, meta.version, i, j) for i in ix for j in iy}
         have = {ij: cache.get(k) for ij, k in keys.items()}
         missing = [ij for ij, t in have.items() if t is None]
@@ -118,9 +121,9 @@ def region(store: Store, cache: TileCache, meta: LayerMeta, area: Any) -> Fetche
             for ij, t in _fetch_tiles(store, meta, missing).items():
                 cache.put(keys[ij], t)
                 have[ij] = t
-        tiles = [t for t in have.values() if t is not None]
-        info["tiles"] = len(keys)
-        info["tiles_cached"] = len(keys) - len(missing)
+        tiles += [t for t in have.values() if t is not None]
+        info["tiles"] += len(keys)
+        info["tiles_cached"] += len(keys) - len(missing)
     fids = np.concatenate([t.fids for t in tiles]) if tiles else np.empty(0, dtype=np.int64)
     geoms = np.concatenate([t.geoms for t in tiles]) if tiles else np.empty(0, dtype=object)
     ids = [i for t in tiles for i in t.ids]

@@ -1,5 +1,13 @@
-"""Inline obstacles shared by the routes of a batch: parsed and indexed once,
-each route taking the features near it, as a stored layer's are fetched."""
+"""Inline obstacles, taken as a stored layer's are fetched: only the features near the route.
+
+A request's inline obstacles, and those a batch shares among its routes,
+are parsed once into a :class:`Local`; each route then takes the features
+whose lon/lat boxes meet its grown hull (:mod:`service.layers.refs`), so an
+inline request is solved on exactly what a layer request would fetch, and
+land a thousand kilometres away neither costs time nor moves the plane.
+Every coordinate is checked first, near or not: a bad one is refused with
+its pointer.
+"""
 
 from __future__ import annotations
 
@@ -7,74 +15,103 @@ from typing import Any
 
 import numpy as np
 import shapely
-from numpy.typing import NDArray
 from pyproj import CRS
 
 from .. import geo
-from ..projection import to_wgs84
+from ..projection import to_lonlat
 
 
 class Local:
-    """A parsed obstacle layer in the request's CRS, with a lon/lat index of its parts."""
+    """A parsed obstacle layer in the request's CRS, with the lon/lat box of each of its parts.
+
+    A part is one Point feature of a FeatureCollection's bulk, a MultiPoint,
+    a line, or a polygon (its rings together)."""
 
     def __init__(self, layer: geo.Layer, crs: CRS) -> None:
         self.layer = layer
-        self._kind: list[str] = []
-        self._fid: list[int] = []
-        self._value: list[Any] = []  # a point's xy, a line's xy, a polygon's rings
-        outlines: list[NDArray[np.float64]] = []
+        srcs = layer.sources
+        self._source = {id(s.arr): s for s in srcs}
+        # (kind, index): ("bulk", (array, row)), ("points", array), ("line", k), ("polygon", k)
+        self._parts: list[tuple[str, Any]] = []
+        if not srcs:
+            self._lo = self._hi = np.zeros((0, 2))
+            return
+        lens = np.fromiter((len(s.arr) for s in srcs), dtype=np.intp, count=len(srcs))
+        allxy = np.vstack([s.arr for s in srcs])
+        starts = np.cumsum(lens) - lens
+        where = geo.locator(srcs, np.r_[starts, len(allxy)])
+        if crs.is_geographic:
+            geo.check_lonlat(allxy, where)
+        ll = to_lonlat(crs, allxy, where)
+        at = {id(s.arr): int(starts[i]) for i, s in enumerate(srcs)}
+        spans: list[tuple[int, int]] = []  # rows of ``ll`` whose box is each part's
+        for k, (_, a) in enumerate(layer.points):
+            s0 = at[id(a)]
+            if self._source[id(a)].fids is not None:  # one part per Point feature
+                self._parts += [("bulk", (k, r)) for r in range(len(a))]
+                spans += [(s0 + r, s0 + r + 1) for r in range(len(a))]
+            elif len(a):
+                self._parts.append(("points", k))
+                spans.append((s0, s0 + len(a)))
+        for k, (_, a) in enumerate(layer.lines):
+            self._parts.append(("line", k))
+            spans.append((at[id(a)], at[id(a)] + len(a)))
+        for k, (_, rings) in enumerate(layer.polygons):
+            self._parts.append(("polygon", k))
+            spans.append((at[id(rings[0])], at[id(rings[0])] + len(rings[0])))
+        if not spans:
+            self._lo = self._hi = np.zeros((0, 2))
+            return
+        first = np.asarray([a for a, _ in spans], dtype=np.intp)
+        order = np.argsort(first, kind="stable")
+        # Each part's run of rows reaches to the next part's first row: the rows
+        # between are its polygon's holes, whose box is inside its outer ring's.
+        # Boxes are enough to select by: what they let through in excess the
+        # solver ignores, and no feature meeting the area is missed.
+        self._lo = np.empty((len(first), 2))
+        self._hi = np.empty((len(first), 2))
+        for i in (0, 1):
+            self._lo[order, i] = np.minimum.reduceat(ll[:, i], first[order])
+            self._hi[order, i] = np.maximum.reduceat(ll[:, i], first[order])
 
-        def add(kind: str, fid: int, value: Any, outline: NDArray[np.float64]) -> None:
-            self._kind.append(kind)
-            self._fid.append(int(fid))
-            self._value.append(value)
-            outlines.append(outline)
-
-        for fids, arr in layer.points:
-            for f, p in zip(fids.tolist(), arr, strict=True):
-                add("point", f, p, p[None])
-        for fid, arr in layer.lines:
-            add("line", fid, arr, arr)
-        for fid, rings in layer.polygons:
-            add("polygon", fid, rings, rings[0])
-        self._tree = None
-        if outlines:
-            t = to_wgs84(crs)
-            lo, hi = [], []
-            for xy in outlines:
-                if t is not None:
-                    x, y = t.transform(xy[:, 0], xy[:, 1])
-                    xy = np.column_stack([x, y])
-                lo.append(xy.min(axis=0))
-                hi.append(xy.max(axis=0))
-            # Boxes are enough to select by: what they let through in excess
-            # the solver ignores, and no feature meeting the area is missed.
-            a, b = np.array(lo), np.array(hi)
-            self._tree = shapely.STRtree(shapely.box(a[:, 0], a[:, 1], b[:, 0], b[:, 1]))
+    def __len__(self) -> int:
+        return len(self._parts)
 
     def near(self, area: Any) -> geo.Layer:
         """The features whose parts' boxes meet ``area`` (lon/lat), numbered and named as in the body."""
         src = self.layer
         out = geo.Layer(src.ptr, src.collection, ids=src.ids, names=src.names)
-        if self._tree is None:
+        if not self._parts:
             return out
-        hit = np.sort(self._tree.query(area, predicate="intersects"))
-        pf: list[int] = []
-        pxy: list[NDArray[np.float64]] = []
-        for k in hit.tolist():
-            kind, fid, value = self._kind[k], self._fid[k], self._value[k]
-            ptr = src.pointer(fid)
-            if kind == "point":
-                pf.append(fid)
-                pxy.append(value)
+        x0, y0, x1, y1 = area.bounds
+        lo, hi = self._lo, self._hi
+        cand = np.nonzero((lo[:, 0] <= x1) & (hi[:, 0] >= x0) & (lo[:, 1] <= y1) & (hi[:, 1] >= y0))[0]
+        if len(cand):
+            boxes = shapely.box(lo[cand, 0], lo[cand, 1], hi[cand, 0], hi[cand, 1])
+            cand = cand[shapely.intersects(boxes, area)]
+        bulk: dict[int, list[int]] = {}
+        for j in cand.tolist():
+            kind, ix = self._parts[j]
+            if kind == "bulk":
+                bulk.setdefault(ix[0], []).append(ix[1])
+            elif kind == "points":
+                f, a = src.points[ix]
+                out.points.append((f, a))
+                out.sources.append(self._source[id(a)])
             elif kind == "line":
-                out.lines.append((fid, value))
-                out.sources.append(geo.Source(value, ptr, True))
+                f, a = src.lines[ix]
+                out.lines.append((f, a))
+                out.sources.append(self._source[id(a)])
             else:
-                out.polygons.append((fid, value))
-                out.sources += [geo.Source(r, ptr, True) for r in value]
-        if pf:
-            arr = np.array(pxy, dtype=float).reshape(-1, 2)
-            out.points.append((np.array(pf, dtype=np.intp), arr))
-            out.sources.append(geo.Source(arr, src.ptr, True))
+                f, rings = src.polygons[ix]
+                out.polygons.append((f, rings))
+                out.sources += [self._source[id(r)] for r in rings]
+        for k, rows in bulk.items():
+            f, a = src.points[k]
+            whole = self._source[id(a)]
+            r = np.asarray(rows, dtype=np.intp)
+            sub = np.ascontiguousarray(a[r])
+            out.points.append((f[r], sub))
+            assert whole.fids is not None
+            out.sources.append(geo.Source(sub, whole.ptr, True, whole.fids[r]))
         return out

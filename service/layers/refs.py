@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import orjson
 import shapely
+import shapely.affinity
 from numpy.typing import NDArray
 from pyproj import CRS
 
@@ -48,11 +49,11 @@ def obstacles(
 ) -> tuple[geo.Layer, list[dict[str, Any]]]:
     """The obstacle layer of a request, in its CRS, and what was fetched from each stored layer.
 
-    ``shared`` holds inline items already parsed for a batch, by pointer: from
-    those, too, only the features near the route are taken."""
+    From inline GeoJSON as from a stored layer, only the features that meet
+    the route's grown hull are taken (every coordinate is checked all the
+    same).  ``shared`` holds inline items already parsed for a batch, by
+    pointer."""
     if not isinstance(value, list):
-        if not is_reference(value) and not (shared and ptr in shared):
-            return geo.layer(value, ptr), []
         items, ptrs = [value], [ptr]
     else:
         if not value:
@@ -65,12 +66,11 @@ def obstacles(
     area = None
     for item, p in zip(items, ptrs, strict=True):
         if not is_reference(item):
-            if shared and p in shared:
-                if area is None:
-                    area = _area(route_ll(), grow_m, p)
-                parts.append(shared[p].near(area))
-            else:
-                parts.append(geo.layer(item, p))
+            # Inline obstacles as a layer's: only the features near the route.
+            local = shared[p] if shared and p in shared else Local(geo.layer(item, p), crs)
+            if area is None:
+                area = _area(route_ll(), grow_m, p)
+            parts.append(local.near(area))
             continue
         if layers is None:
             raise invalid(p, "layer references are not enabled on this server", "Layers not enabled")
@@ -115,14 +115,15 @@ def _fetch(ref: dict[str, Any], ptr: str, layers: Layers, area: Any) -> Fetched:
 
 
 def _area(route_ll: NDArray[np.float64], grow_m: float, ptr: str) -> Any:
-    """The route's lon/lat convex hull grown by ``grow_m`` metres and the margin."""
-    lon, lat = route_ll[:, 0], route_ll[:, 1]
-    if float(lon.max() - lon.min()) > 180:
-        raise invalid(
-            ptr,
-            "a route across the antimeridian cannot use a stored layer yet; send its obstacles inline",
-            "Unsupported route for layers",
-        )
+    """The route's lon/lat convex hull grown by ``grow_m`` metres and the margin.
+
+    A route across the antimeridian is taken with its longitudes unwrapped
+    (east of it past 180), and its area cut there into the two pieces, each
+    back in [-180, 180]."""
+    lon, lat = route_ll[:, 0].copy(), route_ll[:, 1]
+    wraps = float(lon.max() - lon.min()) > 180
+    if wraps:
+        lon = np.where(lon < 0, lon + 360.0, lon)
     top = min(float(np.abs(lat).max()), 89.0)
     span_m = math.hypot(
         float(lon.max() - lon.min()) * 111_320 * math.cos(math.radians(top)),
@@ -131,9 +132,17 @@ def _area(route_ll: NDArray[np.float64], grow_m: float, ptr: str) -> Any:
     margin = 1.0 + span_m**2 * max(1.0, math.tan(math.radians(top))) / (4 * _R)
     metres_per_deg = min(_M_PER_DEG_LAT, 111_320 * math.cos(math.radians(top)))
     # Buffer chords lie inside the true offset: 1.05 covers quad_segs=4.
-    return shapely.MultiPoint(route_ll).convex_hull.buffer(
+    area = shapely.MultiPoint(np.column_stack([lon, lat])).convex_hull.buffer(
         (grow_m + margin) / metres_per_deg * 1.05, quad_segs=4
     )
+    if not wraps and float(area.bounds[2]) <= 180 and float(area.bounds[0]) >= -180:
+        return area
+    pieces = []
+    for k in (-1, 0, 1):
+        part = shapely.intersection(area, shapely.box(-180 + 360 * k, -90, 180 + 360 * k, 90))
+        if not part.is_empty:
+            pieces.extend(shapely.get_parts(shapely.affinity.translate(part, xoff=-360.0 * k)))
+    return shapely.MultiPolygon([p for p in pieces if p.geom_type == "Polygon"])
 
 
 def _part(f: Fetched, ptr: str, crs: CRS) -> geo.Layer:

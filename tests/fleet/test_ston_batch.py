@@ -89,11 +89,11 @@ def test_round_trips_through_the_formats_gis_tools_write(tmp_path, name, driver,
         assert float(got["length_m"][k]) < float(got["length_before_m"][k])
         assert got["geometry"][k].geom_type == "LineString"
     if "error" in got:  # GPX drops a column that no route fills
-        assert "enters" in got["error"][bad]
+        assert "has an end point inside" in got["error"][bad]
     with open(f"{dest}.errors.csv") as f:
         rows = list(csv.DictReader(f))
     assert [r["ston_index"] for r in rows] == [str(bad)]
-    assert rows[0]["title"] == "Route crosses an obstacle" and "enters" in rows[0]["detail"]
+    assert rows[0]["title"] == "Route crosses an obstacle" and "end point inside" in rows[0]["detail"]
 
 
 def test_resume_skips_what_is_written(tmp_path, capsys):

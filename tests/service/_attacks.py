@@ -104,7 +104,9 @@ def star(n: int) -> list[list[float]]:
 
 
 def star_polygon(base: str, pid: int, n: int = 1001) -> Outcome:
-    body = {"route": {"type": "LineString", "coordinates": [[13.39, 52.52], [13.39, 52.53]]}}
+    # The route arches over the star, so the star is among the features that matter.
+    arch = [[13.398, 52.5190], [13.400, 52.5214], [13.402, 52.5190]]
+    body = {"route": {"type": "LineString", "coordinates": arch}}
     body["obstacles"] = {"type": "Polygon", "coordinates": [star(n)]}
     return _measured(f"star polygon, {n} vertices", base, pid, lambda: _post(base, "/v1/tighten", body))
 

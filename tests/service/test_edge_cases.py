@@ -130,7 +130,9 @@ def test_obstacles_a_millimetre_apart(client):
     route = [[X0 - 0.001, Y0], [X0 + 0.01, Y0 + 0.003], [X0 + 0.02, Y0]]
     props = _ok(_tighten(client, route, obs, verify=True))["properties"]
     assert props["diagnostics"]["homotopy_verified"] is True
-    assert -1e-9 <= props["diagnostics"]["optimality_gap"] <= 1e-6
+    # Both lengths go back through the gnomonic's inverse, which PROJ solves by
+    # iteration to about 1e-10 m: a part in 1e8 of this 2 cm route.
+    assert -1e-8 <= props["diagnostics"]["optimality_gap"] <= 1e-6
 
 
 def test_a_hundred_thousand_obstacles(client):

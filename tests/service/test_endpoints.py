@@ -36,7 +36,7 @@ def test_tighten_example(client, path):
     d = p["diagnostics"]
     assert d["converged"] and d["stop_reason"] == "converged"
     assert set(d["elapsed_ms"]) >= {"parse", "project", "solve", "serialise"}
-    assert d["working_crs"].startswith("+proj=aeqd") and d["crs"] == "EPSG:4326"
+    assert d["working_crs"].startswith("+proj=gnom") and d["crs"] == "EPSG:4326"
     assert d["snapshots"][0]["sweep"] == 1
     assert d["obstacle_points"] > 2
 
@@ -96,7 +96,7 @@ def test_route_never_enters_a_building(client):
         assert not line.relate_pattern(Polygon(b["coordinates"][0]), "T********")
     # UTM's scale error (4e-4 here) is far above 1e-6: solved on a local AEQD.
     d = r.json()["properties"]["diagnostics"]
-    assert d["working_crs"].startswith("+proj=aeqd") and "EPSG:32633" in d["working_crs_reason"]
+    assert d["working_crs"].startswith("+proj=gnom") and "EPSG:32633" in d["working_crs_reason"]
 
 
 def test_v1_info_and_health(client):

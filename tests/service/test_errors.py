@@ -161,10 +161,15 @@ def test_body_over_the_limit_is_413():
 
 
 def test_obstacle_vertex_limit_is_422():
+    near = [[13.3905 + 1e-4 * k, 52.5165] for k in range(5)]
     with _app_with(max_obstacle_vertices=3) as client:
-        body = _with(obstacles={"type": "MultiPoint", "coordinates": [[13.0, 52.0]] * 5})
+        body = _with(obstacles={"type": "MultiPoint", "coordinates": near})
         doc = _problem(_post(client, body), 422)
-    assert "limit of 3" in doc["detail"]
+        assert "limit of 3" in doc["detail"]
+        # Obstacles far from the route are not solved, so they count toward no limit.
+        far = _with(obstacles={"type": "MultiPoint", "coordinates": [[13.0, 52.0]] * 5})
+        r = _post(client, far)
+        assert r.status_code == 200 and r.json()["properties"]["diagnostics"]["obstacle_points"] == 0
 
 
 def test_unknown_path_is_problem_404(client):
@@ -231,14 +236,22 @@ def test_point_features_mixed_with_polygons_keep_their_feature_indices(client):
     # The route runs straight through the polygon, feature 1 of the layer.
     route = {"type": "LineString", "coordinates": [[13.0, 51.99925], [13.01, 51.99925]]}
     doc = _problem(_post(client, {"route": route, "obstacles": layer}), 422)
-    assert doc["detail"].endswith("enters the interior of obstacle feature 1"), doc["detail"]
+    # It names the feature and where the route first enters it: the square's west wall.
+    assert doc["errors"][0]["pointer"] == "/obstacles/features/1"
+    assert doc["detail"].endswith(
+        "enters the interior of obstacle feature 1 at [13.004, 51.99925] (EPSG:4326)"
+    ), doc["detail"]
 
 
-def test_tiny_densify_spacing_is_refused_before_sampling(client):
+def test_densify_m_is_accepted_and_ignored_with_a_warning(client):
+    """No sampling is left for densify_m to tune: even 5e-324 m is harmless."""
     body = _with(options={"densify_m": 5e-324})
-    doc = _problem(_post(client, body), 422)
-    assert doc["errors"][0]["pointer"] == "/options/densify_m"
-    assert "above the limit" in doc["errors"][0]["message"]
+    r = _post(client, body)
+    assert r.status_code == 200, r.text
+    warnings = r.json()["properties"]["diagnostics"]["warnings"]
+    assert any("densify_m is ignored" in w for w in warnings), warnings
+    plain = _post(client, _with()).json()
+    assert r.json()["geometry"] == plain["geometry"]
 
 
 def test_a_solver_failure_is_a_500_problem_not_a_422(monkeypatch):

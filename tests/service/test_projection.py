@@ -46,8 +46,8 @@ def test_round_trip_keeps_end_points_and_wraps_the_obstacle(client, crs, lonlat)
     assert min(np.hypot(*(np.array(to_m.transform(*p)) - o)) for p in c[1:-1]) < 1.0
     assert f["properties"]["length_m"] < f["properties"]["input_length_m"]
     d = f["properties"]["diagnostics"]
-    assert d["working_crs"].startswith(f"+proj=aeqd +lat_0={lonlat[1]:.0f}.") or d["working_crs"].startswith(
-        f"+proj=aeqd +lat_0={lonlat[1] + 1:.0f}."
+    assert d["working_crs"].startswith(f"+proj=gnom +lat_0={lonlat[1]:.0f}.") or d["working_crs"].startswith(
+        f"+proj=gnom +lat_0={lonlat[1] + 1:.0f}."
     )
     assert crs in d["working_crs_reason"]
 
@@ -78,7 +78,7 @@ def test_near_the_pole_the_working_crs_is_metric(client):
     route = [[0.0, 89.99], [90.0, 89.995], [180.0, 89.99]]
     f = _tighten(client, route, [[45.0, 89.999]], "EPSG:4326")
     d = f["properties"]["diagnostics"]
-    assert d["working_crs"].startswith("+proj=aeqd") and "+lat_0=89.99" in d["working_crs"]
+    assert d["working_crs"].startswith("+proj=gnom") and "+lat_0=89.99" in d["working_crs"]
     assert 0 < f["properties"]["length_m"] < f["properties"]["input_length_m"] < 5000
 
 

@@ -93,7 +93,7 @@ def test_the_same_route_in_five_crss_gives_the_same_ground_length(client):
         assert props["input_length_m"] == pytest.approx(true_input, rel=1e-6), crs
         assert d["length_history_m"][0] == pytest.approx(true_input, rel=1e-6)
         assert d["length_history_m"][-1] == pytest.approx(props["length_m"], rel=1e-12)
-        assert d["working_crs"].startswith("+proj=aeqd") and crs in d["working_crs_reason"]
+        assert d["working_crs"].startswith("+proj=gnom") and crs in d["working_crs_reason"]
     assert max(lengths.values()) / min(lengths.values()) - 1 < 1e-6
 
 
@@ -116,7 +116,7 @@ def test_a_projected_crs_true_to_scale_over_the_data_is_used_as_it_is(client):
     doc = _ok(_post(client, "/v1/tighten", body))
     d = doc["properties"]["diagnostics"]
     assert "is used as it is" in d["working_crs_reason"]
-    assert not d["working_crs"].startswith("+proj=aeqd")
+    assert not d["working_crs"].startswith("+proj=gnom")
     assert doc["properties"]["length_m"] == pytest.approx(
         _exact_ground_length(ROUTE["geometry"]["coordinates"], OBSTACLES), rel=1e-6
     )
