@@ -65,13 +65,13 @@ def _obstacles(spec: Spec) -> tuple[Any, dict[str, Any], Any]:
         else:
             from .layers.imports import from_file
             from .layers.local import Local
-            from .layers.refs import as_layer
+            from .layers.parts import as_layer
 
             assert spec.obstacles_file is not None
             p = from_file(spec.obstacles_file, spec.obstacles_layer, 50_000_000)
             wgs84 = CRS.from_epsg(4326)
             rows = np.arange(len(p), dtype=np.int64)
-            layer = as_layer(p.geoms, rows, p.id_json(), spec.obstacles_file, "/obstacles", wgs84)
+            layer = as_layer(p.geoms, rows, p.id_json(), spec.obstacles_file, "/obstacles")
             empty = {"type": "FeatureCollection", "features": []}  # stands in: the features are shared
             _BUILT[key] = (empty, {"/obstacles": Local(layer, wgs84)}, None)
     return _BUILT[key]
@@ -89,7 +89,7 @@ def _from_server(spec: Spec, items: list[Item]) -> tuple[Any, dict[str, Any], An
     import orjson
 
     from .layers.local import Local
-    from .layers.refs import as_layer
+    from .layers.parts import as_layer
 
     pts = np.array([p for _, f in items for p in _coords(f)] or [[0.0, 0.0]])
     lo, hi = pts.min(axis=0) - _MARGIN_DEG, pts.max(axis=0) + _MARGIN_DEG
@@ -111,7 +111,7 @@ def _from_server(spec: Spec, items: list[Item]) -> tuple[Any, dict[str, Any], An
     ids = [orjson.dumps(f.get("id")) for f in doc["features"]]
     wgs84 = CRS.from_epsg(4326)
     rows = np.arange(len(geoms), dtype=np.int64)
-    layer = as_layer(geoms, rows, ids, f"layer {spec.layer!r} on {spec.server}", "/obstacles", wgs84)
+    layer = as_layer(geoms, rows, ids, f"layer {spec.layer!r} on {spec.server}", "/obstacles")
     return {"type": "FeatureCollection", "features": []}, {"/obstacles": Local(layer, wgs84)}, None
 
 

@@ -42,6 +42,9 @@ class Source:
     single: bool = False
     fids: NDArray[np.intp] | None = None
     parts: NDArray[np.intp] | None = None  # a joined MultiLineString: the first row of each part
+    # ``arr`` holds WGS 84 lon/lat whatever the request's CRS: a stored layer's
+    # features, which go from lon/lat straight to the working plane.
+    lonlat: bool = False
 
     def pointer(self, i: int) -> str:
         if self.fids is not None:

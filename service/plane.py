@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import geo
-from .projection import Working, check_finite, choose, parse_crs, to_lonlat
+from .projection import Working, check_finite, choose, parse_crs, to_lonlat, to_wgs84
 
 
 @dataclass(frozen=True)
@@ -49,15 +49,30 @@ def project(
     """Check and project every source array; returns the stacked result and each array's start row.
 
     The plane is centred on the first source (a path's route) with
-    ``centre_on_first``, else on all of them."""
+    ``centre_on_first``, else on all of them.  Each coordinate goes to lon/lat
+    once; sources that hold lon/lat already (a stored layer's) go straight on."""
     crs = parse_crs(crs_text)
+    lens = [len(s.arr) for s in srcs]
     allxy = np.vstack([s.arr for s in srcs])
-    starts = np.cumsum([0] + [len(s.arr) for s in srcs])
+    starts = np.cumsum([0, *lens])
     where = geo.locator(srcs, starts)
+    stored = np.repeat(np.fromiter((s.lonlat for s in srcs), dtype=bool, count=len(srcs)), lens)
+    mine = np.nonzero(~stored)[0]
+
+    def mine_where(i: int) -> str:
+        return where(int(mine[i]))
+
+    ll = allxy.copy()
     if crs.is_geographic:
-        geo.check_lonlat(allxy, where)
-    ll = to_lonlat(crs, allxy, where)
+        geo.check_lonlat(allxy[mine], mine_where)
+    ll[mine] = to_lonlat(crs, allxy[mine], mine_where)
     w = choose(crs, allxy, where, len(srcs[0].arr) if centre_on_first else 0, ll=ll)
+    if w.plane is None and stored.any():
+        # The request's CRS used as it is: stored lon/lat into it first.
+        t = to_wgs84(crs)
+        assert t is not None
+        x, y = t.transform(ll[stored, 0], ll[stored, 1], direction="INVERSE")
+        allxy[stored] = np.column_stack([x, y])
     proj = w.forward(allxy, ll=ll)
     check_finite(proj, where, "coordinate")
     return w, proj, starts

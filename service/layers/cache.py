@@ -22,6 +22,7 @@ import shapely
 from numpy.typing import NDArray
 
 from .model import LayerMeta
+from .parts import Parts, feature_parts
 from .store import Rows, Store, VersionGone
 
 MAX_TILES = 1024  # a region over more tiles than this is fetched whole, past the cache
@@ -33,26 +34,32 @@ class Tile:
     fids: NDArray[np.int64]
     ids: list[bytes]
     geoms: NDArray[np.object_]
+    parts: Parts  # each feature's coordinate arrays, computed once here, not once per request
     nbytes: int
 
 
 @dataclass
 class Fetched:
-    """The features of a region: row numbers in the layer, ids as JSON, lon/lat shapes."""
+    """The features of a region: row numbers in the layer, ids as JSON, lon/lat shapes and their parts."""
 
     meta: LayerMeta
     fids: NDArray[np.int64]
     ids: list[bytes]
     geoms: NDArray[np.object_]
+    parts: Parts
     info: dict[str, Any] = field(default_factory=dict)
 
 
 def _tile(rows: Rows, sel: NDArray[np.intp] | None = None) -> Tile:
-    """The rows (or rows ``sel`` of them) as a tile, its size counted for the cache."""
+    """The rows (or rows ``sel`` of them) as a tile, its size counted for the cache:
+    the WKB's bytes stand for the parsed shape's, and the coordinate arrays' are added."""
     if sel is None:
         sel = np.arange(len(rows.fids))
-    nbytes = sum(len(rows.wkb[r]) for r in sel) + _OVERHEAD * len(sel)
-    return Tile(rows.fids[sel], [rows.ids[r] for r in sel], rows.shapes()[sel], nbytes)
+    geoms = rows.shapes()[sel]
+    parts = feature_parts(geoms)
+    coords = sum(v.nbytes if k != "polygon" else sum(r.nbytes for r in v) for f in parts for k, v in f)
+    nbytes = sum(len(rows.wkb[r]) for r in sel) + _OVERHEAD * len(sel) + coords
+    return Tile(rows.fids[sel], [rows.ids[r] for r in sel], geoms, parts, nbytes)
 
 
 class TileCache:
@@ -127,13 +134,15 @@ def region(store: Store, cache: TileCache, meta: LayerMeta, area: Any) -> Fetche
     fids = np.concatenate([t.fids for t in tiles]) if tiles else np.empty(0, dtype=np.int64)
     geoms = np.concatenate([t.geoms for t in tiles]) if tiles else np.empty(0, dtype=object)
     ids = [i for t in tiles for i in t.ids]
+    parts = [p for t in tiles for p in t.parts]
     # A feature on a tile edge is in both tiles: keep it once.
     fids, first = np.unique(fids, return_index=True)
     geoms = geoms[first]
     hit = shapely.intersects(geoms, area) if len(geoms) else np.zeros(0, dtype=bool)
     info["features_fetched"] = int(hit.sum())
     info["fetch_ms"] = round((time.perf_counter() - t0) * 1e3, 3)
-    return Fetched(meta, fids[hit], [ids[int(k)] for k in first[hit]], geoms[hit], info)
+    kept = first[hit].tolist()
+    return Fetched(meta, fids[hit], [ids[k] for k in kept], geoms[hit], [parts[k] for k in kept], info)
 
 
 def _fetch_tiles(

@@ -40,9 +40,16 @@ class Local:
         allxy = np.vstack([s.arr for s in srcs])
         starts = np.cumsum(lens) - lens
         where = geo.locator(srcs, np.r_[starts, len(allxy)])
+        stored = np.repeat(np.fromiter((s.lonlat for s in srcs), dtype=bool, count=len(srcs)), lens)
+        mine = np.nonzero(~stored)[0]
+
+        def mine_where(i: int) -> str:
+            return where(int(mine[i]))
+
+        ll = allxy.copy()
         if crs.is_geographic:
-            geo.check_lonlat(allxy, where)
-        ll = to_lonlat(crs, allxy, where)
+            geo.check_lonlat(allxy[mine], mine_where)
+        ll[mine] = to_lonlat(crs, allxy[mine], mine_where)
         at = {id(s.arr): int(starts[i]) for i, s in enumerate(srcs)}
         spans: list[tuple[int, int]] = []  # rows of ``ll`` whose box is each part's
         for k, (_, a) in enumerate(layer.points):

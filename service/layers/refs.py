@@ -15,7 +15,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import orjson
 import shapely
 import shapely.affinity
 from numpy.typing import NDArray
@@ -23,10 +22,10 @@ from pyproj import CRS
 
 from .. import geo
 from ..problems import Problem, invalid, quote
-from ..projection import to_wgs84
 from . import Layers, check_name
 from .cache import Fetched
 from .local import Local
+from .parts import layer_of_parts
 
 MAX_ITEMS = 16  # members of an obstacles list
 _R = 6_371_008.8
@@ -77,7 +76,7 @@ def obstacles(
         if area is None:
             area = _area(route_ll(), grow_m, p)
         f = _fetch(item, p, layers, area)
-        parts.append(_part(f, p, crs))
+        parts.append(_part(f, p))
         fetched.append(f.info)
     return geo.join(parts, ptr), fetched
 
@@ -145,58 +144,6 @@ def _area(route_ll: NDArray[np.float64], grow_m: float, ptr: str) -> Any:
     return shapely.MultiPolygon([p for p in pieces if p.geom_type == "Polygon"])
 
 
-def _part(f: Fetched, ptr: str, crs: CRS) -> geo.Layer:
-    """Fetched lon/lat features as an obstacle layer in the request's CRS."""
-    return as_layer(f.geoms, f.fids, f.ids, f"layer {f.meta.name!r}", ptr, crs)
-
-
-def as_layer(
-    geoms: NDArray[np.object_], rows: NDArray[np.int64], ids: list[bytes], source: str, ptr: str, crs: CRS
-) -> geo.Layer:
-    """Lon/lat shapely features as an obstacle layer in ``crs``; messages name
-    feature k as ``feature {rows[k]} (id ...) of {source}``."""
-    t = to_wgs84(crs)
-    if t is not None:
-        geoms = shapely.transform(
-            geoms, lambda xy: np.column_stack(t.transform(xy[:, 0], xy[:, 1], direction="INVERSE"))
-        )
-    owner = np.arange(len(geoms))
-    while len(geoms):
-        multi = np.isin(shapely.get_type_id(geoms), [4, 5, 6, 7])
-        if not multi.any():
-            break
-        parts, k = shapely.get_parts(geoms[multi], return_index=True)
-        geoms = np.concatenate([geoms[~multi], parts])
-        owner = np.concatenate([owner[~multi], owner[multi][k]])
-    keep = ~shapely.is_empty(geoms)
-    geoms, owner = geoms[keep], owner[keep]
-    out = geo.Layer(ptr)
-    kinds = shapely.get_type_id(geoms)
-    pts = kinds == 0
-    if pts.any():
-        arr = shapely.get_coordinates(geoms[pts])
-        out.points.append((owner[pts].astype(np.intp), arr))
-        out.sources.append(geo.Source(arr, ptr, True))
-    for g, fid in zip(geoms[(kinds == 1) | (kinds == 2)], owner[(kinds == 1) | (kinds == 2)], strict=True):
-        arr = shapely.get_coordinates(g)
-        out.lines.append((int(fid), arr))
-        out.sources.append(geo.Source(arr, ptr, True))
-    polys = kinds == 3
-    if polys.any():
-        rings, poly_of = shapely.get_rings(geoms[polys], return_index=True)
-        coords, ring_of = shapely.get_coordinates(rings, return_index=True)
-        arrs = np.split(coords, np.cumsum(np.bincount(ring_of, minlength=len(rings)))[:-1])
-        firsts = np.searchsorted(poly_of, np.arange(int(polys.sum()) + 1))
-        for k, fid in enumerate(owner[polys]):
-            ring_arrs = arrs[firsts[k] : firsts[k + 1]]
-            out.polygons.append((int(fid), ring_arrs))
-            out.sources += [geo.Source(r, ptr, True) for r in ring_arrs]
-
-    def names(fid: int) -> tuple[str, str]:
-        row = int(rows[fid])
-        fid_value = orjson.loads(ids[fid])
-        label = f"feature {row}" + (f" (id {quote(fid_value)})" if fid_value is not None else "")
-        return ptr, f"{label} of {source}"
-
-    out.names = names
-    return out
+def _part(f: Fetched, ptr: str) -> geo.Layer:
+    """Fetched lon/lat features as an obstacle layer, their parts as the cache holds them."""
+    return layer_of_parts(f.parts, f.fids, f.ids, f"layer {f.meta.name!r}", ptr)

@@ -222,6 +222,27 @@ def test_a_layer_reference_answers_as_its_features_inline(make_app):
     cached = again["properties"]["diagnostics"]["layers"][0]
     assert cached["tiles_cached"] == cached["tiles"] > 0
     assert again["properties"]["length_m"] == pa["length_m"]
+    # The same answer, bit for bit, as the same features sent inline.
+    assert a.json()["geometry"] == b.json()["geometry"]
+
+
+def test_vertices_are_taken_once_per_cached_tile(make_app, monkeypatch):
+    """A cached tile holds its features' coordinate arrays: a request over
+    cached tiles splits no geometry into vertices again."""
+    from service.layers import cache
+
+    calls = []
+    real = cache.feature_parts
+    monkeypatch.setattr(cache, "feature_parts", lambda g: calls.append(len(g)) or real(g))
+    c = make_app()
+    _put(c, "city", feature_collection(houses(20)))
+    body = {"route": _route(), "obstacles": {"layer": "city"}}
+    first = c.post("/v1/tighten", json=body)
+    assert first.status_code == 200 and calls, first.text
+    calls.clear()
+    for _ in range(3):
+        assert c.post("/v1/tighten", json=body).json()["geometry"] == first.json()["geometry"]
+    assert calls == []
 
 
 def test_mixed_obstacles_and_messages_name_the_layer_feature(make_app):

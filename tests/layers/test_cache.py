@@ -8,7 +8,7 @@ from service.layers.cache import Tile, TileCache
 
 
 def _tile(nbytes: int) -> Tile:
-    return Tile(np.zeros(1, dtype=np.int64), [b"1"], np.empty(1, dtype=object), nbytes)
+    return Tile(np.zeros(1, dtype=np.int64), [b"1"], np.empty(1, dtype=object), [[]], nbytes)
 
 
 def test_the_byte_bound_holds_and_the_least_recent_goes_first():
