@@ -17,14 +17,16 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
 from . import geo, pipeline, request
+from .errors import ServiceError
 from .layers import Layers, refs
 from .layers.local import Local
 from .observability import Clock
-from .problems import CANCELLED, Problem, invalid
+from .problems import CANCELLED, Problem, from_service, invalid
 from .projection import parse_crs
 from .schemas import SmoothOptions, TightenOptions
 from .settings import Settings
@@ -134,7 +136,65 @@ def _answer(
     return out
 
 
-Wait = Callable[[], bool]  # take a solve slot for the next route; False when the batch must stop
+# A solve slot for one route, held while it is solved and given back before its answer is
+# written; it yields False (holding none) when none came before the batch had to stop.
+Slot = Callable[[], AbstractContextManager[bool]]
+
+
+@contextmanager
+def no_slots() -> Iterator[bool]:
+    """For a batch that has its machine to itself (the CLI, a Dask worker)."""
+    yield True
+
+
+def _one(
+    b: Batch,
+    i: int,
+    feature: Any,
+    props: dict[str, Any],
+    settings: Settings,
+    layers: Layers | None,
+    stop: Callable[[], bool],
+    snapshot_budget: list[int],
+    counts: dict[str, int],
+    failures: list[dict[str, Any]],
+) -> dict[str, Any]:
+    """Route ``i`` solved as a single request, or its problem."""
+    try:
+        opts = _route_options(b, i, feature)
+        if math.isfinite(b.deadline):
+            left_ms = max(1, int((b.deadline - time.monotonic()) * 1e3))
+            own_ms = opts.get("deadline_ms") or settings.default_deadline_ms
+            opts = {**opts, "deadline_ms": min(own_ms, left_ms)}
+        doc = {"route": feature, "obstacles": b.obstacles, "crs": b.crs, "options": opts}
+        clock = Clock()
+        # What is left of the batch's snapshot budget is this route's limit.
+        here = settings.model_copy(update={"max_snapshot_vertices": max(1, snapshot_budget[0])})
+        call = pipeline.Call(
+            here, clock, stop=stop, layers=layers, shared=b.shared, route_ptr=f"/routes/features/{i}"
+        )
+        result = pipeline.PATHS[b.mode](doc, call)
+        result["properties"]["diagnostics"]["elapsed_ms"] = clock.elapsed_ms()
+        for snap in result["properties"]["diagnostics"].get("snapshots") or []:
+            snapshot_budget[0] -= len(snap["coordinates"])
+        counts["solved"] += 1
+        return _answer(feature, props, result, None)
+    except (Problem, ServiceError) as e:
+        p = from_service(e) if isinstance(e, ServiceError) else e
+        if p is CANCELLED:
+            raise
+        counts["failed"] += 1
+        if len(failures) < SUMMARY_FAILURES:
+            failures.append(
+                {
+                    "index": i,
+                    "id": feature.get("id") if isinstance(feature, dict) else None,
+                    "status": p.status,
+                    "title": p.title,
+                    "detail": p.detail,
+                }
+            )
+        return _answer(feature, props, None, p)
 
 
 def run(
@@ -143,55 +203,35 @@ def run(
     layers: Layers | None,
     *,
     stop: Callable[[], bool],
-    slot: Wait,
+    slot: Slot = no_slots,
 ) -> Iterator[dict[str, Any]]:
-    """Answer each route in input order, then the summary (a Feature with no geometry)."""
+    """Answer each route in input order, then the summary (a Feature with no geometry).
+
+    Each route is solved under a slot of its own and answered after giving it
+    back, so a slow reader of the answers holds no slot.  The snapshots of all
+    the routes together are bounded by STON_MAX_SNAPSHOT_VERTICES, as one
+    request's are."""
     t0 = time.monotonic()
     counts = {"solved": 0, "failed": 0, "skipped": 0}
     failures: list[dict[str, Any]] = []
     skipped: list[int] = []
+    snapshot_budget = [settings.max_snapshot_vertices]
     for k, feature in enumerate(b.routes):
         i = b.index[k] if b.index is not None else k
         props = feature.get("properties") if isinstance(feature, dict) else None
         props = props if isinstance(props, dict) else {}
         if stop():
             raise CANCELLED
-        if time.monotonic() >= b.deadline or not slot():
+        answer: dict[str, Any] | None = None
+        with slot() as got:
+            if got and time.monotonic() < b.deadline:
+                answer = _one(b, i, feature, props, settings, layers, stop, snapshot_budget, counts, failures)
+        if answer is None:
             counts["skipped"] += 1
             skipped.append(i)
             p = Problem(503, "Skipped", "the batch's deadline came before this route was started")
-            yield _answer(feature, props, None, p)
-            continue
-        try:
-            opts = _route_options(b, i, feature)
-            if math.isfinite(b.deadline):
-                left_ms = max(1, int((b.deadline - time.monotonic()) * 1e3))
-                own_ms = opts.get("deadline_ms") or settings.default_deadline_ms
-                opts = {**opts, "deadline_ms": min(own_ms, left_ms)}
-            doc = {"route": feature, "obstacles": b.obstacles, "crs": b.crs, "options": opts}
-            clock = Clock()
-            call = pipeline.Call(
-                settings, clock, stop=stop, layers=layers, shared=b.shared, route_ptr=f"/routes/features/{i}"
-            )
-            result = pipeline.PATHS[b.mode](doc, call)
-            result["properties"]["diagnostics"]["elapsed_ms"] = clock.elapsed_ms()
-            counts["solved"] += 1
-            yield _answer(feature, props, result, None)
-        except Problem as p:
-            if p is CANCELLED:
-                raise
-            counts["failed"] += 1
-            if len(failures) < SUMMARY_FAILURES:
-                failures.append(
-                    {
-                        "index": i,
-                        "id": feature.get("id") if isinstance(feature, dict) else None,
-                        "status": p.status,
-                        "title": p.title,
-                        "detail": p.detail,
-                    }
-                )
-            yield _answer(feature, props, None, p)
+            answer = _answer(feature, props, None, p)
+        yield answer
     summary = {
         "routes": len(b.routes),
         **counts,

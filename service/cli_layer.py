@@ -138,12 +138,12 @@ def _bar(enabled: bool) -> Iterator[Callable[[str, int, int], None] | None]:
 
 
 def _import(args: argparse.Namespace) -> None:
-    from .layers.imports import from_file
+    from .layers.imports import file_importer
 
     s = Settings()
     t0 = time.perf_counter()
     with _bar(sys.stderr.isatty() and not args.quiet) as progress:
-        prepared = from_file(
+        source = file_importer(
             args.file,
             args.layer,
             s.max_layer_features,
@@ -152,45 +152,49 @@ def _import(args: argparse.Namespace) -> None:
             where=args.where,
             progress=progress,
         )
-        read_s = time.perf_counter() - t0
-        if progress:
-            progress("write", 0, len(prepared))
         if args.server:
-            meta = _remote(args, "PUT", f"/{args.name}", _collection(prepared))
+            meta = _remote(args, "PUT", f"/{args.name}", raw=_collection(source))
         else:
             layers = _local(args)
-            meta = layers.call(layers.store.put, args.name, prepared)[0].doc()
-        if progress:
-            progress("write", len(prepared), len(prepared))
+            # Read, repaired and written a chunk at a time: the file is never all in memory.
+            meta = layers.call(layers.store.put, args.name, source)[0].doc()
     total = time.perf_counter() - t0
     rate = meta["features"] / total if total > 0 else 0.0
     print(json.dumps(meta, indent=2))
     print(
         f"imported {meta['features']} features into {meta['store']} layer {meta['name']} "
-        f"in {total:.1f} s ({rate:,.0f} rows/s; read and repair {read_s:.1f} s)",
+        f"in {total:.1f} s ({rate:,.0f} rows/s)",
         file=sys.stderr,
     )
 
 
-def _collection(prepared: Any) -> dict[str, Any]:
-    import orjson
+def _collection(source: Any) -> bytes:
+    """The importer's features as a FeatureCollection body, written chunk by chunk as bytes."""
+    import io
+
     import shapely
 
-    return {
-        "type": "FeatureCollection",
-        "features": [
-            {"type": "Feature", "id": i, "properties": orjson.loads(p), "geometry": orjson.loads(g)}
-            for i, p, g in zip(prepared.ids, prepared.props, shapely.to_geojson(prepared.geoms), strict=True)
-        ],
-    }
+    out = io.BytesIO()
+    out.write(b'{"type":"FeatureCollection","features":[')
+    first = True
+    for chunk in source.chunks():
+        for i, p, g in zip(chunk.id_json(), chunk.props, shapely.to_geojson(chunk.geoms), strict=True):
+            out.write((b"" if first else b",") + b'{"type":"Feature","id":' + i + b',"properties":' + p)
+            out.write(b',"geometry":' + g.encode() + b"}")
+            first = False
+    out.write(b"]}")
+    return out.getvalue()
 
 
-def _remote(args: argparse.Namespace, method: str, path: str, body: Any = None) -> Any:
+def _remote(
+    args: argparse.Namespace, method: str, path: str, body: Any = None, raw: bytes | None = None
+) -> Any:
     url = args.server.rstrip("/") + "/v1/layers" + path
     headers = {"Accept": "application/json"}
-    data = None
+    data = raw
     if body is not None:
         data = json.dumps(body).encode()
+    if data is not None:
         headers["Content-Type"] = "application/json"
     if method != "GET":
         token = args.token or os.environ.get("STON_ADMIN_TOKEN")

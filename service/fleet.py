@@ -63,12 +63,12 @@ def _obstacles(spec: Spec) -> tuple[Any, dict[str, Any], Any]:
 
             _BUILT[key] = ({"layer": spec.layer}, {}, local_layers(spec.data_dir, spec.database_url))
         else:
-            from .layers.imports import from_file
+            from .layers.imports import file_importer
             from .layers.local import Local
             from .layers.parts import as_layer
 
             assert spec.obstacles_file is not None
-            p = from_file(spec.obstacles_file, spec.obstacles_layer, 50_000_000)
+            p = file_importer(spec.obstacles_file, spec.obstacles_layer, 50_000_000).collect()
             wgs84 = CRS.from_epsg(4326)
             rows = np.arange(len(p), dtype=np.int64)
             layer = as_layer(p.geoms, rows, p.id_json(), spec.obstacles_file, "/obstacles")
@@ -134,7 +134,7 @@ def solve(spec: Spec, items: list[Item]) -> list[tuple[int, dict[str, Any]]]:
         shared=shared,
         index=[i for i, _ in items],
     )
-    answers = list(batch.run(b, _settings(), layers, stop=lambda: False, slot=lambda: True))[:-1]
+    answers = list(batch.run(b, _settings(), layers, stop=lambda: False))[:-1]
     return [(i, a) for (i, _), a in zip(items, answers, strict=True)]
 
 

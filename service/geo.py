@@ -209,18 +209,45 @@ def _point(value: Any, ptr: str) -> NDArray[np.float64]:
     return np.array([value[:2]], dtype=float)
 
 
-def _geometry(g: Any, ptr: str, fid: int, layer: Layer, allowed: tuple[str, ...]) -> None:
+_OWN_CRS = (
+    "a feature or geometry cannot have a CRS of its own: name the CRS once, with the request's crs "
+    "or the collection's crs member"
+)
+
+
+MAX_NESTING = 8  # GeometryCollections within GeometryCollections: no real data nests deeper
+
+
+def _geometry(
+    g: Any,
+    ptr: str,
+    fid: int,
+    layer: Layer,
+    allowed: tuple[str, ...],
+    outermost: bool = False,
+    depth: int = 0,
+) -> None:
+    """One geometry into ``layer``; only the ``outermost`` object (the request's
+    obstacles themselves) may carry a crs member, which names the request's CRS."""
     if g is None:
         return  # a Feature may have no geometry
     if not isinstance(g, dict):
         raise invalid(ptr, "must be a GeoJSON object")
+    if "crs" in g and not outermost:
+        raise invalid(f"{ptr}/crs", _OWN_CRS, "Unsupported CRS")
     t = g.get("type")
     if t == "GeometryCollection":
         geoms = g.get("geometries")
         if not isinstance(geoms, list):
             raise invalid(f"{ptr}/geometries", "must be an array of geometries")
+        if depth >= MAX_NESTING:
+            raise invalid(
+                f"{ptr}/geometries",
+                f"GeometryCollections nest more than {MAX_NESTING} deep here; flatten them",
+                "Geometry nested too deep",
+            )
         for i, sub in enumerate(geoms):
-            _geometry(sub, f"{ptr}/geometries/{i}", fid, layer, allowed)
+            _geometry(sub, f"{ptr}/geometries/{i}", fid, layer, allowed, depth=depth + 1)
         return
     if t not in GEOMETRY_TYPES:
         raise invalid(
@@ -265,8 +292,12 @@ def _list(v: Any, ptr: str, min_len: int = 0) -> None:
         )
 
 
-def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Layer:
-    """Any GeoJSON object: FeatureCollection, Feature, GeometryCollection or a geometry."""
+def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES, first: int = 0) -> Layer:
+    """Any GeoJSON object: FeatureCollection, Feature, GeometryCollection or a geometry.
+
+    The features of a collection are numbered from ``first`` (a chunk of a
+    larger collection).  A CRS is named once, for the whole request: a
+    feature or geometry of its own with a ``crs`` member is refused at it."""
     out = Layer(ptr)
     if not isinstance(obj, dict):
         raise invalid(ptr, "must be a GeoJSON object")
@@ -281,7 +312,7 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Laye
         bulk = "Point" in allowed
         fids: list[int] = []
         coords: list[list[float]] = []
-        for i, f in enumerate(feats):
+        for i, f in enumerate(feats, first):
             if bulk and type(f) is dict:
                 g = f.get("geometry")
                 if type(g) is dict and g.get("type") == "Point" and f.get("type") == "Feature":
@@ -296,6 +327,8 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Laye
             fp = f"{ptr}/features/{i}"
             if not isinstance(f, dict) or f.get("type") != "Feature":
                 raise invalid(fp, "must be a Feature")
+            if "crs" in f:
+                raise invalid(f"{fp}/crs", _OWN_CRS, "Unsupported CRS")
             if type(f.get("id")) in _ID:
                 out.ids[i] = f["id"]
             if "geometry" not in f:
@@ -313,7 +346,7 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES) -> Laye
     elif t is None:
         raise invalid(f"{ptr}/type", "is required")
     else:
-        _geometry(obj, ptr, 0, out, allowed)
+        _geometry(obj, ptr, 0, out, allowed, outermost=True)
         out.resolve()
     return out
 

@@ -12,7 +12,8 @@ from starlette.responses import Response
 
 from ston_core.errors import EngineError
 
-from .problems import PROBLEM, Problem, from_core
+from .errors import ServiceError
+from .problems import PROBLEM, Problem, from_core, from_service
 
 
 def problem_response(p: Problem) -> Response:
@@ -26,6 +27,13 @@ def install(app: FastAPI) -> None:
     async def _problem(request: Request, exc: Problem) -> Response:
         request.state.problem = exc.detail[:300]
         return problem_response(exc)
+
+    @app.exception_handler(ServiceError)
+    async def _service(request: Request, exc: ServiceError) -> Response:
+        # A store's failure that reached here unmapped still gets its row of the table.
+        p = from_service(exc)
+        request.state.problem = p.detail[:300]
+        return problem_response(p)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> Response:

@@ -10,12 +10,12 @@ from typing import Any
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 
+from .admission import Admission
 from .handlers import install
 from .layers import Layers, open_store
 from .observability import RequestContext, configure_logging
 from .routes import _docs, batch, docs, health, layers, page, solvers
-from .runner import Admission
-from .settings import Settings, get_settings
+from .settings import Settings, get_settings, solve_slots
 
 
 @asynccontextmanager
@@ -43,7 +43,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Route tightening, smoothing and convex hulls over GeoJSON, by the STON network.",
     )
     app.state.settings = settings
-    app.state.admission = Admission()  # solves in flight in this worker, against settings.max_in_flight
+    slots = solve_slots(settings)
+    app.state.admission = Admission(
+        slots,
+        int(slots * settings.batch_share),
+        settings.max_queue if settings.max_queue is not None else 4 * slots,
+        settings.max_queue_wait_ms / 1e3,
+    )
     url = settings.database_url.get_secret_value() if settings.database_url else None
     app.state.layers = Layers(open_store(settings.data_dir, url), settings.layer_cache_bytes)
     install(app)

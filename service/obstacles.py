@@ -87,6 +87,7 @@ import ston_core
 
 from . import geo
 from .problems import invalid
+from .repair import REQUEST_CROSSINGS, Budget
 
 TOUCH_M = 1e-6  # closer than this to the route, an obstacle is on it
 QUAD_SEGS = 8  # buffer segments per quarter circle
@@ -140,53 +141,14 @@ class Obstacles:
         return Obstacles(self.points[keep], self.fids[keep])
 
 
-# Repair (GEOS make_valid) grows much faster than the crossings it must
-# node: a 301-point star with 45k crossings takes 1.5 s, a 1001-point one
-# 33 s.  A polygon is repaired only within these bounds; a real footprint
-# that is invalid crosses itself a few times.
-MAX_REPAIR_VERTICES = 10_000
-MAX_REPAIR_CROSSINGS = 1000
-
-
-def _crossings(poly: Any, stop_at: int) -> int:
-    """How many pairs of ring edges cross, counting no further than ``stop_at``."""
-    pts = [shapely.get_coordinates(r) for r in (poly.exterior, *poly.interiors)]
-    segs = np.concatenate([shapely.linestrings(np.stack([p[:-1], p[1:]], axis=1)) for p in pts])
-    tree = STRtree(segs)
-    found = 0
-    for start in range(0, len(segs), 64):  # in chunks, so a star stops early
-        found += len(tree.query(segs[start : start + 64], predicate="crosses")[0])
-        if found // 2 > stop_at:
-            break
-    return found // 2
-
-
-def _repair_bound(layer: geo.Layer, fid: int, poly: Any) -> None:
-    n = len(shapely.get_coordinates(poly))
-    if n > MAX_REPAIR_VERTICES:
-        raise invalid(
-            layer.pointer(fid),
-            f"{layer.describe(fid)} is an invalid polygon of {n} vertices; the service repairs invalid "
-            f"polygons of at most {MAX_REPAIR_VERTICES}: repair it before sending",
-            "Polygon too complex to repair",
-        )
-    k = _crossings(poly, MAX_REPAIR_CROSSINGS)
-    if k > MAX_REPAIR_CROSSINGS:
-        raise invalid(
-            layer.pointer(fid),
-            f"{layer.describe(fid)} crosses itself more than {MAX_REPAIR_CROSSINGS} times; the service "
-            "repairs polygons with fewer self-intersections: repair it before sending",
-            "Polygon too complex to repair",
-        )
-
-
-def features(layer: geo.Layer, work: Work) -> tuple[Outlines, list[str]]:
+def features(layer: geo.Layer, work: Work, budget: Budget | None = None) -> tuple[Outlines, list[str]]:
     """The layer's lines and polygons as shapely geometries in the working plane, built at once.
 
     Invalid polygons are repaired with ``make_valid`` and a warning, within
-    the bounds above.  A ring that has collapsed (A, A, B, A) is repaired
-    into the line it really is.
+    the request's repair ``budget`` (:mod:`service.repair`).  A ring that has
+    collapsed (A, A, B, A) is repaired into the line it really is.
     """
+    budget = budget or Budget(REQUEST_CROSSINGS)
     geoms: list[Any] = [shapely.linestrings(work[id(a)]) for _, a in layer.lines]
     fids: list[int] = [f for f, _ in layer.lines]
     warnings: list[str] = []
@@ -202,8 +164,7 @@ def features(layer: geo.Layer, work: Work) -> tuple[Outlines, list[str]]:
         for k in bad.tolist():
             fid = pf[k]
             reason = shapely.is_valid_reason(polys[k])
-            _repair_bound(layer, fid, polys[k])
-            out[k] = shapely.make_valid(polys[k], method="structure")
+            out[k] = budget.mend(polys[k], layer.describe(fid), layer.pointer(fid))
             warnings.append(f"{layer.describe(fid)} was an invalid polygon ({reason}) and was repaired")
         if len(bad):
             parts, owner = shapely.get_parts(np.asarray(out, dtype=object), return_index=True)

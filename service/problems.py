@@ -7,13 +7,24 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from ston_core.errors import (
     ClearanceError,
     EngineError,
     RouteTouchesObstacleError,
     StonError,
+)
+
+from .errors import (
+    LayerChanged,
+    PreconditionFailed,
+    ServiceError,
+    StoreBusy,
+    StoreFull,
+    StoreUnavailable,
+    TooMuchData,
+    VersionGone,
 )
 
 PROBLEM = "application/problem+json"
@@ -81,14 +92,52 @@ class Obstacle:
     at: str = ""  # the point concerned, in the request's CRS
 
 
-# Core exception -> (status, title, where it points when nothing better is known).
-# The first row whose class matches wins; StonError catches the rest of the input errors.
-ERRORS: tuple[tuple[type[Exception], int, str, str | None], ...] = (
-    (RouteTouchesObstacleError, 422, "Route touches an obstacle", "/route"),
-    (ClearanceError, 422, "Route inside the clearance", "/route"),
-    (StonError, 422, "Invalid request", None),
-    (EngineError, 500, "Solver failure", None),
+class Row(NamedTuple):
+    """One row of the error table: an exception class and the problem that answers it."""
+
+    cls: type[Exception]
+    status: int
+    title: str
+    pointer: str | None = None  # where it points when nothing better is known
+    retry_after: int | None = None  # seconds, for the Retry-After header
+
+
+# Exception -> problem.  The first row whose class matches wins; StonError
+# catches the rest of the core's input errors.
+ERRORS: tuple[Row, ...] = (
+    Row(RouteTouchesObstacleError, 422, "Route touches an obstacle", "/route"),
+    Row(ClearanceError, 422, "Route inside the clearance", "/route"),
+    Row(StonError, 422, "Invalid request"),
+    Row(EngineError, 500, "Solver failure"),
+    Row(StoreUnavailable, 503, "Layer store unavailable", retry_after=5),
+    Row(StoreBusy, 503, "Layer store busy", retry_after=1),
+    Row(StoreFull, 507, "Layer store full"),
+    Row(PreconditionFailed, 412, "Precondition failed"),
+    Row(VersionGone, 409, "Layer changed"),
+    Row(LayerChanged, 409, "Layer changed"),
+    Row(TooMuchData, 422, "Too many obstacle vertices", "/obstacles"),
 )
+
+
+def row(e: Exception) -> Row:
+    return next(r for r in ERRORS if isinstance(e, r.cls))
+
+
+def from_service(e: ServiceError) -> Problem:
+    """The problem answering a failure of the stores or of a bound on their work, from :data:`ERRORS`."""
+    r = row(e)
+    headers = {"Retry-After": str(r.retry_after)} if r.retry_after is not None else {}
+    detail = str(e)
+    if isinstance(e, StoreUnavailable):
+        detail += "; requests with inline obstacles are not affected"
+    if isinstance(e, PreconditionFailed) and e.current is not None:
+        headers["ETag"] = f'"{e.current}"'
+    pointer = getattr(e, "pointer", None) or r.pointer
+    if pointer is not None and r.status == 422:
+        return Problem(
+            r.status, r.title, f"{pointer}: {detail}", errors=[{"pointer": pointer, "message": detail}]
+        )
+    return Problem(r.status, r.title, detail, headers=headers)
 
 
 def from_core(
@@ -99,7 +148,7 @@ def from_core(
     ``pointer`` is the part of the body the call concerned; ``locate(i)``
     names the obstacle behind the solver's obstacle point ``i``, for the
     errors that carry one."""
-    status, title, where = next(row[1:] for row in ERRORS if isinstance(e, row[0]))
+    status, title, where = row(e)[1:4]
     if status >= 500:
         return Problem(
             status, title, f"the solver failed on this input ({type(e).__name__}: {e}); please report it"

@@ -14,6 +14,7 @@ import orjson
 from starlette.requests import Request
 from starlette.responses import Response, StreamingResponse
 
+from .admission import Admission
 from .body import parse_json, read_limited
 from .observability import Clock
 from .problems import CANCELLED, Problem
@@ -23,37 +24,6 @@ GEOJSON = "application/geo+json"
 GEOJSON_SEQ = "application/geo+json-seq"  # RFC 8142
 RS = b"\x1e"
 MAX_FRAMES = 200  # frames of one streamed solve before they are thinned
-
-
-class Admission:
-    """Counts solves in flight; above the limit a request is refused at once with 503.
-
-    A batch takes a slot per route (``try_enter`` between routes, from its
-    worker thread), hence the lock."""
-
-    def __init__(self) -> None:
-        self.in_flight = 0
-        self._lock = threading.Lock()
-
-    def try_enter(self, limit: int) -> bool:
-        with self._lock:
-            if self.in_flight >= limit:
-                return False
-            self.in_flight += 1
-            return True
-
-    def enter(self, limit: int) -> None:
-        if not self.try_enter(limit):
-            raise Problem(
-                503,
-                "Service busy",
-                f"{self.in_flight} requests are being solved, the limit is {limit}; retry shortly",
-                headers={"Retry-After": "1"},
-            )
-
-    def leave(self) -> None:
-        with self._lock:
-            self.in_flight -= 1
 
 
 def dump(doc: Any) -> bytes:
@@ -140,9 +110,8 @@ async def solve(request: Request, work: Work) -> Response:
     admission: Admission = request.app.state.admission
     clock = Clock()
     box = [await read_body(request, settings.max_body_bytes)]
-    admission.enter(settings.max_in_flight)
-    gone = threading.Event()
-    try:
+    async with admission.slot():
+        gone = threading.Event()
         # Parsing a large body takes a while too: off the event loop with the
         # solve.  The bytes travel in a list so the thread can drop the last
         # reference once they are parsed.
@@ -158,36 +127,57 @@ async def solve(request: Request, work: Work) -> Response:
             raise failed
         if gone.is_set():
             raise CANCELLED
-        t = time.perf_counter()
-        props = feature["properties"]
-        timings = {k: round(v, 3) for k, v in clock.marks.items()}
-        props["diagnostics"]["elapsed_ms"] = timings
-        body = _dump_timed(feature, timings, t)
-        request.state.diagnostics = {"sweeps": props["diagnostics"].get("sweeps"), "elapsed_ms": timings}
-        server_timing = ", ".join(f"{k};dur={v}" for k, v in timings.items())
-        return Response(body, media_type=GEOJSON, headers={"Server-Timing": server_timing})
-    finally:
-        admission.leave()
+    t = time.perf_counter()
+    props = feature["properties"]
+    timings = {k: round(v, 3) for k, v in clock.marks.items()}
+    props["diagnostics"]["elapsed_ms"] = timings
+    body = _dump_timed(feature, timings, t)
+    request.state.diagnostics = {"sweeps": props["diagnostics"].get("sweeps"), "elapsed_ms": timings}
+    server_timing = ", ".join(f"{k};dur={v}" for k, v in timings.items())
+    return Response(body, media_type=GEOJSON, headers={"Server-Timing": server_timing})
 
 
 Emit = Callable[[Any], None]
+Frame = Callable[[str, Any], bytes]  # (kind, record) -> the bytes that carry it
+
+
+def seq_frame(kind: str, rec: Any) -> bytes:
+    """RFC 8142: an RS, the record's JSON, a newline; a late problem becomes the last record."""
+    if kind == "problem":
+        rec = {"type": "Feature", "geometry": None, "properties": {"problem": rec.body()}}
+    return RS + dump(rec) + b"\n"
 
 
 class Relay:
-    """Records made in a worker thread, sent as an RFC 8142 text sequence.
+    """Records made in a worker thread, sent as the response body as they come.
 
-    ``work(emit)`` runs in its own thread; what it emits goes out as RS, JSON,
-    LF.  A Problem raised before the first record is answered as a problem
-    document with its own status; one raised later becomes the last record.
-    The client hanging up sets ``gone``, which the work polls to stop.
-    """
+    ``work(emit, offer)`` runs in its own thread.  ``emit(rec)`` waits until
+    the record can be queued; ``offer(rec)`` waits for the reader to take the
+    previous one until ``patience`` (the solve's deadline), then drops the
+    frame and says so: at most one record waits, so a slow reader slows the
+    solve, then thins the stream, and never grows the server's memory.  ``frame``
+    makes each record's bytes (RS, JSON, LF by default).  A Problem raised
+    before the first record is answered as a problem document with its own
+    status; one raised later becomes the last record.  The client hanging up
+    sets ``gone``, which the work polls to stop; ``release`` runs when the
+    work ends, whatever happens."""
 
     def __init__(
-        self, work: Callable[[Emit], None], release: Callable[[], None], gone: threading.Event | None = None
+        self,
+        work: Callable[[Emit, Callable[[Any], bool]], None],
+        release: Callable[[], None],
+        gone: threading.Event | None = None,
+        *,
+        frame: Frame = seq_frame,
+        media_type: str = GEOJSON_SEQ,
+        head: bytes = b"",
+        tail: Callable[[], bytes] | None = None,
     ) -> None:
         self.gone = gone or threading.Event()
-        self._q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=256)
+        self.patience = float("inf")  # until when offer() waits for a slow reader
+        self._q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1)
         self._work, self._release = work, release
+        self._frame, self._media, self._head, self._tail = frame, media_type, head, tail
 
     def _put(self, item: tuple[str, Any]) -> None:
         while not self.gone.is_set():
@@ -197,9 +187,26 @@ class Relay:
             except queue.Full:
                 continue
 
+    def _offer(self, rec: Any) -> bool:
+        """Queue ``rec`` once the reader has taken the one before, waiting for it until
+        ``patience`` (a monotonic instant) at most; False (the frame dropped) after that."""
+        item = ("rec", self._frame("rec", rec))
+        while not self.gone.is_set():
+            wait = min(0.1, self.patience - time.monotonic())
+            try:
+                if wait <= 0:
+                    self._q.put_nowait(item)
+                else:
+                    self._q.put(item, timeout=wait)
+                return True
+            except queue.Full:
+                if wait <= 0:
+                    return False
+        return False
+
     def _run(self) -> None:
         try:
-            self._work(lambda rec: self._put(("rec", rec)))
+            self._work(lambda rec: self._put(("rec", self._frame("rec", rec))), self._offer)
         except Problem as p:
             self._put(("problem", p))
         except BaseException as e:
@@ -219,19 +226,23 @@ class Relay:
         if first[0] == "problem":
             self.gone.set()
             raise first[1]
-        return StreamingResponse(self._body(first), media_type=GEOJSON_SEQ)
+        return StreamingResponse(self._body(first), media_type=self._media)
 
     async def _body(self, first: tuple[str, Any]) -> AsyncIterator[bytes]:
         item = first
         try:
+            if self._head:
+                yield self._head
             while item[0] != "end":
                 kind, rec = item
                 if kind == "problem":
                     if rec.status == 499:
                         return
-                    rec = {"type": "Feature", "geometry": None, "properties": {"problem": rec.body()}}
-                yield RS + dump(rec) + b"\n"
+                    rec = self._frame("problem", rec)
+                yield rec
                 item = await anyio.to_thread.run_sync(self._q.get, abandon_on_cancel=True)
+            if self._tail is not None:
+                yield self._tail()
         finally:
             self.gone.set()
 
@@ -248,31 +259,45 @@ StreamWork = Callable[
 async def solve_stream(request: Request, work: StreamWork) -> Response:
     """The anytime algorithm over the wire: the string after every sweep (or
     every ``options.stream_every``), thinned to every k-th past MAX_FRAMES,
-    then the answer as ``solve`` gives it."""
+    then the answer as ``solve`` gives it.
+
+    Frames count against STON_MAX_SNAPSHOT_VERTICES as snapshots do: once
+    the next would pass it, the step doubles; and a frame is made only when
+    the previous one has been written, so a slow reader gets fewer frames."""
     settings: Settings = request.app.state.settings
     admission: Admission = request.app.state.admission
     clock = Clock()
     box = [await read_body(request, settings.max_body_bytes)]
-    admission.enter(settings.max_in_flight)
+    await admission.acquire()
     relay: Relay
 
-    def run(emit: Emit) -> None:
+    def run(emit: Emit, offer: Callable[[Any], bool]) -> None:
         clock.lap("read")
         doc = parse_json(box.pop())
         opts = doc.get("options") if isinstance(doc, dict) else None
+        ms = opts.get("deadline_ms") if isinstance(opts, dict) else None
+        ms = ms if type(ms) is int and ms >= 1 else settings.default_deadline_ms
+        relay.patience = time.monotonic() + min(ms, settings.max_deadline_ms) / 1e3
         every = opts.get("stream_every", 1) if isinstance(opts, dict) else 1
-        state = {"every": every if type(every) is int and every >= 1 else 1, "frames": 0}
+        state = {"every": every if type(every) is int and every >= 1 else 1, "frames": 0, "dropped": 0}
+        budget = [settings.max_snapshot_vertices]
 
         def progress(sweep: int, length: float, coordinates: Callable[[], Any]) -> None:
-            if sweep % state["every"]:
+            if sweep % state["every"] or budget[0] <= 0:
                 return
-            emit(
-                {
-                    "type": "Feature",
-                    "geometry": {"type": "LineString", "coordinates": coordinates()},
-                    "properties": {"sweep": sweep, "length_m": length},
-                }
-            )
+            coords = coordinates()
+            if len(coords) > budget[0]:
+                state["every"] *= 2  # the vertex budget is running out: thinner from here on
+                return
+            frame = {
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": coords},
+                "properties": {"sweep": sweep, "length_m": length},
+            }
+            if not offer(frame):
+                state["dropped"] += 1  # the reader has not taken the last one yet
+                return
+            budget[0] -= len(coords)
             state["frames"] += 1
             if state["frames"] % MAX_FRAMES == 0:
                 state["every"] *= 2  # a long run: every other frame from here on
@@ -280,8 +305,8 @@ async def solve_stream(request: Request, work: StreamWork) -> Response:
         feature = work(doc, settings, clock, relay.gone.is_set, progress)
         props = feature["properties"]
         props["diagnostics"]["elapsed_ms"] = clock.elapsed_ms()
-        props["diagnostics"]["stream"] = {"frames": state["frames"], "every": state["every"]}
+        props["diagnostics"]["stream"] = dict(state)
         emit(feature)
 
-    relay = Relay(run, admission.leave)
+    relay = Relay(run, admission.release)
     return await relay.response()

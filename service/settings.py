@@ -26,7 +26,24 @@ class Settings(BaseSettings):
     )
     default_deadline_ms: int = Field(10_000, ge=1)
     max_deadline_ms: int = Field(30_000, ge=1)
-    max_in_flight: int = Field(8, ge=1, description="solves in flight above this get 503")
+    max_in_flight: int | None = Field(
+        None,
+        ge=1,
+        description="solves one worker runs at once; by default the cores the process may use (cgroup-aware) "
+        "shared among STON_WORKERS, at least 1",
+    )
+    max_queue: int | None = Field(
+        None, ge=0, description="requests that may wait for a solve slot in one worker; by default 4 per slot"
+    )
+    max_queue_wait_ms: int = Field(
+        1000, ge=0, description="longest a request waits for a slot before it gets 503 with Retry-After"
+    )
+    batch_share: float = Field(
+        0.5,
+        gt=0,
+        le=1,
+        description="the share of a worker's solve slots that batches together may hold (at least 1)",
+    )
     header_timeout_s: float = Field(10.0, gt=0, description="request headers must arrive within this")
     body_timeout_s: float = Field(30.0, gt=0, description="the whole request body must arrive within this")
     write_timeout_s: float = Field(30.0, gt=0, description="a client that reads nothing this long is dropped")
@@ -72,6 +89,15 @@ class Settings(BaseSettings):
     max_layer_body_bytes: int = Field(
         200 * 1024 * 1024, ge=1024, description="PUT /v1/layers bodies above this get 413"
     )
+
+
+def solve_slots(s: Settings) -> int:
+    """Solve slots per worker: STON_MAX_IN_FLIGHT, or the cores shared among the workers."""
+    if s.max_in_flight is not None:
+        return s.max_in_flight
+    from .admission import cores
+
+    return max(1, cores() // max(1, s.workers))
 
 
 @lru_cache

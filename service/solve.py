@@ -21,6 +21,7 @@ from .parse import HullRequest, PathRequest
 from .plane import Plane, quote
 from .problems import CANCELLED, Obstacle, Problem, crosses, from_core, invalid, touches, uncertified
 from .projection import Working
+from .repair import REQUEST_CROSSINGS, Budget
 from .settings import Settings
 
 # ``progress(sweep, length_m, coordinates)``: ``coordinates()`` gives the
@@ -107,7 +108,7 @@ def path(
     and the answer checked against the outlines themselves."""
     opts, layer = req.opts, req.layer
     deadline, deadline_ms = request.deadline(opts, settings)
-    outlines, warnings = obstacles.features(layer, pl.arrays)
+    outlines, warnings = obstacles.features(layer, pl.arrays, Budget(REQUEST_CROSSINGS, stop))
     if "densify_m" in opts.model_fields_set:
         warnings.insert(0, DENSIFY_IGNORED)
 

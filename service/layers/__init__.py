@@ -10,21 +10,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..problems import Problem
+from ..errors import LayerChanged, ServiceError, StoreUnavailable, VersionGone
+from ..problems import from_service
 from .cache import Fetched, TileCache, region
-from .model import LayerMeta, StoreUnavailable, check_name
-from .store import Store, VersionGone
-
-RETRY_AFTER_S = 5
-
-
-def unavailable(e: StoreUnavailable) -> Problem:
-    return Problem(
-        503,
-        "Layer store unavailable",
-        f"{e}; requests with inline obstacles are not affected",
-        headers={"Retry-After": str(RETRY_AFTER_S)},
-    )
+from .model import LayerMeta, check_name
+from .store import Store
 
 
 class Layers:
@@ -35,30 +25,37 @@ class Layers:
         self.cache = TileCache(cache_bytes)
 
     def call(self, fn: Any, *args: Any, **kw: Any) -> Any:
-        """A store call whose unavailability is a 503."""
+        """A store call whose failures are answered from the error table (503, 507, 412, ...)."""
         try:
             return fn(*args, **kw)
-        except StoreUnavailable as e:
-            raise unavailable(e) from None
+        except ServiceError as e:
+            raise from_service(e) from None
 
     def current(self, name: str) -> LayerMeta | None:
         return self.call(self.store.meta, name)
 
-    def region(self, meta: LayerMeta, area: Any) -> Fetched:
+    def region(self, meta: LayerMeta, area: Any, **bounds: Any) -> Fetched:
         """The features of ``area``; a version replaced meanwhile is read again, once."""
         for attempt in range(2):
             try:
-                return self.call(region, self.store, self.cache, meta, area)
+                return self.call_raw(region, self.store, self.cache, meta, area, **bounds)
             except VersionGone:
                 fresh = self.current(meta.name)
                 if fresh is None or attempt:
-                    raise Problem(
-                        409,
-                        "Layer changed",
-                        f"layer {meta.name!r} was replaced or removed while it was read; retry",
+                    raise from_service(
+                        LayerChanged(f"layer {meta.name!r} was replaced or removed while it was read; retry")
                     ) from None
                 meta = fresh
         raise AssertionError("unreachable")
+
+    def call_raw(self, fn: Any, *args: Any, **kw: Any) -> Any:
+        """As :meth:`call`, but VersionGone is left to the caller, which may read again."""
+        try:
+            return fn(*args, **kw)
+        except VersionGone:
+            raise
+        except ServiceError as e:
+            raise from_service(e) from None
 
     def close(self) -> None:
         self.store.close()
@@ -82,5 +79,4 @@ __all__ = [
     "StoreUnavailable",
     "check_name",
     "open_store",
-    "unavailable",
 ]

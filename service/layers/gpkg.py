@@ -6,32 +6,51 @@ it for the box filter.  A layer is a directory::
 
     data/layers/<name>/<version>.gpkg   one per version, written once
     data/layers/<name>/current.json     the metadata of the version in force
+    data/layers/.locks/<name>.lock      held by the one writer of the layer
 
-A new version is written to a temporary file and renamed into place, then
-``current.json`` is replaced with ``os.replace``: a reader sees the old
-version or the new, never a part of one, and an import killed half-way
-leaves only a temporary file behind.  The version before the current one is
+Writes of one layer are serialised by an exclusive ``flock`` on its lock
+file, across threads, workers and processes (``ston layer import`` beside a
+server).  Under the lock a new version is written to a partial file chunk
+by chunk, renamed into place, and then ``current.json`` is replaced with
+``os.replace``: a reader sees the old version or the new, never a part of
+one, and a write killed half-way leaves only a partial file, which the next
+writer (or the next start) removes.  The version before the current one is
 kept, so a reader that opened the pointer just before a replace still finds
 its file; older ones are removed.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import os
 import shutil
+import sqlite3
 import uuid
+from collections.abc import Iterator, Sequence
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import orjson
+import pyogrio.errors
 import pyogrio.raw
 import shapely
 
-from .model import LayerMeta, Prepared
+from ..errors import PreconditionFailed, StoreFull
+from .model import LayerMeta, Match, Prepared, Source, check_match
 from .store import Box, Rows, VersionGone
 
 _PARTIAL = ".partial"
+
+
+def _full(e: BaseException) -> bool:
+    text = str(e).lower()
+    return (isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT)) or (
+        "no space left" in text or "disk is full" in text or "disk full" in text
+    )
 
 
 class GeoPackageStore:
@@ -39,36 +58,79 @@ class GeoPackageStore:
 
     def __init__(self, data_dir: str | os.PathLike[str]) -> None:
         self.root = Path(data_dir) / "layers"
+        self._sweep_debris()
 
     def _dir(self, name: str) -> Path:
         return self.root / name  # name is checked against model.NAME before it gets here
 
-    def put(self, name: str, prepared: Prepared) -> tuple[LayerMeta, bool]:
-        from datetime import datetime, timezone
-
-        d = self._dir(name)
-        d.mkdir(parents=True, exist_ok=True)
-        old = self.meta(name)
-        created = datetime.now(timezone.utc).isoformat(timespec="seconds")
-        meta = prepared.meta(name, created, self.kind)
-        if old is not None and old.version == meta.version:
-            return old, False  # the same features: the version in force stands, created time and all
-        target = d / f"{meta.version}.gpkg"
-        if not target.exists():
-            tmp = d / f"{meta.version}-{uuid.uuid4().hex}{_PARTIAL}.gpkg"
+    @contextlib.contextmanager
+    def _locked(self, name: str, wait: bool = True) -> Iterator[bool]:
+        """The layer's write lock, across processes; with ``wait=False`` only if free (yields whether held)."""
+        locks = self.root / ".locks"
+        locks.mkdir(parents=True, exist_ok=True)
+        with open(locks / f"{name}.lock", "a+b") as f:
             try:
-                _write(tmp, name, prepared)
-                os.replace(tmp, target)
+                fcntl.flock(f, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            except BlockingIOError:
+                yield False
+                return
+            try:
+                yield True
             finally:
-                tmp.unlink(missing_ok=True)
-        pointer = d / f"current-{uuid.uuid4().hex}{_PARTIAL}.json"
-        pointer.write_bytes(orjson.dumps({**meta.__dict__, "previous": old.version if old else None}))
-        os.replace(pointer, d / "current.json")
-        keep = {meta.version, old.version if old else None}
-        for f in d.iterdir():
-            if f.suffix == ".gpkg" and f.stem not in keep and _PARTIAL not in f.name:
-                f.unlink(missing_ok=True)
-        return meta, old is None
+                fcntl.flock(f, fcntl.LOCK_UN)
+
+    def _sweep_debris(self) -> None:
+        """At start: partial files of writes that were killed, and trash of interrupted deletes."""
+        if not self.root.is_dir():
+            return
+        for d in self.root.iterdir():
+            if d.name.startswith(".deleted-"):
+                shutil.rmtree(d, ignore_errors=True)
+            elif d.is_dir() and not d.name.startswith("."):
+                with self._locked(d.name, wait=False) as held:
+                    if held:  # nobody is writing it: every partial file there is debris
+                        _clean(d)
+
+    def put(self, name: str, source: Source, *, if_match: Match | None = None) -> tuple[LayerMeta, bool]:
+        with self._locked(name):
+            d = self._dir(name)
+            d.mkdir(parents=True, exist_ok=True)
+            _clean(d)
+            old = self.meta(name)
+            check_match(if_match, old, name)
+            tmp = d / f"{uuid.uuid4().hex}{_PARTIAL}.gpkg"
+            try:
+                written = 0
+                for chunk in source.chunks():
+                    if len(chunk) or not written:
+                        _write(tmp, name, chunk, append=written > 0)
+                        written += 1
+                if not written:
+                    _write(tmp, name, Prepared(np.empty(0, dtype=object), [], []), append=False)
+                created = datetime.now(timezone.utc).isoformat(timespec="seconds")
+                meta = source.meta(name, created, self.kind)
+                if old is not None and old.version == meta.version:
+                    return old, False  # the same features: the version in force stands, created time and all
+                target = d / f"{meta.version}.gpkg"
+                if not target.exists():
+                    os.replace(tmp, target)
+                pointer = d / f"current-{uuid.uuid4().hex}{_PARTIAL}.json"
+                pointer.write_bytes(orjson.dumps({**meta.__dict__, "previous": old.version if old else None}))
+                os.replace(pointer, d / "current.json")
+            except (OSError, pyogrio.errors.DataSourceError, RuntimeError) as e:
+                if _full(e):
+                    raise StoreFull(
+                        f"the layer store has no room left for layer {name!r} ({str(e)[:120]}); "
+                        "the version in force is untouched"
+                    ) from None
+                raise
+            finally:
+                _clean(d)
+            keep = {meta.version, old.version if old else None}
+            for f in d.iterdir():
+                if f.suffix == ".gpkg" and f.stem not in keep:
+                    f.unlink(missing_ok=True)
+            return meta, old is None
 
     def meta(self, name: str) -> LayerMeta | None:
         try:
@@ -83,22 +145,125 @@ class GeoPackageStore:
         metas = (self.meta(d.name) for d in sorted(self.root.iterdir()) if d.is_dir())
         return [m for m in metas if m is not None]
 
-    def delete(self, name: str) -> bool:
-        d = self._dir(name)
-        if not (d / "current.json").exists():
-            return False
-        # The pointer goes first, so no reader is sent to a file being removed.
-        trash = self.root / f".deleted-{name}-{uuid.uuid4().hex}"
-        os.replace(d, trash)
-        shutil.rmtree(trash, ignore_errors=True)
-        return True
+    def delete(self, name: str, *, if_match: Match | None = None) -> bool:
+        with self._locked(name):
+            d = self._dir(name)
+            old = self.meta(name)
+            if old is None:
+                if if_match is not None:
+                    raise PreconditionFailed(f"layer {name!r} does not exist; If-Match cannot hold", None)
+                return False
+            check_match(if_match, old, name)
+            # The pointer goes first, so no reader is sent to a file being removed.
+            trash = self.root / f".deleted-{name}-{uuid.uuid4().hex}"
+            os.replace(d, trash)
+            shutil.rmtree(trash, ignore_errors=True)
+            return True
 
-    def rows(self, meta: LayerMeta, bbox: Box, *, props: bool = False, limit: int | None = None) -> Rows:
-        path = self._dir(meta.name) / f"{meta.version}.gpkg"
-        columns = ["feature_id", "properties"] if props else ["feature_id"]
+    def _path(self, meta: LayerMeta) -> Path:
+        return self._dir(meta.name) / f"{meta.version}.gpkg"
+
+    def count(self, meta: LayerMeta, bbox: Box) -> tuple[int, int]:
+        """Features whose index boxes meet ``bbox``, and their vertices, from the R-tree alone."""
+        path = self._path(meta)
+        if not path.exists():
+            raise VersionGone(meta.version)
+        x0, y0, x1, y1 = bbox
+        try:
+            with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as db:
+                rtree = f'"rtree_{meta.name}_geom"'
+                box = (x0, x1, y0, y1)
+                try:
+                    n, v = db.execute(
+                        f'SELECT count(*), total(t.n_vertices) FROM {rtree} r JOIN "{meta.name}" t ON t.fid = r.id '
+                        "WHERE r.maxx >= ? AND r.minx <= ? AND r.maxy >= ? AND r.miny <= ?",
+                        box,
+                    ).fetchone()
+                    return int(n), int(v)
+                except sqlite3.OperationalError:  # a version written before vertices were counted
+                    (n,) = db.execute(
+                        f"SELECT count(*) FROM {rtree} r WHERE r.maxx >= ? AND r.minx <= ? AND r.maxy >= ? AND r.miny <= ?",
+                        box,
+                    ).fetchone()
+                    return int(n), int(n * meta.vertices / max(meta.features, 1))
+        except sqlite3.OperationalError:
+            if not path.exists():
+                raise VersionGone(meta.version) from None
+            raise
+
+    def page(self, meta: LayerMeta, bbox: Box, *, after: int | None, limit: int) -> Sequence[tuple[int, int]]:
+        """The next ``limit`` candidates in row order after row ``after``: (row, vertices) each,
+        from the R-tree and the vertex counts alone, no geometry read."""
+        path = self._path(meta)
+        if not path.exists():
+            raise VersionGone(meta.version)
+        x0, y0, x1, y1 = bbox
+        start = -1 if after is None else int(after)
+        with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as db:
+            rtree = f'"rtree_{meta.name}_geom"'
+            where = "r.maxx >= ? AND r.minx <= ? AND r.maxy >= ? AND r.miny <= ? AND r.id > ?"
+            args = (x0, x1, y0, y1, start + 1, limit)
+            try:
+                got = db.execute(
+                    f'SELECT r.id, t.n_vertices FROM {rtree} r JOIN "{meta.name}" t ON t.fid = r.id '
+                    f"WHERE {where} ORDER BY r.id LIMIT ?",
+                    args,
+                ).fetchall()
+            except sqlite3.OperationalError:  # written before vertices were counted: the layer's mean
+                mean = int(meta.vertices / max(meta.features, 1)) + 1
+                got = [
+                    (r, mean)
+                    for (r,) in db.execute(
+                        f"SELECT r.id FROM {rtree} r WHERE {where} ORDER BY r.id LIMIT ?", args
+                    )
+                ]
+        return [(int(fid) - 1, int(nv)) for fid, nv in got]  # GeoPackage rows count from 1
+
+    def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box) -> Rows:
+        """The features of the given rows (as :meth:`page` names them) whose shapes meet the box."""
+        if not rows:
+            return Rows(np.zeros(0, dtype=np.int64), [], [], [], np.zeros(0, dtype=object))
+        path = self._path(meta)
+        where = f"fid IN ({','.join(str(r + 1) for r in rows)})"
         try:
             _, fids, wkb, fields = pyogrio.raw.read(
-                path, layer=meta.name, bbox=bbox, columns=columns, return_fids=True, max_features=limit
+                path, layer=meta.name, columns=["feature_id", "properties"], return_fids=True, where=where
+            )
+        except pyogrio.errors.DataSourceError:
+            if not path.exists():
+                raise VersionGone(meta.version) from None
+            raise
+        order = np.argsort(fids, kind="stable")
+        fids, wkb = np.asarray(fids)[order], wkb[order]
+        ids, props = fields[0][order], fields[1][order]
+        geoms = shapely.from_wkb(wkb)
+        hit = shapely.intersects(geoms, shapely.box(*bbox))
+        return Rows(
+            np.asarray(fids, dtype=np.int64)[hit] - 1,
+            [s.encode() for s in ids[hit]],
+            list(wkb[hit]),
+            [s.encode() for s in props[hit]],
+            np.asarray(geoms, dtype=object)[hit],
+        )
+
+    def rows(
+        self,
+        meta: LayerMeta,
+        bbox: Box,
+        *,
+        props: bool = False,
+        limit: int | None = None,
+        after: int | None = None,
+    ) -> Rows:
+        """Features whose shapes meet the box, in row order; ``after`` skips the rows up to that one."""
+        path = self._path(meta)
+        columns = ["feature_id", "properties"] if props else ["feature_id"]
+        kw: dict[str, Any] = {}
+        if after is not None:
+            kw["where"] = f"fid > {int(after) + 1}"  # GeoPackage rows count from 1
+        try:
+            _, fids, wkb, fields = pyogrio.raw.read(
+                path, layer=meta.name, bbox=bbox, columns=columns, return_fids=True, max_features=limit, **kw
             )
         except pyogrio.errors.DataSourceError:
             if not path.exists():
@@ -108,7 +273,7 @@ class GeoPackageStore:
         geoms = shapely.from_wkb(wkb)
         hit = shapely.intersects(geoms, shapely.box(*bbox))
         return Rows(
-            np.asarray(fids, dtype=np.int64)[hit] - 1,  # GeoPackage rows count from 1
+            np.asarray(fids, dtype=np.int64)[hit] - 1,
             [s.encode() for s in fields[0][hit]],
             list(wkb[hit]),
             [s.encode() for s in fields[1][hit]] if props else None,
@@ -129,18 +294,26 @@ class GeoPackageStore:
         pass
 
 
-def _write(path: Path, name: str, prepared: Prepared) -> None:
+def _clean(d: Path) -> None:
+    """Remove the partial files in ``d``, with the journals SQLite leaves beside them (under the lock)."""
+    for f in d.iterdir():
+        if _PARTIAL in f.name:
+            f.unlink(missing_ok=True)
+
+
+def _write(path: Path, name: str, prepared: Prepared, *, append: bool) -> None:
     ids = np.array([b.decode() for b in prepared.id_json()], dtype=object)
     props = np.array([b.decode() for b in prepared.props], dtype=object)
     pyogrio.raw.write(
         path,
         geometry=np.array(shapely.to_wkb(prepared.geoms), dtype=object),
-        field_data=[ids, props],
-        fields=["feature_id", "properties"],
+        field_data=[ids, props, prepared.n_vertices()],
+        fields=["feature_id", "properties", "n_vertices"],
         layer=name,
         driver="GPKG",
         geometry_type="Unknown",
         crs="EPSG:4326",
         promote_to_multi=False,
-        layer_options={"SPATIAL_INDEX": "YES"},
+        append=append,
+        layer_options={} if append else {"SPATIAL_INDEX": "YES"},
     )

@@ -1,12 +1,23 @@
-"""Features into a layer: from a GeoJSON body (``PUT /v1/layers/{name}``) or
-from any file GDAL reads (``ston layer import``, through pyogrio)."""
+"""Features into a layer, in chunks: from a GeoJSON body (``PUT /v1/layers/{name}``) or
+from any file GDAL reads (``ston layer import``, through pyogrio).
+
+Neither reads a whole layer into Python objects.  A body is walked with
+ijson, a streaming JSON parser, ``CHUNK`` features at a time; a file is read
+with pyogrio ``CHUNK`` features at a time.  Each chunk is checked as a
+request's obstacles are, with the same pointers, then handed to the
+:class:`~service.layers.model.Importer`, which the store drains chunk by
+chunk into the new version.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import io
+import re
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import ijson
 import numpy as np
 import orjson
 import pyogrio
@@ -15,12 +26,14 @@ import shapely
 from pyproj import CRS
 
 from .. import geo, request
-from ..problems import Problem, invalid
+from ..problems import CANCELLED, Problem, invalid
 from ..projection import check_finite, parse_crs, to_wgs84
-from .model import Prepared, prepare
+from ..repair import IMPORT_CROSSINGS, Budget
+from .model import Importer, Raw
 
 Progress = Callable[[str, int, int], None]  # stage, done, total
-CHUNK = 50_000  # features per read of a file
+CHUNK = 20_000  # features per chunk, from a body or a file
+_LEADS_WITH_TYPE = re.compile(rb'\A\s*\{\s*"type"\s*:\s*"FeatureCollection"')
 
 
 def _to_lonlat(geoms: Any, crs: CRS) -> Any:
@@ -30,19 +43,53 @@ def _to_lonlat(geoms: Any, crs: CRS) -> Any:
     return shapely.transform(geoms, lambda xy: np.column_stack(t.transform(xy[:, 0], xy[:, 1])))
 
 
-def from_geojson(doc: Any, limit: int) -> Prepared:
-    """A FeatureCollection in any CRS, checked as a request's obstacles are, with the same pointers."""
-    if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":
-        raise invalid("", "a layer is a GeoJSON FeatureCollection")
-    crs = parse_crs(request.crs_text(doc, ()))
-    layer = geo.layer(doc, "")
-    feats = doc["features"]
-    if len(feats) > limit:
-        raise Problem(
-            413,
-            "Layer too large",
-            f"{len(feats)} features is above the layer limit of {limit} (STON_MAX_LAYER_FEATURES)",
-        )
+def _top(body: bytes, key: str) -> list[Any]:
+    """The body's top-level ``key`` member (empty if absent), by a pass of the streaming parser."""
+    try:
+        return list(ijson.items(io.BytesIO(body), key, use_float=True))
+    except ijson.JSONError as e:
+        raise Problem(400, "Malformed JSON", f"the body is not valid JSON: {str(e)[:120]}") from None
+
+
+def _collection_crs(body: bytes) -> CRS:
+    """The body's CRS: the GeoJSON 2008 ``crs`` member of the collection, or WGS 84 lon/lat."""
+    if b'"crs"' not in body:  # the common case, decided without a parse
+        return parse_crs(request.DEFAULT_CRS)
+    crs = _top(body, "crs")
+    return parse_crs(request.crs_text({"crs": crs[0]} if crs else {}, ()))
+
+
+def geojson_importer(body: bytes, limit: int, stop: Callable[[], bool] | None = None) -> Importer:
+    """A FeatureCollection body in any CRS, checked as a request's obstacles are, with the same pointers.
+
+    ``stop()`` (the client hung up) ends the import between chunks."""
+    if not _LEADS_WITH_TYPE.match(body):
+        kind = _top(body, "type")
+        if kind != ["FeatureCollection"]:
+            raise invalid("", "a layer is a GeoJSON FeatureCollection")
+    crs = _collection_crs(body)
+    return Importer(_body_chunks(body, crs, stop), limit, Budget(IMPORT_CROSSINGS, stop))
+
+
+def _body_chunks(body: bytes, crs: CRS, stop: Callable[[], bool] | None) -> Iterator[Raw]:
+    items = ijson.items(io.BytesIO(body), "features.item", use_float=True)
+    first = 0
+    while True:
+        try:
+            feats = [f for _, f in zip(range(CHUNK), items, strict=False)]
+        except ijson.JSONError as e:
+            raise Problem(400, "Malformed JSON", f"the body is not valid JSON: {str(e)[:120]}") from None
+        if not feats:
+            return
+        if stop is not None and stop():
+            raise CANCELLED
+        yield _checked(feats, first, crs)
+        first += len(feats)
+
+
+def _checked(feats: list[Any], first: int, crs: CRS) -> Raw:
+    """A chunk of features, numbered from ``first``, checked and as lon/lat shapes."""
+    layer = geo.layer({"type": "FeatureCollection", "features": feats}, "", first=first)
     if layer.sources:
         starts = np.cumsum([0] + [len(s.arr) for s in layer.sources])
         allxy = np.vstack([s.arr for s in layer.sources])
@@ -53,7 +100,7 @@ def from_geojson(doc: Any, limit: int) -> Prepared:
     ids: list[Any] = []
     props: list[bytes] = []
     texts: list[bytes | None] = []
-    for i, f in enumerate(feats):
+    for i, f in enumerate(feats, first):
         p = f.get("properties")
         if p is not None and not isinstance(p, dict):
             raise invalid(f"/features/{i}/properties", "must be an object or null")
@@ -64,11 +111,17 @@ def from_geojson(doc: Any, limit: int) -> Prepared:
     present = [i for i, t in enumerate(texts) if t is not None]
     if present:
         geoms[present] = shapely.from_geojson([texts[i] for i in present])
-    geoms = _to_lonlat(geoms, crs)
-    return prepare(geoms, ids, props, lambda i: f"/features/{i}", limit)
+    return _to_lonlat(geoms, crs), ids, props, _pointer(first)
 
 
-def from_file(
+def _pointer(first: int) -> Callable[[int], str]:
+    def where(i: int) -> str:
+        return f"/features/{first + i}"
+
+    return where
+
+
+def file_importer(
     path: str | Path,
     layer: str | None,
     limit: int,
@@ -77,8 +130,8 @@ def from_file(
     id_field: str | None = None,
     where: str | None = None,
     progress: Progress | None = None,
-) -> Prepared:
-    """Every feature of one layer of a file GDAL reads, with its attributes as properties."""
+) -> Importer:
+    """Every feature of one layer of a file GDAL reads, with its attributes as properties, in chunks."""
     src = str(path)
     try:
         info = pyogrio.read_info(src, layer=layer)
@@ -92,15 +145,34 @@ def from_file(
     if total > limit:
         raise Problem(413, "Layer too large", f"{src} has {total} features, above the layer limit of {limit}")
     fields = [str(f) for f in info["fields"]]
-    # Files that count their features are read in chunks, for the progress bar;
-    # streams that do not (an OSM extract) in one go.
+    if id_field is not None and id_field not in fields:
+        name = _where(src, layer)
+        raise Problem(422, "Unknown field", f"{name} has no field {id_field!r}; it has {', '.join(fields)}")
+    imp = Importer([], limit)
+    imp.source = _file_chunks(imp, src, layer, target, fields, id_field, where, total, progress)
+    return imp
+
+
+def _file_chunks(
+    imp: Importer,
+    src: str,
+    layer: str | None,
+    target: CRS,
+    fields: list[str],
+    id_field: str | None,
+    where: str | None,
+    total: int,
+    progress: Progress | None,
+) -> Iterator[Raw]:
+    name = _where(src, layer)
+    key = id_field or ("id" if "id" in fields else None)
     if where is not None:
         total = -1  # a filtered count is not known before reading
-    chunks = range(0, total, CHUNK) if total > 0 else [0]
-    wkb_parts: list[Any] = []
-    field_parts: list[list[Any]] = []
-    fid_parts: list[Any] = []
-    for start in chunks:
+    # Files that count their features are read a chunk at a time; streams that
+    # do not (an OSM extract) are read by their own GDAL reader in one go.
+    starts = range(0, total, CHUNK) if total > 0 else [0]
+    done = 0
+    for start in starts:
         try:
             _, fids, wkb, data = pyogrio.raw.read(
                 src,
@@ -113,41 +185,32 @@ def from_file(
             )
         except pyogrio.errors.DataSourceError as e:
             raise Problem(422, "Unreadable file", f"{src}: {e}") from None
-        wkb_parts.append(wkb)
-        field_parts.append(data)
-        fid_parts.append(fids)
+        # Real extracts hold broken shapes (an OpenStreetMap ring of two nodes):
+        # GEOS mends what it can; what it cannot is dropped and reported.
+        geoms = np.asarray(shapely.from_wkb(wkb, on_invalid="fix"), dtype=object)
+        broken = shapely.is_missing(geoms) & np.array([w is not None for w in wkb], dtype=bool)
+        if broken.any():
+            imp.unreadable([int(f) for f in fids[broken]])
+            keep = ~broken
+            geoms, fids, wkb = geoms[keep], fids[keep], wkb[keep]
+            data = [d[keep] for d in data]
+        geoms = _to_lonlat(geoms, target)
+        columns = dict(zip(fields, data, strict=True))
+        ids = [_plain(v) for v in columns[key]] if key else [int(f) for f in fids]
+        props = [
+            orjson.dumps({f: _plain(c[k]) for f, c in columns.items() if f != key}) for k in range(len(geoms))
+        ]
+        done += len(geoms)
+        yield geoms, ids, props, _namer(name, fids)
         if progress:
-            progress("read", sum(len(w) for w in wkb_parts), max(total, 0))
-    wkb = np.concatenate(wkb_parts) if wkb_parts else np.empty(0, dtype=object)
-    fids = np.concatenate(fid_parts)
-    columns = [np.concatenate([d[k] for d in field_parts]) for k in range(len(fields))]
-    name = _where(src, layer)
-    # Real extracts hold broken shapes (an OpenStreetMap ring of two nodes):
-    # GEOS mends what it can; what it cannot is dropped and reported.
-    geoms = np.asarray(shapely.from_wkb(wkb, on_invalid="fix"), dtype=object)
-    broken = [
-        int(fids[k])
-        for k in np.nonzero(shapely.is_missing(geoms) & np.array([w is not None for w in wkb]))[0]
-    ]
-    if progress:
-        progress("repair", 0, len(geoms))
-    geoms = _to_lonlat(geoms, target)
-    if id_field is not None and id_field not in fields:
-        raise Problem(422, "Unknown field", f"{name} has no field {id_field!r}; it has {', '.join(fields)}")
-    key = id_field or ("id" if "id" in fields else None)
-    ids = [_plain(v) for v in columns[fields.index(key)]] if key else [int(f) for f in fids]
-    props = [
-        orjson.dumps({f: _plain(c[k]) for f, c in zip(fields, columns, strict=True) if f != key})
-        for k in range(len(geoms))
-    ]
-    out = prepare(geoms, ids, props, lambda i: f"{name} feature {int(fids[i])}", limit)
-    if broken:
-        out.repairs["empty_dropped"] -= len(broken)
-        out.repairs["unreadable_dropped"] = len(broken)
-        out.repairs["unreadable_features"] = broken[:20]
-    if progress:
-        progress("repair", len(geoms), len(geoms))
-    return out
+            progress("read", done, max(total, 0))
+
+
+def _namer(name: str, fids: Any) -> Callable[[int], str]:
+    def where(i: int) -> str:
+        return f"{name} feature {int(fids[i])}"
+
+    return where
 
 
 def _where(src: str, layer: str | None) -> str:

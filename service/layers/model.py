@@ -13,26 +13,24 @@ from __future__ import annotations
 import hashlib
 import math
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import orjson
 import shapely
 from numpy.typing import NDArray
 
+from ..errors import PreconditionFailed
 from ..problems import Problem, invalid, quote
+from ..repair import IMPORT_CROSSINGS, Budget
 
 NAME = re.compile(r"[a-z0-9][a-z0-9_-]{0,63}")
 # GEOS type ids the solver takes (a LinearRing is a closed line).
 _TYPES = {0: "Point", 1: "LineString", 2: "LineString", 3: "Polygon", 4: "MultiPoint"}
 _TYPES |= {5: "MultiLineString", 6: "MultiPolygon", 7: "GeometryCollection"}
 TILE_FEATURES = 256  # features per cache tile, on average over the layer's box
-
-
-class StoreUnavailable(Exception):
-    """The layer store cannot be reached: layer requests get 503, inline ones go on."""
 
 
 def check_name(name: str) -> str:
@@ -73,7 +71,10 @@ class LayerMeta:
 
 @dataclass
 class Prepared:
-    """Features ready to store: lon/lat geometries, their ids and properties."""
+    """Features ready to store: lon/lat geometries, their ids and properties.
+
+    A whole small layer, or one chunk of an :class:`Importer`'s; a Prepared
+    is also its own one-chunk source for a store's ``put``."""
 
     geoms: NDArray[np.object_]
     ids: list[Any]
@@ -86,30 +87,92 @@ class Prepared:
     def id_json(self) -> list[bytes]:
         return [orjson.dumps(i) for i in self.ids]
 
+    def n_vertices(self) -> NDArray[np.int64]:
+        return np.asarray(shapely.get_num_coordinates(self.geoms), dtype=np.int64)
+
+    def chunks(self) -> Iterator[Prepared]:
+        yield self
+
     def version(self) -> str:
         h = hashlib.sha256()
-        for wkb, i, p in zip(shapely.to_wkb(self.geoms), self.id_json(), self.props, strict=True):
-            h.update(len(wkb).to_bytes(8, "little") + wkb + i + b"\0" + p + b"\0")
+        _hash(h, self)
         return h.hexdigest()[:16]
 
     def meta(self, name: str, created: str, store: str) -> LayerMeta:
-        kinds = shapely.get_type_id(self.geoms)
-        types = {_TYPES[int(k)]: int(n) for k, n in zip(*np.unique(kinds, return_counts=True), strict=True)}
-        if len(self):
-            x0, y0, x1, y1 = (float(v) for v in shapely.total_bounds(self.geoms))
+        running = _Running()
+        running.add(self)
+        running.repairs = self.repairs
+        return running.meta(name, created, store, self.version())
+
+
+def _hash(h: Any, p: Prepared) -> None:
+    """The version hash: the stored features' WKB, ids and properties, in order."""
+    for wkb, i, pr in zip(shapely.to_wkb(p.geoms), p.id_json(), p.props, strict=True):
+        h.update(len(wkb).to_bytes(8, "little") + wkb + i + b"\0" + pr + b"\0")
+
+
+@dataclass
+class _Running:
+    """What a layer's metadata counts, kept as its chunks go by."""
+
+    features: int = 0
+    vertices: int = 0
+    types: dict[str, int] = field(default_factory=dict)
+    lo: NDArray[np.float64] = field(default_factory=lambda: np.full(2, np.inf))
+    hi: NDArray[np.float64] = field(default_factory=lambda: np.full(2, -np.inf))
+    repairs: dict[str, Any] = field(default_factory=dict)
+
+    def add(self, p: Prepared) -> None:
+        self.features += len(p)
+        if not len(p):
+            return
+        self.vertices += int(p.n_vertices().sum())
+        kinds, counts = np.unique(shapely.get_type_id(p.geoms), return_counts=True)
+        for k, n in zip(kinds.tolist(), counts.tolist(), strict=True):
+            self.types[_TYPES[k]] = self.types.get(_TYPES[k], 0) + n
+        x0, y0, x1, y1 = shapely.total_bounds(p.geoms)
+        self.lo = np.minimum(self.lo, [x0, y0])
+        self.hi = np.maximum(self.hi, [x1, y1])
+
+    def meta(self, name: str, created: str, store: str, version: str) -> LayerMeta:
+        if self.features:
+            (x0, y0), (x1, y1) = self.lo.tolist(), self.hi.tolist()
         else:
             x0 = y0 = x1 = y1 = 0.0
         return LayerMeta(
             name=name,
-            version=self.version(),
-            features=len(self),
-            vertices=int(shapely.get_num_coordinates(self.geoms).sum()),
-            geometry_types=types,
+            version=version,
+            features=self.features,
+            vertices=self.vertices,
+            geometry_types=dict(sorted(self.types.items())),
             bbox=[x0, y0, x1, y1],
             created=created,
             repairs=self.repairs,
-            tile_deg=tile_size(len(self), x1 - x0, y1 - y0),
+            tile_deg=tile_size(self.features, x1 - x0, y1 - y0),
             store=store,
+        )
+
+
+class Source(Protocol):
+    """What a store's ``put`` drains: chunks of prepared features, then the metadata of them all."""
+
+    def chunks(self) -> Iterator[Prepared]: ...
+
+    def meta(self, name: str, created: str, store: str) -> LayerMeta: ...
+
+
+Match = frozenset[str] | Literal["*"]  # an If-Match: the versions it names (strongly), or any version at all
+
+
+def check_match(expected: Match | None, current: LayerMeta | None, name: str) -> None:
+    """A write's If-Match against the version in force (RFC 9110 13.1.1, strong comparison)."""
+    if expected is None:
+        return
+    if current is None:
+        raise PreconditionFailed(f"layer {name!r} does not exist, so If-Match cannot hold", None)
+    if expected != "*" and current.version not in expected:
+        raise PreconditionFailed(
+            f"layer {name!r} is at version {current.version}, which If-Match does not name", current.version
         )
 
 
@@ -121,70 +184,130 @@ def tile_size(n: int, width: float, height: float) -> float:
     return float(min(1.0, max(side, 1e-4)))
 
 
+Where = Callable[[int], str]  # a chunk's feature i, as the source names it (a JSON pointer, a file's feature)
+Raw = tuple[NDArray[np.object_], Sequence[Any], Sequence[bytes], Where]  # geometries, ids, properties, names
+
+
+class Importer:
+    """Features arriving in chunks, each checked, repaired and deduplicated as it comes.
+
+    ``chunks()`` yields each chunk prepared (a store writes it and lets it
+    go), deduplicated against every feature before it; the version hash and
+    the metadata are kept as they go, so no per-feature object outlives its
+    chunk but a 16-byte digest for duplicates.  ``meta()`` answers once every
+    chunk is through.  Repairs share one budget for the whole import.
+    """
+
+    def __init__(self, source: Iterable[Raw], limit: int, budget: Budget | None = None) -> None:
+        self.source, self.limit = source, limit
+        self.budget = budget or Budget(IMPORT_CROSSINGS)
+        self._hash = hashlib.sha256()
+        self._seen: set[int] = set()
+        self._running = _Running()
+        self._labels: dict[str, list[Any]] = {"made_valid_features": [], "duplicate_features": []}
+        self._counts = {"made_valid": 0, "duplicates_merged": 0, "empty_dropped": 0}
+        self._present = 0
+
+    def collect(self) -> Prepared:
+        """Every chunk in one Prepared, for a caller that keeps the whole layer in memory anyway."""
+        parts = list(self.chunks())
+        geoms = np.concatenate([p.geoms for p in parts]) if parts else np.empty(0, dtype=object)
+        out = Prepared(geoms, [i for p in parts for i in p.ids], [b for p in parts for b in p.props])
+        out.repairs = self.meta("", "", "").repairs
+        return out
+
+    def chunks(self) -> Iterator[Prepared]:
+        for geoms, ids, props, where in self.source:
+            p = self._prepare(geoms, ids, props, where)
+            _hash(self._hash, p)
+            self._running.add(p)
+            yield p
+
+    def meta(self, name: str, created: str, store: str) -> LayerMeta:
+        repairs: dict[str, Any] = dict(self._counts)
+        for k, v in self._labels.items():
+            if v:
+                repairs[k] = v
+        self._running.repairs = repairs
+        return self._running.meta(name, created, store, self._hash.hexdigest()[:16])
+
+    def unreadable(self, names: list[Any]) -> None:
+        """Shapes the source could not read even mended (an OpenStreetMap ring of two nodes): counted, named."""
+        self._counts["unreadable_dropped"] = self._counts.get("unreadable_dropped", 0) + len(names)
+        got = self._labels.setdefault("unreadable_features", [])
+        got += names[: 20 - len(got)]
+
+    def _prepare(
+        self, geoms: NDArray[np.object_], ids: Sequence[Any], props: Sequence[bytes], where: Where
+    ) -> Prepared:
+        present = ~(shapely.is_missing(geoms) | shapely.is_empty(geoms))
+        kinds = shapely.get_type_id(geoms)
+        bad = np.nonzero(present & ~np.isin(kinds, list(_TYPES)))[0]
+        if len(bad):
+            i = int(bad[0])
+            raise invalid(
+                where(i),
+                f"geometry type {shapely.get_type_id(geoms[i])} ({geoms[i].geom_type}) is not supported; "
+                "a layer holds points, lines and polygons",
+                "Unsupported geometry type",
+            )
+        keep = np.nonzero(present)[0]
+        self._present += len(keep)
+        self._counts["empty_dropped"] += len(geoms) - len(keep)
+        if self._present > self.limit:
+            raise Problem(
+                413,
+                "Layer too large",
+                f"more than {self.limit} features is above the layer limit (STON_MAX_LAYER_FEATURES)",
+            )
+        g = shapely.force_2d(geoms[keep])
+        coords = shapely.get_coordinates(g)
+        out = np.nonzero(
+            (np.abs(coords[:, 0]) > 180) | (np.abs(coords[:, 1]) > 90) | ~np.isfinite(coords).all(1)
+        )[0]
+        if len(out):
+            which = int(np.searchsorted(np.cumsum(shapely.get_num_coordinates(g)), out[0], side="right"))
+            lon, lat = coords[out[0]]
+            raise invalid(
+                where(int(keep[which])),
+                f"position [{lon:.9g}, {lat:.9g}] is not a WGS 84 longitude and latitude",
+                "Coordinate out of range",
+            )
+        broken = np.nonzero(~shapely.is_valid(g))[0]
+        for k in broken.tolist():
+            i = int(keep[k])
+            g[k] = self.budget.mend(g[k], f"feature {_label(ids, i)!r}", where(i))
+        self._counts["made_valid"] += len(broken)
+        self._labels["made_valid_features"] += [_label(ids, int(keep[k])) for k in broken[:20]]
+        del self._labels["made_valid_features"][20:]
+        # Exact duplicates (the same shape, drawn from any vertex, either way round), across chunks.
+        kept: list[int] = []
+        for k, w in enumerate(shapely.to_wkb(shapely.normalize(g))):
+            d = int.from_bytes(hashlib.blake2b(w, digest_size=16).digest(), "little")
+            if d in self._seen:
+                self._counts["duplicates_merged"] += 1
+                if len(self._labels["duplicate_features"]) < 20:
+                    self._labels["duplicate_features"].append(_label(ids, int(keep[k])))
+                continue
+            self._seen.add(d)
+            kept.append(k)
+        rows = keep[kept]
+        return Prepared(g[kept], [ids[int(i)] for i in rows], [props[int(i)] for i in rows])
+
+
 def prepare(
     geoms: NDArray[np.object_],
     ids: Sequence[Any],
     props: Sequence[bytes],
-    where: Callable[[int], str],
+    where: Where,
     limit: int,
 ) -> Prepared:
-    """Check, repair and deduplicate lon/lat features; ``where(i)`` names
-    feature ``i`` as the source does (a JSON pointer, a file's feature)."""
-    present = ~(shapely.is_missing(geoms) | shapely.is_empty(geoms))
-    kinds = shapely.get_type_id(geoms)
-    bad = np.nonzero(present & ~np.isin(kinds, list(_TYPES)))[0]
-    if len(bad):
-        i = int(bad[0])
-        raise invalid(
-            where(i),
-            f"geometry type {shapely.get_type_id(geoms[i])} ({geoms[i].geom_type}) is not supported; "
-            "a layer holds points, lines and polygons",
-            "Unsupported geometry type",
-        )
-    keep = np.nonzero(present)[0]
-    if len(keep) > limit:
-        raise Problem(
-            413,
-            "Layer too large",
-            f"{len(keep)} features is above the layer limit of {limit} (STON_MAX_LAYER_FEATURES)",
-        )
-    g = shapely.force_2d(geoms[keep])
-    coords = shapely.get_coordinates(g)
-    out = np.nonzero(
-        (np.abs(coords[:, 0]) > 180) | (np.abs(coords[:, 1]) > 90) | ~np.isfinite(coords).all(1)
-    )[0]
-    if len(out):
-        which = int(np.searchsorted(np.cumsum(shapely.get_num_coordinates(g)), out[0], side="right"))
-        lon, lat = coords[out[0]]
-        raise invalid(
-            where(int(keep[which])),
-            f"position [{lon:.9g}, {lat:.9g}] is not a WGS 84 longitude and latitude",
-            "Coordinate out of range",
-        )
-    invalid_ = np.nonzero(~shapely.is_valid(g))[0]
-    if len(invalid_):
-        g[invalid_] = shapely.make_valid(g[invalid_])
-    # Exact duplicates (the same shape, drawn from any vertex, either way round).
-    norm = shapely.to_wkb(shapely.normalize(g))
-    first: dict[bytes, int] = {}
-    dup: list[int] = []
-    for k, w in enumerate(norm):
-        if w in first:
-            dup.append(k)
-        else:
-            first[w] = k
-    kept = np.setdiff1d(np.arange(len(g)), dup)
-    repairs: dict[str, Any] = {
-        "made_valid": len(invalid_),
-        "duplicates_merged": len(dup),
-        "empty_dropped": len(geoms) - len(keep),
-    }
-    if len(invalid_):
-        repairs["made_valid_features"] = [_label(ids, int(keep[k])) for k in invalid_[:20]]
-    if dup:
-        repairs["duplicate_features"] = [_label(ids, int(keep[k])) for k in dup[:20]]
-    rows = keep[kept]
-    return Prepared(g[kept], [ids[int(i)] for i in rows], [props[int(i)] for i in rows], repairs)
+    """Check, repair and deduplicate lon/lat features, all in one chunk; ``where(i)``
+    names feature ``i`` as the source does (a JSON pointer, a file's feature)."""
+    imp = Importer([(geoms, ids, props, where)], limit)
+    (p,) = list(imp.chunks())
+    p.repairs = imp.meta("", "", "").repairs
+    return p
 
 
 def _label(ids: Sequence[Any], i: int) -> Any:

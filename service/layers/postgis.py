@@ -15,6 +15,7 @@ Queries run through a psycopg 3 connection pool; the box test is
 from __future__ import annotations
 
 import uuid
+from collections.abc import Sequence
 from datetime import datetime, timezone
 from typing import Any
 
@@ -25,7 +26,8 @@ import shapely
 from psycopg import sql
 from psycopg_pool import ConnectionPool, PoolTimeout
 
-from .model import LayerMeta, Prepared, StoreUnavailable
+from ..errors import PreconditionFailed, StoreBusy, StoreFull, StoreUnavailable
+from .model import LayerMeta, Match, Source, check_match
 from .store import Box, Rows, VersionGone
 
 _SCHEMA = """
@@ -70,43 +72,61 @@ class PostGISStore:
             self._ready = True
         return _Guarded(self._pool)
 
-    def put(self, name: str, prepared: Prepared) -> tuple[LayerMeta, bool]:
-        created = datetime.now(timezone.utc).isoformat(timespec="seconds")
-        meta = prepared.meta(name, created, self.kind)
-        tbl = f"ston_layer_{meta.version}_{uuid.uuid4().hex[:8]}"
-        with self._conn() as c, c.transaction():
-            c.execute("SELECT pg_advisory_xact_lock(hashtext(%s))", (name,))
-            old = c.execute(
-                "SELECT tbl, previous_tbl, meta FROM ston_layers WHERE name = %s", (name,)
-            ).fetchone()
-            if old is not None and old[2]["version"] == meta.version:
-                return LayerMeta.load(old[2]), False  # the same features: the version in force stands
-            t = sql.Identifier(tbl)
-            c.execute(
-                sql.SQL(
-                    "CREATE TABLE {} (fid bigint PRIMARY KEY, feature_id jsonb, properties jsonb, "
-                    "geom geometry(Geometry, 4326) NOT NULL)"
-                ).format(t)
-            )
-            hexes = shapely.to_wkb(prepared.geoms, hex=True)
-            with c.cursor().copy(
-                sql.SQL("COPY {} (fid, feature_id, properties, geom) FROM STDIN").format(t)
-            ) as cp:
-                for i, (fid_json, props, h) in enumerate(
-                    zip(prepared.id_json(), prepared.props, hexes, strict=True)
-                ):
-                    cp.write_row((i, fid_json.decode(), props.decode(), h))
-            c.execute(sql.SQL("CREATE INDEX ON {} USING gist (geom)").format(t))
-            c.execute(sql.SQL("ANALYZE {}").format(t))
-            doc = orjson.dumps(meta.__dict__).decode()
-            c.execute(
-                "INSERT INTO ston_layers (name, version, tbl, previous_tbl, meta) VALUES (%s, %s, %s, NULL, %s) "
-                "ON CONFLICT (name) DO UPDATE SET version = EXCLUDED.version, tbl = EXCLUDED.tbl, "
-                "previous_tbl = ston_layers.tbl, meta = EXCLUDED.meta",
-                (name, meta.version, tbl, doc),
-            )
-            if old is not None and old[1]:
-                c.execute(sql.SQL("DROP TABLE IF EXISTS {}").format(sql.Identifier(old[1])))
+    def put(self, name: str, source: Source, *, if_match: Match | None = None) -> tuple[LayerMeta, bool]:
+        # Written under a name of its own, then named after its version, known only at the end.
+        tmp = f"ston_layer_partial_{uuid.uuid4().hex[:16]}"
+        try:
+            with self._conn() as c, c.transaction():
+                # One writer per layer, whatever replica it runs on: the others wait here.
+                c.execute("SELECT pg_advisory_xact_lock(hashtext(%s))", (name,))
+                old = c.execute(
+                    "SELECT tbl, previous_tbl, meta FROM ston_layers WHERE name = %s", (name,)
+                ).fetchone()
+                check_match(if_match, LayerMeta.load(old[2]) if old else None, name)
+                t = sql.Identifier(tmp)
+                # json, not jsonb: it keeps the text as it came, \u0000 included, as GeoPackage does.
+                c.execute(
+                    sql.SQL(
+                        "CREATE TABLE {} (fid bigint PRIMARY KEY, feature_id json, properties json, "
+                        "n_vertices integer NOT NULL, geom geometry(Geometry, 4326) NOT NULL)"
+                    ).format(t)
+                )
+                i = 0
+                with c.cursor().copy(
+                    sql.SQL("COPY {} (fid, feature_id, properties, n_vertices, geom) FROM STDIN").format(t)
+                ) as cp:
+                    for chunk in source.chunks():
+                        hexes = shapely.to_wkb(chunk.geoms, hex=True)
+                        nv = chunk.n_vertices().tolist()
+                        for fid_json, props, n, h in zip(
+                            chunk.id_json(), chunk.props, nv, hexes, strict=True
+                        ):
+                            cp.write_row((i, fid_json.decode(), props.decode(), n, h))
+                            i += 1
+                created = datetime.now(timezone.utc).isoformat(timespec="seconds")
+                meta = source.meta(name, created, self.kind)
+                if old is not None and old[2]["version"] == meta.version:
+                    c.execute(sql.SQL("DROP TABLE {}").format(t))
+                    return LayerMeta.load(old[2]), False  # the same features: the version in force stands
+                tbl = f"ston_layer_{meta.version}_{uuid.uuid4().hex[:8]}"
+                c.execute(sql.SQL("ALTER TABLE {} RENAME TO {}").format(t, sql.Identifier(tbl)))
+                t = sql.Identifier(tbl)
+                c.execute(sql.SQL("CREATE INDEX ON {} USING gist (geom)").format(t))
+                c.execute(sql.SQL("ANALYZE {}").format(t))
+                doc = orjson.dumps(meta.__dict__).decode()
+                c.execute(
+                    "INSERT INTO ston_layers (name, version, tbl, previous_tbl, meta) VALUES (%s, %s, %s, NULL, %s) "
+                    "ON CONFLICT (name) DO UPDATE SET version = EXCLUDED.version, tbl = EXCLUDED.tbl, "
+                    "previous_tbl = ston_layers.tbl, meta = EXCLUDED.meta",
+                    (name, meta.version, tbl, doc),
+                )
+                if old is not None and old[1]:
+                    c.execute(sql.SQL("DROP TABLE IF EXISTS {}").format(sql.Identifier(old[1])))
+        except psycopg.errors.DiskFull as e:
+            raise StoreFull(
+                f"the PostGIS store has no room left for layer {name!r} ({str(e).strip()[:120]}); "
+                "the version in force is untouched"
+            ) from None
         return meta, old is None
 
     def meta(self, name: str) -> LayerMeta | None:
@@ -119,37 +139,126 @@ class PostGISStore:
             rows = c.execute("SELECT meta FROM ston_layers ORDER BY name").fetchall()
         return [LayerMeta.load(r[0]) for r in rows]
 
-    def delete(self, name: str) -> bool:
+    def delete(self, name: str, *, if_match: Match | None = None) -> bool:
         with self._conn() as c, c.transaction():
             c.execute("SELECT pg_advisory_xact_lock(hashtext(%s))", (name,))
             row = c.execute(
-                "DELETE FROM ston_layers WHERE name = %s RETURNING tbl, previous_tbl", (name,)
+                "SELECT tbl, previous_tbl, meta FROM ston_layers WHERE name = %s", (name,)
             ).fetchone()
             if row is None:
+                if if_match is not None:
+                    raise PreconditionFailed(f"layer {name!r} does not exist; If-Match cannot hold", None)
                 return False
-            for t in row:
+            check_match(if_match, LayerMeta.load(row[2]), name)
+            c.execute("DELETE FROM ston_layers WHERE name = %s", (name,))
+            for t in row[:2]:
                 if t:
                     c.execute(sql.SQL("DROP TABLE IF EXISTS {}").format(sql.Identifier(t)))
         return True
 
-    def rows(self, meta: LayerMeta, bbox: Box, *, props: bool = False, limit: int | None = None) -> Rows:
+    def _table(self, c: Any, meta: LayerMeta) -> str:
+        found = c.execute(
+            "SELECT tbl FROM ston_layers WHERE name = %s AND version = %s "
+            "UNION ALL SELECT previous_tbl FROM ston_layers WHERE name = %s AND previous_tbl LIKE %s",
+            (meta.name, meta.version, meta.name, f"ston_layer_{meta.version}_%"),
+        ).fetchone()
+        if found is None or found[0] is None:
+            raise VersionGone(meta.version)
+        return str(found[0])
+
+    def count(self, meta: LayerMeta, bbox: Box) -> tuple[int, int]:
+        """Features whose boxes meet ``bbox``, and their vertices, through the GiST index alone."""
         with self._conn() as c:
-            found = c.execute(
-                "SELECT tbl FROM ston_layers WHERE name = %s AND version = %s "
-                "UNION ALL SELECT previous_tbl FROM ston_layers WHERE name = %s AND previous_tbl LIKE %s",
-                (meta.name, meta.version, meta.name, f"ston_layer_{meta.version}_%"),
-            ).fetchone()
-            if found is None:
-                raise VersionGone(meta.version)
+            t = sql.Identifier(self._table(c, meta))
+            env = "geom && ST_MakeEnvelope(%s, %s, %s, %s, 4326)"
+            try:
+                with c.transaction():
+                    n, v = c.execute(
+                        sql.SQL("SELECT count(*), coalesce(sum(n_vertices), 0) FROM {} WHERE " + env).format(
+                            t
+                        ),
+                        bbox,
+                    ).fetchone()
+                return int(n), int(v)
+            except psycopg.errors.UndefinedColumn:  # a version written before vertices were counted
+                (n,) = c.execute(sql.SQL("SELECT count(*) FROM {} WHERE " + env).format(t), bbox).fetchone()
+                return int(n), int(n * meta.vertices / max(meta.features, 1))
+            except psycopg.errors.UndefinedTable:
+                raise VersionGone(meta.version) from None
+
+    def page(self, meta: LayerMeta, bbox: Box, *, after: int | None, limit: int) -> Sequence[tuple[int, int]]:
+        """The next ``limit`` candidates in row order after row ``after``: (row, vertices), no geometry read."""
+        with self._conn() as c:
+            t = sql.Identifier(self._table(c, meta))
+            where = "geom && ST_MakeEnvelope(%s, %s, %s, %s, 4326) AND fid > %s"
+            args = (*bbox, -1 if after is None else int(after), limit)
+            try:
+                with c.transaction():
+                    got = c.execute(
+                        sql.SQL(
+                            "SELECT fid, n_vertices FROM {} WHERE " + where + " ORDER BY fid LIMIT %s"
+                        ).format(t),
+                        args,
+                    ).fetchall()
+            except psycopg.errors.UndefinedColumn:
+                mean = int(meta.vertices / max(meta.features, 1)) + 1
+                got = [
+                    (r, mean)
+                    for (r,) in c.execute(
+                        sql.SQL("SELECT fid FROM {} WHERE " + where + " ORDER BY fid LIMIT %s").format(t),
+                        args,
+                    ).fetchall()
+                ]
+            except psycopg.errors.UndefinedTable:
+                raise VersionGone(meta.version) from None
+        return [(int(f), int(n)) for f, n in got]
+
+    def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box) -> Rows:
+        """The features of the given rows whose shapes meet the box."""
+        with self._conn() as c:
+            t = sql.Identifier(self._table(c, meta))
+            q = sql.SQL(
+                "SELECT fid, feature_id::text, ST_AsBinary(geom), properties::text FROM {} WHERE fid = ANY(%s) "
+                "AND ST_Intersects(geom, ST_MakeEnvelope(%s, %s, %s, %s, 4326)) ORDER BY fid"
+            ).format(t)
+            try:
+                got = c.execute(q, (list(rows), *bbox)).fetchall()
+            except psycopg.errors.UndefinedTable:
+                raise VersionGone(meta.version) from None
+        return Rows(
+            np.array([r[0] for r in got], dtype=np.int64),
+            [r[1].encode() for r in got],
+            [bytes(r[2]) for r in got],
+            [r[3].encode() for r in got],
+        )
+
+    def rows(
+        self,
+        meta: LayerMeta,
+        bbox: Box,
+        *,
+        props: bool = False,
+        limit: int | None = None,
+        after: int | None = None,
+    ) -> Rows:
+        with self._conn() as c:
+            tbl = self._table(c, meta)
             cols = "fid, feature_id::text, ST_AsBinary(geom)" + (", properties::text" if props else "")
+            where = "ST_Intersects(geom, ST_MakeEnvelope(%s, %s, %s, %s, 4326))"
+            args: list[Any] = [*bbox]
+            if after is not None:
+                where += " AND fid > %s"
+                args.append(int(after))
             q = sql.SQL(
                 "SELECT "
                 + cols
-                + " FROM {} WHERE ST_Intersects(geom, ST_MakeEnvelope(%s, %s, %s, %s, 4326)) "
-                "ORDER BY fid" + (" LIMIT %s" if limit is not None else "")
-            ).format(sql.Identifier(found[0]))
+                + " FROM {} WHERE "
+                + where
+                + " ORDER BY fid"
+                + (" LIMIT %s" if limit is not None else "")
+            ).format(sql.Identifier(tbl))
             try:
-                rows = c.execute(q, (*bbox, *([limit] if limit is not None else []))).fetchall()
+                rows = c.execute(q, (*args, *([limit] if limit is not None else []))).fetchall()
             except psycopg.errors.UndefinedTable:
                 raise VersionGone(meta.version) from None
         return Rows(
@@ -163,6 +272,9 @@ class PostGISStore:
         try:
             with self._conn() as c:
                 version = c.execute("SELECT postgis_lib_version()").fetchone()[0]
+        except StoreBusy:
+            # Every connection in use is a busy store, not a broken one: still ready.
+            return {"store": self.kind, "ok": True, "busy": True}
         except StoreUnavailable as e:
             return {"store": self.kind, "ok": False, "detail": str(e)}
         return {"store": self.kind, "ok": True, "postgis": version}
@@ -172,15 +284,23 @@ class PostGISStore:
 
 
 class _Guarded:
-    """A pooled connection whose connection failures become StoreUnavailable."""
+    """A pooled connection whose failures become the store's own: busy or unreachable."""
 
     def __init__(self, pool: ConnectionPool) -> None:
+        self._pool = pool
         self._cm = pool.connection()
 
     def __enter__(self) -> psycopg.Connection[Any]:
         try:
             return self._cm.__enter__()
-        except (PoolTimeout, psycopg.OperationalError) as e:
+        except PoolTimeout as e:
+            stats = self._pool.get_stats()
+            if stats.get("pool_size", 0) >= self._pool.max_size and not stats.get("connections_errors", 0):
+                raise StoreBusy(
+                    f"all {self._pool.max_size} connections to the PostGIS store are in use; retry in a moment"
+                ) from None
+            raise StoreUnavailable(_reason(e)) from None
+        except psycopg.OperationalError as e:
             raise StoreUnavailable(_reason(e)) from None
 
     def __exit__(self, *exc: Any) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -9,13 +10,12 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from .model import LayerMeta, Prepared
+from ..errors import VersionGone
+from .model import LayerMeta, Match, Source
+
+__all__ = ["Box", "Rows", "Store", "VersionGone"]
 
 Box = tuple[float, float, float, float]  # lon/lat: min lon, min lat, max lon, max lat
-
-
-class VersionGone(Exception):
-    """The version a reader was sent to has been replaced twice since: read the layer again."""
 
 
 @dataclass
@@ -42,17 +42,38 @@ class Rows:
 class Store(Protocol):
     kind: str
 
-    def put(self, name: str, prepared: Prepared) -> tuple[LayerMeta, bool]:
-        """Store a new version atomically; True when the layer is new."""
+    def put(self, name: str, source: Source, *, if_match: Match | None = None) -> tuple[LayerMeta, bool]:
+        """Store a new version from ``source``'s chunks atomically, as the one writer of the layer;
+        True when the layer is new.  PreconditionFailed when ``if_match`` does not hold."""
 
     def meta(self, name: str) -> LayerMeta | None: ...
 
     def list(self) -> list[LayerMeta]: ...
 
-    def delete(self, name: str) -> bool: ...
+    def delete(self, name: str, *, if_match: Match | None = None) -> bool: ...
 
-    def rows(self, meta: LayerMeta, bbox: Box, *, props: bool = False, limit: int | None = None) -> Rows:
-        """Features of ``meta``'s version whose geometry meets the lon/lat box, through the spatial index."""
+    def count(self, meta: LayerMeta, bbox: Box) -> tuple[int, int]:
+        """Features whose boxes meet the lon/lat box, and their vertices, from the spatial index
+        alone: no geometry is read."""
+
+    def page(self, meta: LayerMeta, bbox: Box, *, after: int | None, limit: int) -> Sequence[tuple[int, int]]:
+        """The next ``limit`` rows in row order after row ``after`` whose boxes meet the lon/lat
+        box, each with its vertex count, from the index alone."""
+
+    def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box) -> Rows:
+        """Those rows' features whose shapes meet the box, with their properties."""
+
+    def rows(
+        self,
+        meta: LayerMeta,
+        bbox: Box,
+        *,
+        props: bool = False,
+        limit: int | None = None,
+        after: int | None = None,
+    ) -> Rows:
+        """Features of ``meta``'s version whose geometry meets the lon/lat box, in row order,
+        through the spatial index; ``after`` skips rows up to and including that one."""
 
     def state(self) -> dict[str, Any]:
         """For ``/readyz``: ``{"store": kind, "ok": bool, ...}``."""

@@ -9,8 +9,8 @@ summary as its ``summary`` member.
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from typing import Any
 
 import anyio
@@ -18,8 +18,9 @@ from fastapi import APIRouter, Request
 from starlette.responses import Response
 
 from .. import batch, schemas
+from ..admission import Admission
 from ..body import parse_json
-from ..runner import GEOJSON, GEOJSON_SEQ, Relay, dump, read_body, wants_stream, watch
+from ..runner import GEOJSON, GEOJSON_SEQ, Relay, dump, read_body, wants_stream
 from ..settings import Settings
 from ._docs import problem, ref, request_body
 
@@ -47,66 +48,45 @@ def _responses(what: str) -> dict[int | str, dict[str, Any]]:
 async def _batch(request: Request, mode: str) -> Response:
     settings: Settings = request.app.state.settings
     layers = request.app.state.layers
-    admission = request.app.state.admission
+    admission: Admission = request.app.state.admission
     raw = [await read_body(request, settings.max_body_bytes)]
-    admission.enter(settings.max_in_flight)
-    held = [True]
-    gone = threading.Event()
-    released = threading.Event()
-
-    def release() -> None:
-        if held[0] and not released.is_set():
-            released.set()
-            admission.leave()
-
-    try:
+    async with admission.slot("batch"):  # parsing the obstacles is work too
         b = await anyio.to_thread.run_sync(lambda: batch.parse(parse_json(raw.pop()), mode, settings))
-    except BaseException:
-        release()
-        raise
-    first = [True]
+    gone = threading.Event()
 
-    def slot() -> bool:
-        """The first route has the batch's slot; each later one waits for a slot of its own."""
-        if first[0]:
-            first[0] = False
-            return True
-        admission.leave()
-        held[0] = False
-        while not gone.is_set() and time.monotonic() < b.deadline:
-            if admission.try_enter(settings.max_in_flight):
-                held[0] = True
-                return True
-            time.sleep(0.005)
-        return False
+    def slot() -> AbstractContextManager[bool]:
+        # A slot per route, within the batches' share, and none past the batch's deadline.
+        return admission.held("batch", gone.is_set, b.deadline)
 
-    def records() -> Any:
-        return batch.run(b, settings, layers, stop=gone.is_set, slot=slot)
+    def work(emit: Callable[[Any], None], _offer: Callable[[Any], bool]) -> None:
+        for rec in batch.run(b, settings, layers, stop=gone.is_set, slot=slot):
+            emit(rec)
 
     if wants_stream(request):
+        return await Relay(work, lambda: None, gone).response()
+    # One FeatureCollection in input order, written route by route as each is
+    # solved: no more of it is held than the route being written.
+    summary: list[Any] = []
+    first = [True]
 
-        def relay(emit: Callable[[Any], None]) -> None:
-            for rec in records():
-                emit(rec)
+    def frame(kind: str, rec: Any) -> bytes:
+        if kind == "problem":  # the batch failed after its answer began: the summary says so
+            summary.append({"problem": rec.body()})
+            return b""
+        props = rec.get("properties") or {}
+        if "ston_summary" in props:
+            summary.append(props["ston_summary"])
+            return b""
+        sep = b"" if first[0] else b","
+        first[0] = False
+        return sep + dump(rec)
 
-        return await Relay(relay, release, gone).response()
-    failed: BaseException | None = None
-    out: list[dict[str, Any]] = []
-    try:
-        async with anyio.create_task_group() as tg:
-            tg.start_soon(watch, request, gone)
-            try:
-                out = await anyio.to_thread.run_sync(lambda: list(records()))
-            except BaseException as e:  # raised below, outside the group
-                failed = e
-            tg.cancel_scope.cancel()
-    finally:
-        release()
-    if failed is not None:
-        raise failed
-    summary = out.pop()["properties"]["ston_summary"]
-    doc = {"type": "FeatureCollection", "features": out, "summary": summary}
-    return Response(dump(doc), media_type=GEOJSON)
+    def tail() -> bytes:
+        return b'],"summary":' + dump(summary[0] if summary else {}) + b"}"
+
+    head = b'{"type":"FeatureCollection","features":['
+    relay = Relay(work, lambda: None, gone, frame=frame, media_type=GEOJSON, head=head, tail=tail)
+    return await relay.response()
 
 
 def _endpoint(mode: str, summary: str, description: str) -> None:

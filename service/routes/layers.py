@@ -7,6 +7,7 @@ with no token configured they answer 403 and say how to enable them.
 from __future__ import annotations
 
 import hmac
+import threading
 from typing import Any
 
 import anyio
@@ -16,12 +17,13 @@ from fastapi import APIRouter, Query, Request
 from starlette.responses import Response
 
 from .. import schemas
-from ..body import parse_json
+from ..errors import LayerChanged, PreconditionFailed, VersionGone
 from ..layers import LayerMeta, Layers, check_name
-from ..layers.imports import from_geojson
-from ..problems import Problem
-from ..runner import GEOJSON, read_body
+from ..layers.imports import geojson_importer
+from ..problems import Problem, from_service
+from ..runner import GEOJSON, read_body, watch
 from ..settings import Settings
+from . import _conditional
 from ._docs import problem, ref, request_body
 
 router = APIRouter(prefix="/layers", tags=["layers"])
@@ -91,34 +93,64 @@ _META = {
         **_WRITE,
         200: _META,
         201: _META,
-        400: problem("Malformed JSON"),
+        400: problem("Malformed JSON, or a malformed If-Match / If-None-Match"),
         408: problem("The body did not arrive within STON_BODY_TIMEOUT_S"),
+        412: problem("If-Match names no version in force, or If-None-Match: * and the layer exists"),
         413: problem("Body or layer larger than the limit"),
         415: problem("Body not sent as application/json or application/geo+json"),
         422: problem("Invalid features or layer name, with JSON pointers"),
+        507: problem("The layer store has no room left; the version in force is untouched"),
     },
     openapi_extra=request_body(schemas.LayerBody),
 )
 async def put_layer(request: Request, name: str) -> Response:
-    """The features are repaired once, here (``make_valid``, duplicates merged),
-    and stored in WGS 84 lon/lat with a spatial index.  Readers see the old
-    version or the new one, never a mix."""
+    """The features are read a chunk at a time, repaired once, here (``make_valid``,
+    duplicates merged), and stored in WGS 84 lon/lat with a spatial index.
+    Readers see the old version or the new one, never a mix; writes of one
+    layer wait for each other.  ``If-Match`` (a version, or ``*``) makes the
+    write conditional on the version in force, and ``If-None-Match: *`` on
+    there being none."""
     _authorise(request)
     check_name(name)
+    match = _conditional.parse(request.headers.get("if-match"))
+    none = _conditional.parse(request.headers.get("if-none-match"))
     settings: Settings = request.app.state.settings
     layers = _layers(request)
     box = [await read_body(request, settings.max_layer_body_bytes)]
-    request.app.state.admission.enter(settings.max_in_flight)
-    try:
+    gone = threading.Event()
 
-        def work() -> tuple[LayerMeta, bool]:
-            prepared = from_geojson(parse_json(box.pop()), settings.max_layer_features)
-            return layers.call(layers.store.put, name, prepared)
+    def work() -> tuple[LayerMeta, bool]:
+        if none is not None:
+            current = layers.current(name)
+            if _conditional.none_match(none, current):
+                assert current is not None
+                raise from_service(
+                    PreconditionFailed(
+                        f"layer {name!r} exists, and If-None-Match says it must not", current.version
+                    )
+                )
+        source = geojson_importer(box.pop(), settings.max_layer_features, gone.is_set)
+        return layers.call(layers.store.put, name, source, if_match=_conditional.strong(match))
 
-        meta, created = await anyio.to_thread.run_sync(work)
-    finally:
-        request.app.state.admission.leave()
+    async with request.app.state.admission.slot():
+        meta, created = await _watched(request, gone, work)
     return _json(meta.doc(), 201 if created else 200, meta.version, Location=f"/v1/layers/{name}")
+
+
+async def _watched(request: Request, gone: threading.Event, work: Any) -> Any:
+    """``work()`` in a worker thread, with ``gone`` set when the client hangs up."""
+    failed: BaseException | None = None
+    out: Any = None
+    async with anyio.create_task_group() as tg:
+        tg.start_soon(watch, request, gone)
+        try:
+            out = await anyio.to_thread.run_sync(work)
+        except BaseException as e:  # raised below, outside the group
+            failed = e
+        tg.cancel_scope.cancel()
+    if failed is not None:
+        raise failed
+    return out
 
 
 @router.get("", summary="The stored layers", responses={503: _READ[503]})
@@ -136,9 +168,10 @@ async def list_layers(request: Request) -> Response:
 )
 async def get_layer(request: Request, name: str) -> Response:
     layers = _layers(request)
+    tags = _conditional.parse(request.headers.get("if-none-match"))
     meta = await anyio.to_thread.run_sync(_meta_or_404, layers, name)
-    if request.headers.get("if-none-match", "").strip() in (f'"{meta.version}"', meta.version):
-        return Response(status_code=304, headers={"ETag": f'"{meta.version}"'})
+    if _conditional.none_match(tags, meta):
+        return Response(status_code=304, headers={"ETag": _conditional.etag(meta.version)})
     return _json(meta.doc(), etag=meta.version)
 
 
@@ -164,13 +197,22 @@ def _bbox(text: str | None, meta: LayerMeta) -> tuple[float, float, float, float
     return v[0], v[1], v[2], v[3]
 
 
+PAGE_BYTES = 4 * 1024 * 1024  # of GeoJSON in one page of /features
+PAGE_VERTICES = 200_000  # of the features of one page, counted from the index before any is read
+
+
 @router.get(
     "/{name}/features",
-    summary="The layer's features in a lon/lat box, as GeoJSON",
+    summary="The layer's features in a lon/lat box, as GeoJSON, a page at a time",
     response_class=Response,
     responses={
         **_READ,
-        200: {"description": "A FeatureCollection in WGS 84 lon/lat", "content": {GEOJSON: {}}},
+        200: {
+            "description": "A FeatureCollection in WGS 84 lon/lat, with a next link",
+            "content": {GEOJSON: {}},
+        },
+        409: problem("The layer was replaced twice while the page was read; retry"),
+        413: problem("One feature alone is larger than a page"),
     },
 )
 async def layer_features(
@@ -180,40 +222,111 @@ async def layer_features(
         None, description="minlon,minlat,maxlon,maxlat in WGS 84 degrees; the whole layer if absent"
     ),
     limit: int = Query(1000, ge=1, le=MAX_FEATURES_LIMIT, description="at most this many features"),
+    after: int | None = Query(None, ge=-1, description="the page after this row: what a next link gives"),
+    version: str | None = Query(None, max_length=64, description="the version a next link pages through"),
 ) -> Response:
+    """Pages hold at most ``limit`` features, 200 000 vertices (counted from the
+    index before any geometry is read) and about 4 MiB of GeoJSON; a ``next``
+    link gives the page after, of the same version (409 once it is gone)."""
     layers = _layers(request)
 
-    def work() -> dict[str, Any]:
+    def work() -> tuple[bytes, str]:
         meta = _meta_or_404(layers, name)
         box = _bbox(bbox, meta)
-        rows = layers.call(layers.store.rows, meta, box, props=True, limit=limit + 1)
-        more = len(rows.fids) > limit
-        geoms = rows.shapes()[:limit]
-        feats = [
-            {
-                "type": "Feature",
-                "id": orjson.loads(i) if i != b"null" else int(fid),
-                "geometry": orjson.loads(g),
-                "properties": orjson.loads(p),
-            }
-            for fid, i, g, p in zip(
-                rows.fids[:limit],
-                rows.ids,
-                shapely.to_geojson(geoms) if len(geoms) else [],
-                rows.props or [],
-                strict=False,
-            )
-        ]
-        return {
-            "type": "FeatureCollection",
-            "features": feats,
-            "layer": {"name": meta.name, "version": meta.version},
-            "numberReturned": len(feats),
-            "truncated": more,
-        }
+        if version is not None and version != meta.version:
+            meta = _pinned(layers, meta, version)
+        for attempt in range(2):
+            try:
+                return _page(layers.store, meta, box, after, limit, bbox), meta.version
+            except VersionGone:
+                fresh = _meta_or_404(layers, name)
+                if attempt or version is not None:
+                    raise from_service(
+                        LayerChanged(f"layer {name!r} was replaced while it was read; retry")
+                    ) from None
+                meta = fresh
+        raise AssertionError("unreachable")
 
-    doc = await anyio.to_thread.run_sync(work)
-    return Response(orjson.dumps(doc), media_type=GEOJSON, headers={"ETag": f'"{doc["layer"]["version"]}"'})
+    async with request.app.state.admission.slot():
+        body, v = await anyio.to_thread.run_sync(layers.call, work)
+    return Response(body, media_type=GEOJSON, headers={"ETag": _conditional.etag(v)})
+
+
+def _pinned(layers: Layers, meta: LayerMeta, version: str) -> LayerMeta:
+    """The metadata of an earlier version that a next link pages through, while the store keeps it."""
+    if version == meta.version:
+        return meta
+    return LayerMeta(**{**meta.__dict__, "version": version})
+
+
+def _page(
+    store: Any,
+    meta: LayerMeta,
+    box: tuple[float, float, float, float],
+    after: int | None,
+    limit: int,
+    bbox: str | None,
+) -> bytes:
+    cand = store.page(meta, box, after=after, limit=limit + 1)
+    more = len(cand) > limit
+    cand = cand[:limit]
+    take: list[int] = []
+    vertices = 0
+    for row, nv in cand:
+        if take and vertices + nv > PAGE_VERTICES:
+            more = True
+            break
+        if nv > PAGE_VERTICES:
+            raise Problem(
+                413,
+                "Feature too large",
+                f"feature {row} of layer {meta.name!r} has {nv} vertices, more than a page of /features holds "
+                f"({PAGE_VERTICES}); read the layer's GeoPackage or PostGIS table instead",
+            )
+        take.append(row)
+        vertices += nv
+    rows = store.rows_of(meta, take, box)
+    parts: list[bytes] = []
+    size = 0
+    last = take[-1] if take else after
+    prev = last
+    for fid, i, g, p in zip(
+        rows.fids.tolist(),
+        rows.ids,
+        shapely.to_geojson(rows.shapes()) if len(rows.fids) else [],
+        rows.props or [],
+        strict=False,
+    ):
+        fid_value = i if i != b"null" else str(fid).encode()
+        feature = (
+            b'{"type":"Feature","id":'
+            + fid_value
+            + b',"geometry":'
+            + g.encode()
+            + b',"properties":'
+            + p
+            + b"}"
+        )
+        if parts and size + len(feature) > PAGE_BYTES:
+            more = True
+            last = prev
+            break
+        parts.append(feature)
+        size += len(feature)
+        prev = fid
+    links = []
+    if more and last is not None:
+        q = f"after={last}&limit={limit}&version={meta.version}" + (f"&bbox={bbox}" if bbox else "")
+        links.append({"rel": "next", "type": GEOJSON, "href": f"/v1/layers/{meta.name}/features?{q}"})
+    tail = orjson.dumps(
+        {
+            "layer": {"name": meta.name, "version": meta.version},
+            "numberReturned": len(parts),
+            "truncated": more,
+            "links": links,
+        }
+    )
+    return b'{"type":"FeatureCollection","features":[' + b",".join(parts) + b"]," + tail[1:]
 
 
 @router.delete(
@@ -224,10 +337,12 @@ async def layer_features(
     responses=_WRITE,
 )
 async def delete_layer(request: Request, name: str) -> Response:
+    """``If-Match`` (a version, or ``*``) makes the removal conditional on the version in force."""
     _authorise(request)
     check_name(name)
+    match = _conditional.strong(_conditional.parse(request.headers.get("if-match")))
     layers = _layers(request)
-    gone = await anyio.to_thread.run_sync(layers.call, layers.store.delete, name)
+    gone = await anyio.to_thread.run_sync(lambda: layers.call(layers.store.delete, name, if_match=match))
     if not gone:
         raise Problem(404, "Unknown layer", f"no layer named {name!r} is stored")
     return Response(status_code=204)

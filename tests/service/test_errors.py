@@ -304,4 +304,34 @@ def test_every_row_of_the_error_table():
     assert (flat.status, flat.errors[0]["pointer"]) == (422, "/points")
     failed = from_core(ReferenceFailure("walk did not terminate"))
     assert (failed.status, failed.title) == (500, "Solver failure")
-    assert [row[0] for row in ERRORS] == [RouteTouchesObstacleError, ClearanceError, StonError, EngineError]
+    assert [row[0] for row in ERRORS][:4] == [
+        RouteTouchesObstacleError,
+        ClearanceError,
+        StonError,
+        EngineError,
+    ]
+
+
+def test_every_store_row_of_the_error_table():
+    from service import errors as E
+    from service.problems import ERRORS, from_service
+
+    cases = {
+        E.StoreUnavailable("the PostGIS store is unreachable: refused"): (503, "5"),
+        E.StoreBusy("every connection is in use"): (503, "1"),
+        E.StoreFull("no space left on the device"): (507, None),
+        E.PreconditionFailed("If-Match names v1, the version in force is v2", "v2"): (412, None),
+        E.VersionGone("v1"): (409, None),
+        E.LayerChanged("layer 'city' was replaced while it was read"): (409, None),
+        E.TooMuchData("1e6 vertices near the route, above the limit of 2e5", "/obstacles/0"): (422, None),
+    }
+    for e, (status, retry) in cases.items():
+        p = from_service(e)
+        assert p.status == status, e
+        assert p.headers.get("Retry-After") == retry, e
+        assert str(e) in p.detail
+    assert from_service(E.PreconditionFailed("no", "v2")).headers["ETag"] == '"v2"'
+    assert from_service(E.TooMuchData("too many", "/obstacles/0")).errors[0]["pointer"] == "/obstacles/0"
+    # Every failure class of service.errors has its row.
+    classes = [c for c in vars(E).values() if isinstance(c, type) and issubclass(c, E.ServiceError)]
+    assert {c for c in classes if c is not E.ServiceError} <= {row.cls for row in ERRORS}

@@ -39,7 +39,7 @@ def test_a_paper_run_streams_every_sweep_then_the_answer(client):
     assert lengths[-1] < lengths[0]  # it tightens as we watch
     d = final["properties"]["diagnostics"]
     assert d["sweeps"] == frames[-1]["properties"]["sweep"]
-    assert d["stream"] == {"frames": len(frames), "every": 1}
+    assert d["stream"] == {"frames": len(frames), "every": 1, "dropped": 0}
     assert final["properties"]["length_m"] == pytest.approx(lengths[-1], rel=1e-9)
     plain = client.post("/v1/tighten", json=body).json()
     assert plain["geometry"] == final["geometry"]  # the same answer as without the stream
