@@ -5,7 +5,11 @@ Starts ``python -m service`` on loopback (from this checkout, or with
 attack of ``tests/service/_attacks.py`` in turn and prints a table.  An
 attacker waits at most ``--client-timeout`` seconds for an answer.
 
-Run ``python bench/attack.py [--repo DIR] [--name before]``; writes
+``--round 3`` runs the third review's attacks instead (the layer stores,
+streams and batches, ``tests/service/_attacks3.py``), on the GeoPackage
+store or, with ``--postgis``, on a throwaway PostGIS cluster.
+
+Run ``python bench/attack.py [--repo DIR] [--name before] [--round 3]``; writes
 ``bench/results/attack-NAME.json``.
 """
 
@@ -23,7 +27,47 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from tests.service import _attacks as A  # noqa: E402
+from tests.service import _attacks3 as A3  # noqa: E402
 from tests.service._server import start  # noqa: E402
+
+
+def _round3(postgis_url: str | None) -> list[tuple[dict[str, str], object]]:
+    """The third review's attacks: (extra environment, attack) each."""
+    import tempfile
+
+    def store() -> dict[str, str]:
+        env = {"STON_ADMIN_TOKEN": A3.TOKEN, "STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-attack-")}
+        if postgis_url:
+            env["STON_DATABASE_URL"] = postgis_url
+        return env
+
+    def layered(setup, attack):
+        def run(s):
+            for name in ("race", "dense", "points", "star", "huge", "flip"):
+                A3.httpx.delete(f"{s.base}/v1/layers/{name}", headers=A3.AUTH, timeout=60)
+            if setup is not None:
+                setup(s.base)
+            return attack(s.base, s.proc.pid)
+
+        return run
+
+    return [
+        ({"STON_ADMIN_TOKEN": ""}, lambda s: A3.empty_token_write(s.base, s.proc.pid)),
+        (store(), layered(None, A3.concurrent_puts)),
+        ({}, lambda s: A3.slow_stream_readers(s.base, s.proc.pid)),
+        (store(), layered(A3.store_dense, A3.wide_fetch)),
+        (store(), layered(None, A3.import_points)),
+        (store(), layered(None, A3.star_import)),
+        (store(), layered(A3.store_huge, A3.huge_feature_reads)),
+        ({"STON_MAX_SNAPSHOT_VERTICES": "200000"}, lambda s: A3.stream_flood(s.base, s.proc.pid)),
+        ({"STON_MAX_SNAPSHOT_VERTICES": "300000"}, lambda s: A3.batch_snapshots(s.base, s.proc.pid)),
+        (
+            {"STON_MAX_IN_FLIGHT": "2", "STON_MAX_QUEUE_WAIT_MS": "5000"},
+            lambda s: A3.batches_and_singles(s.base, s.proc.pid),
+        ),
+        ({}, lambda s: A3.inline_stars(s.base, s.proc.pid)),
+        (store(), layered(None, A3.features_while_replaced)),
+    ]
 
 
 def main() -> None:
@@ -31,6 +75,8 @@ def main() -> None:
     ap.add_argument("--repo", type=Path, default=ROOT, help="serve the service from this checkout")
     ap.add_argument("--name", default="after", help="label for the results file")
     ap.add_argument("--client-timeout", type=float, default=60.0)
+    ap.add_argument("--round", type=int, choices=(2, 3), default=2, help="which review's attacks")
+    ap.add_argument("--postgis", action="store_true", help="round 3 on a throwaway PostGIS cluster")
     args = ap.parse_args()
     A.CLIENT_TIMEOUT_S = args.client_timeout
     os.environ["PYTHONPATH"] = str(args.repo.resolve())
@@ -53,11 +99,23 @@ def main() -> None:
         lambda s: A.lone_surrogate(s.base, s.proc.pid),
         lambda s: A.unread_response(s.base, s.port, s.proc.pid),
     ]
+    runs: list[tuple[dict[str, str], object]] = [({}, a) for a in attacks]
+    cluster = None
+    if args.round == 3:
+        if args.postgis:
+            from tests.layers._postgres import Cluster
+
+            cluster = Cluster()
+        runs = _round3(cluster.url if cluster else None)
     rows = []
-    for attack in attacks:
-        srv = start(env)  # a fresh server each, so one attack's leftovers never slow the next
+    for extra, attack in runs:
+        srv = start({**env, **extra})  # a fresh server each, so one attack's leftovers never slow the next
         try:
-            o = attack(srv)
+            o = attack(srv)  # type: ignore[operator]
+        except Exception as e:  # an attack the older code cannot even take part in
+            o = A.Outcome(
+                getattr(attack, "__name__", "attack"), f"error: {type(e).__name__}", 0.0, note=str(e)[:60]
+            )
         finally:
             srv.stop()
         row = asdict(o)
@@ -66,7 +124,9 @@ def main() -> None:
         print(f"done: {o.name}", flush=True)
     cols = ["name", "status", "seconds", "rss_growth_mb", "healthz_max_s", "note"]
     print(table(rows, cols))
-    print(f"wrote {write('attack-' + args.name, rows, repo=str(args.repo))}")
+    if cluster is not None:
+        cluster.destroy()
+    print(f"wrote {write('attack-' + args.name, rows, repo=str(args.repo), round=args.round)}")
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ from pyproj import CRS
 
 from .cli_layer import store_arguments
 from .fleet import Item, Spec, run_dask, run_local
+from .layers.imports import READ_ERRORS
 from .projection import parse_crs, to_wgs84
 
 CHUNK = 200  # results written per append
@@ -82,7 +83,7 @@ def _read_routes(path: str, layer: str | None) -> tuple[list[Item], CRS, list[st
             layer = "tracks" if counts["tracks"] > 0 else "routes"
         info = pyogrio.read_info(path, layer=layer)
         _, _, wkb, data = pyogrio.raw.read(path, layer=layer, force_2d=True)
-    except pyogrio.errors.DataSourceError as e:
+    except READ_ERRORS as e:
         raise BatchCliError(f"cannot read routes {path!r}: {e}") from None
     crs = parse_crs(info.get("crs") or "EPSG:4326")
     fields = [str(f) for f in info["fields"]]

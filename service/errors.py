@@ -48,3 +48,7 @@ class TooMuchData(ServiceError):
     def __init__(self, message: str, pointer: str = "/obstacles") -> None:
         super().__init__(message)
         self.pointer = pointer
+
+
+class Deadline(ServiceError):
+    """The request's deadline came before its obstacles were all read: nothing could be solved."""

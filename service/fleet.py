@@ -88,6 +88,7 @@ def _from_server(spec: Spec, items: list[Item]) -> tuple[Any, dict[str, Any], An
 
     import orjson
 
+    from .body import kept_json
     from .layers.local import Local
     from .layers.parts import as_layer
 
@@ -108,7 +109,7 @@ def _from_server(spec: Spec, items: list[Item]) -> tuple[Any, dict[str, Any], An
     geoms = np.array(
         [shapely.from_geojson(orjson.dumps(f["geometry"])) for f in doc["features"]], dtype=object
     )
-    ids = [orjson.dumps(f.get("id")) for f in doc["features"]]
+    ids = [kept_json(f.get("id")) for f in doc["features"]]
     wgs84 = CRS.from_epsg(4326)
     rows = np.arange(len(geoms), dtype=np.int64)
     layer = as_layer(geoms, rows, ids, f"layer {spec.layer!r} on {spec.server}", "/obstacles")

@@ -315,7 +315,12 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES, first: 
         for i, f in enumerate(feats, first):
             if bulk and type(f) is dict:
                 g = f.get("geometry")
-                if type(g) is dict and g.get("type") == "Point" and f.get("type") == "Feature":
+                if (
+                    type(g) is dict
+                    and g.get("type") == "Point"
+                    and f.get("type") == "Feature"
+                    and "crs" not in f
+                ):
                     c = g.get("coordinates")
                     if type(c) is list and len(c) == 2 and type(c[0]) in _NUM and type(c[1]) in _NUM:
                         fids.append(i)

@@ -20,6 +20,18 @@ def problem_response(p: Problem) -> Response:
     return Response(orjson.dumps(p.body()), status_code=p.status, media_type=PROBLEM, headers=p.headers)
 
 
+def _allowed(request: Request) -> list[str]:
+    """The methods some route of the app takes at this path, found by asking the router itself."""
+    from starlette.routing import Match
+
+    out = []
+    for method in ("GET", "HEAD", "POST", "PUT", "DELETE", "PATCH"):
+        scope = {**request.scope, "method": method}
+        if any(r.matches(scope)[0] == Match.FULL for r in request.app.router.routes):
+            out.append(method)
+    return out
+
+
 def install(app: FastAPI) -> None:
     """Register handlers so that no error leaves as anything but a problem document."""
 
@@ -45,10 +57,16 @@ def install(app: FastAPI) -> None:
         return problem_response(Problem(422, "Invalid request", detail, errors=errs))
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http(_: Request, exc: StarletteHTTPException) -> Response:
+    async def _http(request: Request, exc: StarletteHTTPException) -> Response:
         titles = {404: "Not found", 405: "Method not allowed"}
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:
+            # Allow (RFC 9110 15.5.6): every method some route of this path takes.
+            headers["Allow"] = ", ".join(_allowed(request)) or headers.get("Allow", "")
         return problem_response(
-            Problem(exc.status_code, titles.get(exc.status_code, "HTTP error"), str(exc.detail))
+            Problem(
+                exc.status_code, titles.get(exc.status_code, "HTTP error"), str(exc.detail), headers=headers
+            )
         )
 
     @app.exception_handler(Exception)

@@ -15,6 +15,7 @@ from .handlers import install
 from .layers import Layers, open_store
 from .observability import RequestContext, configure_logging
 from .routes import _docs, batch, docs, health, layers, page, solvers
+from .security import SecurityHeaders
 from .settings import Settings, get_settings, solve_slots
 
 
@@ -63,6 +64,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             expose_headers=["X-Request-ID", "Retry-After", "Server-Timing"],
         )
     configure_logging()
+    app.add_middleware(SecurityHeaders, tile_url=settings.tile_url)
     # Outermost, so the ID and the log line cover CORS and error answers too.
     app.add_middleware(RequestContext)
     app.include_router(health.router)

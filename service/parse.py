@@ -7,6 +7,8 @@ at fault.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,6 +36,8 @@ class PathRequest:
     layer: geo.Layer
     fetched: list[dict[str, Any]]  # what each stored layer gave, for diagnostics.layers
     clearance_m: float  # smooth's clearance on the ground; 0 for tighten
+    deadline: float  # a time.monotonic() instant: the request's budget runs from its parse
+    deadline_ms: int
 
 
 def path(
@@ -44,12 +48,19 @@ def path(
     layers: Layers | None = None,
     shared: dict[str, Local] | None = None,
     route_ptr: str = "/route",
+    stop: Callable[[], bool] | None = None,
 ) -> PathRequest:
     """``layers`` resolves references to stored obstacle layers; ``shared`` and
     ``route_ptr`` serve a batch: its inline obstacles parsed once, and where
-    its route sits."""
+    its route sits.  The deadline is set here, once: it covers fetching the
+    obstacles as well as the solve; ``stop()`` (the client gone) ends a fetch."""
     body = request.body(doc, ("route", "obstacles"))
     opts = request.options(model, body.get("options"))
+    deadline, deadline_ms = request.deadline(opts, settings)
+
+    def expired() -> bool:
+        return time.monotonic() >= deadline or (stop is not None and stop())
+
     route = geo.route(body["route"], route_ptr)
     n = len(route.arr)
     if n > settings.max_route_vertices:
@@ -76,11 +87,13 @@ def path(
         grow_m=clearance_m,
         layers=layers,
         shared=shared,
+        max_vertices=settings.max_obstacle_vertices,
+        expired=expired,
     )
     nv = layer.vertex_count()
     if nv > settings.max_obstacle_vertices:
         raise geo.too_many(nv, settings.max_obstacle_vertices, "/obstacles")
-    return PathRequest(opts, crs_text, route, layer, fetched, clearance_m)
+    return PathRequest(opts, crs_text, route, layer, fetched, clearance_m, deadline, deadline_ms)
 
 
 @dataclass(frozen=True)

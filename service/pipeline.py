@@ -42,7 +42,13 @@ def _path(
 ) -> dict[str, Any]:
     """The stages of a path solve; ``solver(options)`` is the core function to run."""
     req = parse.path(
-        doc, model, call.settings, layers=call.layers, shared=call.shared, route_ptr=call.route_ptr
+        doc,
+        model,
+        call.settings,
+        layers=call.layers,
+        shared=call.shared,
+        route_ptr=call.route_ptr,
+        stop=call.stop,
     )
     call.clock.lap("parse")
     pl = plane.place(req.crs_text, req.route, req.layer)

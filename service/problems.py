@@ -17,6 +17,7 @@ from ston_core.errors import (
 )
 
 from .errors import (
+    Deadline,
     LayerChanged,
     PreconditionFailed,
     ServiceError,
@@ -116,6 +117,7 @@ ERRORS: tuple[Row, ...] = (
     Row(VersionGone, 409, "Layer changed"),
     Row(LayerChanged, 409, "Layer changed"),
     Row(TooMuchData, 422, "Too many obstacle vertices", "/obstacles"),
+    Row(Deadline, 503, "Deadline passed", retry_after=1),
 )
 
 

@@ -107,7 +107,7 @@ def path(
     """The path among the obstacles: the core on the vertices of their outlines,
     and the answer checked against the outlines themselves."""
     opts, layer = req.opts, req.layer
-    deadline, deadline_ms = request.deadline(opts, settings)
+    deadline, deadline_ms = req.deadline, req.deadline_ms
     outlines, warnings = obstacles.features(layer, pl.arrays, Budget(REQUEST_CROSSINGS, stop))
     if "densify_m" in opts.model_fields_set:
         warnings.insert(0, DENSIFY_IGNORED)

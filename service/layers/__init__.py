@@ -35,6 +35,7 @@ class Layers:
         return self.call(self.store.meta, name)
 
     def region(self, meta: LayerMeta, area: Any, **bounds: Any) -> Fetched:
+        """``bounds``: ``max_vertices``, ``expired`` and ``ptr``, as :func:`.cache.region` takes them."""
         """The features of ``area``; a version replaced meanwhile is read again, once."""
         for attempt in range(2):
             try:

@@ -14,6 +14,7 @@ import math
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,12 +22,18 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
+from ..errors import Deadline, TooMuchData
 from .model import LayerMeta
 from .parts import Parts, feature_parts
-from .store import Rows, Store, VersionGone
+from .store import Box, Rows, Store, VersionGone
 
 MAX_TILES = 1024  # a region over more tiles than this is fetched whole, past the cache
-_OVERHEAD = 200  # bytes per cached feature beyond its WKB: the geometry object, the id
+TILE_SLACK = 4  # the tiles around a route may hold this many times the vertices it may use
+# What a cached feature costs in RSS, measured with bench/bench_cache_memory.py:
+# 1e5 houses of 5 vertices, 2e5 points and 2e4 polygons of 1001 vertices
+# came to 434, 475 and 16 924 bytes a feature; these two fit all three within 25%.
+PER_FEATURE = 440  # the shapely object, its id, the parts' arrays and lists
+PER_VERTEX = 17  # GEOS's and the parts' coordinates
 
 
 @dataclass
@@ -51,14 +58,14 @@ class Fetched:
 
 
 def _tile(rows: Rows, sel: NDArray[np.intp] | None = None) -> Tile:
-    """The rows (or rows ``sel`` of them) as a tile, its size counted for the cache:
-    the WKB's bytes stand for the parsed shape's, and the coordinate arrays' are added."""
+    """The rows (or rows ``sel`` of them) as a tile, its size counted for the cache as
+    the resident memory it takes (see PER_FEATURE)."""
     if sel is None:
         sel = np.arange(len(rows.fids))
     geoms = rows.shapes()[sel]
     parts = feature_parts(geoms)
-    coords = sum(v.nbytes if k != "polygon" else sum(r.nbytes for r in v) for f in parts for k, v in f)
-    nbytes = sum(len(rows.wkb[r]) for r in sel) + _OVERHEAD * len(sel) + coords
+    vertices = int(shapely.get_num_coordinates(geoms).sum()) if len(geoms) else 0
+    nbytes = PER_FEATURE * len(sel) + PER_VERTEX * vertices + sum(len(rows.ids[r]) for r in sel)
     return Tile(rows.fids[sel], [rows.ids[r] for r in sel], geoms, parts, nbytes)
 
 
@@ -105,17 +112,48 @@ class TileCache:
             }
 
 
-def region(store: Store, cache: TileCache, meta: LayerMeta, area: Any) -> Fetched:
+def region(
+    store: Store,
+    cache: TileCache,
+    meta: LayerMeta,
+    area: Any,
+    *,
+    max_vertices: int | None = None,
+    expired: Callable[[], bool] | None = None,
+    ptr: str = "/obstacles",
+) -> Fetched:
     """The features of ``meta``'s version that meet ``area`` (a lon/lat shapely
     polygon, or the pieces of one cut at the antimeridian), through the cache;
-    raises VersionGone when that version is gone."""
+    raises VersionGone when that version is gone.
+
+    Before any geometry is read, the features whose boxes meet the area's box
+    are counted from the index: above ``max_vertices`` of them is TooMuchData,
+    and what is read for the tiles around is bounded to a few times that.
+    ``expired()`` (the deadline, the client gone) is asked before each read."""
     t0 = time.perf_counter()
     d = meta.tile_deg
     info: dict[str, Any] = {"name": meta.name, "version": meta.version, "store": store.kind}
     tiles: list[Tile] = []
     info["tiles"] = info["tiles_cached"] = 0
+
+    def bounded(box: Box, cap: int | None, what: str) -> None:
+        if cap is None:
+            return
+        _, v = store.count(meta, box)
+        if v > cap:
+            raise TooMuchData(
+                f"{v} vertices of layer {meta.name!r} lie {what} (counted from its index), above the limit of "
+                f"{max_vertices} (STON_MAX_OBSTACLE_VERTICES); send a shorter route",
+                ptr,
+            )
+        if expired is not None and expired():
+            raise Deadline(
+                f"the deadline passed while layer {meta.name!r} was read; send a longer deadline_ms"
+            )
+
     for piece in getattr(area, "geoms", [area]):
         x0, y0, x1, y1 = (float(v) for v in piece.bounds)
+        bounded((x0, y0, x1, y1), max_vertices, "near the route")
         ix = range(math.floor(x0 / d), math.floor(x1 / d) + 1)
         iy = range(math.floor(y0 / d), math.floor(y1 / d) + 1)
         if len(ix) * len(iy) > MAX_TILES:
@@ -125,6 +163,12 @@ def region(store: Store, cache: TileCache, meta: LayerMeta, area: Any) -> Fetche
         have = {ij: cache.get(k) for ij, k in keys.items()}
         missing = [ij for ij, t in have.items() if t is None]
         if missing:
+            box = _box_of(missing, d)
+            bounded(
+                box,
+                None if max_vertices is None else TILE_SLACK * max_vertices,
+                "in the tiles around the route",
+            )
             for ij, t in _fetch_tiles(store, meta, missing).items():
                 cache.put(keys[ij], t)
                 have[ij] = t
@@ -145,16 +189,20 @@ def region(store: Store, cache: TileCache, meta: LayerMeta, area: Any) -> Fetche
     return Fetched(meta, fids[hit], [ids[k] for k in kept], geoms[hit], [parts[k] for k in kept], info)
 
 
+def _box_of(tiles: list[tuple[int, int]], d: float) -> Box:
+    i0 = min(i for i, _ in tiles)
+    i1 = max(i for i, _ in tiles)
+    j0 = min(j for _, j in tiles)
+    j1 = max(j for _, j in tiles)
+    return (i0 * d, j0 * d, (i1 + 1) * d, (j1 + 1) * d)
+
+
 def _fetch_tiles(
     store: Store, meta: LayerMeta, missing: list[tuple[int, int]]
 ) -> dict[tuple[int, int], Tile]:
     """One store query over the box of the missing tiles, shared out among them."""
     d = meta.tile_deg
-    i0 = min(i for i, _ in missing)
-    i1 = max(i for i, _ in missing)
-    j0 = min(j for _, j in missing)
-    j1 = max(j for _, j in missing)
-    rows = store.rows(meta, (i0 * d, j0 * d, (i1 + 1) * d, (j1 + 1) * d))
+    rows = store.rows(meta, _box_of(missing, d))
     boxes = shapely.box(*np.array([(i * d, j * d, (i + 1) * d, (j + 1) * d) for i, j in missing]).T)
     tile_of, row = shapely.STRtree(rows.shapes()).query(boxes, predicate="intersects")
     return {ij: _tile(rows, row[tile_of == k]) for k, ij in enumerate(missing)}

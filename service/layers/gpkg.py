@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import math
 import os
 import shutil
 import sqlite3
@@ -46,11 +47,31 @@ from .store import Box, Rows, VersionGone
 _PARTIAL = ".partial"
 
 
-def _full(e: BaseException) -> bool:
+_PROBE = 4 << 20  # bytes a failed write must still find room for, to have failed for another reason
+
+
+def _full(e: BaseException, partial: Path) -> bool:
+    """Whether a failed write failed for want of room.  GDAL often says only 'Failed to
+    commit transaction', so the disk is asked too, by reserving as much room as the
+    file being written holds (4 MB at least) beside it, and giving it back."""
+    if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT):
+        return True
     text = str(e).lower()
-    return (isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT)) or (
-        "no space left" in text or "disk is full" in text or "disk full" in text
-    )
+    if "no space left" in text or "disk is full" in text or "disk full" in text:
+        return True
+    probe = partial.with_name(f"room-{uuid.uuid4().hex}{_PARTIAL}")
+    try:
+        size = max(_PROBE, partial.stat().st_size if partial.exists() else 0)
+        fd = os.open(probe, os.O_CREAT | os.O_WRONLY | os.O_EXCL, 0o600)
+        try:
+            os.posix_fallocate(fd, 0, size)
+        finally:
+            os.close(fd)
+    except OSError as probed:
+        return probed.errno in (errno.ENOSPC, errno.EDQUOT)
+    finally:
+        probe.unlink(missing_ok=True)
+    return False
 
 
 class GeoPackageStore:
@@ -118,7 +139,7 @@ class GeoPackageStore:
                 pointer.write_bytes(orjson.dumps({**meta.__dict__, "previous": old.version if old else None}))
                 os.replace(pointer, d / "current.json")
             except (OSError, pyogrio.errors.DataSourceError, RuntimeError) as e:
-                if _full(e):
+                if _full(e, tmp):
                     raise StoreFull(
                         f"the layer store has no room left for layer {name!r} ({str(e)[:120]}); "
                         "the version in force is untouched"
@@ -191,13 +212,15 @@ class GeoPackageStore:
                 raise VersionGone(meta.version) from None
             raise
 
-    def page(self, meta: LayerMeta, bbox: Box, *, after: int | None, limit: int) -> Sequence[tuple[int, int]]:
+    def page(
+        self, meta: LayerMeta, bbox: Box | None, *, after: int | None, limit: int
+    ) -> Sequence[tuple[int, int]]:
         """The next ``limit`` candidates in row order after row ``after``: (row, vertices) each,
-        from the R-tree and the vertex counts alone, no geometry read."""
+        from the R-tree and the vertex counts alone, no geometry read; every row without ``bbox``."""
         path = self._path(meta)
         if not path.exists():
             raise VersionGone(meta.version)
-        x0, y0, x1, y1 = bbox
+        x0, y0, x1, y1 = bbox if bbox is not None else (-math.inf, -math.inf, math.inf, math.inf)
         start = -1 if after is None else int(after)
         with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as db:
             rtree = f'"rtree_{meta.name}_geom"'
@@ -219,7 +242,7 @@ class GeoPackageStore:
                 ]
         return [(int(fid) - 1, int(nv)) for fid, nv in got]  # GeoPackage rows count from 1
 
-    def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box) -> Rows:
+    def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box | None) -> Rows:
         """The features of the given rows (as :meth:`page` names them) whose shapes meet the box."""
         if not rows:
             return Rows(np.zeros(0, dtype=np.int64), [], [], [], np.zeros(0, dtype=object))
@@ -237,7 +260,7 @@ class GeoPackageStore:
         fids, wkb = np.asarray(fids)[order], wkb[order]
         ids, props = fields[0][order], fields[1][order]
         geoms = shapely.from_wkb(wkb)
-        hit = shapely.intersects(geoms, shapely.box(*bbox))
+        hit = shapely.intersects(geoms, shapely.box(*bbox)) if bbox is not None else np.ones(len(geoms), bool)
         return Rows(
             np.asarray(fids, dtype=np.int64)[hit] - 1,
             [s.encode() for s in ids[hit]],

@@ -19,20 +19,22 @@ from typing import Any
 
 import ijson
 import numpy as np
-import orjson
 import pyogrio
 import pyogrio.raw
 import shapely
 from pyproj import CRS
 
 from .. import geo, request
+from ..body import kept_json
 from ..problems import CANCELLED, Problem, invalid
 from ..projection import check_finite, parse_crs, to_wgs84
 from ..repair import IMPORT_CROSSINGS, Budget
 from .model import Importer, Raw
 
 Progress = Callable[[str, int, int], None]  # stage, done, total
-CHUNK = 20_000  # features per chunk, from a body or a file
+# What GDAL raises on a file it cannot read, whole or in part (a truncated .shp, say).
+READ_ERRORS = (pyogrio.errors.DataSourceError, pyogrio.errors.DataLayerError, pyogrio.errors.CRSError)
+CHUNK = 5_000  # features per chunk, from a body or a file: about 6 MB of Python objects at most
 _LEADS_WITH_TYPE = re.compile(rb'\A\s*\{\s*"type"\s*:\s*"FeatureCollection"')
 
 
@@ -105,8 +107,8 @@ def _checked(feats: list[Any], first: int, crs: CRS) -> Raw:
         if p is not None and not isinstance(p, dict):
             raise invalid(f"/features/{i}/properties", "must be an object or null")
         ids.append(f.get("id") if type(f.get("id")) in (str, int, float) else None)
-        props.append(orjson.dumps(p or {}))
-        texts.append(orjson.dumps(f["geometry"]) if f.get("geometry") is not None else None)
+        props.append(kept_json(p or {}))
+        texts.append(kept_json(f["geometry"]) if f.get("geometry") is not None else None)
     geoms = np.empty(len(texts), dtype=object)
     present = [i for i, t in enumerate(texts) if t is not None]
     if present:
@@ -135,7 +137,7 @@ def file_importer(
     src = str(path)
     try:
         info = pyogrio.read_info(src, layer=layer)
-    except pyogrio.errors.DataSourceError as e:
+    except READ_ERRORS as e:
         raise Problem(422, "Unreadable file", f"{src}: {e}") from None
     file_crs = crs or info.get("crs")
     if not file_crs:
@@ -183,7 +185,7 @@ def _file_chunks(
                 force_2d=True,
                 where=where,
             )
-        except pyogrio.errors.DataSourceError as e:
+        except READ_ERRORS as e:
             raise Problem(422, "Unreadable file", f"{src}: {e}") from None
         # Real extracts hold broken shapes (an OpenStreetMap ring of two nodes):
         # GEOS mends what it can; what it cannot is dropped and reported.
@@ -198,7 +200,7 @@ def _file_chunks(
         columns = dict(zip(fields, data, strict=True))
         ids = [_plain(v) for v in columns[key]] if key else [int(f) for f in fids]
         props = [
-            orjson.dumps({f: _plain(c[k]) for f, c in columns.items() if f != key}) for k in range(len(geoms))
+            kept_json({f: _plain(c[k]) for f, c in columns.items() if f != key}) for k in range(len(geoms))
         ]
         done += len(geoms)
         yield geoms, ids, props, _namer(name, fids)

@@ -18,10 +18,10 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Literal, Protocol
 
 import numpy as np
-import orjson
 import shapely
 from numpy.typing import NDArray
 
+from ..body import kept_json
 from ..errors import PreconditionFailed
 from ..problems import Problem, invalid, quote
 from ..repair import IMPORT_CROSSINGS, Budget
@@ -85,7 +85,7 @@ class Prepared:
         return len(self.geoms)
 
     def id_json(self) -> list[bytes]:
-        return [orjson.dumps(i) for i in self.ids]
+        return [kept_json(i) for i in self.ids]
 
     def n_vertices(self) -> NDArray[np.int64]:
         return np.asarray(shapely.get_num_coordinates(self.geoms), dtype=np.int64)

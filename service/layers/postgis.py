@@ -186,12 +186,17 @@ class PostGISStore:
             except psycopg.errors.UndefinedTable:
                 raise VersionGone(meta.version) from None
 
-    def page(self, meta: LayerMeta, bbox: Box, *, after: int | None, limit: int) -> Sequence[tuple[int, int]]:
-        """The next ``limit`` candidates in row order after row ``after``: (row, vertices), no geometry read."""
+    def page(
+        self, meta: LayerMeta, bbox: Box | None, *, after: int | None, limit: int
+    ) -> Sequence[tuple[int, int]]:
+        """The next ``limit`` candidates in row order after row ``after``: (row, vertices), no
+        geometry read; every row without ``bbox``."""
         with self._conn() as c:
             t = sql.Identifier(self._table(c, meta))
-            where = "geom && ST_MakeEnvelope(%s, %s, %s, %s, 4326) AND fid > %s"
-            args = (*bbox, -1 if after is None else int(after), limit)
+            where = (
+                "geom && ST_MakeEnvelope(%s, %s, %s, %s, 4326) AND " if bbox is not None else ""
+            ) + "fid > %s"
+            args = (*(bbox or ()), -1 if after is None else int(after), limit)
             try:
                 with c.transaction():
                     got = c.execute(
@@ -213,16 +218,20 @@ class PostGISStore:
                 raise VersionGone(meta.version) from None
         return [(int(f), int(n)) for f, n in got]
 
-    def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box) -> Rows:
-        """The features of the given rows whose shapes meet the box."""
+    def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box | None) -> Rows:
+        """The features of the given rows whose shapes meet the box (all of them without one)."""
         with self._conn() as c:
             t = sql.Identifier(self._table(c, meta))
+            shape = (
+                " AND ST_Intersects(geom, ST_MakeEnvelope(%s, %s, %s, %s, 4326))" if bbox is not None else ""
+            )
             q = sql.SQL(
-                "SELECT fid, feature_id::text, ST_AsBinary(geom), properties::text FROM {} WHERE fid = ANY(%s) "
-                "AND ST_Intersects(geom, ST_MakeEnvelope(%s, %s, %s, %s, 4326)) ORDER BY fid"
+                "SELECT fid, feature_id::text, ST_AsBinary(geom), properties::text FROM {} WHERE fid = ANY(%s)"
+                + shape
+                + " ORDER BY fid"
             ).format(t)
             try:
-                got = c.execute(q, (list(rows), *bbox)).fetchall()
+                got = c.execute(q, (list(rows), *(bbox or ()))).fetchall()
             except psycopg.errors.UndefinedTable:
                 raise VersionGone(meta.version) from None
         return Rows(

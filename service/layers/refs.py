@@ -45,13 +45,18 @@ def obstacles(
     grow_m: float,
     layers: Layers | None,
     shared: dict[str, Local] | None = None,
+    max_vertices: int | None = None,
+    expired: Callable[[], bool] | None = None,
 ) -> tuple[geo.Layer, list[dict[str, Any]]]:
     """The obstacle layer of a request, in its CRS, and what was fetched from each stored layer.
 
     From inline GeoJSON as from a stored layer, only the features that meet
     the route's grown hull are taken (every coordinate is checked all the
     same).  ``shared`` holds inline items already parsed for a batch, by
-    pointer."""
+    pointer.  A stored layer's features near the route are counted from its
+    index before any is read, and refused above ``max_vertices``; the fetch
+    stops when ``expired()`` (the deadline, or the client gone) says so.  A
+    layer named twice in one request is fetched once."""
     if not isinstance(value, list):
         items, ptrs = [value], [ptr]
     else:
@@ -62,6 +67,7 @@ def obstacles(
         items, ptrs = value, [f"{ptr}/{k}" for k in range(len(value))]
     parts: list[geo.Layer] = []
     fetched: list[dict[str, Any]] = []
+    seen: set[tuple[Any, Any]] = set()
     area = None
     for item, p in zip(items, ptrs, strict=True):
         if not is_reference(item):
@@ -75,13 +81,26 @@ def obstacles(
             raise invalid(p, "layer references are not enabled on this server", "Layers not enabled")
         if area is None:
             area = _area(route_ll(), grow_m, p)
-        f = _fetch(item, p, layers, area)
+        key = (item.get("layer"), item.get("version"))
+        plain = isinstance(key[0], str) and (key[1] is None or isinstance(key[1], str))
+        if plain and key in seen:
+            continue  # the same layer again: its features are in already
+        f = _fetch(item, p, layers, area, max_vertices, expired)
+        if plain:
+            seen.add(key)
         parts.append(_part(f, p))
         fetched.append(f.info)
     return geo.join(parts, ptr), fetched
 
 
-def _fetch(ref: dict[str, Any], ptr: str, layers: Layers, area: Any) -> Fetched:
+def _fetch(
+    ref: dict[str, Any],
+    ptr: str,
+    layers: Layers,
+    area: Any,
+    max_vertices: int | None,
+    expired: Callable[[], bool] | None,
+) -> Fetched:
     extra = sorted(set(ref) - {"layer", "version"})
     if extra:
         raise invalid(f"{ptr}/{extra[0]}", "is not a member of a layer reference (layer, version)")
@@ -102,7 +121,7 @@ def _fetch(ref: dict[str, Any], ptr: str, layers: Layers, area: Any) -> Fetched:
             f"no layer named {name!r} is stored; PUT /v1/layers/{name} creates it",
             "Unknown layer",
         )
-    f = layers.region(meta, area)
+    f = layers.region(meta, area, max_vertices=max_vertices, expired=expired, ptr=ptr)
     if pinned is not None and pinned != f.meta.version:
         raise Problem(
             409,

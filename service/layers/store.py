@@ -56,11 +56,13 @@ class Store(Protocol):
         """Features whose boxes meet the lon/lat box, and their vertices, from the spatial index
         alone: no geometry is read."""
 
-    def page(self, meta: LayerMeta, bbox: Box, *, after: int | None, limit: int) -> Sequence[tuple[int, int]]:
+    def page(
+        self, meta: LayerMeta, bbox: Box | None, *, after: int | None, limit: int
+    ) -> Sequence[tuple[int, int]]:
         """The next ``limit`` rows in row order after row ``after`` whose boxes meet the lon/lat
         box, each with its vertex count, from the index alone."""
 
-    def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box) -> Rows:
+    def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box | None) -> Rows:
         """Those rows' features whose shapes meet the box, with their properties."""
 
     def rows(

@@ -1,14 +1,15 @@
 """``GET /docs`` and ``/redoc``: Swagger UI and ReDoc from assets shipped in the package.
 
 FastAPI's defaults load both from a CDN, with a favicon and fonts from other
-hosts, so they are blank without internet; these pages load nothing from
-outside the service.
+hosts, so they are blank without internet, and start Swagger UI from an
+inline script; these pages load nothing from outside the service and run no
+inline script, so the Content-Security-Policy of :mod:`service.security`
+holds for them.
 """
 
 from __future__ import annotations
 
 from fastapi import APIRouter
-from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from starlette.responses import HTMLResponse
 
 from ..problems import Problem
@@ -24,27 +25,48 @@ def _built(*parts: str) -> None:
         raise Problem(503, "Docs not built", "the docs' libraries are missing: run `make static`")
 
 
+_SWAGGER = f"""<!doctype html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>STON route service - API</title>
+<link rel="stylesheet" href="{_VENDOR}/swagger-ui/swagger-ui.css">
+<link rel="icon" href="{FAVICON}">
+</head>
+<body>
+<div id="swagger-ui"></div>
+<script src="{_VENDOR}/swagger-ui/swagger-ui-bundle.js"></script>
+<script src="/static/docs.js"></script>
+</body>
+</html>
+"""
+
+_REDOC = f"""<!doctype html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>STON route service - reference</title>
+<link rel="icon" href="{FAVICON}">
+<link rel="stylesheet" href="/static/docs.css">
+</head>
+<body>
+<noscript>ReDoc needs JavaScript; the same reference is at /openapi.json.</noscript>
+<redoc spec-url="/openapi.json"></redoc>
+<script src="{_VENDOR}/redoc/redoc.standalone.js"></script>
+</body>
+</html>
+"""
+
+
 @router.get("/docs", response_class=HTMLResponse)
 async def swagger() -> HTMLResponse:
     _built("swagger-ui", "swagger-ui-bundle.js")
-    return get_swagger_ui_html(
-        openapi_url="/openapi.json",
-        title="STON route service - API",
-        swagger_js_url=f"{_VENDOR}/swagger-ui/swagger-ui-bundle.js",
-        swagger_css_url=f"{_VENDOR}/swagger-ui/swagger-ui.css",
-        swagger_favicon_url=FAVICON,
-        # Swagger UI's online validator is another host: never asked.
-        swagger_ui_parameters={"validatorUrl": None},
-    )
+    return HTMLResponse(_SWAGGER)
 
 
 @router.get("/redoc", response_class=HTMLResponse)
 async def redoc() -> HTMLResponse:
     _built("redoc", "redoc.standalone.js")
-    return get_redoc_html(
-        openapi_url="/openapi.json",
-        title="STON route service - reference",
-        redoc_js_url=f"{_VENDOR}/redoc/redoc.standalone.js",
-        redoc_favicon_url=FAVICON,
-        with_google_fonts=False,
-    )
+    return HTMLResponse(_REDOC)

@@ -175,10 +175,10 @@ async def get_layer(request: Request, name: str) -> Response:
     return _json(meta.doc(), etag=meta.version)
 
 
-def _bbox(text: str | None, meta: LayerMeta) -> tuple[float, float, float, float]:
+def _bbox(text: str | None, meta: LayerMeta) -> tuple[float, float, float, float] | None:
+    """The query's lon/lat box, or None for the whole layer (no spatial filter at all)."""
     if text is None:
-        x0, y0, x1, y1 = meta.bbox
-        return x0, y0, x1, y1
+        return None
 
     def bad(message: str) -> Problem:
         return Problem(
@@ -262,7 +262,7 @@ def _pinned(layers: Layers, meta: LayerMeta, version: str) -> LayerMeta:
 def _page(
     store: Any,
     meta: LayerMeta,
-    box: tuple[float, float, float, float],
+    box: tuple[float, float, float, float] | None,
     after: int | None,
     limit: int,
     bbox: str | None,

@@ -357,3 +357,16 @@ def test_smooth_fetches_what_its_clearance_can_reach(make_app):
 
     # Rows 1 and 3 face the route's streets across 2 m or more of roadway.
     assert fetched(0.5) < fetched(3.0)
+
+
+def test_a_layer_named_twice_is_fetched_once(make_app):
+    c = make_app()
+    _put(c, "city", feature_collection(houses(20)))
+    once = c.post("/v1/tighten", json={"route": _route(), "obstacles": {"layer": "city"}}).json()
+    twice = c.post(
+        "/v1/tighten", json={"route": _route(), "obstacles": [{"layer": "city"}, {"layer": "city"}]}
+    )
+    assert twice.status_code == 200, twice.text
+    doc = twice.json()
+    assert len(doc["properties"]["diagnostics"]["layers"]) == 1
+    assert doc["geometry"] == once["geometry"]

@@ -324,6 +324,7 @@ def test_every_store_row_of_the_error_table():
         E.VersionGone("v1"): (409, None),
         E.LayerChanged("layer 'city' was replaced while it was read"): (409, None),
         E.TooMuchData("1e6 vertices near the route, above the limit of 2e5", "/obstacles/0"): (422, None),
+        E.Deadline("the deadline passed while layer 'city' was read"): (503, "1"),
     }
     for e, (status, retry) in cases.items():
         p = from_service(e)

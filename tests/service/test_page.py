@@ -53,6 +53,7 @@ def browser(tmp_path_factory):
     for f in FLAGS:
         opts.add_argument(f)
     opts.add_argument(f"--user-data-dir={tmp_path_factory.mktemp('chromium')}")
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})  # to read CSP violations
     b = webdriver.Chrome(options=opts, service=Service(executable_path=driver))
     yield b
     b.quit()
@@ -105,6 +106,11 @@ def test_load_an_example_tighten_and_play_the_sweeps(browser):
         srv.stop()
 
 
+def _refused(browser):
+    """What the page's Content-Security-Policy refused, from the browser's console."""
+    return [e["message"] for e in browser.get_log("browser") if "Content Security Policy" in e["message"]]
+
+
 def _outside(browser, base):
     """Every resource the page fetched that did not come from the service."""
     names = browser.execute_script("return performance.getEntriesByType('resource').map(e => e.name)")
@@ -120,11 +126,13 @@ def test_docs_and_redoc_render_offline(browser):
         paths = {e.text for e in browser.find_elements(By.CSS_SELECTOR, ".opblock-summary-path")}
         assert {"/v1/tighten", "/v1/smooth", "/v1/hull"} <= paths
         assert _outside(browser, srv.base) == []
+        assert _refused(browser) == []  # the policy holds for Swagger UI as it runs
         ARTIFACTS.mkdir(exist_ok=True)
         browser.save_screenshot(str(ARTIFACTS / "docs.png"))
         browser.get(srv.base + "/redoc")
         wait.until(lambda b: "/v1/tighten" in b.find_element(By.TAG_NAME, "body").text)
         assert _outside(browser, srv.base) == []
+        assert _refused(browser) == []
     finally:
         srv.stop()
 
@@ -282,5 +290,6 @@ def test_the_map_reads_at_a_glance_live_stream_panels_errors_and_clear(browser, 
         )
         assert all(not e.text for e in browser.find_elements(By.CSS_SELECTOR, ".error"))
         assert _outside(browser, srv.base) == []
+        assert _refused(browser) == []  # the page runs under its policy: Leaflet, tiles, streams
     finally:
         srv.stop()
