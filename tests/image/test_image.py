@@ -177,9 +177,13 @@ def test_docs_load_nothing_from_outside(server, path):
     html = httpx.get(base + path).text
     refs = re.findall(r"""(?:src|href)\s*=\s*["']([^"']+)["']""", html)
     assert refs and not [u for u in refs if "//" in u], refs
+    texts = [html]
     for u in refs:
-        assert httpx.get(base + u).status_code == 200, u
-    assert "/openapi.json" in html and httpx.get(base + "/openapi.json").json()["paths"]
+        got = httpx.get(base + u)
+        assert got.status_code == 200, u
+        texts.append(got.text)
+    # The page names the spec itself or through a script of its own (/docs has no inline script).
+    assert any("/openapi.json" in t for t in texts) and httpx.get(base + "/openapi.json").json()["paths"]
 
 
 def test_the_healthcheck_passes(container, server):
