@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test
+.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test wrk
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -102,11 +102,17 @@ serve: $(VENV)/.installed
 openapi: $(STAMP)
 	$(BIN)/python -m service.openapi_doc
 
-bench: $(STAMP)
+# wrk drives the load benchmark from its own process (Debian's package).
+wrk:
+	@command -v wrk >/dev/null || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wrk >/dev/null)
+
+bench: $(STAMP) wrk
 	$(BIN)/python bench/bench_tighten.py
 	$(BIN)/python bench/bench_hull.py
 	$(BIN)/python bench/paper_experiments.py
 	$(BIN)/python bench/bench_service.py
+	$(BIN)/python bench/bench_footprints.py --before 5dc3f49
+	$(BIN)/python bench/bench_throughput.py
 
 # The README's pictures, drawn by `ston plot` from the examples.
 gallery: $(STAMP)

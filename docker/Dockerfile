@@ -40,7 +40,6 @@ ENV PATH=/opt/ston/bin:$PATH \
     OPENBLAS_NUM_THREADS=1 \
     STON_HOST=0.0.0.0 \
     STON_PORT=8000 \
-    STON_WORKERS=2 \
     # The embedded layer store; mount a volume here, or set STON_DATABASE_URL.
     STON_DATA_DIR=/var/lib/ston
 VOLUME /var/lib/ston
@@ -49,5 +48,6 @@ USER 10001:10001
 EXPOSE 8000
 HEALTHCHECK --interval=15s --timeout=3s --start-period=10s --retries=3 \
     CMD ["python", "-c", "import os, urllib.request; urllib.request.urlopen(f'http://127.0.0.1:{os.environ.get(\"STON_PORT\", \"8000\")}/healthz', timeout=2)"]
-# Host, port and workers come from STON_HOST, STON_PORT and STON_WORKERS.
+# Host, port and workers come from STON_HOST, STON_PORT and STON_WORKERS; the workers
+# default to one per core the container may use (its cgroup CPU limit).
 CMD ["python", "-m", "service"]

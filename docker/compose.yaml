@@ -10,13 +10,13 @@ services:
     ports:
       - "127.0.0.1:8000:8000"
     environment:
-      STON_WORKERS: "2"
-      STON_MAX_IN_FLIGHT: "8"
       # A JSON list of the origins whose pages may call the API, e.g. '["https://maps.example.com"]'.
       STON_CORS_ORIGINS: "[]"
       # Layer writes (PUT/DELETE /v1/layers) need this bearer token.  Compose refuses to
       # start without one: an empty token must never be the one that opens writes.
       STON_ADMIN_TOKEN: ${STON_ADMIN_TOKEN:?set STON_ADMIN_TOKEN to a long random token, such as openssl rand -hex 32 makes}
+    # The service runs a worker per core it may use: this limit sets how many.
+    cpus: 2
     read_only: true
     tmpfs: [/tmp]
     volumes:

@@ -1,9 +1,10 @@
 """Solve slots: how many solves one worker runs at once, and who waits for the next.
 
 A solve is CPU-bound Python, so a worker runs only as many at once as it
-has slots (``STON_MAX_IN_FLIGHT``; by default the cores the process may use
-shared among the workers).  More at once would not finish sooner: they take
-turns at the GIL, and every one of them is slower.  A request that finds
+has slots (``STON_MAX_IN_FLIGHT``, by default one; the service scales by
+running a worker per core, see :mod:`service.launcher`).  More at once would
+not finish sooner: they take turns at the GIL, and every one of them is
+slower.  A request that finds
 the slots full waits in a first-come, first-served queue of at most
 ``STON_MAX_QUEUE`` for at most ``STON_MAX_QUEUE_WAIT_MS``; past either it
 gets 503 with ``Retry-After`` at once, never a slow answer that is worse for

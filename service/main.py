@@ -16,7 +16,7 @@ from .layers import Layers, open_store
 from .observability import RequestContext, configure_logging
 from .routes import _docs, batch, docs, health, layers, page, solvers
 from .security import SecurityHeaders
-from .settings import Settings, get_settings, solve_slots
+from .settings import Settings, get_settings
 
 
 @asynccontextmanager
@@ -44,12 +44,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Route tightening, smoothing and convex hulls over GeoJSON, by the STON network.",
     )
     app.state.settings = settings
-    slots = solve_slots(settings)
+    slots = settings.max_in_flight
     app.state.admission = Admission(
-        slots,
-        int(slots * settings.batch_share),
-        settings.max_queue if settings.max_queue is not None else 4 * slots,
-        settings.max_queue_wait_ms / 1e3,
+        slots, int(slots * settings.batch_share), settings.max_queue, settings.max_queue_wait_ms / 1e3
     )
     url = settings.database_url.get_secret_value() if settings.database_url else None
     app.state.layers = Layers(open_store(settings.data_dir, url), settings.layer_cache_bytes)

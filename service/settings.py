@@ -17,7 +17,9 @@ class Settings(BaseSettings):
 
     host: str = "127.0.0.1"
     port: int = 8000
-    workers: int = Field(1, ge=1)
+    workers: int | None = Field(
+        None, ge=1, description="worker processes; by default one per core the process may use (cgroup-aware)"
+    )
     max_body_bytes: int = Field(20 * 1024 * 1024, ge=1024, description="request bodies above this get 413")
     max_obstacle_vertices: int = Field(200_000, ge=1, description="obstacle vertices above this get 422")
     max_route_vertices: int = Field(20_000, ge=2)
@@ -26,15 +28,13 @@ class Settings(BaseSettings):
     )
     default_deadline_ms: int = Field(10_000, ge=1)
     max_deadline_ms: int = Field(30_000, ge=1)
-    max_in_flight: int | None = Field(
-        None,
+    max_in_flight: int = Field(
+        1,
         ge=1,
-        description="solves one worker runs at once; by default the cores the process may use (cgroup-aware) "
-        "shared among STON_WORKERS, at least 1",
+        description="solves one worker runs at once: one, as a solve is Python under the GIL (run a worker "
+        "per core instead)",
     )
-    max_queue: int | None = Field(
-        None, ge=0, description="requests that may wait for a solve slot in one worker; by default 4 per slot"
-    )
+    max_queue: int = Field(64, ge=0, description="requests that may wait for a solve slot in one worker")
     max_queue_wait_ms: int = Field(
         1000, ge=0, description="longest a request waits for a slot before it gets 503 with Retry-After"
     )
@@ -91,13 +91,13 @@ class Settings(BaseSettings):
     )
 
 
-def solve_slots(s: Settings) -> int:
-    """Solve slots per worker: STON_MAX_IN_FLIGHT, or the cores shared among the workers."""
-    if s.max_in_flight is not None:
-        return s.max_in_flight
+def worker_count(s: Settings) -> int:
+    """Worker processes: STON_WORKERS, or one per core the process may use."""
+    if s.workers is not None:
+        return s.workers
     from .admission import cores
 
-    return max(1, cores() // max(1, s.workers))
+    return cores()
 
 
 @lru_cache

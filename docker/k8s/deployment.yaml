@@ -37,8 +37,6 @@ spec:
           ports:
             - {name: http, containerPort: 8000}
           env:
-            - {name: STON_WORKERS, value: "2"}
-            - {name: STON_MAX_IN_FLIGHT, value: "8"}
             - {name: STON_CORS_ORIGINS, value: "[]"}
             - name: STON_DATABASE_URL
               valueFrom: {secretKeyRef: {name: ston, key: database-url, optional: true}}
@@ -48,9 +46,10 @@ spec:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
             capabilities: {drop: ["ALL"]}
-          # Measured: about 105 MB per idle worker and a peak near 300 MB for
-          # a request at the body limit (bench/load_test.py --memory-only),
-          # so two workers and the supervisor fit in 1 GiB.
+          # The service runs one worker per core of limits.cpu (STON_WORKERS
+          # unset).  Measured: about 160 MB per idle worker and a peak near
+          # 300 MB for a request at the body limit (bench/load_test.py
+          # --memory-only), so two workers and the supervisor fit in 1 GiB.
           resources:
             requests: {cpu: "1", memory: 512Mi}
             limits: {cpu: "2", memory: 1Gi}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -39,8 +40,12 @@ def test_k8s_termination_outlasts_the_longest_deadline_and_memory_fits_the_worke
     env = {e["name"]: e.get("value") for e in c["env"]}
     limit = c["resources"]["limits"]["memory"]
     mib = int(re.fullmatch(r"(\d+)(Mi|Gi)", limit)[1]) * (1024 if limit.endswith("Gi") else 1)
-    # 300 MB per worker at the body limit (measured), plus the supervisor.
-    assert mib >= 300 * int(env["STON_WORKERS"]) + 150
+    # One worker per core of the CPU limit unless STON_WORKERS says; 300 MB each at the
+    # body limit (measured), plus the supervisor.
+    cpu = c["resources"]["limits"]["cpu"]
+    cores = math.ceil(int(cpu[:-1]) / 1000) if cpu.endswith("m") else math.ceil(float(cpu))
+    workers = int(env.get("STON_WORKERS") or cores)
+    assert mib >= 300 * workers + 150
     assert kinds["PodDisruptionBudget"]["spec"]["minAvailable"] >= 1
     assert env["STON_CORS_ORIGINS"] == "[]"
 

@@ -48,7 +48,14 @@ class Server:
 
 def start(env: dict[str, str] | None = None, *args: str) -> Server:
     port = free_port()
-    full = {**os.environ, "STON_PORT": str(port), "STON_HOST": "127.0.0.1", **(env or {})}
+    # One worker unless asked: the tests read that process's RSS and CPU.
+    full = {
+        **os.environ,
+        "STON_PORT": str(port),
+        "STON_HOST": "127.0.0.1",
+        "STON_WORKERS": "1",
+        **(env or {}),
+    }
     log = tempfile.TemporaryFile()
     proc = subprocess.Popen(
         [sys.executable, "-m", "service", *args], env=full, stdout=log, stderr=subprocess.STDOUT

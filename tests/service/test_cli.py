@@ -132,16 +132,17 @@ def test_a_solver_failure_exits_70_with_one_line(monkeypatch, capsys, tmp_path):
 
 
 def test_serve_and_python_m_service_share_one_launcher():
-    from service import cli, launcher
+    from service import admission, cli, launcher
 
     serve = cli._parser().parse_args(["serve"])
     ap = argparse.ArgumentParser()
     launcher.add_arguments(ap)
     module = ap.parse_args([])
+    # Workers default to one per core this process may use.
     assert (
         (serve.host, serve.port, serve.workers)
         == (module.host, module.port, module.workers)
-        == ("127.0.0.1", 8000, 1)
+        == ("127.0.0.1", 8000, admission.cores())
     )
 
 
