@@ -467,15 +467,31 @@ def locator(sources: list[Source], starts: NDArray[np.intp]) -> Callable[[int], 
     return where
 
 
-def check_lonlat(xy: NDArray[np.float64], where: Callable[[int], str]) -> None:
-    """Longitudes within [-180, 180] and latitudes within [-90, 90]."""
-    bad = np.nonzero((np.abs(xy[:, 0]) > 180) | (np.abs(xy[:, 1]) > 90))[0]
+LONLAT_ROUNDING_DEG = 1e-9  # past ±180 / ±90 by this much is a rounding of the edge (0.1 mm), not an error
+
+
+def clip_lonlat(xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.column_stack([np.clip(xy[:, 0], -180, 180), np.clip(xy[:, 1], -90, 90)])
+
+
+def check_lonlat(xy: NDArray[np.float64], where: Callable[[int], str]) -> bool:
+    """Longitudes within [-180, 180] and latitudes within [-90, 90].  Values past an edge by
+    no more than a rounding (as Natural Earth's 180.00000000000006) are moved onto it, in
+    place; True when there were any."""
+    over = (np.abs(xy[:, 0]) > 180) | (np.abs(xy[:, 1]) > 90)
+    if not over.any():
+        return False
+    bad = np.nonzero(
+        (np.abs(xy[:, 0]) > 180 + LONLAT_ROUNDING_DEG) | (np.abs(xy[:, 1]) > 90 + LONLAT_ROUNDING_DEG)
+    )[0]
     if len(bad):
         i = int(bad[0])
         lon, lat = xy[i]
-        if abs(lat) > 90:
+        if abs(lat) > 90 + LONLAT_ROUNDING_DEG:
             raise invalid(where(i) + "/1", f"latitude {lat} is outside [-90, 90]")
         raise invalid(where(i) + "/0", f"longitude {lon} is outside [-180, 180]")
+    xy[:] = clip_lonlat(xy)
+    return True
 
 
 def too_many(n: int, limit: int, ptr: str) -> Problem:

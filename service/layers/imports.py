@@ -92,12 +92,12 @@ def _body_chunks(body: bytes, crs: CRS, stop: Callable[[], bool] | None) -> Iter
 def _checked(feats: list[Any], first: int, crs: CRS) -> Raw:
     """A chunk of features, numbered from ``first``, checked and as lon/lat shapes."""
     layer = geo.layer({"type": "FeatureCollection", "features": feats}, "", first=first)
+    rounded = False
     if layer.sources:
         starts = np.cumsum([0] + [len(s.arr) for s in layer.sources])
         allxy = np.vstack([s.arr for s in layer.sources])
         where = geo.locator(layer.sources, starts)
-        if crs.is_geographic:
-            geo.check_lonlat(allxy, where)
+        rounded = crs.is_geographic and geo.check_lonlat(allxy, where)
         check_finite(allxy, where, "coordinate")
     ids: list[Any] = []
     props: list[bytes] = []
@@ -113,6 +113,8 @@ def _checked(feats: list[Any], first: int, crs: CRS) -> Raw:
     present = [i for i, t in enumerate(texts) if t is not None]
     if present:
         geoms[present] = shapely.from_geojson([texts[i] for i in present])
+    if rounded:  # onto the edge they were rounded past, as check_lonlat moved them
+        geoms = shapely.transform(geoms, geo.clip_lonlat)
     return _to_lonlat(geoms, crs), ids, props, _pointer(first)
 
 

@@ -370,3 +370,31 @@ def test_a_layer_named_twice_is_fetched_once(make_app):
     doc = twice.json()
     assert len(doc["properties"]["diagnostics"]["layers"]) == 1
     assert doc["geometry"] == once["geometry"]
+
+
+def test_lonlat_rounded_past_an_edge_goes_onto_it(make_app):
+    c = make_app()
+    # As GDAL writes Natural Earth's Fiji and Russia: 7 pm past the antimeridian.
+    ring = [
+        [179.5, -17.0],
+        [180.00000000000006, -17.0],
+        [180.00000000000006, -16.5],
+        [179.5, -16.5],
+        [179.5, -17.0],
+    ]
+    fc = {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [ring]}, "properties": {}}
+        ],
+    }
+    r = _put(c, "fiji", fc)
+    assert r.status_code == 201, r.text
+    assert r.json()["bbox"][2] == 180.0
+    stored = c.get("/v1/layers/fiji/features").json()["features"][0]["geometry"]["coordinates"][0]
+    assert max(x for x, _ in stored) == 180.0
+    # Past it by more than a rounding is the mistake it was.
+    ring[1][0] = ring[2][0] = 180.001
+    r = _put(c, "fiji", fc)
+    assert r.status_code == 422 and "longitude 180.001" in r.text
+    assert r.json()["errors"][0]["pointer"] == "/features/0/geometry/coordinates/0/1/0"
