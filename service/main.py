@@ -14,7 +14,7 @@ from .admission import Admission
 from .handlers import install
 from .layers import Layers, open_store
 from .observability import RequestContext, configure_logging
-from .routes import _docs, batch, docs, health, layers, page, solvers
+from .routes import _docs, batch, docs, health, layers, ogc, page, solvers
 from .security import SecurityHeaders
 from .settings import Settings, get_settings
 
@@ -79,6 +79,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return health.info(request.app)
 
     app.include_router(v1)
+    app.include_router(ogc.router)
     # The unversioned names map clients already call: aliases of the current version.
     app.include_router(solvers.router)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]

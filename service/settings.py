@@ -57,6 +57,11 @@ class Settings(BaseSettings):
         description="origins whose pages may call the API (a JSON list); none by default",
     )
     tile_url: str | None = Field(None, description="optional XYZ tile URL for the map page background")
+    public_url: str | None = Field(
+        None,
+        description="the service's address as clients reach it (https://host/prefix), for the absolute links "
+        "of the OGC API; by default the address each request was sent to",
+    )
     tile_attribution: str | None = Field(None, description="the tiles' attribution, shown on the map")
     max_batch_routes: int = Field(10_000, ge=1, description="routes in one batch; more get 422")
     max_batch_deadline_ms: int = Field(

@@ -213,23 +213,27 @@ class GeoPackageStore:
             raise
 
     def page(
-        self, meta: LayerMeta, bbox: Box | None, *, after: int | None, limit: int
+        self, meta: LayerMeta, bbox: Box | None, *, after: int | None, limit: int, before: int | None = None
     ) -> Sequence[tuple[int, int]]:
-        """The next ``limit`` candidates in row order after row ``after``: (row, vertices) each,
-        from the R-tree and the vertex counts alone, no geometry read; every row without ``bbox``."""
+        """The next ``limit`` candidates in row order after row ``after`` (or, with ``before``, the
+        last ``limit`` before that row, nearest first): (row, vertices) each, from the R-tree and
+        the vertex counts alone, no geometry read; every row without ``bbox``."""
         path = self._path(meta)
         if not path.exists():
             raise VersionGone(meta.version)
         x0, y0, x1, y1 = bbox if bbox is not None else (-math.inf, -math.inf, math.inf, math.inf)
-        start = -1 if after is None else int(after)
+        if before is None:  # GeoPackage rows count from 1
+            cut, order, bound = "r.id > ?", "r.id", (-1 if after is None else int(after)) + 1
+        else:
+            cut, order, bound = "r.id < ?", "r.id DESC", int(before) + 1
         with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as db:
             rtree = f'"rtree_{meta.name}_geom"'
-            where = "r.maxx >= ? AND r.minx <= ? AND r.maxy >= ? AND r.miny <= ? AND r.id > ?"
-            args = (x0, x1, y0, y1, start + 1, limit)
+            where = f"r.maxx >= ? AND r.minx <= ? AND r.maxy >= ? AND r.miny <= ? AND {cut}"
+            args = (x0, x1, y0, y1, bound, limit)
             try:
                 got = db.execute(
                     f'SELECT r.id, t.n_vertices FROM {rtree} r JOIN "{meta.name}" t ON t.fid = r.id '
-                    f"WHERE {where} ORDER BY r.id LIMIT ?",
+                    f"WHERE {where} ORDER BY {order} LIMIT ?",
                     args,
                 ).fetchall()
             except sqlite3.OperationalError:  # written before vertices were counted: the layer's mean
@@ -237,10 +241,10 @@ class GeoPackageStore:
                 got = [
                     (r, mean)
                     for (r,) in db.execute(
-                        f"SELECT r.id FROM {rtree} r WHERE {where} ORDER BY r.id LIMIT ?", args
+                        f"SELECT r.id FROM {rtree} r WHERE {where} ORDER BY {order} LIMIT ?", args
                     )
                 ]
-        return [(int(fid) - 1, int(nv)) for fid, nv in got]  # GeoPackage rows count from 1
+        return [(int(fid) - 1, int(nv)) for fid, nv in got]
 
     def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box | None) -> Rows:
         """The features of the given rows (as :meth:`page` names them) whose shapes meet the box."""

@@ -187,21 +187,28 @@ class PostGISStore:
                 raise VersionGone(meta.version) from None
 
     def page(
-        self, meta: LayerMeta, bbox: Box | None, *, after: int | None, limit: int
+        self, meta: LayerMeta, bbox: Box | None, *, after: int | None, limit: int, before: int | None = None
     ) -> Sequence[tuple[int, int]]:
-        """The next ``limit`` candidates in row order after row ``after``: (row, vertices), no
-        geometry read; every row without ``bbox``."""
+        """The next ``limit`` candidates in row order after row ``after`` (or, with ``before``, the
+        last ``limit`` before that row, nearest first): (row, vertices), no geometry read; every
+        row without ``bbox``."""
+        if before is None:
+            cut, order, bound = "fid > %s", "fid", -1 if after is None else int(after)
+        else:
+            cut, order, bound = "fid < %s", "fid DESC", int(before)
         with self._conn() as c:
             t = sql.Identifier(self._table(c, meta))
-            where = (
-                "geom && ST_MakeEnvelope(%s, %s, %s, %s, 4326) AND " if bbox is not None else ""
-            ) + "fid > %s"
-            args = (*(bbox or ()), -1 if after is None else int(after), limit)
+            where = ("geom && ST_MakeEnvelope(%s, %s, %s, %s, 4326) AND " if bbox is not None else "") + cut
+            args = (*(bbox or ()), bound, limit)
             try:
                 with c.transaction():
                     got = c.execute(
                         sql.SQL(
-                            "SELECT fid, n_vertices FROM {} WHERE " + where + " ORDER BY fid LIMIT %s"
+                            "SELECT fid, n_vertices FROM {} WHERE "
+                            + where
+                            + " ORDER BY "
+                            + order
+                            + " LIMIT %s"
                         ).format(t),
                         args,
                     ).fetchall()
@@ -210,7 +217,9 @@ class PostGISStore:
                 got = [
                     (r, mean)
                     for (r,) in c.execute(
-                        sql.SQL("SELECT fid FROM {} WHERE " + where + " ORDER BY fid LIMIT %s").format(t),
+                        sql.SQL(
+                            "SELECT fid FROM {} WHERE " + where + " ORDER BY " + order + " LIMIT %s"
+                        ).format(t),
                         args,
                     ).fetchall()
                 ]

@@ -57,10 +57,11 @@ class Store(Protocol):
         alone: no geometry is read."""
 
     def page(
-        self, meta: LayerMeta, bbox: Box | None, *, after: int | None, limit: int
+        self, meta: LayerMeta, bbox: Box | None, *, after: int | None, limit: int, before: int | None = None
     ) -> Sequence[tuple[int, int]]:
         """The next ``limit`` rows in row order after row ``after`` whose boxes meet the lon/lat
-        box, each with its vertex count, from the index alone."""
+        box, each with its vertex count, from the index alone; with ``before``, the last ``limit``
+        rows before that one, nearest first."""
 
     def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box | None) -> Rows:
         """Those rows' features whose shapes meet the box, with their properties."""

@@ -20,10 +20,11 @@ from .. import schemas
 from ..errors import LayerChanged, PreconditionFailed, VersionGone
 from ..layers import LayerMeta, Layers, check_name
 from ..layers.imports import geojson_importer
+from ..layers.store import Rows
 from ..problems import Problem, from_service
 from ..runner import GEOJSON, read_body, watch
 from ..settings import Settings
-from . import _conditional
+from . import _conditional, _pages
 from ._docs import problem, ref, request_body
 
 router = APIRouter(prefix="/layers", tags=["layers"])
@@ -197,10 +198,6 @@ def _bbox(text: str | None, meta: LayerMeta) -> tuple[float, float, float, float
     return v[0], v[1], v[2], v[3]
 
 
-PAGE_BYTES = 4 * 1024 * 1024  # of GeoJSON in one page of /features
-PAGE_VERTICES = 200_000  # of the features of one page, counted from the index before any is read
-
-
 @router.get(
     "/{name}/features",
     summary="The layer's features in a lon/lat box, as GeoJSON, a page at a time",
@@ -259,6 +256,17 @@ def _pinned(layers: Layers, meta: LayerMeta, version: str) -> LayerMeta:
     return LayerMeta(**{**meta.__dict__, "version": version})
 
 
+def _encode(rows: Rows) -> list[bytes]:
+    """The /v1 form of a feature: its own id as stored, or else its row."""
+    return [
+        b'{"type":"Feature","id":%s,"geometry":%s,"properties":%s}'
+        % (i if i != b"null" else b"%d" % fid, g.encode(), p)
+        for fid, i, g, p in zip(
+            rows.fids.tolist(), rows.ids, shapely.to_geojson(rows.shapes()), rows.props or [], strict=True
+        )
+    ]
+
+
 def _page(
     store: Any,
     meta: LayerMeta,
@@ -267,66 +275,20 @@ def _page(
     limit: int,
     bbox: str | None,
 ) -> bytes:
-    cand = store.page(meta, box, after=after, limit=limit + 1)
-    more = len(cand) > limit
-    cand = cand[:limit]
-    take: list[int] = []
-    vertices = 0
-    for row, nv in cand:
-        if take and vertices + nv > PAGE_VERTICES:
-            more = True
-            break
-        if nv > PAGE_VERTICES:
-            raise Problem(
-                413,
-                "Feature too large",
-                f"feature {row} of layer {meta.name!r} has {nv} vertices, more than a page of /features holds "
-                f"({PAGE_VERTICES}); read the layer's GeoPackage or PostGIS table instead",
-            )
-        take.append(row)
-        vertices += nv
-    rows = store.rows_of(meta, take, box)
-    parts: list[bytes] = []
-    size = 0
-    last = take[-1] if take else after
-    prev = last
-    for fid, i, g, p in zip(
-        rows.fids.tolist(),
-        rows.ids,
-        shapely.to_geojson(rows.shapes()) if len(rows.fids) else [],
-        rows.props or [],
-        strict=False,
-    ):
-        fid_value = i if i != b"null" else str(fid).encode()
-        feature = (
-            b'{"type":"Feature","id":'
-            + fid_value
-            + b',"geometry":'
-            + g.encode()
-            + b',"properties":'
-            + p
-            + b"}"
-        )
-        if parts and size + len(feature) > PAGE_BYTES:
-            more = True
-            last = prev
-            break
-        parts.append(feature)
-        size += len(feature)
-        prev = fid
+    page = _pages.read(store, meta, box, after=after, before=None, limit=limit, encode=_encode)
     links = []
-    if more and last is not None:
-        q = f"after={last}&limit={limit}&version={meta.version}" + (f"&bbox={bbox}" if bbox else "")
+    if page.more and page.last is not None:
+        q = f"after={page.last}&limit={limit}&version={meta.version}" + (f"&bbox={bbox}" if bbox else "")
         links.append({"rel": "next", "type": GEOJSON, "href": f"/v1/layers/{meta.name}/features?{q}"})
     tail = orjson.dumps(
         {
             "layer": {"name": meta.name, "version": meta.version},
-            "numberReturned": len(parts),
-            "truncated": more,
+            "numberReturned": len(page.features),
+            "truncated": page.more,
             "links": links,
         }
     )
-    return b'{"type":"FeatureCollection","features":[' + b",".join(parts) + b"]," + tail[1:]
+    return b'{"type":"FeatureCollection","features":[' + b",".join(page.features) + b"]," + tail[1:]
 
 
 @router.delete(

@@ -1,0 +1,104 @@
+"""Pages of a stored layer's features, bounded before any geometry is read.
+
+Both ways of reading a layer page by page, ``/v1/layers/{name}/features``
+and OGC API – Features' ``/ogc/collections/{name}/items``, take their pages
+from here.  A page holds at most ``limit`` features and ``PAGE_VERTICES``
+vertices, both counted from the store's index before a geometry is read, and
+about ``PAGE_BYTES`` of GeoJSON.  Pages are keyed on row numbers, so a page
+read forward (``after`` a row) or backward (``before`` one) is the same
+whatever was read before it, and a replaced layer is noticed, not mixed in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from ..layers.store import Box, Rows
+from ..problems import Problem
+
+PAGE_BYTES = 4 * 1024 * 1024  # of GeoJSON in one page
+PAGE_VERTICES = 200_000  # of the features of one page, counted from the index before any is read
+
+
+@dataclass
+class Page:
+    """Features as GeoJSON bytes in row order; ``first`` and ``last`` are the rows a page before
+    and a page after start from, and ``more`` says whether rows remain in the direction read."""
+
+    features: list[bytes]
+    first: int | None
+    last: int | None
+    more: bool
+
+
+def read(
+    store: Any,
+    meta: Any,
+    box: Box | None,
+    *,
+    after: int | None,
+    before: int | None,
+    limit: int,
+    encode: Callable[[Rows], list[bytes]],
+) -> Page:
+    """The page after row ``after`` (or before row ``before``) of the features whose shapes meet
+    ``box``; ``encode`` turns the rows read into one GeoJSON Feature each.
+
+    The index gives candidates whose boxes meet ``box``; those whose shapes do not are dropped
+    and more candidates read, so that a page is full unless a bound or the layer ends first.
+    Every candidate read counts against the vertex bound, kept or not."""
+    backward = before is not None
+    cursor = before if backward else after
+    kept: list[tuple[int, bytes]] = []  # nearest the starting cursor first
+    vertices = size = 0
+    more = True
+    while more and len(kept) < limit:
+        need = limit - len(kept)
+        cand = store.page(
+            meta, box, after=None if backward else cursor, before=cursor if backward else None, limit=need + 1
+        )
+        more = len(cand) > need
+        take: list[int] = []
+        full = False
+        for row, nv in cand[:need]:  # nearest the cursor first
+            if nv > PAGE_VERTICES:
+                raise Problem(
+                    413,
+                    "Feature too large",
+                    f"feature {row} of layer {meta.name!r} has {nv} vertices, more than a page holds "
+                    f"({PAGE_VERTICES}); read the layer's GeoPackage or PostGIS table instead",
+                )
+            if vertices + nv > PAGE_VERTICES:
+                full = more = True
+                break
+            take.append(row)
+            vertices += nv
+        if not take:
+            break
+        rows = store.rows_of(meta, sorted(take), box)
+        got = list(zip(rows.fids.tolist(), encode(rows) if len(rows.fids) else [], strict=True))
+        if backward:
+            got.reverse()
+        cursor = take[-1]  # past every row read, kept or not
+        for fid, feature in got:
+            if kept and size + len(feature) > PAGE_BYTES:
+                full = more = True
+                cursor = kept[-1][0]
+                break
+            kept.append((fid, feature))
+            size += len(feature)
+        if full:
+            break
+    first: int | None
+    last: int | None
+    if backward:
+        kept.reverse()
+        assert before is not None
+        first = cursor if cursor is not None else before
+        last = kept[-1][0] if kept else before - 1
+    else:
+        first = kept[0][0] if kept else (None if after is None else after + 1)
+        last = cursor
+    return Page([f for _, f in kept], first, last, more)

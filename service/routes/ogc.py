@@ -1,0 +1,415 @@
+"""OGC API – Features over the stored layers, under ``/ogc``: what QGIS, GDAL and OWSLib read.
+
+Part 1 (Core, GeoJSON) and Part 2 (CRS by reference): a landing page,
+``/ogc/conformance``, ``/ogc/collections`` with one collection per stored
+layer, its items a page at a time with ``next`` and ``prev`` links, and one
+feature by its id.  A feature's id is its row in the layer's version, the
+order it was stored in.  Items come in CRS84 (lon/lat) unless ``crs`` names
+EPSG:4326 (lat/lon, as that CRS orders its axes) or EPSG:3857; ``bbox-crs``
+says which of them ``bbox`` is in.  Pages are bounded as
+``/v1/layers/{name}/features`` bounds them (:mod:`._pages`), in features,
+vertices and bytes.  The layer's version is each answer's ETag.
+
+Errors are the service's problem documents, with status 400 for a query
+parameter that is unknown or malformed, as Part 1 asks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import cache
+from typing import Any
+from urllib.parse import urlencode
+
+import anyio
+import numpy as np
+import orjson
+import shapely
+from fastapi import APIRouter, Request
+from numpy.typing import NDArray
+from pyproj import Transformer
+from starlette.responses import Response
+
+from ..errors import LayerChanged, VersionGone
+from ..layers import LayerMeta, Layers
+from ..layers.store import Box, Rows
+from ..problems import Problem, from_service
+from ..runner import GEOJSON
+from . import _conditional, _pages
+from ._docs import problem
+from .layers import MAX_FEATURES_LIMIT, _meta_or_404, _pinned
+
+router = APIRouter(prefix="/ogc", tags=["OGC API – Features"])
+
+CRS84 = "http://www.opengis.net/def/crs/OGC/1.3/CRS84"
+EPSG_4326 = "http://www.opengis.net/def/crs/EPSG/0/4326"
+EPSG_3857 = "http://www.opengis.net/def/crs/EPSG/0/3857"
+CRSS = (CRS84, EPSG_4326, EPSG_3857)
+_SHORT = {"OGC:CRS84": CRS84, "EPSG:4326": EPSG_4326, "EPSG:3857": EPSG_3857}
+
+CONFORMANCE = (
+    "http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/core",
+    "http://www.opengis.net/spec/ogcapi-common-2/1.0/conf/collections",
+    "http://www.opengis.net/spec/ogcapi-features-1/1.0/conf/core",
+    "http://www.opengis.net/spec/ogcapi-features-1/1.0/conf/geojson",
+    "http://www.opengis.net/spec/ogcapi-features-2/1.0/conf/crs",
+)
+DEFAULT_LIMIT = 10
+MERCATOR_LAT = 85.0511287798066  # where EPSG:3857's square world ends
+JSON = "application/json"
+_ITEMS_PARAMS = frozenset({"bbox", "bbox-crs", "crs", "limit", "after", "before", "version", "datetime", "f"})
+_F = {"json", "geojson", "application/json", GEOJSON}
+
+_BAD: dict[int | str, dict[str, Any]] = {400: problem("An unknown or malformed query parameter, named")}
+_LAYER: dict[int | str, dict[str, Any]] = {
+    **_BAD,
+    404: problem("No such collection (layer), or no such feature"),
+    422: problem("An invalid collection name"),
+    503: problem("The layer store is unreachable; see Retry-After"),
+}
+
+
+def _base(request: Request) -> str:
+    public = request.app.state.settings.public_url
+    return (public or str(request.base_url)).rstrip("/") + "/ogc"
+
+
+def _bad(parameter: str, message: str) -> Problem:
+    return Problem(
+        400,
+        "Invalid request",
+        f"{parameter}: {message}",
+        errors=[{"parameter": parameter, "message": message}],
+    )
+
+
+def _query(request: Request, allowed: frozenset[str]) -> dict[str, str]:
+    """The query parameters, each once; 400 for one this resource does not know (Part 1,
+    /req/core/query-param-unknown)."""
+    out: dict[str, str] = {}
+    for k, v in request.query_params.multi_items():
+        if k not in allowed:
+            raise _bad(k, f"not a parameter of this resource; it takes {', '.join(sorted(allowed))}")
+        if k in out:
+            raise _bad(k, "given twice")
+        out[k] = v
+    if "f" in out and out["f"] not in _F:
+        raise _bad("f", f"{out['f'][:40]!r}: this service answers JSON only (f=json)")
+    return out
+
+
+def _json(doc: Any, media: str = JSON, etag: str | None = None, **headers: str) -> Response:
+    if etag is not None:
+        headers["ETag"] = _conditional.etag(etag)
+    return Response(orjson.dumps(doc), media_type=media, headers=headers)
+
+
+def _crs(text: str | None, parameter: str) -> str:
+    if text is None:
+        return CRS84
+    uri = _SHORT.get(text.strip("[]"), text)
+    if uri not in CRSS:
+        raise _bad(parameter, f"{text[:120]!r} is not one this service gives; it gives {', '.join(CRSS)}")
+    return uri
+
+
+@cache
+def _mercator(inverse: bool) -> Transformer:
+    src, dst = ("EPSG:3857", "OGC:CRS84") if inverse else ("OGC:CRS84", "EPSG:3857")
+    return Transformer.from_crs(src, dst, always_xy=True)
+
+
+def _from_lonlat(crs: str) -> Callable[[NDArray[np.float64]], NDArray[np.float64]] | None:
+    """Coordinates from lon/lat into ``crs``, in that CRS's axis order; None for CRS84 itself."""
+    if crs == CRS84:
+        return None
+    if crs == EPSG_4326:
+        return lambda xy: xy[:, ::-1]
+
+    def mercator(xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        x, y = _mercator(False).transform(xy[:, 0], np.clip(xy[:, 1], -MERCATOR_LAT, MERCATOR_LAT))
+        return np.column_stack([x, y])
+
+    return mercator
+
+
+def _bbox(text: str | None, crs: str) -> Box | None:
+    """The query's box as lon/lat, from ``crs``'s own axis order."""
+    if text is None:
+        return None
+    try:
+        v = [float(p) for p in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) == 6:  # with heights: min x, min y, min z, max x, max y, max z
+        v = [v[0], v[1], v[3], v[4]]
+    if len(v) != 4 or not all(np.isfinite(v)):
+        raise _bad("bbox", f"{text[:80]!r} is not four numbers (or six, with heights)")
+    if crs == EPSG_4326:
+        v = [v[1], v[0], v[3], v[2]]
+    elif crs == EPSG_3857:
+        lim = 20037508.342789244
+        if not all(-lim * 1.0001 <= c <= lim * 1.0001 for c in v):
+            raise _bad("bbox", f"{text[:80]!r} lies outside EPSG:3857's world, ±{lim:.0f} m")
+        lon, lat = _mercator(True).transform([v[0], v[2]], [v[1], v[3]])
+        v = [float(lon[0]), float(lat[0]), float(lon[1]), float(lat[1])]
+    x0, y0, x1, y1 = v
+    axes = "lat,lon" if crs == EPSG_4326 else "x,y"
+    if x0 > x1 and crs != EPSG_3857:
+        raise _bad(
+            "bbox",
+            "its west edge is east of its east edge: a box across the antimeridian is not taken; "
+            "ask for the two halves either side of 180°",
+        )
+    if not (-180 <= x0 <= x1 <= 180 and -90 <= y0 <= y1 <= 90):
+        raise _bad(
+            "bbox", f"needs min before max for each axis ({axes}), inside -180..180 and -90..90 degrees"
+        )
+    return x0, y0, x1, y1
+
+
+def _collection(base: str, meta: LayerMeta) -> dict[str, Any]:
+    here = f"{base}/collections/{meta.name}"
+    return {
+        "id": meta.name,
+        "title": meta.name,
+        "description": f"Obstacle layer {meta.name!r}: {meta.features} features, {meta.vertices} vertices "
+        f"(version {meta.version}, stored {meta.created})",
+        "itemType": "feature",
+        "extent": {"spatial": {"bbox": [meta.bbox], "crs": CRS84}},
+        "crs": list(CRSS),
+        "storageCrs": CRS84,
+        "links": [
+            {"rel": "self", "type": JSON, "href": here, "title": "this collection"},
+            {"rel": "items", "type": GEOJSON, "href": f"{here}/items", "title": "its features"},
+        ],
+    }
+
+
+@router.get("", summary="The OGC API landing page", response_class=Response, responses=_BAD)
+async def landing(request: Request) -> Response:
+    _query(request, frozenset({"f"}))
+    base = _base(request)
+    root = base.removesuffix("/ogc")
+    return _json(
+        {
+            "title": "STON route service",
+            "description": "Obstacle layers as OGC API – Features collections; the solvers are at /v1.",
+            "links": [
+                {"rel": "self", "type": JSON, "href": base, "title": "this page"},
+                {
+                    "rel": "service-desc",
+                    "type": "application/vnd.oai.openapi+json;version=3.1",
+                    "href": f"{root}/openapi.json",
+                    "title": "the API definition",
+                },
+                {
+                    "rel": "service-doc",
+                    "type": "text/html",
+                    "href": f"{root}/docs",
+                    "title": "the API documentation",
+                },
+                {"rel": "conformance", "type": JSON, "href": f"{base}/conformance", "title": "conformance"},
+                {"rel": "data", "type": JSON, "href": f"{base}/collections", "title": "the layers"},
+            ],
+        }
+    )
+
+
+@router.get(
+    "/conformance",
+    summary="The conformance classes this API implements",
+    response_class=Response,
+    responses=_BAD,
+)
+async def conformance(request: Request) -> Response:
+    _query(request, frozenset({"f"}))
+    return _json({"conformsTo": list(CONFORMANCE)})
+
+
+def _layers(request: Request) -> Layers:
+    return request.app.state.layers
+
+
+@router.get(
+    "/collections",
+    summary="Every stored layer, as a collection",
+    response_class=Response,
+    responses={**_BAD, 503: _LAYER[503]},
+)
+async def collections(request: Request) -> Response:
+    _query(request, frozenset({"f"}))
+    layers = _layers(request)
+    metas = await anyio.to_thread.run_sync(layers.call, layers.store.list)
+    base = _base(request)
+    return _json(
+        {
+            "links": [{"rel": "self", "type": JSON, "href": f"{base}/collections", "title": "the layers"}],
+            "collections": [_collection(base, m) for m in metas],
+            "crs": list(CRSS),
+        }
+    )
+
+
+@router.get(
+    "/collections/{name}",
+    summary="One layer, as a collection",
+    response_class=Response,
+    responses={**_LAYER, 304: {"description": "If-None-Match holds the version in force"}},
+)
+async def collection(request: Request, name: str) -> Response:
+    _query(request, frozenset({"f"}))
+    layers = _layers(request)
+    meta = await anyio.to_thread.run_sync(layers.call, _meta_or_404, layers, name)
+    tags = _conditional.parse(request.headers.get("if-none-match"))
+    if _conditional.none_match(tags, meta):
+        return Response(status_code=304, headers={"ETag": _conditional.etag(meta.version)})
+    return _json(_collection(_base(request), meta), etag=meta.version)
+
+
+def _encoder(crs: str) -> Callable[[Rows], list[bytes]]:
+    move = _from_lonlat(crs)
+
+    def encode(rows: Rows) -> list[bytes]:
+        shapes = rows.shapes()
+        if move is not None:
+            shapes = shapely.transform(shapes, move)
+        return [
+            b'{"type":"Feature","id":%d,"geometry":%s,"properties":%s}' % (fid, g.encode(), p)
+            for fid, g, p in zip(
+                rows.fids.tolist(), shapely.to_geojson(shapes), rows.props or [], strict=True
+            )
+        ]
+
+    return encode
+
+
+def _int(q: dict[str, str], key: str, low: int) -> int | None:
+    if key not in q:
+        return None
+    try:
+        v = int(q[key])
+    except ValueError:
+        raise _bad(key, f"{q[key][:40]!r} is not a whole number") from None
+    if v < low:
+        raise _bad(key, f"must be at least {low}")
+    return v
+
+
+@router.get(
+    "/collections/{name}/items",
+    summary="A layer's features, a page at a time",
+    response_class=Response,
+    responses={
+        **_LAYER,
+        200: {"description": "A GeoJSON FeatureCollection", "content": {GEOJSON: {}}},
+        409: problem("The layer was replaced twice while the page was read, or the version paged is gone"),
+        413: problem("One feature alone is larger than a page"),
+    },
+)
+async def items(request: Request, name: str) -> Response:
+    """``limit`` (default 10, at most 10 000; more is taken as the most), ``bbox`` and
+    ``bbox-crs``, ``crs``; ``datetime`` is accepted and matches every feature, as layers have no
+    time.  ``after``/``before`` and ``version`` are what the ``next`` and ``prev`` links carry."""
+    q = _query(request, _ITEMS_PARAMS)
+    crs = _crs(q.get("crs"), "crs")
+    box = _bbox(q.get("bbox"), _crs(q.get("bbox-crs"), "bbox-crs"))
+    limit = min(_int(q, "limit", 1) or DEFAULT_LIMIT, MAX_FEATURES_LIMIT)
+    after, before = _int(q, "after", -1), _int(q, "before", 0)
+    if after is not None and before is not None:
+        raise _bad("before", "a page is either after a row or before one, not both")
+    version = q.get("version")
+    layers = _layers(request)
+    base = _base(request)
+
+    def work() -> tuple[_pages.Page, LayerMeta]:
+        meta = _meta_or_404(layers, name)
+        if version is not None and version != meta.version:
+            meta = _pinned(layers, meta, version[:64])
+        for attempt in range(2):
+            try:
+                page = _pages.read(
+                    layers.store, meta, box, after=after, before=before, limit=limit, encode=_encoder(crs)
+                )
+                return page, meta
+            except VersionGone:
+                if attempt or version is not None:
+                    raise from_service(
+                        LayerChanged(f"layer {name!r} was replaced while it was read; retry")
+                    ) from None
+                meta = _meta_or_404(layers, name)
+        raise AssertionError("unreachable")
+
+    async with request.app.state.admission.slot():
+        page, meta = await anyio.to_thread.run_sync(layers.call, work)
+    here = f"{base}/collections/{name}/items"
+    keep = {k: v for k, v in q.items() if k in ("bbox", "bbox-crs", "crs", "datetime", "f")}
+    keep["limit"] = str(limit)
+
+    def link(rel: str, **cursor: Any) -> dict[str, str]:
+        query = urlencode({**keep, **cursor}, safe=",")
+        return {"rel": rel, "type": GEOJSON, "href": f"{here}?{query}"}
+
+    here_cursor = {"after": after} if after is not None else {"before": before} if before is not None else {}
+    links = [link("self", **here_cursor)]
+    backward = before is not None
+    if (page.more if not backward else True) and page.last is not None:
+        links.append(link("next", after=page.last, version=meta.version))
+    if (page.more if backward else after is not None) and page.first is not None and page.first > 0:
+        links.append(link("prev", before=page.first, version=meta.version))
+    links.append({"rel": "collection", "type": JSON, "href": f"{base}/collections/{name}"})
+    tail: dict[str, Any] = {"numberReturned": len(page.features), "links": links}
+    if box is None:
+        tail["numberMatched"] = meta.features
+    body = (
+        b'{"type":"FeatureCollection","features":['
+        + b",".join(page.features)
+        + b"],"
+        + orjson.dumps(tail)[1:]
+    )
+    return Response(
+        body, media_type=GEOJSON, headers={"ETag": _conditional.etag(meta.version), "Content-Crs": f"<{crs}>"}
+    )
+
+
+@router.get(
+    "/collections/{name}/items/{feature_id}",
+    summary="One feature of a layer, by its id",
+    response_class=Response,
+    responses={
+        **_LAYER,
+        200: {"description": "A GeoJSON Feature", "content": {GEOJSON: {}}},
+        409: problem("The layer was replaced while the feature was read; retry"),
+    },
+)
+async def item(request: Request, name: str, feature_id: str) -> Response:
+    q = _query(request, frozenset({"crs", "f"}))
+    crs = _crs(q.get("crs"), "crs")
+    layers = _layers(request)
+
+    def work() -> tuple[bytes | None, LayerMeta]:
+        meta = _meta_or_404(layers, name)
+        if not feature_id.isdigit() or int(feature_id) >= meta.features:
+            return None, meta
+        rows = layers.store.rows_of(meta, [int(feature_id)], None)
+        return (_encoder(crs)(rows)[0] if len(rows.fids) else None), meta
+
+    body, meta = await anyio.to_thread.run_sync(layers.call, work)
+    if body is None:
+        raise Problem(
+            404,
+            "Unknown feature",
+            f"layer {name!r} has no feature {feature_id[:40]!r}: ids are rows, 0 to {meta.features - 1}",
+        )
+    base = _base(request)
+    links = orjson.dumps(
+        [
+            {"rel": "self", "type": GEOJSON, "href": f"{base}/collections/{name}/items/{feature_id}"},
+            {"rel": "collection", "type": JSON, "href": f"{base}/collections/{name}"},
+        ]
+    )
+    return Response(
+        body[:-1] + b',"links":' + links + b"}",
+        media_type=GEOJSON,
+        headers={"ETag": _conditional.etag(meta.version), "Content-Crs": f"<{crs}>"},
+    )

@@ -1,0 +1,307 @@
+"""OGC API – Features against a real uvicorn on both stores, read by GDAL's OAPIF driver and OWSLib.
+
+The layers are data no one here drew: Natural Earth's 177 countries (with
+their properties; geopandas' copy) and Bubeneč's 144 building footprints
+(momepy's).  The conformance checks follow the abstract test suites of
+OGC 17-069r4 (Part 1) and 18-058r1 (Part 2); each names its test.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import tempfile
+from urllib.parse import parse_qs, urlsplit
+
+import httpx
+import numpy as np
+import orjson
+import pyogrio
+import pyogrio.raw
+import pytest
+import shapely
+from pyproj import Transformer
+
+from service.routes.ogc import CRS84, EPSG_3857, EPSG_4326
+
+from .. import datasets
+from ..service._server import start
+
+TOKEN = "ogc-test-token"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+def _countries() -> bytes:
+    _, _, wkb, fields = pyogrio.raw.read(datasets.path("naturalearth"))
+    names = pyogrio.read_info(datasets.path("naturalearth"))["fields"]
+    feats = []
+    for g, *vals in zip(shapely.from_wkb(wkb), *fields, strict=True):
+        props = {n: (v.item() if hasattr(v, "item") else v) for n, v in zip(names, vals, strict=True)}
+        feats.append(
+            {"type": "Feature", "geometry": orjson.loads(shapely.to_geojson(g)), "properties": props}
+        )
+    return orjson.dumps({"type": "FeatureCollection", "features": feats})
+
+
+def _buildings() -> bytes:
+    b, _ = datasets.bubenec()
+    ll = shapely.transform(b, Transformer.from_crs(3857, 4326, always_xy=True).transform, interleaved=False)
+    feats = [
+        {
+            "type": "Feature",
+            "id": f"b{i}",
+            "geometry": orjson.loads(shapely.to_geojson(g)),
+            "properties": {"n": i},
+        }
+        for i, g in enumerate(ll)
+    ]
+    return orjson.dumps({"type": "FeatureCollection", "features": feats})
+
+
+@pytest.fixture(scope="module", params=["geopackage", "postgis"])
+def server(request):
+    env = {"STON_ADMIN_TOKEN": TOKEN, "STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-ogc-")}
+    if request.param == "postgis":
+        env["STON_DATABASE_URL"] = request.getfixturevalue("postgres").url
+    srv = start(env)
+    for meta in httpx.get(f"{srv.base}/v1/layers").json()["layers"]:
+        httpx.delete(f"{srv.base}/v1/layers/{meta['name']}", headers=AUTH, timeout=30)
+    for name, body in (("countries", _countries()), ("buildings", _buildings())):
+        r = httpx.put(
+            f"{srv.base}/v1/layers/{name}",
+            content=body,
+            headers={**AUTH, "Content-Type": "application/geo+json"},
+            timeout=60,
+        )
+        assert r.status_code == 201, r.text
+    srv.ogc = srv.base + "/ogc"
+    yield srv
+    srv.stop()
+
+
+def _stored(base: str, name: str) -> list[dict]:
+    """Every stored feature of the layer, through the /v1 API's own pages."""
+    out, url = [], f"{base}/v1/layers/{name}/features?limit=50"
+    while url:
+        doc = httpx.get(url).json()
+        out += doc["features"]
+        nxt = [lk["href"] for lk in doc["links"] if lk["rel"] == "next"]
+        url = base + nxt[0] if nxt else None
+    return out
+
+
+# -- the abstract test suite, Part 1 (Core, GeoJSON) and Part 2 (CRS) --
+
+
+def test_landing_page_and_conformance(server):
+    # /conf/core/root-op, /conf/core/root-success: the landing page links the API, conformance and data.
+    r = httpx.get(server.ogc)
+    assert r.status_code == 200 and r.headers["content-type"].startswith("application/json")
+    rels = {lk["rel"]: lk for lk in r.json()["links"]}
+    assert {"self", "service-desc", "conformance", "data"} <= rels.keys()
+    assert httpx.get(rels["service-desc"]["href"]).json()["paths"]
+    # /conf/core/conformance-op, /conf/core/conformance-success
+    conf = httpx.get(rels["conformance"]["href"]).json()["conformsTo"]
+    for c in (
+        "ogcapi-features-1/1.0/conf/core",
+        "ogcapi-features-1/1.0/conf/geojson",
+        "ogcapi-features-2/1.0/conf/crs",
+    ):
+        assert f"http://www.opengis.net/spec/{c}" in conf
+    # /conf/core/api-definition-op: the API definition names every path of the OGC API.
+    paths = httpx.get(rels["service-desc"]["href"]).json()["paths"]
+    for p in (
+        "/ogc",
+        "/ogc/conformance",
+        "/ogc/collections",
+        "/ogc/collections/{name}",
+        "/ogc/collections/{name}/items",
+        "/ogc/collections/{name}/items/{feature_id}",
+    ):
+        assert p in paths, p
+
+
+def test_collections(server):
+    # /conf/core/fc-md-op, /conf/core/fc-md-success, /conf/core/fc-md-links, /conf/core/fc-md-extent
+    doc = httpx.get(server.ogc + "/collections").json()
+    assert any(lk["rel"] == "self" for lk in doc["links"])
+    by_id = {c["id"]: c for c in doc["collections"]}
+    assert {"countries", "buildings"} <= by_id.keys()
+    for name, c in by_id.items():
+        assert any(lk["rel"] == "items" and lk["type"] == "application/geo+json" for lk in c["links"])
+        (bbox,) = c["extent"]["spatial"]["bbox"]
+        assert -180 <= bbox[0] <= bbox[2] <= 180 and -90 <= bbox[1] <= bbox[3] <= 90
+        # /conf/crs/crs-list, /conf/crs/storageCrs-valid-uri
+        assert CRS84 in c["crs"] and c["storageCrs"] in c["crs"]
+        one = httpx.get(f"{server.ogc}/collections/{name}")
+        assert one.status_code == 200 and one.json()["id"] == name and one.headers["etag"]
+        assert (
+            httpx.get(
+                f"{server.ogc}/collections/{name}", headers={"If-None-Match": one.headers["etag"]}
+            ).status_code
+            == 304
+        )
+    # /conf/core/fc-md-items: an unknown collection is 404.
+    assert httpx.get(server.ogc + "/collections/nowhere").status_code == 404
+
+
+def test_items_limit_links_and_numbers(server):
+    # /conf/core/fc-op, /conf/core/fc-response, /conf/geojson/content
+    r = httpx.get(server.ogc + "/collections/countries/items", params={"limit": 7})
+    assert r.status_code == 200 and r.headers["content-type"] == "application/geo+json"
+    doc = r.json()
+    assert doc["type"] == "FeatureCollection" and len(doc["features"]) == 7
+    # /conf/core/fc-numberReturned, /conf/core/fc-numberMatched
+    assert doc["numberReturned"] == 7 and doc["numberMatched"] == 177
+    rels = {lk["rel"] for lk in doc["links"]}
+    assert {"self", "next", "collection"} <= rels and "prev" not in rels
+    # /conf/core/fc-limit-response-1: a limit above the maximum is taken as the maximum, not refused.
+    big = httpx.get(server.ogc + "/collections/countries/items", params={"limit": 10**6})
+    assert big.status_code == 200 and big.json()["numberReturned"] == 177
+    # /conf/crs/fc-md-crs-list … /conf/crs/ogc-crs-header: Content-Crs names the CRS of the answer.
+    assert r.headers["content-crs"] == f"<{CRS84}>"
+    # /conf/core/query-param-unknown and /conf/core/query-param-invalid: 400, with the parameter named.
+    for params in (
+        {"colour": "red"},
+        {"limit": "ten"},
+        {"limit": 0},
+        {"bbox": "1,2,3"},
+        {"crs": "EPSG:27700"},
+        {"bbox": "10,50,5,52"},
+        {"bbox-crs": "urn:nowhere"},
+    ):
+        bad = httpx.get(server.ogc + "/collections/countries/items", params=params)
+        assert bad.status_code == 400, (params, bad.text)
+        assert bad.json()["errors"][0]["parameter"] in params, bad.json()
+    # datetime applies to no stored layer: accepted, and every feature matches.
+    assert (
+        httpx.get(
+            server.ogc + "/collections/countries/items", params={"datetime": "2020-01-01T00:00:00Z"}
+        ).json()["numberReturned"]
+        == 10
+    )
+
+
+def test_next_and_prev_walk_the_layer_exactly_once(server):
+    stored = _stored(server.base, "countries")
+    pages, url = [], server.ogc + "/collections/countries/items?limit=40"
+    while url:
+        doc = httpx.get(url).json()
+        pages.append(doc)
+        nxt = [lk["href"] for lk in doc["links"] if lk["rel"] == "next"]
+        url = nxt[0] if nxt else None
+    ids = [f["id"] for p in pages for f in p["features"]]
+    assert ids == list(range(177)) and len(pages) == 5
+    assert [f["properties"] for p in pages for f in p["features"]] == [f["properties"] for f in stored]
+    # prev from each page gives the page before it, exactly.
+    for before, page in itertools.pairwise(pages):
+        (prev,) = [lk["href"] for lk in page["links"] if lk["rel"] == "prev"]
+        back = httpx.get(prev).json()
+        assert [f["id"] for f in back["features"]] == [f["id"] for f in before["features"]]
+    # With a bbox, pages hold only what meets it, and numberMatched is left out (it is not cheap).
+    europe = httpx.get(
+        server.ogc + "/collections/countries/items", params={"bbox": "5,45,15,55", "limit": 100}
+    ).json()
+    names = {f["properties"]["name"] for f in europe["features"]}
+    assert {"Germany", "Austria", "Switzerland", "Czechia"} <= names and "Brazil" not in names
+    assert "numberMatched" not in europe
+
+
+def test_crs_and_bbox_crs(server):
+    url = server.ogc + "/collections/buildings/items"
+    plain = httpx.get(url, params={"limit": 5}).json()["features"]
+    # /conf/crs/crs-parameter: EPSG:4326 in its own axis order, lat before lon.
+    r = httpx.get(url, params={"limit": 5, "crs": EPSG_4326})
+    assert r.headers["content-crs"] == f"<{EPSG_4326}>"
+    for a, b in zip(plain, r.json()["features"], strict=True):
+        xy = np.asarray(a["geometry"]["coordinates"][0])
+        assert np.array_equal(xy[:, ::-1], np.asarray(b["geometry"]["coordinates"][0]))
+    # EPSG:3857 as pyproj gives it.
+    m = httpx.get(url, params={"limit": 5, "crs": EPSG_3857}).json()["features"]
+    to = Transformer.from_crs("OGC:CRS84", "EPSG:3857", always_xy=True)
+    for a, b in zip(plain, m, strict=True):
+        xy = np.asarray(a["geometry"]["coordinates"][0])
+        x, y = to.transform(xy[:, 0], xy[:, 1])
+        assert np.allclose(np.column_stack([x, y]), b["geometry"]["coordinates"][0], rtol=0, atol=1e-6)
+    # /conf/crs/bbox-crs-parameter: one box, in three CRSs, selects the same features.
+    lon0, lat0, lon1, lat1 = 14.395, 50.100, 14.405, 50.106
+    x0, y0 = to.transform(lon0, lat0)
+    x1, y1 = to.transform(lon1, lat1)
+    got = []
+    for bbox, crs in (
+        (f"{lon0},{lat0},{lon1},{lat1}", CRS84),
+        (f"{lat0},{lon0},{lat1},{lon1}", EPSG_4326),
+        (f"{x0},{y0},{x1},{y1}", EPSG_3857),
+    ):
+        doc = httpx.get(url, params={"bbox": bbox, "bbox-crs": crs, "limit": 1000}).json()
+        got.append([f["id"] for f in doc["features"]])
+    assert got[0] and got[0] == got[1] == got[2]
+
+
+def test_one_item(server):
+    url = server.ogc + "/collections/countries/items"
+    first = httpx.get(url, params={"limit": 3}).json()["features"][2]
+    # /conf/core/f-op, /conf/core/f-success: the same feature, with its links.
+    r = httpx.get(f"{url}/2")
+    assert r.status_code == 200 and r.headers["content-type"] == "application/geo+json"
+    doc = r.json()
+    assert (
+        doc["id"] == 2 and doc["properties"] == first["properties"] and doc["geometry"] == first["geometry"]
+    )
+    assert {lk["rel"] for lk in doc["links"]} == {"self", "collection"}
+    for missing in ("177", "-1", "abc", "99999999999999999999"):
+        assert httpx.get(f"{url}/{missing}").status_code == 404, missing
+
+
+# -- real clients --
+
+
+def test_gdal_oapif_reads_exactly_the_stored_features(server):
+    # GDAL's OAPIF driver, in the pyogrio wheel, as QGIS reads the service.
+    names = {n for n, _ in pyogrio.list_layers(f"OAPIF:{server.ogc}")}
+    assert {"countries", "buildings"} <= names
+    stored = _stored(server.base, "buildings")
+    # A small page size, so the driver follows next links through the whole layer.
+    _, fids, wkb, fields = pyogrio.raw.read(
+        f"OAPIF:{server.ogc}", layer="buildings", PAGE_SIZE=25, return_fids=True
+    )
+    assert len(wkb) == len(stored) == 144
+    # The features' ids are GDAL's FIDs, and their properties its fields.
+    assert list(fids) == list(range(144)) and list(fields[0]) == [f["properties"]["n"] for f in stored]
+    got = shapely.from_wkb(wkb)
+    want = [shapely.geometry.shape(f["geometry"]) for f in stored]
+    assert all(shapely.equals_exact(a, b, 0) for a, b in zip(got, want, strict=True))
+    # With a bbox, GDAL gives the stored features whose shapes meet it.
+    box = (14.395, 50.100, 14.405, 50.106)
+    _, _, wkb, _ = pyogrio.raw.read(f"OAPIF:{server.ogc}", layer="buildings", bbox=box, PAGE_SIZE=10)
+    inside = [w for w in want if w.intersects(shapely.box(*box))]
+    assert 0 < len(wkb) == len(inside)
+    assert sorted(shapely.from_wkb(wkb), key=lambda g: g.wkb) == sorted(inside, key=lambda g: g.wkb)
+
+
+def test_owslib_features_client(server):
+    from owslib.ogcapi.features import Features
+
+    api = Features(server.ogc)
+    assert "http://www.opengis.net/spec/ogcapi-features-1/1.0/conf/core" in api.conformance()["conformsTo"]
+    assert {c["id"] for c in api.collections()["collections"]} >= {"countries", "buildings"}
+    assert api.collection("countries")["itemType"] == "feature"
+    items = api.collection_items("countries", limit=5, bbox=[5, 45, 15, 55])
+    assert items["numberReturned"] == len(items["features"]) == 5
+    one = api.collection_item("countries", "4")
+    assert one["id"] == 4 and one["type"] == "Feature"
+    assert math.isclose(
+        shapely.geometry.shape(one["geometry"]).area,
+        shapely.geometry.shape(_stored(server.base, "countries")[4]["geometry"]).area,
+    )
+
+
+def test_next_links_keep_the_query_and_the_version(server):
+    doc = httpx.get(
+        server.ogc + "/collections/countries/items",
+        params={"limit": 10, "crs": EPSG_4326, "bbox": "-20,-40,60,40"},
+    ).json()
+    (nxt,) = [lk["href"] for lk in doc["links"] if lk["rel"] == "next"]
+    q = parse_qs(urlsplit(nxt).query)
+    assert q["crs"] == [EPSG_4326] and q["bbox"] == ["-20,-40,60,40"] and q["limit"] == ["10"]
+    assert q["version"] == [httpx.get(server.base + "/v1/layers/countries").json()["version"]]
