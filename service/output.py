@@ -14,6 +14,7 @@ from shapely import Polygon
 
 import ston_core
 
+from . import drawing
 from .parse import HullRequest, PathRequest
 from .plane import Plane
 from .problems import Problem
@@ -45,28 +46,30 @@ def back(
     return out
 
 
-def line_geometry(w: Working, xy: NDArray[np.float64]) -> dict[str, Any]:
-    """A LineString, or a MultiLineString cut at the antimeridian (RFC 7946 3.1.9)."""
+def line_geometry(w: Working, xy: NDArray[np.float64]) -> tuple[dict[str, Any], NDArray[np.intp]]:
+    """A LineString, or a MultiLineString cut at the antimeridian (RFC 7946 3.1.9) where the
+    geodesic between two positions crosses it; and where each of ``xy``'s positions stands in
+    the geometry's positions, counted through its parts in order."""
+    at = np.arange(len(xy))
     if not w.geographic:
-        return {"type": "LineString", "coordinates": xy.tolist()}
+        return {"type": "LineString", "coordinates": xy.tolist()}, at
     jumps = np.nonzero(np.abs(np.diff(xy[:, 0])) > 180)[0]
     if len(jumps) == 0:
-        return {"type": "LineString", "coordinates": xy.tolist()}
+        return {"type": "LineString", "coordinates": xy.tolist()}, at
     parts, cur = [], [xy[0].tolist()]
     cuts = set(jumps.tolist())
     for i in range(len(xy) - 1):
         p, q = xy[i], xy[i + 1]
         if i in cuts:
             side = 180.0 if p[0] > 0 else -180.0
-            q_un = q[0] + (360.0 if side > 0 else -360.0)
-            t = (side - p[0]) / (q_un - p[0])
-            lat = float(p[1] + t * (q[1] - p[1]))
+            lat = drawing.antimeridian_lat(p, q)
             cur.append([side, lat])
             parts.append(cur)
             cur = [[-side, lat]]
         cur.append(q.tolist())
     parts.append(cur)
-    return {"type": "MultiLineString", "coordinates": parts}
+    # Each cut adds two positions, the part's end and the next part's start.
+    return {"type": "MultiLineString", "coordinates": parts}, at + 2 * np.searchsorted(jumps, at, side="left")
 
 
 def _ccw_rings(geom: Any) -> list[list[list[float]]]:
@@ -160,12 +163,30 @@ def path_feature(req: PathRequest, pl: Plane, solved: SolvedPath, settings: Sett
         diagnostics["snapshots"] = [
             {"sweep": s, "coordinates": back(w, p, pl.route, req.route.arr).tolist()} for s, p in snaps
         ]
+    xy = back(w, res.path, pl.route, req.route.arr)
+    bends = np.arange(len(xy))
+    if req.opts.draw == "geodesic" and len(xy) > 1:
+        dense, bends, left = drawing.along_geodesics(w, w.request_lonlat(xy), req.opts.draw_tolerance_m)
+        if left:
+            warnings.append(
+                f"the drawing stopped at {len(dense)} positions: straight lines between some of them stray up "
+                f"to {left:.3g} m from the geodesic, more than draw_tolerance_m; the bends are exact"
+            )
+        if len(dense) > len(xy):
+            added = np.ones(len(dense), dtype=bool)
+            added[bends] = False
+            out = np.empty_like(dense)
+            out[bends] = xy  # the bends as they are answered, bit for bit
+            out[added] = w.request_from_lonlat(dense[added])
+            xy = out
+    geometry, at = line_geometry(w, xy)
     return {
         "type": "Feature",
-        "geometry": line_geometry(w, back(w, res.path, pl.route, req.route.arr)),
+        "geometry": geometry,
         "properties": {
             "length_m": res.length,
             "input_length_m": w.ground_length(pl.route),
+            "bends": at[bends].tolist(),
             "diagnostics": diagnostics,
         },
     }

@@ -1,4 +1,4 @@
-"""The solver endpoints' work, stage by stage: parse, project, solve, serialise.
+"""The solver endpoints' work, stage by stage: parse, project, solve, draw, serialise.
 
 Each function takes a parsed JSON body and the :class:`Call` it runs with,
 and gives the GeoJSON Feature that answers it, or raises a
@@ -55,7 +55,9 @@ def _path(
     call.clock.lap("project")
     solved = solve.path(req, pl, call.settings, solver(req.opts), call.progress, call.stop)
     call.clock.lap("solve")
-    return output.path_feature(req, pl, solved, call.settings)
+    feature = output.path_feature(req, pl, solved, call.settings)
+    call.clock.lap("draw")
+    return feature
 
 
 def tighten(doc: Any, call: Call) -> dict[str, Any]:

@@ -73,6 +73,14 @@ class Working:
         x, y = self.to_lonlat.transform(xy[:, 0], xy[:, 1], direction="INVERSE" if inverse else "FORWARD")
         return np.column_stack([x, y])
 
+    def request_lonlat(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Request coordinates to WGS 84 lon/lat."""
+        return self._ll(xy)
+
+    def request_from_lonlat(self, ll: NDArray[np.float64]) -> NDArray[np.float64]:
+        """WGS 84 lon/lat to request coordinates."""
+        return self._ll(ll, inverse=True)
+
     def forward(self, xy: NDArray[np.float64], ll: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """Request coordinates to the working plane (``ll``: their lon/lat, when known already)."""
         if self.plane is None:

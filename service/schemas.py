@@ -10,6 +10,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+DRAW_TOLERANCE_M = 0.5  # under a pixel of a web map at street zoom (0.6 m at zoom 18 on the equator)
+
 
 class _Options(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -40,6 +42,20 @@ class TightenOptions(_Options):
         deprecated=True,
         description="ignored, and to be removed: lines and polygons are solved exactly on their vertices, "
         "with no samples between them; a request that sends it gets a warning saying so",
+    )
+
+    draw: Literal["geodesic", "bends"] = Field(
+        "geodesic",
+        description="geodesic: points are added along each geodesic of the answer, so that the straight line "
+        "between consecutive positions (in lon/lat and in Web Mercator for a lon/lat request, else in the "
+        "request's CRS) stays within draw_tolerance_m of it; bends: the bends only, for clients that draw "
+        "geodesics themselves.  properties.bends gives the bends' indices in either case",
+    )
+    draw_tolerance_m: float = Field(
+        DRAW_TOLERANCE_M,
+        ge=0.01,
+        le=100_000,
+        description="how far on the ground a straight line between drawn positions may stray from the geodesic",
     )
 
 
@@ -160,7 +176,8 @@ class _Diagnostics(BaseModel):
     )
     elapsed_ms: dict[str, float] = Field(
         description="read (the body, a solve slot and the hand-over to a worker thread), parse, project, "
-        "solve, serialise and total"
+        "solve, draw (the answer as GeoJSON, with its points along the geodesics; tighten and smooth), "
+        "serialise and total"
     )
     crs: str
     working_crs: str = Field(description="the metric plane the request was solved in")

@@ -36,7 +36,7 @@ def test_request_id_is_echoed_and_logged_with_stage_timings(client, access_log):
     assert line["request_id"] == "route-42.a:b" and line["status"] == 200 and line["path"] == "/v1/tighten"
     diag = r.json()["properties"]["diagnostics"]
     assert line["sweeps"] == diag["sweeps"] >= 1
-    assert set(line["stages_ms"]) == {"read", "parse", "project", "solve", "serialise", "total"}
+    assert set(line["stages_ms"]) == {"read", "parse", "project", "solve", "draw", "serialise", "total"}
     assert line["stages_ms"] == diag["elapsed_ms"]
     assert line["duration_ms"] >= line["stages_ms"]["solve"]
     # The same stages as a Server-Timing header for browser dev tools.
@@ -64,5 +64,5 @@ def test_serialise_time_is_spliced_into_the_single_encoding(client):
     body = client.post("/v1/tighten", json=EXAMPLE_TIGHTEN).json()
     ms = body["properties"]["diagnostics"]["elapsed_ms"]
     assert ms["serialise"] >= 0 and ms["serialise"] != -1.0
-    parts = ms["read"] + ms["parse"] + ms["project"] + ms["solve"] + ms["serialise"]
+    parts = ms["read"] + ms["parse"] + ms["project"] + ms["solve"] + ms["draw"] + ms["serialise"]
     assert ms["total"] == pytest.approx(parts, abs=2e-3)
