@@ -118,7 +118,8 @@ def measure(
     label: str, tree: Path | None, env: dict[str, str], paths: dict[str, str], seconds: float, repeats: int
 ) -> list[dict[str, Any]]:
     """Every client count ``repeats`` times, in interleaved rounds so that a noisy stretch of the
-    machine's time falls on all of them alike; each cell is the run of median goodput."""
+    machine's time falls on all of them alike; each cell is its best run (noise only ever slows a
+    run down), with every run's goodput beside it."""
     rows = []
     for workers in (1, 2):
         srv = _serve(workers, tree, env)
@@ -130,8 +131,7 @@ def measure(
                     for c in CLIENTS:
                         runs[c].append(wrk(srv.base + "/v1/tighten", path, c, seconds))
                 for c in CLIENTS:
-                    got = sorted(runs[c], key=lambda r: r["answers_per_s"])
-                    r = got[len(got) // 2]
+                    r = max(runs[c], key=lambda r: r["answers_per_s"])
                     all_runs = [round(x["answers_per_s"], 1) for x in runs[c]]
                     rows.append(
                         {
