@@ -7,6 +7,7 @@ with no token configured they answer 403 and say how to enable them.
 from __future__ import annotations
 
 import hmac
+import re
 import threading
 from typing import Any
 
@@ -30,6 +31,7 @@ from ._docs import problem, ref, request_body
 router = APIRouter(prefix="/layers", tags=["layers"])
 
 MAX_FEATURES_LIMIT = 10_000
+_VERSION = re.compile(r"[0-9a-f]{16}")
 
 
 def _layers(request: Request) -> Layers:
@@ -250,9 +252,18 @@ async def layer_features(
 
 
 def _pinned(layers: Layers, meta: LayerMeta, version: str) -> LayerMeta:
-    """The metadata of an earlier version that a next link pages through, while the store keeps it."""
+    """The metadata of an earlier version that a next link pages through, while the store keeps it.
+
+    A version is the 16 hex digits of a hash; anything else names none (and never reaches a file
+    name or a table name)."""
     if version == meta.version:
         return meta
+    if not _VERSION.fullmatch(version):
+        raise from_service(
+            LayerChanged(
+                f"layer {meta.name!r} has no version {version[:20]!r}; start again from the first page"
+            )
+        )
     return LayerMeta(**{**meta.__dict__, "version": version})
 
 

@@ -325,7 +325,7 @@ async def items(request: Request, name: str) -> Response:
     def work() -> tuple[_pages.Page, LayerMeta]:
         meta = _meta_or_404(layers, name)
         if version is not None and version != meta.version:
-            meta = _pinned(layers, meta, version[:64])
+            meta = _pinned(layers, meta, version)
         for attempt in range(2):
             try:
                 page = _pages.read(
@@ -389,7 +389,7 @@ async def item(request: Request, name: str, feature_id: str) -> Response:
 
     def work() -> tuple[bytes | None, LayerMeta]:
         meta = _meta_or_404(layers, name)
-        if not feature_id.isdigit() or int(feature_id) >= meta.features:
+        if not (feature_id.isascii() and feature_id.isdigit()) or int(feature_id) >= meta.features:
             return None, meta
         rows = layers.store.rows_of(meta, [int(feature_id)], None)
         return (_encoder(crs)(rows)[0] if len(rows.fids) else None), meta

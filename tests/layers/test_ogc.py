@@ -305,3 +305,15 @@ def test_next_links_keep_the_query_and_the_version(server):
     q = parse_qs(urlsplit(nxt).query)
     assert q["crs"] == [EPSG_4326] and q["bbox"] == ["-20,-40,60,40"] and q["limit"] == ["10"]
     assert q["version"] == [httpx.get(server.base + "/v1/layers/countries").json()["version"]]
+
+
+def test_a_version_that_is_no_hash_names_no_file(server):
+    # A next link's version reaches the store only as the 16 hex digits of a hash.
+    for version in ("../../etc/passwd", "0123456789abcdeg", "x" * 200):
+        for url in (
+            f"{server.ogc}/collections/countries/items",
+            f"{server.base}/v1/layers/countries/features",
+        ):
+            r = httpx.get(url, params={"after": 3, "version": version})
+            assert r.status_code in (409, 422), (url, version, r.status_code)
+    assert httpx.get(f"{server.ogc}/collections/countries/items/\u0663").status_code == 404
