@@ -5,6 +5,7 @@ from __future__ import annotations
 import gc
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from importlib.metadata import version as package_version
 from typing import Any
 
 from fastapi import APIRouter, FastAPI, Request
@@ -40,7 +41,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         docs_url=None,  # served from the package's own assets: routes/docs.py
         redoc_url=None,
         title="STON route service",
-        version="1.0.0",
+        version=package_version("ston"),
         description="Route tightening, smoothing and convex hulls over GeoJSON, by the STON network.",
     )
     app.state.settings = settings

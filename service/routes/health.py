@@ -43,7 +43,8 @@ def _default(model: type[TightenOptions], name: str) -> Any:
 def info(app: FastAPI) -> dict[str, Any]:
     """What ``GET /v1`` answers: the app's own limits, the option models' defaults, and its routes."""
     s: Settings = app.state.settings
-    paths = sorted({p for r in app.routes if (p := str(getattr(r, "path", ""))).startswith("/v1/")})
+    # From the API's own description: routers included whole keep their routes to themselves.
+    paths = sorted(p for p in app.openapi()["paths"] if p.startswith("/v1/"))
     return {
         "version": "v1",
         "endpoints": [p for p in paths if "{" not in p],

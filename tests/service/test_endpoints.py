@@ -103,6 +103,13 @@ def test_v1_info_and_health(client):
     info = client.get("/v1").json()
     assert {"numpy", "scipy", "shapely", "geos", "pyproj", "proj"} <= set(info["versions"])
     assert info["limits"]["max_body_bytes"] > 0
+    assert {"/v1/tighten", "/v1/smooth", "/v1/hull", "/v1/layers", "/v1/tighten/batch"} <= set(
+        info["endpoints"]
+    )
+    # The API's version is the package's.
+    from importlib.metadata import version
+
+    assert client.get("/openapi.json").json()["info"]["version"] == version("ston")
     assert client.get("/healthz").json() == {"status": "ok"}
     assert client.get("/readyz").status_code == 200
 
