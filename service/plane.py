@@ -6,10 +6,12 @@ coordinate arrays into it, each still traceable to its place in the body.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from pyproj import CRS
 
 from . import geo
 from .projection import Working, check_finite, choose, parse_crs, to_lonlat, to_wgs84
@@ -43,6 +45,37 @@ def lonlat(crs_text: str, route: geo.Source) -> NDArray[np.float64]:
     return to_lonlat(crs, route.arr, route.pointer)
 
 
+@dataclass
+class Stacked:
+    """Source arrays stacked into one, checked, and in WGS 84 lon/lat."""
+
+    xy: NDArray[np.float64]  # the stacked rows as sent (a stored layer's in lon/lat)
+    starts: NDArray[np.intp]  # each source's first row, then the total
+    where: Callable[[int], str]  # a row's JSON pointer
+    stored: NDArray[np.bool_]  # rows that hold lon/lat already
+    ll: NDArray[np.float64]  # every row in lon/lat
+
+
+def stack(crs: CRS, srcs: list[geo.Source]) -> Stacked:
+    """The sources stacked; rows in the request's CRS range-checked (when it is lon/lat) and taken
+    to lon/lat once, rows that hold lon/lat already (a stored layer's) as they are."""
+    lens = np.fromiter((len(s.arr) for s in srcs), dtype=np.intp, count=len(srcs))
+    xy = np.vstack([s.arr for s in srcs])
+    starts = np.r_[0, np.cumsum(lens)].astype(np.intp)
+    where = geo.locator(srcs, starts)
+    stored = np.repeat(np.fromiter((s.lonlat for s in srcs), dtype=bool, count=len(srcs)), lens)
+    mine = np.nonzero(~stored)[0]
+
+    def mine_where(i: int) -> str:
+        return where(int(mine[i]))
+
+    ll = xy.copy()
+    if crs.is_geographic:
+        geo.check_lonlat(xy[mine], mine_where)
+    ll[mine] = to_lonlat(crs, xy[mine], mine_where)
+    return Stacked(xy, starts, where, stored, ll)
+
+
 def project(
     crs_text: str, srcs: list[geo.Source], centre_on_first: bool = False
 ) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
@@ -52,20 +85,8 @@ def project(
     ``centre_on_first``, else on all of them.  Each coordinate goes to lon/lat
     once; sources that hold lon/lat already (a stored layer's) go straight on."""
     crs = parse_crs(crs_text)
-    lens = [len(s.arr) for s in srcs]
-    allxy = np.vstack([s.arr for s in srcs])
-    starts = np.cumsum([0, *lens])
-    where = geo.locator(srcs, starts)
-    stored = np.repeat(np.fromiter((s.lonlat for s in srcs), dtype=bool, count=len(srcs)), lens)
-    mine = np.nonzero(~stored)[0]
-
-    def mine_where(i: int) -> str:
-        return where(int(mine[i]))
-
-    ll = allxy.copy()
-    if crs.is_geographic:
-        geo.check_lonlat(allxy[mine], mine_where)
-    ll[mine] = to_lonlat(crs, allxy[mine], mine_where)
+    st = stack(crs, srcs)
+    allxy, starts, where, stored, ll = st.xy, st.starts, st.where, st.stored, st.ll
     w = choose(crs, allxy, where, len(srcs[0].arr) if centre_on_first else 0, ll=ll)
     if w.plane is None and stored.any():
         # The request's CRS used as it is: stored lon/lat into it first.

@@ -18,7 +18,7 @@ import shapely
 from pyproj import CRS
 
 from .. import geo
-from ..projection import to_lonlat
+from ..plane import stack
 
 
 class Local:
@@ -36,20 +36,8 @@ class Local:
         if not srcs:
             self._lo = self._hi = np.zeros((0, 2))
             return
-        lens = np.fromiter((len(s.arr) for s in srcs), dtype=np.intp, count=len(srcs))
-        allxy = np.vstack([s.arr for s in srcs])
-        starts = np.cumsum(lens) - lens
-        where = geo.locator(srcs, np.r_[starts, len(allxy)])
-        stored = np.repeat(np.fromiter((s.lonlat for s in srcs), dtype=bool, count=len(srcs)), lens)
-        mine = np.nonzero(~stored)[0]
-
-        def mine_where(i: int) -> str:
-            return where(int(mine[i]))
-
-        ll = allxy.copy()
-        if crs.is_geographic:
-            geo.check_lonlat(allxy[mine], mine_where)
-        ll[mine] = to_lonlat(crs, allxy[mine], mine_where)
+        st = stack(crs, srcs)
+        starts, ll = st.starts[:-1], st.ll
         at = {id(s.arr): int(starts[i]) for i, s in enumerate(srcs)}
         spans: list[tuple[int, int]] = []  # rows of ``ll`` whose box is each part's
         for k, (_, a) in enumerate(layer.points):
