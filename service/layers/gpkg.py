@@ -280,17 +280,13 @@ class GeoPackageStore:
         *,
         props: bool = False,
         limit: int | None = None,
-        after: int | None = None,
     ) -> Rows:
-        """Features whose shapes meet the box, in row order; ``after`` skips the rows up to that one."""
+        """Features whose shapes meet the box, in row order."""
         path = self._path(meta)
         columns = ["feature_id", "properties"] if props else ["feature_id"]
-        kw: dict[str, Any] = {}
-        if after is not None:
-            kw["where"] = f"fid > {int(after) + 1}"  # GeoPackage rows count from 1
         try:
             _, fids, wkb, fields = pyogrio.raw.read(
-                path, layer=meta.name, bbox=bbox, columns=columns, return_fids=True, max_features=limit, **kw
+                path, layer=meta.name, bbox=bbox, columns=columns, return_fids=True, max_features=limit
             )
         except pyogrio.errors.DataSourceError:
             if not path.exists():

@@ -257,16 +257,12 @@ class PostGISStore:
         *,
         props: bool = False,
         limit: int | None = None,
-        after: int | None = None,
     ) -> Rows:
         with self._conn() as c:
             tbl = self._table(c, meta)
             cols = "fid, feature_id::text, ST_AsBinary(geom)" + (", properties::text" if props else "")
             where = "ST_Intersects(geom, ST_MakeEnvelope(%s, %s, %s, %s, 4326))"
             args: list[Any] = [*bbox]
-            if after is not None:
-                where += " AND fid > %s"
-                args.append(int(after))
             q = sql.SQL(
                 "SELECT "
                 + cols

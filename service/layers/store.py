@@ -73,10 +73,9 @@ class Store(Protocol):
         *,
         props: bool = False,
         limit: int | None = None,
-        after: int | None = None,
     ) -> Rows:
         """Features of ``meta``'s version whose geometry meets the lon/lat box, in row order,
-        through the spatial index; ``after`` skips rows up to and including that one."""
+        through the spatial index (what the tile cache reads; pages go through :meth:`page`)."""
 
     def state(self) -> dict[str, Any]:
         """For ``/readyz``: ``{"store": kind, "ok": bool, ...}``."""
