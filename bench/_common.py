@@ -2,15 +2,54 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results"
+ROOT = RESULTS.parents[1]
+
+
+@contextlib.contextmanager
+def worktree(rev: str | None) -> Iterator[Path | None]:
+    """A detached git worktree of ``rev`` while the block runs, removed after; None for no rev.
+    (The page's vendored assets are not in git; the API does not need them.)"""
+    if rev is None:
+        yield None
+        return
+    d = Path(tempfile.mkdtemp(prefix="ston-before-"))
+    subprocess.run(
+        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(d), rev], check=True, capture_output=True
+    )
+    try:
+        yield d
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(d)], check=False)
+
+
+def serve(env: dict[str, str], tree: Path | None = None) -> Any:
+    """``python -m service`` on loopback (the suite's own starter) of ``tree``, or of this tree."""
+    sys.path.insert(0, str(ROOT))
+    from tests.service import _server
+
+    if tree is None:
+        return _server.start(env)
+    old = os.getcwd()
+    os.chdir(tree)
+    try:
+        return _server.start({**env, "PYTHONPATH": str(tree)})
+    finally:
+        os.chdir(old)
 
 
 def wiggly_route(k: int = 200, waves: float = 40.0) -> np.ndarray:

@@ -27,8 +27,6 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -122,8 +120,7 @@ def _line(xy: np.ndarray) -> dict[str, Any]:
 
 def _server(tree: Path | None) -> Any:
     """``python -m service`` of ``tree`` (this one when None), one worker, its own data directory."""
-    sys.path.insert(0, str(ROOT))
-    from tests.service import _server as srv
+    from _common import serve
 
     env = {
         "STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-bench-fp-"),
@@ -131,15 +128,7 @@ def _server(tree: Path | None) -> Any:
         "STON_MAX_BODY_BYTES": str(200 * 2**20),
         "STON_WORKERS": "1",
     }
-    if tree is not None:
-        env["PYTHONPATH"] = str(tree)
-        old = os.getcwd()
-        os.chdir(tree)
-        try:
-            return srv.start(env)
-        finally:
-            os.chdir(old)
-    return srv.start(env)
+    return serve(env, tree)
 
 
 def serve_and_measure(
@@ -176,15 +165,6 @@ def serve_and_measure(
     finally:
         s.stop()
     return out
-
-
-def _worktree(rev: str) -> Path:
-    d = Path(tempfile.mkdtemp(prefix="ston-before-"))
-    subprocess.run(
-        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(d), rev], check=True, capture_output=True
-    )
-    # The page's vendored assets are not in git; the API does not need them.
-    return d
 
 
 # --- the reference side: this tree's core ---
@@ -285,7 +265,7 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", help="case names")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
-    from _common import table, write
+    from _common import table, worktree, write
 
     all_cases = cases()
     names = args.only or list(all_cases)
@@ -295,8 +275,7 @@ def main() -> None:
         for n in names
         if all_cases[n]["layer"]
     }
-    tree = _worktree(args.before) if args.before else None
-    try:
+    with worktree(args.before) as tree:
         runs: dict[str, list[dict[str, Any]]] = {"after": []}
         if tree is not None:
             runs["before"] = []
@@ -304,9 +283,6 @@ def main() -> None:
             if tree is not None:
                 runs["before"].append(serve_and_measure(tree, bodies, layers, args.repeat))
             runs["after"].append(serve_and_measure(None, bodies, layers, args.repeat))
-    finally:
-        if tree is not None:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False)
     rows = []
     for n in names:
         case = all_cases[n]

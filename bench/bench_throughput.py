@@ -32,9 +32,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
 
-from _common import RESULTS, table, write  # noqa: E402
-
-from tests.service import _server  # noqa: E402
+from _common import RESULTS, serve, table, worktree, write  # noqa: E402
 
 CLIENTS = (1, 2, 4, 8, 16)
 _LUA = """wrk.method = "POST"
@@ -101,19 +99,6 @@ def wrk(url: str, body_path: str, clients: int, seconds: float) -> dict[str, Any
     }
 
 
-def _serve(workers: int, tree: Path | None, env: dict[str, str]) -> Any:
-    full = {"STON_WORKERS": str(workers), **env}
-    if tree is None:
-        return _server.start(full)
-    full["PYTHONPATH"] = str(tree)
-    cwd = os.getcwd()
-    os.chdir(tree)
-    try:
-        return _server.start(full)
-    finally:
-        os.chdir(cwd)
-
-
 def measure(
     label: str, tree: Path | None, env: dict[str, str], paths: dict[str, str], seconds: float, repeats: int
 ) -> list[dict[str, Any]]:
@@ -122,7 +107,7 @@ def measure(
     run down), with every run's goodput beside it."""
     rows = []
     for workers in (1, 2):
-        srv = _serve(workers, tree, env)
+        srv = serve({"STON_WORKERS": str(workers), **env}, tree)
         try:
             for name, path in paths.items():
                 wrk(srv.base + "/v1/tighten", path, 2, 1.0)  # warm the workers
@@ -239,17 +224,9 @@ def main() -> None:
         (tmp / f"{name}.json").write_bytes(raw)
         paths[name] = str(tmp / f"{name}.json")
     rows: list[dict[str, Any]] = []
-    if args.before:
-        tree = Path(tempfile.mkdtemp(prefix="ston-before-"))
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), args.before],
-            check=True,
-            capture_output=True,
-        )
-        try:
+    with worktree(args.before) as tree:
+        if tree is not None:
             rows += measure("before", tree, {"STON_MAX_IN_FLIGHT": "64"}, paths, args.seconds, args.repeats)
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False)
     rows += measure("after", None, {}, paths, args.seconds, args.repeats)
     print(
         table(
