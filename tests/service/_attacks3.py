@@ -160,22 +160,27 @@ def concurrent_puts(base: str, pid: int, rounds: int = 12) -> Outcome:
     return _measured(f"{rounds} rounds of two PUTs at once (and DELETEs)", base, pid, run)
 
 
-def slow_stream_readers(
-    base: str, pid: int, clients: int = 3, k: int = 20_000, rate: int = 40_000, read_s: float = 4.0
-) -> Outcome:
-    """Clients reading a paper-schedule stream of a ``k``-vertex route at ``rate`` bytes a
-    second.  (Review: 3 at 40 KB/s took a worker from 159 MB to 1.09 GB.)"""
+def _wiggle(k: int, options: dict) -> bytes:
+    """A tighten body: a ``k``-vertex route wiggling through Berlin past one point obstacle."""
     x = np.linspace(13.38, 13.42, k)
-    body = json.dumps(
+    return json.dumps(
         {
             "route": {
                 "type": "LineString",
                 "coordinates": np.c_[x, 52.52 + 0.001 * np.sin(x * 9000)].tolist(),
             },
             "obstacles": {"type": "Point", "coordinates": [13.40, 52.5205]},
-            "options": {"schedule": "paper", "max_sweeps": 400, "deadline_ms": 20_000},
+            "options": options,
         }
     ).encode()
+
+
+def slow_stream_readers(
+    base: str, pid: int, clients: int = 3, k: int = 20_000, rate: int = 40_000, read_s: float = 4.0
+) -> Outcome:
+    """Clients reading a paper-schedule stream of a ``k``-vertex route at ``rate`` bytes a
+    second.  (Review: 3 at 40 KB/s took a worker from 159 MB to 1.09 GB.)"""
+    body = _wiggle(k, {"schedule": "paper", "max_sweeps": 400, "deadline_ms": 20_000})
 
     def reader(out: list[int]) -> None:
         got = 0
@@ -325,17 +330,7 @@ def store_huge(base: str, vertices: int = 300_000) -> None:
 def stream_flood(base: str, pid: int, k: int = 5_000) -> Outcome:
     """A stream of a ``k``-vertex route every sweep for 700 sweeps: frames must count against
     STON_MAX_SNAPSHOT_VERTICES.  (Review: a 666 KB request streamed 143 MB.)"""
-    x = np.linspace(13.38, 13.42, k)
-    body = json.dumps(
-        {
-            "route": {
-                "type": "LineString",
-                "coordinates": np.c_[x, 52.52 + 0.001 * np.sin(x * 9000)].tolist(),
-            },
-            "obstacles": {"type": "Point", "coordinates": [13.40, 52.5205]},
-            "options": {"schedule": "paper", "max_sweeps": 700, "epsilon": 1e-12},
-        }
-    ).encode()
+    body = _wiggle(k, {"schedule": "paper", "max_sweeps": 700, "epsilon": 1e-12})
 
     def run() -> tuple[int | str, float, str]:
         t = time.monotonic()
