@@ -4,20 +4,35 @@ Routes and results go through pyogrio, so any format GDAL writes works: GPX
 tracks and routes, GeoPackage, FlatGeobuf, GeoJSON, GeoJSONSeq, Shapefile.
 Each result keeps the route's attributes and adds ``ston_index`` (its row
 in the input), ``length_before_m``, ``length_m``, ``sweeps``,
-``stop_reason`` and ``error``; a failed route keeps its own geometry and
-goes to the error report as well.  Results are written in input order, in
-chunks where the format can append, so ``--resume`` after an interruption
-skips the routes already written.
+``stop_reason`` and ``error``; a failed route keeps its own geometry, has
+nulls where it has no answer, and goes to the error report as well.  The
+output layer has the geometry type of the routes (LineString, or
+MultiLineString when a route has several parts or crosses the
+antimeridian), so every row fits its layer.  Results are written in input
+order, in chunks where the format can append, so ``--resume`` after an
+interruption skips the routes already written.
+
+GPX tracks stay tracks.  Their points keep ``ele`` and ``time`` where the
+answer keeps the track's own vertex; a vertex the answer adds (an
+obstacle's corner) gets them interpolated at its nearest point along the
+track, never earlier than the vertex before it.  GPX gives a track no
+place for other values, so the results' fields ride on every track point
+as GDAL extensions (``<ogr:length_m>``, ...); the track's own fields other
+than its name are kept there too, as ``track_desc``, ``track_type``, ....
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
+from dataclasses import field as dc_field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +55,26 @@ _OUT_FIELDS = ["ston_index", "length_before_m", "length_m", "sweeps", "stop_reas
 
 class BatchCliError(Exception):
     pass
+
+
+@dataclass
+class Routes:
+    """A routes file as read: features in lon/lat, its CRS and fields, and GPX tracks' points."""
+
+    items: list[Item]
+    crs: CRS
+    fields: list[str]
+    geometry_type: str  # of the output layer
+    points: dict[int, Vertices] = dc_field(default_factory=dict)  # by ston_index, for GPX tracks
+
+
+@dataclass
+class Vertices:
+    """A GPX track's vertices, in order, with their elevation and time (None where absent)."""
+
+    xy: np.ndarray
+    ele: list[float | None]
+    time: list[str | None]
 
 
 def add_parser(sub: Any) -> None:
@@ -72,7 +107,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 
-def _read_routes(path: str, layer: str | None) -> tuple[list[Item], CRS, list[str], dict[str, list[Any]]]:
+def _read_routes(path: str, layer: str | None) -> Routes:
     try:
         if layer is None and path.lower().endswith(".gpx"):
             # A GPS device writes tracks; a route planner, routes.
@@ -82,7 +117,8 @@ def _read_routes(path: str, layer: str | None) -> tuple[list[Item], CRS, list[st
             }
             layer = "tracks" if counts["tracks"] > 0 else "routes"
         info = pyogrio.read_info(path, layer=layer)
-        _, _, wkb, data = pyogrio.raw.read(path, layer=layer, force_2d=True)
+        _, fids, wkb, data = pyogrio.raw.read(path, layer=layer, force_2d=True, return_fids=True)
+        tracks = _track_points(path, fids) if path.lower().endswith(".gpx") and layer == "tracks" else {}
     except READ_ERRORS as e:
         raise BatchCliError(f"cannot read routes {path!r}: {e}") from None
     crs = parse_crs(info.get("crs") or "EPSG:4326")
@@ -97,7 +133,87 @@ def _read_routes(path: str, layer: str | None) -> tuple[list[Item], CRS, list[st
         props = {f: _plain(columns[f][i]) for f in fields}
         geometry = orjson.loads(shapely.to_geojson(g)) if g is not None else None
         items.append((i, {"type": "Feature", "properties": props, "geometry": geometry}))
-    return items, crs, fields, columns
+    multi = tracks or any(_parts(g) > 1 or _near_antimeridian(g) for g in geoms if g is not None)
+    return Routes(items, crs, fields, "MultiLineString" if multi else "LineString", tracks)
+
+
+def _parts(g: Any) -> int:
+    return int(shapely.get_num_geometries(g)) if g.geom_type.startswith("Multi") else 1
+
+
+def _near_antimeridian(g: Any) -> bool:
+    """A route this close to ±180° may be answered cut in two there (RFC 7946, 3.1.9)."""
+    return bool(np.abs(shapely.get_coordinates(g)[:, 0]).max(initial=0.0) > 179.0)
+
+
+def _track_points(path: str, fids: np.ndarray) -> dict[int, Vertices]:
+    """Each track's vertices with their ``ele`` and ``time``, keyed by the track's row."""
+    _, _, wkb, data = pyogrio.raw.read(
+        path,
+        layer="track_points",
+        columns=["track_fid", "track_seg_id", "track_seg_point_id", "ele", "time"],
+        datetime_as_string=True,
+    )
+    xy = shapely.get_coordinates(shapely.from_wkb(wkb))
+    track, seg, point, ele, when = data
+    row = {int(f): k for k, f in enumerate(fids)}
+    out: dict[int, Vertices] = {}
+    order = np.lexsort((point, seg, track))
+    for fid in np.unique(track):
+        k = order[track[order] == fid]
+        out[row[int(fid)]] = Vertices(
+            xy[k], [None if v != v else float(v) for v in ele[k]], [_plain(v) for v in when[k]]
+        )
+    return out
+
+
+def _instant(text: str | None) -> float | None:
+    if text is None:
+        return None
+    t = datetime.fromisoformat(text)
+    return (t if t.tzinfo else t.replace(tzinfo=UTC)).timestamp()
+
+
+def _carried(track: Vertices, xy: np.ndarray) -> tuple[list[float | None], list[str | None]]:
+    """``ele`` and ``time`` for the answer's vertices ``xy`` (lon/lat) along ``track``.
+
+    A vertex at one of the track's own keeps its values as they were; any
+    other is placed at its nearest point along the track (by degrees, which
+    is exact enough to order and interpolate at a city's or a track's
+    scale) and gets the values interpolated there, never before the vertex
+    before it.
+    """
+    line = shapely.LineString(track.xy) if len(track.xy) > 1 else None
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(track.xy, axis=0).T))])
+    here = np.array([line.project(shapely.Point(p)) if line is not None else 0.0 for p in xy])
+    here = np.maximum.accumulate(here)
+    same = [np.flatnonzero(np.hypot(*(track.xy - p).T) < 1e-10) for p in xy]
+    times = [_instant(v) for v in track.time]
+    ele: list[float | None] = []
+    when: list[str | None] = []
+    for k, d in enumerate(here):
+        own = same[k]
+        if own.size:
+            j = int(own[np.argmin(np.abs(along[own] - d))])
+            ele.append(track.ele[j])
+            when.append(track.time[j])
+            continue
+        ele.append(_interpolate(d, along, track.ele))
+        t = _interpolate(d, along, times)
+        when.append(
+            None
+            if t is None
+            else datetime.fromtimestamp(t, UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+        )
+    return ele, when
+
+
+def _interpolate(d: float, along: np.ndarray, values: list[float | None]) -> float | None:
+    has = [(along[k], v) for k, v in enumerate(values) if v is not None]
+    if not has:
+        return None
+    at, value = zip(*has, strict=True)
+    return float(np.interp(d, at, value))
 
 
 def _plain(v: Any) -> Any:
@@ -121,17 +237,16 @@ def _done(path: Path) -> set[int]:
 class _Writer:
     """Results in input order: contiguous runs are written as they are complete."""
 
-    def __init__(
-        self, path: Path, driver: str, crs: Any, fields: list[str], append: bool, skip: set[int]
-    ) -> None:
-        self.path, self.driver, self.crs, self.fields = path, driver, crs, fields
+    def __init__(self, path: Path, driver: str, routes: Routes, append: bool, skip: set[int]) -> None:
+        self.path, self.driver, self.routes = path, driver, routes
+        self.crs, self.fields = routes.crs, routes.fields
         self.can_append = driver in _APPENDS
         self.exists = append
         self.pending: dict[int, tuple[Any, dict[str, Any]]] = {}
         self.buffer: list[tuple[Any, dict[str, Any]]] = []
         self.skip = skip
         self.next = 0
-        self.back = to_wgs84(crs)
+        self.back = to_wgs84(self.crs)
 
     def add(self, index: int, geometry: Any, row: dict[str, Any]) -> None:
         self.pending[index] = (geometry, row)
@@ -145,6 +260,9 @@ class _Writer:
     def flush(self) -> None:
         if not self.buffer:
             return
+        if self.driver == "GPX" and self.routes.points:
+            self._flush_tracks()
+            return
         geoms = [shapely.from_geojson(orjson.dumps(g)) if g else None for g, _ in self.buffer]
         geoms_arr = np.array(geoms, dtype=object)
         if self.back is not None:
@@ -152,13 +270,11 @@ class _Writer:
             geoms_arr = shapely.transform(
                 geoms_arr, lambda xy: np.column_stack(t.transform(xy[:, 0], xy[:, 1], direction="INVERSE"))
             )
+        multi = self.routes.geometry_type == "MultiLineString"
+        if not multi:  # a one-part MultiLineString fits a LineString layer as its part
+            geoms_arr = np.array([_single(g) for g in geoms_arr], dtype=object)
         names = self.fields + _OUT_FIELDS
-        data = [np.array([r.get(n) for _, r in self.buffer], dtype=object) for n in names]
-        for k, n in enumerate(names):
-            if n in ("ston_index", "sweeps"):
-                data[k] = np.array([-1 if v is None else v for v in data[k]], dtype=np.int64)
-            elif n in ("length_before_m", "length_m"):
-                data[k] = np.array([np.nan if v is None else v for v in data[k]], dtype=float)
+        data, mask = _columns([r for _, r in self.buffer], names)
         options = (
             {"dataset_options": {"GPX_USE_EXTENSIONS": "YES"}}
             if self.driver == "GPX" and not self.exists
@@ -169,15 +285,93 @@ class _Writer:
             np.array(shapely.to_wkb(geoms_arr), dtype=object),
             data,
             names,
+            field_mask=mask,
             driver=self.driver,
             crs=self.crs.to_wkt(),
-            geometry_type="LineString",
-            promote_to_multi=False,
+            geometry_type=self.routes.geometry_type,
+            promote_to_multi=multi,
             append=self.exists,
             **options,
         )
         self.exists = True
         self.buffer = []
+
+    def _flush_tracks(self) -> None:
+        """GPX tracks as their points, so each keeps its ``ele`` and ``time``."""
+        xy: list[np.ndarray] = []
+        rows: list[dict[str, Any]] = []
+        for number, (geometry, row) in enumerate(self.buffer):
+            index = row["ston_index"]
+            parts = _line_parts(geometry)
+            track = self.routes.points.get(index)
+            flat = np.concatenate(parts) if parts else np.zeros((0, 2))
+            ele, when = (
+                _carried(track, flat) if track is not None else ([None] * len(flat), [None] * len(flat))
+            )
+            k = 0
+            for seg, part in enumerate(parts):
+                for p in part:
+                    xy.append(p)
+                    rows.append(
+                        {"track_fid": number, "track_seg_id": seg}
+                        | {"ele": ele[k], "time": when[k], "track_name": row.get("name")}
+                        | {f"track_{f}": row.get(f) for f in self.fields if f != "name"}
+                        | {n: row.get(n) for n in _OUT_FIELDS}
+                    )
+                    k += 1
+        names = ["track_fid", "track_seg_id", "ele", "time", "track_name"]
+        names += [f"track_{f}" for f in self.fields if f != "name"] + _OUT_FIELDS
+        data, mask = _columns(rows, names)
+        pyogrio.raw.write(
+            self.path,
+            np.array(shapely.to_wkb(shapely.points(np.array(xy).reshape(-1, 2))), dtype=object),
+            data,
+            names,
+            field_mask=mask,
+            layer="track_points",
+            driver="GPX",
+            crs="EPSG:4326",
+            geometry_type="Point",
+            dataset_options={"GPX_USE_EXTENSIONS": "YES"},
+        )
+        self.exists = True
+        self.buffer = []
+
+
+def _single(g: Any) -> Any:
+    if g is not None and g.geom_type == "MultiLineString" and shapely.get_num_geometries(g) == 1:
+        return shapely.get_geometry(g, 0)
+    return g
+
+
+def _line_parts(geometry: dict[str, Any] | None) -> list[np.ndarray]:
+    if not geometry:
+        return []
+    c = geometry["coordinates"]
+    parts = c if geometry["type"] == "MultiLineString" else [c]
+    return [np.asarray(part, dtype=float)[:, :2] for part in parts if part]
+
+
+_INTEGER = {"ston_index", "sweeps", "track_fid", "track_seg_id"}
+_REAL = {"length_before_m", "length_m", "ele"}
+
+
+def _columns(rows: list[dict[str, Any]], names: list[str]) -> tuple[list[np.ndarray], list[Any]]:
+    """Each field's values, typed, and a mask where a value is missing: nulls, not sentinels."""
+    data: list[np.ndarray] = []
+    mask: list[Any] = []
+    for n in names:
+        values = [r.get(n) for r in rows]
+        missing = np.array([v is None for v in values], dtype=bool)
+        if n in _INTEGER:
+            data.append(np.array([0 if v is None else v for v in values], dtype=np.int64))
+        elif n in _REAL:
+            data.append(np.array([0.0 if v is None else v for v in values], dtype=float))
+        else:
+            data.append(np.array(values, dtype=object))
+            missing = np.zeros(len(values), dtype=bool)  # object columns carry None themselves
+        mask.append(missing if missing.any() else None)
+    return data, mask
 
 
 @contextmanager
@@ -212,7 +406,8 @@ def run(args: argparse.Namespace) -> None:
         raise BatchCliError("give --obstacles FILE or --layer NAME, not both and not neither")
     if args.workers is not None and args.scheduler is not None:
         raise BatchCliError("give --workers or --scheduler, not both")
-    items, crs, fields, _ = _read_routes(args.routes, args.routes_layer)
+    routes = _read_routes(args.routes, args.routes_layer)
+    items, fields = routes.items, routes.fields
     out = Path(args.output)
     try:
         driver = args.driver or pyogrio.detect_write_driver(str(out))
@@ -239,7 +434,7 @@ def run(args: argparse.Namespace) -> None:
         raise BatchCliError("--server gives a layer: name it with --layer")
     where = (args.obstacles, args.obstacles_layer, args.layer, args.data_dir, args.database_url, args.server)
     spec = Spec(args.mode, options, *where)
-    writer = _Writer(out, driver, crs, fields, bool(skip), skip)
+    writer = _Writer(out, driver, routes, bool(skip), skip)
     errors_path = Path(args.errors or f"{out}.errors.csv")
     failures: list[list[Any]] = []
     t0 = time.perf_counter()
@@ -269,8 +464,8 @@ def run(args: argparse.Namespace) -> None:
                 step()
     writer.flush()
     if failures:
-        with errors_path.open("w", newline="") as f:
-            w = csv.writer(f)
+        with errors_path.open("w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f, lineterminator=os.linesep)
             w.writerow(["ston_index", "status", "title", "detail"])
             w.writerows(sorted(failures))
     dt = time.perf_counter() - t0

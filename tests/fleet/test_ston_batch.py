@@ -79,7 +79,12 @@ def test_round_trips_through_the_formats_gis_tools_write(tmp_path, name, driver,
     _write(tmp_path / name, lines, driver, layer, multi)
     dest = tmp_path / out
     assert main(["batch", "tighten", str(tmp_path / name), str(dest), "--obstacles", OBSTACLES, "-q"]) == 0
-    got = _read(dest, "routes" if out.endswith(".gpx") else None)
+    got = _read(dest, "tracks" if out.endswith(".gpx") else None)
+    if out.endswith(".gpx"):  # tracks stay tracks; the results ride on their points
+        points = _read(dest, "track_points")
+        first = {int(t): k for k, t in reversed(list(enumerate(points["track_fid"])))}
+        for f in ("ston_index", "stop_reason", "length_m", "length_before_m", "error"):
+            got[f] = [points[f][first[t]] for t in range(len(got["name"]))]
     # In the order the file holds them (FlatGeobuf's index sorts by space), attributes kept.
     order = _read(tmp_path / name, layer)["name"]
     assert got["name"] == order and [int(v) for v in got["ston_index"]] == [0, 1, 2, 3]
@@ -87,13 +92,124 @@ def test_round_trips_through_the_formats_gis_tools_write(tmp_path, name, driver,
     for k in set(range(4)) - {bad}:
         assert got["stop_reason"][k] == "converged"
         assert float(got["length_m"][k]) < float(got["length_before_m"][k])
-        assert got["geometry"][k].geom_type == "LineString"
-    if "error" in got:  # GPX drops a column that no route fills
-        assert "has an end point inside" in got["error"][bad]
-    with open(f"{dest}.errors.csv") as f:
+        assert got["geometry"][k].geom_type == ("MultiLineString" if multi else "LineString")
+    assert "has an end point inside" in got["error"][bad]
+    with open(f"{dest}.errors.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [r["ston_index"] for r in rows] == [str(bad)]
     assert rows[0]["title"] == "Route crosses an obstacle" and "end point inside" in rows[0]["detail"]
+
+
+def _blob_type(blob: bytes) -> int:
+    """The WKB geometry type inside a GeoPackage geometry blob, read by hand (GPKG 1.3, 2.1.3)."""
+    assert blob[:2] == b"GP"
+    envelope = (0, 32, 48, 48, 64)[(blob[3] >> 1) & 7]
+    wkb = blob[8 + envelope :]
+    return int.from_bytes(wkb[1:5], "little" if wkb[0] == 1 else "big")
+
+
+@pytest.mark.parametrize("multi", [False, True])
+def test_a_failed_route_fits_its_layer_and_has_nulls_not_sentinels(tmp_path, multi):
+    lines = [*_routes(2), THROUGH]
+    src = tmp_path / "routes.gpkg"
+    if multi:  # the failed route in two parts: the layer is declared to hold it
+        far = shapely.LineString([[13.4, 52.52], [13.401, 52.521]])
+        lines[2] = shapely.MultiLineString([THROUGH, far])
+    geoms = np.array(shapely.to_wkb(lines), dtype=object)
+    names = np.array(["a", "b", "c"], dtype=object)
+    pyogrio.raw.write(src, geoms, [names], ["name"], driver="GPKG", crs="EPSG:4326", geometry_type="Unknown")
+    dest = tmp_path / "out.gpkg"
+    assert main(["batch", "tighten", str(src), str(dest), "--obstacles", OBSTACLES, "-q"]) == 0
+    # The second reader is sqlite itself, with the GeoPackage tables read as the standard lays them out.
+    import sqlite3
+
+    with sqlite3.connect(dest) as db:
+        assert db.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+        table, declared = db.execute(
+            "SELECT table_name, geometry_type_name FROM gpkg_geometry_columns"
+        ).fetchone()
+        rows = db.execute(
+            f'SELECT ston_index, sweeps, length_m, length_before_m, stop_reason, error, geom FROM "{table}" ORDER BY ston_index'
+        ).fetchall()
+    assert declared == ("MULTILINESTRING" if multi else "LINESTRING")
+    assert {_blob_type(r[6]) for r in rows} == {5 if multi else 2}
+    failed = rows[2]
+    assert failed[:2] == (2, None) and failed[2:5] == (None, None, None) and "inside" in failed[5]
+    assert all(r[1] >= 1 and r[2] > 0 and r[5] is None for r in rows[:2])
+    # GDAL reads the same nulls, with no warning about the geometry type.
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = _read(dest)
+    assert np.isnan(np.asarray(got["sweeps"], dtype=float)).tolist() == [False, False, True]
+    assert np.isnan(np.asarray(got["length_m"], dtype=float)).tolist() == [False, False, True]
+    text = (tmp_path / "out.gpkg.errors.csv").read_bytes()
+    assert b"\r" not in text and text.count(os.linesep.encode()) == 2
+
+
+def _gpx_track(path: Path, lines, start: str = "2024-05-01T10:00:00+00:00") -> list[list[tuple]]:
+    """Tracks as a GPS writes them: each vertex with an elevation and a time, through GDAL."""
+    from datetime import datetime, timedelta
+
+    t0 = datetime.fromisoformat(start)
+    pts, data, truth = [], [[], [], [], [], []], []
+    for fid, line in enumerate(lines):
+        kept = []
+        for k, (x, y) in enumerate(shapely.get_coordinates(line)):
+            when = (t0 + timedelta(seconds=10 * k + 1000 * fid)).isoformat().replace("+00:00", "Z")
+            ele = 30.0 + k
+            pts.append(shapely.Point(x, y))
+            for col, v in zip(data, (fid, 0, ele, when, f"r{fid}"), strict=True):
+                col.append(v)
+            kept.append((x, y, ele, when))
+        truth.append(kept)
+    pyogrio.raw.write(
+        path,
+        np.array(shapely.to_wkb(pts), dtype=object),
+        [np.array(c, dtype=object if k >= 3 else None) for k, c in enumerate(data)],
+        ["track_fid", "track_seg_id", "ele", "time", "track_name"],
+        driver="GPX",
+        layer="track_points",
+        geometry_type="Point",
+        crs="EPSG:4326",
+    )
+    return truth
+
+
+def test_gpx_tracks_stay_tracks_with_their_elevations_and_times(tmp_path):
+    import gpxpy
+
+    src, dest = tmp_path / "walk.gpx", tmp_path / "out.gpx"
+    truth = _gpx_track(src, [*_routes(2), THROUGH])
+    assert main(["batch", "tighten", str(src), str(dest), "--obstacles", OBSTACLES, "-q"]) == 0
+    with dest.open() as f:
+        gpx = gpxpy.parse(f)
+    assert not gpx.routes and [t.name for t in gpx.tracks] == ["r0", "r1", "r2"]
+    for track, given in zip(gpx.tracks, truth, strict=True):
+        (segment,) = track.segments
+        pts = segment.points
+        assert all(p.elevation is not None and p.time is not None for p in pts)
+        own = {(round(x, 12), round(y, 12)): (e, w) for x, y, e, w in given}
+        kept = [p for p in pts if (round(p.longitude, 12), round(p.latitude, 12)) in own]
+        # The ends are the track's own vertices: their values are exactly as sent.
+        assert pts[0] in kept and pts[-1] in kept
+        for p in kept:
+            e, w = own[(round(p.longitude, 12), round(p.latitude, 12))]
+            assert p.elevation == e and p.time.isoformat().replace("+00:00", "Z") == w
+        # The added corners are interpolated between the track's first and last, in order.
+        times = [p.time for p in pts]
+        assert times == sorted(times)
+        assert len(pts) > len(kept) if track.name != "r2" else len(pts) == len(kept) == len(given)
+        assert all(given[0][2] <= p.elevation <= given[-1][2] for p in pts)
+    # GDAL reads the same tracks, and the results on their points.
+    points = _read(dest, "track_points")
+    assert set(points["stop_reason"][: len(gpx.tracks[0].segments[0].points)]) == {"converged"}
+    assert pyogrio.read_info(dest, layer="routes", force_feature_count=True)["features"] == 0
+    failed = [k for k, t in enumerate(points["track_fid"]) if int(t) == 2]
+    assert all(
+        "inside" in points["error"][k] and points["length_m"][k] != points["length_m"][k] for k in failed
+    )
 
 
 def test_resume_skips_what_is_written(tmp_path, capsys):
