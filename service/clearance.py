@@ -21,7 +21,7 @@ from shapely.strtree import STRtree
 
 from . import geo
 from .obstacles import CHORD, QUAD_SEGS, Work
-from .problems import Problem
+from .problems import Place, Problem
 
 _ROUNDS = 12  # push rounds; a point still inside after them sits in a gap
 _MARGIN = 0.02  # pushed points land this fraction of the clearance outside
@@ -189,7 +189,7 @@ def _crossing(
 
 
 def gap_problem(
-    fid_a: int, fid_b: int, width_m: float, clearance_m: float, describe: Callable[[int], str], where: str
+    fid_a: int, fid_b: int, width_m: float, clearance_m: float, describe: Callable[[int], str], where: Place
 ) -> Problem:
     """422 for a route that threads a gap too narrow for the clearance."""
     if fid_a == fid_b:
@@ -200,5 +200,5 @@ def gap_problem(
             f"narrower than twice clearance_m ({2 * clearance_m:.3g} m)"
         )
     message = f"near {where} the route {what}; no path homotopic to it keeps the clearance"
-    errors = [{"pointer": "/options/clearance_m", "message": message}]
+    errors = [{"pointer": "/options/clearance_m", "message": message} | where.entry()]
     return Problem(422, "Clearance cannot be kept", f"/options/clearance_m: {message}", errors=errors)

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from pyproj import CRS
 
 from . import geo
+from .problems import Place
 from .projection import Working, check_finite, choose, parse_crs, to_lonlat, to_wgs84
 
 
@@ -30,11 +31,10 @@ class Plane:
     arrays: dict[int, NDArray[np.float64]]
 
 
-def quote(w: Working, pw: NDArray[np.float64]) -> str:
-    """A working-plane point as a message quotes it: in the request's CRS."""
+def quote(w: Working, pw: NDArray[np.float64]) -> Place:
+    """A working-plane point as a message names it: in the request's CRS."""
     x, y = w.inverse(pw.reshape(1, 2))[0]
-    digits = f"[{x:.7g}, {y:.7g}]" if w.geographic else f"[{x:.3f}, {y:.3f}]"
-    return f"{digits} ({w.crs.to_string()})"
+    return Place((float(x), float(y)), w.crs.to_string(), w.geographic)
 
 
 def lonlat(crs_text: str, route: geo.Source) -> NDArray[np.float64]:

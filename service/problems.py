@@ -85,12 +85,33 @@ def invalid(pointer: str, message: str, title: str = "Invalid request") -> Probl
 
 
 @dataclass(frozen=True)
+class Place:
+    """A point a message names, in the request's CRS: quoted in the text, and given as GeoJSON."""
+
+    xy: tuple[float, float]
+    crs: str  # e.g. ``EPSG:4326``
+    geographic: bool
+
+    def __str__(self) -> str:
+        x, y = self.xy
+        digits = f"[{x:.7g}, {y:.7g}]" if self.geographic else f"[{x:.3f}, {y:.3f}]"
+        return f"{digits} ({self.crs})"
+
+    def entry(self) -> dict[str, Any]:
+        """What a problem's ``errors`` entry adds: ``at`` (a GeoJSON Point) and its ``crs``."""
+        return {"at": {"type": "Point", "coordinates": list(self.xy)}, "crs": self.crs}
+
+
+@dataclass(frozen=True)
 class Obstacle:
     """An obstacle as a message names it, in the request's own terms."""
 
     pointer: str  # JSON pointer to its feature, e.g. ``/obstacles/features/3``
     name: str  # e.g. ``feature 3 (id 'h3') of layer 'city'``
-    at: str = ""  # the point concerned, in the request's CRS
+    at: Place | None = None  # the point concerned
+
+    def entry(self, message: str) -> dict[str, Any]:
+        return {"pointer": self.pointer, "message": message} | (self.at.entry() if self.at else {})
 
 
 class Row(NamedTuple):
@@ -171,7 +192,10 @@ def touches(
         422,
         title,
         f"/route: {message}",
-        errors=[{"pointer": "/route", "message": message}, {"pointer": ob.pointer, "message": "touched"}],
+        errors=[
+            {"pointer": "/route", "message": message} | (ob.at.entry() if ob.at else {}),
+            ob.entry("touched"),
+        ],
     )
 
 
@@ -182,7 +206,7 @@ def crosses(ob: Obstacle, how: str) -> Problem:
         422,
         "Route crosses an obstacle",
         f"{ob.pointer}: {message}",
-        errors=[{"pointer": ob.pointer, "message": message}],
+        errors=[ob.entry(message)],
     )
 
 
@@ -197,5 +221,5 @@ def uncertified(ob: Obstacle, how: str) -> Problem:
         500,
         "Path failed its check",
         f"{ob.pointer}: {message}",
-        errors=[{"pointer": ob.pointer, "message": message}],
+        errors=[ob.entry(message)],
     )

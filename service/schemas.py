@@ -113,6 +113,12 @@ class ProblemError(BaseModel):
     pointer: str | None = Field(None, description="JSON pointer (RFC 6901) into the request body")
     parameter: str | None = Field(None, description="the path or query parameter at fault")
     message: str
+    at: dict[str, Any] | None = Field(
+        None,
+        description="where it happens, as a GeoJSON Point in `crs`: the crossing, the end inside a "
+        "polygon, the touching point or the narrow gap",
+    )
+    crs: str | None = Field(None, description="the CRS of `at`: the request's own")
 
 
 class Problem(BaseModel):

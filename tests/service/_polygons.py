@@ -148,7 +148,14 @@ def route(rng: np.random.Generator, c: City, steps: int = 8, notch: bool = True)
 
 def deepest(polys: list[shapely.Polygon], line: np.ndarray, step: float = 0.01) -> float:
     """How deep (m) the polyline runs inside any polygon's interior, checked every ``step`` m."""
-    pts = shapely.points(shapely.get_coordinates(shapely.segmentize(shapely.LineString(line), step)))
+    line = np.asarray(line, dtype=float)
+    # A closed route around nothing is answered as a path of length zero: its point is what to check.
+    dense = (
+        shapely.segmentize(shapely.LineString(line), step)
+        if np.ptp(line, axis=0).any()
+        else shapely.MultiPoint(line)
+    )
+    pts = shapely.points(shapely.get_coordinates(dense))
     worst = 0.0
     for p in polys:
         inside = pts[shapely.contains(p, pts)]

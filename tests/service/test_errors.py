@@ -103,16 +103,34 @@ def test_route_crossing_a_polygon_names_the_feature(client):
     }
     doc = _problem(_post(client, body), 422)
     assert "1" in doc["detail"] and "interior" in doc["detail"]
+    # Where it enters, in the request's CRS, for a client to put on its map.
+    (entry,) = doc["errors"]
+    assert entry["pointer"] == "/obstacles/features/1" and entry["crs"] == "EPSG:32633"
+    assert entry["at"]["type"] == "Point" and entry["at"]["coordinates"] == pytest.approx([1, 0], abs=1e-6)
+    assert "[1.000, 0.000] (EPSG:32633)" in entry["message"]
 
 
 def test_end_point_inside_a_polygon_is_422(client):
     square = {"type": "Polygon", "coordinates": [[[1, -1], [2, -1], [2, 1], [1, 1], [1, -1]]]}
     body = {
-        "route": {"type": "LineString", "coordinates": [[0, 3], [1.5, 0]]},
+        "route": {"type": "LineString", "coordinates": [[1.5, 0], [0, 3]]},
         "obstacles": square,
         "crs": "EPSG:32633",
     }
-    _problem(_post(client, body), 422)
+    (entry,) = _problem(_post(client, body), 422)["errors"]
+    assert "end point inside" in entry["message"] and entry["crs"] == "EPSG:32633"
+    assert entry["at"]["coordinates"] == pytest.approx([1.5, 0], abs=1e-6)
+
+
+def test_a_route_touching_a_point_says_where_in_lon_lat(client):
+    body = {
+        # A meridian is a geodesic: the point is on the route.
+        "route": {"type": "LineString", "coordinates": [[13.4, 52.5], [13.4, 52.502]]},
+        "obstacles": {"type": "Point", "coordinates": [13.4, 52.501]},
+    }
+    doc = _problem(_post(client, body), 422)
+    assert [e["crs"] for e in doc["errors"]] == ["EPSG:4326", "EPSG:4326"]
+    assert doc["errors"][1]["at"]["coordinates"] == pytest.approx([13.4, 52.501], abs=1e-9)
 
 
 def test_route_through_a_point_obstacle_is_422(client):
@@ -277,7 +295,7 @@ def test_a_solver_failure_is_a_500_problem_not_a_422(monkeypatch):
 
 
 def test_every_row_of_the_error_table():
-    from service.problems import ERRORS, Obstacle, from_core
+    from service.problems import ERRORS, Obstacle, Place, from_core
     from ston_core.errors import (
         ClearanceError,
         DegenerateInputError,
@@ -288,12 +306,13 @@ def test_every_row_of_the_error_table():
     )
 
     def locate(i):
-        return Obstacle(f"/obstacles/features/{i}", f"feature {i}", "[1, 2] (EPSG:3857)")
+        return Obstacle(f"/obstacles/features/{i}", f"feature {i}", Place((1.0, 2.0), "EPSG:3857", False))
 
     touch = from_core(RouteTouchesObstacleError("obstacle 4 lies on segment 2", 4, 2), "/obstacles", locate)
     assert (touch.status, touch.title) == (422, "Route touches an obstacle")
-    assert touch.detail == "/route: the route segment 2 touches feature 4 at [1, 2] (EPSG:3857)"
+    assert touch.detail == "/route: the route segment 2 touches feature 4 at [1.000, 2.000] (EPSG:3857)"
     assert [e["pointer"] for e in touch.errors] == ["/route", "/obstacles/features/4"]
+    assert [e["at"]["coordinates"] for e in touch.errors] == [[1.0, 2.0]] * 2
     near = from_core(ClearanceError("segment 0 passes 0.1 from obstacle 7", 7), "/obstacles", locate)
     assert (near.status, near.title) == (422, "Route inside the clearance")
     assert "comes within the clearance of feature 7" in near.detail
