@@ -31,6 +31,31 @@ class CliError(Exception):
     """A problem with the user's files or arguments: reported in one line."""
 
 
+# The service's messages name its endpoints; a CLI user is told the command that does the same.
+_CLI_WORDS = (
+    (
+        "the routes of POST /v1/tighten/batch or /v1/smooth/batch",
+        "a routes file to `ston batch tighten|smooth`",
+    ),
+    ("PUT /v1/layers/", "`ston layer import` NAME FILE: "),
+)
+
+
+def for_cli(message: str) -> str:
+    """A service message in a CLI user's terms."""
+    for api, cli in _CLI_WORDS:
+        if api in message:
+            if api.startswith(
+                "PUT"
+            ):  # "PUT /v1/layers/city creates it" -> "`ston layer import city FILE` creates it"
+                head, _, tail = message.partition(api)
+                name, _, rest = tail.partition(" ")
+                message = f"{head}`ston layer import {name} FILE` {rest}"
+            else:
+                message = message.replace(api, cli)
+    return message
+
+
 def _read(path: str, what: str) -> Any:
     try:
         text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
@@ -79,37 +104,81 @@ def _options(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]
     return opts
 
 
+def _body(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
+    """The request body the command sends, in process or to ``--server``."""
+    if args.command == "hull":
+        return {
+            "points": _read(args.points, "points file"),
+            "crs": args.crs,
+            "options": _options(args, ("deadline_ms", "max_sweeps")),
+        }
+    name = getattr(args, "layer", None)  # ston plot has no --layer
+    if (args.obstacles is None) == (name is None):
+        raise CliError("give an OBSTACLES file or --layer NAME, not both and not neither")
+    return {
+        "route": _read(args.route, "route file"),
+        "obstacles": {"layer": name} if name else _read(args.obstacles, "obstacles file"),
+        "crs": args.crs,
+        "options": _options(args, names),
+    }
+
+
+def _names(command: str) -> tuple[str, ...]:
+    names: tuple[str, ...] = ("beta", "epsilon", "deadline_ms", "max_sweeps", "densify_m", "verify")
+    return names + (("clearance_m",) if command == "smooth" else ("schedule",))
+
+
+def _post(server: str, command: str, body: dict[str, Any]) -> dict[str, Any]:
+    """The command's request answered by a STON service: ``POST {server}/v1/{command}``."""
+    import urllib.error
+    import urllib.request
+
+    url = f"{server.rstrip('/')}/v1/{command}"
+    req = urllib.request.Request(
+        url,
+        data=json.dumps(body, allow_nan=False).encode(),
+        method="POST",
+        headers={"Content-Type": "application/json", "Accept": "application/geo+json"},
+    )
+    try:
+        with urllib.request.urlopen(req, timeout=3600) as r:
+            answer: dict[str, Any] = json.loads(r.read())
+            return answer
+    except urllib.error.HTTPError as e:
+        try:
+            detail = json.loads(e.read())["detail"]
+        except (ValueError, KeyError):
+            detail = e.reason
+        raise CliError(f"{url}: {e.code} {for_cli(str(detail))}") from None
+    except urllib.error.URLError as e:
+        raise CliError(f"{url}: {e.reason}") from None
+
+
 def _run(args: argparse.Namespace) -> dict[str, Any]:
     from . import pipeline
     from .observability import Clock
     from .problems import Problem
+
+    if getattr(args, "server", None):
+        if getattr(args, "data_dir", None) or getattr(args, "database_url", None):
+            raise CliError("--server solves on the server: its layers are the server's, not --data-dir's")
+        return _post(args.server, args.command, _body(args, _names(args.command)))
 
     settings = Settings(
         max_deadline_ms=max(args.deadline_ms or 0, 10_000_000), default_deadline_ms=10_000_000
     )
     show = sys.stderr.isatty() and not args.quiet
     try:
+        doc = _body(args, _names(args.command))
         if args.command == "hull":
-            doc = {"points": _read(args.points, "points file"), "crs": args.crs}
-            doc["options"] = _options(args, ("deadline_ms", "max_sweeps"))
             with _progress("hull", show) as cb:
                 return pipeline.hull(doc, pipeline.Call(settings, Clock(), cb))
-        names: tuple[str, ...] = ("beta", "epsilon", "deadline_ms", "max_sweeps", "densify_m", "verify")
-        names += ("clearance_m",) if args.command == "smooth" else ("schedule",)
-        name = getattr(args, "layer", None)  # ston plot has no --layer
-        if (args.obstacles is None) == (name is None):
-            raise CliError("give an OBSTACLES file or --layer NAME, not both and not neither")
+        name = getattr(args, "layer", None)
         layers = cli_layer.local_layers(args.data_dir, args.database_url) if name else None
-        doc = {
-            "route": _read(args.route, "route file"),
-            "obstacles": {"layer": name} if name else _read(args.obstacles, "obstacles file"),
-            "crs": args.crs,
-            "options": _options(args, names),
-        }
         with _progress(args.command, show) as cb:
             return pipeline.PATHS[args.command](doc, pipeline.Call(settings, Clock(), cb, layers=layers))
     except Problem as p:
-        raise CliError(p.detail) from None
+        raise CliError(for_cli(p.detail)) from None
 
 
 def _write(feature: dict[str, Any], out: str | None) -> None:
@@ -124,13 +193,24 @@ def _write(feature: dict[str, Any], out: str | None) -> None:
 
 
 def _summary(feature: dict[str, Any]) -> str:
+    """One line for a person: lengths on the ground, how it stopped, and the CRSs by their full names."""
     p = feature["properties"]
     d = p["diagnostics"]
     if "length_m" in p:
-        head = f"{p['input_length_m']:,.2f} m -> {p['length_m']:,.2f} m"
+        head = f"{p['input_length_m']:,.2f} m -> {p['length_m']:,.2f} m on the ground, {len(p['bends']) - 2} bends"
     else:
         head = f"area {p['area_m2']:,.1f} m2, perimeter {p['perimeter_m']:,.2f} m, {d['vertices']} vertices"
-    return f"{head}; {d['sweeps']} sweeps, {d['stop_reason']}, working CRS {d['working_crs'][:40]}"
+    sweeps = f"{d['sweeps']} sweep{'s' if d['sweeps'] != 1 else ''}"
+    return f"{head}; {sweeps}, {d['stop_reason']}; {_crs_name(d['crs'])}; solved in {d['working_crs']}"
+
+
+def _crs_name(text: str) -> str:
+    from pyproj import CRS
+
+    try:
+        return f"{text} ({CRS.from_user_input(text).name})"
+    except Exception:
+        return text
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -149,7 +229,11 @@ def _parser() -> argparse.ArgumentParser:
             "--deadline-ms", type=int, dest="deadline_ms", help="stop after this many milliseconds"
         )
         p.add_argument("--max-sweeps", type=int, dest="max_sweeps", help="stop after this many sweeps")
-        p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
+        p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no warnings, no summary")
+        p.add_argument(
+            "--server",
+            help="solve on this STON service, e.g. http://localhost:8000 (--layer is then its layer)",
+        )
 
     def path_opts(p: argparse.ArgumentParser, smooth: bool) -> None:
         p.add_argument(
@@ -284,8 +368,11 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         feature = _run(args)
         _write(feature, args.output)
-        if not args.quiet and args.output not in (None, "-"):
-            print(_summary(feature), file=sys.stderr)
+        if not args.quiet:
+            for w in feature["properties"]["diagnostics"]["warnings"]:
+                print(f"ston: warning: {for_cli(w)}", file=sys.stderr)
+            if args.output not in (None, "-"):
+                print(_summary(feature), file=sys.stderr)
         return 0
     except (CliError, cli_layer.LayerCliError, cli_batch.BatchCliError) as e:
         print(f"ston: error: {e}", file=sys.stderr)

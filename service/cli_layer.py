@@ -55,7 +55,13 @@ def add_parser(sub: Any) -> None:
     )
     imp.add_argument("name", metavar="NAME")
     imp.add_argument("file", metavar="FILE")
-    imp.add_argument("--layer", help="the file's layer to read (e.g. multipolygons of an .osm.pbf)")
+    imp.add_argument(
+        "--source-layer",
+        dest="source_layer",
+        help="the file's layer to read (e.g. multipolygons of an .osm.pbf)",
+    )
+    # --layer names a stored layer in every other command; here it was once the file's layer.
+    imp.add_argument("--layer", dest="old_layer", help=argparse.SUPPRESS)
     imp.add_argument("--crs", help="the file's CRS, when it does not say")
     imp.add_argument("--id-field", dest="id_field", help="the attribute that holds each feature's id")
     imp.add_argument("--where", help='an OGR SQL filter, e.g. "building IS NOT NULL"')
@@ -92,6 +98,8 @@ def run(args: argparse.Namespace) -> None:
                 if args.server
                 else [m.doc() for m in _local(args).store.list()]
             )
+            if not metas:
+                print(f"no layers are stored in {_where(args)}", file=sys.stderr)
             for m in metas:
                 types = ", ".join(f"{k} {v}" for k, v in m["geometry_types"].items())
                 print(f"{m['name']}\t{m['version']}\t{m['features']} features\t{types}\t{m['created']}")
@@ -103,6 +111,20 @@ def run(args: argparse.Namespace) -> None:
             print(f"removed layer {args.name}", file=sys.stderr)
     except Problem as p:
         raise LayerCliError(p.detail) from None
+
+
+def _where(args: argparse.Namespace) -> str:
+    """The store a command works on, as a person would name it."""
+    if args.server:
+        return args.server
+    s = Settings()
+    if args.database_url or s.database_url:
+        return (
+            "the PostGIS store of --database-url"
+            if args.database_url
+            else "the PostGIS store of STON_DATABASE_URL"
+        )
+    return f"{args.data_dir or s.data_dir}"
 
 
 def _local(args: argparse.Namespace) -> Any:
@@ -141,11 +163,16 @@ def _import(args: argparse.Namespace) -> None:
     from .layers.imports import file_importer
 
     s = Settings()
+    if args.old_layer is not None:
+        if args.source_layer is not None:
+            raise LayerCliError("give the file's layer once, as --source-layer")
+        print("ston: warning: --layer is now --source-layer here (the file's layer)", file=sys.stderr)
+        args.source_layer = args.old_layer
     t0 = time.perf_counter()
     with _bar(sys.stderr.isatty() and not args.quiet) as progress:
         source = file_importer(
             args.file,
-            args.layer,
+            args.source_layer,
             s.max_layer_features,
             crs=args.crs,
             id_field=args.id_field,

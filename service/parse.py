@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -17,7 +17,7 @@ import shapely
 from numpy.typing import NDArray
 from pydantic import BaseModel
 
-from . import geo, plane, request
+from . import geo, mistakes, plane, request
 from .layers import Layers, refs
 from .layers.local import Local
 from .problems import invalid
@@ -38,6 +38,7 @@ class PathRequest:
     clearance_m: float  # smooth's clearance on the ground; 0 for tighten
     deadline: float  # a time.monotonic() instant: the request's budget runs from its parse
     deadline_ms: int
+    warnings: list[str] = field(default_factory=list)  # likely mistakes (service.mistakes)
 
 
 def path(
@@ -78,12 +79,14 @@ def path(
             "Response too large",
         )
     crs_text = request.crs_text(body, ("route", "obstacles"))
+    crs = parse_crs(crs_text)
     clearance_m = float(getattr(opts, "clearance_m", 0.0))
-    layer, fetched = refs.obstacles(
+    ll = plane.lonlat(crs_text, route)
+    layer, fetched, missed = refs.obstacles(
         body["obstacles"],
         "/obstacles",
-        crs=parse_crs(crs_text),
-        route_ll=lambda: plane.lonlat(crs_text, route),
+        crs=crs,
+        route_ll=lambda: ll,
         grow_m=clearance_m,
         layers=layers,
         shared=shared,
@@ -93,7 +96,8 @@ def path(
     nv = layer.vertex_count()
     if nv > settings.max_obstacle_vertices:
         raise geo.too_many(nv, settings.max_obstacle_vertices, "/obstacles")
-    return PathRequest(opts, crs_text, route, layer, fetched, clearance_m, deadline, deadline_ms)
+    warnings = mistakes.scale(crs, route.arr, ll) + mistakes.far(crs, route.arr, ll, missed)
+    return PathRequest(opts, crs_text, route, layer, fetched, clearance_m, deadline, deadline_ms, warnings)
 
 
 @dataclass(frozen=True)

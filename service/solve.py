@@ -108,7 +108,8 @@ def path(
     and the answer checked against the outlines themselves."""
     opts, layer = req.opts, req.layer
     deadline, deadline_ms = req.deadline, req.deadline_ms
-    outlines, warnings = obstacles.features(layer, pl.arrays, Budget(REQUEST_CROSSINGS, stop))
+    outlines, found = obstacles.features(layer, pl.arrays, Budget(REQUEST_CROSSINGS, stop))
+    warnings = [*req.warnings, *found]
     if "densify_m" in opts.model_fields_set:
         warnings.insert(0, DENSIFY_IGNORED)
 

@@ -72,6 +72,13 @@ class Local:
     def __len__(self) -> int:
         return len(self._parts)
 
+    def extent(self) -> tuple[float, float, float, float] | None:
+        """The lon/lat box of every feature, or None when there is none."""
+        if not self._parts:
+            return None
+        lo, hi = self._lo.min(axis=0), self._hi.max(axis=0)
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
     def near(self, area: Any) -> geo.Layer:
         """The features whose parts' boxes meet ``area`` (lon/lat), numbered and named as in the body."""
         src = self.layer

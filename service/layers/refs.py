@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from pyproj import CRS
 
 from .. import geo
+from ..mistakes import Box
 from ..problems import Problem, invalid, quote
 from . import Layers, check_name
 from .cache import Fetched
@@ -47,8 +48,9 @@ def obstacles(
     shared: dict[str, Local] | None = None,
     max_vertices: int | None = None,
     expired: Callable[[], bool] | None = None,
-) -> tuple[geo.Layer, list[dict[str, Any]]]:
-    """The obstacle layer of a request, in its CRS, and what was fetched from each stored layer.
+) -> tuple[geo.Layer, list[dict[str, Any]], list[tuple[str, Box]]]:
+    """The obstacle layer of a request, in its CRS; what was fetched from each stored layer; and
+    each source with features but none near the route, named, with the lon/lat box of them all.
 
     From inline GeoJSON as from a stored layer, only the features that meet
     the route's grown hull are taken (every coordinate is checked all the
@@ -67,6 +69,7 @@ def obstacles(
         items, ptrs = value, [f"{ptr}/{k}" for k in range(len(value))]
     parts: list[geo.Layer] = []
     fetched: list[dict[str, Any]] = []
+    missed: list[tuple[str, Box]] = []
     seen: set[tuple[Any, Any]] = set()
     area = None
     for item, p in zip(items, ptrs, strict=True):
@@ -75,7 +78,11 @@ def obstacles(
             local = shared[p] if shared and p in shared else Local(geo.layer(item, p), crs)
             if area is None:
                 area = _area(route_ll(), grow_m, p)
-            parts.append(local.near(area))
+            near = local.near(area)
+            extent = local.extent()
+            if extent is not None and not near.sources:
+                missed.append((p, extent))
+            parts.append(near)
             continue
         if layers is None:
             raise invalid(p, "layer references are not enabled on this server", "Layers not enabled")
@@ -90,7 +97,10 @@ def obstacles(
             seen.add(key)
         parts.append(_part(f, p))
         fetched.append(f.info)
-    return geo.join(parts, ptr), fetched
+        if not len(f.fids) and f.meta.features:
+            bx = f.meta.bbox
+            missed.append((f"layer {f.meta.name!r}", (bx[0], bx[1], bx[2], bx[3])))
+    return geo.join(parts, ptr), fetched, missed
 
 
 def _fetch(

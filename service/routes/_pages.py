@@ -33,6 +33,12 @@ class Page:
     more: bool
 
 
+def extent(meta: Any) -> Box:
+    """A layer's lon/lat box, from its metadata."""
+    b = meta.bbox
+    return float(b[0]), float(b[1]), float(b[2]), float(b[3])
+
+
 def read(
     store: Any,
     meta: Any,

@@ -17,7 +17,7 @@ import shapely
 from fastapi import APIRouter, Query, Request
 from starlette.responses import Response
 
-from .. import schemas
+from .. import mistakes, schemas
 from ..errors import LayerChanged, PreconditionFailed, VersionGone
 from ..layers import LayerMeta, Layers, check_name
 from ..layers.imports import geojson_importer
@@ -178,6 +178,9 @@ async def get_layer(request: Request, name: str) -> Response:
     return _json(meta.doc(), etag=meta.version)
 
 
+_V1_ORDER = "minlon,minlat,maxlon,maxlat in WGS 84 degrees"
+
+
 def _bbox(text: str | None, meta: LayerMeta) -> tuple[float, float, float, float] | None:
     """The query's lon/lat box, or None for the whole layer (no spatial filter at all)."""
     if text is None:
@@ -236,7 +239,8 @@ async def layer_features(
             meta = _pinned(layers, meta, version)
         for attempt in range(2):
             try:
-                return _page(layers.store, meta, box, after, limit, bbox), meta.version
+                hints = mistakes.swapped_bbox(box, _pages.extent(meta), name, _V1_ORDER) if box else []
+                return _page(layers.store, meta, box, after, limit, bbox, hints), meta.version
             except VersionGone:
                 fresh = _meta_or_404(layers, name)
                 if attempt or version is not None:
@@ -285,6 +289,7 @@ def _page(
     after: int | None,
     limit: int,
     bbox: str | None,
+    warnings: list[str],
 ) -> bytes:
     page = _pages.read(store, meta, box, after=after, before=None, limit=limit, encode=_encode)
     links = []
@@ -298,6 +303,7 @@ def _page(
             "truncated": page.more,
             "links": links,
         }
+        | ({"warnings": warnings} if warnings else {})
     )
     return b'{"type":"FeatureCollection","features":[' + b",".join(page.features) + b"]," + tail[1:]
 

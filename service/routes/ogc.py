@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from pyproj import Transformer
 from starlette.responses import Response
 
+from .. import mistakes
 from ..errors import LayerChanged, VersionGone
 from ..layers import LayerMeta, Layers
 from ..layers.store import Box, Rows
@@ -131,6 +132,13 @@ def _from_lonlat(crs: str) -> Callable[[NDArray[np.float64]], NDArray[np.float64
         return np.column_stack([x, y])
 
     return mercator
+
+
+# How bbox is ordered in each bbox-crs whose numbers, swapped, are still a place.
+_ORDER = {
+    CRS84: "minlon,minlat,maxlon,maxlat with bbox-crs CRS84 (the default)",
+    EPSG_4326: "minlat,minlon,maxlat,maxlon with bbox-crs EPSG:4326, which orders latitude first",
+}
 
 
 def _bbox(text: str | None, crs: str) -> Box | None:
@@ -359,6 +367,10 @@ async def items(request: Request, name: str) -> Response:
         links.append(link("prev", before=page.first, version=meta.version))
     links.append({"rel": "collection", "type": JSON, "href": f"{base}/collections/{name}"})
     tail: dict[str, Any] = {"numberReturned": len(page.features), "links": links}
+    order = _ORDER.get(_crs(q.get("bbox-crs"), "bbox-crs"))
+    hints = mistakes.swapped_bbox(box, _pages.extent(meta), name, order) if box and order else []
+    if hints:
+        tail["warnings"] = hints
     if box is None:
         tail["numberMatched"] = meta.features
     body = (

@@ -100,7 +100,10 @@ def test_osm_multipolygons_ls_and_rm(tmp_path, capsys):
     src.write_text(OSM)
     data = str(tmp_path / "data")
     assert (
-        main(["layer", "import", "osm", str(src), "--layer", "multipolygons", "--data-dir", data, "-q"]) == 0
+        main(
+            ["layer", "import", "osm", str(src), "--source-layer", "multipolygons", "--data-dir", data, "-q"]
+        )
+        == 0
     )
     meta = json.loads(capsys.readouterr().out)
     assert meta["features"] == 2 and meta["geometry_types"] == {"MultiPolygon": 2}
@@ -169,8 +172,26 @@ def test_against_a_server_with_two_workers(tmp_path, capsys):
                 assert got["properties"]["diagnostics"]["layers"][0]["version"] == v2
         assert main(["layer", "ls", "--server", srv.base]) == 0
         assert capsys.readouterr().out.startswith("city\t" + v2)
+        # ston tighten solves on the server as well, against the server's layer, as the API answers.
+        route, out = tmp_path / "route.geojson", tmp_path / "out.geojson"
+        route.write_text(json.dumps(ROUTE))
+        assert (
+            main(["tighten", str(route), "--layer", "city", "--server", srv.base, "-o", str(out), "-q"]) == 0
+        )
+        answer = json.loads(out.read_text())
+        direct = httpx.post(srv.base + "/v1/tighten", json=body, timeout=30).json()
+        assert answer["geometry"] == direct["geometry"]
+        assert answer["properties"]["diagnostics"]["layers"][0]["version"] == v2
         assert main(["layer", "rm", "city", "--server", srv.base]) == 2  # no token
         assert main(["layer", "rm", "city", *base]) == 0
+        capsys.readouterr()
+        assert main(["layer", "ls", "--server", srv.base]) == 0
+        listed = capsys.readouterr()
+        assert listed.out == "" and listed.err == f"no layers are stored in {srv.base}\n"
+        # A layer the server does not have: the message names the command that stores one.
+        assert main(["tighten", str(route), "--layer", "city", "--server", srv.base, "-q"]) == 2
+        err = capsys.readouterr().err
+        assert "422 /obstacles/layer: no layer named 'city'" in err and "`ston layer import city FILE`" in err
     finally:
         log = srv.stop()
     assert "Traceback" not in log, log
@@ -186,7 +207,7 @@ def test_a_real_openstreetmap_extract(tmp_path, capsys):
         "import",
         "town",
         str(pbf),
-        "--layer",
+        "--source-layer",
         "multipolygons",
         "--where",
         "building IS NOT NULL",

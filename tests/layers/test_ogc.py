@@ -317,3 +317,27 @@ def test_a_version_that_is_no_hash_names_no_file(server):
             r = httpx.get(url, params={"after": 3, "version": version})
             assert r.status_code in (409, 422), (url, version, r.status_code)
     assert httpx.get(f"{server.ogc}/collections/countries/items/\u0663").status_code == 404
+
+
+def test_a_bbox_with_its_axes_swapped_is_remarked_on(server):
+    """Bubeneč lies at lon 14.40, lat 50.10: a box sent latitude first misses it, and says why."""
+    lon0, lat0, lon1, lat1 = 14.395, 50.100, 14.405, 50.106
+    items = server.ogc + "/collections/buildings/items"
+    right = httpx.get(items, params={"bbox": f"{lon0},{lat0},{lon1},{lat1}"}).json()
+    assert right["features"] and "warnings" not in right
+    for bbox, crs, order in (
+        (f"{lat0},{lon0},{lat1},{lon1}", CRS84, "minlon,minlat,maxlon,maxlat with bbox-crs CRS84"),
+        (f"{lon0},{lat0},{lon1},{lat1}", EPSG_4326, "minlat,minlon,maxlat,maxlon with bbox-crs EPSG:4326"),
+    ):
+        doc = httpx.get(items, params={"bbox": bbox, "bbox-crs": crs}).json()
+        (warning,) = doc["warnings"]
+        assert doc["features"] == [] and "bbox meets none of layer 'buildings'" in warning
+        assert "with its axes swapped it would" in warning and order in warning
+    v1 = httpx.get(
+        f"{server.base}/v1/layers/buildings/features", params={"bbox": f"{lat0},{lon0},{lat1},{lon1}"}
+    )
+    (warning,) = v1.json()["warnings"]
+    assert "minlon,minlat,maxlon,maxlat in WGS 84 degrees" in warning
+    # A box that misses for no such reason is not remarked on.
+    far = httpx.get(items, params={"bbox": "100,10,101,11"}).json()
+    assert far["features"] == [] and "warnings" not in far

@@ -29,6 +29,63 @@ def test_tighten_an_example_to_a_file(tmp_path):
     assert "sweeps" in r.stderr and "\x1b[" not in r.stderr  # a summary line; no progress bar off a terminal
 
 
+def test_the_summary_names_the_crs_in_full(tmp_path):
+    out = tmp_path / "out.geojson"
+    r = ston(
+        "tighten",
+        str(EX / "buildings/route.geojson"),
+        str(EX / "buildings/obstacles.geojson"),
+        "-o",
+        str(out),
+    )
+    assert r.returncode == 0, r.stderr
+    (line,) = r.stderr.strip().splitlines()
+    working = json.loads(out.read_text())["properties"]["diagnostics"]["working_crs"]
+    assert "EPSG:4326 (WGS 84)" in line and line.endswith(f"solved in {working}") and "+no_defs" in line
+    assert " m on the ground, " in line and " bends; " in line
+
+
+def test_degrees_sent_as_metres_are_warned_about(tmp_path):
+    r = ston(
+        "tighten",
+        str(EX / "buildings/route.geojson"),
+        str(EX / "buildings/obstacles.geojson"),
+        "--crs",
+        "EPSG:3857",
+        "-o",
+        str(tmp_path / "out.geojson"),
+    )
+    assert r.returncode == 0, r.stderr
+    warning, summary = r.stderr.strip().splitlines()
+    assert warning.startswith("ston: warning: every route coordinate is within ±180 and ±90")
+    assert 'send "crs": "EPSG:4326"' in warning and "EPSG:3857 (WGS 84 / Pseudo-Mercator)" in summary
+
+
+def test_swapped_axes_are_warned_about():
+    route = json.loads((EX / "buildings/route.geojson").read_text())
+    g = route["geometry"]
+    g["coordinates"] = [[y, x] for x, y in g["coordinates"]]
+    r = ston("tighten", "-", str(EX / "buildings/obstacles.geojson"), stdin=json.dumps(route))
+    assert r.returncode == 0, r.stderr
+    (warning,) = r.stderr.strip().splitlines()
+    assert "none of the obstacles of /obstacles is near the route" in warning
+    assert "swapped the route would lie among them" in warning
+
+
+def test_a_second_route_is_told_to_ston_batch():
+    route = json.loads((EX / "buildings/route.geojson").read_text())
+    two = {"type": "FeatureCollection", "features": [route, route]}
+    r = ston("tighten", "-", str(EX / "buildings/obstacles.geojson"), stdin=json.dumps(two))
+    assert r.returncode == 2
+    assert "a routes file to `ston batch tighten|smooth`" in r.stderr and "/v1/" not in r.stderr
+
+
+def test_layer_ls_of_an_empty_store_says_so(tmp_path):
+    r = ston("layer", "ls", "--data-dir", str(tmp_path / "empty"))
+    assert r.returncode == 0 and r.stdout == ""
+    assert r.stderr == f"no layers are stored in {tmp_path / 'empty'}\n"
+
+
 def test_hull_to_stdout():
     r = ston("hull", str(EX / "hull/points.geojson"), "-q")
     assert r.returncode == 0, r.stderr
