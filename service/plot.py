@@ -77,10 +77,97 @@ def _clearance_band(ax: Any, lines: list[np.ndarray], clearance_m: float, crs_te
             bx, by = aeqd.transform(rc[:, 0], rc[:, 1], direction="INVERSE")
             if t is not None:
                 bx, by = t.transform(bx, by, direction="INVERSE")
+            # Filled and outlined: a band of a few metres on a map of hundreds still shows as its edges.
             ax.add_patch(
-                Patch(np.column_stack([bx, by]), closed=True, fc="#d62728", ec="none", alpha=0.12, zorder=5)
+                Patch(
+                    np.column_stack([bx, by]),
+                    closed=True,
+                    fc=(0.84, 0.15, 0.16, 0.3),
+                    ec="#d62728",
+                    lw=0.6,
+                    ls="--",
+                    zorder=5,
+                    gid="clearance",
+                )
             )
-    ax.plot([], [], "s", color="#d62728", alpha=0.25, label=f"clearance {clearance_m:g} m")
+    ax.plot([], [], "s", color="#d62728", alpha=0.4, label=f"clearance {clearance_m:g} m")
+
+
+def _nice(length: float) -> float:
+    """The largest 1, 2 or 5 times a power of ten not above ``length``."""
+    k = math.floor(math.log10(length))
+    return max(m * 10.0**k for m in (1, 2, 5) if m * 10.0**k <= length)
+
+
+def _scale_bar(ax: Any, crs: Any) -> None:
+    """A bar of a round length on the ground, at the middle of the map, about a fifth of its width."""
+    from matplotlib.patches import Rectangle
+    from pyproj import Geod, Transformer
+
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    xm, ym = (x0 + x1) / 2, (y0 + y1) / 2
+    d = (x1 - x0) / 10
+    ends = np.array([[xm - d / 2, ym], [xm + d / 2, ym]])
+    if not crs.is_geographic:
+        to = Transformer.from_crs(crs, crs.geodetic_crs or 4326, always_xy=True)
+        lon, lat = to.transform(ends[:, 0], ends[:, 1])
+    else:
+        lon, lat = ends[:, 0], ends[:, 1]
+    per_unit = Geod(ellps="WGS84").inv(lon[0], lat[0], lon[1], lat[1])[2] / d  # ground metres per x unit
+    if not per_unit > 0:
+        return
+    metres = _nice((x1 - x0) * per_unit / 5)
+    width = metres / per_unit
+    left, bottom, h = x0 + (x1 - x0) * 0.04, y0 + (y1 - y0) * 0.05, (y1 - y0) * 0.015
+    pad = (x1 - x0) * 0.012
+    # On a white card, above the data, so points under it do not hide it.
+    ax.add_patch(
+        Rectangle(
+            (left - pad, bottom - pad),
+            width + 2 * pad,
+            (y1 - y0) * 0.12,
+            fc="white",
+            ec="#888",
+            lw=0.5,
+            alpha=0.9,
+            zorder=8,
+        )
+    )
+    ax.add_patch(
+        Rectangle((left, bottom), width, h, fc="black", ec="black", lw=0.5, zorder=9, gid="scale bar")
+    )
+    label = f"{metres / 1000:g} km" if metres >= 1000 else f"{metres:g} m"
+    ax.text(
+        left + width / 2,
+        bottom + 1.8 * h,
+        label,
+        ha="center",
+        va="bottom",
+        fontsize=8,
+        zorder=9,
+        gid="scale label",
+    )
+
+
+def _axes_labels(ax: Any, crs: Any) -> None:
+    """The axes in the CRS's own terms: longitude and latitude in degrees, or its easting and
+    northing (or whatever its axes are called) in its unit, with round ticks that do not overlap."""
+    from matplotlib.ticker import MaxNLocator
+
+    if crs.is_geographic:
+        ax.set_xlabel("longitude (°)")
+        ax.set_ylabel("latitude (°)")
+    else:
+        axes = {a.direction: a for a in crs.axis_info}
+        east, north = axes.get("east"), axes.get("north")
+        for set_label, a, word in ((ax.set_xlabel, east, "easting"), (ax.set_ylabel, north, "northing")):
+            unit = a.unit_name if a is not None else "metre"
+            name = (a.name.lower() if a is not None else word) or word
+            set_label(f"{name} ({'m' if unit == 'metre' else unit}), {crs.to_string()}")
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
+    ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
+    ax.ticklabel_format(useOffset=False, style="plain")
 
 
 def draw(
@@ -105,7 +192,28 @@ def draw(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    fig = figure(feature, obstacles, route=route, clearance_m=clearance_m, title=title)
+    try:
+        fig.savefig(output)
+    finally:
+        plt.close(fig)
+
+
+def figure(
+    feature: dict[str, Any],
+    obstacles: Any,
+    *,
+    route: Any = None,
+    clearance_m: float | None = None,
+    title: str | None = None,
+) -> Any:
+    """The figure :func:`draw` saves, for a caller to show or change."""
+    import matplotlib
+    import matplotlib.pyplot as plt
+    from pyproj import CRS
+
     diag = feature["properties"]["diagnostics"]
+    crs = CRS.from_user_input(diag["crs"])
     is_hull = feature["geometry"]["type"] in ("Polygon", "MultiPolygon")
 
     fig, ax = plt.subplots(figsize=(7, 5.5), dpi=120)
@@ -129,6 +237,10 @@ def draw(
             cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, fraction=0.035, pad=0.02, shrink=0.75
         )
         bar.set_label("sweep", fontsize=8)
+        from matplotlib.ticker import MaxNLocator
+
+        bar.locator = MaxNLocator(integer=True, nbins=6)  # sweeps are whole numbers
+        bar.update_ticks()
         bar.ax.tick_params(labelsize=7)
     final = _lines(feature["geometry"])
     if clearance_m:
@@ -136,14 +248,12 @@ def draw(
     for k, line in enumerate(final):
         label = ("hull" if is_hull else "final path") if k == 0 else None
         ax.plot(line[:, 0], line[:, 1], "-", color="#d62728", lw=2.0, label=label, zorder=6)
-    geographic = "4326" in diag["crs"] or "+proj=gnom" in diag["working_crs"]
-    if geographic:
+    if crs.is_geographic:
         mid = float(np.mean(ax.get_ylim()))
         ax.set_aspect(1.0 / max(math.cos(math.radians(mid)), 1e-6))
-        ax.set_xlabel("longitude")
-        ax.set_ylabel("latitude")
     else:
         ax.set_aspect("equal")
+    _axes_labels(ax, crs)
     props = feature["properties"]
     if is_hull:
         sub = f"area {props['area_m2']:,.0f} m², {diag['vertices']} vertices, {diag['sweeps']} sweeps"
@@ -151,11 +261,9 @@ def draw(
         sub = f"{props['input_length_m']:,.1f} m → {props['length_m']:,.1f} m in {diag['sweeps']} sweeps"
     ax.set_title((title + "\n" if title else "") + sub, fontsize=10)
     # Outside the data, under the axes.
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3, fontsize=8, frameon=False)
-    ax.ticklabel_format(useOffset=False)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize=8, frameon=False)
     ax.tick_params(labelsize=7)
     fig.tight_layout()
-    try:
-        fig.savefig(output)
-    finally:
-        plt.close(fig)
+    ax.autoscale(False)  # the scale bar is drawn on the map as it is, not the map widened for it
+    _scale_bar(ax, crs)
+    return fig

@@ -253,3 +253,64 @@ def test_the_clearance_band_is_measured_on_the_ground():
     d = shapely.distance(shapely.points(edge), path)
     assert d.min() > 2.9 and d.max() < 3.05, (d.min(), d.max())
     plt.close(fig)
+
+
+def _in_3857(obj):
+    """A GeoJSON object's coordinates in EPSG:3857, through pyproj."""
+    from pyproj import Transformer
+
+    to = Transformer.from_crs(4326, 3857, always_xy=True)
+    if isinstance(obj, dict):
+        return {k: (_xy(v, to) if k == "coordinates" else _in_3857(v)) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_in_3857(v) for v in obj]
+    return obj
+
+
+def _xy(c, to):
+    if isinstance(c[0], (int, float)):
+        return list(to.transform(c[0], c[1]))
+    return [_xy(v, to) for v in c]
+
+
+def test_a_plot_in_a_projected_crs_reads_as_a_map():
+    """Whole sweeps on the colour bar, a scale bar of a round ground length, a clearance band that
+    shows, and axes named as the CRS names them."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pyproj import Geod, Transformer
+
+    from service import pipeline, plot
+    from service.settings import Settings
+
+    route = _in_3857(json.loads((EX / "buildings/route.geojson").read_text()))
+    obstacles = _in_3857(json.loads((EX / "buildings/obstacles.geojson").read_text()))
+    doc = {
+        "route": route,
+        "obstacles": obstacles,
+        "crs": "EPSG:3857",
+        "options": {"clearance_m": 3, "snapshots": [1, 2], "max_sweeps": 2},
+    }
+    feature = pipeline.smooth(doc, pipeline.Call(Settings()))
+    fig = plot.figure(feature, obstacles, route=route, clearance_m=3)
+    ax, bar = fig.axes
+    ticks = [float(t.get_text().replace("−", "-")) for t in bar.get_yticklabels() if t.get_text()]
+    assert ticks and all(t == int(t) for t in ticks) and {1.0, 2.0} <= set(ticks), ticks
+    assert ax.get_xlabel() == "easting (m), EPSG:3857" and ax.get_ylabel() == "northing (m), EPSG:3857"
+    labels = [t.get_text() for t in ax.get_xticklabels()]
+    assert len(labels) <= 6 and not any("e" in t for t in labels)  # plain numbers, few enough not to overlap
+    # The scale bar: its drawn width is its label's length on the ground, at the map's middle.
+    (bar_patch,) = [p for p in ax.patches if p.get_gid() == "scale bar"]
+    (label,) = [t for t in ax.texts if t.get_gid() == "scale label"]
+    metres = float(label.get_text().removesuffix(" m"))
+    assert metres in (10, 20, 50, 100, 200, 500)
+    x, y = bar_patch.get_x(), bar_patch.get_y()
+    to = Transformer.from_crs(3857, 4326, always_xy=True)
+    lon, lat = to.transform([x, x + bar_patch.get_width()], [y, y])
+    assert abs(Geod(ellps="WGS84").inv(lon[0], lat[0], lon[1], lat[1])[2] / metres - 1) < 0.01
+    # The 3 m band: filled and outlined, not a faint wash.
+    bands = [p for p in ax.patches if p.get_gid() == "clearance"]
+    assert bands and all(p.get_facecolor()[3] >= 0.3 and p.get_linewidth() > 0 for p in bands)
+    plt.close(fig)
