@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test wrk
+.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test wrk readme-tools
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -58,7 +58,12 @@ postgis:
 	@ls /usr/share/postgresql/*/extension/postgis.control >/dev/null 2>&1 || \
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql-15-postgis-3 >/dev/null)
 
-test: lint browser postgis
+# The README's examples run as pasted (tests/service/test_readme.py): curl, jq and openssl.
+readme-tools:
+	@command -v curl >/dev/null && command -v jq >/dev/null && command -v openssl >/dev/null || \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq curl jq openssl >/dev/null)
+
+test: lint browser postgis readme-tools
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest -q
 	$(MAKE) image-test
 

@@ -14,6 +14,7 @@ import os
 import sys
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -24,6 +25,18 @@ from .settings import Settings
 
 class LayerCliError(Exception):
     pass
+
+
+OSM_ATTRIBUTION = "© OpenStreetMap contributors, ODbL 1.0"
+
+
+def attribution(path: str, given: str | None) -> str:
+    """The credit line a layer imported from ``path`` carries: the one given, or OpenStreetMap's
+    for an OpenStreetMap extract, whose licence asks for it."""
+    if given is not None:
+        return given
+    low = path.lower()
+    return OSM_ATTRIBUTION if low.endswith((".osm.pbf", ".osm", ".pbf")) else ""
 
 
 def store_arguments(p: argparse.ArgumentParser) -> None:
@@ -63,6 +76,11 @@ def add_parser(sub: Any) -> None:
     # --layer names a stored layer in every other command; here it was once the file's layer.
     imp.add_argument("--layer", dest="old_layer", help=argparse.SUPPRESS)
     imp.add_argument("--crs", help="the file's CRS, when it does not say")
+    imp.add_argument(
+        "--attribution",
+        help="the data's credit line, shown with the layer (default for .osm.pbf and .osm: "
+        f"{OSM_ATTRIBUTION!r})",
+    )
     imp.add_argument("--id-field", dest="id_field", help="the attribute that holds each feature's id")
     imp.add_argument("--where", help='an OGR SQL filter, e.g. "building IS NOT NULL"')
     imp.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
@@ -179,12 +197,16 @@ def _import(args: argparse.Namespace) -> None:
             where=args.where,
             progress=progress,
         )
+        credit = attribution(args.file, args.attribution)
         if args.server:
-            meta = _remote(args, "PUT", f"/{args.name}", raw=_collection(source))
+            query = f"?attribution={urllib.parse.quote(credit)}" if credit else ""
+            meta = _remote(args, "PUT", f"/{args.name}{query}", raw=_collection(source))
         else:
+            from .layers.model import Attributed
+
             layers = _local(args)
             # Read, repaired and written a chunk at a time: the file is never all in memory.
-            meta = layers.call(layers.store.put, args.name, source)[0].doc()
+            meta = layers.call(layers.store.put, args.name, Attributed(source, credit))[0].doc()
     total = time.perf_counter() - t0
     rate = meta["features"] / total if total > 0 else 0.0
     print(json.dumps(meta, indent=2))

@@ -335,6 +335,9 @@ class Layer(BaseModel):
     created: str = Field(description="when this version was stored, ISO 8601 UTC")
     repairs: dict[str, Any] = Field(description="made_valid, duplicates_merged, empty_dropped, and which")
     store: Literal["geopackage", "postgis"]
+    attribution: str = Field(
+        "", description="the data's credit line, plain text, as PUT's attribution gave it; empty when none"
+    )
 
 
 class RouteFeatures(BaseModel):

@@ -14,7 +14,7 @@ import hashlib
 import math
 import re
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -58,6 +58,7 @@ class LayerMeta:
     repairs: dict[str, Any]
     tile_deg: float  # the cache's tile size for this layer
     store: str = ""
+    attribution: str = ""  # the data's credit line (plain text), shown wherever the layer is
 
     def doc(self) -> dict[str, Any]:
         out = asdict(self)
@@ -159,6 +160,29 @@ class Source(Protocol):
     def chunks(self) -> Iterator[Prepared]: ...
 
     def meta(self, name: str, created: str, store: str) -> LayerMeta: ...
+
+
+MAX_ATTRIBUTION = 500  # characters of a layer's attribution
+
+
+@dataclass
+class Attributed:
+    """A source whose layer carries an attribution: the same features, and the credit line in the
+    metadata.  A version names the features and their attribution, so a new credit line is a new
+    version; with none, the version is the features' alone, as before."""
+
+    source: Source
+    attribution: str
+
+    def chunks(self) -> Iterator[Prepared]:
+        return self.source.chunks()
+
+    def meta(self, name: str, created: str, store: str) -> LayerMeta:
+        m = self.source.meta(name, created, store)
+        if not self.attribution:
+            return m
+        version = hashlib.sha256(f"{m.version}\0{self.attribution}".encode()).hexdigest()[:16]
+        return replace(m, version=version, attribution=self.attribution)
 
 
 Match = frozenset[str] | Literal["*"]  # an If-Match: the versions it names (strongly), or any version at all

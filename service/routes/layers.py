@@ -21,6 +21,7 @@ from .. import mistakes, schemas
 from ..errors import LayerChanged, PreconditionFailed, VersionGone
 from ..layers import LayerMeta, Layers, check_name
 from ..layers.imports import geojson_importer
+from ..layers.model import MAX_ATTRIBUTION, Attributed
 from ..layers.store import Rows
 from ..problems import Problem, from_service
 from ..runner import GEOJSON, read_body, watch
@@ -106,7 +107,16 @@ _META = {
     },
     openapi_extra=request_body(schemas.LayerBody),
 )
-async def put_layer(request: Request, name: str) -> Response:
+async def put_layer(
+    request: Request,
+    name: str,
+    attribution: str | None = Query(
+        None,
+        max_length=MAX_ATTRIBUTION,
+        description="the data's credit line, plain text (e.g. © OpenStreetMap contributors, ODbL 1.0); "
+        "kept with the layer and shown wherever it is drawn",
+    ),
+) -> Response:
     """The features are read a chunk at a time, repaired once, here (``make_valid``,
     duplicates merged), and stored in WGS 84 lon/lat with a spatial index.
     Readers see the old version or the new one, never a mix; writes of one
@@ -132,7 +142,9 @@ async def put_layer(request: Request, name: str) -> Response:
                         f"layer {name!r} exists, and If-None-Match says it must not", current.version
                     )
                 )
-        source = geojson_importer(box.pop(), settings.max_layer_features, gone.is_set)
+        source = Attributed(
+            geojson_importer(box.pop(), settings.max_layer_features, gone.is_set), attribution or ""
+        )
         return layers.call(layers.store.put, name, source, if_match=_conditional.strong(match))
 
     async with request.app.state.admission.slot():

@@ -178,7 +178,8 @@ def _bbox(text: str | None, crs: str) -> Box | None:
 
 def _collection(base: str, meta: LayerMeta) -> dict[str, Any]:
     here = f"{base}/collections/{meta.name}"
-    return {
+    credit = {"attribution": meta.attribution} if meta.attribution else {}
+    return credit | {
         "id": meta.name,
         "title": meta.name,
         "description": f"Obstacle layer {meta.name!r}: {meta.features} features, {meta.vertices} vertices "

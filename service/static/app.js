@@ -26,13 +26,19 @@
     const opts = { color: "#c8c8c0", weight: 1, interactive: false, className: "graticule", pane: "grid" };
     const label = (ll, text, anchor) =>
       L.marker(ll, { interactive: false, pane: "grid", icon: L.divIcon({ className: "ston-grid-label", html: text, iconAnchor: anchor }) }).addTo(grid);
+    // Labels run along the top and right edges, clear of the controls in the corners
+    // (zoom top left, layers top right, scale and readout bottom left, attribution bottom right).
+    const size = map.getSize();
+    const px = (ll) => map.latLngToContainerPoint(ll);
     for (let x = Math.ceil(b.getWest() / step) * step; x <= b.getEast(); x += step) {
       L.polyline([[b.getSouth(), x], [b.getNorth(), x]], opts).addTo(grid);
-      label([b.getSouth(), x], `${x.toFixed(digits)}°`, [-2, 14]);
+      const at = px([b.getNorth(), x]);
+      if (at.x > 60 && at.x < size.x - 110) label([b.getNorth(), x], `${x.toFixed(digits)}°`, [-3, -2]);
     }
     for (let y = Math.ceil(b.getSouth() / step) * step; y <= b.getNorth(); y += step) {
       L.polyline([[y, b.getWest()], [y, b.getEast()]], opts).addTo(grid);
-      label([y, b.getWest()], `${y.toFixed(digits)}°`, [-2, 12]);
+      const at = px([y, b.getEast()]);
+      if (at.y > 70 && at.y < size.y - 40) label([y, b.getEast()], `${y.toFixed(digits)}°`, [62, 14]);
     }
   }
   map.on("moveend", drawGraticule);
@@ -45,20 +51,13 @@
   new Readout({ position: "bottomleft" }).addTo(map);
   map.on("mousemove", (e) => { $("readout").textContent = `${e.latlng.lng.toFixed(6)}, ${e.latlng.lat.toFixed(6)} (EPSG:4326 lon, lat)`; });
 
-  const Legend = L.Control.extend({
-    onAdd: () => {
-      const d = L.DomUtil.create("div", "ston-legend");
-      d.innerHTML = [
-        '<i style="border-top: 2px dashed #1f77b4"></i>route as sent',
-        '<i style="border-color: #d62728"></i>result',
-        '<i style="border-top: 2px solid #2ca02c; opacity: .7"></i>string at a sweep',
-        '<i class="box"></i>obstacles',
-        '<i style="border-color: #ff7f0e"></i>feature named by an error',
-      ].join("<br>");
-      return d;
-    },
-  });
-  new Legend({ position: "topright" }).addTo(map);
+  // Data is fitted inside the controls, never under them.
+  const FIT = { paddingTopLeft: [56, 28], paddingBottomRight: [70, 56] };
+  function fit(layers) {
+    const g = L.featureGroup(layers.filter((l) => l.getBounds || l.getLatLng));
+    const b = g.getLayers().length ? g.getBounds() : null;
+    if (b && b.isValid()) map.fitBounds(b, FIT);
+  }
 
   const state = { route: [], points: [], polygons: [], layerGeo: null, draft: [], tool: null, result: null, frames: [], server: "" };
   const inputLayer = L.layerGroup().addTo(map);
@@ -76,7 +75,10 @@
   function setMode() {
     document.body.classList.remove("mode-tighten", "mode-smooth", "mode-hull");
     document.body.classList.add(`mode-${mode()}`);
+    noteMode();
   }
+  // Hull takes the obstacles' vertices only: say so when a route is on the map.
+  function noteMode() { $("mode-note").hidden = !(mode() === "hull" && state.route.length); }
   document.querySelectorAll('input[name="mode"]').forEach((r) => r.addEventListener("change", setMode));
   $("speed").addEventListener("input", () => { $("speed-label").textContent = `${$("speed").value} frames/s`; });
 
@@ -103,9 +105,14 @@
   }
   $("layer").addEventListener("change", async (e) => {
     state.server = e.target.value;
+    credit("layer", null);
     if (state.server) {
       const r = await fetch(`/v1/layers/${state.server}`);
-      if (r.ok) { const bb = (await r.json()).bbox; map.fitBounds([[bb[1], bb[0]], [bb[3], bb[2]]]); }
+      if (r.ok) {
+        const meta = await r.json(), bb = meta.bbox;
+        credit("layer", meta.attribution ? escape(meta.attribution) : null);
+        map.fitBounds([[bb[1], bb[0]], [bb[3], bb[2]]], FIT);
+      }
     }
     drawServerLayer();
   });
@@ -125,6 +132,7 @@
       L.polyline(state.route.map((p) => [p[1], p[0]]), { color: "#1f77b4", weight: 2, dashArray: "6 4", className: "ston-input-route" }).addTo(inputLayer);
     if (state.draft.length)
       L.polyline(state.draft.map((p) => [p[1], p[0]]), { color: "#555", weight: 1, dashArray: "2 3" }).addTo(inputLayer);
+    noteMode();
   }
 
   function setTool(tool) {
@@ -145,13 +153,22 @@
   }
   document.querySelectorAll("[data-tool]").forEach((b) => b.addEventListener("click", () => setTool(b.dataset.tool)));
   $("finish").addEventListener("click", finishPolygon);
+  // What a run is asked for, back to its defaults: a new file or Clear starts afresh.
+  function resetOptions(m) {
+    document.querySelector(`input[name="mode"][value="${m}"]`).checked = true;
+    $("opt-schedule").value = "fast";
+    for (const k of ["clearance_m", "epsilon", "deadline_ms"]) $(`opt-${k}`).value = "";
+    $("speed").value = 30; $("speed").dispatchEvent(new Event("input"));
+    setMode();
+  }
   $("clear").addEventListener("click", () => {
     Object.assign(state, { route: [], points: [], polygons: [], layerGeo: null, draft: [], server: "" });
     $("example").value = ""; $("layer").value = ""; $("file").value = "";
-    attribute(null);
+    credit("example", null); credit("layer", null);
     serverLayer.clearLayers();
     clearResult();
     showErrors(null);
+    resetOptions("tighten");
     redrawInput();
   });
   map.on("click", (e) => {
@@ -186,16 +203,19 @@
     }
     redrawInput();
     const b = L.geoJSON(obj).getBounds();
-    if (b.isValid()) map.fitBounds(b.pad(0.1));
+    if (b.isValid()) map.fitBounds(b, FIT);
   }
   // Examples cut from open data carry their licence's attribution while they are on the map.
+  // A server layer's carries the credit line stored with it at import, shown as plain text.
   const ATTRIBUTION = { "osm-finland": '&copy; <a href="https://www.openstreetmap.org/copyright">OpenStreetMap</a> contributors (ODbL)' };
-  let shownAttribution = null;
-  function attribute(name) {
-    if (shownAttribution) map.attributionControl.removeAttribution(shownAttribution);
-    shownAttribution = ATTRIBUTION[name] || null;
-    if (shownAttribution) map.attributionControl.addAttribution(shownAttribution);
+  const shown = {};
+  const escape = (t) => t.replace(/[&<>"']/g, (c) => `&#${c.charCodeAt(0)};`);
+  function credit(slot, html) {
+    if (shown[slot]) map.attributionControl.removeAttribution(shown[slot]);
+    shown[slot] = html;
+    if (html) map.attributionControl.addAttribution(html);
   }
+  function attribute(name) { credit("example", ATTRIBUTION[name] || null); }
   async function loadExample(name) {
     clearResult();
     showErrors(null);
@@ -203,20 +223,22 @@
     Object.assign(state, { route: [], points: [], polygons: [], layerGeo: null });
     if (name === "hull") {
       load(await (await fetch(`/examples/hull/points.geojson`)).json(), "obstacles");
-      document.querySelector('input[value="hull"]').checked = true;
-      setMode();
+      resetOptions("hull");
       return;
     }
     load(await (await fetch(`/examples/${name}/obstacles.geojson`)).json(), "obstacles");
     load(await (await fetch(`/examples/${name}/route.geojson`)).json(), "route");
-    document.querySelector('input[value="tighten"]').checked = true;
-    setMode();
+    resetOptions("tighten");
   }
   $("example").addEventListener("change", (e) => e.target.value && loadExample(e.target.value));
   function readFile(file) {
     file.text().then((t) => {
       showErrors(null);
+      clearResult();
       $("example").value = "";
+      credit("example", null);
+      Object.assign(state, { route: [], points: [], polygons: [], layerGeo: null, draft: [] });
+      resetOptions("tighten");
       try { load(JSON.parse(t)); }
       catch (err) { $("err-general").textContent = `${file.name}: not valid GeoJSON (${err.message})`; }
     });
@@ -267,7 +289,7 @@
 
   function clearResult() {
     resultLayer.clearLayers(); snapLayer.clearLayers(); state.result = null; state.frames = []; $("result").hidden = true; stopPlay();
-    document.querySelectorAll("#diagnostics td").forEach((td) => (td.textContent = ""));
+    document.querySelectorAll("#diagnostics td span, #diagnostics td[id], #details td, #d-warnings").forEach((el) => (el.textContent = ""));
     $("sweep-label").textContent = "";
     drawChart([]);
   }
@@ -353,6 +375,11 @@
   $("run").addEventListener("click", run);
   window.addEventListener("pagehide", () => controller && controller.abort());
 
+  function ordinal(n) {
+    const tens = n % 100, ones = n % 10;
+    const suffix = tens >= 11 && tens <= 13 ? "th" : ({ 1: "st", 2: "nd", 3: "rd" })[ones] || "th";
+    return `${n}${suffix}`;
+  }
   const fmt = (m) => (m >= 1000 ? `${(m / 1000).toFixed(3)} km` : `${m.toFixed(2)} m`);
   const fmtArea = (a) => (a >= 1e6 ? `${(a / 1e6).toFixed(3)} km²` : `${a.toFixed(1)} m²`);
   function showResult(doc, m, frames) {
@@ -370,20 +397,29 @@
       $("d-before").textContent = fmt(p.input_length_m);
       $("d-after").textContent = fmt(p.length_m);
     }
-    $("d-sweeps").textContent = `${d.sweeps}` + (d.stream && d.stream.every > 1 ? ` (shown: every ${d.stream.every}th at the end)` : "");
+    if (m !== "hull") $("d-bends").textContent = `${Math.max(0, (p.bends || []).length - 2)}`;
+    $("d-sweeps").textContent = `${d.sweeps}` + (d.stream && d.stream.every > 1 ? ` (shown: every ${ordinal(d.stream.every)} at the end)` : "");
     const pr = d.processors;
-    $("d-processors").textContent = `${pr.initial} in, ${pr.final} out (${pr.inserted} inserted, ${pr.deleted} retired)`;
-    $("d-elapsed").textContent = `${d.elapsed_ms.total.toFixed(1)} ms (solve ${d.elapsed_ms.solve.toFixed(1)} ms)`;
-    $("d-stop").textContent = d.stop_reason + (d.warnings.length ? ` — ${d.warnings.join("; ")}` : "");
+    $("d-processors").textContent = `${pr.initial} points at the start, ${pr.final} at the end (${pr.inserted} added, ${pr.deleted} removed)`;
+    $("d-elapsed").textContent = `${d.elapsed_ms.total.toFixed(1)} ms`;
+    $("d-solve").textContent = `${d.elapsed_ms.solve.toFixed(1)} ms of it solving`;
+    $("d-stop").textContent = d.stop_reason;
+    $("d-warnings").textContent = d.warnings.join("\n");
     $("sweep").max = Math.max(frames.length - 1, 0);
     $("sweep").value = $("sweep").max;
     showSnapshot();
     drawChart(d.length_history_m);
     $("download").href = URL.createObjectURL(new Blob([JSON.stringify(doc)], { type: "application/geo+json" }));
     $("result").hidden = false;
-    const all = L.featureGroup([...inputLayer.getLayers(), ...resultLayer.getLayers()]);
-    if (all.getLayers().length && all.getBounds().isValid()) map.fitBounds(all.getBounds().pad(0.08));
+    fitRoute();
   }
+  // After a run: the route and its result fill the map; a button shows every obstacle.
+  function routeLayers() {
+    return [...inputLayer.getLayers().filter((l) => l.options && l.options.className === "ston-input-route"), ...resultLayer.getLayers(), ...errorLayer.getLayers()];
+  }
+  function fitRoute() { fit(state.route.length || state.result ? routeLayers() : inputLayer.getLayers()); }
+  $("fit-route").addEventListener("click", fitRoute);
+  $("fit-all").addEventListener("click", () => fit([...inputLayer.getLayers(), ...serverLayer.getLayers(), ...resultLayer.getLayers()]));
 
   function drawFrame(f, m, live) {
     snapLayer.clearLayers();
@@ -403,12 +439,16 @@
   $("sweep").addEventListener("input", showSnapshot);
 
   let timer = null;
-  function stopPlay() { if (timer) clearInterval(timer); timer = null; $("play").textContent = "▶"; }
+  function playing(on) {
+    $("play").dataset.state = on ? "playing" : "paused";
+    $("play").setAttribute("aria-label", on ? "pause" : "play the sweeps");
+  }
+  function stopPlay() { if (timer) clearInterval(timer); timer = null; playing(false); }
   $("play").addEventListener("click", () => {
     if (timer) return stopPlay();
     const max = Number($("sweep").max);
     if (Number($("sweep").value) >= max) $("sweep").value = 0;
-    $("play").textContent = "⏸";
+    playing(true);
     showSnapshot();
     timer = setInterval(() => {
       const v = Number($("sweep").value) + 1;

@@ -56,6 +56,33 @@ def test_layer_lifecycle(make_app):
     assert c.delete("/v1/layers/city", headers=AUTH).status_code == 404
 
 
+def test_a_layer_keeps_the_attribution_it_was_stored_with(make_app):
+    c = make_app()
+    fc = feature_collection(houses(3))
+    plain = _put(c, "city", fc).json()
+    assert plain["attribution"] == ""
+    credit = "© Stadt Zürich, CC BY 4.0"
+    r = c.put(
+        "/v1/layers/city",
+        params={"attribution": credit},
+        content=orjson.dumps(fc),
+        headers={**AUTH, "Content-Type": "application/json"},
+    )
+    assert r.status_code == 200, r.text
+    meta = r.json()
+    # The same features with a credit line are a new version: readers see which they read.
+    assert meta["attribution"] == credit and meta["version"] != plain["version"]
+    assert c.get("/v1/layers/city").json()["attribution"] == credit
+    assert c.get("/ogc/collections/city").json()["attribution"] == credit
+    too_long = c.put(
+        "/v1/layers/city",
+        params={"attribution": "x" * 501},
+        content=orjson.dumps(fc),
+        headers={**AUTH, "Content-Type": "application/json"},
+    )
+    assert too_long.status_code == 422 and "attribution" in too_long.text
+
+
 def test_features_in_view(make_app):
     c = make_app()
     p = houses(10)

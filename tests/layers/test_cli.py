@@ -216,6 +216,8 @@ def test_a_real_openstreetmap_extract(tmp_path, capsys):
     meta = json.loads(capsys.readouterr().out)
     assert meta["features"] > 2000 and "MultiPolygon" in meta["geometry_types"]
     assert meta["bbox"][0] > 26.9 and meta["bbox"][3] < 60.6
+    # OpenStreetMap's licence asks for its credit wherever the data is shown: kept with the layer.
+    assert meta["attribution"] == "© OpenStreetMap contributors, ODbL 1.0"
     assert sum(meta["repairs"].get(k, 0) for k in ("made_valid", "unreadable_dropped")) >= 1
     route = tmp_path / "route.geojson"
     route.write_text((pbf.parent / "route.geojson").read_text())

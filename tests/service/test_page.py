@@ -142,6 +142,7 @@ def test_the_map_reads_at_a_glance_live_stream_panels_errors_and_clear(browser, 
     stream; the hull panel's own rows; an error outlining its feature; Clear;
     nothing fetched from outside.  Screenshots at 1400x900 and 1024x700."""
     import json
+    import re
 
     import httpx
     from selenium.webdriver.common.action_chains import ActionChains
@@ -205,11 +206,11 @@ def test_the_map_reads_at_a_glance_live_stream_panels_errors_and_clear(browser, 
         sweeps = int(browser.find_element(By.ID, "d-sweeps").text.split()[0])
         assert int(browser.find_element(By.ID, "sweep").get_attribute("max")) == frames and sweeps >= frames
         # Past 200 sweeps the stream is thinned, not cut off: fewer frames than sweeps, the last near the end.
+        shown = browser.find_element(By.ID, "d-sweeps").text
         assert (
-            sweeps > 200
-            and frames < sweeps
-            and "shown: every" in browser.find_element(By.ID, "d-sweeps").text
+            sweeps > 200 and frames < sweeps and re.search(r"shown: every \d+(st|nd|rd|th) at the end", shown)
         )
+        assert not re.search(r"\b(\d*[02-9])?(1th|2th|3th)\b", shown), shown
         # The result is drawn over the string at a sweep, whatever came last.
         z = browser.execute_script(
             "const z = (s) => Number(getComputedStyle(document.querySelector(s).closest('.leaflet-pane')).zIndex);"
@@ -233,10 +234,9 @@ def test_the_map_reads_at_a_glance_live_stream_panels_errors_and_clear(browser, 
             )
         )
         assert browser.find_element(By.ID, "d-after").text.endswith(" m")
-        import re
-
+        browser.find_element(By.CSS_SELECTOR, "#details summary").click()  # behind a toggle
         got = re.fullmatch(
-            r"(\d+) in, (\d+) out \((\d+) inserted, (\d+) retired\)",
+            r"(\d+) points at the start, (\d+) at the end \((\d+) added, (\d+) removed\)",
             browser.find_element(By.ID, "d-processors").text,
         )
         assert got, browser.find_element(By.ID, "d-processors").text
@@ -291,5 +291,164 @@ def test_the_map_reads_at_a_glance_live_stream_panels_errors_and_clear(browser, 
         assert all(not e.text for e in browser.find_elements(By.CSS_SELECTOR, ".error"))
         assert _outside(browser, srv.base) == []
         assert _refused(browser) == []  # the page runs under its policy: Leaflet, tiles, streams
+    finally:
+        srv.stop()
+
+
+def _rect(browser, el):
+    return browser.execute_script(
+        "const r = arguments[0].getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]", el
+    )
+
+
+def _meet(a, b) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def _union(rects):
+    return [
+        min(r[0] for r in rects),
+        min(r[1] for r in rects),
+        max(r[2] for r in rects),
+        max(r[3] for r in rects),
+    ]
+
+
+def test_a_map_users_day(browser, tmp_path):
+    """The page as a map user meets it: a run fits the route, not 276 buildings, with a button for
+    all of them; no control, label or legend over the data; a file or Clear starts afresh; words
+    for a map user, with the solver's counts behind a toggle; an OpenStreetMap layer imported with
+    `ston layer import` shows its attribution; icons drawn, not taken from a font.  Screenshots in
+    tests/artifacts/day-*.png."""
+    import json
+
+    from service.cli import main
+
+    data = tmp_path / "data"
+    pbf = Path(__file__).resolve().parents[2] / "examples" / "osm-finland" / "town.osm.pbf"
+    args = ["layer", "import", "town", str(pbf), "--source-layer", "multipolygons"]
+    assert main([*args, "--where", "building IS NOT NULL", "--data-dir", str(data), "-q"]) == 0
+    srv = start({"STON_DATA_DIR": str(data)})
+    ARTIFACTS.mkdir(exist_ok=True)
+    try:
+        browser.set_window_size(1400, 900)
+        browser.get(srv.base + "/")
+        wait = WebDriverWait(browser, 60)
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, ".leaflet-container")))
+        # The legend is in the side panel, not on the map.
+        legend = browser.find_element(By.CSS_SELECTOR, ".ston-legend")
+        assert legend.find_element(By.XPATH, "ancestor::aside") and "route as sent" in legend.text
+        Select(browser.find_element(By.ID, "example")).select_by_value("osm-finland")
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-input-route")))
+        # The schedule's words fit their box.
+        clipped = browser.execute_script(
+            "const s = document.getElementById('opt-schedule'), g = document.createElement('canvas').getContext('2d');"
+            "g.font = getComputedStyle(s).font;"
+            "return [...s.options].filter(o => g.measureText(o.text).width > s.clientWidth - 24).map(o => o.text)"
+        )
+        assert clipped == []
+        browser.find_element(By.ID, "run").click()
+        wait.until(lambda b: b.find_element(By.ID, "d-stop").text)
+        time.sleep(0.4)  # the fit's animation
+        box = _rect(browser, browser.find_element(By.ID, "map"))
+        data_rect = _union(
+            [
+                _rect(browser, e)
+                for e in browser.find_elements(By.CSS_SELECTOR, "path.ston-result, path.ston-input-route")
+            ]
+        )
+        # The route and its result fill the map, inside it ...
+        assert (
+            box[0] <= data_rect[0]
+            and data_rect[2] <= box[2]
+            and box[1] <= data_rect[1]
+            and data_rect[3] <= box[3]
+        )
+        assert (
+            max(
+                (data_rect[2] - data_rect[0]) / (box[2] - box[0]),
+                (data_rect[3] - data_rect[1]) / (box[3] - box[1]),
+            )
+            > 0.6
+        )
+        # ... and nothing on the map sits over them: controls, readout, scale, attribution, labels.
+        overlays = browser.find_elements(By.CSS_SELECTOR, ".leaflet-control, .ston-grid-label")
+        assert overlays and not [
+            o.get_attribute("class") for o in overlays if _meet(_rect(browser, o), data_rect)
+        ]
+        # The graticule's labels keep off the scale bar and the readout.
+        fixed = [
+            _rect(browser, e)
+            for e in browser.find_elements(By.CSS_SELECTOR, ".leaflet-control-scale, #readout")
+        ]
+        labels = [_rect(browser, e) for e in browser.find_elements(By.CSS_SELECTOR, ".ston-grid-label")]
+        assert labels and not any(_meet(a, b) for a in labels for b in fixed)
+        buildings = browser.find_elements(
+            By.CSS_SELECTOR, ".leaflet-overlay-pane path:not(.ston-input-route)"
+        )
+        inside = lambda: sum(_meet(_rect(browser, e), box) for e in buildings)  # noqa: E731
+        assert inside() < len(buildings)  # some of the 276 are off the map
+        # Words for a map user; the solver's counts behind a toggle.
+        assert int(browser.find_element(By.ID, "d-bends").text) >= 1
+        assert not browser.find_element(By.ID, "d-processors").is_displayed()
+        assert "processors" not in browser.find_element(By.ID, "result").text
+        assert browser.save_screenshot(str(ARTIFACTS / "day-run-fits-the-route.png"))
+        browser.find_element(By.ID, "fit-all").click()
+        time.sleep(0.4)
+        assert inside() == len(buildings)
+        assert browser.save_screenshot(str(ARTIFACTS / "day-all-obstacles.png"))
+
+        # A file starts afresh: mode and schedule back to their defaults.
+        browser.find_element(By.CSS_SELECTOR, 'input[value="smooth"]').click()
+        browser.find_element(By.ID, "opt-clearance_m").send_keys("2")
+        route = json.loads(
+            (Path(__file__).resolve().parents[2] / "examples" / "buildings" / "route.geojson").read_text()
+        )
+        f = tmp_path / "route.geojson"
+        f.write_text(json.dumps(route))
+        browser.find_element(By.ID, "file").send_keys(str(f))
+        wait.until(lambda b: b.find_element(By.CSS_SELECTOR, 'input[value="tighten"]').is_selected())
+        assert browser.find_element(By.ID, "opt-schedule").get_attribute("value") == "fast"
+        assert browser.find_element(By.ID, "opt-clearance_m").get_attribute("value") == ""
+        assert browser.find_element(By.ID, "result").is_displayed() is False
+        # Hull with a route on the map says it leaves the route out.
+        assert not browser.find_element(By.ID, "mode-note").is_displayed()
+        browser.find_element(By.CSS_SELECTOR, 'input[value="hull"]').click()
+        assert "route is not sent" in browser.find_element(By.ID, "mode-note").text
+        browser.find_element(By.ID, "clear").click()
+        assert browser.find_element(By.CSS_SELECTOR, 'input[value="tighten"]').is_selected()
+        assert not browser.find_element(By.ID, "mode-note").is_displayed()
+
+        # A layer imported from OpenStreetMap carries its attribution onto the map, and off it.
+        Select(browser.find_element(By.ID, "layer")).select_by_value("town")
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-server-feature")))
+        credit = lambda: browser.find_element(By.CSS_SELECTOR, ".leaflet-control-attribution").text  # noqa: E731
+        wait.until(lambda b: "© OpenStreetMap contributors, ODbL 1.0" in credit())
+        assert browser.save_screenshot(str(ARTIFACTS / "day-osm-layer-attribution.png"))
+        browser.find_element(By.ID, "clear").click()
+        assert "OpenStreetMap" not in credit()
+
+        # Play and pause are drawn (SVG), so they show with any font.
+        Select(browser.find_element(By.ID, "example")).select_by_value("winding")
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-input-route")))
+        Select(browser.find_element(By.ID, "opt-schedule")).select_by_value("paper")
+        browser.find_element(By.ID, "run").click()
+        wait.until(lambda b: b.find_element(By.ID, "d-stop").text)
+        play = browser.find_element(By.ID, "play")
+        shapes = lambda: [  # noqa: E731
+            p.get_attribute("class")
+            for p in play.find_elements(By.CSS_SELECTOR, "svg path")
+            if p.is_displayed()
+        ]
+        assert shapes() == ["play"]
+        browser.execute_script("document.getElementById('speed').value = 1")
+        play.click()
+        assert shapes() == ["pause"] and play.get_attribute("aria-label") == "pause"
+        glyph = play.find_element(By.CSS_SELECTOR, "svg path.pause").rect
+        assert glyph["width"] >= 5 and glyph["height"] >= 5
+        assert play.screenshot(str(ARTIFACTS / "day-pause-button.png"))
+        play.click()
+        assert shapes() == ["play"]
+        assert _refused(browser) == [] and _outside(browser, srv.base) == []
     finally:
         srv.stop()
