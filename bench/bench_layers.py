@@ -43,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 import make_city  # noqa: E402
 
 from service.layers.gpkg import GeoPackageStore  # noqa: E402
-from service.layers.imports import from_file  # noqa: E402
+from service.layers.imports import file_importer  # noqa: E402
 from service.layers.postgis import PostGISStore  # noqa: E402
 from tests.layers._postgres import Cluster  # noqa: E402
 from tests.service import _server  # noqa: E402
@@ -79,7 +79,7 @@ def _neighbourhood(n: int) -> np.ndarray:
 
 def _import(kind: str, where: str, src: Path, name: str) -> dict:
     t0 = time.perf_counter()
-    prepared = from_file(src, None, 10**7)
+    prepared = file_importer(str(src), None, 10**7)
     t1 = time.perf_counter()
     store = GeoPackageStore(where) if kind == "geopackage" else PostGISStore(where)
     meta, _ = store.put(name, prepared)

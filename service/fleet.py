@@ -39,9 +39,11 @@ class Spec:
     data_dir: str | None = None
     database_url: str | None = None
     server: str | None = None  # a STON service whose layer ``layer`` is
+    inline: str | None = None  # the obstacles themselves, GeoJSON text in lon/lat (a job's inline obstacles)
 
     def source(self) -> tuple[Any, ...]:
         return (
+            hash(self.inline),
             self.obstacles_file,
             self.obstacles_layer,
             self.layer,
@@ -58,7 +60,16 @@ def _settings() -> Settings:
 def _obstacles(spec: Spec) -> tuple[Any, dict[str, Any], Any]:
     key = spec.source()
     if key not in _BUILT:
-        if spec.layer is not None:
+        if spec.inline is not None:
+            import orjson
+
+            from . import geo
+            from .layers.local import Local
+
+            empty = {"type": "FeatureCollection", "features": []}  # stands in: the features are shared
+            local = Local(geo.layer(orjson.loads(spec.inline), "/obstacles"), CRS.from_epsg(4326))
+            _BUILT[key] = (empty, {"/obstacles": local}, None)
+        elif spec.layer is not None:
             from .cli_layer import local_layers
 
             _BUILT[key] = ({"layer": spec.layer}, {}, local_layers(spec.data_dir, spec.database_url))

@@ -13,9 +13,11 @@ from fastapi.middleware.cors import CORSMiddleware
 
 from .admission import Admission
 from .handlers import install
+from .jobs import open_jobs
 from .layers import Layers, open_store
 from .observability import RequestContext, configure_logging
-from .routes import _docs, batch, docs, health, layers, ogc, page, solvers
+from .processes import Runner
+from .routes import _docs, batch, docs, health, layers, ogc, page, processes, solvers
 from .security import SecurityHeaders
 from .settings import Settings, get_settings
 
@@ -29,6 +31,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     gc.collect()
     gc.freeze()
     yield
+    app.state.runner.close()
     app.state.layers.close()
 
 
@@ -51,6 +54,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     url = settings.database_url.get_secret_value() if settings.database_url else None
     app.state.layers = Layers(open_store(settings.data_dir, url), settings.layer_cache_bytes)
+    app.state.jobs = open_jobs(app.state.layers.store, settings.data_dir)
+    app.state.runner = Runner(app.state.jobs, settings, app.state.admission, app.state.layers)
     install(app)
     if settings.cors_origins:
         # Only the configured origins, and only the headers the API reads.
@@ -81,6 +86,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(v1)
     app.include_router(ogc.router)
+    app.include_router(processes.router)
     # The unversioned names map clients already call: aliases of the current version.
     app.include_router(solvers.router)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]

@@ -57,7 +57,7 @@ class Problem(Exception):
 
     def body(self) -> dict[str, Any]:
         doc: dict[str, Any] = {
-            "type": _BASE + self.kind,
+            "type": self.kind if self.kind.startswith("http") else _BASE + self.kind,
             "title": self.title,
             "status": self.status,
             "detail": self.detail,

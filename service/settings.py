@@ -90,6 +90,29 @@ class Settings(BaseSettings):
         return value
 
     layer_cache_bytes: int = Field(256 * 1024 * 1024, ge=0, description="each worker's layer tile cache")
+    job_workers: int = Field(
+        1,
+        ge=1,
+        description="jobs of OGC API – Processes one worker runs at once (each solve still takes a slot)",
+    )
+    max_jobs_per_client: int = Field(
+        4, ge=1, description="jobs one client may have accepted or running at once; more get 429"
+    )
+    job_retention_s: int = Field(
+        86_400, ge=60, description="a finished job and its result are kept this long"
+    )
+    job_stale_s: float = Field(
+        30.0, gt=0, description="a running job untouched this long belonged to a worker that stopped: failed"
+    )
+    max_job_deadline_ms: int = Field(
+        3_600_000,
+        ge=1,
+        description="an asynchronous batch job's whole deadline (a request's is max_batch_deadline_ms)",
+    )
+    dask_scheduler: str | None = Field(
+        None,
+        description="tcp://host:8786: run batch jobs on this Dask cluster, partitioned as ston batch does",
+    )
     max_layer_features: int = Field(2_000_000, ge=1, description="layers above this get 413")
     max_layer_body_bytes: int = Field(
         200 * 1024 * 1024, ge=1024, description="PUT /v1/layers bodies above this get 413"

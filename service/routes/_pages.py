@@ -11,9 +11,11 @@ whatever was read before it, and a replaced layer is noticed, not mixed in.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from ..layers.store import Box, Rows
 from ..problems import Problem
@@ -108,3 +110,40 @@ def read(
         first = kept[0][0] if kept else (None if after is None else after + 1)
         last = cursor
     return Page([f for _, f in kept], first, last, more)
+
+
+class Either:
+    """A store read through two boxes at once (a box across the antimeridian, cut at 180°): the
+    rows whose boxes or shapes meet either, each once, in row order.  The ``box`` its callers pass
+    is ignored for its own two."""
+
+    def __init__(self, store: Any, boxes: list[Box]) -> None:
+        self.store, self.boxes = store, boxes
+
+    def page(
+        self, meta: Any, _box: Box | None, *, after: int | None, limit: int, before: int | None = None
+    ) -> list[tuple[int, int]]:
+        got: dict[int, int] = {}
+        for b in self.boxes:
+            for row, nv in self.store.page(meta, b, after=after, limit=limit, before=before):
+                got[row] = nv
+        rows = sorted(got, reverse=before is not None)[:limit]
+        return [(r, got[r]) for r in rows]
+
+    def rows_of(self, meta: Any, rows: Sequence[int], _box: Box | None) -> Rows:
+        parts = [self.store.rows_of(meta, rows, b) for b in self.boxes]
+        seen: dict[int, tuple[int, int]] = {}
+        for k, part in enumerate(parts):
+            for j, fid in enumerate(part.fids.tolist()):
+                seen.setdefault(fid, (k, j))
+        order = sorted(seen)
+        pick = [seen[f] for f in order]
+        shapes = [parts[k].shapes()[j] for k, j in pick]
+        props = [parts[k].props[j] for k, j in pick] if all(p.props is not None for p in parts) else None
+        return Rows(
+            np.asarray(order, dtype=np.int64),
+            [parts[k].ids[j] for k, j in pick],
+            [parts[k].wkb[j] for k, j in pick] if all(len(p.wkb) == len(p.fids) for p in parts) else [],
+            props,
+            np.asarray(shapes, dtype=object),
+        )

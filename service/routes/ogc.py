@@ -10,12 +10,16 @@ says which of them ``bbox`` is in.  Pages are bounded as
 ``/v1/layers/{name}/features`` bounds them (:mod:`._pages`), in features,
 vertices and bytes.  The layer's version is each answer's ETag.
 
-Errors are the service's problem documents, with status 400 for a query
-parameter that is unknown or malformed, as Part 1 asks.
+Every resource answers JSON, or HTML when ``f=html`` or a browser's
+``Accept`` asks for it.  Errors are the service's problem documents, with
+status 400 for a query parameter that is unknown or malformed, as Part 1
+asks.  The solvers are OGC API – Processes beside these
+(:mod:`.processes`), on the same landing page.
 """
 
 from __future__ import annotations
 
+import html
 from collections.abc import Callable
 from functools import cache
 from typing import Any
@@ -35,6 +39,7 @@ from ..errors import LayerChanged, VersionGone
 from ..layers import LayerMeta, Layers
 from ..layers.store import Box, Rows
 from ..problems import Problem, from_service
+from ..processes import CONFORMANCE as PROCESSES_CONFORMANCE
 from ..runner import GEOJSON
 from . import _conditional, _pages
 from ._docs import problem
@@ -54,12 +59,16 @@ CONFORMANCE = (
     "http://www.opengis.net/spec/ogcapi-features-1/1.0/conf/core",
     "http://www.opengis.net/spec/ogcapi-features-1/1.0/conf/geojson",
     "http://www.opengis.net/spec/ogcapi-features-2/1.0/conf/crs",
+    "http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/html",
+    "http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/json",
+    "http://www.opengis.net/spec/ogcapi-features-1/1.0/conf/html",
 )
 DEFAULT_LIMIT = 10
 MERCATOR_LAT = 85.0511287798066  # where EPSG:3857's square world ends
 JSON = "application/json"
 _ITEMS_PARAMS = frozenset({"bbox", "bbox-crs", "crs", "limit", "after", "before", "version", "datetime", "f"})
-_F = {"json", "geojson", "application/json", GEOJSON}
+_F = {"json", "geojson", "application/json", GEOJSON, "html", "text/html"}
+HTML = "text/html"
 
 _BAD: dict[int | str, dict[str, Any]] = {400: problem("An unknown or malformed query parameter, named")}
 _LAYER: dict[int | str, dict[str, Any]] = {
@@ -70,7 +79,7 @@ _LAYER: dict[int | str, dict[str, Any]] = {
 }
 
 
-def _base(request: Request) -> str:
+def base_url(request: Request) -> str:
     public = request.app.state.settings.public_url
     return (public or str(request.base_url)).rstrip("/") + "/ogc"
 
@@ -84,7 +93,7 @@ def _bad(parameter: str, message: str) -> Problem:
     )
 
 
-def _query(request: Request, allowed: frozenset[str]) -> dict[str, str]:
+def query(request: Request, allowed: frozenset[str]) -> dict[str, str]:
     """The query parameters, each once; 400 for one this resource does not know (Part 1,
     /req/core/query-param-unknown)."""
     out: dict[str, str] = {}
@@ -95,14 +104,80 @@ def _query(request: Request, allowed: frozenset[str]) -> dict[str, str]:
             raise _bad(k, "given twice")
         out[k] = v
     if "f" in out and out["f"] not in _F:
-        raise _bad("f", f"{out['f'][:40]!r}: this service answers JSON only (f=json)")
+        raise _bad("f", f"{out['f'][:40]!r}: this service answers json or html (f=json, f=html)")
     return out
 
 
-def _json(doc: Any, media: str = JSON, etag: str | None = None, **headers: str) -> Response:
-    if etag is not None:
-        headers["ETag"] = _conditional.etag(etag)
+def wants_html(request: Request) -> bool:
+    """``f=html``, or no ``f`` and an Accept that puts HTML before any JSON (a browser's)."""
+    f = request.query_params.get("f")
+    if f is not None:
+        return f in ("html", HTML)
+    accept = request.headers.get("accept", "").lower()
+    at = accept.find("text/html")
+    return at >= 0 and all(not (0 <= accept.find(j) < at) for j in ("json",))
+
+
+def answer(request: Request, doc: Any, title: str, media: str = JSON, **headers: str) -> Response:
+    """``doc`` as JSON, or as a page for a browser."""
+    if wants_html(request):
+        return Response(page(title, doc), media_type=HTML, headers=headers)
     return Response(orjson.dumps(doc), media_type=media, headers=headers)
+
+
+def page(title: str, doc: Any) -> str:
+    """An HTML page of a JSON document: its title and description, its links, its lists, the rest."""
+    e = html.escape
+    parts = [f"<!doctype html><html lang=en><head><meta charset=utf-8><title>{e(title)}</title></head><body>"]
+    parts.append(f"<h1>{e(str(doc.get('title', title)) if isinstance(doc, dict) else title)}</h1>")
+    if isinstance(doc, dict):
+        if doc.get("description"):
+            parts.append(f"<p>{e(str(doc['description']))}</p>")
+        links = doc.get("links") or []
+        if links:
+            parts.append("<h2>Links</h2><ul>")
+            for ln in links:
+                href = e(str(ln.get("href", "")))
+                text = e(str(ln.get("title") or ln.get("rel") or href))
+                parts.append(
+                    f'<li><a href="{href}">{text}</a> ({e(str(ln.get("rel", "")))}, {e(str(ln.get("type", "")))})</li>'
+                )
+            parts.append("</ul>")
+        for key in ("collections", "processes", "jobs"):
+            items = doc.get(key)
+            if isinstance(items, list):
+                parts.append(f"<h2>{e(key.title())}</h2><ul>")
+                for it in items:
+                    self_link = next(
+                        (ln["href"] for ln in it.get("links", []) if ln.get("rel") == "self"), ""
+                    )
+                    name = it.get("title") or it.get("id") or it.get("jobID")
+                    more = it.get("description") or it.get("status") or ""
+                    parts.append(f'<li><a href="{e(self_link)}">{e(str(name))}</a> {e(str(more))}</li>')
+                parts.append("</ul>")
+        if isinstance(doc.get("features"), list):
+            parts.append(_features_table(doc["features"]))
+    parts.append("<h2>As JSON</h2><pre>")
+    parts.append(e(orjson.dumps(doc, option=orjson.OPT_INDENT_2).decode()))
+    parts.append("</pre></body></html>")
+    return "".join(parts)
+
+
+def _features_table(features: list[Any]) -> str:
+    e = html.escape
+    keys: list[str] = []
+    for f in features:
+        for k in f.get("properties") or {}:
+            if k not in keys and len(keys) < 12:
+                keys.append(k)
+    head = "".join(f"<th>{e(k)}</th>" for k in ["id", "geometry", *keys])
+    rows = []
+    for f in features:
+        props = f.get("properties") or {}
+        geom = (f.get("geometry") or {}).get("type", "")
+        cells = [str(f.get("id", "")), geom, *(str(props.get(k, "")) for k in keys)]
+        rows.append("<tr>" + "".join(f"<td>{e(c)}</td>" for c in cells) + "</tr>")
+    return f"<h2>Features</h2><table><tr>{head}</tr>{''.join(rows)}</table>"
 
 
 def _crs(text: str | None, parameter: str) -> str:
@@ -141,8 +216,9 @@ _ORDER = {
 }
 
 
-def _bbox(text: str | None, crs: str) -> Box | None:
-    """The query's box as lon/lat, from ``crs``'s own axis order."""
+def _bbox(text: str | None, crs: str) -> list[Box] | None:
+    """The query's box as lon/lat boxes, from ``crs``'s own axis order: one, or two when its west
+    edge is east of its east edge (a box across the antimeridian, OGC 17-069r4 7.15.3)."""
     if text is None:
         return None
     try:
@@ -163,17 +239,14 @@ def _bbox(text: str | None, crs: str) -> Box | None:
         v = [float(lon[0]), float(lat[0]), float(lon[1]), float(lat[1])]
     x0, y0, x1, y1 = v
     axes = "lat,lon" if crs == EPSG_4326 else "x,y"
-    if x0 > x1 and crs != EPSG_3857:
-        raise _bad(
-            "bbox",
-            "its west edge is east of its east edge: a box across the antimeridian is not taken; "
-            "ask for the two halves either side of 180°",
-        )
-    if not (-180 <= x0 <= x1 <= 180 and -90 <= y0 <= y1 <= 90):
+    across = x0 > x1 and crs != EPSG_3857
+    if not (-180 <= min(x0, x1) and max(x0, x1) <= 180 and -90 <= y0 <= y1 <= 90) or (x0 > x1 and not across):
         raise _bad(
             "bbox", f"needs min before max for each axis ({axes}), inside -180..180 and -90..90 degrees"
         )
-    return x0, y0, x1, y1
+    if across:  # west of the antimeridian to 180, and from -180 on to the east edge
+        return [(x0, y0, 180.0, y1), (-180.0, y0, x1, y1)]
+    return [(x0, y0, x1, y1)]
 
 
 def _collection(base: str, meta: LayerMeta) -> dict[str, Any]:
@@ -197,13 +270,15 @@ def _collection(base: str, meta: LayerMeta) -> dict[str, Any]:
 
 @router.get("", summary="The OGC API landing page", response_class=Response, responses=_BAD)
 async def landing(request: Request) -> Response:
-    _query(request, frozenset({"f"}))
-    base = _base(request)
+    query(request, frozenset({"f"}))
+    base = base_url(request)
     root = base.removesuffix("/ogc")
-    return _json(
+    return answer(
+        request,
         {
             "title": "STON route service",
-            "description": "Obstacle layers as OGC API – Features collections; the solvers are at /v1.",
+            "description": "Obstacle layers as OGC API – Features collections, and the solvers as OGC API – "
+            "Processes (also at /v1).",
             "links": [
                 {"rel": "self", "type": JSON, "href": base, "title": "this page"},
                 {
@@ -220,8 +295,22 @@ async def landing(request: Request) -> Response:
                 },
                 {"rel": "conformance", "type": JSON, "href": f"{base}/conformance", "title": "conformance"},
                 {"rel": "data", "type": JSON, "href": f"{base}/collections", "title": "the layers"},
+                {
+                    "rel": "http://www.opengis.net/def/rel/ogc/1.0/processes",
+                    "type": JSON,
+                    "href": f"{base}/processes",
+                    "title": "the solvers, as processes",
+                },
+                {
+                    "rel": "http://www.opengis.net/def/rel/ogc/1.0/job-list",
+                    "type": JSON,
+                    "href": f"{base}/jobs",
+                    "title": "your jobs",
+                },
+                {"rel": "alternate", "type": HTML, "href": f"{base}?f=html", "title": "this page in HTML"},
             ],
-        }
+        },
+        "STON route service",
     )
 
 
@@ -232,8 +321,8 @@ async def landing(request: Request) -> Response:
     responses=_BAD,
 )
 async def conformance(request: Request) -> Response:
-    _query(request, frozenset({"f"}))
-    return _json({"conformsTo": list(CONFORMANCE)})
+    query(request, frozenset({"f"}))
+    return answer(request, {"conformsTo": [*CONFORMANCE, *PROCESSES_CONFORMANCE]}, "Conformance")
 
 
 def _layers(request: Request) -> Layers:
@@ -247,16 +336,20 @@ def _layers(request: Request) -> Layers:
     responses={**_BAD, 503: _LAYER[503]},
 )
 async def collections(request: Request) -> Response:
-    _query(request, frozenset({"f"}))
+    query(request, frozenset({"f"}))
     layers = _layers(request)
     metas = await anyio.to_thread.run_sync(layers.call, layers.store.list)
-    base = _base(request)
-    return _json(
+    base = base_url(request)
+    return answer(
+        request,
         {
+            "title": "Collections",
+            "description": "The stored obstacle layers",
             "links": [{"rel": "self", "type": JSON, "href": f"{base}/collections", "title": "the layers"}],
             "collections": [_collection(base, m) for m in metas],
             "crs": list(CRSS),
-        }
+        },
+        "Collections",
     )
 
 
@@ -267,13 +360,13 @@ async def collections(request: Request) -> Response:
     responses={**_LAYER, 304: {"description": "If-None-Match holds the version in force"}},
 )
 async def collection(request: Request, name: str) -> Response:
-    _query(request, frozenset({"f"}))
+    query(request, frozenset({"f"}))
     layers = _layers(request)
     meta = await anyio.to_thread.run_sync(layers.call, _meta_or_404, layers, name)
     tags = _conditional.parse(request.headers.get("if-none-match"))
     if _conditional.none_match(tags, meta):
         return Response(status_code=304, headers={"ETag": _conditional.etag(meta.version)})
-    return _json(_collection(_base(request), meta), etag=meta.version)
+    return answer(request, _collection(base_url(request), meta), name, ETag=_conditional.etag(meta.version))
 
 
 def _encoder(crs: str) -> Callable[[Rows], list[bytes]]:
@@ -320,16 +413,17 @@ async def items(request: Request, name: str) -> Response:
     """``limit`` (default 10, at most 10 000; more is taken as the most), ``bbox`` and
     ``bbox-crs``, ``crs``; ``datetime`` is accepted and matches every feature, as layers have no
     time.  ``after``/``before`` and ``version`` are what the ``next`` and ``prev`` links carry."""
-    q = _query(request, _ITEMS_PARAMS)
+    q = query(request, _ITEMS_PARAMS)
     crs = _crs(q.get("crs"), "crs")
-    box = _bbox(q.get("bbox"), _crs(q.get("bbox-crs"), "bbox-crs"))
+    boxes = _bbox(q.get("bbox"), _crs(q.get("bbox-crs"), "bbox-crs"))
+    box = boxes[0] if boxes else None
     limit = min(_int(q, "limit", 1) or DEFAULT_LIMIT, MAX_FEATURES_LIMIT)
     after, before = _int(q, "after", -1), _int(q, "before", 0)
     if after is not None and before is not None:
         raise _bad("before", "a page is either after a row or before one, not both")
     version = q.get("version")
     layers = _layers(request)
-    base = _base(request)
+    base = base_url(request)
 
     def work() -> tuple[_pages.Page, LayerMeta]:
         meta = _meta_or_404(layers, name)
@@ -337,8 +431,9 @@ async def items(request: Request, name: str) -> Response:
             meta = _pinned(layers, meta, version)
         for attempt in range(2):
             try:
+                store = _pages.Either(layers.store, boxes) if boxes and len(boxes) > 1 else layers.store
                 page = _pages.read(
-                    layers.store, meta, box, after=after, before=before, limit=limit, encode=_encoder(crs)
+                    store, meta, box, after=after, before=before, limit=limit, encode=_encoder(crs)
                 )
                 return page, meta
             except VersionGone:
@@ -369,7 +464,8 @@ async def items(request: Request, name: str) -> Response:
     links.append({"rel": "collection", "type": JSON, "href": f"{base}/collections/{name}"})
     tail: dict[str, Any] = {"numberReturned": len(page.features), "links": links}
     order = _ORDER.get(_crs(q.get("bbox-crs"), "bbox-crs"))
-    hints = mistakes.swapped_bbox(box, _pages.extent(meta), name, order) if box and order else []
+    single = box is not None and boxes is not None and len(boxes) == 1
+    hints = mistakes.swapped_bbox(box, _pages.extent(meta), name, order) if box and single and order else []
     if hints:
         tail["warnings"] = hints
     if box is None:
@@ -380,9 +476,10 @@ async def items(request: Request, name: str) -> Response:
         + b"],"
         + orjson.dumps(tail)[1:]
     )
-    return Response(
-        body, media_type=GEOJSON, headers={"ETag": _conditional.etag(meta.version), "Content-Crs": f"<{crs}>"}
-    )
+    headers = {"ETag": _conditional.etag(meta.version), "Content-Crs": f"<{crs}>"}
+    if wants_html(request):
+        return answer(request, {"title": f"{name}: features", **orjson.loads(body)}, name, **headers)
+    return Response(body, media_type=GEOJSON, headers=headers)
 
 
 @router.get(
@@ -396,7 +493,7 @@ async def items(request: Request, name: str) -> Response:
     },
 )
 async def item(request: Request, name: str, feature_id: str) -> Response:
-    q = _query(request, frozenset({"crs", "f"}))
+    q = query(request, frozenset({"crs", "f"}))
     crs = _crs(q.get("crs"), "crs")
     layers = _layers(request)
 
@@ -414,7 +511,7 @@ async def item(request: Request, name: str, feature_id: str) -> Response:
             "Unknown feature",
             f"layer {name!r} has no feature {feature_id[:40]!r}: ids are rows, 0 to {meta.features - 1}",
         )
-    base = _base(request)
+    base = base_url(request)
     links = orjson.dumps(
         [
             {"rel": "self", "type": GEOJSON, "href": f"{base}/collections/{name}/items/{feature_id}"},

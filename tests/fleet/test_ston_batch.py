@@ -374,3 +374,58 @@ def test_obstacles_from_a_servers_layer(tmp_path):
     a, b = _read(remote), _read(local)
     assert a["error"] == b["error"] == [None] * 3
     assert [float(v) for v in a["length_m"]] == pytest.approx([float(v) for v in b["length_m"]], rel=1e-9)
+
+
+def test_an_async_batch_job_runs_on_the_cluster_and_survives_a_killed_worker(cluster, tmp_path):
+    """OGC API – Processes' tighten-batch with STON_DASK_SCHEDULER: the job is partitioned as
+    ston batch partitions it, a worker killed mid-job loses no route, and the answers are the
+    in-process ones, vertex for vertex."""
+    import httpx
+
+    from ..service._server import start
+
+    c, client = cluster
+    deadline = time.monotonic() + 60
+    while len(client.scheduler_info()["workers"]) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    items = _items(40)
+    options = {"schedule": "paper", "max_sweeps": 100}
+    here = dict(fleet.run_local(fleet.Spec("tighten", options, OBSTACLES), items))
+    srv = start({"STON_DATA_DIR": str(tmp_path / "data"), "STON_DASK_SCHEDULER": c.scheduler_address})
+    try:
+        inputs = {
+            "routes": {"type": "FeatureCollection", "features": [f for _, f in items]},
+            "obstacles": json.loads(Path(OBSTACLES).read_text()),
+            "options": options,
+        }
+        r = httpx.post(
+            f"{srv.base}/ogc/processes/tighten-batch/execution",
+            json={"inputs": inputs},
+            headers={"Prefer": "respond-async"},
+            timeout=30,
+        )
+        assert r.status_code == 201, r.text
+        url = r.headers["location"]
+        pids = client.run(os.getpid)
+        killed = False
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 120:
+            status = httpx.get(url, timeout=10).json()
+            if not killed and status["status"] == "running" and status["progress"] > 0:
+                assert "on tcp://" in status["message"]  # on the cluster, not in the server
+                os.kill(next(iter(pids.values())), signal.SIGKILL)
+                killed = True
+            if status["status"] in ("successful", "failed"):
+                break
+            time.sleep(0.05)
+        assert status["status"] == "successful", status
+        answer = httpx.get(url + "/results", timeout=30).json()
+        assert answer["summary"]["cluster"] == c.scheduler_address and answer["summary"]["solved"] == 40
+        for k, feature in enumerate(answer["features"]):
+            assert feature["geometry"] == here[k]["geometry"]
+        assert killed, "the job finished before a worker could be killed"
+    finally:
+        srv.stop()
+    deadline = time.monotonic() + 60
+    while len(client.scheduler_info()["workers"]) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)

@@ -167,7 +167,7 @@ def test_items_limit_links_and_numbers(server):
         {"limit": 0},
         {"bbox": "1,2,3"},
         {"crs": "EPSG:27700"},
-        {"bbox": "10,50,5,52"},
+        {"bbox": "5,52,10,50"},  # south above north (west above east spans the antimeridian)
         {"bbox-crs": "urn:nowhere"},
     ):
         bad = httpx.get(server.ogc + "/collections/countries/items", params=params)
@@ -341,3 +341,31 @@ def test_a_bbox_with_its_axes_swapped_is_remarked_on(server):
     # A box that misses for no such reason is not remarked on.
     far = httpx.get(items, params={"bbox": "100,10,101,11"}).json()
     assert far["features"] == [] and "warnings" not in far
+
+
+def _ids(url: str, params: dict) -> list[int]:
+    """Every feature id a query gives, following its next links."""
+    out, doc = [], httpx.get(url, params=params).json()
+    while True:
+        out += [f["id"] for f in doc["features"]]
+        nxt = [lk["href"] for lk in doc["links"] if lk["rel"] == "next"]
+        if not nxt:
+            return out
+        doc = httpx.get(nxt[0]).json()
+
+
+def test_a_bbox_across_the_antimeridian(server):
+    """/req/core/fc-bbox-definition: a west edge east of the east edge spans 180°.  Fiji and
+    Russia lie either side of it in Natural Earth's countries."""
+    items = server.ogc + "/collections/countries/items"
+    across = _ids(items, {"bbox": "177,-20,-178,70", "limit": 2})
+    west = _ids(items, {"bbox": "177,-20,180,70", "limit": 1000})
+    east = _ids(items, {"bbox": "-180,-20,-178,70", "limit": 1000})
+    assert across == sorted(set(west) | set(east)) and len(across) >= 2
+    names = {
+        f["properties"]["name"]
+        for f in httpx.get(items, params={"bbox": "177,-20,-178,70", "limit": 50}).json()["features"]
+    }
+    assert {"Fiji", "Russia"} <= names
+    # The same box in EPSG:4326's order, latitude first.
+    assert _ids(items, {"bbox": "-20,177,70,-178", "bbox-crs": EPSG_4326, "limit": 3}) == across

@@ -1,0 +1,346 @@
+"""Jobs of OGC API – Processes, kept where the layers are kept.
+
+A job is a request to one of the processes (tighten, smooth, hull and the
+batches), run later and answered from here: its status, its progress, and
+its result once it has one.  Jobs live in the layer store, so any worker,
+and on PostGIS any replica, answers for any job, and a worker's restart
+loses none of them:
+
+- with GeoPackage layers, in ``STON_DATA_DIR/jobs.sqlite`` (one SQLite
+  file, WAL, shared by the workers of one host);
+- with PostGIS, in the table ``ston_jobs`` of the same database.
+
+The worker running a job touches it every :data:`HEARTBEAT_S`.  A job left
+``accepted`` or ``running`` without a touch for ``stale_s`` belonged to a
+worker that stopped (a restart, a crash): whoever reads it next says so,
+and marks it failed, rather than keep it running forever.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+import time
+import uuid
+from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Protocol
+
+import orjson
+
+HEARTBEAT_S = 2.0
+ACTIVE = ("accepted", "running")
+DONE = ("successful", "failed", "dismissed")
+
+
+def now() -> float:
+    return time.time()
+
+
+def iso(t: float | None) -> str | None:
+    return (
+        None
+        if t is None
+        else datetime.fromtimestamp(t, UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+    )
+
+
+@dataclass
+class Job:
+    """One job: what it runs, for whom, and how far it got (OGC API – Processes' statusInfo)."""
+
+    id: str
+    process: str
+    owner: str  # who asked: the hash of their token, or their address
+    status: str = "accepted"
+    message: str = "queued"
+    progress: int = 0  # per cent
+    created: float = field(default_factory=now)
+    started: float | None = None
+    finished: float | None = None
+    updated: float = field(default_factory=now)
+    media: str = "application/geo+json"  # of the result
+    response: str = "raw"  # the result as it is, or in a results document {"result": ...}
+    problem: dict[str, Any] | None = None  # why it failed, as a problem document
+
+    @classmethod
+    def new(cls, process: str, owner: str, response: str = "raw") -> Job:
+        return cls(uuid.uuid4().hex, process, owner, response=response)
+
+    def status_info(self, base: str) -> dict[str, Any]:
+        here = f"{base}/jobs/{self.id}"
+        links = [{"rel": "self", "type": "application/json", "href": here, "title": "this job"}]
+        if self.status == "successful":
+            links.append(
+                {
+                    "rel": "http://www.opengis.net/def/rel/ogc/1.0/results",
+                    "type": self.media if self.response == "raw" else "application/json",
+                    "href": f"{here}/results",
+                    "title": "its result",
+                }
+            )
+        doc: dict[str, Any] = {
+            "jobID": self.id,
+            "processID": self.process,
+            "type": "process",
+            "status": self.status,
+            "message": self.message,
+            "progress": self.progress,
+            "created": iso(self.created),
+            "updated": iso(self.updated),
+            "links": links,
+        }
+        if self.started is not None:
+            doc["started"] = iso(self.started)
+        if self.finished is not None:
+            doc["finished"] = iso(self.finished)
+        if self.problem is not None:
+            doc["problem"] = self.problem
+        return doc
+
+
+class Jobs(Protocol):
+    """What both job stores do."""
+
+    def create(self, job: Job) -> None: ...
+
+    def get(self, job_id: str) -> Job | None: ...
+
+    def save(self, job: Job) -> bool:
+        """Write the job's status fields (not its result); False when the job is gone (dismissed)."""
+
+    def finish(self, job: Job, result: bytes | None) -> None:
+        """Write its final status, and its result when it has one."""
+
+    def result(self, job_id: str) -> bytes | None: ...
+
+    def owned(self, owner: str, limit: int) -> list[Job]: ...
+
+    def active(self, owner: str) -> int: ...
+
+    def delete(self, job_id: str) -> None: ...
+
+    def purge(self, before: float) -> int:
+        """Drop jobs that ended before ``before``; how many."""
+
+    def touch(self, ids: list[str]) -> None:
+        """A running worker's heartbeat for its jobs."""
+
+
+_FIELDS = ("status", "message", "progress", "started", "finished", "updated", "media", "problem", "response")
+
+
+def _row(job: Job) -> dict[str, Any]:
+    d = asdict(job)
+    d["problem"] = orjson.dumps(job.problem).decode() if job.problem is not None else None
+    return d
+
+
+def _job(d: dict[str, Any]) -> Job:
+    d = dict(d)
+    if d.get("problem"):
+        d["problem"] = orjson.loads(d["problem"])
+    return Job(**{k: d[k] for k in Job.__dataclass_fields__})
+
+
+class SqliteJobs:
+    """Jobs in one SQLite file beside the GeoPackage layers."""
+
+    def __init__(self, data_dir: str | Path) -> None:
+        self.path = Path(data_dir) / "jobs.sqlite"
+        self._ready = False
+        self._lock = threading.Lock()
+
+    def _db(self) -> sqlite3.Connection:
+        if not self._ready:
+            with self._lock:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                with sqlite3.connect(self.path, timeout=10) as c:
+                    c.execute("PRAGMA journal_mode=WAL")
+                    c.execute(
+                        "CREATE TABLE IF NOT EXISTS jobs (id TEXT PRIMARY KEY, process TEXT, owner TEXT, "
+                        "status TEXT, message TEXT, progress INTEGER, created REAL, started REAL, "
+                        "finished REAL, updated REAL, media TEXT, problem TEXT, response TEXT, result BLOB)"
+                    )
+                    c.execute("CREATE INDEX IF NOT EXISTS jobs_owner ON jobs (owner, created)")
+                self._ready = True
+        c = sqlite3.connect(self.path, timeout=10, isolation_level=None)
+        c.row_factory = sqlite3.Row
+        return c
+
+    def _one(self, sql: str, args: tuple[Any, ...]) -> Any:
+        c = self._db()
+        try:
+            return c.execute(sql, args).fetchone()
+        finally:
+            c.close()
+
+    def _run(self, sql: str, args: tuple[Any, ...] | list[tuple[Any, ...]], many: bool = False) -> int:
+        c = self._db()
+        try:
+            cur = c.executemany(sql, args) if many else c.execute(sql, args)
+            return int(cur.rowcount)
+        finally:
+            c.close()
+
+    def create(self, job: Job) -> None:
+        d = _row(job)
+        cols = ", ".join(d)
+        self._run(f"INSERT INTO jobs ({cols}) VALUES ({', '.join('?' * len(d))})", tuple(d.values()))
+
+    def get(self, job_id: str) -> Job | None:
+        cols = ", ".join(Job.__dataclass_fields__)
+        r = self._one(f"SELECT {cols} FROM jobs WHERE id = ?", (job_id,))
+        return _job(dict(r)) if r else None
+
+    def save(self, job: Job) -> bool:
+        d = _row(job)
+        sets = ", ".join(f"{k} = ?" for k in _FIELDS)
+        return self._run(f"UPDATE jobs SET {sets} WHERE id = ?", (*(d[k] for k in _FIELDS), job.id)) > 0
+
+    def finish(self, job: Job, result: bytes | None) -> None:
+        d = _row(job)
+        sets = ", ".join(f"{k} = ?" for k in _FIELDS)
+        self._run(
+            f"UPDATE jobs SET {sets}, result = ? WHERE id = ?", (*(d[k] for k in _FIELDS), result, job.id)
+        )
+
+    def result(self, job_id: str) -> bytes | None:
+        r = self._one("SELECT result FROM jobs WHERE id = ?", (job_id,))
+        return bytes(r[0]) if r and r[0] is not None else None
+
+    def owned(self, owner: str, limit: int) -> list[Job]:
+        cols = ", ".join(Job.__dataclass_fields__)
+        c = self._db()
+        try:
+            rows = c.execute(
+                f"SELECT {cols} FROM jobs WHERE owner = ? ORDER BY created DESC LIMIT ?", (owner, limit)
+            ).fetchall()
+        finally:
+            c.close()
+        return [_job(dict(r)) for r in rows]
+
+    def active(self, owner: str) -> int:
+        r = self._one(
+            "SELECT count(*) FROM jobs WHERE owner = ? AND status IN ('accepted', 'running')", (owner,)
+        )
+        return int(r[0])
+
+    def delete(self, job_id: str) -> None:
+        self._run("DELETE FROM jobs WHERE id = ?", (job_id,))
+
+    def purge(self, before: float) -> int:
+        return self._run(
+            "DELETE FROM jobs WHERE status IN ('successful', 'failed', 'dismissed') AND finished < ?",
+            (before,),
+        )
+
+    def touch(self, ids: list[str]) -> None:
+        t = now()
+        self._run(
+            "UPDATE jobs SET updated = ? WHERE id = ? AND status IN ('accepted', 'running')",
+            [(t, i) for i in ids],
+            many=True,
+        )
+
+
+_PG_SCHEMA = """
+CREATE TABLE IF NOT EXISTS ston_jobs (
+    id text PRIMARY KEY, process text NOT NULL, owner text NOT NULL, status text NOT NULL,
+    message text, progress integer, created double precision, started double precision,
+    finished double precision, updated double precision, media text, problem text, response text,
+    result bytea
+);
+CREATE INDEX IF NOT EXISTS ston_jobs_owner ON ston_jobs (owner, created);
+"""
+
+
+class PostgresJobs:
+    """Jobs in the PostGIS store's database, through its connection pool: any replica answers."""
+
+    def __init__(self, store: Any) -> None:
+        self.store = store
+        self._ready = False
+
+    def _conn(self) -> Any:
+        conn = self.store._conn()
+        if not self._ready:
+            with conn as c, c.transaction():
+                c.execute("SELECT pg_advisory_xact_lock(7502)")
+                c.execute(_PG_SCHEMA)
+            self._ready = True
+            conn = self.store._conn()
+        return conn
+
+    def _fetch(self, sql: str, args: tuple[Any, ...]) -> list[tuple[Any, ...]]:
+        with self._conn() as c:
+            return list(c.execute(sql, args).fetchall())
+
+    def _run(self, sql: str, args: tuple[Any, ...]) -> int:
+        with self._conn() as c:
+            return int(c.execute(sql, args).rowcount)
+
+    def create(self, job: Job) -> None:
+        d = _row(job)
+        cols = ", ".join(d)
+        self._run(f"INSERT INTO ston_jobs ({cols}) VALUES ({', '.join(['%s'] * len(d))})", tuple(d.values()))
+
+    def get(self, job_id: str) -> Job | None:
+        names = list(Job.__dataclass_fields__)
+        rows = self._fetch(f"SELECT {', '.join(names)} FROM ston_jobs WHERE id = %s", (job_id,))
+        return _job(dict(zip(names, rows[0], strict=True))) if rows else None
+
+    def save(self, job: Job) -> bool:
+        d = _row(job)
+        sets = ", ".join(f"{k} = %s" for k in _FIELDS)
+        return self._run(f"UPDATE ston_jobs SET {sets} WHERE id = %s", (*(d[k] for k in _FIELDS), job.id)) > 0
+
+    def finish(self, job: Job, result: bytes | None) -> None:
+        d = _row(job)
+        sets = ", ".join(f"{k} = %s" for k in _FIELDS)
+        self._run(
+            f"UPDATE ston_jobs SET {sets}, result = %s WHERE id = %s",
+            (*(d[k] for k in _FIELDS), result, job.id),
+        )
+
+    def result(self, job_id: str) -> bytes | None:
+        rows = self._fetch("SELECT result FROM ston_jobs WHERE id = %s", (job_id,))
+        return bytes(rows[0][0]) if rows and rows[0][0] is not None else None
+
+    def owned(self, owner: str, limit: int) -> list[Job]:
+        names = list(Job.__dataclass_fields__)
+        rows = self._fetch(
+            f"SELECT {', '.join(names)} FROM ston_jobs WHERE owner = %s ORDER BY created DESC LIMIT %s",
+            (owner, limit),
+        )
+        return [_job(dict(zip(names, r, strict=True))) for r in rows]
+
+    def active(self, owner: str) -> int:
+        rows = self._fetch(
+            "SELECT count(*) FROM ston_jobs WHERE owner = %s AND status IN ('accepted', 'running')", (owner,)
+        )
+        return int(rows[0][0])
+
+    def delete(self, job_id: str) -> None:
+        self._run("DELETE FROM ston_jobs WHERE id = %s", (job_id,))
+
+    def purge(self, before: float) -> int:
+        return self._run(
+            "DELETE FROM ston_jobs WHERE status IN ('successful', 'failed', 'dismissed') AND finished < %s",
+            (before,),
+        )
+
+    def touch(self, ids: list[str]) -> None:
+        if ids:
+            self._run(
+                "UPDATE ston_jobs SET updated = %s WHERE id = ANY(%s) AND status IN ('accepted', 'running')",
+                (now(), ids),
+            )
+
+
+def open_jobs(store: Any, data_dir: str) -> Jobs:
+    """The job store beside the layer store ``store``."""
+    if getattr(store, "kind", "") == "postgis":
+        return PostgresJobs(store)
+    return SqliteJobs(data_dir)

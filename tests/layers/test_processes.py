@@ -1,0 +1,269 @@
+"""OGC API – Processes against a real uvicorn on both stores, called by OWSLib and by hand.
+
+The checks follow the abstract test suite of OGC 18-062r2 (Processes Part 1);
+each names its test.  Jobs are kept in the layer store, so a second server
+on the same store answers for them, and a server killed mid-job leaves a job
+that says it failed.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from service.processes import CONFORMANCE as PROCESSES_CONFORMANCE
+from service.schemas import HullRequest, SmoothRequest, TightenBatch, TightenRequest
+
+from ..service._server import start
+
+EX = Path(__file__).resolve().parents[2] / "examples"
+ROUTE = json.loads((EX / "buildings" / "route.geojson").read_text())
+OBSTACLES = json.loads((EX / "buildings" / "obstacles.geojson").read_text())
+WINDING = {
+    "route": json.loads((EX / "winding" / "route.geojson").read_text()),
+    "obstacles": json.loads((EX / "winding" / "obstacles.geojson").read_text()),
+}
+EXC = "http://www.opengis.net/def/exceptions/ogcapi-processes-1/1.0/"
+
+
+def _env(kind: str, request, data: str | None = None, **more: str) -> dict[str, str]:
+    env = {"STON_DATA_DIR": data or tempfile.mkdtemp(prefix="ston-proc-"), "STON_JOB_STALE_S": "3", **more}
+    if kind == "postgis":
+        env["STON_DATABASE_URL"] = request.getfixturevalue("postgres").url
+    return env
+
+
+@pytest.fixture(scope="module", params=["geopackage", "postgis"])
+def server(request):
+    env = _env(request.param, request)
+    srv = start(env)
+    srv.env, srv.kind = env, request.param
+    srv.ogc = srv.base + "/ogc"
+    yield srv
+    srv.stop()
+
+
+def _wait(url: str, until=("successful", "failed"), timeout: float = 60) -> dict:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        doc = httpx.get(url, timeout=10).json()
+        if doc["status"] in until:
+            return doc
+        time.sleep(0.1)
+    raise AssertionError(f"job at {url} still {doc['status']} after {timeout} s")
+
+
+def _async(base: str, process: str, inputs: dict, **headers: str) -> httpx.Response:
+    return httpx.post(
+        f"{base}/processes/{process}/execution",
+        json={"inputs": inputs},
+        headers={"Prefer": "respond-async", **headers},
+        timeout=30,
+    )
+
+
+# -- the abstract test suite --
+
+
+def test_landing_page_and_conformance_declare_processes(server):
+    # /conf/core/landing-page-success: links to the processes and the job list.
+    rels = {ln["rel"] for ln in httpx.get(server.ogc).json()["links"]}
+    assert {
+        "http://www.opengis.net/def/rel/ogc/1.0/processes",
+        "http://www.opengis.net/def/rel/ogc/1.0/job-list",
+    } <= rels
+    # /conf/core/conformance-success
+    assert set(PROCESSES_CONFORMANCE) <= set(httpx.get(server.ogc + "/conformance").json()["conformsTo"])
+
+
+def test_process_list_and_descriptions_come_from_the_v1_models(server):
+    # /conf/core/process-list-success, /conf/ogc-process-description/json-encoding
+    listed = httpx.get(server.ogc + "/processes").json()["processes"]
+    assert [p["id"] for p in listed] == ["tighten", "smooth", "hull", "tighten-batch", "smooth-batch"]
+    models = {
+        "tighten": TightenRequest,
+        "smooth": SmoothRequest,
+        "hull": HullRequest,
+        "tighten-batch": TightenBatch,
+    }
+    for p in listed:
+        assert {"id", "version", "jobControlOptions", "links"} <= set(p)
+        assert {"sync-execute", "async-execute"} <= set(p["jobControlOptions"])
+        rels = {ln["rel"] for ln in p["links"]}
+        assert {"self", "http://www.opengis.net/def/rel/ogc/1.0/execute"} <= rels
+        # /conf/core/process-success: the description's inputs are the /v1 body's members.
+        d = httpx.get(f"{server.ogc}/processes/{p['id']}").json()
+        if p["id"] in models:
+            assert set(d["inputs"]) == set(models[p["id"]].model_fields)
+        assert all("schema" in i and i["maxOccurs"] == 1 for i in d["inputs"].values())
+        assert d["outputs"]["result"]["schema"]["contentMediaType"] == "application/geo+json"
+    opts = httpx.get(server.ogc + "/processes/smooth").json()["inputs"]["options"]["schema"]
+    assert "clearance_m" in json.dumps(opts) and "$ref" not in json.dumps(opts)
+    # /conf/core/process-exception/no-such-process
+    r = httpx.get(server.ogc + "/processes/nope")
+    assert r.status_code == 404 and r.json()["type"] == EXC + "no-such-process"
+
+
+def test_sync_execution_answers_as_v1(server):
+    # /conf/core/process-execute-sync-one (raw) and ... -sync-document
+    for process, body in (
+        ("tighten", {"route": ROUTE, "obstacles": OBSTACLES}),
+        ("smooth", {"route": ROUTE, "obstacles": OBSTACLES, "options": {"clearance_m": 1}}),
+        ("hull", {"points": OBSTACLES}),
+    ):
+        v1 = httpx.post(f"{server.base}/v1/{process}", json=body, timeout=30).json()
+        raw = httpx.post(f"{server.ogc}/processes/{process}/execution", json={"inputs": body}, timeout=30)
+        assert raw.status_code == 200 and raw.headers["content-type"] == "application/geo+json"
+        assert raw.json()["geometry"] == v1["geometry"]
+        doc = httpx.post(
+            f"{server.ogc}/processes/{process}/execution",
+            json={"inputs": body, "response": "document"},
+            timeout=30,
+        ).json()
+        assert doc["result"]["geometry"] == v1["geometry"]
+    # Bad inputs: 422, with pointers into the execute request's own body.
+    bad = httpx.post(
+        f"{server.ogc}/processes/tighten/execution",
+        json={"inputs": {"route": {"type": "LineString", "coordinates": [[0, 0]]}, "obstacles": OBSTACLES}},
+    )
+    assert bad.status_code == 422 and bad.json()["errors"][0]["pointer"] == "/inputs/route/coordinates"
+    assert httpx.post(f"{server.ogc}/processes/tighten/execution", json={"route": ROUTE}).status_code == 422
+
+
+def test_async_jobs_poll_results_list_and_dismiss(server):
+    # /conf/core/process-execute-async-*, /conf/core/job-success, /conf/core/job-results-success
+    r = _async(server.ogc, "tighten", {"route": ROUTE, "obstacles": OBSTACLES})
+    assert r.status_code == 201
+    info = r.json()
+    assert r.headers["location"] == f"{server.ogc}/jobs/{info['jobID']}" and info["status"] == "accepted"
+    done = _wait(r.headers["location"])
+    assert done["status"] == "successful" and done["progress"] == 100 and done["finished"] >= done["started"]
+    results = [ln["href"] for ln in done["links"] if ln["rel"].endswith("/results")]
+    got = httpx.get(results[0]).json()
+    v1 = httpx.post(f"{server.base}/v1/tighten", json={"route": ROUTE, "obstacles": OBSTACLES}).json()
+    assert got["geometry"] == v1["geometry"]
+    # /conf/job-list/job-list-success: this client's jobs.
+    assert info["jobID"] in [j["jobID"] for j in httpx.get(server.ogc + "/jobs").json()["jobs"]]
+    # A batch job reports its progress in routes.
+    batch = {"routes": {"type": "FeatureCollection", "features": [ROUTE] * 6}, "obstacles": OBSTACLES}
+    b = _wait(_async(server.ogc, "tighten-batch", batch).headers["location"])
+    assert b["status"] == "successful"
+    answer = httpx.get(f"{server.ogc}/jobs/{b['jobID']}/results").json()
+    assert len(answer["features"]) == 6 and answer["summary"]["solved"] == 6
+    # A failed job says why, as a problem document, at its results.
+    f = _wait(
+        _async(
+            server.ogc,
+            "tighten",
+            {"route": {"type": "LineString", "coordinates": [[0, 0]]}, "obstacles": OBSTACLES},
+        ).headers["location"]
+    )
+    assert f["status"] == "failed" and "at least 2 route points" in f["message"]
+    failed = httpx.get(f"{server.ogc}/jobs/{f['jobID']}/results")
+    assert failed.status_code == 422 and failed.json()["errors"][0]["pointer"] == "/inputs/route/coordinates"
+    # /conf/dismiss/job-dismiss-success: a running job stops, and is gone.
+    slow = {**WINDING, "options": {"schedule": "paper", "deadline_ms": 30000}}
+    job = _async(server.ogc, "tighten", slow).json()
+    url = f"{server.ogc}/jobs/{job['jobID']}"
+    _wait(url, until=("running",))
+    gone = httpx.delete(url)
+    assert gone.status_code == 200 and gone.json()["status"] == "dismissed"
+    assert httpx.get(url).json()["type"] == EXC + "no-such-job"
+    # /conf/core/job-results-exception/results-not-ready
+    job = _async(server.ogc, "tighten", slow).json()
+    early = httpx.get(f"{server.ogc}/jobs/{job['jobID']}/results")
+    assert early.status_code == 404 and early.json()["type"] == EXC + "result-not-ready"
+    httpx.delete(f"{server.ogc}/jobs/{job['jobID']}")
+
+
+def test_owslib_processes_client(server):
+    from owslib.ogcapi.processes import Processes
+
+    api = Processes(server.ogc)
+    assert [p["id"] for p in api.processes()][:3] == ["tighten", "smooth", "hull"]
+    assert "route" in api.process("tighten")["inputs"]
+    inputs = {"route": ROUTE, "obstacles": OBSTACLES}
+    sync = api.execute("tighten", inputs=inputs)  # OWSLib asks for a results document
+    v1 = httpx.post(f"{server.base}/v1/tighten", json=inputs).json()
+    assert sync["result"]["geometry"] == v1["geometry"]
+    job = api.execute("tighten", inputs=inputs, async_=True)
+    assert job["status"] in ("accepted", "running", "successful")
+    # OWSLib has no job calls of its own: its request helper reads the job and its results.
+    for _ in range(200):
+        status = api._request(path=f"jobs/{job['jobID']}")
+        if status["status"] == "successful":
+            break
+        time.sleep(0.05)
+    assert status["status"] == "successful"
+    assert api._request(path=f"jobs/{job['jobID']}/results")["result"]["geometry"] == v1["geometry"]
+
+
+def test_a_replica_answers_for_a_job_and_a_killed_worker_says_its_job_failed(server, request):
+    """Another server on the same store reads the job; a server killed mid-job leaves a job that
+    says, once its heartbeat is stale, that its worker stopped."""
+    other = start(server.env)
+    try:
+        job = _async(server.ogc, "tighten", {"route": ROUTE, "obstacles": OBSTACLES}).json()
+        done = _wait(f"{other.base}/ogc/jobs/{job['jobID']}")
+        assert done["status"] == "successful"
+        slow = {**WINDING, "options": {"schedule": "paper", "deadline_ms": 60000, "max_sweeps": 100000}}
+        doomed = _async(other.base + "/ogc", "tighten", slow).json()
+        _wait(f"{other.base}/ogc/jobs/{doomed['jobID']}", until=("running",))
+        other.proc.kill()  # no goodbye: the job is left running, untouched
+        other.proc.wait(10)
+        lost = _wait(f"{server.ogc}/jobs/{doomed['jobID']}", timeout=30)
+        assert lost["status"] == "failed" and "the worker running this job stopped" in lost["message"]
+        assert httpx.get(f"{server.ogc}/jobs/{doomed['jobID']}/results").status_code == 503
+    finally:
+        other.stop()
+
+
+def test_a_client_has_a_cap_on_jobs_at_once(request):
+    srv = start({"STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-cap-"), "STON_MAX_JOBS_PER_CLIENT": "1"})
+    try:
+        slow = {**WINDING, "options": {"schedule": "paper", "deadline_ms": 30000}}
+        first = _async(srv.base + "/ogc", "tighten", slow)
+        assert first.status_code == 201
+        second = _async(srv.base + "/ogc", "tighten", slow)
+        assert second.status_code == 429 and second.headers["retry-after"] == "5"
+        # Another client (another token) is counted apart.
+        assert (
+            _async(srv.base + "/ogc", "tighten", slow, Authorization="Bearer someone-else").status_code == 201
+        )
+        httpx.delete(f"{srv.base}/ogc/jobs/{first.json()['jobID']}")
+        assert _async(srv.base + "/ogc", "hull", {"points": OBSTACLES}).status_code == 201
+    finally:
+        srv.stop()
+
+
+def test_html_for_browsers_json_for_clients(server):
+    browser = {"Accept": "text/html,application/xhtml+xml,application/xml;q=0.9,*/*;q=0.8"}
+    for path in ("", "/conformance", "/collections", "/processes", "/processes/tighten", "/jobs"):
+        page = httpx.get(server.ogc + path, headers=browser)
+        assert page.status_code == 200 and page.headers["content-type"].startswith("text/html"), path
+        assert "<h1>" in page.text and "<script" not in page.text
+        assert httpx.get(server.ogc + path).headers["content-type"].startswith("application/json")
+        assert (
+            httpx.get(server.ogc + path, params={"f": "html"}).headers["content-type"].startswith("text/html")
+        )
+    # The map page is still the map page.
+    assert "leaflet" in httpx.get(server.base + "/", headers=browser).text.lower()
+
+
+def test_the_job_store_forgets_finished_jobs_after_retention(tmp_path):
+    from service.jobs import Job, SqliteJobs
+
+    jobs = SqliteJobs(tmp_path)
+    old, running = Job.new("tighten", "a"), Job.new("tighten", "a")
+    old.status, old.finished = "successful", time.time() - 100_000
+    jobs.create(old)
+    jobs.create(running)
+    jobs.finish(old, b"{}")
+    assert jobs.purge(time.time() - 86_400) == 1
+    assert jobs.get(old.id) is None and jobs.get(running.id) is not None
+    assert jobs.active("a") == 1 and jobs.active("b") == 0
