@@ -18,6 +18,7 @@ bench/results/ogc.json and prints three tables:
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import signal
@@ -49,7 +50,7 @@ def _district(n: int) -> np.ndarray:
     return np.nonzero((col < 10) & (row >= 2) & (row < 7))[0]
 
 
-def _store(tmp: Path, n: int) -> tuple[str, np.ndarray]:
+def _store(tmp: Path, n: int) -> str:
     geoms = make_city.houses(n)
     ids = np.array([f"h{k}" for k in range(n)], dtype=object)
     near = _district(n)
@@ -70,7 +71,7 @@ def _store(tmp: Path, n: int) -> tuple[str, np.ndarray]:
         store.put(name, file_importer(str(src), None, 10**7))
         print(f"stored {name}: {time.perf_counter() - t:.1f} s", flush=True)
     store.close()
-    return data, geoms[near]
+    return data
 
 
 def _rss_peak(pid: int) -> int:
@@ -230,10 +231,17 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--houses", type=int, default=1_000_000)
     ap.add_argument("--routes", type=int, default=10_000)
+    ap.add_argument(
+        "--no-batch", action="store_true", help="pages and overhead only; keep the batch rows of the last run"
+    )
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="ston-bench-ogc-"))
     print(f"making a city of {args.houses} houses ...", flush=True)
-    data, _ = _store(tmp, args.houses)
+    data = _store(tmp, args.houses)
+    # The 1e6 shapes are gone with _store; what is left is frozen, so that the collector's full
+    # passes over it do not land inside this client's timings (they cost 0.4 s a page before).
+    gc.collect()
+    gc.freeze()
     rng = np.random.default_rng(3)
     routes = [
         make_city.route(rng, 1 + int(rng.integers(0, 2)), 3 + int(rng.integers(0, 3))).tolist()
@@ -245,7 +253,10 @@ def main() -> None:
         overhead = _overhead(srv.base, routes[0])
     finally:
         srv.stop()
-    batches = [_batch(data, routes, kill=False), _batch(data, routes, kill=True)]
+    if args.no_batch:
+        batches = json.loads((RESULTS / "ogc.json").read_text())["async_batch"]
+    else:
+        batches = [_batch(data, routes, kill=False), _batch(data, routes, kill=True)]
     for b in batches:
         print(b, flush=True)
     out = {"houses": args.houses, "pages": pages, "processes_vs_v1": overhead, "async_batch": batches}

@@ -231,11 +231,20 @@ class GeoPackageStore:
             where = f"r.maxx >= ? AND r.minx <= ? AND r.maxy >= ? AND r.miny <= ? AND {cut}"
             args = (x0, x1, y0, y1, bound, limit)
             try:
-                got = db.execute(
-                    f'SELECT r.id, t.n_vertices FROM {rtree} r JOIN "{meta.name}" t ON t.fid = r.id '
-                    f"WHERE {where} ORDER BY {order} LIMIT ?",
-                    args,
-                ).fetchall()
+                if bbox is None:
+                    # Every row: a range of the table's own key, not a walk of the whole R-tree
+                    # (which took 0.47 s a page at 1e6 rows).
+                    got = db.execute(
+                        f'SELECT r.fid, r.n_vertices FROM "{meta.name}" r WHERE {cut.replace("r.id", "r.fid")} '
+                        f"ORDER BY {order.replace('r.id', 'r.fid')} LIMIT ?",
+                        (bound, limit),
+                    ).fetchall()
+                else:
+                    got = db.execute(
+                        f'SELECT r.id, t.n_vertices FROM {rtree} r JOIN "{meta.name}" t ON t.fid = r.id '
+                        f"WHERE {where} ORDER BY {order} LIMIT ?",
+                        args,
+                    ).fetchall()
             except sqlite3.OperationalError:  # written before vertices were counted: the layer's mean
                 mean = int(meta.vertices / max(meta.features, 1)) + 1
                 got = [
