@@ -25,6 +25,13 @@ if TYPE_CHECKING:
     from .solve import SolvedHull, SolvedPath
 
 
+def ordinal(n: int) -> str:
+    """1st, 2nd, 3rd, 4th, ..., 11th, 12th, 13th, ..., 21st."""
+    tens, ones = n % 100, n % 10
+    suffix = "th" if 11 <= tens <= 13 else {1: "st", 2: "nd", 3: "rd"}.get(ones, "th")
+    return f"{n}{suffix}"
+
+
 def back(
     w: Working, path_w: NDArray[np.float64], route_w: NDArray[np.float64], route_xy: NDArray[np.float64]
 ) -> NDArray[np.float64]:
@@ -158,7 +165,7 @@ def path_feature(req: PathRequest, pl: Plane, solved: SolvedPath, settings: Sett
             step = math.ceil(total / settings.max_snapshot_vertices)
             snaps = snaps[::-1][::step][::-1]
             warnings.append(
-                f"snapshots thinned to every {step}th of those asked, to stay under the size limit"
+                f"snapshots thinned to every {ordinal(step)} of those asked, to stay under the size limit"
             )
         diagnostics["snapshots"] = [
             {"sweep": s, "coordinates": back(w, p, pl.route, req.route.arr).tolist()} for s, p in snaps
