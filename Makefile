@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test wrk readme-tools
+.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test wrk readme-tools planners
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -57,6 +57,14 @@ format: $(STAMP)
 postgis:
 	@ls /usr/share/postgresql/*/extension/postgis.control >/dev/null 2>&1 || \
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql-15-postgis-3 >/dev/null)
+
+# The planners bench/bench_route.py compares with, from PyPI, in a virtualenv of their own:
+# extremitypathfinder needs numpy < 2, which the service's pins rule out.
+planners: .venv-planners/.installed
+.venv-planners/.installed:
+	$(PYTHON) -m venv .venv-planners
+	.venv-planners/bin/python -m pip install --quiet extremitypathfinder==2.7.2 pyvisgraph==0.2.1 tqdm==4.67.1
+	touch $@
 
 # The README's examples run as pasted (tests/service/test_readme.py): curl, jq and openssl.
 readme-tools:

@@ -104,8 +104,26 @@ def _options(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]
     return opts
 
 
+def _position(text: str, what: str) -> list[float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise CliError(f"{what} {text!r} is not X,Y (two numbers in --crs, e.g. 13.3880,52.5160)") from None
+    return [x, y]
+
+
 def _body(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
     """The request body the command sends, in process or to ``--server``."""
+    if args.command == "route":
+        if (args.obstacles is None) == (args.layer is None):
+            raise CliError("give an OBSTACLES file or --layer NAME, not both and not neither")
+        return {
+            "from": _position(args.start, "FROM"),
+            "to": _position(args.goal, "TO"),
+            "obstacles": {"layer": args.layer} if args.layer else _read(args.obstacles, "obstacles file"),
+            "crs": args.crs,
+            "options": _options(args, ("alternatives", "deadline_ms", "max_sweeps", "verify")),
+        }
     if args.command == "hull":
         return {
             "points": _read(args.points, "points file"),
@@ -173,6 +191,11 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
         if args.command == "hull":
             with _progress("hull", show) as cb:
                 return pipeline.hull(doc, pipeline.Call(settings, Clock(), cb))
+        if args.command == "route":
+            from . import routing
+
+            layers = cli_layer.local_layers(args.data_dir, args.database_url) if args.layer else None
+            return routing.route(doc, pipeline.Call(settings, Clock(), None, layers=layers))
         name = getattr(args, "layer", None)
         layers = cli_layer.local_layers(args.data_dir, args.database_url) if name else None
         with _progress(args.command, show) as cb:
@@ -194,6 +217,11 @@ def _write(feature: dict[str, Any], out: str | None) -> None:
 
 def _summary(feature: dict[str, Any]) -> str:
     """One line for a person: lengths on the ground, how it stopped, and the CRSs by their full names."""
+    if feature.get("type") == "FeatureCollection":  # ston route: the paths, shortest first
+        d = feature["diagnostics"]
+        lengths = ", ".join(f"{f['properties']['length_m']:,.2f} m" for f in feature["features"])
+        proof = "proven shortest" if d["proven"] else "not proven: the corridor may be too small"
+        return f"{d['found']} path{'s' if d['found'] != 1 else ''}: {lengths}; {proof}; {_crs_name(d['crs'])}"
     p = feature["properties"]
     d = p["diagnostics"]
     if "length_m" in p:
@@ -293,6 +321,25 @@ def _parser() -> argparse.ArgumentParser:
             path_opts(p, smooth=name == "smooth")
             p.add_argument("-o", "--output", help="write the result Feature here (default stdout)")
     p = sub.add_parser(
+        "route",
+        help="the shortest path between two points, and alternatives",
+        description="Plan the shortest path from FROM to TO among OBSTACLES (or --layer), and up to "
+        "--alternatives paths in other homotopy classes, each made taut by STON.",
+    )
+    p.add_argument("start", metavar="FROM", help="X,Y in --crs, e.g. 13.3880,52.5160")
+    p.add_argument("goal", metavar="TO", help="X,Y in --crs")
+    p.add_argument(
+        "obstacles", metavar="OBSTACLES.geojson", nargs="?", help="any GeoJSON: points, lines, polygons"
+    )
+    p.add_argument("--layer", help="a stored obstacle layer in place of OBSTACLES (see `ston layer`)")
+    cli_layer.store_arguments(p)
+    p.add_argument("--alternatives", type=int, help="how many paths, 1 to 5 (default 1)")
+    p.add_argument(
+        "--verify", action="store_true", default=None, help="compare each with the exact reference"
+    )
+    p.add_argument("-o", "--output", help="write the FeatureCollection here (default stdout)")
+    common(p)
+    p = sub.add_parser(
         "plot",
         help="draw a PNG like the paper's figures",
         description="Solve and draw obstacles, the initial path, chosen sweeps and the final path to a PNG.",
@@ -369,7 +416,8 @@ def main(argv: list[str] | None = None) -> int:
         feature = _run(args)
         _write(feature, args.output)
         if not args.quiet:
-            for w in feature["properties"]["diagnostics"]["warnings"]:
+            d = feature["diagnostics"] if "diagnostics" in feature else feature["properties"]["diagnostics"]
+            for w in d["warnings"]:
                 print(f"ston: warning: {for_cli(w)}", file=sys.stderr)
             if args.output not in (None, "-"):
                 print(_summary(feature), file=sys.stderr)

@@ -17,7 +17,7 @@ from .jobs import open_jobs
 from .layers import Layers, open_store
 from .observability import RequestContext, configure_logging
 from .processes import Runner
-from .routes import _docs, batch, docs, health, layers, ogc, page, processes, solvers
+from .routes import _docs, batch, docs, health, layers, ogc, page, processes, routing, solvers
 from .security import SecurityHeaders
 from .settings import Settings, get_settings
 
@@ -79,6 +79,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     v1.include_router(solvers.router)
     v1.include_router(layers.router)
     v1.include_router(batch.router)
+    v1.include_router(routing.router)
 
     @v1.get("", summary="Limits, defaults and library versions in force", tags=["health"])
     async def version_info(request: Request) -> dict[str, Any]:

@@ -385,3 +385,92 @@ class BatchAnswer(BaseModel):
         "properties.problem (RFC 9457)"
     )
     summary: BatchSummary
+
+
+class RouteOptions(TightenOptions):
+    alternatives: int = Field(
+        1,
+        ge=1,
+        le=5,
+        description="how many paths: the shortest, then the next ones in other homotopy classes",
+    )
+
+
+class RouteRequest(BaseModel):
+    """Two points and the obstacles between them; the path is planned, not given."""
+
+    model_config = {"populate_by_name": True}
+
+    from_: list[float] = Field(
+        alias="from", min_length=2, max_length=3, description="the start, [x, y] in crs"
+    )
+    to: list[float] = Field(min_length=2, max_length=3, description="the goal, [x, y] in crs")
+    obstacles: Any = Field(description="GeoJSON, a layer reference {layer: name}, or a list of them")
+    crs: str | None = Field(None, description="of every coordinate (default EPSG:4326)")
+    options: RouteOptions | None = None
+
+
+class RouteDiagnostics(BaseModel):
+    alternatives_asked: int
+    found: int
+    proven: bool = Field(
+        description="the corridor searched is proven big enough: no path leaving it is shorter"
+    )
+    exit_bound_m: float = Field(
+        description="no path that leaves the corridor is shorter than this (plane metres)"
+    )
+    corridor_margin_m: float
+    triangles: int = Field(description="of the corridor's constrained triangulation")
+    prefixes_expanded: int
+    channels_considered: int
+    search_exhausted: bool
+    rule: str = Field(description="what makes an alternative distinct")
+    crs: str
+    working_crs: str
+    warnings: list[str]
+    elapsed_ms: dict[str, float]
+
+
+class RouteProperties(BaseModel):
+    length_m: float = Field(description="ground length in metres, on the WGS 84 ellipsoid")
+    bends: list[int] = Field(description="indices of the path's bends among its positions")
+    rank: int = Field(description="1 for the shortest")
+    longer_than_best_m: float
+    ratio_to_best: float
+    shared_with_shorter: float | None = Field(
+        None, description="an alternative's share of its length within reach of a shorter path"
+    )
+    diagnostics: PathDiagnostics = Field(description="as /v1/tighten gives them, for this path's tightening")
+
+
+class RouteFeature(BaseModel):
+    type: Literal["Feature"]
+    geometry: LineStringOut | MultiLineStringOut = Field(discriminator="type")
+    properties: RouteProperties
+
+
+class RouteAnswer(BaseModel):
+    type: Literal["FeatureCollection"]
+    features: list[RouteFeature] = Field(
+        description="shortest first; each the shortest path of its homotopy class"
+    )
+    diagnostics: RouteDiagnostics
+
+
+EXAMPLE_ROUTE: dict[str, Any] = {
+    "from": [13.3880, 52.5160],
+    "to": [13.3930, 52.5185],
+    "obstacles": {
+        "type": "Polygon",
+        "coordinates": [
+            [
+                [13.3895, 52.5165],
+                [13.3915, 52.5165],
+                [13.3915, 52.5180],
+                [13.3895, 52.5180],
+                [13.3895, 52.5165],
+            ]
+        ],
+    },
+    "options": {"alternatives": 2, "verify": True},
+}

@@ -314,3 +314,19 @@ def test_a_plot_in_a_projected_crs_reads_as_a_map():
     bands = [p for p in ax.patches if p.get_gid() == "clearance"]
     assert bands and all(p.get_facecolor()[3] >= 0.3 and p.get_linewidth() > 0 for p in bands)
     plt.close(fig)
+
+
+def test_ston_route_plans_the_shortest_path_and_alternatives(tmp_path):
+    out = tmp_path / "routes.geojson"
+    r = ston(
+        "route", "13.3880,52.5160", "13.3930,52.5185", str(EX / "buildings/obstacles.geojson"),
+        "--alternatives", "3", "-o", str(out),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out.read_text())
+    lengths = [f["properties"]["length_m"] for f in doc["features"]]
+    assert len(lengths) == 3 and lengths == sorted(lengths) and doc["diagnostics"]["proven"] is True
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith("3 paths: ") and "proven shortest" in line and "EPSG:4326 (WGS 84)" in line
+    bad = ston("route", "13.3880", "13.3930,52.5185", str(EX / "buildings/obstacles.geojson"))
+    assert bad.returncode == 2 and "FROM '13.3880' is not X,Y" in bad.stderr

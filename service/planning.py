@@ -1,0 +1,300 @@
+"""Planning: the shortest path between two points among polygons, and alternatives around them.
+
+The free space of a corridor (a box around the two points, less every
+obstacle in it) is triangulated with its obstacles' edges as constraints
+(``shapely.constrained_delaunay_triangles``: GEOS's, kept by shapely, and
+exact on the obstacles' own vertices, which are the only places a shortest
+path bends).  A path from one point to the other crosses a sequence of
+triangles, a *channel*; the shortest path inside a channel is its funnel,
+and channels are homotopy classes: two different simple channels between
+the same triangles enclose an obstacle between them.
+
+:func:`channels` searches the channels best first (A* over channel
+prefixes, as TRA* does).  A prefix is valued by the exact length to the
+apex of its funnel plus the straight way on from there through its last
+edge to the goal, a lower bound of every channel that extends it; the first
+complete channel taken is the shortest of all.  The search goes on for the
+alternatives, taking each next complete channel in order of length that
+shares at most :data:`MAX_SHARED` of its length with every one taken before
+(alternatives, not the best path nudged past one more obstacle), up to
+:data:`MAX_STRETCH` times the best length, and within :data:`ALT_BUDGET`
+times the work the best path took (a grid of streets has many channels of
+nearly one length: past that budget fewer alternatives are answered, and
+the answer says the search was cut short).
+
+:func:`exit_bound` is what proves the corridor big enough: no path that
+leaves the box can be shorter than it.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+MAX_SHARED = 0.5  # of an alternative's length, within SHARE_WIDTH of a shorter one
+SHARE_WIDTH = 0.02  # of the straight distance between the ends (at least 1 m)
+MAX_STRETCH = 2.0  # alternatives are at most this many times the best length
+VISITS = 8  # prefixes kept per (triangle, entry edge): bounds the search for alternatives
+BUDGET = 200_000  # prefixes expanded per search
+ALT_BUDGET = 4  # the alternatives may expand this many times what the best path took (and 500 more)
+
+
+@dataclass(frozen=True)
+class Channel:
+    """A channel: its triangles, its funnel (the shortest path within it) and that path's length,
+    and a guide route through the middle of its edges, off every obstacle."""
+
+    triangles: tuple[int, ...]
+    path: NDArray[np.float64]
+    length: float
+    guide: NDArray[np.float64]
+
+
+@dataclass
+class Search:
+    """What :func:`channels` found, and how far it looked."""
+
+    found: list[Channel]
+    expanded: int
+    complete: int  # complete channels taken off the queue
+    exhausted: bool  # the budget ran out before the search was done
+    triangles: int
+    shared: list[float] = field(default_factory=list)  # each alternative's share with shorter ones
+
+
+def corridor(s: NDArray[np.float64], g: NDArray[np.float64], margin: float) -> Any:
+    lo, hi = np.minimum(s, g) - margin, np.maximum(s, g) + margin
+    return shapely.box(lo[0], lo[1], hi[0], hi[1])
+
+
+def exit_bound(s: NDArray[np.float64], g: NDArray[np.float64], box: Any) -> float:
+    """A lower bound on any path from ``s`` to ``g`` that leaves ``box``: it reaches one of the
+    box's four sides, so it is no shorter than the way via that side's line (by reflection)."""
+    x0, y0, x1, y1 = box.bounds
+    out = math.inf
+    for axis, c in ((0, x0), (0, x1), (1, y0), (1, y1)):
+        r = g.copy()
+        r[axis] = 2 * c - r[axis]
+        out = min(out, float(np.hypot(*(r - s))))
+    return out
+
+
+def free_space(box: Any, obstacles: list[Any]) -> Any:
+    """The box less every obstacle shape (polygons; points and lines given as tiny polygons)."""
+    if not obstacles:
+        return box
+    return shapely.difference(box, shapely.union_all(obstacles))
+
+
+def _triangulate(free: Any) -> tuple[NDArray[np.float64], NDArray[np.intp], dict[tuple[int, int], list[int]]]:
+    tris = shapely.get_parts(shapely.constrained_delaunay_triangles(free))
+    coords = shapely.get_coordinates(tris).reshape(len(tris), 4, 2)[:, :3]
+    flat = coords.reshape(-1, 2)
+    verts, inv = np.unique(flat, axis=0, return_inverse=True)
+    t = inv.reshape(-1, 3)
+    edges: dict[tuple[int, int], list[int]] = {}
+    for k, (a, b, c) in enumerate(t.tolist()):
+        for i, j in ((a, b), (b, c), (c, a)):
+            edges.setdefault((i, j) if i < j else (j, i), []).append(k)
+    return verts, t, edges
+
+
+Pt = tuple[float, float]  # points of the search are plain tuples: a funnel step is a few float ops
+
+
+def _orient(a: Pt, b: Pt, c: Pt) -> float:
+    return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+
+def _funnel(portals: list[tuple[Pt, Pt]]) -> tuple[list[Pt], int]:
+    """The simple stupid funnel over (left, right) portals, left and right as seen going through
+    them: the bends of the shortest path so far, and the index of the portal the last bend (the
+    funnel's apex) was taken at."""
+    apex = left = right = portals[0][0]
+    apex_i = left_i = right_i = 0
+    path = [apex]
+    i = 1
+    while i < len(portals):
+        pl, pr = portals[i]
+        if _orient(apex, right, pr) >= 0:  # the right side closes in (or holds)
+            if apex == right or _orient(apex, left, pr) < 0:
+                right, right_i = pr, i
+            else:  # it crosses the left side: the path bends round the left point
+                path.append(left)
+                apex, apex_i = left, left_i
+                left = right = apex
+                left_i = right_i = apex_i
+                i = apex_i + 1
+                continue
+        if _orient(apex, left, pl) <= 0:  # the left side closes in (or holds)
+            if apex == left or _orient(apex, right, pl) > 0:
+                left, left_i = pl, i
+            else:
+                path.append(right)
+                apex, apex_i = right, right_i
+                left = right = apex
+                left_i = right_i = apex_i
+                i = apex_i + 1
+                continue
+        i += 1
+    return path, apex_i
+
+
+def _length(path: list[Pt]) -> float:
+    return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(path))
+
+
+def _via_segment(a: Pt, p: Pt, q: Pt, g: Pt) -> float:
+    """min over x on segment pq of |a x| + |x g|: straight to g when the segment is crossed on the
+    way (or on the way to g's mirror image, for g on a's side), else by the nearer end."""
+    dx, dy = q[0] - p[0], q[1] - p[1]
+    nx, ny = -dy, dx
+    side_a = (a[0] - p[0]) * nx + (a[1] - p[1]) * ny
+    side_g = (g[0] - p[0]) * nx + (g[1] - p[1]) * ny
+    if side_a * side_g <= 0:
+        tx, ty = g
+    else:
+        k = 2 * side_g / (nx * nx + ny * ny)
+        tx, ty = g[0] - k * nx, g[1] - k * ny
+    denom = (tx - a[0]) * nx + (ty - a[1]) * ny
+    if abs(denom) > 1e-300:
+        t = ((p[0] - a[0]) * nx + (p[1] - a[1]) * ny) / denom
+        x, y = a[0] + t * (tx - a[0]), a[1] + t * (ty - a[1])
+        u = ((x - p[0]) * dx + (y - p[1]) * dy) / max(dx * dx + dy * dy, 1e-300)
+        if 0.0 <= u <= 1.0:
+            return math.hypot(tx - a[0], ty - a[1])
+    return min(
+        math.hypot(p[0] - a[0], p[1] - a[1]) + math.hypot(g[0] - p[0], g[1] - p[1]),
+        math.hypot(q[0] - a[0], q[1] - a[1]) + math.hypot(g[0] - q[0], g[1] - q[1]),
+    )
+
+
+def _locate(tris: Any, point: NDArray[np.float64]) -> int | None:
+    tree = shapely.STRtree(tris)
+    hit = tree.query(shapely.Point(point), predicate="intersects")
+    return int(hit[0]) if len(hit) else None
+
+
+def channels(
+    free: Any, s: NDArray[np.float64], g: NDArray[np.float64], k: int = 1, *, budget: int = BUDGET
+) -> Search:
+    """The shortest channel from ``s`` to ``g`` through ``free``, then up to ``k - 1`` alternatives.
+
+    Raises ValueError when ``s`` or ``g`` is not in ``free``."""
+    verts_arr, tri, edges = _triangulate(free)
+    polys = shapely.polygons(verts_arr[tri])
+    t0, t1 = _locate(polys, s), _locate(polys, g)
+    verts: list[Pt] = [(float(x), float(y)) for x, y in verts_arr.tolist()]
+    sp: Pt = (float(s[0]), float(s[1]))
+    gp: Pt = (float(g[0]), float(g[1]))
+    if t0 is None or t1 is None:
+        raise ValueError("start" if t0 is None else "goal")
+    width = max(1.0, SHARE_WIDTH * float(math.hypot(*(g - s))))
+    # A node: (triangle, parent node, portal as (left vertex, right vertex)).
+    nodes: list[tuple[int, int, tuple[int, int] | None]] = [(t0, -1, None)]
+    queue: list[tuple[float, int, int, bool]] = [(math.hypot(gp[0] - sp[0], gp[1] - sp[1]), 0, 0, False)]
+    visits: dict[tuple[int, int, int], int] = {}
+    found: list[Channel] = []
+    shared: list[float] = []
+    expanded = complete = 0
+    counter = 1
+
+    def portals_of(n: int) -> tuple[list[tuple[Pt, Pt]], list[int]]:
+        out, path = [], []
+        while n >= 0:
+            t, parent, portal = nodes[n]
+            path.append(t)
+            if portal is not None:
+                out.append((verts[portal[0]], verts[portal[1]]))
+            n = parent
+        out.append((sp, sp))
+        out.reverse()
+        path.reverse()
+        return out, path
+
+    while queue and len(found) < k:
+        f, _, n, done = heapq.heappop(queue)
+        if found and f > MAX_STRETCH * found[0].length:
+            break
+        t = nodes[n][0]
+        if done:
+            complete += 1
+            portals, path = portals_of(n)
+            bends, _ = _funnel([*portals, (gp, gp)])
+            bends.append(gp)
+            line = np.array(bends)
+            ch = Channel(tuple(path), line, _length(bends), _guide(portals, gp))
+            if found:
+                geom = shapely.LineString(line)
+                share = max(
+                    float(shapely.intersection(geom, shapely.LineString(c.path).buffer(width)).length)
+                    / max(ch.length, 1e-12)
+                    for c in found
+                )
+                if share > MAX_SHARED:
+                    continue
+                shared.append(share)
+            found.append(ch)
+            if len(found) == 1:  # the alternatives get a share of the work the best path took
+                budget = min(budget, expanded * (1 + ALT_BUDGET) + 500)
+            continue
+        expanded += 1
+        if expanded > budget:
+            return Search(found, expanded, complete, True, len(tri), shared)
+        on_path = set(_ancestors(nodes, n))
+        a, b, c = tri[t]
+        came = nodes[n][2]
+        for i, j in ((a, b), (b, c), (c, a)):
+            key = (i, j) if i < j else (j, i)
+            if came is not None and set(key) == set(came):
+                continue
+            near = edges[key]
+            if len(near) != 2:
+                continue  # a wall: an obstacle's edge or the corridor's
+            nxt = near[0] if near[1] == t else near[1]
+            if nxt in on_path:
+                continue  # a channel crosses a triangle once
+            seen = (nxt, *key)
+            if visits.get(seen, 0) >= VISITS:
+                continue
+            visits[seen] = visits.get(seen, 0) + 1
+            # Left and right as seen crossing from t into nxt: with (third, i, j) counter-clockwise,
+            # i is on the right.
+            third = ({a, b, c} - {i, j}).pop()
+            left, right = (j, i) if _orient(verts[third], verts[i], verts[j]) > 0 else (i, j)
+            nodes.append((nxt, n, (left, right)))
+            m = len(nodes) - 1
+            portals, _ = portals_of(m)
+            bends, _ = _funnel(portals)
+            apex = bends[-1]
+            bound = _length(bends) + _via_segment(apex, verts[left], verts[right], gp)
+            heapq.heappush(queue, (bound, counter, m, False))
+            counter += 1
+            if nxt == t1:
+                portals.append((gp, gp))
+                fb, _ = _funnel(portals)
+                fb.append(gp)
+                heapq.heappush(queue, (_length(fb), counter, m, True))
+                counter += 1
+    return Search(found, expanded, complete, False, len(tri), shared)
+
+
+def _ancestors(nodes: list[tuple[int, int, Any]], n: int) -> list[int]:
+    out = []
+    while n >= 0:
+        out.append(nodes[n][0])
+        n = nodes[n][1]
+    return out
+
+
+def _guide(portals: list[tuple[Pt, Pt]], g: Pt) -> NDArray[np.float64]:
+    """The start, the middle of every edge the channel crosses, the goal: a route inside it."""
+    mids = [((lft[0] + rgt[0]) / 2, (lft[1] + rgt[1]) / 2) for lft, rgt in portals[1:]]
+    return np.array([portals[0][0], *mids, g])

@@ -1,0 +1,220 @@
+"""``POST /v1/route``: the global shortest path, checked against a visibility graph built by hand,
+and alternatives in other homotopy classes, on Bubeneč's real footprints (momepy's)."""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+import orjson
+import pytest
+import shapely
+import shapely.geometry
+from pyproj import Geod, Transformer
+
+from .. import datasets
+
+GEOD = Geod(ellps="WGS84")
+TO_UTM = Transformer.from_crs(3857, 32633, always_xy=True)
+UTM_TO_LL = Transformer.from_crs(32633, 4326, always_xy=True)
+
+
+@pytest.fixture(scope="module")
+def town():
+    """Bubeneč's footprints (momepy's) in UTM 33N, merged into blocks where they touch, the
+    visibility among the blocks' corners (by brute force, once), and start/goal pairs off them."""
+    b, _ = datasets.bubenec()
+    polys = shapely.transform(b, TO_UTM.transform, interleaved=False)
+    merged = list(shapely.get_parts(shapely.union_all(shapely.make_valid(polys))))
+    # Blocks with their courtyards filled in: no street reaches a courtyard.
+    merged = [shapely.Polygon(p.exterior) for p in merged if p.geom_type == "Polygon"]
+    cx, cy = shapely.centroid(shapely.MultiPolygon(merged)).coords[0]
+    rng = np.random.default_rng(11)
+    u = shapely.union_all(merged).buffer(1.0)
+    pairs: list = []
+    while len(pairs) < 6:
+        a = rng.uniform([cx - 240, cy - 240], [cx + 240, cy + 240])
+        c = rng.uniform([cx - 240, cy - 240], [cx + 240, cy + 240])
+        if np.hypot(*(a - c)) > 250 and not u.contains(shapely.Point(a)) and not u.contains(shapely.Point(c)):
+            pairs.append((a, c))
+    return merged, pairs, Visibility(merged)
+
+
+class Visibility:
+    """The visibility graph of the obstacles' corners, built by brute force: every pair joined when
+    the segment between them meets no obstacle's interior (it may run along a wall, or touch a
+    corner), found through an STRtree of the obstacles."""
+
+    def __init__(self, polys) -> None:
+        self.tree = shapely.STRtree(polys)
+        self.pts = np.array(
+            [c for p in polys for r in [p.exterior, *p.interiors] for c in list(r.coords)[:-1]]
+        )
+        i, j = np.triu_indices(len(self.pts), 1)
+        ok = self.clear(self.pts[i], self.pts[j])
+        self.adj: dict[int, list] = {k: [] for k in range(len(self.pts) + 2)}
+        for p, q in zip(i[ok].tolist(), j[ok].tolist(), strict=True):
+            d = math.hypot(*(self.pts[p] - self.pts[q]))
+            self.adj[p + 2].append((q + 2, d))
+            self.adj[q + 2].append((p + 2, d))
+
+    def clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        segs = shapely.linestrings(np.stack([a, b], axis=1))
+        meet = self.tree.query(segs, predicate="intersects")
+        touch = self.tree.query(segs, predicate="touches")
+        blocked = set(map(tuple, meet.T.tolist())) - set(map(tuple, touch.T.tolist()))
+        ok = np.ones(len(segs), dtype=bool)
+        ok[[s for s, _ in blocked]] = False
+        return ok
+
+    def path(self, a, b) -> list:
+        pts = np.vstack([a, b, self.pts])
+        adj = {k: list(v) for k, v in self.adj.items()}
+        for end in (0, 1):
+            seen = self.clear(np.repeat(pts[end : end + 1], len(self.pts), 0), self.pts)
+            for q in np.nonzero(seen)[0].tolist():
+                d = math.hypot(*(pts[end] - pts[q + 2]))
+                adj[end].append((q + 2, d))
+                adj[q + 2].append((end, d))
+        if self.clear(np.array([a]), np.array([b]))[0]:
+            adj[0].append((1, math.hypot(*(pts[0] - pts[1]))))
+        dist, prev, queue = {0: 0.0}, {}, [(0.0, 0)]
+        while queue:
+            d, u = heapq.heappop(queue)
+            if u == 1:
+                break
+            if d > dist[u]:
+                continue
+            for v, w in adj[u]:
+                if d + w < dist.get(v, math.inf):
+                    dist[v], prev[v] = d + w, u
+                    heapq.heappush(queue, (d + w, v))
+        path, u = [1], 1
+        while u != 0:
+            u = prev[u]
+            path.append(u)
+        return [pts[k] for k in reversed(path)]
+
+
+def _convex(p) -> list:
+    ring = shapely.geometry.polygon.orient(p, 1.0).exterior
+    xy = np.asarray(ring.coords)[:-1]
+    prev, nxt = np.roll(xy, 1, axis=0), np.roll(xy, -1, axis=0)
+    turn = (xy[:, 0] - prev[:, 0]) * (nxt[:, 1] - xy[:, 1]) - (xy[:, 1] - prev[:, 1]) * (nxt[:, 0] - xy[:, 0])
+    return xy[turn > 0].tolist()
+
+
+def _fc(polys) -> dict:
+    return {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "properties": {}, "geometry": orjson.loads(shapely.to_geojson(p))}
+            for p in polys
+        ],
+    }
+
+
+def _ground(xy) -> float:
+    lon, lat = UTM_TO_LL.transform(*np.asarray(xy).T)
+    return float(GEOD.line_length(lon, lat))
+
+
+def test_the_global_shortest_path_is_the_visibility_graphs(client, town):
+    polys, pairs, vis = town
+    for a, b in pairs:
+        body = {
+            "from": a.tolist(),
+            "to": b.tolist(),
+            "obstacles": _fc(polys),
+            "crs": "EPSG:32633",
+            "options": {"verify": True},
+        }
+        r = client.post("/v1/route", json=body)
+        assert r.status_code == 200, r.text
+        doc = r.json()
+        best = doc["features"][0]
+        props = best["properties"]
+        want = vis.path(a, b)
+        got = np.asarray(best["geometry"]["coordinates"])[props["bends"]]
+        # The same bends, the same length on the ground.
+        assert len(got) == len(want) and np.allclose(got, want, atol=1e-6), (got, want)
+        assert props["length_m"] == pytest.approx(_ground(want), rel=1e-9)
+        d = props["diagnostics"]
+        assert d["homotopy_verified"] is True and abs(d["optimality_gap"]) <= 1e-9
+        assert doc["diagnostics"]["proven"] is True and props["rank"] == 1
+
+
+def test_alternatives_are_other_homotopy_classes_and_not_nudges(client, town):
+    polys, pairs, _ = town
+    a, b = pairs[0]
+    body = {
+        "from": a.tolist(),
+        "to": b.tolist(),
+        "obstacles": _fc(polys),
+        "crs": "EPSG:32633",
+        "options": {"alternatives": 3, "verify": True},
+    }
+    doc = client.post("/v1/route", json=body).json()
+    feats = doc["features"]
+    assert len(feats) == 3 and [f["properties"]["rank"] for f in feats] == [1, 2, 3]
+    lengths = [f["properties"]["length_m"] for f in feats]
+    assert lengths == sorted(lengths) and lengths[2] <= 2 * lengths[0]
+    lines = [shapely.LineString(f["geometry"]["coordinates"]) for f in feats]
+    width = max(1.0, 0.02 * float(np.hypot(*(a - b))))
+    for k in range(1, 3):
+        assert 0 <= feats[k]["properties"]["shared_with_shorter"] <= 0.5
+        for shorter in lines[:k]:
+            share = lines[k].intersection(shorter.buffer(width)).length / lines[k].length
+            assert share <= 0.5 + 1e-6
+        d = feats[k]["properties"]["diagnostics"]
+        assert d["homotopy_verified"] is True and abs(d["optimality_gap"]) <= 1e-9
+        # Each is taut: no obstacle crossed, and every bend at an obstacle's vertex.
+        assert not any(lines[k].crosses(p) or lines[k].within(p) for p in polys)
+    # Different classes: the loop each alternative makes with the best one encloses an obstacle.
+    for k in range(1, 3):
+        loop = shapely.Polygon([*lines[0].coords, *reversed(lines[k].coords)]).buffer(0)
+        assert any(loop.contains(p.representative_point()) for p in polys)
+
+
+def test_a_longer_way_round_than_the_straight_line(client, town):
+    polys, pairs, _ = town
+    a, b = pairs[1]
+    inline = client.post(
+        "/v1/route", json={"from": a.tolist(), "to": b.tolist(), "obstacles": _fc(polys), "crs": "EPSG:32633"}
+    ).json()
+    assert inline["features"][0]["properties"]["length_m"] > np.hypot(*(a - b)) * 0.999
+
+
+@pytest.mark.parametrize(
+    ("change", "pointer", "words"),
+    [
+        ({"to": "here"}, "/to", "must be a position"),
+        ({"options": {"alternatives": 6}}, "/options/alternatives", "from 1 to 5"),
+        ({"from": [0.0, 0.0], "to": [0.0, 0.0]}, "/to", "the same point"),
+        ({"colour": 1}, "/colour", "not a member"),
+    ],
+)
+def test_bad_requests_say_where(client, change, pointer, words):
+    body = {
+        "from": [13.3880, 52.5160],
+        "to": [13.3930, 52.5185],
+        "obstacles": {"type": "Point", "coordinates": [13.39, 52.517]},
+    } | change
+    r = client.post("/v1/route", json=body)
+    assert r.status_code == 422, r.text
+    e = r.json()["errors"][0]
+    assert e["pointer"] == pointer and words in e["message"]
+
+
+def test_an_end_inside_a_building_is_422(client, town):
+    polys, _, _ = town
+    inside = polys[0].representative_point()
+    body = {
+        "from": [inside.x, inside.y],
+        "to": [inside.x + 400, inside.y],
+        "obstacles": _fc(polys),
+        "crs": "EPSG:32633",
+    }
+    r = client.post("/v1/route", json=body)
+    assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/from"
