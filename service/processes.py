@@ -370,6 +370,11 @@ class Runner:
                 except Exception:
                     log.warning("job heartbeat failed", exc_info=True)
 
+    def pending(self) -> int:
+        """Jobs this worker holds, waiting for the pool or running: at most STON_MAX_QUEUE."""
+        with self._lock:
+            return len(self.stops)
+
     def submit(self, job: Job, process: Process, inputs: dict[str, Any]) -> None:
         stop = threading.Event()
         with self._lock:

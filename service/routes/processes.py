@@ -172,7 +172,7 @@ async def _execute_async(request: Request, p: Process, settings: Settings) -> Re
     raw = await read_body(request, settings.max_body_bytes)
     doc = await anyio.to_thread.run_sync(parse_json, raw)
     inputs, response = inputs_of(doc), response_of(doc)
-    jobs, owner = _jobs(request), _owner(request)
+    jobs, owner, runner = _jobs(request), _owner(request), _runner(request)
 
     def create() -> Job:
         jobs.purge(now() - settings.job_retention_s)
@@ -182,6 +182,13 @@ async def _execute_async(request: Request, p: Process, settings: Settings) -> Re
                 "Too many jobs",
                 f"this client has {settings.max_jobs_per_client} jobs accepted or running, the most it may; "
                 "wait for one to finish, or dismiss one (DELETE /ogc/jobs/{id})",
+                headers={"Retry-After": "5"},
+            )
+        if runner.pending() >= settings.max_queue:
+            raise Problem(
+                503,
+                "Service busy",
+                f"this worker has {runner.pending()} jobs waiting or running, the most it takes; retry shortly",
                 headers={"Retry-After": "5"},
             )
         job = Job.new(p.id, owner, response)

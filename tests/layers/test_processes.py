@@ -267,3 +267,24 @@ def test_the_job_store_forgets_finished_jobs_after_retention(tmp_path):
     assert jobs.purge(time.time() - 86_400) == 1
     assert jobs.get(old.id) is None and jobs.get(running.id) is not None
     assert jobs.active("a") == 1 and jobs.active("b") == 0
+
+
+def test_a_worker_holds_a_bounded_number_of_jobs(tmp_path):
+    """Jobs waiting for a worker's pool count against STON_MAX_QUEUE, as waiting requests do."""
+    from fastapi.testclient import TestClient
+
+    from service.main import create_app
+    from service.settings import Settings
+
+    app = create_app(Settings(data_dir=str(tmp_path), max_queue=1, max_jobs_per_client=10))
+    slow = {**WINDING, "options": {"schedule": "paper", "deadline_ms": 30000}}
+    with TestClient(app) as c:
+        first = c.post(
+            "/ogc/processes/tighten/execution", json={"inputs": slow}, headers={"Prefer": "respond-async"}
+        )
+        assert first.status_code == 201
+        second = c.post(
+            "/ogc/processes/tighten/execution", json={"inputs": slow}, headers={"Prefer": "respond-async"}
+        )
+        assert second.status_code == 503 and second.headers["retry-after"] == "5"
+        assert c.delete(first.headers["location"].removeprefix("http://testserver")).status_code == 200
