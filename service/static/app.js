@@ -73,7 +73,7 @@
 
   const mode = () => document.querySelector('input[name="mode"]:checked').value;
   function setMode() {
-    document.body.classList.remove("mode-tighten", "mode-smooth", "mode-hull");
+    document.body.classList.remove("mode-tighten", "mode-smooth", "mode-hull", "mode-plan");
     document.body.classList.add(`mode-${mode()}`);
     noteMode();
   }
@@ -158,6 +158,7 @@
     document.querySelector(`input[name="mode"][value="${m}"]`).checked = true;
     $("opt-schedule").value = "fast";
     for (const k of ["clearance_m", "epsilon", "deadline_ms"]) $(`opt-${k}`).value = "";
+    $("opt-alternatives").value = 3;
     $("speed").value = 30; $("speed").dispatchEvent(new Event("input"));
     setMode();
   }
@@ -173,7 +174,8 @@
   });
   map.on("click", (e) => {
     const p = [e.latlng.lng, e.latlng.lat];
-    if (state.tool === "route") state.route.push(p);
+    if (state.tool === "route" && mode() === "plan") state.route = state.route.length === 1 ? [state.route[0], p] : [p];  // from, then to
+    else if (state.tool === "route") state.route.push(p);
     else if (state.tool === "point") state.points.push(p);
     else if (state.tool === "polygon") state.draft.push(p);
     else return;
@@ -289,6 +291,7 @@
 
   function clearResult() {
     resultLayer.clearLayers(); snapLayer.clearLayers(); state.result = null; state.frames = []; $("result").hidden = true; stopPlay();
+    $("plan-list").textContent = "";
     document.querySelectorAll("#diagnostics td span, #diagnostics td[id], #details td, #d-warnings").forEach((el) => (el.textContent = ""));
     $("sweep-label").textContent = "";
     drawChart([]);
@@ -316,9 +319,64 @@
     }
   }
 
+  // Plan: from the route's first point to its last, the shortest path and alternatives, each in its
+  // own colour; the one picked is drawn over the others and is what Download gives.
+  const PLAN_COLOURS = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e"];
+  async function plan() {
+    if (state.route.length < 2) { $("err-route").textContent = "Plan needs two points: click where to go from and to with Draw route."; return; }
+    const options = { alternatives: Number($("opt-alternatives").value) || 3 };
+    for (const k of ["epsilon", "deadline_ms"]) { const v = $(`opt-${k}`).value; if (v !== "") options[k] = Number(v); }
+    const body = { from: state.route[0], to: state.route[state.route.length - 1], obstacles: requestObstacles(), options };
+    if (controller) controller.abort();
+    controller = new AbortController();
+    $("run").disabled = true; $("busy").hidden = false; showErrors(null); clearResult();
+    try {
+      const r = await fetch("/v1/route", { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body), signal: controller.signal });
+      const doc = await r.json();
+      if (!r.ok) { showErrors(doc); return; }
+      showPlan(doc);
+    } catch (err) {
+      if (err.name !== "AbortError") showErrors({ title: "Request failed", detail: String(err) });
+    } finally {
+      $("run").disabled = false; $("busy").hidden = true;
+    }
+  }
+  function showPlan(doc) {
+    state.result = doc;
+    const list = $("plan-list");
+    list.textContent = "";
+    const lines = doc.features.map((f, k) =>
+      L.geoJSON(f, { pane: "result", style: { color: PLAN_COLOURS[k % PLAN_COLOURS.length], weight: 3, opacity: 0.85, className: `ston-plan-path ston-plan-${k + 1}` } }).addTo(resultLayer));
+    function pick(k) {
+      lines.forEach((l, j) => l.setStyle({ weight: j === k ? 6 : 3, opacity: j === k ? 1 : 0.6 }));
+      lines[k].bringToFront();
+      list.querySelectorAll("li").forEach((li, j) => li.classList.toggle("picked", j === k));
+      const f = doc.features[k], d = f.properties.diagnostics;
+      $("d-bends").textContent = `${Math.max(0, f.properties.bends.length - 2)}`;
+      $("d-sweeps").textContent = `${d.sweeps}`;
+      $("d-stop").textContent = d.stop_reason;
+      $("d-elapsed").textContent = `${doc.diagnostics.elapsed_ms.total.toFixed(1)} ms`;
+      $("d-warnings").textContent = [...doc.diagnostics.warnings, ...(doc.diagnostics.proven ? [] : ["the corridor searched is not proven big enough: a shorter path may lie outside it"])].join("\n");
+      $("download").href = URL.createObjectURL(new Blob([JSON.stringify(f)], { type: "application/geo+json" }));
+    }
+    doc.features.forEach((f, k) => {
+      const p = f.properties;
+      const li = document.createElement("li");
+      const extra = k ? ` (+${fmt(p.longer_than_best_m)})` : " (shortest)";
+      li.innerHTML = `<label><input type="radio" name="plan-pick" value="${k}"${k ? "" : " checked"}><i style="border-color: ${PLAN_COLOURS[k % PLAN_COLOURS.length]}"></i><span class="plan-length"></span></label>`;
+      li.querySelector(".plan-length").textContent = fmt(p.length_m) + extra;
+      li.querySelector("input").addEventListener("change", () => pick(k));
+      list.appendChild(li);
+    });
+    pick(0);
+    $("result").hidden = false;
+    fitRoute();
+  }
+
   let controller = null, pacer = null;
   async function run() {
     const m = mode();
+    if (m === "plan") return plan();
     const options = {};
     for (const k of ["epsilon", "deadline_ms"].concat(m === "smooth" ? ["clearance_m"] : [])) {
       const v = $(`opt-${k}`).value;

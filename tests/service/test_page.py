@@ -452,3 +452,65 @@ def test_a_map_users_day(browser, tmp_path):
         assert _refused(browser) == [] and _outside(browser, srv.base) == []
     finally:
         srv.stop()
+
+
+def test_plan_from_two_clicks_and_pick_an_alternative(browser):
+    """Plan mode: two clicks on the map, Run, the paths in their own colours with their lengths,
+    shortest first; picking one draws it over the others.  Screenshot tests/artifacts/day-plan.png."""
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    srv = start()
+    try:
+        browser.set_window_size(1400, 900)
+        browser.get(srv.base + "/")
+        wait = WebDriverWait(browser, 60)
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, ".leaflet-container")))
+        Select(browser.find_element(By.ID, "example")).select_by_value("buildings")
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-input-route")))
+        browser.find_element(By.CSS_SELECTOR, 'input[value="plan"]').click()
+        assert browser.find_element(By.ID, "opt-alternatives").is_displayed()
+        assert not browser.find_element(By.ID, "speed").is_displayed()
+        # Two clicks with Draw route, on the example route's two ends (open ground), in its place.
+        # The example's route runs west to east in a straight line: its box's two ends are its own.
+        box = browser.execute_script(
+            "const r = document.querySelector('path.ston-input-route').getBoundingClientRect();"
+            "return [r.left, r.top, r.right, r.bottom]"
+        )
+        mid = (box[1] + box[3]) / 2
+        ends = [(box[0] + 3, mid), (box[2] - 3, mid)]
+        m = browser.find_element(By.ID, "map")
+        mr = m.rect
+        browser.find_element(By.ID, "tool-route").click()
+        for x, y in ends:
+            ActionChains(browser).move_to_element_with_offset(
+                m, x - mr["x"] - mr["width"] / 2, y - mr["y"] - mr["height"] / 2
+            ).click().perform()
+            time.sleep(0.6)  # apart: two clicks at once are a double click, which zooms
+        d = browser.find_element(By.CSS_SELECTOR, "path.ston-input-route").get_attribute("d")
+        assert d.count("L") == 1, d  # two points: from and to
+        browser.find_element(By.ID, "run").click()
+        wait.until(lambda b: len(b.find_elements(By.CSS_SELECTOR, "#plan-list li")) >= 2)
+        items = browser.find_elements(By.CSS_SELECTOR, "#plan-list li")
+        paths = browser.find_elements(By.CSS_SELECTOR, "path.ston-plan-path")
+        assert len(paths) == len(items)
+        assert "(shortest)" in items[0].text and "(+" in items[1].text
+        colours = {p.get_attribute("stroke") for p in paths}
+        assert len(colours) == len(paths)  # each its own colour
+
+        def widths() -> list[float]:  # by rank: picking one brings its path to the front of the DOM
+            return [
+                float(
+                    browser.find_element(By.CSS_SELECTOR, f"path.ston-plan-{k}").get_attribute("stroke-width")
+                )
+                for k in range(1, len(items) + 1)
+            ]
+
+        assert widths()[0] > widths()[1]
+        items[1].find_element(By.TAG_NAME, "input").click()
+        assert widths()[1] > widths()[0] and "picked" in items[1].get_attribute("class")
+        ARTIFACTS.mkdir(exist_ok=True)
+        time.sleep(0.3)
+        assert browser.save_screenshot(str(ARTIFACTS / "day-plan.png"))
+        assert _refused(browser) == []
+    finally:
+        srv.stop()
