@@ -71,6 +71,8 @@ def far(
     """``missed`` names each obstacle source (``/obstacles``, ``layer 'city'``) that has features,
     none near the route, with the lon/lat box of all of them; warned about when the route lies
     outside that box, with a hint when the route's axes swapped would put it inside."""
+    if not missed:  # every request comes here; nearly all have obstacles near their route
+        return []
     route = shapely.MultiPoint(ll).envelope
     swapped = _swapped(crs, xy)
     length_m = float(_GEOD.line_length(ll[:, 0], ll[:, 1]))
