@@ -56,6 +56,21 @@ class Process:
     mode: str  # tighten, smooth or hull
     is_batch: bool = False
 
+    def solve(
+        self,
+        inputs: dict[str, Any],
+        settings: Settings,
+        clock: Clock,
+        stop: Callable[[], bool],
+        layers: Any,
+        progress: Any = None,
+    ) -> dict[str, Any]:
+        """One route's (or the hull's) answer, by the /v1 endpoint's own pipeline function; a hull
+        takes neither stored layers nor progress."""
+        if self.mode == "hull":
+            return pipeline.hull(inputs, Call(settings, clock, None, stop))
+        return pipeline.PATHS[self.mode](inputs, Call(settings, clock, progress, stop, layers))
+
     def summary(self, base: str) -> dict[str, Any]:
         here = f"{base}/processes/{self.id}"
         return {
@@ -221,26 +236,18 @@ def run_one(
     """The process's result for ``inputs``, as bytes and their media type; raises Problem."""
     if process.is_batch:
         return _run_batch(process, inputs, settings, layers, stop=stop, progress=progress, slot=slot)
-    work = {"tighten": pipeline.tighten, "smooth": pipeline.smooth, "hull": pipeline.hull}[process.mode]
 
     def sweep(k: int, length: float, _coords: Any = None) -> None:
         if progress is not None:
             progress(0, f"sweep {k}, length {length:,.2f} m")
 
-    call = Call(
-        settings,
-        Clock(),
-        sweep if process.mode != "hull" else None,
-        stop,
-        layers if process.mode != "hull" else None,
-    )
     if slot is None:
-        feature = work(inputs, call)
+        feature = process.solve(inputs, settings, Clock(), stop, layers, sweep)
     else:
         with slot("single", time.monotonic() + settings.max_job_deadline_ms / 1e3) as got:
             if not got:
                 raise CANCELLED
-            feature = work(inputs, call)
+            feature = process.solve(inputs, settings, Clock(), stop, layers, sweep)
     return orjson.dumps(feature), "application/geo+json"
 
 

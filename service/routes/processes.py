@@ -23,7 +23,6 @@ from starlette.responses import Response
 
 from ..body import parse_json
 from ..jobs import Job, Jobs, now
-from ..pipeline import Call
 from ..problems import Problem
 from ..processes import (
     PROCESSES,
@@ -134,13 +133,8 @@ async def execute(request: Request, name: str) -> Response:
         def work(doc: Any, s: Any, clock: Any, stop: Any, progress: Any = None) -> dict[str, Any]:
             inputs = inputs_of(doc)
             mode[0] = response_of(doc)
-            fn = {"tighten": "tighten", "smooth": "smooth", "hull": "hull"}[p.mode]
-            from .. import pipeline
-
             try:
-                return getattr(pipeline, fn)(
-                    inputs, Call(s, clock, progress, stop, layers if p.mode != "hull" else None)
-                )
+                return p.solve(inputs, s, clock, stop, layers, progress)
             except Problem as e:
                 raise within_inputs(e) from None
 
