@@ -148,7 +148,6 @@ def _names(command: str) -> tuple[str, ...]:
 
 def _post(server: str, command: str, body: dict[str, Any]) -> dict[str, Any]:
     """The command's request answered by a STON service: ``POST {server}/v1/{command}``."""
-    import urllib.error
     import urllib.request
 
     url = f"{server.rstrip('/')}/v1/{command}"
@@ -159,17 +158,10 @@ def _post(server: str, command: str, body: dict[str, Any]) -> dict[str, Any]:
         headers={"Content-Type": "application/json", "Accept": "application/geo+json"},
     )
     try:
-        with urllib.request.urlopen(req, timeout=3600) as r:
-            answer: dict[str, Any] = json.loads(r.read())
-            return answer
-    except urllib.error.HTTPError as e:
-        try:
-            detail = json.loads(e.read())["detail"]
-        except (ValueError, KeyError):
-            detail = e.reason
-        raise CliError(f"{url}: {e.code} {for_cli(str(detail))}") from None
-    except urllib.error.URLError as e:
-        raise CliError(f"{url}: {e.reason}") from None
+        answer: dict[str, Any] = json.loads(cli_layer.fetch(req, 3600))
+    except cli_layer.ServerError as e:
+        raise CliError(f"{url}: {for_cli(str(e))}") from None
+    return answer
 
 
 def _run(args: argparse.Namespace) -> dict[str, Any]:

@@ -27,6 +27,30 @@ class LayerCliError(Exception):
     pass
 
 
+class ServerError(Exception):
+    """A STON service's refusal (its status and problem detail) or its absence (no status)."""
+
+    def __init__(self, code: int | None, detail: str) -> None:
+        super().__init__(f"{code} {detail}" if code is not None else detail)
+        self.code, self.detail = code, detail
+
+
+def fetch(req: urllib.request.Request, timeout: float) -> bytes:
+    """The body a STON service answers ``req`` with; ServerError when it refuses or is not there."""
+    try:
+        with urllib.request.urlopen(req, timeout=timeout) as r:
+            body: bytes = r.read()
+            return body
+    except urllib.error.HTTPError as e:
+        try:
+            detail = str(json.loads(e.read())["detail"])
+        except (ValueError, KeyError):
+            detail = str(e.reason)
+        raise ServerError(e.code, detail) from None
+    except urllib.error.URLError as e:
+        raise ServerError(None, str(e.reason)) from None
+
+
 OSM_ATTRIBUTION = "© OpenStreetMap contributors, ODbL 1.0"
 
 
@@ -252,14 +276,7 @@ def _remote(
         headers["Authorization"] = f"Bearer {token}"
     req = urllib.request.Request(url, data=data, method=method, headers=headers)
     try:
-        with urllib.request.urlopen(req, timeout=600) as r:
-            raw = r.read()
-    except urllib.error.HTTPError as e:
-        try:
-            detail = json.loads(e.read())["detail"]
-        except (ValueError, KeyError):
-            detail = e.reason
-        raise LayerCliError(f"{method} {url}: {e.code} {detail}") from None
-    except urllib.error.URLError as e:
-        raise LayerCliError(f"{method} {url}: {e.reason}") from None
+        raw = fetch(req, 600)
+    except ServerError as e:
+        raise LayerCliError(f"{method} {url}: {e}") from None
     return json.loads(raw) if raw else None
