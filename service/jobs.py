@@ -144,7 +144,78 @@ def _job(d: dict[str, Any]) -> Job:
     return Job(**{k: d[k] for k in Job.__dataclass_fields__})
 
 
-class SqliteJobs:
+class _SqlJobs:
+    """The jobs table's queries, written once for both databases: ``?`` for each value and
+    ``{t}`` for the table, which each store's ``_fetch`` and ``_run`` turn into its own."""
+
+    _NAMES = ", ".join(Job.__dataclass_fields__)
+    _SETS = ", ".join(f"{k} = ?" for k in _FIELDS)
+
+    def _fetch(self, sql: str, args: tuple[Any, ...]) -> list[tuple[Any, ...]]:
+        raise NotImplementedError
+
+    def _run(self, sql: str, args: tuple[Any, ...]) -> int:
+        raise NotImplementedError
+
+    def _job_of(self, row: tuple[Any, ...]) -> Job:
+        return _job(dict(zip(Job.__dataclass_fields__, row, strict=True)))
+
+    def create(self, job: Job) -> None:
+        d = _row(job)
+        self._run(f"INSERT INTO {{t}} ({', '.join(d)}) VALUES ({', '.join('?' * len(d))})", tuple(d.values()))
+
+    def get(self, job_id: str) -> Job | None:
+        rows = self._fetch(f"SELECT {self._NAMES} FROM {{t}} WHERE id = ?", (job_id,))
+        return self._job_of(rows[0]) if rows else None
+
+    def save(self, job: Job) -> bool:
+        d = _row(job)
+        return (
+            self._run(f"UPDATE {{t}} SET {self._SETS} WHERE id = ?", (*(d[k] for k in _FIELDS), job.id)) > 0
+        )
+
+    def finish(self, job: Job, result: bytes | None) -> None:
+        d = _row(job)
+        self._run(
+            f"UPDATE {{t}} SET {self._SETS}, result = ? WHERE id = ?",
+            (*(d[k] for k in _FIELDS), result, job.id),
+        )
+
+    def result(self, job_id: str) -> bytes | None:
+        rows = self._fetch("SELECT result FROM {t} WHERE id = ?", (job_id,))
+        return bytes(rows[0][0]) if rows and rows[0][0] is not None else None
+
+    def owned(self, owner: str, limit: int) -> list[Job]:
+        rows = self._fetch(
+            f"SELECT {self._NAMES} FROM {{t}} WHERE owner = ? ORDER BY created DESC LIMIT ?", (owner, limit)
+        )
+        return [self._job_of(r) for r in rows]
+
+    def active(self, owner: str) -> int:
+        rows = self._fetch(
+            "SELECT count(*) FROM {t} WHERE owner = ? AND status IN ('accepted', 'running')", (owner,)
+        )
+        return int(rows[0][0])
+
+    def delete(self, job_id: str) -> None:
+        self._run("DELETE FROM {t} WHERE id = ?", (job_id,))
+
+    def purge(self, before: float) -> int:
+        return self._run(
+            "DELETE FROM {t} WHERE status IN ('successful', 'failed', 'dismissed') AND finished < ?",
+            (before,),
+        )
+
+    def touch(self, ids: list[str]) -> None:
+        if ids:
+            self._run(
+                f"UPDATE {{t}} SET updated = ? WHERE id IN ({', '.join('?' * len(ids))}) "
+                "AND status IN ('accepted', 'running')",
+                (now(), *ids),
+            )
+
+
+class SqliteJobs(_SqlJobs):
     """Jobs in one SQLite file beside the GeoPackage layers."""
 
     def __init__(self, data_dir: str | Path) -> None:
@@ -165,84 +236,21 @@ class SqliteJobs:
                     )
                     c.execute("CREATE INDEX IF NOT EXISTS jobs_owner ON jobs (owner, created)")
                 self._ready = True
-        c = sqlite3.connect(self.path, timeout=10, isolation_level=None)
-        c.row_factory = sqlite3.Row
-        return c
+        return sqlite3.connect(self.path, timeout=10, isolation_level=None)
 
-    def _one(self, sql: str, args: tuple[Any, ...]) -> Any:
+    def _fetch(self, sql: str, args: tuple[Any, ...]) -> list[tuple[Any, ...]]:
         c = self._db()
         try:
-            return c.execute(sql, args).fetchone()
+            return list(c.execute(sql.format(t="jobs"), args).fetchall())
         finally:
             c.close()
 
-    def _run(self, sql: str, args: tuple[Any, ...] | list[tuple[Any, ...]], many: bool = False) -> int:
+    def _run(self, sql: str, args: tuple[Any, ...]) -> int:
         c = self._db()
         try:
-            cur = c.executemany(sql, args) if many else c.execute(sql, args)
-            return int(cur.rowcount)
+            return int(c.execute(sql.format(t="jobs"), args).rowcount)
         finally:
             c.close()
-
-    def create(self, job: Job) -> None:
-        d = _row(job)
-        cols = ", ".join(d)
-        self._run(f"INSERT INTO jobs ({cols}) VALUES ({', '.join('?' * len(d))})", tuple(d.values()))
-
-    def get(self, job_id: str) -> Job | None:
-        cols = ", ".join(Job.__dataclass_fields__)
-        r = self._one(f"SELECT {cols} FROM jobs WHERE id = ?", (job_id,))
-        return _job(dict(r)) if r else None
-
-    def save(self, job: Job) -> bool:
-        d = _row(job)
-        sets = ", ".join(f"{k} = ?" for k in _FIELDS)
-        return self._run(f"UPDATE jobs SET {sets} WHERE id = ?", (*(d[k] for k in _FIELDS), job.id)) > 0
-
-    def finish(self, job: Job, result: bytes | None) -> None:
-        d = _row(job)
-        sets = ", ".join(f"{k} = ?" for k in _FIELDS)
-        self._run(
-            f"UPDATE jobs SET {sets}, result = ? WHERE id = ?", (*(d[k] for k in _FIELDS), result, job.id)
-        )
-
-    def result(self, job_id: str) -> bytes | None:
-        r = self._one("SELECT result FROM jobs WHERE id = ?", (job_id,))
-        return bytes(r[0]) if r and r[0] is not None else None
-
-    def owned(self, owner: str, limit: int) -> list[Job]:
-        cols = ", ".join(Job.__dataclass_fields__)
-        c = self._db()
-        try:
-            rows = c.execute(
-                f"SELECT {cols} FROM jobs WHERE owner = ? ORDER BY created DESC LIMIT ?", (owner, limit)
-            ).fetchall()
-        finally:
-            c.close()
-        return [_job(dict(r)) for r in rows]
-
-    def active(self, owner: str) -> int:
-        r = self._one(
-            "SELECT count(*) FROM jobs WHERE owner = ? AND status IN ('accepted', 'running')", (owner,)
-        )
-        return int(r[0])
-
-    def delete(self, job_id: str) -> None:
-        self._run("DELETE FROM jobs WHERE id = ?", (job_id,))
-
-    def purge(self, before: float) -> int:
-        return self._run(
-            "DELETE FROM jobs WHERE status IN ('successful', 'failed', 'dismissed') AND finished < ?",
-            (before,),
-        )
-
-    def touch(self, ids: list[str]) -> None:
-        t = now()
-        self._run(
-            "UPDATE jobs SET updated = ? WHERE id = ? AND status IN ('accepted', 'running')",
-            [(t, i) for i in ids],
-            many=True,
-        )
 
 
 _PG_SCHEMA = """
@@ -256,7 +264,7 @@ CREATE INDEX IF NOT EXISTS ston_jobs_owner ON ston_jobs (owner, created);
 """
 
 
-class PostgresJobs:
+class PostgresJobs(_SqlJobs):
     """Jobs in the PostGIS store's database, through its connection pool: any replica answers."""
 
     def __init__(self, store: Any) -> None:
@@ -273,70 +281,17 @@ class PostgresJobs:
             conn = self.store._conn()
         return conn
 
+    @staticmethod
+    def _sql(sql: str) -> str:
+        return sql.format(t="ston_jobs").replace("?", "%s")
+
     def _fetch(self, sql: str, args: tuple[Any, ...]) -> list[tuple[Any, ...]]:
         with self._conn() as c:
-            return list(c.execute(sql, args).fetchall())
+            return list(c.execute(self._sql(sql), args).fetchall())
 
     def _run(self, sql: str, args: tuple[Any, ...]) -> int:
         with self._conn() as c:
-            return int(c.execute(sql, args).rowcount)
-
-    def create(self, job: Job) -> None:
-        d = _row(job)
-        cols = ", ".join(d)
-        self._run(f"INSERT INTO ston_jobs ({cols}) VALUES ({', '.join(['%s'] * len(d))})", tuple(d.values()))
-
-    def get(self, job_id: str) -> Job | None:
-        names = list(Job.__dataclass_fields__)
-        rows = self._fetch(f"SELECT {', '.join(names)} FROM ston_jobs WHERE id = %s", (job_id,))
-        return _job(dict(zip(names, rows[0], strict=True))) if rows else None
-
-    def save(self, job: Job) -> bool:
-        d = _row(job)
-        sets = ", ".join(f"{k} = %s" for k in _FIELDS)
-        return self._run(f"UPDATE ston_jobs SET {sets} WHERE id = %s", (*(d[k] for k in _FIELDS), job.id)) > 0
-
-    def finish(self, job: Job, result: bytes | None) -> None:
-        d = _row(job)
-        sets = ", ".join(f"{k} = %s" for k in _FIELDS)
-        self._run(
-            f"UPDATE ston_jobs SET {sets}, result = %s WHERE id = %s",
-            (*(d[k] for k in _FIELDS), result, job.id),
-        )
-
-    def result(self, job_id: str) -> bytes | None:
-        rows = self._fetch("SELECT result FROM ston_jobs WHERE id = %s", (job_id,))
-        return bytes(rows[0][0]) if rows and rows[0][0] is not None else None
-
-    def owned(self, owner: str, limit: int) -> list[Job]:
-        names = list(Job.__dataclass_fields__)
-        rows = self._fetch(
-            f"SELECT {', '.join(names)} FROM ston_jobs WHERE owner = %s ORDER BY created DESC LIMIT %s",
-            (owner, limit),
-        )
-        return [_job(dict(zip(names, r, strict=True))) for r in rows]
-
-    def active(self, owner: str) -> int:
-        rows = self._fetch(
-            "SELECT count(*) FROM ston_jobs WHERE owner = %s AND status IN ('accepted', 'running')", (owner,)
-        )
-        return int(rows[0][0])
-
-    def delete(self, job_id: str) -> None:
-        self._run("DELETE FROM ston_jobs WHERE id = %s", (job_id,))
-
-    def purge(self, before: float) -> int:
-        return self._run(
-            "DELETE FROM ston_jobs WHERE status IN ('successful', 'failed', 'dismissed') AND finished < %s",
-            (before,),
-        )
-
-    def touch(self, ids: list[str]) -> None:
-        if ids:
-            self._run(
-                "UPDATE ston_jobs SET updated = %s WHERE id = ANY(%s) AND status IN ('accepted', 'running')",
-                (now(), ids),
-            )
+            return int(c.execute(self._sql(sql), args).rowcount)
 
 
 def open_jobs(store: Any, data_dir: str) -> Jobs:
