@@ -116,7 +116,12 @@ def _orient(a: Pt, b: Pt, c: Pt) -> float:
 def _funnel(portals: list[tuple[Pt, Pt]]) -> tuple[list[Pt], int]:
     """The simple stupid funnel over (left, right) portals, left and right as seen going through
     them: the bends of the shortest path so far, and the index of the portal the last bend (the
-    funnel's apex) was taken at."""
+    funnel's apex) was taken at.
+
+    The same string pulling as ``ston_core.reference``'s funnel, kept apart on purpose: the search
+    runs it once per prefix, so it works on float tuples with plain orientation tests (numpy
+    points made the search four times slower), and it returns the apex for the bound.  The
+    answers do not rest on it: each is tightened by the core and checked exactly."""
     apex = left = right = portals[0][0]
     apex_i = left_i = right_i = 0
     path = [apex]
