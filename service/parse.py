@@ -86,7 +86,7 @@ def path(
         body["obstacles"],
         "/obstacles",
         crs=crs,
-        route_ll=lambda: ll,
+        route_ll=ll,
         grow_m=clearance_m,
         layers=layers,
         shared=shared,

@@ -42,7 +42,7 @@ def obstacles(
     ptr: str,
     *,
     crs: CRS,
-    route_ll: Callable[[], NDArray[np.float64]],
+    route_ll: NDArray[np.float64],
     grow_m: float,
     layers: Layers | None,
     shared: dict[str, Local] | None = None,
@@ -77,7 +77,7 @@ def obstacles(
             # Inline obstacles as a layer's: only the features near the route.
             local = shared[p] if shared and p in shared else Local(geo.layer(item, p), crs)
             if area is None:
-                area = _area(route_ll(), grow_m, p)
+                area = _area(route_ll, grow_m, p)
             near = local.near(area)
             extent = local.extent()
             if extent is not None and not near.sources:
@@ -87,7 +87,7 @@ def obstacles(
         if layers is None:
             raise invalid(p, "layer references are not enabled on this server", "Layers not enabled")
         if area is None:
-            area = _area(route_ll(), grow_m, p)
+            area = _area(route_ll, grow_m, p)
         key = (item.get("layer"), item.get("version"))
         plain = isinstance(key[0], str) and (key[1] is None or isinstance(key[1], str))
         if plain and key in seen:
