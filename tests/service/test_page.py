@@ -470,12 +470,31 @@ def test_plan_from_two_clicks_and_pick_an_alternative(browser):
         browser.find_element(By.CSS_SELECTOR, 'input[value="plan"]').click()
         assert browser.find_element(By.ID, "opt-alternatives").is_displayed()
         assert not browser.find_element(By.ID, "speed").is_displayed()
+
         # Two clicks with Draw route, on the example route's two ends (open ground), in its place.
         # The example's route runs west to east in a straight line: its box's two ends are its own.
-        box = browser.execute_script(
-            "const r = document.querySelector('path.ston-input-route').getBoundingClientRect();"
-            "return [r.left, r.top, r.right, r.bottom]"
-        )
+        def route_box() -> list[float]:
+            return browser.execute_script(
+                "const r = document.querySelector('path.ston-input-route').getBoundingClientRect();"
+                "return [r.left, r.top, r.right, r.bottom]"
+            )
+
+        mr0 = browser.find_element(By.ID, "map").rect
+
+        def settled(_b) -> list[float] | bool:
+            # Once the fit's animation is over: the box holds still, inside the map.
+            a = route_box()
+            time.sleep(0.2)
+            b = route_box()
+            inside = (
+                mr0["x"] < b[0]
+                and b[2] < mr0["x"] + mr0["width"]
+                and mr0["y"] < b[1]
+                and b[3] < mr0["y"] + mr0["height"]
+            )
+            return b if a == b and inside else False
+
+        box = wait.until(settled)
         mid = (box[1] + box[3]) / 2
         ends = [(box[0] + 3, mid), (box[2] - 3, mid)]
         m = browser.find_element(By.ID, "map")
