@@ -23,6 +23,8 @@ bisection along the geodesic, not by interpolating in lon/lat.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -51,7 +53,7 @@ def _unwrap(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float6
     return out
 
 
-def _geodesic_mid(a_ll: NDArray[np.float64], b_ll: NDArray[np.float64]) -> NDArray[np.float64]:
+def geodesic_mid(a_ll: NDArray[np.float64], b_ll: NDArray[np.float64]) -> NDArray[np.float64]:
     az, _, dist = GEOD.inv(a_ll[:, 0], a_ll[:, 1], b_ll[:, 0], b_ll[:, 1])
     lon, lat, _ = GEOD.fwd(a_ll[:, 0], a_ll[:, 1], az, np.asarray(dist) / 2.0)
     return np.column_stack([lon, lat])
@@ -60,7 +62,7 @@ def _geodesic_mid(a_ll: NDArray[np.float64], b_ll: NDArray[np.float64]) -> NDArr
 def _stray(w: Working, a_ll: NDArray[np.float64], b_ll: NDArray[np.float64]) -> NDArray[np.float64]:
     """Metres between each geodesic's midpoint and its chord's midpoint, the worst of the
     drawings that matter for the request's CRS."""
-    mid = _geodesic_mid(a_ll, b_ll)
+    mid = geodesic_mid(a_ll, b_ll)
     if w.geographic:
         b_un = _unwrap(a_ll, b_ll)
         chords = [(a_ll + b_un) / 2.0]  # straight in lon/lat, as RFC 7946 reads it
@@ -80,12 +82,25 @@ def _stray(w: Working, a_ll: NDArray[np.float64], b_ll: NDArray[np.float64]) -> 
     return worst
 
 
+Stray = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
+
+
 def along_geodesics(
-    w: Working, ll: NDArray[np.float64], tolerance_m: float
+    w: Working,
+    ll: NDArray[np.float64],
+    tolerance_m: float,
+    stray: Stray | None = None,
+    max_points: int | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.intp], float]:
     """The lon/lat chain ``ll`` with points added along each geodesic; where each of ``ll``'s
     positions (the bends) now stands; and how far, in metres, a chord still strays where the
-    drawing had to stop short of the tolerance (0 when it did not)."""
+    drawing had to stop short of the tolerance (0 when it did not).
+
+    ``stray(a, b)`` says how far each chord from a to b strays from its
+    geodesic (by default as drawn on a web map, :func:`_stray`); at most
+    ``max_points`` positions (by default MAX_POINTS)."""
+    measure: Stray = stray or (lambda a, b: _stray(w, a, b))
+    cap = MAX_POINTS if max_points is None else max_points
     chains = [ll[i : i + 2] for i in range(len(ll) - 1)]  # one per geodesic, its points in order
     todo = np.arange(len(chains))
     total = len(ll)
@@ -96,16 +111,16 @@ def along_geodesics(
         a = np.vstack([chains[k][:-1] for k in todo])
         b = np.vstack([chains[k][1:] for k in todo])
         owner = np.repeat(todo, [len(chains[k]) - 1 for k in todo])
-        stray = _stray(w, a, b)
-        over = np.nonzero(stray > tolerance_m)[0]
+        strays = measure(a, b)
+        over = np.nonzero(strays > tolerance_m)[0]
         if not len(over):
             break
         # A chord's stray falls with the square of its length: cut each into enough pieces.
         pieces = np.where(
-            np.isfinite(stray[over]), np.ceil(np.sqrt(stray[over] / tolerance_m) * 1.1) + 1, 64
+            np.isfinite(strays[over]), np.ceil(np.sqrt(strays[over] / tolerance_m) * 1.1) + 1, 64
         ).clip(2, MAX_CUT)
-        if round_ == MAX_ROUNDS or total + int((pieces - 1).sum()) > MAX_POINTS:
-            left = float(np.max(stray[over]))
+        if round_ == MAX_ROUNDS or total + int((pieces - 1).sum()) > cap:
+            left = float(np.max(strays[over]))
             break
         total += int((pieces - 1).sum())
         first = np.searchsorted(owner, owner[over])  # each bad piece's place in its chain

@@ -256,24 +256,26 @@ class Violation:
     at: NDArray[np.float64]
 
 
-def violation(line: NDArray[np.float64], outlines: Outlines, ends: bool) -> Violation | None:
+def violation(
+    line: NDArray[np.float64], outlines: Outlines, ends: bool, depth: float = TOUCH_M
+) -> Violation | None:
     """The first feature the polyline ``line`` enters or crosses, how, and the first point it does.
 
     Its end points may lie on a feature's boundary (a door on a wall): the
-    line is judged without the TOUCH_M-long pieces at its ends, a part of it
-    counts as inside a polygon only deeper than TOUCH_M, and with ``ends``
-    an end counts as inside only when more than TOUCH_M inside.
+    line is judged without the ``depth``-long pieces at its ends, a part of
+    it counts as inside a polygon only deeper than ``depth`` (TOUCH_M), and
+    with ``ends`` an end counts as inside only when more than that inside.
     """
     if outlines.tree is None or len(line) < 2:
         return None
     whole = shapely.linestrings(line)
-    if whole.length <= 4 * TOUCH_M:
+    if whole.length <= 4 * depth:
         return None
     # Only the shapes the line meets at all (a prepared test in GEOS): usually none.
     cand = outlines.tree.query(whole, predicate="intersects")
     if not len(cand):
         return None
-    inner = shapely.ops.substring(whole, 2 * TOUCH_M, whole.length - 2 * TOUCH_M)
+    inner = shapely.ops.substring(whole, 2 * depth, whole.length - 2 * depth)
     geoms = outlines.geoms[cand]
     lines = np.isin(shapely.get_type_id(geoms), [1, 2, 5])
     hit_line = lines & shapely.intersects(inner, geoms)
@@ -285,7 +287,7 @@ def violation(line: NDArray[np.float64], outlines: Outlines, ends: bool) -> Viol
             at = shapely.get_coordinates(shapely.intersection(inner, g))[:1]
             found.append((float(whole.project(shapely.points(at[0]))), k, "crosses or touches", at[0]))
             continue
-        deep = shapely.buffer(g, -TOUCH_M)
+        deep = shapely.buffer(g, -depth)
         if deep.is_empty or not shapely.intersects(inner, deep):
             continue
         at = shapely.get_coordinates(shapely.intersection(inner, deep))[:1]
@@ -295,7 +297,7 @@ def violation(line: NDArray[np.float64], outlines: Outlines, ends: bool) -> Viol
         for k in np.nonzero(~lines)[0].tolist():
             g = geoms[k]
             for p, along, xy in zip(end_pts, (0.0, whole.length), line[[0, -1]], strict=True):
-                if g.contains(p) and g.boundary.distance(p) > TOUCH_M:
+                if g.contains(p) and g.boundary.distance(p) > depth:
                     found.append((along, k, "has an end point inside", xy))
     if not found:
         return None

@@ -51,7 +51,7 @@ def _path(
         stop=call.stop,
     )
     call.clock.lap("parse")
-    pl = plane.place(req.crs_text, req.route, req.layer)
+    pl = plane.place(req.crs_text, req.route, req.layer, req.clearance_m)
     call.clock.lap("project")
     solved = solve.path(req, pl, call.settings, solver(req.opts), call.progress, call.stop)
     call.clock.lap("solve")

@@ -13,9 +13,9 @@ import numpy as np
 from numpy.typing import NDArray
 from pyproj import CRS
 
-from . import geo
+from . import cap, geo
 from .problems import Place
-from .projection import Working, check_finite, choose, parse_crs, to_lonlat, to_wgs84
+from .projection import Working, centre, check_finite, choose, parse_crs, to_lonlat, to_wgs84
 
 
 @dataclass(frozen=True)
@@ -29,6 +29,7 @@ class Plane:
     w: Working
     route: NDArray[np.float64]
     arrays: dict[int, NDArray[np.float64]]
+    layer: geo.Layer  # the request's obstacles, cut to the route's cap (see :mod:`service.cap`)
 
 
 def quote(w: Working, pw: NDArray[np.float64]) -> Place:
@@ -85,9 +86,14 @@ def project(
     ``centre_on_first``, else on all of them.  Each coordinate goes to lon/lat
     once; sources that hold lon/lat already (a stored layer's) go straight on."""
     crs = parse_crs(crs_text)
-    st = stack(crs, srcs)
+    return _project(crs, stack(crs, srcs), len(srcs[0].arr) if centre_on_first else 0)
+
+
+def _project(
+    crs: CRS, st: Stacked, centre_rows: int, cut: int = 0
+) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
     allxy, starts, where, stored, ll = st.xy, st.starts, st.where, st.stored, st.ll
-    w = choose(crs, allxy, where, len(srcs[0].arr) if centre_on_first else 0, ll=ll)
+    w = choose(crs, allxy, where, centre_rows, ll=ll, cut=cut)
     if w.plane is None and stored.any():
         # The request's CRS used as it is: stored lon/lat into it first.
         t = to_wgs84(crs)
@@ -99,9 +105,35 @@ def project(
     return w, proj, starts
 
 
-def place(crs_text: str, route: geo.Source, layer: geo.Layer) -> Plane:
-    """The route and every array of the layer in one working plane, chosen for all of them."""
+def place(crs_text: str, route: geo.Source, layer: geo.Layer, grow_m: float = 0.0) -> Plane:
+    """The route and every array of the layer in one working plane, centred on the route.
+
+    Obstacles reaching out of the cap the path can reach (the route's, grown
+    by a degree and ``grow_m``) are cut to it first (:mod:`service.cap`)."""
+    crs = parse_crs(crs_text)
     srcs = [route, *layer.sources]
-    w, proj, starts = project(crs_text, srcs, centre_on_first=True)
+    st = stack(crs, srcs)
+    n = len(route.arr)
+    lat0, lon0, reach = centre(st.ll[:n])
+    rad = cap.radius(reach, grow_m)
+    far = cap.angles(st.ll[n:], lat0, lon0) > rad if len(st.ll) > n else np.zeros(0, dtype=bool)
+    cut = 0
+    if far.any():
+        rows = st.starts
+        out_of = {
+            id(s.arr)
+            for i, s in enumerate(srcs[1:], start=1)
+            if rows[i + 1] > rows[i] and far[rows[i] - n : rows[i + 1] - n].any()
+        }
+        ll = {id(s.arr): st.ll[rows[i] : rows[i + 1]] for i, s in enumerate(srcs)}
+        cut = len(
+            {f for f, a in layer.lines if id(a) in out_of}
+            | {f for f, rs in layer.polygons if any(id(r) in out_of for r in rs)}
+            | {int(f) for fs, a in layer.points if id(a) in out_of for f in fs}
+        )
+        layer = cap.cut(layer, ll, out_of, lat0, lon0, rad)
+        srcs = [route, *layer.sources]
+        st = stack(crs, srcs)
+    w, proj, starts = _project(crs, st, n, cut)
     arrays = {id(s.arr): proj[starts[i] : starts[i + 1]] for i, s in enumerate(srcs)}
-    return Plane(w, arrays[id(route.arr)], arrays)
+    return Plane(w, arrays[id(route.arr)], arrays, layer)

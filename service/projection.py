@@ -45,7 +45,8 @@ WGS84 = CRS.from_epsg(4326)
 DIRECT_SCALE_ERROR = 1e-6  # a projected CRS is used as it is only below this
 MAX_CRS_CHARS = 8192  # above any real WKT2 or PROJJSON CRS, far below what PROJ parses slowly
 MAX_PROJ_PARAMS = 64  # a PROJ string with more parameters than this is no real CRS
-GNOMONIC_REACH_DEG = 75.0  # farthest the data may lie from a gnomonic plane's centre (its scale is 15 there)
+GNOMONIC_REACH_DEG = 75.0  # farthest a route may lie from its gnomonic plane's centre (its scale is 15 there)
+GNOMONIC_DATA_DEG = 88.0  # farthest an obstacle may (the route's cap is cut 1 degree beyond the route)
 MAX_RADIUS_DEG = 90.0  # farthest a coordinate may lie from the centre of the data at all
 
 
@@ -219,10 +220,12 @@ def choose(
     where: Callable[[int], str] | None = None,
     centre_rows: int = 0,
     ll: NDArray[np.float64] | None = None,
+    cut: int = 0,
 ) -> Working:
     """The working plane for ``coords`` given in ``crs``, centred on its first
     ``centre_rows`` rows (the route's; all of them when 0); ``ll`` is their
-    WGS 84 lon/lat when the caller has it already.
+    WGS 84 lon/lat when the caller has it already; ``cut`` counts the
+    features cut to the route's cap, for the reason.
 
     A path's plane is centred on its route, not on its obstacles: the path
     lies in the route's hull, and obstacles far away must not move the plane
@@ -250,8 +253,14 @@ def choose(
     else:
         why = f"{name} is geographic"
     lat0, lon0, reach = _centre(ll, where, centre_rows)
+    own = centre(ll[:centre_rows])[2] if centre_rows else reach  # the route's own reach
     on = "the route" if centre_rows else "the data"
-    if reach <= GNOMONIC_REACH_DEG:
+    if cut:
+        why += (
+            f"; {cut} obstacle feature{'s' if cut > 1 else ''} reaching beyond the route's cap "
+            f"({own:.1f} degrees and a margin) {'were' if cut > 1 else 'was'} cut to it"
+        )
+    if own <= GNOMONIC_REACH_DEG and reach <= GNOMONIC_DATA_DEG:
         label = (
             f"+proj=gnom +lat_0={lat0:.10f} +lon_0={lon0:.10f} +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
         )
@@ -259,13 +268,17 @@ def choose(
             f"{why}: solved in an ellipsoidal gnomonic plane on WGS 84 centred on {on}, "
             "where straight lines are geodesics"
         )
-        return Working(crs, label, reason, to_ll, _plane(label), 1.0, _gnomonic_stretch(reach))
+        # The path lies within the route's cap: the scale there bounds every length it has.
+        stretch = _gnomonic_stretch(min(reach, own + 1.0))
+        return Working(crs, label, reason, to_ll, _plane(label), 1.0, stretch)
     # Beyond one gnomonic plane's reach: the azimuthal equidistant plane, which
     # is defined to 90 degrees and more, centred on all the data.
+    far = own if own > GNOMONIC_REACH_DEG else reach
     lat0, lon0, reach = _centre(ll, where, 0, MAX_RADIUS_DEG)
     label = f"+proj=aeqd +lat_0={lat0:.10f} +lon_0={lon0:.10f} +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
     reason = (
-        f"{why}, and the data reach {reach:.0f} degrees from {on}, beyond the {GNOMONIC_REACH_DEG:.0f} "
+        f"{why}, and {on} reach{'es' if centre_rows else ''} {far:.0f} degrees from {'its' if centre_rows else 'their'} "
+        f"centre, beyond the {GNOMONIC_REACH_DEG:.0f} "
         "degrees of one gnomonic plane: solved in an azimuthal equidistant plane on WGS 84 centred on the "
         "data, whose straight lines are geodesics only through its centre"
     )
@@ -296,6 +309,11 @@ def _gnomonic_stretch(reach_deg: float) -> float:
     it is widened by that radius's ratio to the mean one first."""
     c = min(math.radians(reach_deg) * (6_371_008.8 / 6_335_439.0), math.radians(89.0))
     return (1.0 + 0.01 * math.sin(c) ** 2) / math.cos(c) ** 2 * (1.0 + 1e-9)
+
+
+def centre(ll: NDArray[np.float64]) -> tuple[float, float, float]:
+    """The spherical centroid (lat, lon) of WGS 84 lon/lat points, and the farthest any lies from it, in degrees."""
+    return _centre(ll, lambda i: f"/{i}")
 
 
 def _centre(

@@ -105,8 +105,8 @@ def _attempt(
     call.clock.lap("parse")
     pl = plane.place(req.crs_text, req.route, req.layer)
     s, g = pl.route[0].copy(), pl.route[-1].copy()
-    outlines, warnings = obstacles.features(req.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
-    shapes = [geom for _fid, geom in originals(req.layer, pl.arrays, outlines.pairs())]
+    outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
+    shapes = [geom for _fid, geom in originals(pl.layer, pl.arrays, outlines.pairs())]
     walls = [_wall(geom) for geom in shapes]
     margin = spread * float(np.hypot(*(g - s))) + 100.0 * pl.w.stretch
     cor = planning.corridor(s, g, margin)
@@ -134,7 +134,7 @@ def _attempt(
         guide_xy[0], guide_xy[-1] = a, b
         src = geo.Source(np.asarray(guide_xy, dtype=float), "/route/coordinates")
         r = replace(req, route=src, opts=opts, warnings=list(warnings))
-        plane_r = plane.Plane(pl.w, pl.w.forward(src.arr), pl.arrays)
+        plane_r = plane.Plane(pl.w, pl.w.forward(src.arr), pl.arrays, pl.layer)
         plane_r.route[0], plane_r.route[-1] = s, g
         t = time.perf_counter()
         solved = solve.path(r, plane_r, call.settings, _tighten(opts), None, call.stop)

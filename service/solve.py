@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 import ston_core
 from ston_core.errors import StonError
 
-from . import clearance, obstacles, request
+from . import certify, clearance, obstacles, request
 from .parse import HullRequest, PathRequest
 from .plane import Plane, quote
 from .problems import CANCELLED, Obstacle, Problem, crosses, from_core, invalid, touches, uncertified
@@ -64,7 +64,7 @@ def _solver_shapes(
     they are the features grown by it, and the route is first pushed out of
     them on its own side.
     """
-    layer, w, clearance_m = req.layer, pl.w, req.clearance_m
+    layer, w, clearance_m = pl.layer, pl.w, req.clearance_m
     if clearance_m <= 0:
         return None, pl.route, []
     # A part per million more, so that no rounding between planes puts the
@@ -106,7 +106,7 @@ def path(
 ) -> SolvedPath:
     """The path among the obstacles: the core on the vertices of their outlines,
     and the answer checked against the outlines themselves."""
-    opts, layer = req.opts, req.layer
+    opts, layer = req.opts, pl.layer
     deadline, deadline_ms = req.deadline, req.deadline_ms
     outlines, found = obstacles.features(layer, pl.arrays, Budget(REQUEST_CROSSINGS, stop))
     warnings = [*req.warnings, *found]
@@ -155,9 +155,11 @@ def path(
         raise from_core(e, "/obstacles", locate) from None
     if res.stop_reason == "cancelled":
         raise CANCELLED
-    cert = obstacles.violation(res.path, keep_out, ends=False)
+    cert, note = certify.check(pl.w, res.path, keep_out)
     if cert is not None:
         raise uncertified(named(cert.fid, cert.at), cert.how)
+    if note:
+        warnings.append(note)
     if res.stop_reason == "deadline":
         warnings.append(f"stopped at the deadline of {deadline_ms} ms before converging")
     if opts.verify and res.homotopy_verified is None:

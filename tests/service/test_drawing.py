@@ -244,3 +244,61 @@ def test_land_far_away_does_not_change_the_answer(client):
     b = np.vstack(_parts(every["geometry"]))[every["properties"]["bends"]]
     _, _, d = GEOD.inv(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
     assert len(a) == len(b) and float(np.max(d)) < 1e-3
+
+
+# Off Brest, round the Cape of Good Hope, to off Mumbai: 19 000 km with Natural Earth's whole
+# world sent.  Russia and Antarctica reach 144 degrees from the route's centre.
+CAPE = [
+    [-6.0, 48.0], [-12, 43], [-20, 30], [-25, 15], [-18, 5], [5, -10], [10, -25], [18, -37],
+    [35, -37], [50, -28], [60, -10], [66, 10], [72.5, 18.8],
+]  # fmt: skip
+
+
+def test_a_continent_sent_whole_is_cut_to_the_routes_cap_and_the_plane_is_the_routes(client):
+    doc = _solve(client, CAPE)
+    d = doc["properties"]["diagnostics"]
+    assert d["working_crs"].startswith("+proj=gnom")
+    assert "obstacle features reaching beyond the route's cap" in d["working_crs_reason"]
+    drawn = shapely.MultiLineString([p.tolist() for p in _parts(doc["geometry"])])
+    for f in land():
+        assert not drawn.intersects(shapely.geometry.shape(f["geometry"]).buffer(-1e-7)), f
+
+
+def _visibility_length(working: str, route: list[list[float]]) -> float:
+    """The shortest path among the land's vertices by an independent visibility graph in the
+    answer's gnomonic plane, as a geodesic length in metres."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    to = Transformer.from_crs("OGC:CRS84", working, always_xy=True)
+    hull = shapely.LineString(route).convex_hull.buffer(3)
+    # The land within the route's hull grown by 3 degrees, where the path lies.
+    polys = [
+        shapely.transform(g.intersection(hull), lambda xy: np.column_stack(to.transform(xy[:, 0], xy[:, 1])))
+        for f in land()
+        if (g := shapely.geometry.shape(f["geometry"])).intersects(hull)
+    ]
+    polys = [p for g in polys for p in shapely.get_parts(g)]
+    inner = shapely.union_all(polys).buffer(-1e-3)  # neighbouring countries share their borders
+    tree_pts = np.unique(np.vstack([shapely.get_coordinates(p.exterior)[:-1] for p in polys]), axis=0)
+    ends = np.column_stack(to.transform(*np.asarray([route[0], route[-1]]).T))
+    pts = np.vstack([ends, tree_pts])
+    i, j = np.triu_indices(len(pts), 1)
+    segs = shapely.linestrings(np.stack([pts[i], pts[j]], axis=1))
+    ok = ~shapely.intersects(segs, inner)
+    w = np.hypot(*(pts[i[ok]] - pts[j[ok]]).T)
+    n = len(pts)
+    g = coo_matrix((np.r_[w, w], (np.r_[i[ok], j[ok]], np.r_[j[ok], i[ok]])), shape=(n, n)).tocsr()
+    _, pred = dijkstra(g, indices=0, return_predecessors=True)
+    path, k = [1], 1
+    while k != 0:
+        k = int(pred[k])
+        path.append(k)
+    ll = np.column_stack(to.transform(*pts[path[::-1]].T, direction="INVERSE"))
+    return float(GEOD.line_length(ll[:, 0], ll[:, 1]))
+
+
+def test_an_ocean_answer_is_the_shortest_path_of_an_independent_visibility_graph(client):
+    doc = _solve(client, ATLANTIC)
+    ref = _visibility_length(doc["properties"]["diagnostics"]["working_crs"], ATLANTIC)
+    assert doc["properties"]["length_m"] == pytest.approx(ref, abs=0.05)

@@ -147,16 +147,20 @@ def test_geographic_crs_in_grads_from_paris_is_centred_on_the_data(client):
     assert props["length_m"] == pytest.approx(d, rel=1e-9)
 
 
-def test_a_point_on_the_far_side_of_the_globe_is_422_naming_it(client):
+def test_a_point_on_the_far_side_of_the_globe_is_cut_away_and_the_plane_stays_the_routes(client):
+    # The path cannot reach the far side: the point there is dropped, not projected.
+    near = [0.0005, -0.0001]
     body = {
-        "route": {"type": "LineString", "coordinates": [[0.0, 0.0], [0.001, 0.0]]},
-        "obstacles": {"type": "MultiPoint", "coordinates": [[0.0005, 0.0001], [180.0, 0.0]]},
+        "route": {"type": "LineString", "coordinates": [[0.0, 0.0], [0.0005, -0.0005], [0.001, 0.0]]},
+        "obstacles": {"type": "MultiPoint", "coordinates": [near, [180.0, 0.0]]},
     }
     r = client.post("/v1/tighten", json=body)
-    assert r.status_code == 422 and r.headers["content-type"] == "application/problem+json"
-    err = r.json()["errors"][0]
-    assert err["pointer"] == "/obstacles/coordinates/1"
-    assert "degrees from the centre" in err["message"]
+    assert r.status_code == 200, r.text
+    d = r.json()["properties"]["diagnostics"]
+    assert d["working_crs"].startswith("+proj=gnom") and d["obstacle_points"] == 1
+    assert "1 obstacle feature reaching beyond the route's cap" in d["working_crs_reason"]
+    coords = r.json()["geometry"]["coordinates"]
+    assert coords[1] == pytest.approx(near, abs=1e-12)  # the path bends at the near point
 
 
 def test_a_projected_coordinate_outside_the_area_of_use_is_422_naming_it(client):
