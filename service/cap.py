@@ -30,18 +30,11 @@ from numpy.typing import NDArray
 from pyproj import Transformer
 
 from . import geo
+from .projection import angles
 
 MARGIN_DEG = 1.0  # the cap's radius beyond the route's farthest point from its centre
 DISK_SIDES = 256  # of the disk's polygon, drawn around the cap
 _R_MIN = 6_335_439.0  # WGS 84's smallest radius of curvature: a degree is at least this many metres
-
-
-def angles(ll: NDArray[np.float64], lat0: float, lon0: float) -> NDArray[np.float64]:
-    """Spherical angle, in degrees, of each lon/lat row from (lat0, lon0)."""
-    lon, lat = np.radians(ll[:, 0]), np.radians(ll[:, 1])
-    p, lam = math.radians(lat0), math.radians(lon0)
-    c = np.sin(lat) * math.sin(p) + np.cos(lat) * math.cos(p) * np.cos(lon - lam)
-    return np.asarray(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 
 def radius(route_reach_deg: float, grow_m: float) -> float:

@@ -7,7 +7,7 @@ coordinate arrays into it, each still traceable to its place in the body.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,7 +15,7 @@ from pyproj import CRS
 
 from . import cap, geo
 from .problems import Place
-from .projection import Working, centre, check_finite, choose, parse_crs, to_lonlat, to_wgs84
+from .projection import Around, Working, around, check_finite, choose, parse_crs, to_lonlat, to_wgs84
 
 
 @dataclass(frozen=True)
@@ -90,10 +90,10 @@ def project(
 
 
 def _project(
-    crs: CRS, st: Stacked, centre_rows: int, cut: int = 0
+    crs: CRS, st: Stacked, centre_rows: int, where_on: Around | None = None
 ) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
     allxy, starts, where, stored, ll = st.xy, st.starts, st.where, st.stored, st.ll
-    w = choose(crs, allxy, where, centre_rows, ll=ll, cut=cut)
+    w = choose(crs, allxy, where, centre_rows, ll=ll, where_on=where_on)
     if w.plane is None and stored.any():
         # The request's CRS used as it is: stored lon/lat into it first.
         t = to_wgs84(crs)
@@ -114,9 +114,9 @@ def place(crs_text: str, route: geo.Source, layer: geo.Layer, grow_m: float = 0.
     srcs = [route, *layer.sources]
     st = stack(crs, srcs)
     n = len(route.arr)
-    lat0, lon0, reach = centre(st.ll[:n])
-    rad = cap.radius(reach, grow_m)
-    far = cap.angles(st.ll[n:], lat0, lon0) > rad if len(st.ll) > n else np.zeros(0, dtype=bool)
+    on = around(st.ll, n)
+    rad = cap.radius(on.own, grow_m)
+    far = on.angles[n:] > rad
     cut = 0
     if far.any():
         rows = st.starts
@@ -131,9 +131,16 @@ def place(crs_text: str, route: geo.Source, layer: geo.Layer, grow_m: float = 0.
             | {f for f, rs in layer.polygons if any(id(r) in out_of for r in rs)}
             | {int(f) for fs, a in layer.points if id(a) in out_of for f in fs}
         )
-        layer = cap.cut(layer, ll, out_of, lat0, lon0, rad)
+        layer = cap.cut(layer, ll, out_of, on.lat0, on.lon0, rad)
         srcs = [route, *layer.sources]
         st = stack(crs, srcs)
-    w, proj, starts = _project(crs, st, n, cut)
+        on = around(st.ll, n)
+    w, proj, starts = _project(crs, st, n, on)
+    if cut:
+        w = replace(
+            w,
+            reason=f"{w.reason}; {cut} obstacle feature{'s' if cut > 1 else ''} reaching beyond the route's "
+            f"cap ({on.own:.1f} degrees and a margin) {'were' if cut > 1 else 'was'} cut to it",
+        )
     arrays = {id(s.arr): proj[starts[i] : starts[i + 1]] for i, s in enumerate(srcs)}
     return Plane(w, arrays[id(route.arr)], arrays, layer)

@@ -220,12 +220,12 @@ def choose(
     where: Callable[[int], str] | None = None,
     centre_rows: int = 0,
     ll: NDArray[np.float64] | None = None,
-    cut: int = 0,
+    where_on: Around | None = None,
 ) -> Working:
     """The working plane for ``coords`` given in ``crs``, centred on its first
     ``centre_rows`` rows (the route's; all of them when 0); ``ll`` is their
-    WGS 84 lon/lat when the caller has it already; ``cut`` counts the
-    features cut to the route's cap, for the reason.
+    WGS 84 lon/lat, and ``where_on`` their :func:`around`, when the caller
+    has them already.
 
     A path's plane is centred on its route, not on its obstacles: the path
     lies in the route's hull, and obstacles far away must not move the plane
@@ -252,14 +252,9 @@ def choose(
         why = f"the scale error of {name} over the data is {err:.2g}, above 1e-6"
     else:
         why = f"{name} is geographic"
-    lat0, lon0, reach = _centre(ll, where, centre_rows)
-    own = centre(ll[:centre_rows])[2] if centre_rows else reach  # the route's own reach
+    a = where_on or around(ll, centre_rows)
+    lat0, lon0, reach, own = a.lat0, a.lon0, a.reach, a.own
     on = "the route" if centre_rows else "the data"
-    if cut:
-        why += (
-            f"; {cut} obstacle feature{'s' if cut > 1 else ''} reaching beyond the route's cap "
-            f"({own:.1f} degrees and a margin) {'were' if cut > 1 else 'was'} cut to it"
-        )
     if own <= GNOMONIC_REACH_DEG and reach <= GNOMONIC_DATA_DEG:
         label = (
             f"+proj=gnom +lat_0={lat0:.10f} +lon_0={lon0:.10f} +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
@@ -274,7 +269,9 @@ def choose(
     # Beyond one gnomonic plane's reach: the azimuthal equidistant plane, which
     # is defined to 90 degrees and more, centred on all the data.
     far = own if own > GNOMONIC_REACH_DEG else reach
-    lat0, lon0, reach = _centre(ll, where, 0, MAX_RADIUS_DEG)
+    every = around(ll) if centre_rows else a
+    _within(every, where, MAX_RADIUS_DEG)
+    lat0, lon0, reach = every.lat0, every.lon0, every.reach
     label = f"+proj=aeqd +lat_0={lat0:.10f} +lon_0={lon0:.10f} +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
     reason = (
         f"{why}, and {on} reach{'es' if centre_rows else ''} {far:.0f} degrees from {'its' if centre_rows else 'their'} "
@@ -311,39 +308,62 @@ def _gnomonic_stretch(reach_deg: float) -> float:
     return (1.0 + 0.01 * math.sin(c) ** 2) / math.cos(c) ** 2 * (1.0 + 1e-9)
 
 
-def centre(ll: NDArray[np.float64]) -> tuple[float, float, float]:
-    """The spherical centroid (lat, lon) of WGS 84 lon/lat points, and the farthest any lies from it, in degrees."""
-    return _centre(ll, lambda i: f"/{i}")
-
-
-def _centre(
-    ll: NDArray[np.float64], where: Callable[[int], str], rows: int = 0, limit: float | None = None
-) -> tuple[float, float, float]:
-    """The spherical centroid (lat, lon) of the first ``rows`` WGS 84 lon/lat points
-    (all when 0), and the farthest any point lies from it in degrees; with
-    ``limit``, refusing points farther than that from it."""
+def angles(ll: NDArray[np.float64], lat0: float, lon0: float) -> NDArray[np.float64]:
+    """Spherical angle, in degrees, of each WGS 84 lon/lat row from (lat0, lon0)."""
     lon, lat = np.radians(ll[:, 0]), np.radians(ll[:, 1])
-    u = np.column_stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
-    v = u[: rows or len(u)].mean(axis=0)
+    p, lam = math.radians(lat0), math.radians(lon0)
+    c = np.sin(lat) * math.sin(p) + np.cos(lat) * math.cos(p) * np.cos(lon - lam)
+    return np.asarray(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+@dataclass(frozen=True)
+class Around:
+    """Where lon/lat rows lie on the globe: the spherical centroid (lat0, lon0) of the
+    first ``rows`` of them (all when 0), and every row's angle from it in degrees."""
+
+    lat0: float
+    lon0: float
+    angles: NDArray[np.float64]
+    rows: int = 0
+
+    @property
+    def reach(self) -> float:
+        """The farthest any row lies from the centre."""
+        return float(self.angles.max()) if len(self.angles) else 0.0
+
+    @property
+    def own(self) -> float:
+        """The farthest any of the first ``rows`` lies (a path's route)."""
+        return float(self.angles[: self.rows].max()) if self.rows else self.reach
+
+
+def around(ll: NDArray[np.float64], rows: int = 0) -> Around:
+    """:class:`Around` for WGS 84 lon/lat rows ``ll``, centred on the first ``rows``."""
+    head = ll[: rows or len(ll)]
+    lon, lat = np.radians(head[:, 0]), np.radians(head[:, 1])
+    v = np.column_stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)]).mean(axis=0)
     norm = float(np.linalg.norm(v))
     if norm < 1e-9:  # points spread evenly over the globe: any centre will do
-        c, lat0, lon0 = np.array([1.0, 0.0, 0.0]), 0.0, 0.0
+        lat0, lon0 = 0.0, 0.0
     else:
         c = v / norm
         lat0 = math.degrees(math.asin(max(-1.0, min(1.0, float(c[2])))))
         lon0 = math.degrees(math.atan2(c[1], c[0]))
-    cosang = u @ c
-    far = int(np.argmin(cosang))
-    ang = math.degrees(math.acos(max(-1.0, min(1.0, float(cosang[far])))))
-    if limit is not None and ang > limit + 1e-9:
+    return Around(lat0, lon0, angles(ll, lat0, lon0), rows)
+
+
+def _within(a: Around, where: Callable[[int], str], limit: float) -> None:
+    """422 naming the row farthest from the centre, when it lies beyond ``limit`` degrees."""
+    far = int(np.argmax(a.angles))
+    ang = float(a.angles[far])
+    if ang > limit + 1e-9:
         raise invalid(
             where(far),
             f"this coordinate lies {ang:.1f} degrees from the centre of the data "
-            f"(lat {lat0:.4f}, lon {lon0:.4f}); a request may reach at most {limit:.0f} degrees, "
+            f"(lat {a.lat0:.4f}, lon {a.lon0:.4f}); a request may reach at most {limit:.0f} degrees, "
             "beyond which no plane working CRS keeps lengths",
             "Coordinates cannot be projected",
         )
-    return lat0, lon0, ang
 
 
 @_per_crs
