@@ -52,6 +52,28 @@ def serve(env: dict[str, str], tree: Path | None = None) -> Any:
         os.chdir(old)
 
 
+def best_answers(
+    client: Any, bodies: dict[str, bytes], repeat: int, path: str = "/v1/tighten"
+) -> dict[str, Any]:
+    """Each body POSTed ``repeat`` times over ``client`` (an ``httpx.Client``): the best time in
+    seconds and its answer, or at the first refusal its status and problem."""
+    out: dict[str, Any] = {}
+    for name, raw in bodies.items():
+        best = float("inf")
+        doc: Any = None
+        for _ in range(repeat):
+            t = time.perf_counter()
+            r = client.post(path, content=raw, headers={"content-type": "application/json"})
+            dt = time.perf_counter() - t
+            if r.status_code != 200:
+                doc = {"status": r.status_code, "problem": r.json()}
+                break
+            if dt < best:
+                best, doc = dt, r.json()
+        out[name] = {"seconds": best, "answer": doc}
+    return out
+
+
 def wiggly_route(k: int = 200, waves: float = 40.0) -> np.ndarray:
     """A k-vertex route across the unit square, weaving up and down."""
     x = np.linspace(0.0, 1.0, k)

@@ -136,9 +136,9 @@ def serve_and_measure(
 ) -> dict[str, Any]:
     """Answer every body ``repeat`` times over one keep-alive connection to a fresh server of ``tree``."""
     import httpx
+    from _common import best_answers
 
     s = _server(tree)
-    out: dict[str, Any] = {}
     try:
         with httpx.Client(base_url=s.base, timeout=120) as c:
             for name, raw in layers.items():
@@ -148,20 +148,7 @@ def serve_and_measure(
                     headers={"Authorization": f"Bearer {TOKEN}", "content-type": "application/json"},
                 )
                 assert r.status_code in (200, 201), r.text
-            h = {"content-type": "application/json"}
-            for name, raw in bodies.items():
-                best = float("inf")
-                doc: Any = None
-                for _ in range(repeat):
-                    t = time.perf_counter()
-                    r = c.post("/v1/tighten", content=raw, headers=h)
-                    dt = time.perf_counter() - t
-                    if r.status_code != 200:
-                        doc = {"status": r.status_code, "problem": r.json()}
-                        break
-                    if dt < best:
-                        best, doc = dt, r.json()
-                out[name] = {"seconds": best, "answer": doc}
+            out = best_answers(c, bodies, repeat)
     finally:
         s.stop()
     return out

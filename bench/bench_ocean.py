@@ -70,24 +70,12 @@ def _depth_on_land(doc: dict[str, Any], land: list[Any]) -> float:
 
 def _measure(tree: Path | None, bodies: dict[str, bytes], repeat: int) -> dict[str, Any]:
     import httpx
-    from _common import serve
+    from _common import best_answers, serve
 
     s = serve({"STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-bench-ocean-"), "STON_WORKERS": "1"}, tree)
-    out: dict[str, Any] = {}
     try:
         with httpx.Client(base_url=s.base, timeout=300) as c:
-            for name, raw in bodies.items():
-                best, doc = float("inf"), None
-                for _ in range(repeat):
-                    t = time.perf_counter()
-                    r = c.post("/v1/tighten", content=raw, headers={"content-type": "application/json"})
-                    dt = time.perf_counter() - t
-                    if r.status_code != 200:
-                        doc = {"status": r.status_code, "problem": r.json()}
-                        break
-                    if dt < best:
-                        best, doc = dt, r.json()
-                out[name] = {"seconds": best, "answer": doc}
+            out = best_answers(c, bodies, repeat)
     finally:
         s.stop()
     return out
