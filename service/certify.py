@@ -63,13 +63,14 @@ def sampled(
 
 
 def sampled_rows(
-    w: Working, pxy: NDArray[np.float64], tol: float, budget: int
+    w: Working, pxy: NDArray[np.float64], tol: float, budget: int, skip: NDArray[np.intp] | None = None
 ) -> tuple[tuple[NDArray[np.float64], NDArray[np.intp] | None], bool]:
-    """:func:`sampled`, with where each of ``pxy``'s rows now stands (None: where it stood)."""
+    """:func:`sampled`, with where each of ``pxy``'s rows now stands (None: where it stood);
+    the segments numbered in ``skip`` are not sampled."""
     if w.plane is None or len(pxy) < 2:
         return (pxy, None), True
     ll = w.lonlat(pxy)
-    dense_ll, bends, left = drawing.along_geodesics(w, ll, tol, _plane_stray(w), max_points=budget)
+    dense_ll, bends, left = drawing.along_geodesics(w, ll, tol, _plane_stray(w), max_points=budget, skip=skip)
     if len(dense_ll) == len(ll):
         return (pxy, None), left == 0.0
     out = w.forward(dense_ll, ll=dense_ll)
@@ -105,11 +106,12 @@ def _sampled_geoms(
         rings = [g] if k in (1, 2) else [g.exterior, *g.interiors]
         chains += [shapely.get_coordinates(r) for r in rings]
     flat = np.vstack(chains)
-    (dense, rows), ok = sampled_rows(w, flat, tol, budget)
-    if rows is None:
-        rows = np.arange(len(flat))
     ends = np.cumsum([len(c) for c in chains])
     starts = ends - [len(c) for c in chains]
+    # The segments joining one chain to the next are no edges: they are not sampled.
+    (dense, rows), ok = sampled_rows(w, flat, tol, budget, skip=starts[1:] - 1)
+    if rows is None:
+        rows = np.arange(len(flat))
     # Chain k's rows, and the samples between them; the joins between chains are dropped.
     pieces = [dense[rows[a] : rows[b - 1] + 1] for a, b in zip(starts, ends, strict=True)]
     out, at = [], 0
@@ -140,17 +142,17 @@ def check(
     and a note when the samples had to stop short of the tolerance (the check is then coarser)."""
     tol = tolerance(w)
     line, ok = sampled(w, path, tol, MAX_SAMPLES // 2)
+    coarse = "the geodesic check ran out of samples before its tolerance: it was coarser"
     if keep_out.tree is None or len(line) < 2:
-        return None, None
+        return None, None if ok else coarse
     depth = max(obstacles.TOUCH_M, 4 * tol)
     cand = keep_out.tree.query(shapely.linestrings(line), predicate="dwithin", distance=4 * depth)
     if not len(cand):
-        return None, None
+        return None, None if ok else coarse
     geoms = keep_out.geoms[cand]
     if _bends(w, geoms, tol):
         geoms, ok_g = _sampled_geoms(w, geoms, tol, max(MAX_SAMPLES - len(line), 2))
         ok = ok and ok_g
     near = obstacles.Outlines(geoms, keep_out.fids[cand])
     bad = obstacles.violation(line, near, ends=False, depth=depth)
-    note = None if ok else "the geodesic check ran out of samples before its tolerance: it was coarser"
-    return bad, note
+    return bad, None if ok else coarse

@@ -91,6 +91,7 @@ def along_geodesics(
     tolerance_m: float,
     stray: Stray | None = None,
     max_points: int | None = None,
+    skip: NDArray[np.intp] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.intp], float]:
     """The lon/lat chain ``ll`` with points added along each geodesic; where each of ``ll``'s
     positions (the bends) now stands; and how far, in metres, a chord still strays where the
@@ -98,11 +99,14 @@ def along_geodesics(
 
     ``stray(a, b)`` says how far each chord from a to b strays from its
     geodesic (by default as drawn on a web map, :func:`_stray`); at most
-    ``max_points`` positions (by default MAX_POINTS)."""
+    ``max_points`` positions (by default MAX_POINTS).  The geodesics numbered in ``skip``
+    (the one from ``ll[i]`` to ``ll[i + 1]`` is number i) are left as they are."""
     measure: Stray = stray or (lambda a, b: _stray(w, a, b))
     cap = MAX_POINTS if max_points is None else max_points
     chains = [ll[i : i + 2] for i in range(len(ll) - 1)]  # one per geodesic, its points in order
     todo = np.arange(len(chains))
+    if skip is not None:
+        todo = np.setdiff1d(todo, skip)
     total = len(ll)
     left = 0.0
     for round_ in range(MAX_ROUNDS + 1):

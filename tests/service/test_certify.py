@@ -107,3 +107,14 @@ def test_obstacles_are_sampled_along_their_geodesic_edges_and_keep_their_vertice
     hole_after = np.asarray(out[0].geoms[0].interiors[0].coords)
     mid = w.lonlat(hole_after[len(hole_after) // 6 : len(hole_after) // 6 + 1])[0]
     assert mid[1] > 30.01
+
+
+def test_segments_named_in_skip_are_not_sampled():
+    w = _plane([A, B], aeqd=True)
+    pts = w.forward(np.asarray([A, B, (40.0, 10.0)]))
+    (_, rows), ok = certify.sampled_rows(w, pts, certify.AEQD_TOLERANCE_M, 100_000, skip=np.array([0]))
+    assert ok and rows is not None
+    assert rows[0] == 0 and rows[1] == 1  # A to B left as it is
+    assert rows[2] > 100  # B to (40, 10) sampled
+    (_, rows2), _ = certify.sampled_rows(w, pts, certify.AEQD_TOLERANCE_M, 100_000)
+    assert rows2 is not None and rows2[1] > 100
