@@ -96,7 +96,9 @@ def test_obstacles_are_sampled_along_their_geodesic_edges_and_keep_their_vertice
         ],
         dtype=object,
     )
-    out, ok = certify._sampled_geoms(w, geoms, certify.AEQD_TOLERANCE_M, 400_000)
+    # Edges sampled where they come near the line: here it runs across them all.
+    across = shapely.LineString(w.forward(np.asarray([(-60.0, 35.0), (60.0, 35.0)])))
+    out, ok = certify._sampled_near(w, geoms, certify.AEQD_TOLERANCE_M, 400_000, across, 1e7)
     assert ok and shapely.get_type_id(out[0]) == 6 and shapely.get_type_id(out[1]) == 1
     for before, after in zip(geoms, out, strict=True):
         b, a = shapely.get_coordinates(before), shapely.get_coordinates(after)
@@ -118,3 +120,22 @@ def test_segments_named_in_skip_are_not_sampled():
     assert rows[2] > 100  # B to (40, 10) sampled
     (_, rows2), _ = certify.sampled_rows(w, pts, certify.AEQD_TOLERANCE_M, 100_000)
     assert rows2 is not None and rows2[1] > 100
+
+
+def test_off_the_centre_a_long_geodesic_bows_metres_in_the_gnomonic_plane_and_the_check_sees_it():
+    # Tokyo to Washington in the plane of the hand-drawn North Pacific route: one geodesic
+    # of 7 500 km, away from the plane's centre, bows about 13 m from its chord there.
+    pacific = [(141.0, 34.5), (165.0, 42.0), (-170.0, 47.0), (-145.0, 48.0), (-125.5, 47.5)]
+    w = _plane(pacific, aeqd=False)
+    a, b = pacific[0], pacific[-1]
+    mid = GEOD.npts(*a, *b, 1)[0]
+    path = w.forward(np.asarray([a, b]))
+    chord_mid = (path[0] + path[1]) / 2
+    bow = float(np.hypot(*(w.forward(np.asarray([mid]))[0] - chord_mid)))
+    assert bow > 5.0
+    # A rock 2 m across on the geodesic, which the plane's straight line misses by metres.
+    lon, lat, _ = GEOD.fwd([mid[0]] * 3, [mid[1]] * 3, [0, 120, 240], [1.0] * 3)
+    rock = obstacles.Outlines.of([(0, shapely.Polygon(w.forward(np.column_stack([lon, lat]))))])
+    assert obstacles.violation(path, rock, ends=False) is None
+    bad, note = certify.check(w, path, rock)
+    assert bad is not None and bad.fid == 0 and note is None
