@@ -45,8 +45,16 @@ ROUTES: dict[str, list[list[float]]] = {
     "Lisbon-New York": td.ATLANTIC,
     "Tokyo-Seattle": td.PACIFIC,
     "Brest-Mumbai (Cape)": td.CAPE,
-    "Reykjavik-Nuuk": [[-22.5, 64.0], [-30.0, 62.0], [-44.0, 59.0], [-52.0, 63.0], [-52.2, 64.1]],
-    "Honolulu-Tokyo": [[-157.9, 21.2], [-175.0, 28.0], [165.0, 33.0], [141.0, 34.5]],
+    "Reykjavik-Nuuk": [
+        [-23.5, 63.4],
+        [-25.0, 62.5],
+        [-35.0, 60.5],
+        [-44.0, 58.8],
+        [-50.0, 60.5],
+        [-53.0, 63.5],
+        [-52.2, 64.1],
+    ],
+    "Honolulu-Tokyo": [[-158.3, 20.9], [-175.0, 28.0], [165.0, 33.0], [145.0, 34.0], [141.0, 34.5]],
     "Singapore-Hong Kong": [[104.2, 1.2], [106.0, 4.0], [110.0, 10.0], [113.0, 18.0], [114.2, 22.1]],
 }
 REFERENCE = {"Lisbon-New York", "Reykjavik-Nuuk", "Singapore-Hong Kong"}
