@@ -271,21 +271,29 @@ def _visibility_length(working: str, route: list[list[float]]) -> float:
     from scipy.sparse.csgraph import dijkstra
 
     to = Transformer.from_crs("OGC:CRS84", working, always_xy=True)
-    hull = shapely.LineString(route).convex_hull.buffer(3)
-    # The land within the route's hull grown by 3 degrees, where the path lies.
+
+    def plane(g):
+        return shapely.transform(g, lambda xy: np.column_stack(to.transform(xy[:, 0], xy[:, 1])))
+
+    # The path lies in the route's hull in the plane: it is kept within that hull grown by
+    # 100 km, and the land is cut to it grown by 200 km, so the path never runs along the cut.
+    # (The land goes to the plane from within 10 degrees of the lon/lat hull, which holds those.)
+    rh = shapely.MultiPoint(np.column_stack(to.transform(*np.asarray(route).T))).convex_hull
+    room, cut = rh.buffer(100_000), rh.buffer(200_000)
+    near = shapely.LineString(route).convex_hull.buffer(10)
     polys = [
-        shapely.transform(g.intersection(hull), lambda xy: np.column_stack(to.transform(xy[:, 0], xy[:, 1])))
+        plane(g.intersection(near)).intersection(cut)
         for f in land()
-        if (g := shapely.geometry.shape(f["geometry"])).intersects(hull)
+        if (g := shapely.geometry.shape(f["geometry"])).intersects(near)
     ]
-    polys = [p for g in polys for p in shapely.get_parts(g)]
+    polys = [p for g in polys for p in shapely.get_parts(g) if p.geom_type == "Polygon" and not p.is_empty]
     inner = shapely.union_all(polys).buffer(-1e-3)  # neighbouring countries share their borders
     tree_pts = np.unique(np.vstack([shapely.get_coordinates(p.exterior)[:-1] for p in polys]), axis=0)
     ends = np.column_stack(to.transform(*np.asarray([route[0], route[-1]]).T))
     pts = np.vstack([ends, tree_pts])
     i, j = np.triu_indices(len(pts), 1)
     segs = shapely.linestrings(np.stack([pts[i], pts[j]], axis=1))
-    ok = ~shapely.intersects(segs, inner)
+    ok = ~shapely.intersects(segs, inner) & shapely.covered_by(segs, room)
     w = np.hypot(*(pts[i[ok]] - pts[j[ok]]).T)
     n = len(pts)
     g = coo_matrix((np.r_[w, w], (np.r_[i[ok], j[ok]], np.r_[j[ok], i[ok]])), shape=(n, n)).tocsr()
