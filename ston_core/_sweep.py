@@ -32,12 +32,12 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _batch, _moves
+from . import _moves, _vectorised
 from ._geometry import polyline_length
 from ._index import ObstacleIndex
 from ._predicates import in_closed_triangle
@@ -199,6 +199,30 @@ def _into_triangle(
 _NUDGES = 16  # up to 2**-22 of the way to b: far beyond any rounding of a midpoint
 
 
+# Each processor's triangle: its previous neighbours, itself and its next neighbours, row by row.
+Triangles = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+
+
+@dataclass
+class _Edit:
+    """A pass's changes to the string, made on copies: each processor's new place and
+    hold, how many processors it becomes (0 retired, 1 kept, more replaced by a
+    chain), the chains, and the largest move so far."""
+
+    points: NDArray[np.float64]
+    holds: NDArray[np.intp]
+    keep: NDArray[np.intp]
+    chains: dict[int, _moves.Move] = field(default_factory=dict)
+    moved: float = 0.0
+
+    def move(
+        self, at: NDArray[np.intp], to: NDArray[np.float64], holds: Any, frm: NDArray[np.float64]
+    ) -> None:
+        self.moved = max(self.moved, float(np.max(np.hypot(*(to - frm).T))))
+        self.points[at] = to
+        self.holds[at] = holds
+
+
 def _half_sweep(
     state: SweepState,
     cand: NDArray[np.intp],
@@ -211,7 +235,7 @@ def _half_sweep(
     expired: Limit | None = None,
     enough: float = math.inf,
 ) -> Pass:
-    """Update processors ``cand``.
+    """Update processors ``cand``: those whose triangle is empty first, then those that see obstacles.
 
     ``expired`` is polled every few processors of the per-processor loop;
     when it says so the pass stops there, applying the moves made so far
@@ -220,36 +244,48 @@ def _half_sweep(
     replacement by several processors (the costly one to measure) is not
     measured: ``Pass.moved`` is then at least ``enough``, not the largest move.
     """
-    P, H = state.points, state.holds
+    P = state.points
     k = len(P)
-    prev = (cand - 1) % k
-    nxt = (cand + 1) % k
-    a, b, c = P[prev], P[cand], P[nxt]
+    a, b, c = P[(cand - 1) % k], P[cand], P[(cand + 1) % k]
     tri, obs = index.query_triangles(a, b, c)
     counts = np.bincount(tri, minlength=len(cand))
-    starts = np.concatenate(([0], np.cumsum(counts)))
     empty = counts == 0
-    keep_count = np.ones(k, dtype=np.intp)
-    new_P = P.copy()
-    new_H = H.copy()
-    moved = 0.0
+    edit = _Edit(P.copy(), state.holds.copy(), np.ones(k, dtype=np.intp))
+    abc = (a, b, c)
+    deletions = _empty_triangles(edit, cand, empty, abc, fast, max(0, k - min_k))
+    selected, cut = _seeing_obstacles(
+        edit, cand, ~empty, counts, obs, abc, index, fast, alpha, standoff, expired, enough
+    )
+    inserted = sum(len(v[0]) - 1 for v in edit.chains.values())
+    changed = bool(deletions or edit.chains)
+    state.points, state.holds = _splice(edit) if changed else (edit.points, edit.holds)
+    created = int(np.count_nonzero(empty))
+    return Pass(edit.moved, created, selected, inserted, deletions, edit.keep if changed else None, cut)
+
+
+def _empty_triangles(
+    edit: _Edit,
+    cand: NDArray[np.intp],
+    empty: NDArray[np.bool_],
+    abc: Triangles,
+    fast: bool,
+    room: int,
+) -> int:
+    """The processors whose triangle holds no obstacle: retired (fast, while the string
+    keeps ``room`` to spare) or moved to their neighbours' midpoint.  Returns how many retired."""
+    a, b, c = abc
     deletions = 0
     if fast:
         # An empty triangle may be swept away: the processor is useless and
         # retires (its neighbours' segment replaces it).  A band keeps min_k.
         dele = cand[empty]
-        room = max(0, k - min_k)
-        if len(dele) > room:
-            dele_now, rest = dele[:room], dele[room:]
-        else:
-            dele_now, rest = dele, dele[:0]
-        keep_count[dele_now] = 0
+        dele_now, mid_idx = dele[:room], dele[room:]
+        edit.keep[dele_now] = 0
         deletions = len(dele_now)
         if deletions:
             # A retirement moves the string from b to the base a-c.
             d = np.searchsorted(cand, dele_now)
-            moved = float(np.max(_to_segment(b[d], a[d], c[d])))
-        mid_idx = rest
+            edit.moved = max(edit.moved, float(np.max(_to_segment(b[d], a[d], c[d]))))
     else:
         mid_idx = cand[empty]
     if len(mid_idx):
@@ -259,76 +295,91 @@ def _half_sweep(
         # so the new string a-m-c lies in (a, b, c), whose emptiness is what
         # was checked; a processor whose midpoint never gets there waits.
         mids, inside = _into_triangle(a[pos], b[pos], c[pos], 0.5 * (a[pos] + c[pos]))
-        pos, mid_idx, mids = pos[inside], mid_idx[inside], mids[inside]
-    if len(mid_idx):
-        moved = max(moved, float(np.max(np.hypot(*(mids - b[pos]).T))))
-        new_P[mid_idx] = mids
-        new_H[mid_idx] = -1
-    inserts: dict[int, _moves.Move] = {}
+        if inside.any():
+            edit.move(mid_idx[inside], mids[inside], -1, b[pos[inside]])
+    return deletions
+
+
+def _seeing_obstacles(
+    edit: _Edit,
+    cand: NDArray[np.intp],
+    seeing: NDArray[np.bool_],
+    counts: NDArray[np.intp],
+    obs: NDArray[np.intp],
+    abc: Triangles,
+    index: ObstacleIndex,
+    fast: bool,
+    alpha: float,
+    standoff: float,
+    expired: Limit | None,
+    enough: float,
+) -> tuple[int, bool]:
+    """The processors whose triangle holds obstacles: pulled toward a lone one (the paper's
+    schedule) or replaced by processors at the obstacles' hull on their side (sec. 4), many
+    at once where numpy can take them together.  Returns how many moved, and whether the
+    limit cut the pass short."""
+    a, b, c = abc
+    starts = np.concatenate(([0], np.cumsum(counts)))
     pts = index.points
 
     def count(A: NDArray[np.float64], B: NDArray[np.float64], C: NDArray[np.float64]) -> NDArray[np.intp]:
         return np.bincount(index.query_triangles(A, B, C)[0], minlength=len(A))
 
     selected = 0
-    rows = np.nonzero(~empty)[0]
+    rows = np.nonzero(seeing)[0]
     settled: dict[int, _moves.Move | None] = {}
     if fast and (len(rows) >= _BATCH or len(obs) >= _BATCH_PAIRS):
         # Settle what can be settled for all at once; the rest go through the
         # loop below, one processor at a time.
-        done = _batch.settle(a, b, c, rows, counts, obs, pts[obs], standoff, count, expired)
+        done = _vectorised.settle(a, b, c, rows, counts, obs, pts[obs], standoff, count, expired)
         if len(done.rows):
-            moved = max(moved, float(np.max(np.hypot(*(done.points - b[done.rows]).T))))
-            new_P[cand[done.rows]] = done.points
-            new_H[cand[done.rows]] = done.holds
+            edit.move(cand[done.rows], done.points, done.holds, b[done.rows])
             selected += len(done.rows)
         settled, rows = done.moves, done.left
-    cut = False
     for n_done, j in enumerate(rows.tolist()):
         if j in settled:
             mv = settled[j]
         else:
             if expired is not None and n_done % CHECK_EVERY == CHECK_EVERY - 1 and expired():
-                cut = True
-                break
+                return selected, True
             ids = obs[starts[j] : starts[j + 1]]
             S = pts[ids]
             if not fast and len(ids) == 1:
                 mv = _moves.pull(a[j], b[j], c[j], S[0], int(ids[0]), alpha, standoff)
             else:
                 mv = _moves.replace(a[j], b[j], c[j], S, ids, standoff, count, expired)
-        m = int(cand[j])
         if mv is None:
             continue
+        m = int(cand[j])
         selected += 1
         new_pts, new_holds = mv
         if len(new_pts) == 1:
-            moved = max(moved, math.dist(new_pts[0], b[j]))
-            new_P[m] = new_pts[0]
-            new_H[m] = new_holds[0]
+            edit.moved = max(edit.moved, math.dist(new_pts[0], b[j]))
+            edit.points[m] = new_pts[0]
+            edit.holds[m] = new_holds[0]
         else:
-            inserts[m] = mv
-            keep_count[m] = len(new_pts)
-            if moved < enough:  # past it the exact size of this move changes nothing
-                moved = max(moved, _displacement(a[j], b[j], c[j], new_pts))
-    created = int(np.count_nonzero(empty))
-    inserted = sum(len(v[0]) - 1 for v in inserts.values())
-    if deletions or inserts:
-        total = int(keep_count.sum())
-        offs = np.cumsum(keep_count) - keep_count
-        out_P = np.empty((total, 2))
-        out_H = np.empty(total, dtype=np.intp)
-        single = keep_count == 1
-        out_P[offs[single]] = new_P[single]
-        out_H[offs[single]] = new_H[single]
-        for m, (q, hq) in inserts.items():
-            o = offs[m]
-            out_P[o : o + len(q)] = q
-            out_H[o : o + len(q)] = hq
-        state.points, state.holds = out_P, out_H
-        return Pass(moved, created, selected, inserted, deletions, keep_count, cut)
-    state.points, state.holds = new_P, new_H
-    return Pass(moved, created, selected, inserted, deletions, None, cut)
+            edit.chains[m] = mv
+            edit.keep[m] = len(new_pts)
+            if edit.moved < enough:  # past it the exact size of this move changes nothing
+                edit.moved = max(edit.moved, _displacement(a[j], b[j], c[j], new_pts))
+    return selected, False
+
+
+def _splice(edit: _Edit) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+    """The new string: retired processors left out, chains put in their processor's place."""
+    keep = edit.keep
+    total = int(keep.sum())
+    offs = np.cumsum(keep) - keep
+    out_P = np.empty((total, 2))
+    out_H = np.empty(total, dtype=np.intp)
+    single = keep == 1
+    out_P[offs[single]] = edit.points[single]
+    out_H[offs[single]] = edit.holds[single]
+    for m, (q, hq) in edit.chains.items():
+        o = offs[m]
+        out_P[o : o + len(q)] = q
+        out_H[o : o + len(q)] = hq
+    return out_P, out_H
 
 
 def run(state: SweepState, index: ObstacleIndex, params: Params) -> SweepState:
@@ -337,98 +388,113 @@ def run(state: SweepState, index: ObstacleIndex, params: Params) -> SweepState:
     The deadline, and ``stop()`` (the caller no longer wants the answer),
     are checked before every pass and every few processors within one;
     ``stop`` ends the run with ``stop_reason == "cancelled"``."""
-    schedule, beta, T, move_tol = params.schedule, params.beta, params.T, params.move_tol
-    max_sweeps, snapshots, callback, measure = (
-        params.max_sweeps,
-        params.snapshots,
-        params.callback,
-        params.measure,
-    )
-    standoff, min_k, stop = params.standoff, params.min_k, params.stop
-    fast = schedule == "fast"
-    expired = limit(params.deadline, stop)
-    state.length_history.append(string_length(state.points, state.closed, measure))
-    if 0 in snapshots:
+    expired = limit(params.deadline, params.stop)
+    state.length_history.append(string_length(state.points, state.closed, params.measure))
+    if 0 in params.snapshots:
         state.snapshots[0] = state.points.copy()
     churn = 0  # sweeps running of steady churn
-    while state.sweeps < max_sweeps:
+    while state.sweeps < params.max_sweeps:
         if expired is not None and expired():
-            state.stop_reason = _why(stop)
+            state.stop_reason = _why(params.stop)
             return state
-        t = state.sweeps
-        alpha = min(1.0, beta * (1.0 + t / T))
-        moved = 0.0
-        created = selected = 0
-        # Every processor is updated once a sweep, in passes of non-adjacent
-        # ones.  Processors created by a replacement count as updated; the
-        # others keep their place in the queue however the indices shift, so
-        # churn at one end never starves the rest of the string.
-        k = len(state.points)
-        todo = np.ones(k, dtype=bool)
-        if not state.closed:
-            todo[[0, -1]] = False
-        elif k < 3:
-            todo[:] = False
-        passes = 0
-        cut_short = False
-        changed = False
-        while todo.any():
-            if expired is not None and passes and expired():
-                cut_short = True
-                break
-            cand = _pick(todo, state.closed)
-            mv, cr, se, ins, de, counts, cut = _half_sweep(
-                state,
-                cand,
-                index,
-                fast=fast,
-                alpha=alpha,
-                standoff=standoff,
-                min_k=min_k,
-                expired=expired,
-                # Once this sweep moved the string by the tolerance, how much
-                # more it moved it cannot change eq. 6's verdict.
-                enough=move_tol if moved < move_tol else 0.0,
-            )
-            cut_short |= cut
-            passes += 1
-            todo[cand] = False
-            if counts is not None:
-                todo = np.repeat(todo, counts)
-            if state.closed and len(state.points) < 3:
-                todo[:] = False
-            moved = max(moved, mv)
-            created += cr
-            selected += se
-            state.inserted += ins
-            state.deleted += de
-            changed |= bool(ins or de)
-            if cut:
-                break
-        state.sweeps += 1
-        state.length_history.append(string_length(state.points, state.closed, measure))
-        if callback is not None:
-            callback(state.sweeps, state.length_history[-1], state.points.copy())
-        state.created_history.append(created)
-        state.selected_history.append(selected)
-        if state.sweeps in snapshots:
-            state.snapshots[state.sweeps] = state.points.copy()
-        if cut_short:
+        sweep = _sweep(state, index, params, expired)
+        _record(state, params, sweep)
+        if sweep.cut_short:
             # Processors not reached this sweep did not move because they were
             # never looked at; a partial sweep says nothing about eq. 6.
-            state.stop_reason = _why(stop)
+            state.stop_reason = _why(params.stop)
             return state
-        # Eq. 6: no processor inserted or retired, and the largest movement
-        # below the tolerance.  Churn that moves nothing (a processor retired
-        # and put back at collinear corners sweep after sweep, each moving the
-        # string by less than the tolerance) with the length steady for
-        # CHURN_SWEEPS sweeps running is converged too; otherwise it would run
-        # to the deadline.
-        length = state.length_history[-1]
-        steady = abs(state.length_history[-2] - length) <= _STEADY * max(length, 1e-300)
-        churn = churn + 1 if moved < move_tol and changed and steady else 0
-        if moved < move_tol and (not changed or churn >= CHURN_SWEEPS):
+        churn = _churn(state, sweep, params.move_tol, churn)
+        if sweep.moved < params.move_tol and (not sweep.changed or churn >= CHURN_SWEEPS):
             state.stop_reason = "converged"
             return state
     state.stop_reason = "max_sweeps"
     return state
+
+
+class Sweep(NamedTuple):
+    """What one sweep did: the largest move, the processors that saw an empty triangle and
+    those that moved for obstacles, whether any was inserted or retired, and whether a limit
+    cut it short."""
+
+    moved: float
+    created: int
+    selected: int
+    changed: bool
+    cut_short: bool
+
+
+def _sweep(state: SweepState, index: ObstacleIndex, params: Params, expired: Limit | None) -> Sweep:
+    """Every processor updated once, in passes of non-adjacent ones.
+
+    Processors created by a replacement count as updated; the others keep
+    their place in the queue however the indices shift, so churn at one end
+    never starves the rest of the string."""
+    alpha = min(1.0, params.beta * (1.0 + state.sweeps / params.T))
+    k = len(state.points)
+    todo = np.ones(k, dtype=bool)
+    if not state.closed:
+        todo[[0, -1]] = False
+    elif k < 3:
+        todo[:] = False
+    moved, created, selected, passes = 0.0, 0, 0, 0
+    changed = cut_short = False
+    while todo.any():
+        if expired is not None and passes and expired():
+            cut_short = True
+            break
+        cand = _pick(todo, state.closed)
+        done = _half_sweep(
+            state,
+            cand,
+            index,
+            fast=params.schedule == "fast",
+            alpha=alpha,
+            standoff=params.standoff,
+            min_k=params.min_k,
+            expired=expired,
+            # Once this sweep moved the string by the tolerance, how much
+            # more it moved it cannot change eq. 6's verdict.
+            enough=params.move_tol if moved < params.move_tol else 0.0,
+        )
+        cut_short |= done.cut
+        passes += 1
+        todo[cand] = False
+        if done.counts is not None:
+            todo = np.repeat(todo, done.counts)
+        if state.closed and len(state.points) < 3:
+            todo[:] = False
+        moved = max(moved, done.moved)
+        created += done.created
+        selected += done.selected
+        state.inserted += done.inserted
+        state.deleted += done.deleted
+        changed |= bool(done.inserted or done.deleted)
+        if done.cut:
+            break
+    return Sweep(moved, created, selected, changed, cut_short)
+
+
+def _record(state: SweepState, params: Params, sweep: Sweep) -> None:
+    """The sweep counted, its length and counts kept, its snapshot taken, the caller told."""
+    state.sweeps += 1
+    state.length_history.append(string_length(state.points, state.closed, params.measure))
+    if params.callback is not None:
+        params.callback(state.sweeps, state.length_history[-1], state.points.copy())
+    state.created_history.append(sweep.created)
+    state.selected_history.append(sweep.selected)
+    if state.sweeps in params.snapshots:
+        state.snapshots[state.sweeps] = state.points.copy()
+
+
+def _churn(state: SweepState, sweep: Sweep, move_tol: float, churn: int) -> int:
+    """Sweeps running of churn that moves nothing, after this one.
+
+    Eq. 6: no processor inserted or retired, and the largest movement below
+    the tolerance.  Churn that moves nothing (a processor retired and put
+    back at collinear corners sweep after sweep, each moving the string by
+    less than the tolerance) with the length steady for CHURN_SWEEPS sweeps
+    running is converged too; otherwise it would run to the deadline."""
+    length = state.length_history[-1]
+    steady = abs(state.length_history[-2] - length) <= _STEADY * max(length, 1e-300)
+    return churn + 1 if sweep.moved < move_tol and sweep.changed and steady else 0

@@ -171,7 +171,7 @@ def test_the_facing_arc_is_that_of_the_whole_hull(seed, n, kind):
 def test_the_batched_moves_agree_with_replace(seed, kind):
     # Rows whose facing arc is one apex (the settled string's usual case) and
     # rows of any arc: what the batched moves settle, replace settles the same way.
-    from ston_core._batch import around_apex, replace_each
+    from ston_core._vectorised import around_apex, replace_each
 
     rng = np.random.default_rng(seed)
     n = 40
@@ -233,7 +233,7 @@ def test_a_barely_convex_vertex_is_dropped_in_a_batch_as_alone():
     # The middle obstacle is a hull vertex by 1e-12; its processor lands
     # below the chord of its neighbours, its triangle is empty, and the next
     # sweep would retire it: both forms drop it at once.
-    from ston_core._batch import replace_each
+    from ston_core._vectorised import replace_each
 
     a, b, c = np.array([0.0, 0.0]), np.array([1.0, 2.0]), np.array([2.0, 0.0])
     S = np.array([[0.5, 0.5], [1.0, 0.5 + 1e-12], [1.5, 0.5]])
