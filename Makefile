@@ -113,7 +113,7 @@ serve: $(VENV)/.installed
 	$(BIN)/python -m service --host $(HOST) --port $(PORT)
 
 openapi: $(STAMP)
-	$(BIN)/python -m service.openapi_doc
+	$(BIN)/python -m service.web.openapi_doc
 
 # wrk drives the load benchmark from its own process (Debian's package).
 wrk:

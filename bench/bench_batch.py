@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 import make_city  # noqa: E402
 
-from service import fleet  # noqa: E402
+from service.pipeline import fleet  # noqa: E402
 from tests.service import _server  # noqa: E402
 
 TOKEN = "bench"

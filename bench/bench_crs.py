@@ -26,7 +26,7 @@ from fastapi.testclient import TestClient
 from pyproj import CRS, Geod, Transformer
 from shapely import LineString, Polygon
 
-from service.main import app
+from service.web.app import app
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.service._ground import lonlat as _lonlat

@@ -43,8 +43,8 @@ sys.path.insert(0, str(ROOT))
 import make_city  # noqa: E402
 
 from service.layers.gpkg import GeoPackageStore  # noqa: E402
-from service.layers.imports import file_importer  # noqa: E402
 from service.layers.postgis import PostGISStore  # noqa: E402
+from service.pipeline.imports import file_importer  # noqa: E402
 from tests.layers._postgres import Cluster  # noqa: E402
 from tests.service import _server  # noqa: E402
 

@@ -40,7 +40,7 @@ import make_city
 from _common import RESULTS, ROOT, serve, table
 
 from service.layers.gpkg import GeoPackageStore
-from service.layers.imports import file_importer
+from service.pipeline.imports import file_importer
 
 
 def _district(n: int) -> np.ndarray:

@@ -44,12 +44,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import make_city
 from _common import RESULTS, ROOT, table
 
-from service import routing
 from service.layers import Layers
 from service.layers.gpkg import GeoPackageStore
 from service.layers.model import Prepared
-from service.observability import Clock
-from service.pipeline import Call
+from service.pipeline import plan
+from service.pipeline.clock import Clock
+from service.pipeline.stages import Call
 from service.settings import Settings
 
 
@@ -124,7 +124,7 @@ def _ours(
             "options": {"alternatives": k},
         }
         t = time.perf_counter()
-        out = routing.route(doc, Call(settings, Clock(), layers=layers))
+        out = plan.route(doc, Call(settings, Clock(), layers=layers))
         times.append(time.perf_counter() - t)
         lengths.append(_planar(out["features"][0]))
     return times, lengths

@@ -6,7 +6,7 @@ an orjson dump.  The service adds GeoJSON checks, obstacle bookkeeping,
 shapely checks and HTTP handling (through the in-process ASGI client) on top.
 
 It also times two ways of validating the obstacle layer: the service's own
-walk (``service.geo.layer``) and geojson-pydantic's ``FeatureCollection``
+walk (``service.geo.geojson.layer``) and geojson-pydantic's ``FeatureCollection``
 model, each against the orjson parse of the same body.
 Run ``python bench/bench_service.py``; writes ``bench/results/service.json``.
 """
@@ -22,8 +22,8 @@ from fastapi.testclient import TestClient
 from pyproj import Transformer
 
 import ston_core
-from service import geo
-from service.main import app
+from service.geo import geojson
+from service.web.app import app
 
 
 def body(n: int, seed: int = 0, route_vertices: int = 200) -> bytes:
@@ -89,7 +89,7 @@ def main() -> None:
             flo = best(floor, raw)
             parse = best(orjson.loads, raw)
             doc = orjson.loads(raw)
-            walk = best(geo.layer, doc["obstacles"], "/obstacles")
+            walk = best(geojson.layer, doc["obstacles"], "/obstacles")
             gp = best(_geojson_pydantic, doc)
             rows.append(
                 {

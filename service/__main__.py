@@ -1,6 +1,6 @@
-"""``python -m service``: serve with the settings' host, port and workers (see :mod:`service.launcher`)."""
+"""``python -m service``: serve with the settings' host, port and workers (see :mod:`service.web.launcher`)."""
 
-from .launcher import main
+from .web.launcher import main
 
 if __name__ == "__main__":
     main()

@@ -1,6 +1,6 @@
 """RFC 9457 problem documents, with no web framework in sight: the CLI uses them too.
 
-The handlers that answer them over HTTP are in :mod:`service.handlers`.
+The handlers that answer them over HTTP are in :mod:`service.web.handlers`.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from .errors import (
     TooMuchData,
     VersionGone,
 )
+from .units import CLIENT_CLOSED
 
 PROBLEM = "application/problem+json"
 _BASE = "https://ston.example/problems/"
@@ -67,8 +68,72 @@ class Problem(Exception):
         return doc
 
 
+# Every problem the service raises by name rather than from an exception,
+# title -> status, each given once; :func:`problem` makes them, and
+# tests/test_structure.py checks that every title the code names is here.
+KINDS: dict[str, int] = {
+    "Bad precondition": 400,
+    "Bad request": 400,
+    "Invalid parameter": 400,
+    "Malformed JSON": 400,
+    "Unauthorised": 401,
+    "Layer writes disabled": 403,
+    "No such job": 404,
+    "No such process": 404,
+    "Result not ready": 404,
+    "Unknown feature": 404,
+    "Unknown layer": 404,
+    "Request timeout": 408,
+    "Layer version conflict": 409,
+    "Feature too large": 413,
+    "Layer too large": 413,
+    "Payload too large": 413,
+    "Unsupported media type": 415,
+    "Clearance cannot be kept": 422,
+    "Conflicting CRS": 422,
+    "Invalid layer name": 422,
+    "Invalid request": 422,
+    "No path": 422,
+    "Non-finite number": 422,
+    "Projection failed": 422,
+    "Route crosses an obstacle": 422,
+    "Unknown CRS": 422,
+    "Unknown field": 422,
+    "Unreadable file": 422,
+    "Too many jobs": 429,
+    "Internal error": 500,
+    "Job failed": 500,
+    "Path failed its check": 500,
+    "Docs not built": 503,
+    "Job lost": 503,
+    "Map page not built": 503,
+    "Service busy": 503,
+    "Skipped": 503,
+    "Client closed request": CLIENT_CLOSED,
+}
+
+
+def problem(title: str, detail: str, **kw: Any) -> Problem:
+    """The problem of :data:`KINDS` called ``title``, with its status."""
+    return Problem(KINDS[title], title, detail, **kw)
+
+
 # A client that hung up gets nothing; the status is what the access log records.
-CANCELLED = Problem(499, "Client closed request", "the client closed the connection before the answer")
+CANCELLED = problem("Client closed request", "the client closed the connection before the answer")
+
+
+def at_pointers(errors: Any, under: str = "", skip: int = 0) -> Problem:
+    """A 422 from pydantic's validation errors, each at its JSON pointer below ``under``
+    (``skip`` leading members of each location dropped: FastAPI's ``body``)."""
+    errs = [
+        {
+            "pointer": under + "/" + "/".join(str(p) for p in e.get("loc", ())[skip:]),
+            "message": str(e.get("msg")),
+        }
+        for e in errors
+    ]
+    detail = "; ".join(f"{e['pointer']}: {e['message']}" for e in errs) or "invalid request"
+    return problem("Invalid request", detail, errors=errs)
 
 
 def quote(value: object, n: int = 80) -> str:
@@ -202,8 +267,8 @@ def touches(
 def crosses(ob: Obstacle, how: str) -> Problem:
     """The route as sent crosses or runs inside an obstacle (``how`` says which), first at ``ob.at``."""
     message = f"the route {how} {ob.name}" + (f" at {ob.at}" if ob.at else "")
-    return Problem(
-        422,
+
+    return problem(
         "Route crosses an obstacle",
         f"{ob.pointer}: {message}",
         errors=[ob.entry(message)],
@@ -213,12 +278,11 @@ def crosses(ob: Obstacle, how: str) -> Problem:
 def uncertified(ob: Obstacle, how: str) -> Problem:
     """The solver's answer failed the shapely check it must pass: never sent as a path.
 
-    By the theorem of :mod:`service.obstacles` this cannot happen; if it
+    By the theorem of :mod:`service.geo.obstacles` this cannot happen; if it
     does, it is the service's fault, and the feature and point are named so
     the case can become a test."""
     message = f"the solver's path {how} {ob.name} at {ob.at}; the answer is withheld: please report it"
-    return Problem(
-        500,
+    return problem(
         "Path failed its check",
         f"{ob.pointer}: {message}",
         errors=[ob.entry(message)],

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import logging
+import math
 from functools import lru_cache
 from typing import Any
 
@@ -64,6 +66,9 @@ class Settings(BaseSettings):
     )
     tile_attribution: str | None = Field(None, description="the tiles' attribution, shown on the map")
     max_batch_routes: int = Field(10_000, ge=1, description="routes in one batch; more get 422")
+    default_batch_deadline_ms: int = Field(
+        60_000, ge=1, description="a batch's whole deadline when it sends no deadline_ms"
+    )
     max_batch_deadline_ms: int = Field(
         300_000, ge=1, description="a batch's whole deadline; routes not started by then are skipped"
     )
@@ -123,9 +128,59 @@ def worker_count(s: Settings) -> int:
     """Worker processes: STON_WORKERS, or one per core the process may use."""
     if s.workers is not None:
         return s.workers
-    from .admission import cores
-
     return cores()
+
+
+def cores() -> int:
+    """The cores this process may use: its CPU affinity, capped by a cgroup CPU limit
+    (a Kubernetes ``resources.limits.cpu``), rounded up."""
+    import os
+    from pathlib import Path
+
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    try:  # cgroup v2
+        quota, period = Path("/sys/fs/cgroup/cpu.max").read_text().split()[:2]
+        if quota != "max":
+            n = min(n, math.ceil(int(quota) / int(period)))
+    except (OSError, ValueError):
+        try:  # cgroup v1
+            q = int(Path("/sys/fs/cgroup/cpu/cpu.cfs_quota_us").read_text())
+            p = int(Path("/sys/fs/cgroup/cpu/cpu.cfs_period_us").read_text())
+            if q > 0 and p > 0:
+                n = min(n, math.ceil(q / p))
+        except (OSError, ValueError):
+            pass
+    return max(1, n)
+
+
+def serve_arguments(ap: argparse.ArgumentParser) -> None:
+    """``--host``, ``--port`` and ``--workers``, for ``python -m service`` and ``ston serve`` alike."""
+    s = get_settings()
+    ap.add_argument("--host", default=s.host, help=f"bind address (STON_HOST, default {s.host})")
+    ap.add_argument("--port", type=int, default=s.port, help=f"port (STON_PORT, default {s.port})")
+    n = worker_count(s)
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=n,
+        help=f"worker processes (STON_WORKERS; by default one per core this process may use: {n})",
+    )
+
+
+OFFLINE_DEADLINE_MS = 3_600_000  # an hour: a request's budget on the command line and in the fleet
+OFFLINE_MAX_DEADLINE_MS = 86_400_000  # a day, the most --deadline-ms may ask for
+OFFLINE_MAX_OBSTACLE_VERTICES = 50_000_000  # a whole city's footprints, read from a file or a store
+
+
+def offline() -> Settings:
+    """The one profile for work off the web, the CLI's and the fleet's: no client waits on a
+    connection, so the budgets are an hour by default and a day at most, and the obstacle limit
+    is what a machine's memory holds rather than what one request should send."""
+    return Settings(
+        default_deadline_ms=OFFLINE_DEADLINE_MS,
+        max_deadline_ms=OFFLINE_MAX_DEADLINE_MS,
+        max_obstacle_vertices=OFFLINE_MAX_OBSTACLE_VERTICES,
+    )
 
 
 @lru_cache

@@ -17,11 +17,13 @@ from ._index import ObstacleIndex
 from ._results import HullResult, ProcessorCounts, TightenResult
 from ._smooth import smooth
 from ._tighten import tighten
+from ._types import Schedule
 
 __all__ = [
     "HullResult",
     "ObstacleIndex",
     "ProcessorCounts",
+    "Schedule",
     "TightenResult",
     "errors",
     "hull",

@@ -91,3 +91,112 @@ def test_the_import_graph_has_no_cycle():
 def test_the_cycle_check_sees_a_cycle():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
+
+
+# The service's packages by audience, each importing only those below it:
+# shared models (errors, problems, settings) at the root, then geometry, the
+# stores, the pipeline, and the web service and the CLI on top.
+LAYERS = {
+    "service.geo": {"service.geo", "service.root"},
+    "service.layers": {"service.layers", "service.geo", "service.root"},
+    "service.pipeline": {"service.pipeline", "service.layers", "service.geo", "service.root"},
+    "service.cli": {"service.cli", "service.pipeline", "service.layers", "service.geo", "service.root"},
+    "service.web": {"service.web", "service.pipeline", "service.layers", "service.geo", "service.root"},
+}
+ENTRY_POINTS = {"service.main", "service.__main__"}  # the ASGI app and ``python -m service``, for the web
+FRAMEWORKS = ("fastapi", "starlette", "uvicorn", "psycopg", "psycopg_pool", "httpx")
+
+
+def _package(module: str) -> str:
+    parts = module.split(".")
+    if parts[0] != "service":
+        return parts[0]
+    if len(parts) == 1:
+        return "service.root"
+    return f"service.{parts[1]}" if len(parts) > 2 or f"service.{parts[1]}" in LAYERS else "service.root"
+
+
+def test_each_package_imports_only_those_below_it():
+    graph = _graph()
+    wrong = {}
+    for m, ts in graph.items():
+        if not m.startswith("service") or m in ENTRY_POINTS:
+            continue
+        allowed = LAYERS.get(_package(m), {"service.root"})
+        bad = sorted(t for t in ts if t.startswith("service") and _package(t) not in allowed)
+        if m == "service.cli.commands":
+            bad = [t for t in bad if t != "service.web.launcher"]  # ``ston serve`` (checked below)
+        if bad:
+            wrong[m] = bad
+    assert not wrong, wrong
+
+
+def test_the_cli_reaches_the_web_only_to_serve():
+    tree = ast.parse((ROOT / "service/cli/commands.py").read_text())
+    at_top = [n for n in tree.body if isinstance(n, ast.ImportFrom) and "web" in (n.module or "")]
+    assert not at_top
+    serving = [
+        n
+        for f in ast.walk(tree)
+        if isinstance(f, ast.FunctionDef)
+        for n in ast.walk(f)
+        if isinstance(n, ast.ImportFrom) and "web" in (n.module or "")
+    ]
+    assert len(serving) == 1 and [a.name for a in serving[0].names] == ["launcher"]
+
+
+def _third_party(path: Path) -> set[str]:
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            out.add(node.module.split(".")[0])
+    return out
+
+
+def test_geometry_and_the_pipeline_are_framework_free():
+    """No web framework or database driver below the web layer (the stores keep theirs)."""
+    found = {
+        m: sorted(_third_party(p) & set(FRAMEWORKS))
+        for m, p in _modules().items()
+        if _package(m) in ("service.geo", "service.pipeline", "service.root") and m not in ENTRY_POINTS
+    }
+    assert not any(found.values()), {m: f for m, f in found.items() if f}
+
+
+def test_the_layering_check_sees_a_wrong_import():
+    assert _package("service.geo.plane") == "service.geo"
+    assert _package("service.settings") == "service.root"
+    assert _package("service.web.routes.ogc") == "service.web"
+    assert "service.web" not in LAYERS["service.pipeline"]
+
+
+def _named_problems() -> dict[str, set[str]]:
+    """Each title the service's code passes to ``problem(...)`` as a literal, and where."""
+    found: dict[str, set[str]] = {}
+    for m, path in _modules().items():
+        if not m.startswith("service"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Name)
+                and node.func.id == "problem"
+                and node.args
+                and isinstance(node.args[0], ast.Constant)
+            ):
+                found.setdefault(node.args[0].value, set()).add(m)
+    return found
+
+
+def test_every_problem_the_code_names_has_one_row_of_the_table():
+    from service.problems import KINDS
+
+    named = _named_problems()
+    assert len(named) > 30  # the code was read
+    unknown = {t: sorted(ms) for t, ms in named.items() if t not in KINDS}
+    assert not unknown, unknown  # a title missing from KINDS would be a 500 where a 4xx was meant
+    unused = sorted(set(KINDS) - set(named))
+    assert not unused, unused
+    assert all(400 <= s < 600 for s in KINDS.values())

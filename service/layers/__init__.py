@@ -62,6 +62,15 @@ class Layers:
         self.store.close()
 
 
+def open_layers(data_dir: str | None, database_url: str | None) -> Layers:
+    """The store the service would open with these settings (each None: the environment's), with its cache."""
+    from ..settings import Settings
+
+    s = Settings()
+    url = database_url or (s.database_url.get_secret_value() if s.database_url else None)
+    return Layers(open_store(data_dir or s.data_dir, url), s.layer_cache_bytes)
+
+
 def open_store(data_dir: str, database_url: str | None) -> Store:
     if database_url:
         from .postgis import PostGISStore
@@ -79,5 +88,6 @@ __all__ = [
     "Store",
     "StoreUnavailable",
     "check_name",
+    "open_layers",
     "open_store",
 ]

@@ -41,6 +41,7 @@ import pyogrio.raw
 import shapely
 
 from ..errors import PreconditionFailed, StoreFull
+from ..units import LONLAT_CRS
 from .model import LayerMeta, Match, Prepared, Source, check_match
 from .store import Box, Rows, VersionGone
 
@@ -344,7 +345,7 @@ def _write(path: Path, name: str, prepared: Prepared, *, append: bool) -> None:
         layer=name,
         driver="GPKG",
         geometry_type="Unknown",
-        crs="EPSG:4326",
+        crs=LONLAT_CRS,
         promote_to_multi=False,
         append=append,
         layer_options={} if append else {"SPATIAL_INDEX": "YES"},

@@ -21,10 +21,10 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from ..body import kept_json
 from ..errors import PreconditionFailed
-from ..problems import Problem, invalid, quote
-from ..repair import IMPORT_CROSSINGS, Budget
+from ..geo.repair import IMPORT_CROSSINGS, Budget
+from ..jsonio import kept_json
+from ..problems import invalid, problem, quote
 
 NAME = re.compile(r"[a-z0-9][a-z0-9_-]{0,63}")
 # GEOS type ids the solver takes (a LinearRing is a closed line).
@@ -40,7 +40,7 @@ def check_name(name: str) -> str:
             f"layer name {quote(name)} must match [a-z0-9][a-z0-9_-]{{0,63}}: lower-case letters, "
             "digits, '_' and '-', starting with a letter or digit"
         )
-        raise Problem(422, "Invalid layer name", message, errors=[{"parameter": "name", "message": message}])
+        raise problem("Invalid layer name", message, errors=[{"parameter": "name", "message": message}])
     return name
 
 
@@ -279,8 +279,7 @@ class Importer:
         self._present += len(keep)
         self._counts["empty_dropped"] += len(geoms) - len(keep)
         if self._present > self.limit:
-            raise Problem(
-                413,
+            raise problem(
                 "Layer too large",
                 f"more than {self.limit} features is above the layer limit (STON_MAX_LAYER_FEATURES)",
             )

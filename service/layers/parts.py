@@ -14,7 +14,7 @@ import orjson
 import shapely
 from numpy.typing import NDArray
 
-from .. import geo
+from ..geo import geojson
 from ..problems import quote
 
 Parts = list[list[tuple[str, Any]]]  # per feature: ("point" | "line", xy) or ("polygon", [ring xy, ...])
@@ -56,11 +56,11 @@ def feature_parts(geoms: NDArray[np.object_]) -> Parts:
 
 def layer_of_parts(
     parts: Parts, rows: NDArray[np.int64], ids: list[bytes], source: str, ptr: str
-) -> geo.Layer:
+) -> geojson.Features:
     """Lon/lat features (their :func:`feature_parts`) as an obstacle layer whose
     sources hold lon/lat, so they go straight to the working plane; messages
     name feature k as ``feature {rows[k]} (id ...) of {source}``."""
-    out = geo.Layer(ptr)
+    out = geojson.Features(ptr)
     pf: list[int] = []
     pxy: list[NDArray[np.float64]] = []
     for k, feature in enumerate(parts):
@@ -70,14 +70,14 @@ def layer_of_parts(
                 pxy.append(value)
             elif kind == "line":
                 out.lines.append((k, value))
-                out.sources.append(geo.Source(value, ptr, True, lonlat=True))
+                out.sources.append(geojson.Source(value, ptr, True, lonlat=True))
             else:
                 out.polygons.append((k, value))
-                out.sources += [geo.Source(r, ptr, True, lonlat=True) for r in value]
+                out.sources += [geojson.Source(r, ptr, True, lonlat=True) for r in value]
     if pf:
         arr = np.vstack(pxy)
         out.points.append((np.asarray(pf, dtype=np.intp), arr))
-        out.sources.append(geo.Source(arr, ptr, True, lonlat=True))
+        out.sources.append(geojson.Source(arr, ptr, True, lonlat=True))
 
     def names(fid: int) -> tuple[str, str]:
         row = int(rows[fid])
@@ -91,6 +91,6 @@ def layer_of_parts(
 
 def as_layer(
     geoms: NDArray[np.object_], rows: NDArray[np.int64], ids: list[bytes], source: str, ptr: str
-) -> geo.Layer:
+) -> geojson.Features:
     """Lon/lat shapely features as an obstacle layer (see :func:`layer_of_parts`)."""
     return layer_of_parts(feature_parts(geoms), rows, ids, source, ptr)

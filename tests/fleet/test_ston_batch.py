@@ -15,8 +15,8 @@ import pyogrio.raw
 import pytest
 import shapely
 
-from service import fleet
 from service.cli import main
+from service.pipeline import fleet
 
 # Dask's own sockets to a worker killed on purpose are left to the collector.
 pytestmark = pytest.mark.filterwarnings(

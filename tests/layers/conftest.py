@@ -40,8 +40,8 @@ def make_app(request, tmp_path):
     PostGIS), as two workers or two replicas of a service would share it."""
     from fastapi.testclient import TestClient
 
-    from service.main import create_app
     from service.settings import Settings
+    from service.web.app import create_app
 
     kind = request.param
     url = request.getfixturevalue("postgres").url if kind == "postgis" else None

@@ -340,8 +340,8 @@ def test_readyz_names_the_store(make_app):
 def test_store_down_gives_503_while_inline_requests_go_on(request, tmp_path):
     from fastapi.testclient import TestClient
 
-    from service.main import create_app
     from service.settings import Settings
+    from service.web.app import create_app
 
     cluster = request.getfixturevalue("postgres")
     with TestClient(

@@ -79,7 +79,7 @@ def test_import_any_format_then_tighten_against_it(tmp_path, capsys, file, drive
     assert meta["features"] == 900 and meta["geometry_types"] == {"Polygon": 900}
     assert meta["bbox"] == pytest.approx([13.4, 52.5, 13.403, 52.5059], abs=1e-7)
     # Attributes are kept as properties; the id field is the feature id.
-    layers = __import__("service.cli_layer", fromlist=["x"]).local_layers(data, None)
+    layers = __import__("service.layers", fromlist=["x"]).open_layers(data, None)
     rows = layers.store.rows(layers.current("city"), (13.4, 52.5, 13.40005, 52.50005), props=True)
     assert orjson.loads(rows.ids[0]) == "h0" and orjson.loads(rows.props[0]) == {"levels": 0}
     route = tmp_path / "route.geojson"

@@ -22,7 +22,7 @@ import pytest
 import shapely
 from pyproj import Transformer
 
-from service.routes.ogc import CRS84, EPSG_3857, EPSG_4326
+from service.web.routes.ogc import CRS84, EPSG_3857, EPSG_4326
 
 from .. import datasets
 from ..service._server import start

@@ -16,8 +16,8 @@ from pathlib import Path
 import httpx
 import pytest
 
-from service.processes import CONFORMANCE as PROCESSES_CONFORMANCE
-from service.schemas import HullRequest, SmoothRequest, TightenBatch, TightenRequest
+from service.web.processes import CONFORMANCE as PROCESSES_CONFORMANCE
+from service.web.schemas import HullRequest, SmoothRequest, TightenBatch, TightenRequest
 
 from ..service._server import start
 
@@ -256,7 +256,7 @@ def test_html_for_browsers_json_for_clients(server):
 
 
 def test_the_job_store_forgets_finished_jobs_after_retention(tmp_path):
-    from service.jobs import Job, SqliteJobs
+    from service.web.jobs import Job, SqliteJobs
 
     jobs = SqliteJobs(tmp_path)
     old, running = Job.new("tighten", "a"), Job.new("tighten", "a")
@@ -273,8 +273,8 @@ def test_a_worker_holds_a_bounded_number_of_jobs(tmp_path):
     """Jobs waiting for a worker's pool count against STON_MAX_QUEUE, as waiting requests do."""
     from fastapi.testclient import TestClient
 
-    from service.main import create_app
     from service.settings import Settings
+    from service.web.app import create_app
 
     app = create_app(Settings(data_dir=str(tmp_path), max_queue=1, max_jobs_per_client=10))
     slow = {**WINDING, "options": {"schedule": "paper", "deadline_ms": 30000}}

@@ -1,7 +1,7 @@
 import pytest
 from fastapi.testclient import TestClient
 
-from service.main import app
+from service.web.app import app
 
 
 @pytest.fixture(scope="session")

@@ -15,10 +15,11 @@ import httpx
 import pytest
 
 import ston_core
-from service import admission, pipeline
-from service.main import create_app
-from service.schemas import EXAMPLE_TIGHTEN
+from service.pipeline import stages
 from service.settings import Settings
+from service.web import admission
+from service.web.app import create_app
+from service.web.schemas import EXAMPLE_TIGHTEN
 
 
 class Counting:
@@ -69,7 +70,7 @@ async def _fire(app, n: int, gap_s: float) -> list[httpx.Response]:
 @pytest.mark.parametrize(("slots", "queue", "clients"), [(1, 16, 8), (2, 16, 12), (2, 3, 12)])
 def test_at_most_k_solves_run_and_the_rest_wait_in_order_or_get_503(monkeypatch, slots, queue, clients):
     counting = Counting(hold_s=0.15)
-    monkeypatch.setattr(pipeline.ston_core, "tighten", counting)
+    monkeypatch.setattr(stages.ston_core, "tighten", counting)
     app = create_app(
         Settings(max_in_flight=slots, max_queue=queue, max_queue_wait_ms=30_000, data_dir="/tmp/ston-adm")
     )
@@ -95,7 +96,7 @@ def test_at_most_k_solves_run_and_the_rest_wait_in_order_or_get_503(monkeypatch,
 
 def test_a_request_that_waits_too_long_gets_503_and_the_slot_goes_on(monkeypatch):
     counting = Counting(hold_s=0.5)
-    monkeypatch.setattr(pipeline.ston_core, "tighten", counting)
+    monkeypatch.setattr(stages.ston_core, "tighten", counting)
     app = create_app(Settings(max_in_flight=1, max_queue=8, max_queue_wait_ms=200, data_dir="/tmp/ston-adm"))
     got = asyncio.run(_fire(app, 3, gap_s=0.02))
     assert [r.status_code for r in got] == [200, 503, 503]
@@ -120,10 +121,29 @@ def test_batches_hold_at_most_their_share():
 
 
 def test_default_workers_follow_the_cores_and_each_runs_one_solve(monkeypatch):
+    from service import settings
     from service.settings import worker_count
 
-    monkeypatch.setattr(admission, "cores", lambda: 8)
+    monkeypatch.setattr(settings, "cores", lambda: 8)
     assert worker_count(Settings()) == 8
     assert worker_count(Settings(workers=3)) == 3
     assert Settings().max_in_flight == 1
-    assert admission.cores() >= 1
+    assert settings.cores() >= 1
+
+
+def test_a_streams_lease_is_given_back_once_from_its_worker_thread():
+    a = admission.Admission(slots=1, batch_slots=1, queue=0, max_wait_s=0.05)
+    lease = asyncio.run(a.lease())
+    assert a.in_flight == 1
+
+    def work() -> None:
+        with lease:
+            pass
+        with lease:  # a second exit (a retry, a double cleanup) gives back nothing more
+            pass
+
+    t = threading.Thread(target=work)
+    t.start()
+    t.join()
+    assert a.in_flight == 0
+    assert asyncio.run(a.lease()) is not None and a.in_flight == 1  # the slot is free again

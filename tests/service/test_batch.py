@@ -12,8 +12,8 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
-from service.main import create_app
 from service.settings import Settings
+from service.web.app import create_app
 
 from . import _server
 from ._server import cpu_seconds, records
@@ -79,6 +79,18 @@ def test_answers_in_input_order_with_ids_properties_and_own_problems(client):
     s = doc["summary"]
     assert (s["routes"], s["solved"], s["failed"], s["skipped"]) == (4, 2, 2, 0)
     assert [f["index"] for f in s["failures"]] == [1, 3]
+
+
+def test_a_route_that_is_no_feature_gets_its_own_422_and_the_rest_are_solved(client):
+    """Found by schemathesis: a route given as a list was a 500 for the whole batch."""
+    r = client.post("/v1/tighten/batch", json=_batch([None, None], _route("a"), "x"))
+    assert r.status_code == 200
+    first, a, third = r.json()["features"]
+    for out, k in ((first, 0), (third, 2)):
+        p = out["properties"]["problem"]
+        assert p["status"] == 422 and p["errors"][0]["pointer"] == f"/routes/features/{k}"
+    assert a["properties"]["diagnostics"]["stop_reason"] == "converged"
+    assert r.json()["summary"]["failed"] == 2
 
 
 def test_each_route_is_answered_as_a_single_request(client):

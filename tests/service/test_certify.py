@@ -13,9 +13,9 @@ import numpy as np
 import shapely
 from pyproj import CRS, Geod
 
-from service import certify, obstacles
-from service.projection import _plane as plane_of
-from service.projection import choose
+from service.geo import certify, obstacles
+from service.geo.projection import _plane as plane_of
+from service.geo.projection import choose
 
 GEOD = Geod(ellps="WGS84")
 A, B = (-30.0, 10.0), (30.0, 60.0)  # 6 900 km apart

@@ -13,7 +13,11 @@ EX = Path(__file__).resolve().parents[2] / "examples"
 
 def ston(*args, stdin=None):
     return subprocess.run(
-        [sys.executable, "-m", "service.cli", *args], capture_output=True, text=True, input=stdin, timeout=120
+        [sys.executable, "-m", "service.cli", *args],
+        capture_output=True,
+        text=True,
+        input=stdin,
+        timeout=120,
     )
 
 
@@ -148,18 +152,18 @@ def test_plot_writes_a_png(tmp_path):
 def test_version_and_plot_without_matplotlib_say_what_to_install(monkeypatch, capsys):
     from importlib.metadata import version
 
-    from service import cli
+    from service.cli import commands
 
     assert ston("--version").stdout.strip() == f"ston {version('ston')}"
     # As after `make serve`: the runtime install has no matplotlib.
     monkeypatch.setitem(sys.modules, "matplotlib", None)
-    assert cli.main(["plot", "hull", str(EX / "hull/points.geojson"), "-o", "x.png"]) == 2
+    assert commands.main(["plot", "hull", str(EX / "hull/points.geojson"), "-o", "x.png"]) == 2
     err = capsys.readouterr().err
     assert err == "ston: error: ston plot needs matplotlib: pip install 'ston[cli]'\n"
 
 
 def test_a_solver_failure_exits_70_with_one_line(monkeypatch, capsys, tmp_path):
-    from service import cli
+    from service.cli import commands
     from ston_core import reference
     from ston_core.errors import ReferenceFailure
 
@@ -169,7 +173,7 @@ def test_a_solver_failure_exits_70_with_one_line(monkeypatch, capsys, tmp_path):
     monkeypatch.setattr(reference.Reference, "shortest", lost)
     out = tmp_path / "out.geojson"
     assert (
-        cli.main(
+        commands.main(
             [
                 "tighten",
                 "--verify",
@@ -179,7 +183,7 @@ def test_a_solver_failure_exits_70_with_one_line(monkeypatch, capsys, tmp_path):
                 str(out),
             ]
         )
-        == cli.EXIT_SOFTWARE
+        == commands.EXIT_SOFTWARE
     )
     err = capsys.readouterr().err
     assert err.startswith(
@@ -189,24 +193,25 @@ def test_a_solver_failure_exits_70_with_one_line(monkeypatch, capsys, tmp_path):
 
 
 def test_serve_and_python_m_service_share_one_launcher():
-    from service import admission, cli, launcher
+    from service.cli import commands
+    from service.settings import cores, serve_arguments
 
-    serve = cli._parser().parse_args(["serve"])
+    serve = commands._parser().parse_args(["serve"])
     ap = argparse.ArgumentParser()
-    launcher.add_arguments(ap)
+    serve_arguments(ap)
     module = ap.parse_args([])
     # Workers default to one per core this process may use.
     assert (
         (serve.host, serve.port, serve.workers)
         == (module.host, module.port, module.workers)
-        == ("127.0.0.1", 8000, admission.cores())
+        == ("127.0.0.1", 8000, cores())
     )
 
 
 def test_the_cli_does_not_load_the_web_stack(tmp_path):
     code = (
-        "import sys; from service import cli; "
-        f"cli.main(['tighten', {str(EX / 'winding/route.geojson')!r}, {str(EX / 'winding/obstacles.geojson')!r}, "
+        "import sys; from service.cli import commands; "
+        f"commands.main(['tighten', {str(EX / 'winding/route.geojson')!r}, {str(EX / 'winding/obstacles.geojson')!r}, "
         f"'-o', {str(tmp_path / 'o.geojson')!r}, '-q']); "
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('fastapi', 'uvicorn')))"
     )
@@ -239,13 +244,13 @@ def test_the_clearance_band_is_measured_on_the_ground():
     import matplotlib.pyplot as plt
     import numpy as np
     import shapely
-    from pyproj import Transformer
+    from pyproj import CRS, Transformer
 
-    from service.plot import _clearance_band
+    from service.cli.plot import _clearance_band
 
     line = np.array([[10.0, 60.0], [10.002, 60.0005], [10.004, 60.0]])
     fig, ax = plt.subplots()
-    _clearance_band(ax, [line], 3.0, "EPSG:4326")
+    _clearance_band(ax, [line], 3.0, CRS.from_epsg(4326))
     (patch,) = ax.patches
     to_m = Transformer.from_crs(4326, "+proj=aeqd +lat_0=60 +lon_0=10.002 +ellps=WGS84", always_xy=True)
     edge = np.column_stack(to_m.transform(*patch.get_xy().T))
@@ -282,7 +287,8 @@ def test_a_plot_in_a_projected_crs_reads_as_a_map():
     import matplotlib.pyplot as plt
     from pyproj import Geod, Transformer
 
-    from service import pipeline, plot
+    from service.cli import plot
+    from service.pipeline import stages
     from service.settings import Settings
 
     route = _in_3857(json.loads((EX / "buildings/route.geojson").read_text()))
@@ -293,9 +299,11 @@ def test_a_plot_in_a_projected_crs_reads_as_a_map():
         "crs": "EPSG:3857",
         "options": {"clearance_m": 3, "snapshots": [1, 2], "max_sweeps": 2},
     }
-    feature = pipeline.smooth(doc, pipeline.Call(Settings()))
-    fig = plot.figure(feature, obstacles, route=route, clearance_m=3)
-    ax, bar = fig.axes
+    feature = stages.smooth(doc, stages.Call(Settings()))
+    ax = plot.draw(feature, obstacles=obstacles, route=route, clearance_m=3)
+    fig = ax.figure
+    assert fig.axes[0] is ax
+    bar = fig.axes[1]
     ticks = [float(t.get_text().replace("−", "-")) for t in bar.get_yticklabels() if t.get_text()]
     assert ticks and all(t == int(t) for t in ticks) and {1.0, 2.0} <= set(ticks), ticks
     assert ax.get_xlabel() == "easting (m), EPSG:3857" and ax.get_ylabel() == "northing (m), EPSG:3857"
@@ -330,3 +338,32 @@ def test_ston_route_plans_the_shortest_path_and_alternatives(tmp_path):
     assert line.startswith("3 paths: ") and "proven shortest" in line and "EPSG:4326 (WGS 84)" in line
     bad = ston("route", "13.3880", "13.3930,52.5185", str(EX / "buildings/obstacles.geojson"))
     assert bad.returncode == 2 and "FROM '13.3880' is not X,Y" in bad.stderr
+
+
+def test_plot_draws_a_core_result_on_the_callers_axes():
+    """As scipy's convex_hull_plot_2d: a result and an axes in, the same axes out, no file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    import ston_core
+    from service.cli import plot
+
+    route = np.array([[0.0, 0.0], [1.0, 1.5], [2.0, 0.0]])
+    obstacles = np.array([[1.0, 0.5], [0.9, 0.2]])
+    res = ston_core.tighten(route, obstacles, snapshots=[0, 1])
+    _, (left, right) = plt.subplots(1, 2)
+    assert plot.draw(res, right, obstacles=obstacles, route=route, title="core") is right
+    assert not left.lines  # the other axes untouched
+    (final,) = [ln for ln in right.lines if ln.get_label() == "final path"]
+    assert np.allclose(final.get_xydata(), res.path)
+    assert right.get_title().startswith("core\n") and f"{res.sweeps} sweeps" in right.get_title()
+    hull = ston_core.hull(np.random.default_rng(1).random((30, 2)))
+    ax = plot.draw(hull)
+    (ring,) = [ln for ln in ax.lines if ln.get_label() == "hull"]
+    assert np.allclose(ring.get_xydata()[:-1], hull.vertices) and np.allclose(
+        ring.get_xydata()[-1], hull.vertices[0]
+    )
+    plt.close("all")

@@ -18,7 +18,8 @@ import pytest
 import shapely
 from pyproj import Geod, Transformer
 
-from service.schemas import DRAW_TOLERANCE_M, EXAMPLE_TIGHTEN
+from service.pipeline.options import DRAW_TOLERANCE_M
+from service.web.schemas import EXAMPLE_TIGHTEN
 
 from .. import datasets
 
@@ -194,7 +195,7 @@ def test_an_answer_sent_back_as_the_route_gives_the_same_answer(client):
 
 
 def test_over_a_pole_it_draws_and_past_its_budget_it_says_so(client, monkeypatch):
-    from service import drawing
+    from service.geo import drawing
 
     body = {
         "route": {"type": "LineString", "coordinates": [[0.0, 80.0], [90.0, 86.0], [180.0, 80.0]]},

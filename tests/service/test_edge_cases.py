@@ -159,7 +159,7 @@ def test_a_route_of_ten_thousand_vertices(client):
 
 
 def test_ordinals_read_as_english():
-    from service.output import ordinal
+    from service.pipeline.output import ordinal
 
     assert [ordinal(n) for n in (1, 2, 3, 4, 11, 12, 13, 21, 22, 23, 101, 111, 112)] == [
         "1st", "2nd", "3rd", "4th", "11th", "12th", "13th", "21st", "22nd", "23rd", "101st", "111th", "112th",

@@ -8,7 +8,7 @@ import pytest
 from pyproj import Transformer
 from shapely import LineString, Polygon
 
-from service.schemas import EXAMPLE_HULL, EXAMPLE_SMOOTH, EXAMPLE_TIGHTEN
+from service.web.schemas import EXAMPLE_HULL, EXAMPLE_SMOOTH, EXAMPLE_TIGHTEN
 
 
 def _route(coords):
@@ -120,8 +120,8 @@ def test_cors_is_off_unless_origins_are_configured(client):
     assert "access-control-allow-origin" not in r.headers
     from fastapi.testclient import TestClient
 
-    from service.main import create_app
     from service.settings import Settings
+    from service.web.app import create_app
 
     with TestClient(create_app(Settings(cors_origins=["https://map.example"]))) as c:
         ok = c.options("/v1/tighten", headers={**pre, "Access-Control-Request-Headers": "content-type"})
@@ -167,7 +167,7 @@ def test_openapi_lists_versioned_and_alias_paths(client):
 
 
 def test_openapi_file_is_current(client):
-    from service.openapi_doc import DEFAULT, render
+    from service.web.openapi_doc import DEFAULT, render
 
     assert DEFAULT.read_text() == render(), "openapi/openapi.json is stale: run `make openapi`"
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from service.schemas import EXAMPLE_HULL, EXAMPLE_TIGHTEN
+from service.web.schemas import EXAMPLE_HULL, EXAMPLE_TIGHTEN
 
 PROBLEM = "application/problem+json"
 
@@ -160,8 +160,8 @@ def _app_with(**settings):
     """A client of an app with its own settings: no global is patched."""
     from fastapi.testclient import TestClient
 
-    from service.main import create_app
     from service.settings import Settings
+    from service.web.app import create_app
 
     return TestClient(create_app(Settings(**settings)))
 
@@ -277,7 +277,7 @@ def test_a_solver_failure_is_a_500_problem_not_a_422(monkeypatch):
     # request's: the error table answers it 500, with a problem document.
     from fastapi.testclient import TestClient
 
-    from service.main import create_app
+    from service.web.app import create_app
     from ston_core import reference
     from ston_core.errors import ReferenceFailure
 

@@ -19,12 +19,12 @@ import orjson
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from service.body import parse_json
-from service.observability import Clock
-from service.pipeline import PATHS, Call, hull
+from service.pipeline.clock import Clock
+from service.pipeline.stages import MODES, Call, hull
 from service.problems import Problem
-from service.schemas import EXAMPLE_HULL, EXAMPLE_TIGHTEN
 from service.settings import Settings
+from service.web.body import parse_json
+from service.web.schemas import EXAMPLE_HULL, EXAMPLE_TIGHTEN
 
 EXAMPLES = int(os.environ.get("STON_FUZZ_EXAMPLES", "150"))
 SETTINGS = Settings(max_deadline_ms=200, default_deadline_ms=200, max_obstacle_vertices=5000)
@@ -89,7 +89,7 @@ def _run(raw: bytes, endpoint: str) -> None:
         if endpoint == "hull":
             out = hull(doc, Call(SETTINGS, Clock()))
         else:
-            out = PATHS[endpoint](doc, Call(SETTINGS, Clock()))
+            out = MODES[endpoint].work(doc, Call(SETTINGS, Clock()))
     except Problem as p:
         assert 400 <= p.status < 500, (p.status, p.detail)
         assert p.detail

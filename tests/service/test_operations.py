@@ -5,8 +5,8 @@ import logging
 
 import pytest
 
-from service.observability import _JsonLines
-from service.schemas import EXAMPLE_TIGHTEN
+from service.web.observability import _JsonLines
+from service.web.schemas import EXAMPLE_TIGHTEN
 
 
 class _Collect(logging.Handler):

@@ -1,7 +1,7 @@
 """Polygons solved on their vertices: no answer enters a polygon, and each is the exact one.
 
 The service hands the solver the polygons' vertices and nothing between
-them (``service/obstacles.py`` proves that is enough).  These tests check
+them (``service/geo/obstacles.py`` proves that is enough).  These tests check
 the claim from outside, with shapely in the request's own CRS, on random
 little cities of convex, L- and U-shaped buildings, courtyards, shared
 walls, T-junctions and corners that touch, and on real footprints.
@@ -170,7 +170,7 @@ def test_a_certificate_that_fires_is_a_problem_naming_the_feature(client, monkey
     """By the theorem it cannot fire; if a solver bug made it, the answer is
     withheld and the feature named, never a path through a building."""
     import ston_core
-    from service import pipeline
+    from service.pipeline import stages
 
     real = ston_core.tighten
 
@@ -179,7 +179,7 @@ def test_a_certificate_that_fires_is_a_problem_naming_the_feature(client, monkey
         # A path straight through the square, as a broken solver might give.
         return type(res)(**{**res.__dict__, "path": np.vstack([route[0], route[-1]])})
 
-    monkeypatch.setattr(pipeline.ston_core, "tighten", through)
+    monkeypatch.setattr(stages.ston_core, "tighten", through)
     r = _post(client, [_xy(-3, 5), _xy(-3, 13), _xy(13, 13), _xy(13, 5)], [SQUARE])
     assert r.status_code == 500
     doc = r.json()

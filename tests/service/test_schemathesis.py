@@ -16,8 +16,8 @@ from schemathesis.specs.openapi.checks import (
     status_code_conformance,
 )
 
-from service.main import create_app
 from service.settings import Settings
+from service.web.app import create_app
 
 load_all_checks()
 # Generated options may ask for millions of sweeps; a short server-side cap

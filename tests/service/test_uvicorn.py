@@ -6,7 +6,7 @@ import httpx
 import numpy as np
 import pytest
 
-from service.schemas import EXAMPLE_TIGHTEN
+from service.web.schemas import EXAMPLE_TIGHTEN
 
 from ._server import cpu_seconds, start
 

@@ -1,0 +1,143 @@
+"""Obstacles cut to the cap of the globe a route's path can reach.
+
+The shortest path homotopic to a route lies in the route's geodesic convex
+hull, and that lies in every spherical cap holding the route (a cap of
+radius under 90 degrees is geodesically convex).  So the solver needs the
+obstacles only within the cap centred on the route's centre that holds the
+route, grown by a margin: a degree, plus the clearance.
+
+A feature reaching out of that cap is cut to it.  Without the cut, a
+continent sent whole with an ocean route (Natural Earth's Russia with a
+route through Suez, say) would reach past 90 degrees from the route, where
+no gnomonic plane goes, and its far side would move the plane or refuse the
+request.  The cut is taken in the azimuthal equidistant plane centred on
+the cap's centre, where the cap is a disk (its radius is a geodesic
+distance); the disk's polygon is drawn around the cap, never inside it.
+The cut's new edges lie outside the route's reach, so the path never meets
+them; every vertex inside the cap is kept bit for bit.
+
+Cut features hold WGS 84 lon/lat (their sources say ``lonlat``), and a
+message names them by feature, never by a row that is no longer theirs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from pyproj import Transformer
+
+from ..units import EARTH_LEAST_RADIUS_M
+from . import geojson
+from .projection import angles
+
+MARGIN_DEG = 1.0  # the cap's radius beyond the route's farthest point from its centre
+DISK_SIDES = 256  # of the disk's polygon, drawn around the cap
+
+
+def radius(route_reach_deg: float, grow_m: float) -> float:
+    """The cap's radius in degrees: the route's reach, a degree, and the clearance."""
+    return route_reach_deg + MARGIN_DEG + math.degrees(grow_m / EARTH_LEAST_RADIUS_M)
+
+
+def cut(
+    layer: geojson.Features,
+    ll: dict[int, NDArray[np.float64]],
+    out_of: set[int],
+    lat0: float,
+    lon0: float,
+    radius_deg: float,
+) -> geojson.Features:
+    """``layer`` with every feature cut to the cap of ``radius_deg`` around (lat0, lon0).
+
+    ``ll`` maps ``id()`` of each source array to its rows in lon/lat, and
+    ``out_of`` holds ``id()`` of the arrays with a row outside the cap.  A
+    feature wholly inside stays as it is (the same arrays); one wholly
+    outside is dropped."""
+    out = geojson.Features(layer.ptr, layer.collection, ids=layer.ids, names=layer.names)
+    if layer.names is None:
+        out.names = lambda fid: (layer.pointer(fid), layer.describe(fid))
+    src = {id(s.arr): s for s in layer.sources}
+    aeqd = _aeqd(lat0, lon0)
+    disk = _disk(radius_deg)
+
+    for fids, a in layer.points:
+        if id(a) not in out_of:
+            out.points.append((fids, a))
+            out.sources.append(src[id(a)])
+            continue
+        keep = angles(ll[id(a)], lat0, lon0) <= radius_deg
+        if keep.any():
+            sub = np.ascontiguousarray(ll[id(a)][keep])
+            s = src[id(a)]
+            out.points.append((fids[keep], sub))
+            out.sources.append(
+                geojson.Source(sub, s.ptr, s.single, None if s.fids is None else s.fids[keep], lonlat=True)
+            )
+    for fid, a in layer.lines:
+        if id(a) not in out_of:
+            out.lines.append((fid, a))
+            out.sources.append(src[id(a)])
+            continue
+        flat = _fwd(aeqd, ll[id(a)])
+        for part in _parts(shapely.intersection(shapely.linestrings(flat), disk), (1,)):
+            xy = _back(aeqd, shapely.get_coordinates(part), ll[id(a)], flat)
+            out.lines.append((fid, xy))
+            out.sources.append(geojson.Source(xy, src[id(a)].ptr, True, lonlat=True))
+    for fid, rings in layer.polygons:
+        if not any(id(r) in out_of for r in rings):
+            out.polygons.append((fid, rings))
+            out.sources += [src[id(r)] for r in rings]
+            continue
+        planar = [_fwd(aeqd, ll[id(r)]) for r in rings]
+        orig, orig_xy = np.vstack([ll[id(r)] for r in rings]), np.vstack(planar)
+        poly = shapely.make_valid(shapely.Polygon(planar[0], planar[1:]))
+        for part in _parts(shapely.intersection(poly, disk), (3,)):
+            new = [_back(aeqd, np.asarray(g.coords), orig, orig_xy) for g in (part.exterior, *part.interiors)]
+            out.polygons.append((fid, new))
+            out.sources += [geojson.Source(r, src[id(rings[0])].ptr, True, lonlat=True) for r in new]
+    return out
+
+
+def _aeqd(lat0: float, lon0: float) -> Transformer:
+    return Transformer.from_pipeline(
+        "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad "
+        f"+step +proj=aeqd +lat_0={lat0:.12f} +lon_0={lon0:.12f} +ellps=WGS84"
+    )
+
+
+def _fwd(t: Transformer, ll: NDArray[np.float64]) -> NDArray[np.float64]:
+    x, y = t.transform(ll[:, 0], ll[:, 1])
+    return np.column_stack([x, y])
+
+
+def _disk(radius_deg: float) -> shapely.Polygon:
+    """A polygon holding the disk of geodesic radius ``radius_deg`` (taken at the largest
+    radius of curvature, so it holds the cap), its edges outside the circle."""
+    r = math.radians(radius_deg) * 6_399_593.6  # WGS 84's largest radius of curvature
+    r /= math.cos(math.pi / DISK_SIDES)
+    t = np.linspace(0.0, 2 * math.pi, DISK_SIDES, endpoint=False)
+    return shapely.Polygon(np.column_stack([r * np.cos(t), r * np.sin(t)]))
+
+
+def _parts(g: shapely.Geometry, kinds: tuple[int, ...]) -> list[shapely.Geometry]:
+    parts = shapely.get_parts(g)
+    if len(parts) and shapely.get_type_id(parts[0]) == 7:  # a collection: flatten it once more
+        parts = shapely.get_parts(parts)
+    return [p for p in parts if shapely.get_type_id(p) in kinds and not p.is_empty]
+
+
+def _back(
+    t: Transformer, xy: NDArray[np.float64], orig_ll: NDArray[np.float64], orig_xy: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Plane rows back to lon/lat; a row that is an original vertex gets its lon/lat as sent."""
+    x, y = t.transform(xy[:, 0], xy[:, 1], direction="INVERSE")
+    out = np.column_stack([x, y])
+    known = {(float(a), float(b)): k for k, (a, b) in enumerate(orig_xy)}
+    for i, (a, b) in enumerate(xy):
+        k = known.get((float(a), float(b)))
+        if k is not None:
+            out[i] = orig_ll[k]
+    return out

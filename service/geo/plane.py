@@ -1,0 +1,163 @@
+"""A request's geometry in the working plane: checked, projected, and quoted back.
+
+:mod:`service.geo.projection` chooses the plane; this module puts the request's
+coordinate arrays into it, each still traceable to its place in the body.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from pyproj import CRS
+
+from ..problems import Place
+from . import cap, geojson
+from .projection import Around, Working, around, check_finite, choose, to_lonlat, to_wgs84
+
+
+@dataclass(frozen=True)
+class Plane:
+    """The route and the obstacle layer in the working plane ``w``.
+
+    ``arrays`` maps ``id()`` of every source array, the route's and each of
+    the layer's, to its rows in the plane, which is how the obstacle modules
+    look them up."""
+
+    w: Working
+    route: NDArray[np.float64]
+    arrays: dict[int, NDArray[np.float64]]
+    layer: geojson.Features  # the request's obstacles, cut to the route's cap (see :mod:`service.geo.cap`)
+
+
+def place_of(w: Working, pw: NDArray[np.float64]) -> Place:
+    """A working-plane point as a message names it: in the request's CRS."""
+    x, y = w.inverse(pw.reshape(1, 2))[0]
+    return Place((float(x), float(y)), w.crs.to_string(), w.geographic)
+
+
+def lonlat(crs: CRS, route: geojson.Source) -> NDArray[np.float64]:
+    """The route in WGS 84 lon/lat, checked, to find what the obstacles hold near it."""
+    if crs.is_geographic:
+        geojson.check_lonlat(route.arr, route.pointer)
+    return to_lonlat(crs, route.arr, route.pointer)
+
+
+@dataclass
+class Stacked:
+    """Source arrays stacked into one, checked, and in WGS 84 lon/lat."""
+
+    xy: NDArray[np.float64]  # the stacked rows as sent (a stored layer's in lon/lat)
+    starts: NDArray[np.intp]  # each source's first row, then the total
+    where: Callable[[int], str]  # a row's JSON pointer
+    stored: NDArray[np.bool_]  # rows that hold lon/lat already
+    ll: NDArray[np.float64]  # every row in lon/lat
+
+
+def stack(
+    crs: CRS, srcs: list[geojson.Source], known: dict[int, NDArray[np.float64]] | None = None
+) -> Stacked:
+    """The sources stacked; rows in the request's CRS range-checked (when it is lon/lat) and taken
+    to lon/lat once, rows that hold lon/lat already (a stored layer's) as they are.
+
+    ``known`` maps ``id()`` of source arrays already taken to lon/lat (the
+    route and inline obstacles, at their parse) to their lon/lat rows, which
+    are used as they are."""
+    lens = np.fromiter((len(s.arr) for s in srcs), dtype=np.intp, count=len(srcs))
+    xy = np.vstack([s.arr for s in srcs])
+    starts = np.r_[0, np.cumsum(lens)].astype(np.intp)
+    where = geojson.locator(srcs, starts)
+    stored = np.repeat(np.fromiter((s.lonlat for s in srcs), dtype=bool, count=len(srcs)), lens)
+    ll = xy.copy()
+    done = np.zeros(len(xy), dtype=bool)
+    for i, s in enumerate(srcs):
+        if known and not s.lonlat and id(s.arr) in known:
+            ll[starts[i] : starts[i + 1]] = known[id(s.arr)]
+            done[starts[i] : starts[i + 1]] = True
+    mine = np.nonzero(~stored & ~done)[0]
+
+    def mine_where(i: int) -> str:
+        return where(int(mine[i]))
+
+    if len(mine):
+        if crs.is_geographic:
+            geojson.check_lonlat(xy[mine], mine_where)
+        ll[mine] = to_lonlat(crs, xy[mine], mine_where)
+    return Stacked(xy, starts, where, stored, ll)
+
+
+def project(
+    crs: CRS, srcs: list[geojson.Source], centre_on_first: bool = False
+) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
+    """Check and project every source array; returns the stacked result and each array's start row.
+
+    The plane is centred on the first source (a path's route) with
+    ``centre_on_first``, else on all of them.  Each coordinate goes to lon/lat
+    once; sources that hold lon/lat already (a stored layer's) go straight on."""
+    return _project(crs, stack(crs, srcs), len(srcs[0].arr) if centre_on_first else 0)
+
+
+def _project(
+    crs: CRS, st: Stacked, centre_rows: int, where_on: Around | None = None
+) -> tuple[Working, NDArray[np.float64], NDArray[np.intp]]:
+    allxy, starts, where, stored, ll = st.xy, st.starts, st.where, st.stored, st.ll
+    w = choose(crs, allxy, where, centre_rows, ll=ll, where_on=where_on)
+    if w.plane is None and stored.any():
+        # The request's CRS used as it is: stored lon/lat into it first.
+        t = to_wgs84(crs)
+        assert t is not None
+        x, y = t.transform(ll[stored, 0], ll[stored, 1], direction="INVERSE")
+        allxy[stored] = np.column_stack([x, y])
+    proj = w.forward(allxy, ll=ll)
+    check_finite(proj, where, "coordinate")
+    return w, proj, starts
+
+
+def place(
+    crs: CRS,
+    route: geojson.Source,
+    layer: geojson.Features,
+    grow_m: float = 0.0,
+    lonlat: dict[int, NDArray[np.float64]] | None = None,
+) -> Plane:
+    """The route and every array of the layer in one working plane, centred on the route.
+
+    Obstacles reaching out of the cap the path can reach (the route's, grown
+    by a degree and ``grow_m``) are cut to it first (:mod:`service.geo.cap`).
+    Arrays in ``lonlat`` (by id(): those the parse took to lon/lat already)
+    are not taken there again; nor is anything after the cut."""
+    srcs = [route, *layer.sources]
+    st = stack(crs, srcs, lonlat)
+    n = len(route.arr)
+    on = around(st.ll, n)
+    rad = cap.radius(on.own, grow_m)
+    far = on.angles[n:] > rad
+    cut = 0
+    if far.any():
+        rows = st.starts
+        out_of = {
+            id(s.arr)
+            for i, s in enumerate(srcs[1:], start=1)
+            if rows[i + 1] > rows[i] and far[rows[i] - n : rows[i + 1] - n].any()
+        }
+        ll = {id(s.arr): st.ll[rows[i] : rows[i + 1]] for i, s in enumerate(srcs)}
+        cut = len(
+            {f for f, a in layer.lines if id(a) in out_of}
+            | {f for f, rs in layer.polygons if any(id(r) in out_of for r in rs)}
+            | {int(f) for fs, a in layer.points if id(a) in out_of for f in fs}
+        )
+        layer = cap.cut(layer, ll, out_of, on.lat0, on.lon0, rad)
+        srcs = [route, *layer.sources]
+        st = stack(crs, srcs, ll)
+        on = around(st.ll, n)
+    w, proj, starts = _project(crs, st, n, on)
+    if cut:
+        w = replace(
+            w,
+            reason=f"{w.reason}; {cut} obstacle feature{'s' if cut > 1 else ''} reaching beyond the route's "
+            f"cap ({on.own:.1f} degrees and a margin) {'were' if cut > 1 else 'was'} cut to it",
+        )
+    arrays = {id(s.arr): proj[starts[i] : starts[i + 1]] for i, s in enumerate(srcs)}
+    return Plane(w, arrays[id(route.arr)], arrays, layer)

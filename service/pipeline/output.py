@@ -1,0 +1,221 @@
+"""GeoJSON out: answers in the request's CRS, cut at the antimeridian (RFC 7946 3.1.9),
+with the diagnostics that say how they were found."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import shapely
+import shapely.affinity
+from numpy.typing import NDArray
+from shapely import Polygon
+
+import ston_core
+
+from ..geo import drawing
+from ..geo.plane import Plane
+from ..geo.projection import Working
+from ..problems import problem
+from ..settings import Settings
+from .parse import HullRecord, PathRecord
+
+if TYPE_CHECKING:
+    from .solve import SolvedHull, SolvedPath
+
+
+def ordinal(n: int) -> str:
+    """1st, 2nd, 3rd, 4th, ..., 11th, 12th, 13th, ..., 21st."""
+    tens, ones = n % 100, n % 10
+    suffix = "th" if 11 <= tens <= 13 else {1: "st", 2: "nd", 3: "rd"}.get(ones, "th")
+    return f"{n}{suffix}"
+
+
+def back(
+    w: Working, path_w: NDArray[np.float64], route_w: NDArray[np.float64], route_xy: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """A path from the working plane in the request CRS.
+
+    Vertices the solve left where they were (the ends always, and every
+    vertex of a run stopped before its first sweep) come back bit for bit as
+    the request sent them, not through a round trip of the projection.
+    """
+    out = w.inverse(path_w)
+    sent = {row.tobytes(): i for i, row in enumerate(np.ascontiguousarray(route_w))}
+    for j, row in enumerate(np.ascontiguousarray(path_w)):
+        i = sent.get(row.tobytes())
+        if i is not None:
+            out[j] = route_xy[i]
+    out[0], out[-1] = route_xy[0], route_xy[-1]
+    if not np.all(np.isfinite(out)):
+        raise problem("Projection failed", "the result cannot be projected back to the request CRS")
+    return out
+
+
+def line_geometry(w: Working, xy: NDArray[np.float64]) -> tuple[dict[str, Any], NDArray[np.intp]]:
+    """A LineString, or a MultiLineString cut at the antimeridian (RFC 7946 3.1.9) where the
+    geodesic between two positions crosses it; and where each of ``xy``'s positions stands in
+    the geometry's positions, counted through its parts in order."""
+    at = np.arange(len(xy))
+    if not w.geographic:
+        return {"type": "LineString", "coordinates": xy.tolist()}, at
+    jumps = np.nonzero(np.abs(np.diff(xy[:, 0])) > 180)[0]
+    if len(jumps) == 0:
+        return {"type": "LineString", "coordinates": xy.tolist()}, at
+    parts, cur = [], [xy[0].tolist()]
+    cuts = set(jumps.tolist())
+    for i in range(len(xy) - 1):
+        p, q = xy[i], xy[i + 1]
+        if i in cuts:
+            side = 180.0 if p[0] > 0 else -180.0
+            lat = drawing.antimeridian_lat(p, q)
+            cur.append([side, lat])
+            parts.append(cur)
+            cur = [[-side, lat]]
+        cur.append(q.tolist())
+    parts.append(cur)
+    # Each cut adds two positions, the part's end and the next part's start.
+    return {"type": "MultiLineString", "coordinates": parts}, at + 2 * np.searchsorted(jumps, at, side="left")
+
+
+def _ccw_rings(geom: Any) -> list[list[list[float]]]:
+    """The polygons of ``geom`` as GeoJSON Polygon coordinates, exteriors counter-clockwise."""
+    polys = [g for g in getattr(geom, "geoms", [geom]) if g.geom_type == "Polygon" and not g.is_empty]
+    return [[shapely.get_coordinates(shapely.orient_polygons(p).exterior).tolist()] for p in polys]
+
+
+def polygon_geometry(w: Working, ring: NDArray[np.float64]) -> dict[str, Any]:
+    """A Polygon from an open ring, or a MultiPolygon cut at the antimeridian (RFC 7946 3.1.9).
+
+    The ring's order comes from the working plane; in lon/lat it is unwrapped
+    to continuous longitudes, cut at every multiple of 180, and the pieces
+    shifted back.  A ring that winds once around a pole is closed through it.
+    """
+    steps = np.zeros(len(ring))
+    winding = 0.0
+    if w.geographic:
+        d = np.diff(np.r_[ring[:, 0], ring[:1, 0]])
+        wrap = np.where(d > 180, -360.0, np.where(d < -180, 360.0, 0.0))
+        steps[1:] = np.cumsum(wrap[:-1])
+        winding = float(wrap.sum())
+    if not np.any(steps) and winding == 0:
+        geom = Polygon(ring)
+        return {"type": "Polygon", "coordinates": _ccw_rings(geom)[0]}
+    un = np.c_[ring[:, 0] + steps, ring[:, 1]]
+    if winding:
+        # Around a pole: the unwrapped ring ends a whole turn from its start;
+        # close it along the pole.  Counter-clockwise seen from outside the
+        # sphere runs east around the north pole and west around the south.
+        pole = 90.0 if winding > 0 else -90.0
+        lon_close = un[0, 0] + winding
+        un = np.vstack([un, [lon_close, ring[0, 1]], [lon_close, pole], [un[0, 0], pole]])
+    geom = shapely.make_valid(Polygon(un))
+    lo = math.floor((float(un[:, 0].min()) + 180.0) / 360.0)
+    hi = math.floor((float(un[:, 0].max()) + 180.0) / 360.0)
+    pieces = []
+    for k in range(lo, hi + 1):
+        box = shapely.box(-180.0 + 360.0 * k, -90.0, 180.0 + 360.0 * k, 90.0)
+        part = shapely.intersection(geom, box)
+        if not part.is_empty:
+            pieces.append(shapely.affinity.translate(part, xoff=-360.0 * k))
+    # Pieces of one side that meet along a cut (a polar cap's seam) merge again.
+    rings = _ccw_rings(shapely.union_all(pieces))
+    if len(rings) == 1:
+        return {"type": "Polygon", "coordinates": rings[0]}
+    return {"type": "MultiPolygon", "coordinates": rings}
+
+
+def _run(
+    res: ston_core.TightenResult | ston_core.HullResult, w: Working, warnings: list[str]
+) -> dict[str, Any]:
+    """The diagnostics every solve reports: how the run went, and in which planes."""
+    p = res.processors
+    return {
+        "sweeps": res.sweeps,
+        "converged": res.converged,
+        "stop_reason": res.stop_reason,
+        "processors": {"initial": p.initial, "final": p.final, "inserted": p.inserted, "deleted": p.deleted},
+        "length_history_m": res.length_history.tolist(),
+        "crs": w.crs.to_string(),
+        "working_crs": w.label,
+        "working_crs_reason": w.reason,
+        "warnings": warnings,
+    }
+
+
+def path_feature(req: PathRecord, pl: Plane, solved: SolvedPath, settings: Settings) -> dict[str, Any]:
+    """The answer of tighten and smooth: the path as a Feature, lengths on the ground."""
+    res, w, warnings = solved.result, pl.w, solved.warnings
+    diagnostics = _run(res, w, warnings)
+    diagnostics["obstacle_points"] = solved.obstacle_points
+    diagnostics["sample_spacing_m"] = None  # deprecated: nothing is sampled
+    if req.fetched:
+        diagnostics["layers"] = req.fetched
+    if req.opts.verify:
+        gap = res.optimality_gap
+        diagnostics["optimality_gap"] = gap if gap is not None and math.isfinite(gap) else None
+        diagnostics["homotopy_verified"] = res.homotopy_verified
+    if req.opts.snapshots:
+        snaps = sorted(res.snapshots.items())
+        total = sum(len(p) for _, p in snaps)
+        if total > settings.max_snapshot_vertices:
+            # Processors inserted during the run made them larger than asked:
+            # keep evenly spaced ones and the last.
+            step = math.ceil(total / settings.max_snapshot_vertices)
+            snaps = snaps[::-1][::step][::-1]
+            warnings.append(
+                f"snapshots thinned to every {ordinal(step)} of those asked, to stay under the size limit"
+            )
+        diagnostics["snapshots"] = [
+            {"sweep": s, "coordinates": back(w, p, pl.route, req.route.arr).tolist()} for s, p in snaps
+        ]
+    xy = back(w, res.path, pl.route, req.route.arr)
+    bends = np.arange(len(xy))
+    if req.opts.draw == "geodesic" and len(xy) > 1:
+        dense, bends, left = drawing.along_geodesics(w, w.request_lonlat(xy), req.opts.draw_tolerance_m)
+        if left:
+            warnings.append(
+                f"the drawing stopped at {len(dense)} positions: straight lines between some of them stray up "
+                f"to {left:.3g} m from the geodesic, more than draw_tolerance_m; the bends are exact"
+            )
+        if len(dense) > len(xy):
+            added = np.ones(len(dense), dtype=bool)
+            added[bends] = False
+            out = np.empty_like(dense)
+            out[bends] = xy  # the bends as they are answered, bit for bit
+            out[added] = w.request_from_lonlat(dense[added])
+            xy = out
+    geometry, at = line_geometry(w, xy)
+    return {
+        "type": "Feature",
+        "geometry": geometry,
+        "properties": {
+            "length_m": res.length,
+            "input_length_m": w.ground_length(pl.route),
+            "bends": at[bends].tolist(),
+            "diagnostics": diagnostics,
+        },
+    }
+
+
+def hull_feature(req: HullRecord, w: Working, solved: SolvedHull) -> dict[str, Any]:
+    """The answer of hull: the polygon as a Feature, its area and perimeter on the ground."""
+    h = solved.result
+    diagnostics = _run(h, w, solved.warnings)
+    diagnostics["vertices"] = len(solved.ring)
+    diagnostics["input_points"] = req.layer.vertex_count()
+    if req.opts.snapshots:
+        diagnostics["snapshots"] = [
+            {"sweep": sweep, "coordinates": w.inverse(band).tolist()}
+            for sweep, band in sorted(h.snapshots.items())
+        ]
+    return {
+        "type": "Feature",
+        "geometry": polygon_geometry(w, solved.ring),
+        "properties": {
+            "area_m2": solved.area_m2,
+            "perimeter_m": solved.perimeter_m,
+            "diagnostics": diagnostics,
+        },
+    }

@@ -1,0 +1,144 @@
+"""The first stage of every solve: a body read into its parts, within the limits.
+
+Nothing here projects or solves; a request that passes is one the later
+stages can take, and one that fails is answered with the place in the body
+at fault.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from pydantic import BaseModel
+from pyproj import CRS
+
+from ..geo import geojson, mistakes, plane
+from ..layers import Layers
+from ..problems import invalid
+from ..settings import Settings
+from . import refs, request
+from .clock import TimeBudget
+from .local import Local
+from .options import HullOptions
+
+
+@dataclass(frozen=True)
+class PathRecord:
+    """A tighten or smooth request: its options, route and obstacles, in its CRS."""
+
+    opts: Any  # the endpoint's option model
+    crs: CRS  # parsed once, here; ``crs.srs`` is the name the request gave
+    route: geojson.Source
+    lonlat: dict[
+        int, NDArray[np.float64]
+    ]  # by id(): the route's and inline obstacles' arrays in lon/lat, taken there once, here
+    layer: geojson.Features
+    fetched: list[dict[str, Any]]  # what each stored layer gave, for diagnostics.layers
+    clearance_m: float  # smooth's clearance on the ground; 0 for tighten
+    budget: TimeBudget  # set when the body is parsed; covers every stage after it
+    warnings: list[str] = field(default_factory=list)  # likely mistakes (service.geo.mistakes)
+
+
+def read_path(
+    doc: Any,
+    model: type[BaseModel],
+    settings: Settings,
+    *,
+    layers: Layers | None = None,
+    shared: dict[str, Local] | None = None,
+    route_ptr: str = "/route",
+    stop: Callable[[], bool] | None = None,
+    crs: CRS | None = None,
+    within: TimeBudget | None = None,
+) -> PathRecord:
+    """``layers`` resolves references to stored obstacle layers; ``shared`` and
+    ``route_ptr`` serve a batch: its inline obstacles parsed once, and where
+    its route sits, the batch's CRS (parsed once for all its routes) and
+    what is left of the batch's budget.  The time budget is set here, once:
+    it covers fetching the obstacles as well as the solve; ``stop()`` (the
+    client gone) ends a fetch."""
+    body = request.body(doc, ("route", "obstacles"))
+    opts = request.options(model, body.get("options"))
+    budget = request.budget(opts, settings, within)
+
+    def expired() -> bool:
+        return budget.expired() or (stop is not None and stop())
+
+    route = geojson.route(body["route"], route_ptr)
+    n = len(route.arr)
+    if n > settings.max_route_vertices:
+        raise invalid(
+            route.pointer(0).rsplit("/", 1)[0],
+            f"{n} route vertices is above the limit of {settings.max_route_vertices}",
+        )
+    if len(opts.snapshots) * n > settings.max_snapshot_vertices:
+        fit = max(0, settings.max_snapshot_vertices // n)
+        raise invalid(
+            "/options/snapshots",
+            f"{len(opts.snapshots)} snapshots of a {n}-vertex route would be "
+            f"{len(opts.snapshots) * n} vertices, above the limit of "
+            f"{settings.max_snapshot_vertices}; ask for at most {fit}",
+            "Response too large",
+        )
+    if crs is None:
+        crs = request.crs(body, ("route", "obstacles"))
+    clearance_m = float(getattr(opts, "clearance_m", 0.0))
+    ll = plane.lonlat(crs, route)
+    lonlat = {id(route.arr): ll}
+    layer, fetched, missed = refs.obstacles(
+        body["obstacles"],
+        "/obstacles",
+        crs=crs,
+        route_ll=ll,
+        grow_m=clearance_m,
+        layers=layers,
+        shared=shared,
+        max_vertices=settings.max_obstacle_vertices,
+        expired=expired,
+        lonlat=lonlat,
+    )
+    nv = layer.vertex_count()
+    if nv > settings.max_obstacle_vertices:
+        raise geojson.too_many(nv, settings.max_obstacle_vertices, "/obstacles")
+    warnings = mistakes.scale(crs, route.arr, ll) + mistakes.far(crs, route.arr, ll, missed)
+    return PathRecord(opts, crs, route, lonlat, layer, fetched, clearance_m, budget, warnings)
+
+
+@dataclass(frozen=True)
+class HullRecord:
+    """A hull request: its options and every vertex of its GeoJSON, in its CRS."""
+
+    opts: HullOptions
+    crs: CRS  # parsed once, here
+    budget: TimeBudget
+    layer: geojson.Features
+    points: NDArray[np.float64]  # every vertex, stacked in the layer's source order
+
+
+def read_hull(doc: Any, settings: Settings) -> HullRecord:
+    body = request.body(doc, ("points",))
+    opts = request.options(HullOptions, body.get("options"))
+    budget = request.budget(opts, settings)
+    layer = geojson.layer(body["points"], "/points")
+    nv = layer.vertex_count()
+    if nv > settings.max_obstacle_vertices:
+        raise geojson.too_many(nv, settings.max_obstacle_vertices, "/points")
+    if nv == 0:
+        raise invalid("/points", "the hull needs at least 3 distinct points, got none")
+    crs = request.crs(body, ("points",))
+    allxy = np.vstack([s.arr for s in layer.sources])
+    # Collinear points on a projected map are collinear to the user, though
+    # the working plane may bend them a micrometre apart.  (On a lon/lat
+    # grid a line is no line: a parallel near a pole rings it.)
+    if (
+        crs.is_projected
+        and len(np.unique(allxy, axis=0)) >= 3
+        and shapely.MultiPoint(allxy).convex_hull.geom_type != "Polygon"
+    ):
+        raise invalid("/points", "all hull points are collinear in the request's CRS; the hull has no area")
+    return HullRecord(opts, crs, budget, layer, allxy)

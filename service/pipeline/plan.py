@@ -1,0 +1,218 @@
+"""``POST /v1/route``: the shortest path between two points, and alternatives in other homotopy classes.
+
+The stages are tighten's with a search in front:
+
+1. *parse*: the two points, the obstacles of a corridor around them (a box
+   grown by half their distance and 100 m, fetched as any route's
+   obstacles are, from inline GeoJSON or stored layers), the options;
+2. *project*: all of it in the working plane on the ground;
+3. *search*: the corridor's free space triangulated and its channels
+   searched best first (:mod:`service.geo.channels`) for the shortest one and
+   up to ``alternatives - 1`` others;
+4. *tighten*: each channel's guide route, through the middle of the edges
+   it crosses, made taut by the STON core among the obstacles' vertices and
+   checked as ``/v1/tighten`` checks its answers; ``verify`` compares each
+   with the exact shortest path of its homotopy class.
+
+The corridor is proven big enough when the longest path answered is no
+longer than :func:`service.geo.channels.exit_bound` (no path that leaves it
+can be shorter); otherwise it is grown, up to :data:`GROWTHS` times, and
+``diagnostics.proven`` says whether the proof held.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import shapely
+from pyproj import Geod
+
+import ston_core
+
+from ..geo import channels, geojson, obstacles, plane
+from ..geo.clearance import originals
+from ..geo.repair import REQUEST_CROSSINGS, Budget
+from ..problems import invalid, problem
+from ..units import LONLAT_CRS
+from . import output, parse, solve
+from .options import TightenOptions
+from .stages import Call
+
+_GEOD = Geod(ellps="WGS84")
+GROWTHS = 3  # times the corridor may double before the answer says it is not proven
+POINT_SIZE_M = 1e-6  # points and lines become squares and strips this wide, to be walls
+
+
+def _point(doc: dict[str, Any], key: str) -> list[float]:
+    v = doc.get(key)
+    if not (
+        isinstance(v, list)
+        and len(v) in (2, 3)
+        and all(isinstance(c, (int, float)) and math.isfinite(c) for c in v)
+    ):
+        raise invalid(f"/{key}", "must be a position [x, y] in the request's crs")
+    return [float(v[0]), float(v[1])]
+
+
+def route(doc: Any, call: Call) -> dict[str, Any]:
+    """The paths, shortest first, as a FeatureCollection."""
+    if not isinstance(doc, dict):
+        raise invalid("", "the body must be a JSON object")
+    extra = sorted(set(doc) - {"from", "to", "obstacles", "crs", "options"})
+    if extra:
+        raise invalid(
+            f"/{extra[0]}", "is not a member of a route request (from, to, obstacles, crs, options)"
+        )
+    for key in ("from", "to", "obstacles"):
+        if key not in doc:
+            raise invalid(f"/{key}", "is required")
+    a, b = _point(doc, "from"), _point(doc, "to")
+    if a == b:
+        raise invalid("/to", "is the same point as from")
+    options = dict(doc.get("options") or {}) if isinstance(doc.get("options"), dict) else doc.get("options")
+    k = 1
+    if isinstance(options, dict):
+        k = options.pop("alternatives", 1)
+        if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 5):
+            raise invalid("/options/alternatives", "must be a whole number from 1 to 5")
+    t0 = time.monotonic()
+    spread = 0.5
+    for growth in range(GROWTHS + 1):
+        answer = _attempt(doc, a, b, options, k, spread, call)
+        if answer["diagnostics"]["proven"] or growth == GROWTHS:
+            break
+        spread *= 2
+    answer["diagnostics"]["elapsed_ms"] = {"total": round((time.monotonic() - t0) * 1e3, 3)}
+    return answer
+
+
+def _attempt(
+    doc: dict[str, Any], a: list[float], b: list[float], options: Any, k: int, spread: float, call: Call
+) -> dict[str, Any]:
+    # The corridor as a route parse understands: a ring round the box, from the start to the goal.
+    # It only chooses which obstacles are fetched; it is never solved.
+    box = _box_in_request(doc, a, b, spread)
+    ring = [a, [box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]], b]
+    body = {
+        "route": {"type": "LineString", "coordinates": ring},
+        "obstacles": doc["obstacles"],
+        "options": options,
+        **({"crs": doc["crs"]} if "crs" in doc else {}),
+    }
+    req = parse.read_path(body, TightenOptions, call.settings, layers=call.layers, stop=call.stop)
+    call.clock.lap("parse")
+    pl = plane.place(req.crs, req.route, req.layer, lonlat=req.lonlat)
+    s, g = pl.route[0].copy(), pl.route[-1].copy()
+    outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
+    shapes = [geom for _fid, geom in originals(pl.layer, pl.arrays, outlines.pairs())]
+    walls = [_wall(geom) for geom in shapes]
+    margin = spread * float(np.hypot(*(g - s))) + 100.0 * pl.w.stretch
+    cor = channels.corridor(s, g, margin)
+    free = channels.free_space(cor, walls)
+    for end, point in (("from", s), ("to", g)):
+        if not shapely.covers(free, shapely.Point(point)):
+            raise invalid(f"/{end}", "lies inside an obstacle: no path starts or ends there")
+    call.clock.lap("project")
+    try:
+        search = channels.channels(free, s, g, k)
+    except ValueError as e:
+        raise invalid("/from" if str(e) == "start" else "/to", "lies on no free ground") from None
+    if not search.found:
+        raise problem(
+            "No path",
+            "no path joins from and to: the obstacles wall one of them off within the corridor searched",
+        )
+    call.clock.lap("search")
+    bound = channels.exit_bound(s, g, cor)
+    features = []
+    opts = TightenOptions.model_validate(options or {})
+    for rank, ch in enumerate(search.found, start=1):
+        guide_xy = pl.w.inverse(ch.guide)
+        guide_xy[0], guide_xy[-1] = a, b
+        src = geojson.Source(np.asarray(guide_xy, dtype=float), "/route/coordinates")
+        r = replace(req, route=src, opts=opts, warnings=list(warnings))
+        plane_r = plane.Plane(pl.w, pl.w.forward(src.arr), pl.arrays, pl.layer)
+        plane_r.route[0], plane_r.route[-1] = s, g
+        t = time.perf_counter()
+        solved = solve.path(r, plane_r, call.settings, _tighten(opts), None, call.stop)
+        f = output.path_feature(r, plane_r, solved, call.settings)
+        p = f["properties"]
+        p.pop("input_length_m", None)  # the guide route's length says nothing to a user
+        p["diagnostics"]["elapsed_ms"] = {"tighten": round((time.perf_counter() - t) * 1e3, 3)}
+        p["rank"] = rank
+        if rank > 1:
+            p["shared_with_shorter"] = round(search.shared[rank - 2], 4)
+        features.append(f)
+    call.clock.lap("tighten")
+    features.sort(key=lambda f: f["properties"]["length_m"])
+    best = features[0]["properties"]["length_m"]
+    for rank, f in enumerate(features, start=1):
+        f["properties"]["rank"] = rank
+        f["properties"]["longer_than_best_m"] = f["properties"]["length_m"] - best
+        f["properties"]["ratio_to_best"] = f["properties"]["length_m"] / best
+    longest = max(ch.length for ch in search.found)
+    return {
+        "type": "FeatureCollection",
+        "features": features,
+        "diagnostics": {
+            "alternatives_asked": k,
+            "found": len(features),
+            "proven": longest <= bound,
+            "exit_bound_m": bound / pl.w.stretch,
+            "corridor_margin_m": margin / pl.w.stretch,
+            "triangles": search.triangles,
+            "prefixes_expanded": search.expanded,
+            "channels_considered": search.complete,
+            "search_exhausted": search.exhausted,
+            "rule": f"alternatives share at most {channels.MAX_SHARED:.0%} of their length with a shorter one "
+            f"and are at most {channels.MAX_STRETCH:g} times the best",
+            "crs": req.crs.srs,
+            "working_crs": features[0]["properties"]["diagnostics"]["working_crs"],
+            "warnings": warnings,
+        },
+    }
+
+
+def _tighten(opts: TightenOptions) -> Any:
+    from functools import partial
+
+    return partial(ston_core.tighten, schedule=opts.schedule)
+
+
+def _wall(geom: Any) -> Any:
+    """An obstacle as a wall of the free space: polygons as they are, points and lines as
+    squares and strips ``POINT_SIZE_M`` wide (the tightening sees the points themselves)."""
+    if geom.geom_type in ("Polygon", "MultiPolygon"):
+        return geom
+    return shapely.buffer(geom, POINT_SIZE_M, cap_style="square", join_style="mitre", quad_segs=1)
+
+
+def _box_in_request(doc: dict[str, Any], a: list[float], b: list[float], spread: float) -> list[float]:
+    """The corridor's box in the request's CRS: the two points' box, grown by ``spread`` times
+    their distance and 100 m, for fetching the obstacles in it."""
+    from ..geo.projection import parse_crs, to_lonlat
+
+    crs = parse_crs(str(doc.get("crs") or LONLAT_CRS))
+    ll = to_lonlat(crs, np.array([a, b], dtype=float), lambda i: "/from" if i == 0 else "/to")
+    dist_m = float(_GEOD.inv(ll[0, 0], ll[0, 1], ll[1, 0], ll[1, 1])[2])
+    grow_m = spread * dist_m + 100.0
+    lat = float(np.clip(np.abs(ll[:, 1]).max(), 0, 89.0))
+    dlat = grow_m / 111_000.0
+    dlon = grow_m / (111_000.0 * max(math.cos(math.radians(lat)), 1e-3))
+    grow = np.array([dlon, dlat])
+    lo = ll.min(axis=0) - grow
+    hi = ll.max(axis=0) + grow
+    lo = np.maximum(lo, [-180.0, -89.9])
+    hi = np.minimum(hi, [180.0, 89.9])
+    if crs.is_geographic:
+        return [float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])]
+    from ..geo.projection import to_wgs84
+
+    t = to_wgs84(crs)
+    assert t is not None
+    xs, ys = t.transform([lo[0], hi[0], lo[0], hi[0]], [lo[1], lo[1], hi[1], hi[1]], direction="INVERSE")
+    return [float(min(xs)), float(min(ys)), float(max(xs)), float(max(ys))]

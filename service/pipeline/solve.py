@@ -1,0 +1,240 @@
+"""The solve stage: the request in the working plane, through the core, and checked.
+
+Everything here runs in a worker thread, never on the event loop.  The
+solver's own deadline check inside the sweep loop is what stops the work.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import ston_core
+from ston_core.errors import StonError
+
+from ..geo import certify, clearance, obstacles
+from ..geo.plane import Plane, place_of
+from ..geo.projection import Working
+from ..geo.repair import REQUEST_CROSSINGS, Budget
+from ..problems import (
+    CANCELLED,
+    Obstacle,
+    Problem,
+    crosses,
+    from_core,
+    invalid,
+    touches,
+    uncertified,
+)
+from ..settings import Settings
+from .parse import HullRecord, PathRecord
+
+# ``progress(sweep, length_m, coordinates)``: ``coordinates()`` gives the
+# string after that sweep in the request's CRS, computed only when called.
+Progress = Callable[[int, float, Callable[[], list[Any]]], None]
+Stop = Callable[[], bool]
+# ston_core.tighten or ston_core.smooth, with the endpoint's own options bound.
+Solver = Callable[..., ston_core.TightenResult]
+
+
+@dataclass(frozen=True)
+class SolvedPath:
+    """The core's result, with what the service did to get it."""
+
+    result: ston_core.TightenResult
+    obstacle_points: int  # distinct point obstacles (vertices and point features) the solver saw
+    warnings: list[str]
+
+
+def _frames(
+    progress: Progress | None, w: Working
+) -> Callable[[int, float, NDArray[np.float64]], None] | None:
+    """The core's per-sweep callback, for ``progress``: the string's coordinates on demand."""
+    if progress is None:
+        return None
+    report = progress
+
+    def callback(sweep: int, length: float, pts: NDArray[np.float64]) -> None:
+        report(sweep, length, lambda: w.inverse(pts).tolist())
+
+    return callback
+
+
+def _solver_shapes(
+    req: PathRecord, pl: Plane, outlines: obstacles.Outlines, limit: int, route: NDArray[np.float64]
+) -> tuple[obstacles.Outlines | None, NDArray[np.float64], list[str]]:
+    """What the string keeps out of, and the route (``pl.route``) it starts from.
+
+    Without a clearance these are the features themselves (None).  With one
+    they are the features grown by it, and the route is first pushed out of
+    them on its own side.
+    """
+    layer, w, clearance_m = pl.layer, pl.w, req.clearance_m
+    if clearance_m <= 0:
+        return None, route, []
+    # A part per million more, so that no rounding between planes puts the
+    # path a nanometre inside the clearance on the ground.
+    r = clearance_m * w.stretch * (1 + 1e-6)
+    shapes = outlines.pairs()
+    grown = obstacles.grow(layer, pl.arrays, outlines, r, limit)
+    grown, warnings = clearance.open_ends(grown, route, r, layer.describe)
+    plain = clearance.originals(layer, pl.arrays, shapes)
+    geoms: dict[int, Any] = {}
+    for fid, g in plain:  # a repaired polygon can come in parts: the gap is to the whole feature
+        geoms[fid] = geoms[fid].union(g) if fid in geoms else g
+
+    def explain(fa: int, fb: int, p: NDArray[np.float64]) -> Problem:
+        width = float(geoms[fa].distance(geoms[fb])) / w.stretch if fa != fb else 0.0
+        return clearance.gap_problem(fa, fb, width, clearance_m, layer.describe, place_of(w, p))
+
+    pushed, moved = clearance.push_out(route, grown, plain, r, explain)
+    if moved:
+        warnings.append(
+            f"the route passed closer than clearance_m to obstacles; {moved} of its points were pushed out to it"
+        )
+    return obstacles.Outlines.of(grown), pushed, warnings
+
+
+DENSIFY_IGNORED = (
+    "options.densify_m is ignored and will be removed: lines and polygons are solved exactly on their "
+    "vertices, with no samples between them"
+)
+
+
+def path(
+    req: PathRecord,
+    pl: Plane,
+    settings: Settings,
+    solver: Solver,
+    progress: Progress | None = None,
+    stop: Stop | None = None,
+) -> SolvedPath:
+    """The path among the obstacles: the core on the vertices of their outlines,
+    and the answer checked against the outlines themselves."""
+    opts, layer = req.opts, pl.layer
+    deadline, deadline_ms = req.budget.deadline, req.budget.ms
+    outlines, found = obstacles.features(layer, pl.arrays, Budget(REQUEST_CROSSINGS, stop))
+    warnings = [*req.warnings, *found]
+    if "densify_m" in opts.model_fields_set:
+        warnings.insert(0, DENSIFY_IGNORED)
+
+    def named(fid: int, at: NDArray[np.float64]) -> Obstacle:
+        return Obstacle(layer.pointer(fid), layer.describe(fid), place_of(pl.w, at))
+
+    route_w = pl.route
+    bad = obstacles.violation(route_w, outlines, ends=True)
+    if bad is not None:
+        raise crosses(named(bad.fid, bad.at), bad.how)
+    grown, start_w, more = _solver_shapes(req, pl, outlines, settings.max_obstacle_vertices, route_w)
+    warnings += more
+    if grown is None:
+        points = [(f, pl.arrays[id(a)]) for f, a in layer.points]
+        obs = obstacles.vertices(points, outlines).without_near(pl.route[[0, -1]])
+        keep_out = outlines
+    else:
+        obs = obstacles.vertices([], grown)
+        keep_out = grown
+
+    def locate(i: int) -> Obstacle:
+        return named(int(obs.fids[i]), obs.points[i])
+
+    index = ston_core.ObstacleIndex(obs.points)
+    hit = obstacles.touching(start_w, index)
+    if hit is not None:
+        raise touches(locate(hit))
+    try:
+        res = solver(
+            start_w,
+            index,
+            beta=opts.beta,
+            T=opts.T,
+            epsilon=opts.epsilon,
+            max_sweeps=opts.max_sweeps,
+            deadline=deadline,
+            snapshots=opts.snapshots,
+            verify=opts.verify,
+            callback=_frames(progress, pl.w),
+            measure=pl.w.ground_length,
+            stop=stop,
+        )
+    except StonError as e:
+        raise from_core(e, "/obstacles", locate) from None
+    if res.stop_reason == "cancelled":
+        raise CANCELLED
+    cert, note = certify.check(pl.w, res.path, keep_out)
+    if cert is not None:
+        raise uncertified(named(cert.fid, cert.at), cert.how)
+    if note:
+        warnings.append(note)
+    if res.stop_reason == "deadline":
+        warnings.append(f"stopped at the deadline of {deadline_ms} ms before converging")
+    if opts.verify and res.homotopy_verified is None:
+        warnings.append(
+            f"verify did not finish within the deadline of {deadline_ms} ms: "
+            "homotopy_verified and optimality_gap are unknown"
+        )
+    return SolvedPath(res, len(index.points), warnings)
+
+
+@dataclass(frozen=True)
+class SolvedHull:
+    """The core's hull, and the ring the answer gives: the hull, or the band as it stands."""
+
+    result: ston_core.HullResult
+    ring: NDArray[np.float64]  # in the request's CRS
+    area_m2: float
+    perimeter_m: float
+    warnings: list[str]
+
+
+def hull(
+    req: HullRecord,
+    w: Working,
+    pts_w: NDArray[np.float64],
+    settings: Settings,
+    progress: Progress | None = None,
+    stop: Stop | None = None,
+) -> SolvedHull:
+    deadline = req.budget.deadline
+    # Without options.max_sweeps, the core's own default.
+    sweeps = {} if req.opts.max_sweeps is None else {"max_sweeps": req.opts.max_sweeps}
+    try:
+        h = ston_core.hull(
+            pts_w,
+            **sweeps,
+            deadline=deadline,
+            snapshots=req.opts.snapshots,
+            callback=_frames(progress, w),
+            measure=w.ground_length,
+            stop=stop,
+        )
+    except StonError as e:
+        raise from_core(e, "/points") from None
+    if h.stop_reason == "cancelled":
+        raise CANCELLED
+    warnings: list[str] = []
+    if h.converged or (len(h.vertices) >= 3 and h.stop_reason == "max_sweeps"):
+        ring_w = h.vertices
+        # Hull vertices are input points: answer with the request's own coordinates.
+        ring = req.points[h.indices]
+    else:
+        # Stopped early: the band as it stands encloses every point.
+        ring_w = h.band
+        ring = w.inverse(ring_w)
+        warnings.append(
+            f"stopped ({h.stop_reason}) before converging: the polygon is the band as it stands, "
+            "which encloses every point but is larger than the hull"
+        )
+    area, perimeter = w.ground_area_perimeter(ring_w)
+    if 2 * area < obstacles.TOUCH_M * perimeter:
+        # Collinear in the request's CRS, but not quite in the working plane.
+        raise invalid(
+            "/points",
+            f"all hull points are collinear: the hull is {2 * area / perimeter:.2g} m wide, "
+            f"under {obstacles.TOUCH_M} m; the hull has no area",
+        )
+    return SolvedHull(h, ring, area, perimeter, warnings)

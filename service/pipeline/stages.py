@@ -1,0 +1,109 @@
+"""The solver endpoints' work, stage by stage: parse, project, solve, draw, serialise.
+
+Each function takes a parsed JSON body and the :class:`Call` it runs with,
+and gives the GeoJSON Feature that answers it, or raises a
+:class:`~service.problems.Problem`.  They run in a worker thread, never on
+the event loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
+
+from pydantic import BaseModel
+from pyproj import CRS
+
+import ston_core
+
+from ..geo import plane
+from ..layers import Layers
+from ..settings import Settings
+from . import output, parse, solve
+from .clock import Clock, TimeBudget
+from .local import Local
+from .options import HullOptions, SmoothOptions, TightenOptions
+from .solve import Progress, Stop
+
+
+@dataclass(frozen=True)
+class Call:
+    """What a solve runs with besides its body."""
+
+    settings: Settings
+    clock: Clock = field(default_factory=Clock)
+    progress: Progress | None = None  # follows the solve
+    stop: Stop | None = None  # true once the client hung up
+    layers: Layers | None = None  # resolves references to stored obstacle layers
+    shared: dict[str, Local] | None = None  # a batch's inline obstacles, parsed once
+    route_ptr: str = "/route"  # where the route sits in the body (a batch's routes sit elsewhere)
+    crs: CRS | None = None  # a batch's CRS, parsed once for all its routes
+    within: TimeBudget | None = None  # what is left of a batch's budget bounds each route's
+
+
+def _path(
+    doc: Any, call: Call, model: type[TightenOptions], solver: Callable[[Any], solve.Solver]
+) -> dict[str, Any]:
+    """The stages of a path solve; ``solver(options)`` is the core function to run."""
+    req = parse.read_path(
+        doc,
+        model,
+        call.settings,
+        layers=call.layers,
+        shared=call.shared,
+        route_ptr=call.route_ptr,
+        stop=call.stop,
+        crs=call.crs,
+        within=call.within,
+    )
+    call.clock.lap("parse")
+    pl = plane.place(req.crs, req.route, req.layer, req.clearance_m, req.lonlat)
+    call.clock.lap("project")
+    solved = solve.path(req, pl, call.settings, solver(req.opts), call.progress, call.stop)
+    call.clock.lap("solve")
+    feature = output.path_feature(req, pl, solved, call.settings)
+    call.clock.lap("draw")
+    return feature
+
+
+def tighten(doc: Any, call: Call) -> dict[str, Any]:
+    """``POST /v1/tighten``: the shortest path homotopic to the route."""
+    return _path(doc, call, TightenOptions, lambda opts: partial(ston_core.tighten, schedule=opts.schedule))
+
+
+def smooth(doc: Any, call: Call) -> dict[str, Any]:
+    """``POST /v1/smooth``: a smooth shorter path, kept ``clearance_m`` from every obstacle on the ground.
+
+    The service grows the obstacles by the clearance on the ground itself, so
+    the core smooths among the grown outlines with no clearance of its own."""
+    return _path(doc, call, SmoothOptions, lambda _opts: ston_core.smooth)
+
+
+def hull(doc: Any, call: Call) -> dict[str, Any]:
+    """``POST /v1/hull``: the convex hull of every vertex; ``progress`` follows the band's perimeter."""
+    req = parse.read_hull(doc, call.settings)
+    call.clock.lap("parse")
+    w, pts_w, _ = plane.project(req.crs, req.layer.sources)
+    call.clock.lap("project")
+    solved = solve.hull(req, w, pts_w, call.settings, call.progress, call.stop)
+    call.clock.lap("solve")
+    return output.hull_feature(req, w, solved)
+
+
+@dataclass(frozen=True)
+class Mode:
+    """A mode's options model (with its defaults) and the work that answers it."""
+
+    options: type[BaseModel]
+    work: Callable[[Any, Call], dict[str, Any]]
+    is_path: bool = True  # a path from a route (tighten, smooth); the hull has no route, batch or layer
+
+
+# The one table of modes: the endpoints, batches, OGC processes and the CLI all look them up here.
+MODES: dict[str, Mode] = {
+    "tighten": Mode(TightenOptions, tighten),
+    "smooth": Mode(SmoothOptions, smooth),
+    "hull": Mode(HullOptions, hull, is_path=False),
+}

@@ -1,0 +1,525 @@
+"""OGC API – Features over the stored layers, under ``/ogc``: what QGIS, GDAL and OWSLib read.
+
+Part 1 (Core, GeoJSON) and Part 2 (CRS by reference): a landing page,
+``/ogc/conformance``, ``/ogc/collections`` with one collection per stored
+layer, its items a page at a time with ``next`` and ``prev`` links, and one
+feature by its id.  A feature's id is its row in the layer's version, the
+order it was stored in.  Items come in CRS84 (lon/lat) unless ``crs`` names
+EPSG:4326 (lat/lon, as that CRS orders its axes) or EPSG:3857; ``bbox-crs``
+says which of them ``bbox`` is in.  Pages are bounded as
+``/v1/layers/{name}/features`` bounds them (:mod:`._pages`), in features,
+vertices and bytes.  The layer's version is each answer's ETag.
+
+Every resource answers JSON, or HTML when ``f=html`` or a browser's
+``Accept`` asks for it.  Errors are the service's problem documents, with
+status 400 for a query parameter that is unknown or malformed, as Part 1
+asks.  The solvers are OGC API – Processes beside these
+(:mod:`.processes`), on the same landing page.
+"""
+
+from __future__ import annotations
+
+import html
+from collections.abc import Callable
+from functools import cache
+from typing import Any
+from urllib.parse import urlencode
+
+import anyio
+import numpy as np
+import orjson
+import shapely
+from fastapi import APIRouter, Request
+from numpy.typing import NDArray
+from pyproj import Transformer
+from starlette.responses import Response
+
+from ...errors import LayerChanged, VersionGone
+from ...geo import mistakes
+from ...layers import LayerMeta, Layers
+from ...layers.store import Box, Rows
+from ...problems import Problem, from_service, problem
+from ..processes import CONFORMANCE as PROCESSES_CONFORMANCE
+from ..runner import GEOJSON
+from . import _conditional, _pages
+from ._docs import problem_spec
+from .layers import MAX_FEATURES_LIMIT, _meta_or_404, _pinned
+
+router = APIRouter(prefix="/ogc", tags=["OGC API – Features"])
+
+CRS84 = "http://www.opengis.net/def/crs/OGC/1.3/CRS84"
+EPSG_4326 = "http://www.opengis.net/def/crs/EPSG/0/4326"
+EPSG_3857 = "http://www.opengis.net/def/crs/EPSG/0/3857"
+CRSS = (CRS84, EPSG_4326, EPSG_3857)
+_SHORT = {"OGC:CRS84": CRS84, "EPSG:4326": EPSG_4326, "EPSG:3857": EPSG_3857}
+
+CONFORMANCE = (
+    "http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/core",
+    "http://www.opengis.net/spec/ogcapi-common-2/1.0/conf/collections",
+    "http://www.opengis.net/spec/ogcapi-features-1/1.0/conf/core",
+    "http://www.opengis.net/spec/ogcapi-features-1/1.0/conf/geojson",
+    "http://www.opengis.net/spec/ogcapi-features-2/1.0/conf/crs",
+    "http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/html",
+    "http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/json",
+    "http://www.opengis.net/spec/ogcapi-features-1/1.0/conf/html",
+)
+DEFAULT_LIMIT = 10
+MERCATOR_LAT = 85.0511287798066  # where EPSG:3857's square world ends
+JSON = "application/json"
+_ITEMS_PARAMS = frozenset({"bbox", "bbox-crs", "crs", "limit", "after", "before", "version", "datetime", "f"})
+_F = {"json", "geojson", "application/json", GEOJSON, "html", "text/html"}
+HTML = "text/html"
+
+_BAD: dict[int | str, dict[str, Any]] = {400: problem_spec("An unknown or malformed query parameter, named")}
+_LAYER: dict[int | str, dict[str, Any]] = {
+    **_BAD,
+    404: problem_spec("No such collection (layer), or no such feature"),
+    422: problem_spec("An invalid collection name"),
+    503: problem_spec("The layer store is unreachable; see Retry-After"),
+}
+
+
+def base_url(request: Request) -> str:
+    public = request.app.state.settings.public_url
+    return (public or str(request.base_url)).rstrip("/") + "/ogc"
+
+
+def _bad(parameter: str, message: str) -> Problem:
+    return problem(
+        "Invalid parameter",
+        f"{parameter}: {message}",
+        errors=[{"parameter": parameter, "message": message}],
+    )
+
+
+def query(request: Request, allowed: frozenset[str]) -> dict[str, str]:
+    """The query parameters, each once; 400 for one this resource does not know (Part 1,
+    /req/core/query-param-unknown)."""
+    out: dict[str, str] = {}
+    for k, v in request.query_params.multi_items():
+        if k not in allowed:
+            raise _bad(k, f"not a parameter of this resource; it takes {', '.join(sorted(allowed))}")
+        if k in out:
+            raise _bad(k, "given twice")
+        out[k] = v
+    if "f" in out and out["f"] not in _F:
+        raise _bad("f", f"{out['f'][:40]!r}: this service answers json or html (f=json, f=html)")
+    return out
+
+
+def wants_html(request: Request) -> bool:
+    """``f=html``, or no ``f`` and an Accept that puts HTML before any JSON (a browser's)."""
+    f = request.query_params.get("f")
+    if f is not None:
+        return f in ("html", HTML)
+    accept = request.headers.get("accept", "").lower()
+    at = accept.find("text/html")
+    return at >= 0 and all(not (0 <= accept.find(j) < at) for j in ("json",))
+
+
+def answer(request: Request, doc: Any, title: str, media: str = JSON, **headers: str) -> Response:
+    """``doc`` as JSON, or as a page for a browser."""
+    if wants_html(request):
+        return Response(page(title, doc), media_type=HTML, headers=headers)
+    return Response(orjson.dumps(doc), media_type=media, headers=headers)
+
+
+def page(title: str, doc: Any) -> str:
+    """An HTML page of a JSON document: its title and description, its links, its lists, the rest."""
+    e = html.escape
+    parts = [f"<!doctype html><html lang=en><head><meta charset=utf-8><title>{e(title)}</title></head><body>"]
+    parts.append(f"<h1>{e(str(doc.get('title', title)) if isinstance(doc, dict) else title)}</h1>")
+    if isinstance(doc, dict):
+        if doc.get("description"):
+            parts.append(f"<p>{e(str(doc['description']))}</p>")
+        links = doc.get("links") or []
+        if links:
+            parts.append("<h2>Links</h2><ul>")
+            for ln in links:
+                href = e(str(ln.get("href", "")))
+                text = e(str(ln.get("title") or ln.get("rel") or href))
+                parts.append(
+                    f'<li><a href="{href}">{text}</a> ({e(str(ln.get("rel", "")))}, {e(str(ln.get("type", "")))})</li>'
+                )
+            parts.append("</ul>")
+        for key in ("collections", "processes", "jobs"):
+            items = doc.get(key)
+            if isinstance(items, list):
+                parts.append(f"<h2>{e(key.title())}</h2><ul>")
+                for it in items:
+                    self_link = next(
+                        (ln["href"] for ln in it.get("links", []) if ln.get("rel") == "self"), ""
+                    )
+                    name = it.get("title") or it.get("id") or it.get("jobID")
+                    more = it.get("description") or it.get("status") or ""
+                    parts.append(f'<li><a href="{e(self_link)}">{e(str(name))}</a> {e(str(more))}</li>')
+                parts.append("</ul>")
+        if isinstance(doc.get("features"), list):
+            parts.append(_features_table(doc["features"]))
+    parts.append("<h2>As JSON</h2><pre>")
+    parts.append(e(orjson.dumps(doc, option=orjson.OPT_INDENT_2).decode()))
+    parts.append("</pre></body></html>")
+    return "".join(parts)
+
+
+def _features_table(features: list[Any]) -> str:
+    e = html.escape
+    keys: list[str] = []
+    for f in features:
+        for k in f.get("properties") or {}:
+            if k not in keys and len(keys) < 12:
+                keys.append(k)
+    head = "".join(f"<th>{e(k)}</th>" for k in ["id", "geometry", *keys])
+    rows = []
+    for f in features:
+        props = f.get("properties") or {}
+        geom = (f.get("geometry") or {}).get("type", "")
+        cells = [str(f.get("id", "")), geom, *(str(props.get(k, "")) for k in keys)]
+        rows.append("<tr>" + "".join(f"<td>{e(c)}</td>" for c in cells) + "</tr>")
+    return f"<h2>Features</h2><table><tr>{head}</tr>{''.join(rows)}</table>"
+
+
+def _crs(text: str | None, parameter: str) -> str:
+    if text is None:
+        return CRS84
+    uri = _SHORT.get(text.strip("[]"), text)
+    if uri not in CRSS:
+        raise _bad(parameter, f"{text[:120]!r} is not one this service gives; it gives {', '.join(CRSS)}")
+    return uri
+
+
+@cache
+def _mercator(inverse: bool) -> Transformer:
+    src, dst = ("EPSG:3857", "OGC:CRS84") if inverse else ("OGC:CRS84", "EPSG:3857")
+    return Transformer.from_crs(src, dst, always_xy=True)
+
+
+def _from_lonlat(crs: str) -> Callable[[NDArray[np.float64]], NDArray[np.float64]] | None:
+    """Coordinates from lon/lat into ``crs``, in that CRS's axis order; None for CRS84 itself."""
+    if crs == CRS84:
+        return None
+    if crs == EPSG_4326:
+        return lambda xy: xy[:, ::-1]
+
+    def mercator(xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        x, y = _mercator(False).transform(xy[:, 0], np.clip(xy[:, 1], -MERCATOR_LAT, MERCATOR_LAT))
+        return np.column_stack([x, y])
+
+    return mercator
+
+
+# How bbox is ordered in each bbox-crs whose numbers, swapped, are still a place.
+_ORDER = {
+    CRS84: "minlon,minlat,maxlon,maxlat with bbox-crs CRS84 (the default)",
+    EPSG_4326: "minlat,minlon,maxlat,maxlon with bbox-crs EPSG:4326, which orders latitude first",
+}
+
+
+def _bbox(text: str | None, crs: str) -> list[Box] | None:
+    """The query's box as lon/lat boxes, from ``crs``'s own axis order: one, or two when its west
+    edge is east of its east edge (a box across the antimeridian, OGC 17-069r4 7.15.3)."""
+    if text is None:
+        return None
+    try:
+        v = [float(p) for p in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) == 6:  # with heights: min x, min y, min z, max x, max y, max z
+        v = [v[0], v[1], v[3], v[4]]
+    if len(v) != 4 or not all(np.isfinite(v)):
+        raise _bad("bbox", f"{text[:80]!r} is not four numbers (or six, with heights)")
+    if crs == EPSG_4326:
+        v = [v[1], v[0], v[3], v[2]]
+    elif crs == EPSG_3857:
+        lim = 20037508.342789244
+        if not all(-lim * 1.0001 <= c <= lim * 1.0001 for c in v):
+            raise _bad("bbox", f"{text[:80]!r} lies outside EPSG:3857's world, ±{lim:.0f} m")
+        lon, lat = _mercator(True).transform([v[0], v[2]], [v[1], v[3]])
+        v = [float(lon[0]), float(lat[0]), float(lon[1]), float(lat[1])]
+    x0, y0, x1, y1 = v
+    axes = "lat,lon" if crs == EPSG_4326 else "x,y"
+    across = x0 > x1 and crs != EPSG_3857
+    if not (-180 <= min(x0, x1) and max(x0, x1) <= 180 and -90 <= y0 <= y1 <= 90) or (x0 > x1 and not across):
+        raise _bad(
+            "bbox", f"needs min before max for each axis ({axes}), inside -180..180 and -90..90 degrees"
+        )
+    if across:  # west of the antimeridian to 180, and from -180 on to the east edge
+        return [(x0, y0, 180.0, y1), (-180.0, y0, x1, y1)]
+    return [(x0, y0, x1, y1)]
+
+
+def _collection(base: str, meta: LayerMeta) -> dict[str, Any]:
+    here = f"{base}/collections/{meta.name}"
+    credit = {"attribution": meta.attribution} if meta.attribution else {}
+    return credit | {
+        "id": meta.name,
+        "title": meta.name,
+        "description": f"Obstacle layer {meta.name!r}: {meta.features} features, {meta.vertices} vertices "
+        f"(version {meta.version}, stored {meta.created})",
+        "itemType": "feature",
+        "extent": {"spatial": {"bbox": [meta.bbox], "crs": CRS84}},
+        "crs": list(CRSS),
+        "storageCrs": CRS84,
+        "links": [
+            {"rel": "self", "type": JSON, "href": here, "title": "this collection"},
+            {"rel": "items", "type": GEOJSON, "href": f"{here}/items", "title": "its features"},
+        ],
+    }
+
+
+@router.get("", summary="The OGC API landing page", response_class=Response, responses=_BAD)
+async def landing(request: Request) -> Response:
+    query(request, frozenset({"f"}))
+    base = base_url(request)
+    root = base.removesuffix("/ogc")
+    return answer(
+        request,
+        {
+            "title": "STON route service",
+            "description": "Obstacle layers as OGC API – Features collections, and the solvers as OGC API – "
+            "Processes (also at /v1).",
+            "links": [
+                {"rel": "self", "type": JSON, "href": base, "title": "this page"},
+                {
+                    "rel": "service-desc",
+                    "type": "application/vnd.oai.openapi+json;version=3.1",
+                    "href": f"{root}/openapi.json",
+                    "title": "the API definition",
+                },
+                {
+                    "rel": "service-doc",
+                    "type": "text/html",
+                    "href": f"{root}/docs",
+                    "title": "the API documentation",
+                },
+                {"rel": "conformance", "type": JSON, "href": f"{base}/conformance", "title": "conformance"},
+                {"rel": "data", "type": JSON, "href": f"{base}/collections", "title": "the layers"},
+                {
+                    "rel": "http://www.opengis.net/def/rel/ogc/1.0/processes",
+                    "type": JSON,
+                    "href": f"{base}/processes",
+                    "title": "the solvers, as processes",
+                },
+                {
+                    "rel": "http://www.opengis.net/def/rel/ogc/1.0/job-list",
+                    "type": JSON,
+                    "href": f"{base}/jobs",
+                    "title": "your jobs",
+                },
+                {"rel": "alternate", "type": HTML, "href": f"{base}?f=html", "title": "this page in HTML"},
+            ],
+        },
+        "STON route service",
+    )
+
+
+@router.get(
+    "/conformance",
+    summary="The conformance classes this API implements",
+    response_class=Response,
+    responses=_BAD,
+)
+async def conformance(request: Request) -> Response:
+    query(request, frozenset({"f"}))
+    return answer(request, {"conformsTo": [*CONFORMANCE, *PROCESSES_CONFORMANCE]}, "Conformance")
+
+
+def _layers(request: Request) -> Layers:
+    return request.app.state.layers
+
+
+@router.get(
+    "/collections",
+    summary="Every stored layer, as a collection",
+    response_class=Response,
+    responses={**_BAD, 503: _LAYER[503]},
+)
+async def collections(request: Request) -> Response:
+    query(request, frozenset({"f"}))
+    layers = _layers(request)
+    metas = await anyio.to_thread.run_sync(layers.call, layers.store.list)
+    base = base_url(request)
+    return answer(
+        request,
+        {
+            "title": "Collections",
+            "description": "The stored obstacle layers",
+            "links": [{"rel": "self", "type": JSON, "href": f"{base}/collections", "title": "the layers"}],
+            "collections": [_collection(base, m) for m in metas],
+            "crs": list(CRSS),
+        },
+        "Collections",
+    )
+
+
+@router.get(
+    "/collections/{name}",
+    summary="One layer, as a collection",
+    response_class=Response,
+    responses={**_LAYER, 304: {"description": "If-None-Match holds the version in force"}},
+)
+async def collection(request: Request, name: str) -> Response:
+    query(request, frozenset({"f"}))
+    layers = _layers(request)
+    meta = await anyio.to_thread.run_sync(layers.call, _meta_or_404, layers, name)
+    tags = _conditional.parse(request.headers.get("if-none-match"))
+    if _conditional.none_match(tags, meta):
+        return Response(status_code=304, headers={"ETag": _conditional.etag(meta.version)})
+    return answer(request, _collection(base_url(request), meta), name, ETag=_conditional.etag(meta.version))
+
+
+def _encoder(crs: str) -> Callable[[Rows], list[bytes]]:
+    move = _from_lonlat(crs)
+
+    def encode(rows: Rows) -> list[bytes]:
+        shapes = rows.shapes()
+        if move is not None:
+            shapes = shapely.transform(shapes, move)
+        return [
+            b'{"type":"Feature","id":%d,"geometry":%s,"properties":%s}' % (fid, g.encode(), p)
+            for fid, g, p in zip(
+                rows.fids.tolist(), shapely.to_geojson(shapes), rows.props or [], strict=True
+            )
+        ]
+
+    return encode
+
+
+def _int(q: dict[str, str], key: str, low: int) -> int | None:
+    if key not in q:
+        return None
+    try:
+        v = int(q[key])
+    except ValueError:
+        raise _bad(key, f"{q[key][:40]!r} is not a whole number") from None
+    if v < low:
+        raise _bad(key, f"must be at least {low}")
+    return v
+
+
+@router.get(
+    "/collections/{name}/items",
+    summary="A layer's features, a page at a time",
+    response_class=Response,
+    responses={
+        **_LAYER,
+        200: {"description": "A GeoJSON FeatureCollection", "content": {GEOJSON: {}}},
+        409: problem_spec(
+            "The layer was replaced twice while the page was read, or the version paged is gone"
+        ),
+        413: problem_spec("One feature alone is larger than a page"),
+    },
+)
+async def items(request: Request, name: str) -> Response:
+    """``limit`` (default 10, at most 10 000; more is taken as the most), ``bbox`` and
+    ``bbox-crs``, ``crs``; ``datetime`` is accepted and matches every feature, as layers have no
+    time.  ``after``/``before`` and ``version`` are what the ``next`` and ``prev`` links carry."""
+    q = query(request, _ITEMS_PARAMS)
+    crs = _crs(q.get("crs"), "crs")
+    boxes = _bbox(q.get("bbox"), _crs(q.get("bbox-crs"), "bbox-crs"))
+    box = boxes[0] if boxes else None
+    limit = min(_int(q, "limit", 1) or DEFAULT_LIMIT, MAX_FEATURES_LIMIT)
+    after, before = _int(q, "after", -1), _int(q, "before", 0)
+    if after is not None and before is not None:
+        raise _bad("before", "a page is either after a row or before one, not both")
+    version = q.get("version")
+    layers = _layers(request)
+    base = base_url(request)
+
+    def work() -> tuple[_pages.Page, LayerMeta]:
+        meta = _meta_or_404(layers, name)
+        if version is not None and version != meta.version:
+            meta = _pinned(layers, meta, version)
+        for attempt in range(2):
+            try:
+                store = _pages.Either(layers.store, boxes) if boxes and len(boxes) > 1 else layers.store
+                page = _pages.read(
+                    store, meta, box, after=after, before=before, limit=limit, encode=_encoder(crs)
+                )
+                return page, meta
+            except VersionGone:
+                if attempt or version is not None:
+                    raise from_service(
+                        LayerChanged(f"layer {name!r} was replaced while it was read; retry")
+                    ) from None
+                meta = _meta_or_404(layers, name)
+        raise AssertionError("unreachable")
+
+    async with request.app.state.admission.slot():
+        page, meta = await anyio.to_thread.run_sync(layers.call, work)
+    here = f"{base}/collections/{name}/items"
+    keep = {k: v for k, v in q.items() if k in ("bbox", "bbox-crs", "crs", "datetime", "f")}
+    keep["limit"] = str(limit)
+
+    def link(rel: str, **cursor: Any) -> dict[str, str]:
+        query = urlencode({**keep, **cursor}, safe=",")
+        return {"rel": rel, "type": GEOJSON, "href": f"{here}?{query}"}
+
+    here_cursor = {"after": after} if after is not None else {"before": before} if before is not None else {}
+    links = [link("self", **here_cursor)]
+    backward = before is not None
+    if (page.more if not backward else True) and page.last is not None:
+        links.append(link("next", after=page.last, version=meta.version))
+    if (page.more if backward else after is not None) and page.first is not None and page.first > 0:
+        links.append(link("prev", before=page.first, version=meta.version))
+    links.append({"rel": "collection", "type": JSON, "href": f"{base}/collections/{name}"})
+    tail: dict[str, Any] = {"numberReturned": len(page.features), "links": links}
+    order = _ORDER.get(_crs(q.get("bbox-crs"), "bbox-crs"))
+    single = box is not None and boxes is not None and len(boxes) == 1
+    hints = mistakes.swapped_bbox(box, _pages.extent(meta), name, order) if box and single and order else []
+    if hints:
+        tail["warnings"] = hints
+    if box is None:
+        tail["numberMatched"] = meta.features
+    body = (
+        b'{"type":"FeatureCollection","features":['
+        + b",".join(page.features)
+        + b"],"
+        + orjson.dumps(tail)[1:]
+    )
+    headers = {"ETag": _conditional.etag(meta.version), "Content-Crs": f"<{crs}>"}
+    if wants_html(request):
+        return answer(request, {"title": f"{name}: features", **orjson.loads(body)}, name, **headers)
+    return Response(body, media_type=GEOJSON, headers=headers)
+
+
+@router.get(
+    "/collections/{name}/items/{feature_id}",
+    summary="One feature of a layer, by its id",
+    response_class=Response,
+    responses={
+        **_LAYER,
+        200: {"description": "A GeoJSON Feature", "content": {GEOJSON: {}}},
+        409: problem_spec("The layer was replaced while the feature was read; retry"),
+    },
+)
+async def item(request: Request, name: str, feature_id: str) -> Response:
+    q = query(request, frozenset({"crs", "f"}))
+    crs = _crs(q.get("crs"), "crs")
+    layers = _layers(request)
+
+    def work() -> tuple[bytes | None, LayerMeta]:
+        meta = _meta_or_404(layers, name)
+        if not (feature_id.isascii() and feature_id.isdigit()) or int(feature_id) >= meta.features:
+            return None, meta
+        rows = layers.store.rows_of(meta, [int(feature_id)], None)
+        return (_encoder(crs)(rows)[0] if len(rows.fids) else None), meta
+
+    body, meta = await anyio.to_thread.run_sync(layers.call, work)
+    if body is None:
+        raise problem(
+            "Unknown feature",
+            f"layer {name!r} has no feature {feature_id[:40]!r}: ids are rows, 0 to {meta.features - 1}",
+        )
+    base = base_url(request)
+    links = orjson.dumps(
+        [
+            {"rel": "self", "type": GEOJSON, "href": f"{base}/collections/{name}/items/{feature_id}"},
+            {"rel": "collection", "type": JSON, "href": f"{base}/collections/{name}"},
+        ]
+    )
+    return Response(
+        body[:-1] + b',"links":' + links + b"}",
+        media_type=GEOJSON,
+        headers={"ETag": _conditional.etag(meta.version), "Content-Crs": f"<{crs}>"},
+    )

@@ -1,0 +1,71 @@
+"""``POST /v1/route``: plan the shortest path between two points, with alternatives."""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+import anyio
+import orjson
+from fastapi import APIRouter, Request
+from starlette.responses import Response
+
+from ...pipeline import plan
+from ...pipeline.clock import Clock
+from ...pipeline.stages import Call
+from ...settings import Settings
+from .. import schemas
+from ..body import parse_json
+from ..runner import GEOJSON, read_body, watch
+from ._docs import problem_spec, ref, request_body
+
+router = APIRouter(tags=["paths"])
+
+
+@router.post(
+    "/route",
+    summary="The shortest path between two points among the obstacles, and alternatives in other homotopy classes",
+    response_class=Response,
+    responses={
+        200: {
+            "description": "A FeatureCollection of paths, shortest first",
+            "content": {GEOJSON: {"schema": ref(schemas.RouteAnswer)}},
+        },
+        400: problem_spec("Malformed JSON"),
+        413: problem_spec("Body larger than the limit"),
+        415: problem_spec("Body not sent as application/json or application/geo+json"),
+        422: problem_spec("Invalid input, an end inside an obstacle, or no path at all"),
+        503: problem_spec("Too many requests in flight, or the layer store unreachable; see Retry-After"),
+    },
+    openapi_extra=request_body(schemas.RouteRequest, schemas.EXAMPLE_ROUTE),
+)
+async def route(request: Request) -> Response:
+    """The corridor's free space is triangulated with the obstacles' edges as constraints and its
+    channels searched best first; each path found is made taut by STON among the obstacles'
+    vertices and checked as tighten's answers are (``verify`` adds the exact reference)."""
+    settings: Settings = request.app.state.settings
+    layers = request.app.state.layers
+    raw = [await read_body(request, settings.max_body_bytes)]
+    clock = Clock()
+    gone = threading.Event()
+    answer: list[Any] = []
+
+    def work() -> None:
+        answer.append(plan.route(parse_json(raw.pop()), Call(settings, clock, None, gone.is_set, layers)))
+
+    failed: Exception | None = None
+    async with request.app.state.admission.slot():
+        async with anyio.create_task_group() as tg:
+            tg.start_soon(watch, request, gone)
+            try:
+                await anyio.to_thread.run_sync(work)
+            except Exception as e:  # raised below, outside the group, so it is not wrapped in a group
+                failed = e
+            tg.cancel_scope.cancel()
+    if failed is not None:
+        raise failed
+    doc = answer[0]
+    doc["diagnostics"]["elapsed_ms"] = {k: round(v, 3) for k, v in clock.marks.items()} | doc["diagnostics"][
+        "elapsed_ms"
+    ]
+    return Response(orjson.dumps(doc), media_type=GEOJSON)

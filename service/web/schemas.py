@@ -1,0 +1,408 @@
+"""The documented shapes of bodies and responses.
+
+Options are validated with the models of :mod:`service.pipeline.options`.  Geometry is parsed by
+:mod:`service.geo.geojson`; the GeoJSON models here only document it in OpenAPI.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..pipeline.options import HullOptions, RouteOptions, SmoothOptions, TightenOptions
+from ..units import LONLAT_CRS
+
+
+class Geometry(BaseModel):
+    """A GeoJSON object (RFC 7946)."""
+
+    model_config = ConfigDict(extra="allow")
+    type: str
+
+
+class LayerRef(BaseModel):
+    """A stored obstacle layer, by name; only its features near the route are used."""
+
+    model_config = ConfigDict(extra="forbid")
+    layer: str = Field(pattern=r"^[a-z0-9][a-z0-9_-]{0,63}$", description="the layer's name")
+    version: str | None = Field(None, description="answer 409 unless the layer is at this version")
+
+
+class TightenRequest(BaseModel):
+    route: Geometry = Field(description="a LineString, or a Feature holding one")
+    obstacles: Geometry | LayerRef | list[Geometry | LayerRef] = Field(
+        description='any GeoJSON (points, lines and polygons), a stored layer {"layer": name}, '
+        "or a list of up to 16 of either"
+    )
+    crs: str = Field(LONLAT_CRS, description="CRS of every coordinate in the request and response")
+    options: TightenOptions | None = None
+
+
+class SmoothRequest(TightenRequest):
+    options: SmoothOptions | None = None
+
+
+class HullRequest(BaseModel):
+    points: Geometry = Field(description="any GeoJSON; every vertex counts")
+    crs: str = LONLAT_CRS
+    options: HullOptions | None = None
+
+
+class ProblemError(BaseModel):
+    pointer: str | None = Field(None, description="JSON pointer (RFC 6901) into the request body")
+    parameter: str | None = Field(None, description="the path or query parameter at fault")
+    message: str
+    at: dict[str, Any] | None = Field(
+        None,
+        description="where it happens, as a GeoJSON Point in `crs`: the crossing, the end inside a "
+        "polygon, the touching point or the narrow gap",
+    )
+    crs: str | None = Field(None, description="the CRS of `at`: the request's own")
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details."""
+
+    type: str
+    title: str
+    status: int
+    detail: str
+    errors: list[ProblemError] | None = None
+
+
+# -- responses (documentation and conformance tests; the pipeline builds dicts) --
+
+Position = list[float]
+
+
+class LineStringOut(BaseModel):
+    type: Literal["LineString"]
+    coordinates: list[Position] = Field(min_length=2)
+
+
+class MultiLineStringOut(BaseModel):
+    """A route cut at the antimeridian (RFC 7946 3.1.9)."""
+
+    type: Literal["MultiLineString"]
+    coordinates: list[list[Position]] = Field(min_length=2)
+
+
+class PolygonOut(BaseModel):
+    type: Literal["Polygon"]
+    coordinates: list[list[Position]] = Field(min_length=1, max_length=1)
+
+
+class MultiPolygonOut(BaseModel):
+    """A hull cut at the antimeridian (RFC 7946 3.1.9)."""
+
+    type: Literal["MultiPolygon"]
+    coordinates: list[list[list[Position]]] = Field(min_length=2)
+
+
+class ProcessorsOut(BaseModel):
+    initial: int
+    final: int
+    inserted: int
+    deleted: int
+
+
+class SnapshotOut(BaseModel):
+    sweep: int
+    coordinates: list[Position]
+
+
+class _Diagnostics(BaseModel):
+    sweeps: int
+    converged: bool
+    stop_reason: Literal["converged", "max_sweeps", "deadline"]
+    processors: ProcessorsOut
+    length_history_m: list[float] = Field(
+        description="ground length in metres (geodesic on WGS 84) after each sweep; entry 0 is the input"
+    )
+    elapsed_ms: dict[str, float] = Field(
+        description="read (the body, a solve slot and the hand-over to a worker thread), parse, project, "
+        "solve, draw (the answer as GeoJSON, with its points along the geodesics; tighten and smooth), "
+        "serialise and total"
+    )
+    crs: str
+    working_crs: str = Field(description="the metric plane the request was solved in")
+    working_crs_reason: str = Field(description="why that plane: the request CRS's scale error over the data")
+    warnings: list[str]
+    snapshots: list[SnapshotOut] | None = Field(None, description="when options.snapshots asks")
+
+
+class LayerFetch(BaseModel):
+    name: str
+    version: str
+    store: Literal["geopackage", "postgis"]
+    features_fetched: int = Field(description="features that meet the route's grown hull")
+    fetch_ms: float
+    tiles: int = Field(description="cache tiles the grown hull covers")
+    tiles_cached: int = Field(description="of those, found in this worker's cache")
+
+
+class PathDiagnostics(_Diagnostics):
+    obstacle_points: int = Field(
+        description="distinct point obstacles the solver saw: the vertices of the obstacle lines and "
+        "polygons (or of the shapes grown by the clearance) and the point features"
+    )
+    layers: list[LayerFetch] | None = Field(None, description="what came from each stored layer")
+    sample_spacing_m: float | None = Field(
+        None,
+        deprecated=True,
+        description="always null, and to be removed: obstacles are no longer sampled",
+    )
+    optimality_gap: float | None = Field(None, description="length / exact - 1, with options.verify")
+    homotopy_verified: bool | None = Field(None, description="with options.verify")
+
+
+class HullDiagnostics(_Diagnostics):
+    vertices: int
+    input_points: int
+
+
+class PathProperties(BaseModel):
+    length_m: float = Field(
+        description="ground length of the returned path in metres: the geodesic length on the WGS 84 "
+        "ellipsoid of the polyline through its vertices, whatever the request's CRS"
+    )
+    input_length_m: float = Field(description="ground length of the request's route, as length_m")
+    diagnostics: PathDiagnostics
+
+
+class HullProperties(BaseModel):
+    area_m2: float = Field(
+        description="geodesic area of the hull on the WGS 84 ellipsoid, square metres on the ground"
+    )
+    perimeter_m: float = Field(description="geodesic perimeter of the hull on WGS 84, metres on the ground")
+    diagnostics: HullDiagnostics
+
+
+class PathFeature(BaseModel):
+    type: Literal["Feature"]
+    geometry: LineStringOut | MultiLineStringOut = Field(discriminator="type")
+    properties: PathProperties
+
+
+class HullFeature(BaseModel):
+    type: Literal["Feature"]
+    geometry: PolygonOut | MultiPolygonOut = Field(discriminator="type")
+    properties: HullProperties
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+
+
+class LayerStore(BaseModel):
+    store: Literal["geopackage", "postgis"]
+    ok: bool
+    detail: str | None = None
+
+
+class Ready(BaseModel):
+    status: Literal["ready", "degraded"] = Field(
+        description="degraded: the layer store is unreachable; requests with inline obstacles are served"
+    )
+    ston_core: str
+    layers: LayerStore
+
+
+EXAMPLE_TIGHTEN: dict[str, Any] = {
+    "route": {
+        "type": "LineString",
+        "coordinates": [[13.3880, 52.5160], [13.3905, 52.5185], [13.3930, 52.5160]],
+    },
+    "obstacles": {
+        "type": "FeatureCollection",
+        "features": [
+            {
+                "type": "Feature",
+                "properties": {},
+                "geometry": {"type": "Point", "coordinates": [13.3905, 52.5170]},
+            },
+            {
+                "type": "Feature",
+                "properties": {},
+                "geometry": {
+                    "type": "Polygon",
+                    "coordinates": [
+                        [
+                            [13.3890, 52.5162],
+                            [13.3896, 52.5162],
+                            [13.3896, 52.5166],
+                            [13.3890, 52.5166],
+                            [13.3890, 52.5162],
+                        ]
+                    ],
+                },
+            },
+        ],
+    },
+    "crs": "EPSG:4326",
+    "options": {"snapshots": [1]},
+}
+EXAMPLE_SMOOTH: dict[str, Any] = {**EXAMPLE_TIGHTEN, "options": {"clearance_m": 5.0, "epsilon": 0.001}}
+EXAMPLE_HULL: dict[str, Any] = {
+    "points": {
+        "type": "MultiPoint",
+        "coordinates": [[13.38, 52.51], [13.40, 52.51], [13.39, 52.52], [13.39, 52.515], [13.40, 52.53]],
+    },
+    "crs": "EPSG:4326",
+}
+
+
+class LayerBody(BaseModel):
+    """A GeoJSON FeatureCollection of points, lines and polygons, in any CRS
+    (``crs`` as on requests, or the GeoJSON 2008 member)."""
+
+    model_config = ConfigDict(extra="allow")
+    type: Literal["FeatureCollection"]
+    features: list[dict[str, Any]]
+    crs: str | dict[str, Any] | None = None
+
+
+class Layer(BaseModel):
+    """A stored layer's metadata."""
+
+    name: str
+    version: str = Field(description="a hash of the stored features; also the ETag")
+    features: int
+    vertices: int
+    geometry_types: dict[str, int]
+    bbox: list[float] = Field(description="min lon, min lat, max lon, max lat (WGS 84)")
+    created: str = Field(description="when this version was stored, ISO 8601 UTC")
+    repairs: dict[str, Any] = Field(description="made_valid, duplicates_merged, empty_dropped, and which")
+    store: Literal["geopackage", "postgis"]
+    attribution: str = Field(
+        "", description="the data's credit line, plain text, as PUT's attribution gave it; empty when none"
+    )
+
+
+class RouteFeatures(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    type: Literal["FeatureCollection"]
+    features: list[dict[str, Any]] = Field(
+        description="LineString features; each one's id and properties come back with its answer, and "
+        "properties.ston_options overrides the batch's options for it"
+    )
+
+
+class TightenBatch(BaseModel):
+    routes: RouteFeatures
+    obstacles: Geometry | LayerRef | list[Geometry | LayerRef] = Field(
+        description="as on /v1/tighten: inline GeoJSON, a stored layer, or a list of either"
+    )
+    crs: str = LONLAT_CRS
+    options: TightenOptions | None = None
+    deadline_ms: int | None = Field(
+        None,
+        ge=1,
+        description="for the whole batch: by default STON_DEFAULT_BATCH_DEADLINE_MS, at most "
+        "STON_MAX_BATCH_DEADLINE_MS; routes not started by then are answered as skipped, and each route's "
+        "own deadline ends with the batch's",
+    )
+
+
+class SmoothBatch(TightenBatch):
+    options: SmoothOptions | None = None
+
+
+class BatchSummary(BaseModel):
+    routes: int
+    solved: int
+    failed: int
+    skipped: int
+    elapsed_ms: float
+    failures: list[dict[str, Any]] = Field(description="the first 100: index, id, status, title, detail")
+    skipped_indices: list[int]
+
+
+class BatchAnswer(BaseModel):
+    type: Literal["FeatureCollection"]
+    features: list[dict[str, Any]] = Field(
+        description="per route: the single answer's geometry and properties, or geometry null and "
+        "properties.problem (RFC 9457)"
+    )
+    summary: BatchSummary
+
+
+class RouteRequest(BaseModel):
+    """Two points and the obstacles between them; the path is planned, not given."""
+
+    model_config = {"populate_by_name": True}
+
+    from_: list[float] = Field(
+        alias="from", min_length=2, max_length=3, description="the start, [x, y] in crs"
+    )
+    to: list[float] = Field(min_length=2, max_length=3, description="the goal, [x, y] in crs")
+    obstacles: Any = Field(description="GeoJSON, a layer reference {layer: name}, or a list of them")
+    crs: str | None = Field(None, description="of every coordinate (default EPSG:4326)")
+    options: RouteOptions | None = None
+
+
+class RouteDiagnostics(BaseModel):
+    alternatives_asked: int
+    found: int
+    proven: bool = Field(
+        description="the corridor searched is proven big enough: no path leaving it is shorter"
+    )
+    exit_bound_m: float = Field(
+        description="no path that leaves the corridor is shorter than this (plane metres)"
+    )
+    corridor_margin_m: float
+    triangles: int = Field(description="of the corridor's constrained triangulation")
+    prefixes_expanded: int
+    channels_considered: int
+    search_exhausted: bool
+    rule: str = Field(description="what makes an alternative distinct")
+    crs: str
+    working_crs: str
+    warnings: list[str]
+    elapsed_ms: dict[str, float]
+
+
+class RouteProperties(BaseModel):
+    length_m: float = Field(description="ground length in metres, on the WGS 84 ellipsoid")
+    bends: list[int] = Field(description="indices of the path's bends among its positions")
+    rank: int = Field(description="1 for the shortest")
+    longer_than_best_m: float
+    ratio_to_best: float
+    shared_with_shorter: float | None = Field(
+        None, description="an alternative's share of its length within reach of a shorter path"
+    )
+    diagnostics: PathDiagnostics = Field(description="as /v1/tighten gives them, for this path's tightening")
+
+
+class RouteFeature(BaseModel):
+    type: Literal["Feature"]
+    geometry: LineStringOut | MultiLineStringOut = Field(discriminator="type")
+    properties: RouteProperties
+
+
+class RouteAnswer(BaseModel):
+    type: Literal["FeatureCollection"]
+    features: list[RouteFeature] = Field(
+        description="shortest first; each the shortest path of its homotopy class"
+    )
+    diagnostics: RouteDiagnostics
+
+
+EXAMPLE_ROUTE: dict[str, Any] = {
+    "from": [13.3880, 52.5160],
+    "to": [13.3930, 52.5185],
+    "obstacles": {
+        "type": "Polygon",
+        "coordinates": [
+            [
+                [13.3895, 52.5165],
+                [13.3915, 52.5165],
+                [13.3915, 52.5180],
+                [13.3895, 52.5180],
+                [13.3895, 52.5165],
+            ]
+        ],
+    },
+    "options": {"alternatives": 2, "verify": True},
+}
