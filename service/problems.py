@@ -267,6 +267,8 @@ def touches(
 def crosses(ob: Obstacle, how: str) -> Problem:
     """The route as sent crosses or runs inside an obstacle (``how`` says which), first at ``ob.at``."""
     message = f"the route {how} {ob.name}" + (f" at {ob.at}" if ob.at else "")
+    if how in ("crosses or touches", "enters the interior of"):
+        message += '; options.on_crossing "detour" takes it round'
 
     return problem(
         "Route crosses an obstacle",

@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from importlib.metadata import version
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 from ston_core.errors import EngineError
 
@@ -41,6 +41,7 @@ _CLI_WORDS = (
         "a routes file to `ston batch tighten|smooth`",
     ),
     ("PUT /v1/layers/", "`ston layer import` NAME FILE: "),
+    ('options.on_crossing "detour"', "--on-crossing detour"),
 )
 
 
@@ -145,7 +146,15 @@ def _body(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
 
 
 def _names(command: str) -> tuple[str, ...]:
-    names: tuple[str, ...] = ("beta", "epsilon", "deadline_ms", "max_sweeps", "densify_m", "verify")
+    names: tuple[str, ...] = (
+        "beta",
+        "epsilon",
+        "deadline_ms",
+        "max_sweeps",
+        "densify_m",
+        "verify",
+        "on_crossing",
+    )
     return names + (("clearance_m",) if command == "smooth" else ("schedule",))
 
 
@@ -285,6 +294,12 @@ def _parser() -> argparse.ArgumentParser:
             "--verify", action="store_true", default=None, help="compare with the exact shortest path"
         )
         p.add_argument("--snapshots", help="comma-separated sweeps to record, e.g. 1,2,5")
+        p.add_argument(
+            "--on-crossing",
+            dest="on_crossing",
+            choices=get_args(model.model_fields["on_crossing"].annotation),
+            help=describe(model, "on_crossing"),
+        )
         if smooth:
             p.add_argument(
                 "--clearance-m", type=float, dest="clearance_m", help=describe(SmoothOptions, "clearance_m")
@@ -376,7 +391,7 @@ def _plot(args: argparse.Namespace) -> None:
         if e.name is None or not e.name.startswith("matplotlib"):
             raise
         raise CliError("ston plot needs matplotlib: pip install 'ston[cli]'") from None
-    for name in ("beta", "epsilon", "densify_m", "verify", "schedule"):
+    for name in ("beta", "epsilon", "densify_m", "verify", "schedule", "on_crossing"):
         setattr(args, name, getattr(args, name, None))
     args.command = mode
     # Every sweep up to 200, coloured by sweep: the paper's figures, without a label per line.

@@ -49,7 +49,7 @@ ALT_BUDGET = 4  # the alternatives may expand this many times what the best path
 @dataclass(frozen=True)
 class Channel:
     """A channel: its triangles, its funnel (the shortest path within it) and that path's length,
-    and a guide route through the middle of its edges, off every obstacle."""
+    and a guide route inside it, off every obstacle, close to the funnel."""
 
     triangles: tuple[int, ...]
     path: NDArray[np.float64]
@@ -84,6 +84,14 @@ def exit_bound(s: NDArray[np.float64], g: NDArray[np.float64], box: Any) -> floa
         r[axis] = 2 * c - r[axis]
         out = min(out, float(np.hypot(*(r - s))))
     return out
+
+
+def wall(geom: Any, size: float) -> Any:
+    """An obstacle as a wall of the free space: polygons as they are, points and lines as
+    squares and strips ``size`` wide (the tightening sees the points themselves)."""
+    if geom.geom_type in ("Polygon", "MultiPolygon"):
+        return geom
+    return shapely.buffer(geom, size, cap_style="square", join_style="mitre", quad_segs=1)
 
 
 def free_space(box: Any, obstacles: list[Any]) -> Any:
@@ -235,7 +243,7 @@ def channels(
             bends, _ = _funnel([*portals, (gp, gp)])
             bends.append(gp)
             line = np.array(bends)
-            ch = Channel(tuple(path), line, _length(bends), _guide(portals, gp))
+            ch = Channel(tuple(path), line, _length(bends), _guide(portals, gp, line))
             if found:
                 geom = shapely.LineString(line)
                 share = max(
@@ -299,7 +307,24 @@ def _ancestors(nodes: list[tuple[int, int, Any]], n: int) -> list[int]:
     return out
 
 
-def _guide(portals: list[tuple[Pt, Pt]], g: Pt) -> NDArray[np.float64]:
-    """The start, the middle of every edge the channel crosses, the goal: a route inside it."""
-    mids = [((lft[0] + rgt[0]) / 2, (lft[1] + rgt[1]) / 2) for lft, rgt in portals[1:]]
-    return np.array([portals[0][0], *mids, g])
+HUG = 0.05  # a guide point's share of the way from the funnel's crossing of an edge to its middle
+
+
+def _guide(portals: list[tuple[Pt, Pt]], g: Pt, funnel: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The start, a point inside every edge the channel crosses, the goal: a route inside it.
+
+    Each point is where the funnel (the shortest path in the channel) crosses
+    the edge, moved :data:`HUG` of the way to the edge's middle: strictly
+    inside the edge, so each step lies inside the triangle the two edges
+    share, and the route runs off every obstacle but close to the taut path."""
+    edges = np.array(portals[1:], dtype=float).reshape(-1, 2, 2)
+    if not len(edges):
+        return np.array([portals[0][0], g])
+    mids = edges.mean(axis=1)
+    hits = shapely.intersection(shapely.LineString(funnel), shapely.linestrings(edges))
+    at = mids.copy()
+    for k, h in enumerate(hits.tolist()):
+        c = shapely.get_coordinates(h)
+        if len(c):
+            at[k] = c[0] + HUG * (mids[k] - c[0])
+    return np.vstack([portals[0][0], at, g])

@@ -266,15 +266,23 @@ def violation(
     it counts as inside a polygon only deeper than ``depth`` (TOUCH_M), and
     with ``ends`` an end counts as inside only when more than that inside.
     """
+    found = violations(line, outlines, ends, depth)
+    return found[0] if found else None
+
+
+def violations(
+    line: NDArray[np.float64], outlines: Outlines, ends: bool, depth: float = TOUCH_M
+) -> list[Violation]:
+    """Every feature :func:`violation` would name, each once, in the order the line meets them."""
     if outlines.tree is None or len(line) < 2:
-        return None
+        return []
     whole = shapely.linestrings(line)
     if whole.length <= 4 * depth:
-        return None
+        return []
     # Only the shapes the line meets at all (a prepared test in GEOS): usually none.
     cand = outlines.tree.query(whole, predicate="intersects")
     if not len(cand):
-        return None
+        return []
     inner = shapely.ops.substring(whole, 2 * depth, whole.length - 2 * depth)
     geoms = outlines.geoms[cand]
     lines = np.isin(shapely.get_type_id(geoms), [1, 2, 5])
@@ -299,7 +307,8 @@ def violation(
             for p, along, xy in zip(end_pts, (0.0, whole.length), line[[0, -1]], strict=True):
                 if g.contains(p) and g.boundary.distance(p) > depth:
                     found.append((along, k, "has an end point inside", xy))
-    if not found:
-        return None
-    _, k, how, at = min(found, key=lambda f: f[0])
-    return Violation(int(outlines.fids[cand[k]]), how, np.asarray(at, dtype=float))
+    out: dict[int, Violation] = {}
+    for _, k, how, at in sorted(found, key=lambda f: f[0]):
+        fid = int(outlines.fids[cand[k]])
+        out.setdefault(fid, Violation(fid, how, np.asarray(at, dtype=float)))
+    return list(out.values())

@@ -70,6 +70,12 @@ class TightenOptions(_Options):
         "with no samples between them; a request that sends it gets a warning saying so",
     )
 
+    on_crossing: Literal["refuse", "detour"] = Field(
+        "refuse",
+        description="a route that crosses an obstacle: refuse: 422 naming it; detour: each piece inside an "
+        "obstacle is replaced by the shorter way round it (overlapping obstacles gone round as one), then the "
+        "whole route is tightened; diagnostics.detours lists what was gone round and the length it added",
+    )
     draw: Literal["geodesic", "bends"] = Field(
         "geodesic",
         description="geodesic: points are added along each geodesic of the answer, so that the straight line "

@@ -150,6 +150,8 @@ def path_feature(req: PathRecord, pl: Plane, solved: SolvedPath, settings: Setti
     diagnostics = _run(res, w, warnings)
     diagnostics["obstacle_points"] = solved.obstacle_points
     diagnostics["sample_spacing_m"] = None  # deprecated: nothing is sampled
+    if solved.detours:
+        diagnostics["detours"] = solved.detours
     if req.fetched:
         diagnostics["layers"] = req.fetched
     if req.opts.verify:

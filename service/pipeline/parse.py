@@ -41,6 +41,7 @@ class PathRecord:
     fetched: list[dict[str, Any]]  # what each stored layer gave, for diagnostics.layers
     clearance_m: float  # smooth's clearance on the ground; 0 for tighten
     budget: TimeBudget  # set when the body is parsed; covers every stage after it
+    reach_ll: NDArray[np.float64]  # lon/lat points whose grown hull the obstacles were taken for
     warnings: list[str] = field(default_factory=list)  # likely mistakes (service.geo.mistakes)
 
 
@@ -55,13 +56,16 @@ def read_path(
     stop: Callable[[], bool] | None = None,
     crs: CRS | None = None,
     within: TimeBudget | None = None,
+    reach_ll: NDArray[np.float64] | None = None,
 ) -> PathRecord:
     """``layers`` resolves references to stored obstacle layers; ``shared`` and
     ``route_ptr`` serve a batch: its inline obstacles parsed once, and where
     its route sits, the batch's CRS (parsed once for all its routes) and
     what is left of the batch's budget.  The time budget is set here, once:
     it covers fetching the obstacles as well as the solve; ``stop()`` (the
-    client gone) ends a fetch."""
+    client gone) ends a fetch.  ``reach_ll``: lon/lat points beyond the
+    route the path may reach (a detour's), whose hull the obstacles are
+    taken for as well."""
     body = request.body(doc, ("route", "obstacles"))
     opts = request.options(model, body.get("options"))
     budget = request.budget(opts, settings, within)
@@ -90,11 +94,12 @@ def read_path(
     clearance_m = float(getattr(opts, "clearance_m", 0.0))
     ll = plane.lonlat(crs, route)
     lonlat = {id(route.arr): ll}
+    reach = ll if reach_ll is None else np.vstack([ll, reach_ll])
     layer, fetched, missed = refs.obstacles(
         body["obstacles"],
         "/obstacles",
         crs=crs,
-        route_ll=ll,
+        route_ll=reach,
         grow_m=clearance_m,
         layers=layers,
         shared=shared,
@@ -106,7 +111,7 @@ def read_path(
     if nv > settings.max_obstacle_vertices:
         raise geojson.too_many(nv, settings.max_obstacle_vertices, "/obstacles")
     warnings = mistakes.scale(crs, route.arr, ll) + mistakes.far(crs, route.arr, ll, missed)
-    return PathRecord(opts, crs, route, lonlat, layer, fetched, clearance_m, budget, warnings)
+    return PathRecord(opts, crs, route, lonlat, layer, fetched, clearance_m, budget, reach, warnings)
 
 
 @dataclass(frozen=True)

@@ -109,7 +109,7 @@ def _attempt(
     s, g = pl.route[0].copy(), pl.route[-1].copy()
     outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
     shapes = [geom for _fid, geom in originals(pl.layer, pl.arrays, outlines.pairs())]
-    walls = [_wall(geom) for geom in shapes]
+    walls = [channels.wall(geom, POINT_SIZE_M) for geom in shapes]
     margin = spread * float(np.hypot(*(g - s))) + 100.0 * pl.w.stretch
     cor = channels.corridor(s, g, margin)
     free = channels.free_space(cor, walls)
@@ -181,14 +181,6 @@ def _tighten(opts: TightenOptions) -> Any:
     from functools import partial
 
     return partial(ston_core.tighten, schedule=opts.schedule)
-
-
-def _wall(geom: Any) -> Any:
-    """An obstacle as a wall of the free space: polygons as they are, points and lines as
-    squares and strips ``POINT_SIZE_M`` wide (the tightening sees the points themselves)."""
-    if geom.geom_type in ("Polygon", "MultiPolygon"):
-        return geom
-    return shapely.buffer(geom, POINT_SIZE_M, cap_style="square", join_style="mitre", quad_segs=1)
 
 
 def _box_in_request(doc: dict[str, Any], a: list[float], b: list[float], spread: float) -> list[float]:

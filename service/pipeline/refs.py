@@ -142,6 +142,22 @@ def _fetch(
     return f
 
 
+def covers(reach_ll: NDArray[np.float64], ll: NDArray[np.float64]) -> bool:
+    """Whether :func:`area` of ``reach_ll`` holds that of ``ll``: every point of ``ll`` in the
+    lon/lat hull of ``reach_ll`` (unwrapped alike across the antimeridian), whose grown area's
+    margin is then at least theirs."""
+    lon = reach_ll[:, 0]
+    wraps = float(lon.max() - lon.min()) > 180 or float(ll[:, 0].max() - ll[:, 0].min()) > 180
+
+    def unwrapped(xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        return (
+            np.column_stack([np.where(xy[:, 0] < 0, xy[:, 0] + 360.0, xy[:, 0]), xy[:, 1]]) if wraps else xy
+        )
+
+    hull = shapely.MultiPoint(unwrapped(reach_ll)).convex_hull.buffer(1e-9)
+    return bool(shapely.contains_xy(hull, *unwrapped(ll).T).all())
+
+
 def area(route_ll: NDArray[np.float64], grow_m: float) -> Any:
     """The route's lon/lat convex hull grown by ``grow_m`` metres and the margin.
 

@@ -7,7 +7,7 @@ solver's own deadline check inside the sweep loop is what stops the work.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 import ston_core
 from ston_core.errors import StonError
 
-from ..geo import certify, clearance, obstacles
+from ..geo import certify, clearance, detour, obstacles
 from ..geo.plane import Plane, place_of
 from ..geo.projection import Working
 from ..geo.repair import REQUEST_CROSSINGS, Budget
@@ -27,10 +27,12 @@ from ..problems import (
     crosses,
     from_core,
     invalid,
+    problem,
     touches,
     uncertified,
 )
 from ..settings import Settings
+from . import refs
 from .parse import HullRecord, PathRecord
 
 # ``progress(sweep, length_m, coordinates)``: ``coordinates()`` gives the
@@ -48,6 +50,8 @@ class SolvedPath:
     result: ston_core.TightenResult
     obstacle_points: int  # distinct point obstacles (vertices and point features) the solver saw
     warnings: list[str]
+    # With on_crossing "detour": each run of the route through obstacles and its way round.
+    detours: list[dict[str, Any]] = field(default_factory=list)
 
 
 def _frames(
@@ -67,7 +71,7 @@ def _frames(
 def _solver_shapes(
     req: PathRecord, pl: Plane, outlines: obstacles.Outlines, limit: int, route: NDArray[np.float64]
 ) -> tuple[obstacles.Outlines | None, NDArray[np.float64], list[str]]:
-    """What the string keeps out of, and the route (``pl.route``) it starts from.
+    """What the string keeps out of, and the route (``pl.route``, or its detour) it starts from.
 
     Without a clearance these are the features themselves (None).  With one
     they are the features grown by it, and the route is first pushed out of
@@ -99,6 +103,54 @@ def _solver_shapes(
     return obstacles.Outlines.of(grown), pushed, warnings
 
 
+def _detour(
+    pl: Plane, outlines: obstacles.Outlines, named: Callable[[int, NDArray[np.float64]], Obstacle]
+) -> tuple[NDArray[np.float64], list[dict[str, Any]], NDArray[np.float64]]:
+    """The route taken round what it crosses (:mod:`service.geo.detour`), each detour as the
+    answer reports it (the features, where the route entered, the lengths on the ground), and
+    the corners of the corridors the ways round were searched in."""
+    w = pl.w
+    try:
+        route, found = detour.around(
+            pl.route, outlines, DETOUR_MARGIN_M * w.stretch, DETOUR_WALL_M * w.stretch
+        )
+    except detour.EndInside as e:
+        raise crosses(named(e.fid, e.at), "cannot be taken round, as an end of it lies in") from None
+    except detour.NoWayRound as e:
+        ob = named(e.fid, e.at)
+        message = f"the route crosses {ob.name} at {ob.at}, and no way round it was found near the crossing"
+        raise problem(
+            "Route crosses an obstacle", f"{ob.pointer}: {message}", errors=[ob.entry(message)]
+        ) from None
+    out = []
+    for d in found:
+        inside, around = w.ground_length(d.inside), w.ground_length(d.around)
+        at = named(d.fids[0], d.entered).at
+        out.append(
+            {
+                "features": [{"pointer": pl.layer.pointer(f), "name": pl.layer.describe(f)} for f in d.fids],
+                **(at.entry() if at is not None else {}),
+                "inside_m": inside,
+                "around_m": around,
+                "added_m": around - inside,
+            }
+        )
+    searched = np.vstack([d.searched for d in found]) if found else np.zeros((0, 2))
+    return route, out, searched
+
+
+class Reaches(Exception):
+    """A detour runs beyond the area the obstacles were taken for: take them for its points too."""
+
+    def __init__(self, ll: NDArray[np.float64]) -> None:
+        super().__init__("the detour reaches beyond the obstacles taken")
+        self.ll = ll
+
+
+DETOUR_MARGIN_M = 0.5  # how far before and after its crossings a detour leaves and rejoins the route
+DETOUR_WALL_M = 1e-6  # point and line obstacles are walls this wide to the way round
+
+
 DENSIFY_IGNORED = (
     "options.densify_m is ignored and will be removed: lines and polygons are solved exactly on their "
     "vertices, with no samples between them"
@@ -126,6 +178,20 @@ def path(
         return Obstacle(layer.pointer(fid), layer.describe(fid), place_of(pl.w, at))
 
     route_w = pl.route
+    detours: list[dict[str, Any]] = []
+    if opts.on_crossing == "detour":
+        route_w, detours, searched = _detour(pl, outlines, named)
+        if detours:
+            # The obstacles must be known wherever a way round was searched, not only where it runs.
+            ll = pl.w.lonlat(np.vstack([route_w, searched]))
+            if not refs.covers(req.reach_ll, ll):
+                raise Reaches(ll)
+            n = len(detours)
+            warnings.append(
+                f"the route crossed obstacles: {n} run{'s' if n > 1 else ''} of it through them "
+                f"{'were' if n > 1 else 'was'} replaced by the shortest way round before tightening "
+                "(diagnostics.detours)"
+            )
     bad = obstacles.violation(route_w, outlines, ends=True)
     if bad is not None:
         raise crosses(named(bad.fid, bad.at), bad.how)
@@ -177,7 +243,7 @@ def path(
             f"verify did not finish within the deadline of {deadline_ms} ms: "
             "homotopy_verified and optimality_gap are unknown"
         )
-    return SolvedPath(res, len(index.points), warnings)
+    return SolvedPath(res, len(index.points), warnings, detours)
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
 
+import numpy as np
 from pydantic import BaseModel
 from pyproj import CRS
 
@@ -20,6 +21,7 @@ import ston_core
 
 from ..geo import plane
 from ..layers import Layers
+from ..problems import invalid
 from ..settings import Settings
 from . import output, parse, solve
 from .clock import Clock, TimeBudget
@@ -46,22 +48,40 @@ class Call:
 def _path(
     doc: Any, call: Call, model: type[TightenOptions], solver: Callable[[Any], solve.Solver]
 ) -> dict[str, Any]:
-    """The stages of a path solve; ``solver(options)`` is the core function to run."""
-    req = parse.read_path(
-        doc,
-        model,
-        call.settings,
-        layers=call.layers,
-        shared=call.shared,
-        route_ptr=call.route_ptr,
-        stop=call.stop,
-        crs=call.crs,
-        within=call.within,
-    )
-    call.clock.lap("parse")
-    pl = plane.place(req.crs, req.route, req.layer, req.clearance_m, req.lonlat)
-    call.clock.lap("project")
-    solved = solve.path(req, pl, call.settings, solver(req.opts), call.progress, call.stop)
+    """The stages of a path solve; ``solver(options)`` is the core function to run.
+
+    A detour (``on_crossing: "detour"``) that runs beyond the area the
+    obstacles were taken for has them taken again for its points too, within
+    the same time budget, until they cover it."""
+    reach, within = None, call.within
+    for _ in range(MAX_REACH):
+        req = parse.read_path(
+            doc,
+            model,
+            call.settings,
+            layers=call.layers,
+            shared=call.shared,
+            route_ptr=call.route_ptr,
+            stop=call.stop,
+            crs=call.crs,
+            within=within,
+            reach_ll=reach,
+        )
+        call.clock.lap("parse")
+        pl = plane.place(req.crs, req.route, req.layer, req.clearance_m, req.lonlat)
+        call.clock.lap("project")
+        try:
+            solved = solve.path(req, pl, call.settings, solver(req.opts), call.progress, call.stop)
+            break
+        except solve.Reaches as e:
+            reach, within = (e.ll if reach is None else np.vstack([reach, e.ll])), req.budget
+    else:
+        raise invalid(
+            "/route",
+            f"the way round the obstacles it crosses kept reaching new ones, {MAX_REACH} times; send a route "
+            "nearer the path wanted",
+            "Detour too wide",
+        )
     call.clock.lap("solve")
     feature = output.path_feature(req, pl, solved, call.settings)
     call.clock.lap("draw")
@@ -90,6 +110,9 @@ def hull(doc: Any, call: Call) -> dict[str, Any]:
     solved = solve.hull(req, w, pts_w, call.settings, call.progress, call.stop)
     call.clock.lap("solve")
     return output.hull_feature(req, w, solved)
+
+
+MAX_REACH = 4  # times the obstacles are taken again for a detour that runs beyond them
 
 
 @dataclass(frozen=True)

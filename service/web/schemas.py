@@ -142,6 +142,20 @@ class LayerFetch(BaseModel):
     tiles_cached: int = Field(description="of those, found in this worker's cache")
 
 
+class DetourFeature(BaseModel):
+    pointer: str = Field(description="JSON pointer to the feature, e.g. /obstacles/features/3")
+    name: str = Field(description="the feature as messages name it, with its id and layer")
+
+
+class Detour(BaseModel):
+    features: list[DetourFeature] = Field(description="the features gone round together (they overlap)")
+    at: dict[str, Any] = Field(description="a GeoJSON Point: where the route first entered them")
+    crs: str = Field(description="the CRS of at: the request's")
+    inside_m: float = Field(description="ground length of the route's pieces inside them, as sent")
+    around_m: float = Field(description="ground length of the ways round that replaced those pieces")
+    added_m: float = Field(description="around_m - inside_m, before the tightening shortened it again")
+
+
 class PathDiagnostics(_Diagnostics):
     obstacle_points: int = Field(
         description="distinct point obstacles the solver saw: the vertices of the obstacle lines and "
@@ -155,6 +169,9 @@ class PathDiagnostics(_Diagnostics):
     )
     optimality_gap: float | None = Field(None, description="length / exact - 1, with options.verify")
     homotopy_verified: bool | None = Field(None, description="with options.verify")
+    detours: list[Detour] | None = Field(
+        None, description='with options.on_crossing "detour", when the route crossed obstacles'
+    )
 
 
 class HullDiagnostics(_Diagnostics):

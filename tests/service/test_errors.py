@@ -257,7 +257,8 @@ def test_point_features_mixed_with_polygons_keep_their_feature_indices(client):
     # It names the feature and where the route first enters it: the square's west wall.
     assert doc["errors"][0]["pointer"] == "/obstacles/features/1"
     assert doc["detail"].endswith(
-        "enters the interior of obstacle feature 1 at [13.004, 51.99925] (EPSG:4326)"
+        "enters the interior of obstacle feature 1 at [13.004, 51.99925] (EPSG:4326); "
+        'options.on_crossing "detour" takes it round'
     ), doc["detail"]
 
 

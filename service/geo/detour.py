@@ -1,0 +1,175 @@
+"""A route that crosses obstacles, taken round them: ``options.on_crossing: "detour"``.
+
+Routes drawn by another tool, on other data, often cut a corner of a
+building or a coast.  Each run of the route through obstacles (from where
+it enters the first to where it leaves the last, its pieces between them
+counted in when they are shorter than ``margin``, and runs into a
+courtyard the crossed features wall in taken with the next) is replaced by the
+shortest way round from just before the run to just after it: the best
+channel of the planner (:mod:`.channels`) through the free space among all
+the obstacles near it, not only those crossed, so the way round one never
+runs through its neighbour.  The string then tightens from there as from
+any route.  The way round fixes the homotopy class the answer is the
+shortest path of: the shortest class that agrees with the route outside
+its crossings.
+
+A route with an end inside an obstacle cannot be taken round it and is
+refused, as without the option.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+import shapely.ops
+from numpy.typing import NDArray
+
+from . import channels
+from .obstacles import Outlines, violations
+
+GROWTHS = 4  # times a run's corridor may double when no way round is found in it
+
+
+@dataclass(frozen=True)
+class Detour:
+    """One run of the route through obstacles and the way round that replaced it, in the plane."""
+
+    fids: list[int]  # the features the run crossed, in the order it met them
+    entered: NDArray[np.float64]  # where the run entered the first
+    inside: NDArray[np.float64]  # the route's piece that was replaced, from just before to just after
+    around: NDArray[np.float64]  # the way round that replaced it
+    searched: NDArray[np.float64]  # the corners of the corridor the way round was searched in
+
+
+class EndInside(Exception):
+    """An end of the route lies in an obstacle: no way round starts there."""
+
+    def __init__(self, fid: int, at: NDArray[np.float64]) -> None:
+        super().__init__(fid)
+        self.fid, self.at = fid, at
+
+
+class NoWayRound(Exception):
+    """No way round a run was found in a corridor grown :data:`GROWTHS` times."""
+
+    def __init__(self, fid: int, at: NDArray[np.float64]) -> None:
+        super().__init__(fid)
+        self.fid, self.at = fid, at
+
+
+def around(
+    route: NDArray[np.float64], outlines: Outlines, margin: float, wall: float
+) -> tuple[NDArray[np.float64], list[Detour]]:
+    """``route`` with every run through obstacles replaced by the shortest way round it.
+
+    ``margin`` (plane units) is how far before and after a run the way round
+    starts and ends, and ``wall`` how wide points and lines are made to be
+    walls of the free space.  Returns the new route, whose vertices outside
+    the runs are the route's own, bit for bit, and the detours in order along
+    it; the route itself and no detours when it crosses nothing.  Raises
+    :class:`EndInside` and :class:`NoWayRound`."""
+    bad = violations(route, outlines, ends=True)
+    if not bad:
+        return route, []
+    for v in bad:
+        if v.how == "has an end point inside":
+            raise EndInside(v.fid, v.at)
+    line = shapely.LineString(route)
+    runs = _runs(line, outlines, {v.fid for v in bad}, margin, wall)
+    walls = [channels.wall(g, wall) for g in outlines.geoms]
+    tree = shapely.STRtree(walls)
+    along = np.r_[0.0, np.cumsum(np.hypot(*np.diff(route, axis=0).T))]
+    parts: list[NDArray[np.float64]] = [route[:1]]
+    at, detours = 0.0, []
+    i = 0
+    while i < len(runs):
+        a, fids = runs[i][0], list(runs[i][2])
+        # A run that ends in a courtyard (a space the crossed features wall in) has no way round
+        # of its own: it is taken with the next runs, until the way round reaches open ground.
+        for j in range(i, len(runs)):
+            b = runs[j][1]
+            fids += [f for f in runs[j][2] if f not in fids]
+            s, g = (np.asarray(line.interpolate(d).coords[0]) for d in (a, b))
+            crossed = np.nonzero(np.isin(outlines.fids, fids))[0]
+            lo, hi = _bounds([s, g, *(walls[r] for r in crossed.tolist())])
+            way, box = _way_round(s, g, lo, hi, walls, tree)
+            if way is not None:
+                break
+        if way is None:
+            raise NoWayRound(fids[0], np.asarray(line.interpolate(a + margin).coords[0]))
+        parts += [route[(along > at) & (along < a)], way]
+        inside = np.asarray(shapely.ops.substring(line, a, b).coords)
+        corners = shapely.get_coordinates(box)[:4]
+        detours.append(Detour(fids, np.asarray(line.interpolate(a + margin).coords[0]), inside, way, corners))
+        at, i = b, j + 1
+    parts += [route[along > at], route[-1:]]
+    pts = np.vstack(parts)
+    same = np.r_[False, np.all(np.diff(pts, axis=0) == 0, axis=1)]
+    return pts[~same], detours
+
+
+def _runs(
+    line: shapely.LineString, outlines: Outlines, fids: set[int], margin: float, wall: float
+) -> list[tuple[float, float, list[int]]]:
+    """The runs through the features ``fids``: from ``margin`` before the first entry to
+    ``margin`` after the last exit (distances along ``line``), with the features each crossed."""
+    rows = np.nonzero(np.isin(outlines.fids, list(fids)))[0]
+    pieces: list[tuple[float, float, int]] = []
+    for r in rows.tolist():
+        shape = channels.wall(outlines.geoms[r], wall)
+        for piece in shapely.get_parts(shapely.intersection(line, shape)):
+            if piece.is_empty:
+                continue
+            ends = shapely.get_coordinates(piece)[[0, -1]]
+            a, b = sorted(float(line.project(shapely.Point(p))) for p in ends)
+            pieces.append((a, b, int(outlines.fids[r])))
+    pieces.sort()
+    merged: list[tuple[float, float, list[int]]] = []
+    for a, b, fid in pieces:
+        if merged and a - merged[-1][1] <= 2 * margin:
+            a0, b0, fs = merged[-1]
+            merged[-1] = (a0, max(b0, b), fs if fid in fs else [*fs, fid])
+        else:
+            merged.append((a, b, [fid]))
+    n = line.length
+    return [(max(0.0, a - margin), min(n, b + margin), fs) for a, b, fs in merged]
+
+
+def _bounds(things: list[Any]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    xy = np.vstack(
+        [np.reshape(t, (1, 2)) if isinstance(t, np.ndarray) else shapely.get_coordinates(t) for t in things]
+    )
+    return xy.min(axis=0), xy.max(axis=0)
+
+
+def _way_round(
+    s: NDArray[np.float64],
+    g: NDArray[np.float64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    walls: list[Any],
+    tree: shapely.STRtree,
+) -> tuple[NDArray[np.float64] | None, Any]:
+    """The guide route of the best channel from ``s`` to ``g`` among ``walls``, in a corridor
+    round the box ``lo``-``hi`` (the run's ends and the features it crossed) grown until one
+    is found, and that corridor; None for the route when none is."""
+    reach = max(float(np.hypot(*(hi - lo))) / 4, 1e-9)
+    for _ in range(GROWTHS + 1):
+        box = shapely.box(*(lo - reach), *(hi + reach))
+        near = [walls[i] for i in tree.query(box).tolist()]
+        # Only the piece of free ground both ends are on is searched; when they are on different
+        # pieces (a courtyard's wall between them), no channel joins them in this box.
+        pieces = shapely.get_parts(channels.free_space(box, near))
+        on = [[k for k, p in enumerate(pieces) if p.covers(shapely.Point(e))] for e in (s, g)]
+        if not on[0] or not on[1]:
+            return None, box  # s or g is on no free ground: a run's end in an obstacle it does not cross
+        common = sorted(set(on[0]) & set(on[1]))
+        if common:
+            search = channels.channels(pieces[common[0]], s, g, 1)
+            if search.found:
+                return np.asarray(search.found[0].guide, dtype=float), box
+        reach *= 2
+    return None, box

@@ -1,0 +1,197 @@
+"""``options.on_crossing: "detour"``: a route that crosses obstacles taken round them, then tightened."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from pyproj import Transformer
+
+from . import _polygons as P
+
+A = [[13.3895, 52.5155], [13.3905, 52.5155], [13.3905, 52.5163], [13.3895, 52.5163], [13.3895, 52.5155]]
+B = [[13.3904, 52.5158], [13.3912, 52.5158], [13.3912, 52.5166], [13.3904, 52.5166], [13.3904, 52.5158]]
+THROUGH = [[13.3880, 52.5160], [13.3920, 52.5160]]
+
+
+def _body(route, *rings, **options):
+    feats = [
+        {
+            "type": "Feature",
+            "id": chr(97 + k),
+            "properties": {},
+            "geometry": {"type": "Polygon", "coordinates": [r]},
+        }
+        for k, r in enumerate(rings)
+    ]
+    return {
+        "route": {"type": "LineString", "coordinates": route},
+        "obstacles": {"type": "FeatureCollection", "features": feats},
+        "options": options,
+    }
+
+
+def test_without_the_option_a_crossing_is_still_refused(client):
+    r = client.post("/v1/tighten", json=_body(THROUGH, A, B))
+    assert r.status_code == 422 and r.json()["title"] == "Route crosses an obstacle"
+    assert r.json()["detail"].endswith('; options.on_crossing "detour" takes it round')  # says what would
+    r = client.post("/v1/tighten", json=_body(THROUGH, A, B, on_crossing="refuse"))
+    assert r.status_code == 422
+
+
+def test_overlapping_obstacles_are_gone_round_as_one_and_the_path_is_the_global_shortest(client):
+    r = client.post("/v1/tighten", json=_body(THROUGH, A, B, on_crossing="detour", verify=True))
+    assert r.status_code == 200, r.text
+    p = r.json()["properties"]
+    d = p["diagnostics"]
+    (detour,) = d["detours"]
+    assert [f["pointer"] for f in detour["features"]] == ["/obstacles/features/0", "/obstacles/features/1"]
+    assert "id 'a'" in detour["features"][0]["name"] and detour["crs"] == "EPSG:4326"
+    lon, lat = detour["at"]["coordinates"]
+    assert lon == pytest.approx(13.3895, abs=1e-6) and lat == pytest.approx(
+        52.5160, abs=1e-6
+    )  # A's west wall
+    assert (
+        detour["added_m"] == pytest.approx(detour["around_m"] - detour["inside_m"]) and detour["added_m"] > 0
+    )
+    assert any("diagnostics.detours" in w for w in d["warnings"])
+    assert d["homotopy_verified"] is True and abs(d["optimality_gap"]) <= 1e-9
+    # The shorter side of the block is the south one, and the tightened path the shortest of all.
+    plan = client.post(
+        "/v1/route",
+        json={"from": THROUGH[0], "to": THROUGH[1], "obstacles": _body(THROUGH, A, B)["obstacles"]},
+    )
+    assert plan.status_code == 200, plan.text
+    best = plan.json()["features"][0]["properties"]["length_m"]
+    assert p["length_m"] == pytest.approx(best, rel=1e-9)
+    coords = np.asarray(r.json()["geometry"]["coordinates"])
+    assert coords[:, 1].min() < 52.5155 + 1e-9  # round A's south corners
+    assert p["input_length_m"] < p["length_m"] < p["input_length_m"] + detour["added_m"]
+
+
+def test_an_end_inside_an_obstacle_cannot_be_detoured(client):
+    inside = [[13.3900, 52.5160], [13.3920, 52.5170]]
+    r = client.post("/v1/tighten", json=_body(inside, A, on_crossing="detour"))
+    assert r.status_code == 422
+    doc = r.json()
+    assert doc["errors"][0]["pointer"] == "/obstacles/features/0"
+    assert "cannot be taken round" in doc["detail"]
+
+
+def test_a_wall_crossed_is_gone_round_its_nearer_end(client):
+    wall = {"type": "LineString", "coordinates": [[13.3900, 52.5150], [13.3900, 52.5162]]}
+    body = _body(THROUGH, on_crossing="detour")
+    body["obstacles"]["features"] = [{"type": "Feature", "properties": {}, "geometry": wall}]
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 200, r.text
+    coords = np.asarray(r.json()["geometry"]["coordinates"])
+    # Round the north end (0.0002 degrees off the route; the south one is 0.0010), bending at it.
+    assert len(coords) == 3 and coords[1] == pytest.approx([13.3900, 52.5162], abs=1e-7)
+    assert len(r.json()["properties"]["diagnostics"]["detours"]) == 1
+
+
+def test_smooth_detours_and_keeps_its_clearance(client):
+    r = client.post("/v1/smooth", json=_body(THROUGH, A, on_crossing="detour", clearance_m=3.0))
+    assert r.status_code == 200, r.text
+    to = Transformer.from_crs(4326, "+proj=aeqd +lat_0=52.516 +lon_0=13.39 +ellps=WGS84", always_xy=True)
+    xy = np.column_stack(to.transform(*np.asarray(r.json()["geometry"]["coordinates"]).T))
+    block = shapely.Polygon(np.column_stack(to.transform(*np.asarray(A).T)))
+    assert shapely.LineString(xy).distance(block) >= 3.0 * (1 - 1e-3)
+
+
+def test_a_chord_across_real_footprints_is_taken_round_them_and_tightened_exactly(client):
+    """Bubeneč's footprints (momepy's data): the straight chord between the street route's ends crosses
+    the most buildings of any such chord; detoured, the answer enters none and is exact in its class."""
+    from tests import datasets
+
+    buildings, _ = datasets.bubenec()
+    ends = datasets.bubenec_route()[[0, -1]]
+    crossed = int(shapely.intersects(buildings, shapely.LineString(ends)).sum())
+    assert crossed == 19
+    body = {
+        "route": {"type": "LineString", "coordinates": ends.tolist()},
+        "obstacles": {
+            "type": "FeatureCollection",
+            "features": [
+                {"type": "Feature", "properties": {}, "geometry": shapely.geometry.mapping(b)}
+                for b in buildings
+            ],
+        },
+        "crs": "EPSG:3857",
+        "options": {"on_crossing": "detour", "verify": True},
+    }
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 200, r.text
+    d = r.json()["properties"]["diagnostics"]
+    gone_round = {f["pointer"] for det in d["detours"] for f in det["features"]}
+    assert len(gone_round) >= crossed
+    assert d["homotopy_verified"] is True and abs(d["optimality_gap"]) <= 1e-9
+    to = Transformer.from_crs(3857, d["working_crs"], always_xy=True)
+
+    def fwd(xy):
+        return np.column_stack(to.transform(xy[:, 0], xy[:, 1]))
+
+    plane = [shapely.transform(b, fwd) for b in buildings]
+    assert P.deepest(plane, fwd(np.asarray(r.json()["geometry"]["coordinates"]))) < 1e-6
+    # No shorter than the global shortest path between the same ends (planned), and near it: each
+    # crossing is taken round its shortest way, so only the classes of the runs can differ.
+    plan = client.post(
+        "/v1/route",
+        json={
+            "from": ends[0].tolist(),
+            "to": ends[1].tolist(),
+            "obstacles": body["obstacles"],
+            "crs": "EPSG:3857",
+        },
+    )
+    best = plan.json()["features"][0]["properties"]["length_m"]
+    length = r.json()["properties"]["length_m"]
+    assert best * (1 - 1e-9) <= length < 1.02 * best
+
+
+def test_through_a_stored_layer_the_detour_fetches_what_its_way_round_reaches(tmp_path):
+    """The way round runs beyond the chord's own hull: the layer is read again for it, and the
+    answer is the one the same footprints sent inline give."""
+    import tempfile
+
+    from fastapi.testclient import TestClient
+
+    from service.settings import Settings
+    from service.web.app import create_app
+    from tests import datasets
+
+    buildings, _ = datasets.bubenec()
+    to_ll = Transformer.from_crs(3857, 4326, always_xy=True)
+    ll = [
+        shapely.transform(b, lambda xy: np.column_stack(to_ll.transform(xy[:, 0], xy[:, 1])))
+        for b in buildings
+    ]
+    fc = {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "id": f"b{k}", "properties": {}, "geometry": shapely.geometry.mapping(b)}
+            for k, b in enumerate(ll)
+        ],
+    }
+    ends = np.column_stack(to_ll.transform(*datasets.bubenec_route()[[0, -1]].T)).tolist()
+    s = Settings(data_dir=tempfile.mkdtemp(dir=tmp_path), admin_token="t")
+    with TestClient(create_app(s)) as c:
+        assert c.put("/v1/layers/bubenec", json=fc, headers={"Authorization": "Bearer t"}).status_code in (
+            200,
+            201,
+        )
+        route = {"type": "LineString", "coordinates": ends}
+        opts = {"on_crossing": "detour", "verify": True}
+        by_layer = c.post(
+            "/v1/tighten", json={"route": route, "obstacles": {"layer": "bubenec"}, "options": opts}
+        )
+        inline = c.post("/v1/tighten", json={"route": route, "obstacles": fc, "options": opts})
+    assert by_layer.status_code == 200, by_layer.text
+    assert inline.status_code == 200, inline.text
+    a, b = by_layer.json()["properties"], inline.json()["properties"]
+    assert a["length_m"] == pytest.approx(b["length_m"], rel=1e-9)
+    assert a["diagnostics"]["homotopy_verified"] is True and abs(a["diagnostics"]["optimality_gap"]) <= 1e-9
+    (fetch,) = a["diagnostics"]["layers"]
+    assert fetch["name"] == "bubenec" and fetch["features_fetched"] > 19  # more than the chord crosses
+    names = [f["name"] for d in a["diagnostics"]["detours"] for f in d["features"]]
+    assert names and all("of layer 'bubenec'" in n for n in names)
