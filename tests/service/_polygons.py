@@ -162,3 +162,13 @@ def deepest(polys: list[shapely.Polygon], line: np.ndarray, step: float = 0.01) 
         if len(inside):
             worst = max(worst, float(shapely.distance(inside, p.boundary).max()))
     return worst
+
+
+def collection(geoms: list[shapely.Geometry]) -> dict:
+    """Shapely geometries as a GeoJSON FeatureCollection, one Feature each, as a body sends them."""
+    return {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "properties": {}, "geometry": shapely.geometry.mapping(g)} for g in geoms
+        ],
+    }

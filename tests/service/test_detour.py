@@ -110,13 +110,7 @@ def test_a_chord_across_real_footprints_is_taken_round_them_and_tightened_exactl
     assert crossed == 19
     body = {
         "route": {"type": "LineString", "coordinates": ends.tolist()},
-        "obstacles": {
-            "type": "FeatureCollection",
-            "features": [
-                {"type": "Feature", "properties": {}, "geometry": shapely.geometry.mapping(b)}
-                for b in buildings
-            ],
-        },
+        "obstacles": P.collection(buildings),
         "crs": "EPSG:3857",
         "options": {"on_crossing": "detour", "verify": True},
     }

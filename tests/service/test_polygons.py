@@ -196,13 +196,7 @@ def test_real_footprints_of_bubenec(client):
     route = datasets.bubenec_route()
     body = {
         "route": {"type": "LineString", "coordinates": route.tolist()},
-        "obstacles": {
-            "type": "FeatureCollection",
-            "features": [
-                {"type": "Feature", "properties": {}, "geometry": shapely.geometry.mapping(b)}
-                for b in buildings
-            ],
-        },
+        "obstacles": P.collection(buildings),
         "crs": "EPSG:3857",
         "options": {"verify": True},
     }
