@@ -20,7 +20,7 @@ from typing import Any, get_args
 from ston_core.errors import EngineError
 
 from ..layers import open_layers
-from ..pipeline.options import SCHEDULES, SmoothOptions, TightenOptions, describe
+from ..pipeline.options import SCHEDULES, RouteOptions, SmoothOptions, TightenOptions, describe
 from ..problems import from_core
 from ..settings import offline, serve_arguments
 from ..units import LONLAT_CRS
@@ -126,7 +126,7 @@ def _body(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
             "to": _position(args.goal, "TO"),
             "obstacles": {"layer": args.layer} if args.layer else _read(args.obstacles, "obstacles file"),
             "crs": args.crs,
-            "options": _options(args, ("alternatives", "deadline_ms", "max_sweeps", "verify")),
+            "options": _options(args, ("alternatives", "clearance_m", "deadline_ms", "max_sweeps", "verify")),
         }
     if args.command == "hull":
         return {
@@ -348,6 +348,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--layer", help="a stored obstacle layer in place of OBSTACLES (see `ston layer`)")
     layer.store_arguments(p)
     p.add_argument("--alternatives", type=int, help="how many paths, 1 to 5 (default 1)")
+    p.add_argument(
+        "--clearance-m", type=float, dest="clearance_m", help=describe(RouteOptions, "clearance_m")
+    )
     p.add_argument(
         "--verify", action="store_true", default=None, help="compare each with the exact reference"
     )

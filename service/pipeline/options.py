@@ -115,6 +115,12 @@ class RouteOptions(TightenOptions):
         le=5,
         description="how many paths: the shortest, then the next ones in other homotopy classes",
     )
+    clearance_m: float = Field(
+        0.0,
+        ge=0,
+        description="keep every path at least this many metres on the ground from every obstacle: the "
+        "obstacles, points included, are grown by it before the channels are searched and the paths made taut",
+    )
 
 
 def describe(model: type[BaseModel], name: str) -> str:

@@ -39,7 +39,7 @@ from ..geo.repair import REQUEST_CROSSINGS, Budget
 from ..problems import invalid, problem
 from ..units import LONLAT_CRS
 from . import output, parse, solve
-from .options import TightenOptions
+from .options import RouteOptions, TightenOptions
 from .stages import Call
 
 _GEOD = Geod(ellps="WGS84")
@@ -103,19 +103,19 @@ def _attempt(
         "options": options,
         **({"crs": doc["crs"]} if "crs" in doc else {}),
     }
-    req = parse.read_path(body, TightenOptions, call.settings, layers=call.layers, stop=call.stop)
+    req = parse.read_path(body, RouteOptions, call.settings, layers=call.layers, stop=call.stop)
     call.clock.lap("parse")
     pl = plane.place(req.crs, req.route, req.layer, lonlat=req.lonlat)
     s, g = pl.route[0].copy(), pl.route[-1].copy()
     outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
-    shapes = [geom for _fid, geom in originals(pl.layer, pl.arrays, outlines.pairs())]
-    walls = [channels.wall(geom, POINT_SIZE_M) for geom in shapes]
+    walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices)
     margin = spread * float(np.hypot(*(g - s))) + 100.0 * pl.w.stretch
     cor = channels.corridor(s, g, margin)
     free = channels.free_space(cor, walls)
     for end, point in (("from", s), ("to", g)):
         if not shapely.covers(free, shapely.Point(point)):
-            raise invalid(f"/{end}", "lies inside an obstacle: no path starts or ends there")
+            where = "inside an obstacle" if req.clearance_m <= 0 else "within clearance_m of an obstacle"
+            raise invalid(f"/{end}", f"lies {where}: no path starts or ends there")
     call.clock.lap("project")
     try:
         search = channels.channels(free, s, g, k)
@@ -129,7 +129,7 @@ def _attempt(
     call.clock.lap("search")
     bound = channels.exit_bound(s, g, cor)
     features = []
-    opts = TightenOptions.model_validate(options or {})
+    opts = RouteOptions.model_validate(options or {})
     for rank, ch in enumerate(search.found, start=1):
         guide_xy = pl.w.inverse(ch.guide)
         guide_xy[0], guide_xy[-1] = a, b
@@ -175,6 +175,16 @@ def _attempt(
             "warnings": warnings,
         },
     }
+
+
+def _walls(pl: plane.Plane, outlines: obstacles.Outlines, clearance_m: float, limit: int) -> list[Any]:
+    """The walls of the free space: the obstacles as they are (points and lines as thin squares and
+    strips), or with a clearance every obstacle grown by it, as the tightening grows them."""
+    if clearance_m <= 0:
+        shapes = [geom for _fid, geom in originals(pl.layer, pl.arrays, outlines.pairs())]
+        return [channels.wall(geom, POINT_SIZE_M) for geom in shapes]
+    r = clearance_m * pl.w.stretch * (1 + 1e-6)  # as the solve grows them (solve._solver_shapes)
+    return [geom for _fid, geom in obstacles.grow(pl.layer, pl.arrays, outlines, r, limit)]
 
 
 def _tighten(opts: TightenOptions) -> Any:

@@ -218,3 +218,57 @@ def test_an_end_inside_a_building_is_422(client, town):
     }
     r = client.post("/v1/route", json=body)
     assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/from"
+
+
+def _aeqd(lon0, lat0):
+    return Transformer.from_crs(4326, f"+proj=aeqd +lat_0={lat0} +lon_0={lon0} +ellps=WGS84", always_xy=True)
+
+
+def test_a_clearance_keeps_every_path_off_the_obstacles_on_the_ground(client, town):
+    polys, pairs, _ = town
+    a, b = pairs[0]
+    body = {"from": a.tolist(), "to": b.tolist(), "obstacles": _fc(polys), "crs": "EPSG:32633"}
+    plain = client.post("/v1/route", json=body).json()["features"][0]["properties"]["length_m"]
+    r = client.post(
+        "/v1/route", json={**body, "options": {"clearance_m": 3.0, "alternatives": 2, "verify": True}}
+    )
+    assert r.status_code == 200, r.text
+    feats = r.json()["features"]
+    ll_polys = [shapely.transform(p, UTM_TO_LL.transform, interleaved=False) for p in polys]
+    lon0, lat0 = shapely.centroid(shapely.MultiPolygon(ll_polys)).coords[0]
+    to_m = _aeqd(lon0, lat0)
+    ground = [shapely.transform(p, to_m.transform, interleaved=False) for p in ll_polys]
+    for f in feats:
+        xy = np.asarray(f["geometry"]["coordinates"])
+        path = shapely.LineString(np.column_stack(UTM_TO_LL.transform(xy[:, 0], xy[:, 1])))
+        path_m = shapely.transform(path, to_m.transform, interleaved=False)
+        assert min(shapely.distance(path_m, g) for g in ground) >= 3.0 * (1 - 1e-3)
+        d = f["properties"]["diagnostics"]
+        assert d["homotopy_verified"] is True and abs(d["optimality_gap"]) <= 1e-9
+    assert feats[0]["properties"]["length_m"] > plain
+
+
+def test_a_gap_narrower_than_twice_the_clearance_is_not_taken(client):
+    # Two blocks 4 m apart (in a UTM CRS: metres, a ground metre is 0.9996 of them here).
+    west = shapely.box(500_000, 5_800_000, 500_040, 5_800_060)
+    east = shapely.box(500_044, 5_800_000, 500_084, 5_800_060)
+    gap = shapely.box(500_040, 5_800_000, 500_044, 5_800_060)
+    body = {
+        "from": [500_042, 5_799_990],
+        "to": [500_042, 5_800_070],
+        "obstacles": _fc([west, east]),
+        "crs": "EPSG:32633",
+    }
+    through = client.post("/v1/route", json=body).json()["features"][0]
+    assert shapely.LineString(through["geometry"]["coordinates"]).intersects(gap)  # the gap is the way
+    r = client.post("/v1/route", json={**body, "options": {"clearance_m": 2.5}})
+    assert r.status_code == 200, r.text
+    round_ = r.json()["features"][0]
+    assert not shapely.LineString(round_["geometry"]["coordinates"]).intersects(gap)
+    assert round_["properties"]["length_m"] > through["properties"]["length_m"] + 40
+    near = client.post(
+        "/v1/route", json={**body, "from": [500_042, 5_799_999], "options": {"clearance_m": 2.5}}
+    )
+    assert near.status_code == 422
+    e = near.json()["errors"][0]
+    assert e["pointer"] == "/from" and "within clearance_m" in e["message"]
