@@ -29,18 +29,18 @@ from typing import Any
 
 import numpy as np
 import shapely
-from pyproj import Geod
+from pyproj import CRS, Geod
 
 import ston_core
 
 from ..geo import channels, geojson, obstacles, plane
 from ..geo.clearance import originals
 from ..geo.repair import REQUEST_CROSSINGS, Budget
-from ..problems import invalid, problem
+from ..problems import Problem, invalid, problem
 from ..units import LONLAT_CRS
 from . import output, parse, solve
+from .call import Call
 from .options import RouteOptions, TightenOptions
-from .stages import Call
 
 _GEOD = Geod(ellps="WGS84")
 GROWTHS = 3  # times the corridor may double before the answer says it is not proven
@@ -56,6 +56,56 @@ def _point(doc: dict[str, Any], key: str) -> list[float]:
     ):
         raise invalid(f"/{key}", "must be a position [x, y] in the request's crs")
     return [float(v[0]), float(v[1])]
+
+
+ALTERNATIVE_KEYS = ("rank", "length_m", "longer_than_best_m", "ratio_to_best", "shared_with_shorter")
+
+
+def batch_item(doc: Any, call: Call) -> dict[str, Any]:
+    """One item of ``POST /v1/route/batch``: its route feature's first and last positions are
+    from and to; the answer is the shortest path as a Feature, the alternatives in its
+    ``properties.alternatives``.  A problem points into the item (``call.route_ptr``)."""
+    ptr = call.route_ptr
+    feature = doc.get("route")
+    geom = (
+        feature.get("geometry") if isinstance(feature, dict) and feature.get("type") == "Feature" else feature
+    )
+    coords = geom.get("coordinates") if isinstance(geom, dict) else None
+    at = f"{ptr}/geometry" if isinstance(geom, dict) and geom is not feature else ptr
+    if not isinstance(geom, dict) or geom.get("type") not in ("LineString", "MultiPoint"):
+        raise invalid(
+            f"{at}/type" if isinstance(geom, dict) else ptr,
+            "must be a LineString or MultiPoint (or a Feature holding one): from and to",
+        )
+    if not isinstance(coords, list) or len(coords) < 2:
+        raise invalid(
+            f"{at}/coordinates", "must hold at least 2 positions: the first is from, the last is to"
+        )
+    body = {"from": coords[0], "to": coords[-1], "obstacles": doc["obstacles"], "options": doc.get("options")}
+    if "crs" in doc:
+        body["crs"] = doc["crs"]
+    try:
+        fc = route(body, call)
+    except Problem as p:
+        # From and to are the item's first and last positions.
+        ends = {"/from": f"{at}/coordinates/0", "/to": f"{at}/coordinates/{len(coords) - 1}"}
+        for e in p.errors:
+            if e.get("pointer") in ends:
+                e["pointer"] = ends[e["pointer"]]
+        p.detail = "; ".join(f"{e['pointer']}: {e['message']}" for e in p.errors) or p.detail
+        raise
+    best = fc["features"][0]
+    props = best["properties"]
+    if len(fc["features"]) > 1:
+        props["alternatives"] = [
+            {
+                "geometry": f["geometry"],
+                **{k: f["properties"][k] for k in ALTERNATIVE_KEYS if k in f["properties"]},
+            }
+            for f in fc["features"][1:]
+        ]
+    props["diagnostics"]["planning"] = fc["diagnostics"]
+    return best
 
 
 def route(doc: Any, call: Call) -> dict[str, Any]:
@@ -95,7 +145,7 @@ def _attempt(
 ) -> dict[str, Any]:
     # The corridor as a route parse understands: a ring round the box, from the start to the goal.
     # It only chooses which obstacles are fetched; it is never solved.
-    box = _box_in_request(doc, a, b, spread)
+    box = _box_in_request(doc, a, b, spread, None if "crs" in doc else call.crs)
     ring = [a, [box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]], b]
     body = {
         "route": {"type": "LineString", "coordinates": ring},
@@ -103,7 +153,16 @@ def _attempt(
         "options": options,
         **({"crs": doc["crs"]} if "crs" in doc else {}),
     }
-    req = parse.read_path(body, RouteOptions, call.settings, layers=call.layers, stop=call.stop)
+    req = parse.read_path(
+        body,
+        RouteOptions,
+        call.settings,
+        layers=call.layers,
+        shared=call.shared,
+        stop=call.stop,
+        crs=call.crs if "crs" not in doc else None,
+        within=call.within,
+    )
     call.clock.lap("parse")
     pl = plane.place(req.crs, req.route, req.layer, lonlat=req.lonlat)
     s, g = pl.route[0].copy(), pl.route[-1].copy()
@@ -193,12 +252,16 @@ def _tighten(opts: TightenOptions) -> Any:
     return partial(ston_core.tighten, schedule=opts.schedule)
 
 
-def _box_in_request(doc: dict[str, Any], a: list[float], b: list[float], spread: float) -> list[float]:
-    """The corridor's box in the request's CRS: the two points' box, grown by ``spread`` times
-    their distance and 100 m, for fetching the obstacles in it."""
+def _box_in_request(
+    doc: dict[str, Any], a: list[float], b: list[float], spread: float, crs: CRS | None
+) -> list[float]:
+    """The corridor's box in the request's CRS (``crs``, a batch's parsed once, or the
+    body's): the two points' box, grown by ``spread`` times their distance and 100 m, for
+    fetching the obstacles in it."""
     from ..geo.projection import parse_crs, to_lonlat
 
-    crs = parse_crs(str(doc.get("crs") or LONLAT_CRS))
+    if crs is None:
+        crs = parse_crs(str(doc.get("crs") or LONLAT_CRS))
     ll = to_lonlat(crs, np.array([a, b], dtype=float), lambda i: "/from" if i == 0 else "/to")
     dist_m = float(_GEOD.inv(ll[0, 0], ll[0, 1], ll[1, 0], ll[1, 1])[2])
     grow_m = spread * dist_m + 100.0

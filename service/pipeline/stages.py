@@ -9,40 +9,20 @@ the event loop.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
 import numpy as np
 from pydantic import BaseModel
-from pyproj import CRS
 
 import ston_core
 
 from ..geo import plane
-from ..layers import Layers
 from ..problems import invalid
-from ..settings import Settings
-from . import output, parse, solve
-from .clock import Clock, TimeBudget
-from .local import Local
-from .options import HullOptions, SmoothOptions, TightenOptions
-from .solve import Progress, Stop
-
-
-@dataclass(frozen=True)
-class Call:
-    """What a solve runs with besides its body."""
-
-    settings: Settings
-    clock: Clock = field(default_factory=Clock)
-    progress: Progress | None = None  # follows the solve
-    stop: Stop | None = None  # true once the client hung up
-    layers: Layers | None = None  # resolves references to stored obstacle layers
-    shared: dict[str, Local] | None = None  # a batch's inline obstacles, parsed once
-    route_ptr: str = "/route"  # where the route sits in the body (a batch's routes sit elsewhere)
-    crs: CRS | None = None  # a batch's CRS, parsed once for all its routes
-    within: TimeBudget | None = None  # what is left of a batch's budget bounds each route's
+from . import output, parse, plan, solve
+from .call import Call
+from .options import HullOptions, RouteOptions, SmoothOptions, TightenOptions
 
 
 def _path(
@@ -129,4 +109,6 @@ MODES: dict[str, Mode] = {
     "tighten": Mode(TightenOptions, tighten),
     "smooth": Mode(SmoothOptions, smooth),
     "hull": Mode(HullOptions, hull, is_path=False),
+    # Planning's batch items: each route's first and last positions are from and to.
+    "route": Mode(RouteOptions, plan.batch_item),
 }

@@ -26,8 +26,8 @@ import orjson
 from pydantic import BaseModel
 
 from ..pipeline import batch, stages
+from ..pipeline.call import Call
 from ..pipeline.clock import Clock
-from ..pipeline.stages import Call
 from ..problems import CANCELLED, Problem, invalid, problem
 from ..settings import Settings
 from ..units import LONLAT_CRS

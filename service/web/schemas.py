@@ -326,6 +326,19 @@ class SmoothBatch(TightenBatch):
     options: SmoothOptions | None = None
 
 
+class PlanFeatures(RouteFeatures):
+    features: list[dict[str, Any]] = Field(
+        description="LineString or MultiPoint features: each one's first position is from, its last is to; "
+        "its id and properties come back with its answer, and properties.ston_options overrides the "
+        "batch's options (alternatives, clearance_m, ...) for it"
+    )
+
+
+class PlanBatch(TightenBatch):
+    routes: PlanFeatures
+    options: RouteOptions | None = None
+
+
 class BatchSummary(BaseModel):
     routes: int
     solved: int

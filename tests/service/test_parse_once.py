@@ -112,6 +112,27 @@ def test_a_batch_parses_its_crs_once_for_every_route(counted):
     assert calls["to_lonlat"] == 1 + 4
 
 
+def test_a_batch_of_plans_parses_its_crs_and_obstacles_once(counted):
+    calls, _ = counted
+    body = _body("EPSG:25833")
+    line = body["route"]["coordinates"]
+    ends = {"type": "MultiPoint", "coordinates": [line[0], line[-1]]}
+    route = {"type": "Feature", "properties": {}, "geometry": ends}
+    doc = {
+        "routes": {"type": "FeatureCollection", "features": [route] * 3},
+        "obstacles": body["obstacles"],
+        "crs": body["crs"],
+    }
+    b = batch.parse(doc, "route", Settings())
+    answers = [a for a in batch.run(b, Settings(), None, stop=lambda: False) if a.get("geometry")]
+    assert len(answers) == 3 and all(a["properties"].get("length_m") for a in answers)
+    assert calls["parse_crs"] == 1
+    # The obstacles' ring (5 rows) went to lon/lat once, at the batch's parse.  Each plan took its
+    # two ends to lon/lat for its corridor's box, and the corridor's ring (six rows) for its fetch.
+    assert calls["to_lonlat"] == 1 + 3 * 2
+    assert calls["to_lonlat rows"] == 5 + 3 * (2 + 6)
+
+
 def test_the_counter_sees_a_second_parse(counted):
     calls, _ = counted
     from service.pipeline import request

@@ -272,3 +272,71 @@ def test_a_gap_narrower_than_twice_the_clearance_is_not_taken(client):
     assert near.status_code == 422
     e = near.json()["errors"][0]
     assert e["pointer"] == "/from" and "within clearance_m" in e["message"]
+
+
+def test_a_batch_of_plans_answers_each_as_v1_route_does(client, town):
+    polys, pairs, _ = town
+    obstacles = _fc(polys)
+    items = [
+        {
+            "type": "Feature",
+            "id": "first",
+            "properties": {"who": "a"},
+            "geometry": {"type": "MultiPoint", "coordinates": [p.tolist() for p in pairs[0]]},
+        },
+        {
+            "type": "Feature",
+            "id": "point",
+            "properties": {},
+            "geometry": {"type": "Point", "coordinates": pairs[1][0].tolist()},
+        },
+        {
+            "type": "Feature",
+            "id": "two",
+            "properties": {"ston_options": {"alternatives": 2}},
+            "geometry": {"type": "LineString", "coordinates": [p.tolist() for p in pairs[2]]},
+        },
+        {
+            "type": "Feature",
+            "id": "same",
+            "properties": {},
+            "geometry": {"type": "LineString", "coordinates": [pairs[3][0].tolist()] * 2},
+        },
+    ]
+    body = {
+        "routes": {"type": "FeatureCollection", "features": items},
+        "obstacles": obstacles,
+        "crs": "EPSG:32633",
+    }
+    r = client.post("/v1/route/batch", json=body)
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    first, point, two, same = doc["features"]
+    assert [f["id"] for f in doc["features"]] == ["first", "point", "two", "same"]
+    single = client.post(
+        "/v1/route",
+        json={
+            "from": pairs[0][0].tolist(),
+            "to": pairs[0][1].tolist(),
+            "obstacles": obstacles,
+            "crs": "EPSG:32633",
+        },
+    ).json()["features"][0]
+    assert first["properties"]["length_m"] == single["properties"]["length_m"]
+    assert first["geometry"] == single["geometry"] and first["properties"]["who"] == "a"
+    assert (
+        "alternatives" not in first["properties"]
+        and first["properties"]["diagnostics"]["planning"]["found"] == 1
+    )
+    (alt,) = two["properties"]["alternatives"]
+    assert alt["rank"] == 2 and alt["length_m"] >= two["properties"]["length_m"]
+    assert point["properties"]["problem"]["errors"][0]["pointer"] == "/routes/features/1/geometry/type"
+    e = same["properties"]["problem"]["errors"][0]
+    assert e["pointer"] == "/routes/features/3/geometry/coordinates/1" and "same point" in e["message"]
+    s = doc["summary"]
+    assert (s["routes"], s["solved"], s["failed"]) == (4, 2, 2)
+    # Streamed, the same answers, one record each, then the summary.
+    seq = client.post("/v1/route/batch", json=body, headers={"Accept": "application/geo+json-seq"})
+    recs = [orjson.loads(x) for x in seq.content.split(b"\x1e") if x.strip()]
+    assert [x.get("id") for x in recs[:4]] == ["first", "point", "two", "same"]
+    assert recs[0]["properties"]["length_m"] == first["properties"]["length_m"]

@@ -1,4 +1,4 @@
-"""``POST /v1/tighten/batch`` and ``POST /v1/smooth/batch``.
+"""``POST /v1/tighten/batch``, ``POST /v1/smooth/batch`` and ``POST /v1/route/batch``.
 
 With ``Accept: application/geo+json-seq`` (RFC 8142) the answer streams: an
 RS (0x1E), a Feature and a newline per route as each is solved, then the
@@ -90,6 +90,9 @@ async def _batch(request: Request, mode: str) -> Response:
     return await relay.response()
 
 
+BODIES = {"tighten": schemas.TightenBatch, "smooth": schemas.SmoothBatch, "route": schemas.PlanBatch}
+
+
 def _endpoint(mode: str, summary: str, description: str) -> None:
     async def endpoint(request: Request) -> Response:
         return await _batch(request, mode)
@@ -103,7 +106,7 @@ def _endpoint(mode: str, summary: str, description: str) -> None:
         description=description,
         response_class=Response,
         responses=_responses(mode),
-        openapi_extra=request_body(schemas.SmoothBatch if mode == "smooth" else schemas.TightenBatch),
+        openapi_extra=request_body(BODIES[mode]),
     )
 
 
@@ -118,4 +121,12 @@ _endpoint(
     "smooth",
     "Smooth many routes against one obstacle set",
     "As `/v1/tighten/batch`, with `/v1/smooth`'s options.",
+)
+_endpoint(
+    "route",
+    "Plan many paths against one obstacle set",
+    "Each route feature's first and last positions are `from` and `to` of a `/v1/route` request, "
+    "against obstacles parsed and indexed once; each is answered with its shortest path as a Feature "
+    "(`/v1/route`'s first), the other paths asked for by `alternatives` in `properties.alternatives`, "
+    "and `properties.diagnostics.planning`, or with `properties.problem` when it fails.",
 )

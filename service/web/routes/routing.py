@@ -11,8 +11,8 @@ from fastapi import APIRouter, Request
 from starlette.responses import Response
 
 from ...pipeline import plan
+from ...pipeline.call import Call
 from ...pipeline.clock import Clock
-from ...pipeline.stages import Call
 from ...settings import Settings
 from .. import schemas
 from ..body import parse_json

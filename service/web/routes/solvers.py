@@ -12,8 +12,8 @@ from pydantic import BaseModel
 from starlette.responses import Response
 
 from ...pipeline import stages
+from ...pipeline.call import Call
 from ...pipeline.clock import Clock
-from ...pipeline.stages import Call
 from .. import schemas
 from ..runner import solve, solve_stream, wants_stream
 from ._docs import request_body, responses
