@@ -31,6 +31,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -127,9 +128,10 @@ def _funnel(portals: list[tuple[Pt, Pt]]) -> tuple[list[Pt], int]:
     funnel's apex) was taken at.
 
     The same string pulling as ``ston_core.reference``'s funnel, kept apart on purpose: the search
-    runs it once per prefix, so it works on float tuples with plain orientation tests (numpy
-    points made the search four times slower), and it returns the apex for the bound.  The
-    answers do not rest on it: each is tightened by the core and checked exactly."""
+    runs it (as :func:`_push`, a portal at a time) for every prefix, so it works on float tuples
+    with plain orientation tests (numpy points made the search four times slower), and it
+    returns the apex for the bound.  The answers do not rest on it: each is tightened by the
+    core and checked exactly."""
     apex = left = right = portals[0][0]
     apex_i = left_i = right_i = 0
     path = [apex]
@@ -158,6 +160,52 @@ def _funnel(portals: list[tuple[Pt, Pt]]) -> tuple[list[Pt], int]:
                 continue
         i += 1
     return path, apex_i
+
+
+# A funnel's state once its portals up to some index are taken: apex, apex's portal index, the
+# left and right points and their portal indices, and the path's length up to the apex.
+State = tuple[Pt, int, Pt, int, Pt, int, float]
+
+
+def _start(s: Pt) -> State:
+    return (s, 0, s, 0, s, 0, 0.0)
+
+
+def _push(state: State, k: int, portal: Callable[[int], tuple[Pt, Pt]]) -> State:
+    """:func:`_funnel`'s loop, from ``state`` (portals before ``k`` taken) through portal ``k``.
+
+    The same steps in the same order as a run from the start over portals
+    ``0..k``, so the same apex and the same length to the float: that run,
+    too, has this state when it first reaches ``k``.  ``portal(i)`` gives
+    portal ``i``; a bend goes back to the portals after the new apex, and
+    those are all it asks for, so a step costs the portals since the apex,
+    not the whole channel."""
+    apex, apex_i, left, left_i, right, right_i, length = state
+    i = k
+    while i <= k:
+        pl, pr = portal(i)
+        if _orient(apex, right, pr) >= 0:
+            if apex == right or _orient(apex, left, pr) < 0:
+                right, right_i = pr, i
+            else:
+                length += math.hypot(left[0] - apex[0], left[1] - apex[1])
+                apex, apex_i = left, left_i
+                left = right = apex
+                left_i = right_i = apex_i
+                i = apex_i + 1
+                continue
+        if _orient(apex, left, pl) <= 0:
+            if apex == left or _orient(apex, right, pl) > 0:
+                left, left_i = pl, i
+            else:
+                length += math.hypot(right[0] - apex[0], right[1] - apex[1])
+                apex, apex_i = right, right_i
+                left = right = apex
+                left_i = right_i = apex_i
+                i = apex_i + 1
+                continue
+        i += 1
+    return (apex, apex_i, left, left_i, right, right_i, length)
 
 
 def _length(path: list[Pt]) -> float:
@@ -210,14 +258,34 @@ def channels(
     if t0 is None or t1 is None:
         raise ValueError("start" if t0 is None else "goal")
     width = max(1.0, SHARE_WIDTH * float(math.hypot(*(g - s))))
-    # A node: (triangle, parent node, portal as (left vertex, right vertex)).
+    # A node: (triangle, parent node, portal as (left vertex, right vertex)); beside it, its depth
+    # (its portal's index: the start is portal 0) and its funnel's state through that portal.
     nodes: list[tuple[int, int, tuple[int, int] | None]] = [(t0, -1, None)]
+    depth: list[int] = [0]
+    state: list[State] = [_start(sp)]
     queue: list[tuple[float, int, int, bool]] = [(math.hypot(gp[0] - sp[0], gp[1] - sp[1]), 0, 0, False)]
     visits: dict[tuple[int, int, int], int] = {}
     found: list[Channel] = []
     shared: list[float] = []
     expanded = complete = 0
     counter = 1
+
+    def portals_up(n: int, *, to_goal: bool = False) -> Callable[[int], tuple[Pt, Pt]]:
+        """Portal ``i`` of node ``n``'s channel, read back from ``n`` on first asking; with
+        ``to_goal``, the goal is the portal after ``n``'s."""
+        got: dict[int, tuple[Pt, Pt]] = {depth[n] + 1: (gp, gp)} if to_goal else {}
+
+        def portal(i: int) -> tuple[Pt, Pt]:
+            if i not in got:
+                m = n
+                while depth[m] >= i:
+                    pair = nodes[m][2]
+                    assert pair is not None
+                    got[depth[m]] = (verts[pair[0]], verts[pair[1]])
+                    m = nodes[m][1]
+            return got[i]
+
+        return portal
 
     def portals_of(n: int) -> tuple[list[tuple[Pt, Pt]], list[int]]:
         out, path = [], []
@@ -284,17 +352,18 @@ def channels(
             left, right = (j, i) if _orient(verts[third], verts[i], verts[j]) > 0 else (i, j)
             nodes.append((nxt, n, (left, right)))
             m = len(nodes) - 1
-            portals, _ = portals_of(m)
-            bends, _ = _funnel(portals)
-            apex = bends[-1]
-            bound = _length(bends) + _via_segment(apex, verts[left], verts[right], gp)
+            d = depth[n] + 1
+            depth.append(d)
+            portal = portals_up(m)
+            st = _push(state[n], d, portal)
+            state.append(st)
+            bound = st[6] + _via_segment(st[0], verts[left], verts[right], gp)
             heapq.heappush(queue, (bound, counter, m, False))
             counter += 1
             if nxt == t1:
-                portals.append((gp, gp))
-                fb, _ = _funnel(portals)
-                fb.append(gp)
-                heapq.heappush(queue, (_length(fb), counter, m, True))
+                end = _push(st, d + 1, portals_up(m, to_goal=True))
+                whole = end[6] + math.hypot(gp[0] - end[0][0], gp[1] - end[0][1])
+                heapq.heappush(queue, (whole, counter, m, True))
                 counter += 1
     return Search(found, expanded, complete, False, len(tri), shared)
 

@@ -1,0 +1,64 @@
+"""The planner's search values each channel prefix by a funnel carried from its parent's:
+the same apex and the same length, to the float, as a funnel run from the start."""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from hypothesis import given
+from hypothesis import strategies as st
+
+from service.geo import channels
+
+
+def _walk(seed: int) -> list[tuple[channels.Pt, channels.Pt]]:
+    """The portals of a random channel: a walk through the Delaunay triangles of random points,
+    never into a triangle twice, each edge crossed given (left, right) as seen crossing it."""
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(0, 100, (rng.integers(8, 60), 2))
+    tris = shapely.get_parts(shapely.delaunay_triangles(shapely.MultiPoint(pts)))
+    coords = shapely.get_coordinates(tris).reshape(len(tris), 4, 2)[:, :3]
+    verts, inv = np.unique(coords.reshape(-1, 2), axis=0, return_inverse=True)
+    tri = inv.reshape(-1, 3).tolist()
+    by_edge: dict[frozenset[int], list[int]] = {}
+    for k, t in enumerate(tri):
+        for i in range(3):
+            by_edge.setdefault(frozenset((t[i], t[(i + 1) % 3])), []).append(k)
+    vs = [(float(x), float(y)) for x, y in verts.tolist()]
+    t = int(rng.integers(len(tri)))
+    start = tuple(np.mean([vs[v] for v in tri[t]], axis=0).tolist())
+    portals: list[tuple[channels.Pt, channels.Pt]] = [(start, start)]
+    seen = {t}
+    for _ in range(40):
+        ways = []
+        for i in range(3):
+            e = frozenset((tri[t][i], tri[t][(i + 1) % 3]))
+            nxt = [u for u in by_edge[e] if u != t and u not in seen]
+            if nxt:
+                ways.append((e, nxt[0]))
+        if not ways:
+            break
+        e, nxt = ways[int(rng.integers(len(ways)))]
+        i, j = sorted(e)
+        third = (set(tri[t]) - e).pop()
+        left, right = (j, i) if channels._orient(vs[third], vs[i], vs[j]) > 0 else (i, j)
+        portals.append((vs[left], vs[right]))
+        seen.add(nxt)
+        t = nxt
+    return portals
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_a_funnel_carried_portal_by_portal_is_the_funnel_from_the_start(seed):
+    portals = _walk(seed)
+    state = channels._start(portals[0][0])
+    for k in range(1, len(portals)):
+        state = channels._push(state, k, portals.__getitem__)
+        bends, apex_i = channels._funnel(portals[: k + 1])
+        assert state[0] == bends[-1] and state[1] == apex_i
+        assert state[6] == channels._length(bends)
+    # Through to a goal inside the last triangle, as a complete channel is valued.
+    goal = portals[-1][0]
+    end = channels._push(state, len(portals), lambda i: (goal, goal) if i == len(portals) else portals[i])
+    bends, _ = channels._funnel([*portals, (goal, goal)])
+    assert end[0] == bends[-1] and end[6] == channels._length(bends)
