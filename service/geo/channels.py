@@ -22,8 +22,8 @@ times the work the best path took (a grid of streets has many channels of
 nearly one length: past that budget fewer alternatives are answered, and
 the answer says the search was cut short).
 
-:func:`exit_bound` is what proves the corridor big enough: no path that
-leaves the box can be shorter than it.
+:func:`corridor` is an ellipse round the two points, and :func:`exit_bound`
+what proves it big enough: no path that leaves it can be shorter.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ SHARE_WIDTH = 0.02  # of the straight distance between the ends (at least 1 m)
 MAX_STRETCH = 2.0  # alternatives are at most this many times the best length
 VISITS = 8  # prefixes kept per (triangle, entry edge): bounds the search for alternatives
 BUDGET = 200_000  # prefixes expanded per search
+CHECKPOINT = 32  # a node in so many keeps the set of triangles its channel has passed
 ALT_BUDGET = 4  # the alternatives may expand this many times what the best path took (and 500 more)
 
 
@@ -70,21 +71,33 @@ class Search:
     shared: list[float] = field(default_factory=list)  # each alternative's share with shorter ones
 
 
-def corridor(s: NDArray[np.float64], g: NDArray[np.float64], margin: float) -> Any:
-    lo, hi = np.minimum(s, g) - margin, np.maximum(s, g) + margin
-    return shapely.box(lo[0], lo[1], hi[0], hi[1])
+ELLIPSE_SIDES = 64  # of the polygon a corridor is drawn as, its corners on the ellipse
 
 
-def exit_bound(s: NDArray[np.float64], g: NDArray[np.float64], box: Any) -> float:
-    """A lower bound on any path from ``s`` to ``g`` that leaves ``box``: it reaches one of the
-    box's four sides, so it is no shorter than the way via that side's line (by reflection)."""
-    x0, y0, x1, y1 = box.bounds
-    out = math.inf
-    for axis, c in ((0, x0), (0, x1), (1, y0), (1, y1)):
-        r = g.copy()
-        r[axis] = 2 * c - r[axis]
-        out = min(out, float(np.hypot(*(r - s))))
-    return out
+def corridor(s: NDArray[np.float64], g: NDArray[np.float64], reach: float) -> Any:
+    """The ellipse of the points whose ways from ``s`` and to ``g`` add up to ``reach``, drawn as
+    a polygon with its corners on it: no path of length ``reach`` or less leaves the ellipse, so
+    it holds every path worth searching with far less ground than a box round the two points."""
+    c = (s + g) / 2
+    half = float(np.hypot(*(g - s))) / 2
+    major = max(reach / 2, half * (1 + 1e-9))
+    minor = math.sqrt(major * major - half * half)
+    u = (g - s) / (2 * half) if half > 0 else np.array([1.0, 0.0])
+    v = np.array([-u[1], u[0]])
+    t = np.linspace(0.0, 2 * math.pi, ELLIPSE_SIDES, endpoint=False)
+    ring = c + np.outer(major * np.cos(t), u) + np.outer(minor * np.sin(t), v)
+    return shapely.Polygon(ring)
+
+
+def exit_bound(s: NDArray[np.float64], g: NDArray[np.float64], cor: Any) -> float:
+    """A lower bound on any path from ``s`` to ``g`` that leaves the convex corridor ``cor``: it
+    reaches one of its sides, so it is no shorter than the shortest way via that side."""
+    ring = shapely.get_coordinates(cor.exterior)
+    sp, gp = (float(s[0]), float(s[1])), (float(g[0]), float(g[1]))
+    return min(
+        _via_segment(sp, (float(p[0]), float(p[1])), (float(q[0]), float(q[1])), gp)
+        for p, q in itertools.pairwise(ring)
+    )
 
 
 def wall(geom: Any, size: float) -> Any:
@@ -96,10 +109,15 @@ def wall(geom: Any, size: float) -> Any:
 
 
 def free_space(box: Any, obstacles: list[Any]) -> Any:
-    """The box less every obstacle shape (polygons; points and lines given as tiny polygons)."""
+    """The corridor less every obstacle shape (polygons; points and lines given as tiny
+    polygons) that meets it."""
     if not obstacles:
         return box
-    return shapely.difference(box, shapely.union_all(obstacles))
+    shapes = np.asarray(obstacles, dtype=object)
+    near = shapes[shapely.intersects(shapes, box)]
+    if not len(near):
+        return box
+    return shapely.difference(box, shapely.union_all(near))
 
 
 def _triangulate(free: Any) -> tuple[NDArray[np.float64], NDArray[np.intp], dict[tuple[int, int], list[int]]]:
@@ -237,9 +255,16 @@ def _via_segment(a: Pt, p: Pt, q: Pt, g: Pt) -> float:
     )
 
 
-def _locate(tris: Any, point: NDArray[np.float64]) -> int | None:
-    tree = shapely.STRtree(tris)
-    hit = tree.query(shapely.Point(point), predicate="intersects")
+def _locate(corners: NDArray[np.float64], point: NDArray[np.float64]) -> int | None:
+    """The first triangle (``corners``: n x 3 x 2) that holds ``point``, its sides included."""
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+
+    def side(p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
+        return (q[:, 0] - p[:, 0]) * (point[1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (point[0] - p[:, 0])
+
+    u, v, w = side(a, b), side(b, c), side(c, a)
+    inside = ((u >= 0) & (v >= 0) & (w >= 0)) | ((u <= 0) & (v <= 0) & (w <= 0))
+    hit = np.flatnonzero(inside)
     return int(hit[0]) if len(hit) else None
 
 
@@ -250,8 +275,8 @@ def channels(
 
     Raises ValueError when ``s`` or ``g`` is not in ``free``."""
     verts_arr, tri, edges = _triangulate(free)
-    polys = shapely.polygons(verts_arr[tri])
-    t0, t1 = _locate(polys, s), _locate(polys, g)
+    corners = verts_arr[tri]
+    t0, t1 = _locate(corners, s), _locate(corners, g)
     verts: list[Pt] = [(float(x), float(y)) for x, y in verts_arr.tolist()]
     sp: Pt = (float(s[0]), float(s[1]))
     gp: Pt = (float(g[0]), float(g[1]))
@@ -263,6 +288,17 @@ def channels(
     nodes: list[tuple[int, int, tuple[int, int] | None]] = [(t0, -1, None)]
     depth: list[int] = [0]
     state: list[State] = [_start(sp)]
+    # The triangles of the channel up to every node whose depth is a multiple of CHECKPOINT, so a
+    # node's own are those since its last such ancestor and that ancestor's.
+    passed: dict[int, frozenset[int]] = {0: frozenset((t0,))}
+
+    def on_path(n: int) -> tuple[set[int], frozenset[int]]:
+        recent = set()
+        while depth[n] % CHECKPOINT:
+            recent.add(nodes[n][0])
+            n = nodes[n][1]
+        return recent, passed[n]
+
     queue: list[tuple[float, int, int, bool]] = [(math.hypot(gp[0] - sp[0], gp[1] - sp[1]), 0, 0, False)]
     visits: dict[tuple[int, int, int], int] = {}
     found: list[Channel] = []
@@ -329,7 +365,7 @@ def channels(
         expanded += 1
         if expanded > budget:
             return Search(found, expanded, complete, True, len(tri), shared)
-        on_path = set(_ancestors(nodes, n))
+        recent, before = on_path(n)
         a, b, c = tri[t]
         came = nodes[n][2]
         for i, j in ((a, b), (b, c), (c, a)):
@@ -340,7 +376,7 @@ def channels(
             if len(near) != 2:
                 continue  # a wall: an obstacle's edge or the corridor's
             nxt = near[0] if near[1] == t else near[1]
-            if nxt in on_path:
+            if nxt in recent or nxt in before:
                 continue  # a channel crosses a triangle once
             seen = (nxt, *key)
             if visits.get(seen, 0) >= VISITS:
@@ -354,6 +390,8 @@ def channels(
             m = len(nodes) - 1
             d = depth[n] + 1
             depth.append(d)
+            if d % CHECKPOINT == 0:
+                passed[m] = before | recent | {nxt}
             portal = portals_up(m)
             st = _push(state[n], d, portal)
             state.append(st)
@@ -366,14 +404,6 @@ def channels(
                 heapq.heappush(queue, (whole, counter, m, True))
                 counter += 1
     return Search(found, expanded, complete, False, len(tri), shared)
-
-
-def _ancestors(nodes: list[tuple[int, int, Any]], n: int) -> list[int]:
-    out = []
-    while n >= 0:
-        out.append(nodes[n][0])
-        n = nodes[n][1]
-    return out
 
 
 HUG = 0.05  # a guide point's share of the way from the funnel's crossing of an edge to its middle

@@ -2,9 +2,10 @@
 
 The stages are tighten's with a search in front:
 
-1. *parse*: the two points, the obstacles of a corridor around them (a box
-   grown by half their distance and 100 m, fetched as any route's
-   obstacles are, from inline GeoJSON or stored layers), the options;
+1. *parse*: the two points, the obstacles of a corridor around them (an
+   ellipse with the two points as its foci, :data:`REACH` times their
+   distance and 200 m round, whose box is fetched as any route's obstacles
+   are, from inline GeoJSON or stored layers), the options;
 2. *project*: all of it in the working plane on the ground;
 3. *search*: the corridor's free space triangulated and its channels
    searched best first (:mod:`service.geo.channels`) for the shortest one and
@@ -16,8 +17,10 @@ The stages are tighten's with a search in front:
 
 The corridor is proven big enough when the longest path answered is no
 longer than :func:`service.geo.channels.exit_bound` (no path that leaves it
-can be shorter); otherwise it is grown, up to :data:`GROWTHS` times, and
-``diagnostics.proven`` says whether the proof held.
+can be shorter).  It grows to the next of :data:`REACH` when that proof
+fails, or when fewer alternatives were found than asked for while a path
+up to :data:`~service.geo.channels.MAX_STRETCH` times the best could still
+lie outside it; ``diagnostics.proven`` says whether the proof held.
 """
 
 from __future__ import annotations
@@ -43,7 +46,11 @@ from .call import Call
 from .options import RouteOptions, TightenOptions
 
 _GEOD = Geod(ellps="WGS84")
-GROWTHS = 3  # times the corridor may double before the answer says it is not proven
+# The corridor's reach (the sum of the ways from the two points to its edge) as a multiple of
+# their distance, tried in turn (and 200 m more): a path through a street grid is rarely more
+# than 1.5 times the straight way, and each growth doubles the excess.
+REACH = (1.25, 1.5, 2.0, 3.0, 5.0)
+REACH_M = 100.0
 POINT_SIZE_M = 1e-6  # points and lines become squares and strips this wide, to be walls
 
 
@@ -130,22 +137,36 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
         if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 5):
             raise invalid("/options/alternatives", "must be a whole number from 1 to 5")
     t0 = time.monotonic()
-    spread = 0.5
-    for growth in range(GROWTHS + 1):
-        answer = _attempt(doc, a, b, options, k, spread, call)
-        if answer["diagnostics"]["proven"] or growth == GROWTHS:
+    for reach in REACH:
+        try:
+            answer = _attempt(doc, a, b, options, k, reach, call)
+        except _Walled:
+            if reach == REACH[-1]:
+                raise problem(
+                    "No path",
+                    "no path joins from and to: the obstacles wall one of them off within the "
+                    "largest corridor searched",
+                ) from None
+            continue
+        d = answer["diagnostics"]
+        best = answer["features"][0]["properties"]["length_m"]
+        room = d["exit_bound_m"] >= channels.MAX_STRETCH * best  # no alternative lies outside
+        if d["proven"] and (d["found"] >= k or room or d["search_exhausted"]):
             break
-        spread *= 2
     answer["diagnostics"]["elapsed_ms"] = {"total": round((time.monotonic() - t0) * 1e3, 3)}
     return answer
 
 
+class _Walled(Exception):
+    """No channel joins the two points within this corridor."""
+
+
 def _attempt(
-    doc: dict[str, Any], a: list[float], b: list[float], options: Any, k: int, spread: float, call: Call
+    doc: dict[str, Any], a: list[float], b: list[float], options: Any, k: int, reach: float, call: Call
 ) -> dict[str, Any]:
     # The corridor as a route parse understands: a ring round the box, from the start to the goal.
     # It only chooses which obstacles are fetched; it is never solved.
-    box = _box_in_request(doc, a, b, spread, None if "crs" in doc else call.crs)
+    box = _box_in_request(doc, a, b, reach, None if "crs" in doc else call.crs)
     ring = [a, [box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]], b]
     body = {
         "route": {"type": "LineString", "coordinates": ring},
@@ -168,8 +189,8 @@ def _attempt(
     s, g = pl.route[0].copy(), pl.route[-1].copy()
     outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
     walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices)
-    margin = spread * float(np.hypot(*(g - s))) + 100.0 * pl.w.stretch
-    cor = channels.corridor(s, g, margin)
+    focal = reach * float(np.hypot(*(g - s))) + REACH_M * pl.w.stretch
+    cor = channels.corridor(s, g, focal)
     free = channels.free_space(cor, walls)
     for end, point in (("from", s), ("to", g)):
         if not shapely.covers(free, shapely.Point(point)):
@@ -181,10 +202,7 @@ def _attempt(
     except ValueError as e:
         raise invalid("/from" if str(e) == "start" else "/to", "lies on no free ground") from None
     if not search.found:
-        raise problem(
-            "No path",
-            "no path joins from and to: the obstacles wall one of them off within the corridor searched",
-        )
+        raise _Walled
     call.clock.lap("search")
     bound = channels.exit_bound(s, g, cor)
     features = []
@@ -222,7 +240,7 @@ def _attempt(
             "found": len(features),
             "proven": longest <= bound,
             "exit_bound_m": bound / pl.w.stretch,
-            "corridor_margin_m": margin / pl.w.stretch,
+            "corridor_reach_m": focal / pl.w.stretch,
             "triangles": search.triangles,
             "prefixes_expanded": search.expanded,
             "channels_considered": search.complete,
@@ -253,26 +271,25 @@ def _tighten(opts: TightenOptions) -> Any:
 
 
 def _box_in_request(
-    doc: dict[str, Any], a: list[float], b: list[float], spread: float, crs: CRS | None
+    doc: dict[str, Any], a: list[float], b: list[float], reach: float, crs: CRS | None
 ) -> list[float]:
-    """The corridor's box in the request's CRS (``crs``, a batch's parsed once, or the
-    body's): the two points' box, grown by ``spread`` times their distance and 100 m, for
-    fetching the obstacles in it."""
+    """The box, in the request's CRS (``crs``, a batch's parsed once, or the body's), of the
+    disc round the two points' middle that holds their corridor (half its reach, and 5% and
+    10 m more for the difference between the plane and these degrees), for fetching the
+    obstacles in it."""
     from ..geo.projection import parse_crs, to_lonlat
 
     if crs is None:
         crs = parse_crs(str(doc.get("crs") or LONLAT_CRS))
     ll = to_lonlat(crs, np.array([a, b], dtype=float), lambda i: "/from" if i == 0 else "/to")
     dist_m = float(_GEOD.inv(ll[0, 0], ll[0, 1], ll[1, 0], ll[1, 1])[2])
-    grow_m = spread * dist_m + 100.0
-    lat = float(np.clip(np.abs(ll[:, 1]).max(), 0, 89.0))
-    dlat = grow_m / 111_000.0
-    dlon = grow_m / (111_000.0 * max(math.cos(math.radians(lat)), 1e-3))
-    grow = np.array([dlon, dlat])
-    lo = ll.min(axis=0) - grow
-    hi = ll.max(axis=0) + grow
-    lo = np.maximum(lo, [-180.0, -89.9])
-    hi = np.minimum(hi, [180.0, 89.9])
+    radius_m = 1.05 * (reach * dist_m + REACH_M) / 2 + 10.0
+    lat = float(np.clip(np.abs(ll[:, 1]).max() + radius_m / 111_000.0, 0, 89.0))
+    dlat = radius_m / 111_000.0
+    dlon = radius_m / (111_000.0 * max(math.cos(math.radians(lat)), 1e-3))
+    mid, grow = ll.mean(axis=0), np.array([dlon, dlat])
+    lo = np.maximum(mid - grow, [-180.0, -89.9])
+    hi = np.minimum(mid + grow, [180.0, 89.9])
     if crs.is_geographic:
         return [float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])]
     from ..geo.projection import to_wgs84

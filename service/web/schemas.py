@@ -381,7 +381,9 @@ class RouteDiagnostics(BaseModel):
     exit_bound_m: float = Field(
         description="no path that leaves the corridor is shorter than this (plane metres)"
     )
-    corridor_margin_m: float
+    corridor_reach_m: float = Field(
+        description="the corridor is the ellipse of the points whose ways from and to add up to this"
+    )
     triangles: int = Field(description="of the corridor's constrained triangulation")
     prefixes_expanded: int
     channels_considered: int

@@ -62,3 +62,27 @@ def test_a_funnel_carried_portal_by_portal_is_the_funnel_from_the_start(seed):
     end = channels._push(state, len(portals), lambda i: (goal, goal) if i == len(portals) else portals[i])
     bends, _ = channels._funnel([*portals, (goal, goal)])
     assert end[0] == bends[-1] and end[6] == channels._length(bends)
+
+
+@given(
+    st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3)),
+    st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3)),
+    st.floats(1.01, 6.0),
+    st.floats(0.0, 1.0),
+)
+def test_no_path_leaving_the_corridor_is_shorter_than_its_exit_bound(s, g, factor, where):
+    s, g = np.array(s), np.array(g)
+    d = float(np.hypot(*(g - s)))
+    reach = factor * d + 1.0
+    cor = channels.corridor(s, g, reach)
+    assert cor.is_valid and cor.contains(shapely.Point(s)) and cor.contains(shapely.Point(g))
+    bound = channels.exit_bound(s, g, cor)
+    # A point on the corridor's edge, and one beyond it: the way through either is no shorter.
+    edge = cor.exterior.interpolate(where, normalized=True)
+    x = np.array(edge.coords[0])
+    beyond = x + 0.5 * (x - (s + g) / 2)
+    for p in (x, beyond):
+        assert float(np.hypot(*(p - s)) + np.hypot(*(g - p))) >= bound * (1 - 1e-12)
+    # And the bound is the ellipse's reach but for the chords of its polygon.
+    assert bound >= reach * np.cos(np.pi / channels.ELLIPSE_SIDES) ** 2 - 1e-9 * reach
+    assert bound <= reach * (1 + 1e-12)

@@ -340,3 +340,29 @@ def test_a_batch_of_plans_answers_each_as_v1_route_does(client, town):
     recs = [orjson.loads(x) for x in seq.content.split(b"\x1e") if x.strip()]
     assert [x.get("id") for x in recs[:4]] == ["first", "point", "two", "same"]
     assert recs[0]["properties"]["length_m"] == first["properties"]["length_m"]
+
+
+def test_a_way_round_beyond_the_first_corridor_is_found_by_growing_it(client):
+    # A wall 500 m long between two points 100 m apart: the way round is five times the straight
+    # one, outside every corridor but the last, which must still prove it the shortest.
+    x0, y0 = 500_000.0, 5_800_000.0
+    wall = shapely.box(x0 - 250, y0 + 49, x0 + 250, y0 + 51)
+    a, b = [x0, y0], [x0, y0 + 100]
+    r = client.post(
+        "/v1/route",
+        json={"from": a, "to": b, "obstacles": _fc([wall]), "crs": "EPSG:32633", "options": {"verify": True}},
+    )
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    best = doc["features"][0]
+    bends = np.asarray(best["geometry"]["coordinates"])[best["properties"]["bends"]]
+    # Round one end of the wall: from, two corners, to.
+    assert len(bends) == 4 and np.allclose(np.abs(bends[1:3, 0] - x0), 250)
+    assert best["properties"]["length_m"] == pytest.approx(_ground(bends), rel=1e-9)
+    d = doc["diagnostics"]
+    assert d["proven"] is True and d["corridor_reach_m"] > 2 * math.hypot(250, 49) + 2
+    assert best["properties"]["diagnostics"]["homotopy_verified"] is True
+    # Walled off within even the largest corridor: a problem that says so.
+    long = shapely.box(x0 - 5_000, y0 + 49, x0 + 5_000, y0 + 51)
+    r = client.post("/v1/route", json={"from": a, "to": b, "obstacles": _fc([long]), "crs": "EPSG:32633"})
+    assert r.status_code == 422 and "largest corridor" in r.json()["detail"]
