@@ -1,7 +1,9 @@
 """Planning against the exact visibility-graph planners: extremitypathfinder and pyvisgraph.
 
 ``python bench/bench_route.py [--sizes 1000,10000,100000] [--queries 5]``
-writes bench/results/route.json and prints two tables.
+writes bench/results/route.json and prints two tables.  With ``--before REV``
+it runs REV's planner (from a worktree) on the same cases and pairs first,
+then this one, and writes bench/results/route-before-after.json instead.
 
 Cases: the osm-finland example (276 real buildings) and a synthetic city
 (make_city.py) of 1e3, 1e4 and 1e5 footprints, each house shrunk by 0.5 m
@@ -42,7 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import make_city
-from _common import RESULTS, ROOT, table
+from _common import RESULTS, ROOT, table, worktree
 
 from service.layers import Layers
 from service.layers.gpkg import GeoPackageStore
@@ -157,13 +159,65 @@ def _layer(polys: list, tmp: Path) -> Layers:
     return Layers(store, 256 * 1024 * 1024)
 
 
+def _before(args: argparse.Namespace) -> dict:
+    """This script's numbers for revision ``args.before``: run from a worktree of it, on the same
+    cases and pairs (the same seed), its own planner only."""
+    with worktree(args.before) as tree:
+        assert tree is not None
+        subprocess.run(
+            [
+                sys.executable,
+                str(tree / "bench" / "bench_route.py"),
+                "--sizes",
+                args.sizes,
+                "--queries",
+                str(args.queries),
+                "--epf-max",
+                "0",
+                "--pyvisgraph-max",
+                "0",
+            ],
+            check=True,
+        )
+        return json.loads((tree / "bench" / "results" / "route.json").read_text())
+
+
+def _side_by_side(rev: str, before: dict, rows: list[dict], alt_rows: list[dict]) -> None:
+    then = {r["case"]: r for r in before["planners"]}
+    then_alt = {r["case"]: r for r in before["alternatives"]}
+    out = []
+    for row, alt in zip(rows, alt_rows, strict=True):
+        b, ba = then[row["case"]], then_alt[row["case"]]
+        r = {"case": row["case"], "footprints": row["footprints"]}
+        for key, old, new in (
+            ("inline", b["ours_ms"], row["ours_ms"]),
+            ("layer", b.get("ours_layer_ms"), row.get("ours_layer_ms")),
+            ("three", ba["three_ms"], alt["three_ms"]),
+        ):
+            if old is not None and new is not None:
+                r |= {f"{key}_before_ms": old, f"{key}_after_ms": new, f"{key}_speedup": old / new}
+        r["three_over_best_after"] = alt["ratio"]
+        out.append(r)
+    (RESULTS / "route-before-after.json").write_text(json.dumps({"before": rev, "cases": out}, indent=2))
+    cols = ["case", "footprints"] + [
+        f"{k}_{w}" for k in ("inline", "layer", "three") for w in ("before_ms", "after_ms", "speedup")
+    ]
+    print(table(out, [*cols, "three_over_best_after"]))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", default="1000,10000,100000")
     ap.add_argument("--queries", type=int, default=5)
     ap.add_argument("--epf-max", type=int, default=1000, help="largest case extremitypathfinder is run on")
     ap.add_argument("--pyvisgraph-max", type=int, default=300, help="largest case pyvisgraph is run on")
+    ap.add_argument(
+        "--before",
+        help="a git revision: its planner is run on the same cases (in a worktree, without the "
+        "third-party planners) beside this one, into route-before-after.json",
+    )
     args = ap.parse_args()
+    before = _before(args) if args.before else None
     rng = np.random.default_rng(5)
     cases = [("osm-finland", *_finland())] + [
         (f"city-{n:.0e}".replace("+0", ""), *_city(n)) for n in map(int, args.sizes.split(","))
@@ -210,6 +264,9 @@ def main() -> None:
         rows.append(row)
         print(row, flush=True)
     RESULTS.mkdir(exist_ok=True)
+    if before is not None:
+        _side_by_side(args.before, before, rows, alt_rows)
+        return
     (RESULTS / "route.json").write_text(json.dumps({"planners": rows, "alternatives": alt_rows}, indent=2))
     cols = [
         "case",
