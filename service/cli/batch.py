@@ -82,11 +82,12 @@ class Vertices:
 def add_parser(sub: Any) -> None:
     p = sub.add_parser(
         "batch",
-        help="tighten or smooth a file of routes",
+        help="tighten, smooth or plan a file of routes",
         description="Tighten or smooth every route of ROUTES (GPX, GeoPackage, GeoJSON, FlatGeobuf, ...) "
-        "against one obstacle set, writing OUTPUT in the format its name says.",
+        "against one obstacle set, or plan the shortest path between each one's first and last "
+        "positions (route), writing OUTPUT in the format its name says.",
     )
-    p.add_argument("mode", choices=["tighten", "smooth"])
+    p.add_argument("mode", choices=["tighten", "smooth", "route"])
     p.add_argument("routes", metavar="ROUTES")
     p.add_argument("output", metavar="OUTPUT")
     p.add_argument(
@@ -111,7 +112,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 
-def _read_routes(path: str, layer: str | None) -> Routes:
+def _read_routes(path: str, layer: str | None, *, plans: bool = False) -> Routes:
+    """``plans``: the routes are from/to pairs (their first and last positions), and a
+    MultiPoint is read as the line through its points, so that every row fits one layer."""
     try:
         if layer is None and path.lower().endswith(".gpx"):
             # A GPS device writes tracks; a route planner, routes.
@@ -129,6 +132,10 @@ def _read_routes(path: str, layer: str | None) -> Routes:
     fields = [str(f) for f in info["fields"]]
     geoms = shapely.from_wkb(wkb)
     geoms = shapes_to_lonlat(geoms, crs)
+    if plans:
+        for i, g in enumerate(geoms):
+            if g is not None and g.geom_type == "MultiPoint" and shapely.get_num_geometries(g) >= 2:
+                geoms[i] = shapely.LineString(shapely.get_coordinates(g))
     columns = {f: list(data[k]) for k, f in enumerate(fields)}
     items: list[Item] = []
     for i, g in enumerate(geoms):
@@ -403,7 +410,7 @@ def run(args: argparse.Namespace) -> None:
         raise BatchCliError("give --obstacles FILE or --layer NAME, not both and not neither")
     if args.workers is not None and args.scheduler is not None:
         raise BatchCliError("give --workers or --scheduler, not both")
-    routes = _read_routes(args.routes, args.routes_layer)
+    routes = _read_routes(args.routes, args.routes_layer, plans=args.mode == "route")
     items, fields = routes.items, routes.fields
     out = Path(args.output)
     try:
@@ -426,7 +433,7 @@ def run(args: argparse.Namespace) -> None:
         if (v := getattr(args, k)) is not None
     }
     if args.mode == "tighten" and "clearance_m" in options:
-        raise BatchCliError("--clearance-m is smooth's option")
+        raise BatchCliError("--clearance-m is smooth's and route's option")
     if args.server and not args.layer:
         raise BatchCliError("--server gives a layer: name it with --layer")
     where = (args.obstacles, args.obstacles_layer, args.layer, args.data_dir, args.database_url, args.server)
@@ -446,7 +453,8 @@ def run(args: argparse.Namespace) -> None:
             if problem is None:
                 d = props["diagnostics"]
                 row |= {
-                    "length_before_m": props["input_length_m"],
+                    # A plan's route is only its two ends: it has no length before.
+                    "length_before_m": props.get("input_length_m"),
                     "length_m": props["length_m"],
                     "sweeps": d["sweeps"],
                     "stop_reason": d["stop_reason"],

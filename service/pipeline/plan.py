@@ -79,15 +79,29 @@ def batch_item(doc: Any, call: Call) -> dict[str, Any]:
     )
     coords = geom.get("coordinates") if isinstance(geom, dict) else None
     at = f"{ptr}/geometry" if isinstance(geom, dict) and geom is not feature else ptr
-    if not isinstance(geom, dict) or geom.get("type") not in ("LineString", "MultiPoint"):
+    kind = geom.get("type") if isinstance(geom, dict) else None
+    if kind not in ("LineString", "MultiPoint", "MultiLineString"):
         raise invalid(
             f"{at}/type" if isinstance(geom, dict) else ptr,
-            "must be a LineString or MultiPoint (or a Feature holding one): from and to",
+            "must be a LineString, MultiLineString or MultiPoint (or a Feature holding one): "
+            "its first position is from, its last is to",
         )
+    # Where from and to sit in the coordinates: a MultiLineString's (a GPS track's segments)
+    # are the first of its first part and the last of its last.
+    first: tuple[int, ...] = (0,)
+    last: tuple[int, ...] = ()
+    if isinstance(coords, list) and kind == "MultiLineString":
+        for k, part in enumerate(coords):
+            if not isinstance(part, list) or not part:
+                raise invalid(f"{at}/coordinates/{k}", "must be a line of positions")
+        if coords:
+            first, last = (0, 0), (len(coords) - 1, len(coords[-1]) - 1)
+            coords = [p for part in coords for p in part]
     if not isinstance(coords, list) or len(coords) < 2:
         raise invalid(
             f"{at}/coordinates", "must hold at least 2 positions: the first is from, the last is to"
         )
+    last = last or (len(coords) - 1,)
     body = {"from": coords[0], "to": coords[-1], "obstacles": doc["obstacles"], "options": doc.get("options")}
     if "crs" in doc:
         body["crs"] = doc["crs"]
@@ -95,7 +109,10 @@ def batch_item(doc: Any, call: Call) -> dict[str, Any]:
         fc = route(body, call)
     except Problem as p:
         # From and to are the item's first and last positions.
-        ends = {"/from": f"{at}/coordinates/0", "/to": f"{at}/coordinates/{len(coords) - 1}"}
+        ends = {
+            "/from": f"{at}/coordinates/" + "/".join(map(str, first)),
+            "/to": f"{at}/coordinates/" + "/".join(map(str, last)),
+        }
         for e in p.errors:
             if e.get("pointer") in ends:
                 e["pointer"] = ends[e["pointer"]]

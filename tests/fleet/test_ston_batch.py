@@ -429,3 +429,62 @@ def test_an_async_batch_job_runs_on_the_cluster_and_survives_a_killed_worker(clu
     deadline = time.monotonic() + 60
     while len(client.scheduler_info()["workers"]) < 2 and time.monotonic() < deadline:
         time.sleep(0.2)
+
+
+def _pairs() -> list:
+    """From/to pairs as a planner's file holds them: a line (only its ends count), a MultiPoint,
+    and one whose end is inside the first building."""
+    inside = shapely.get_coordinates(THROUGH)[0]
+    return [
+        shapely.LineString([BASE[0], BASE[len(BASE) // 2], BASE[-1]]),
+        shapely.MultiPoint([BASE[-1], BASE[1]]),
+        shapely.LineString([BASE[0], inside]),
+    ]
+
+
+def test_route_mode_plans_each_pair_as_ston_route_does(tmp_path):
+    src, dest = tmp_path / "pairs.gpkg", tmp_path / "paths.gpkg"
+    pyogrio.raw.write(
+        src,
+        np.array(shapely.to_wkb(_pairs()), dtype=object),
+        [np.array(["line", "points", "inside"], dtype=object)],
+        ["name"],
+        driver="GPKG",
+        crs="EPSG:4326",
+        geometry_type="Unknown",
+    )
+    assert main(["batch", "route", str(src), str(dest), "--obstacles", OBSTACLES, "-q"]) == 0
+    got = _read(dest)
+    assert got["name"] == ["line", "points", "inside"]
+    for k, (a, b) in enumerate([(BASE[0], BASE[-1]), (BASE[-1], BASE[1])]):
+        one = tmp_path / f"one{k}.geojson"
+        ends = [",".join(map(str, p)) for p in (a, b)]
+        assert main(["route", *ends, OBSTACLES, "-o", str(one)]) == 0
+        best = json.loads(one.read_text())["features"][0]
+        assert float(got["length_m"][k]) == best["properties"]["length_m"]
+        line = got["geometry"][k]
+        assert np.allclose(shapely.get_coordinates(line), best["geometry"]["coordinates"], atol=1e-12)
+        assert got["stop_reason"][k] == "converged" and got["error"][k] is None
+    # The pair ending inside a building: its own line kept, the problem pointing at that end.
+    assert got["length_m"][2] is None or np.isnan(float(got["length_m"][2]))
+    assert "/coordinates/1" in got["error"][2] and "inside an obstacle" in got["error"][2]
+    assert got["geometry"][2].equals(_pairs()[2])
+
+
+def test_route_mode_on_a_local_cluster_answers_as_one_process(cluster):
+    _, client = cluster
+    spec = fleet.Spec("route", {"alternatives": 2}, OBSTACLES)
+    items = [
+        (k, {"type": "Feature", "properties": {}, "geometry": json.loads(shapely.to_geojson(g))})
+        for k, g in enumerate(_pairs())
+    ]
+    here = dict(fleet.run_local(spec, items))
+    there = dict(fleet.run_dask(spec, items, client))
+    assert sorted(there) == [0, 1, 2]
+    for k in (0, 1):
+        assert there[k]["geometry"] == here[k]["geometry"]
+        p = there[k]["properties"]
+        assert p["length_m"] == here[k]["properties"]["length_m"] and p["rank"] == 1
+        assert p["diagnostics"]["planning"]["alternatives_asked"] == 2
+    assert there[2]["properties"]["problem"] == here[2]["properties"]["problem"]
+    assert there[2]["properties"]["problem"]["errors"][0]["pointer"].endswith("/geometry/coordinates/1")
