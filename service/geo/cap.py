@@ -81,6 +81,8 @@ def cut(
             out.lines.append((fid, a))
             out.sources.append(src[id(a)])
             continue
+        if _wholly_outside(ll[id(a)], lat0, lon0, radius_deg):
+            continue
         flat = _fwd(aeqd, ll[id(a)])
         for part in _parts(shapely.intersection(shapely.linestrings(flat), disk), (1,)):
             xy = _back(aeqd, shapely.get_coordinates(part), ll[id(a)], flat)
@@ -91,6 +93,14 @@ def cut(
             out.polygons.append((fid, rings))
             out.sources += [src[id(r)] for r in rings]
             continue
+        every = np.vstack([ll[id(r)] for r in rings])
+        if _wholly_outside(every, lat0, lon0, radius_deg):
+            # Dropped, unless it holds the whole cap: then the cap is all obstacle.
+            if shapely.contains_xy(shapely.Polygon(ll[id(rings[0])]), lon0, lat0):
+                ring = _back(aeqd, shapely.get_coordinates(disk.exterior), every, _fwd(aeqd, every))
+                out.polygons.append((fid, [ring]))
+                out.sources.append(geojson.Source(ring, src[id(rings[0])].ptr, True, lonlat=True))
+            continue
         planar = [_fwd(aeqd, ll[id(r)]) for r in rings]
         orig, orig_xy = np.vstack([ll[id(r)] for r in rings]), np.vstack(planar)
         poly = shapely.make_valid(shapely.Polygon(planar[0], planar[1:]))
@@ -99,6 +109,13 @@ def cut(
             out.polygons.append((fid, new))
             out.sources += [geojson.Source(r, src[id(rings[0])].ptr, True, lonlat=True) for r in new]
     return out
+
+
+def _wholly_outside(ll: NDArray[np.float64], lat0: float, lon0: float, radius_deg: float) -> bool:
+    """Every vertex beyond the cap.  Such a feature is not cut in the plane: near the cap's
+    antipode the azimuthal plane wraps it round, and its straight edges there would cross the
+    disk."""
+    return bool((angles(ll, lat0, lon0) > radius_deg).all())
 
 
 def _aeqd(lat0: float, lon0: float) -> Transformer:

@@ -220,6 +220,14 @@ def shapes_from_lonlat(shapes: Any, crs: CRS) -> Any:
     )
 
 
+def from_lonlat(crs: CRS, ll: NDArray[np.float64]) -> NDArray[np.float64]:
+    """WGS 84 lon/lat rows into ``crs``: :func:`to_lonlat` the other way."""
+    t = to_wgs84(crs)
+    if t is None:
+        return ll.copy()
+    return np.column_stack(t.transform(ll[:, 0], ll[:, 1], direction="INVERSE"))
+
+
 def to_lonlat(crs: CRS, coords: NDArray[np.float64], where: Callable[[int], str]) -> NDArray[np.float64]:
     """Coordinates in ``crs`` as WGS 84 lon/lat, once; 422 naming the first that cannot go there.
 

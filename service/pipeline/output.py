@@ -173,9 +173,27 @@ def path_feature(req: PathRecord, pl: Plane, solved: SolvedPath, settings: Setti
             {"sweep": s, "coordinates": back(w, p, pl.route, req.route.arr).tolist()} for s, p in snaps
         ]
     xy = back(w, res.path, pl.route, req.route.arr)
+    geometry, bends = drawn(w, xy, req.opts, warnings)
+    return {
+        "type": "Feature",
+        "geometry": geometry,
+        "properties": {
+            "length_m": res.length,
+            "input_length_m": w.ground_length(pl.route),
+            "bends": bends,
+            "diagnostics": diagnostics,
+        },
+    }
+
+
+def drawn(
+    w: Working, xy: NDArray[np.float64], opts: Any, warnings: list[str]
+) -> tuple[dict[str, Any], list[int]]:
+    """A path's geometry as ``opts.draw`` asks (its geodesics drawn within ``draw_tolerance_m``
+    in the request's CRS, or its bends alone), and where each of ``xy``'s positions stands in it."""
     bends = np.arange(len(xy))
-    if req.opts.draw == "geodesic" and len(xy) > 1:
-        dense, bends, left = drawing.along_geodesics(w, w.request_lonlat(xy), req.opts.draw_tolerance_m)
+    if opts.draw == "geodesic" and len(xy) > 1:
+        dense, bends, left = drawing.along_geodesics(w, w.request_lonlat(xy), opts.draw_tolerance_m)
         if left:
             warnings.append(
                 f"the drawing stopped at {len(dense)} positions: straight lines between some of them stray up "
@@ -189,16 +207,7 @@ def path_feature(req: PathRecord, pl: Plane, solved: SolvedPath, settings: Setti
             out[added] = w.request_from_lonlat(dense[added])
             xy = out
     geometry, at = line_geometry(w, xy)
-    return {
-        "type": "Feature",
-        "geometry": geometry,
-        "properties": {
-            "length_m": res.length,
-            "input_length_m": w.ground_length(pl.route),
-            "bends": at[bends].tolist(),
-            "diagnostics": diagnostics,
-        },
-    }
+    return geometry, at[bends].tolist()
 
 
 def hull_feature(req: HullRecord, w: Working, solved: SolvedHull) -> dict[str, Any]:

@@ -20,7 +20,7 @@ import ston_core
 
 from ..geo import plane
 from ..problems import invalid
-from . import output, parse, plan, solve
+from . import output, parse, pieces, plan, solve
 from .call import Call
 from .options import HullOptions, RouteOptions, SmoothOptions, TightenOptions
 
@@ -48,6 +48,10 @@ def _path(
             reach_ll=reach,
         )
         call.clock.lap("parse")
+        if model is TightenOptions and pieces.needed(req):  # beyond one gnomonic plane: a piece at a time
+            feature = pieces.path(req, call.settings, solver(req.opts), call.stop)
+            call.clock.lap("solve")
+            return feature
         pl = plane.place(req.crs, req.route, req.layer, req.clearance_m, req.lonlat)
         call.clock.lap("project")
         try:

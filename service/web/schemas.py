@@ -156,6 +156,18 @@ class Detour(BaseModel):
     added_m: float = Field(description="around_m - inside_m, before the tightening shortened it again")
 
 
+class Piece(BaseModel):
+    working_crs: str = Field(description="the gnomonic plane centred on the piece")
+    length_m: float
+    sweeps: int
+    stop_reason: str
+    obstacle_points: int
+    optimality_gap: float | None = Field(
+        None, description="with options.verify: against the exact path of the piece's class, its ends held"
+    )
+    homotopy_verified: bool | None = Field(None, description="with options.verify")
+
+
 class PathDiagnostics(_Diagnostics):
     obstacle_points: int = Field(
         description="distinct point obstacles the solver saw: the vertices of the obstacle lines and "
@@ -172,6 +184,13 @@ class PathDiagnostics(_Diagnostics):
     detours: list[Detour] | None = Field(
         None, description='with options.on_crossing "detour", when the route crossed obstacles'
     )
+    pieces: list[Piece] | None = Field(
+        None,
+        description="a route reaching beyond one gnomonic plane is tightened in pieces, each in its own "
+        "plane, the cuts moved over passes until every piece is taut and the way through every cut "
+        "straight: the pieces of the last pass",
+    )
+    passes: int | None = Field(None, description="with pieces: how many passes that took")
 
 
 class HullDiagnostics(_Diagnostics):

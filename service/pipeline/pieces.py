@@ -1,0 +1,341 @@
+"""Routes beyond one gnomonic plane: tightened a piece at a time, each piece in its own plane.
+
+A route reaching more than :data:`~service.geo.projection.GNOMONIC_REACH_DEG`
+from its centre has no gnomonic plane, the one plane where every geodesic is
+a straight line.  Such a route is cut at *anchors*, points on it every
+:data:`PIECE_M` of its length.  Each piece between two anchors is tightened
+with its ends held, in the gnomonic plane centred on it, against the
+obstacles cut to its own cap, and checked on geodesics as every answer is.
+The pieces are joined back at their anchors.
+
+The next pass cuts the joined path half a piece further along.  So every
+anchor of one pass lies inside a piece of the next and is let go there.  A
+pass never makes the path longer: each piece is replaced by the shortest
+path of its class with the same ends.  The passes stop when one shortens
+the path by less than :data:`SETTLED_M`.  By then each piece of the last two
+passes is taut with its ends held, and every point of the path lies inside
+such a piece, so the path is locally shortest everywhere, on geodesics,
+which at these lengths (under half the Earth's circumference) is the
+shortest path of its class.
+
+The answer gives every piece of the last pass in ``diagnostics.pieces``
+(its plane, sweeps, length and, with ``verify``, its gap against the exact
+reference of its own class).  Its positions are the last pass's bends and
+anchors; ``properties.bends`` counts an anchor only where the path turns
+there.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..geo import geojson, plane
+from ..geo.projection import GEOD, GNOMONIC_REACH_DEG, around, from_lonlat
+from ..problems import Problem, invalid
+from ..settings import Settings
+from . import output, solve
+from .parse import PathRecord
+
+PIECE_M = 6_000_000.0  # the length of a piece along the path: its own reach stays near 30 degrees
+MAX_PASSES = 12
+SETTLED_M = 1e-3  # a pass that shortens the path by less than this ends the passes
+STRAIGHT_DEG = 1e-7  # an anchor where the path turns by less than this is no bend
+
+
+def needed(req: PathRecord) -> bool:
+    """Whether the route reaches beyond one gnomonic plane."""
+    ll = req.lonlat[id(req.route.arr)]
+    return around(ll, len(ll)).own > GNOMONIC_REACH_DEG
+
+
+def _cut(
+    ll: NDArray[np.float64], xy: NDArray[np.float64], at_m: list[float], crs: Any
+) -> tuple[NDArray[np.float64], NDArray[np.float64], list[int]]:
+    """The path with an anchor at each distance ``at_m`` along it (on its geodesics), and the
+    anchors' rows."""
+    _, _, seg = GEOD.inv(ll[:-1, 0], ll[:-1, 1], ll[1:, 0], ll[1:, 1])
+    cum = np.r_[0.0, np.cumsum(seg)]
+    out_ll, out_xy, rows = [ll[:1]], [xy[:1]], []
+    n = 1
+    cuts = sorted(at_m)
+    c = 0
+    for k in range(len(ll) - 1):
+        while c < len(cuts) and cuts[c] < cum[k + 1]:
+            into = cuts[c] - cum[k]
+            if into > 0:
+                az, _, _ = GEOD.inv(ll[k, 0], ll[k, 1], ll[k + 1, 0], ll[k + 1, 1])
+                lon, lat, _ = GEOD.fwd(ll[k, 0], ll[k, 1], az, into)
+                p = np.array([[lon, lat]])
+                out_ll.append(p)
+                out_xy.append(from_lonlat(crs, p))
+                rows.append(n)
+                n += 1
+            elif not rows or rows[-1] != n - 1:
+                rows.append(n - 1)  # the anchor is the vertex itself
+            c += 1
+        out_ll.append(ll[k + 1 : k + 2])
+        out_xy.append(xy[k + 1 : k + 2])
+        n += 1
+    return np.vstack(out_ll), np.vstack(out_xy), rows
+
+
+def _length(ll: NDArray[np.float64]) -> float:
+    return float(GEOD.line_length(ll[:, 0], ll[:, 1]))
+
+
+def _solve(
+    req: PathRecord,
+    sub_xy: NDArray[np.float64],
+    sub_ll: NDArray[np.float64],
+    settings: Settings,
+    solver: solve.Solver,
+    stop: solve.Stop | None,
+) -> tuple[PathRecord, plane.Plane, solve.SolvedPath]:
+    """One piece, its ends held, in the gnomonic plane centred on it."""
+    sub_xy = np.ascontiguousarray(sub_xy)
+    src = geojson.Source(sub_xy, req.route.ptr)
+    rec = replace(req, route=src, lonlat={**req.lonlat, id(sub_xy): sub_ll}, warnings=[])
+    pl = plane.place(req.crs, src, req.layer, req.clearance_m, rec.lonlat)
+    try:
+        return rec, pl, solve.path(rec, pl, settings, solver, None, stop)
+    except solve.Reaches:
+        raise invalid(
+            "/options/on_crossing",
+            "a way round an obstacle ran beyond the obstacles taken for a route tightened in pieces; "
+            "send a route nearer the path wanted",
+            "Detour too wide",
+        ) from None
+
+
+class _Pieces:
+    """The path, its anchors, and the pieces of the last pass."""
+
+    def __init__(self, req: PathRecord, settings: Settings, solver: solve.Solver, stop: solve.Stop | None):
+        self.req, self.settings, self.solver, self.stop = req, settings, solver, stop
+        self.ll = req.lonlat[id(req.route.arr)]
+        self.xy = req.route.arr
+        self.rows: list[int] = []
+        self.final: list[tuple[PathRecord, plane.Plane, solve.SolvedPath]] = []
+        self.sweeps = 0
+
+    def cut(self, shift: float) -> None:
+        """Anchors every piece's length along the path, starting ``shift`` of a piece on."""
+        total = _length(self.ll)
+        count = max(2, math.ceil(total / PIECE_M))
+        step = total / count
+        at = [(k + shift) * step for k in range(count + 1)]
+        at = [d for d in at if 0.01 * step < d < total - 0.01 * step]
+        self.ll, self.xy, self.rows = _cut(self.ll, self.xy, at, self.req.crs)
+
+    def tighten(self) -> None:
+        """Every piece between two anchors (or an end) tightened with its ends held."""
+        bounds = [0, *self.rows, len(self.ll) - 1]
+        parts_ll: list[NDArray[np.float64]] = []
+        parts_xy: list[NDArray[np.float64]] = []
+        self.final, rows = [], []
+        for i0, i1 in itertools.pairwise(bounds):
+            sub_ll = self.ll[i0 : i1 + 1]
+            rec, pl, solved = _solve(
+                self.req, self.xy[i0 : i1 + 1], sub_ll, self.settings, self.solver, self.stop
+            )
+            res = solved.result
+            self.sweeps += res.sweeps
+            piece_xy = output.back(pl.w, res.path, pl.route, rec.route.arr)
+            piece_ll = pl.w.lonlat(res.path)
+            piece_ll[0], piece_ll[-1] = sub_ll[0], sub_ll[-1]  # the anchors, bit for bit
+            parts_xy.append(piece_xy if not parts_xy else piece_xy[1:])
+            parts_ll.append(piece_ll if not parts_ll else piece_ll[1:])
+            self.final.append((rec, pl, solved))
+            rows.append(sum(len(p) for p in parts_ll) - 1)
+        self.ll, self.xy, self.rows = np.vstack(parts_ll), np.vstack(parts_xy), rows[:-1]
+
+    def straighten(self) -> tuple[float, int]:
+        """Anchors moved onto the geodesic between the positions either side of them, where that
+        is clear of every obstacle, so that the way through them is straight: a run of anchors
+        next to each other all at once (so a path with no bends between them is straightened in
+        one step), else each on its own.  Gives the farthest an anchor moved (m) and how many
+        could not be moved."""
+        moved, blocked = 0.0, 0
+        runs: list[list[int]] = []
+        for r in self.rows:
+            if runs and runs[-1][-1] == r - 1:
+                runs[-1].append(r)
+            else:
+                runs.append([r])
+        for run in runs:
+            tries = [run] if len(run) == 1 else [run, *([r] for r in run)]
+            for k, rows in enumerate(tries):
+                off = self._onto_geodesic(rows[0] - 1, rows[-1] + 1)
+                if off is not None:
+                    moved = max(moved, off)
+                    if k == 0:
+                        break
+                elif k > 0 or len(tries) == 1:
+                    blocked += 1
+        return moved, blocked
+
+    def _onto_geodesic(self, a: int, b: int) -> float | None:
+        """The positions strictly between rows ``a`` and ``b`` moved onto the geodesic from ``a`` to
+        ``b``, keeping their shares of the way, when every piece of it is clear of the obstacles:
+        how far the farthest moved (0 when none had to), or None when it is not clear."""
+        chain = self.ll[a : b + 1]
+        _, _, seg = GEOD.inv(chain[:-1, 0], chain[:-1, 1], chain[1:, 0], chain[1:, 1])
+        frac = np.cumsum(seg)[:-1] / float(np.sum(seg))
+        p, q = self.ll[a], self.ll[b]
+        az, _, d = GEOD.inv(p[0], p[1], q[0], q[1])
+        n = len(frac)
+        lon, lat, _ = GEOD.fwd(np.full(n, p[0]), np.full(n, p[1]), np.full(n, az), d * frac)
+        onto = np.column_stack([lon, lat])
+        _, _, off = GEOD.inv(chain[1:-1, 0], chain[1:-1, 1], lon, lat)
+        if float(np.max(off)) < SETTLED_M:
+            return 0.0
+        onto_xy = from_lonlat(self.req.crs, onto)
+        line_ll = np.vstack([p, onto, q])
+        line_xy = np.vstack([self.xy[a], onto_xy, self.xy[b]])
+        try:
+            for k in range(len(line_ll) - 1):  # each piece of the geodesic checked on its own
+                _solve(
+                    self.req, line_xy[k : k + 2], line_ll[k : k + 2], self.settings, self.solver, self.stop
+                )
+        except Problem:
+            return None  # the geodesic meets an obstacle: the path bends near these anchors
+        self.ll = np.vstack([self.ll[: a + 1], onto, self.ll[b:]])
+        self.xy = np.vstack([self.xy[: a + 1], onto_xy, self.xy[b:]])
+        return float(np.max(off))
+
+
+def path(
+    req: PathRecord, settings: Settings, solver: solve.Solver, stop: solve.Stop | None = None
+) -> dict[str, Any]:
+    """The answer Feature for a route beyond one gnomonic plane, tightened in pieces."""
+    if req.opts.snapshots:
+        raise invalid(
+            "/options/snapshots",
+            f"the route reaches more than {GNOMONIC_REACH_DEG:g} degrees from its centre, so it is "
+            "tightened in pieces, each in its own plane, which have no sweeps in common to show",
+        )
+    before = _length(req.lonlat[id(req.route.arr)])
+    work = _Pieces(req, settings, solver, stop)
+    work.cut(0.0)
+    settled, passes, shift = False, 0, 0.0
+    while not settled and passes < MAX_PASSES:
+        passes += 1
+        work.tighten()
+        moved, blocked = work.straighten()
+
+        # Settled when every piece is taut and the way through every anchor straight.
+        settled = not blocked and not moved
+        if blocked:
+            # Where the path bends near an anchor, the anchors move on half a piece, so that
+            # the next pass lets the bend go free inside a piece.
+            shift = 0.5 - shift
+            work.cut(shift)
+    length = _length(work.ll)
+    return _feature(req, work.ll, work.xy, work.final, before, work.sweeps, passes, settled, length)
+
+
+def _turns(ll: NDArray[np.float64]) -> NDArray[np.float64]:
+    """How far the path turns at each inner vertex, in degrees."""
+    a, b, c = ll[:-2], ll[1:-1], ll[2:]
+    _, back_az, _ = GEOD.inv(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+    on, _, _ = GEOD.inv(b[:, 0], b[:, 1], c[:, 0], c[:, 1])
+    turn = (np.asarray(on) - (np.asarray(back_az) + 180.0) + 180.0) % 360.0 - 180.0
+    return np.abs(turn)
+
+
+def _feature(
+    req: PathRecord,
+    ll: NDArray[np.float64],
+    xy: NDArray[np.float64],
+    final: list[tuple[PathRecord, plane.Plane, solve.SolvedPath]],
+    before_m: float,
+    sweeps: int,
+    passes: int,
+    settled: bool,
+    length_m: float,
+) -> dict[str, Any]:
+    opts = req.opts
+    w = final[0][1].w  # any piece's: the drawing and the cut work in the request's CRS
+    warnings = list(req.warnings)
+    for _, _, s in final:
+        warnings += [m for m in s.warnings if m not in warnings]
+    results = [s.result for _, _, s in final]
+    converged = settled and all(r.converged for r in results)
+    reasons = {r.stop_reason for r in results} - {"converged"}
+    if converged:
+        stop_reason = "converged"
+    elif "deadline" in reasons:
+        stop_reason = "deadline"
+    else:  # a piece's sweeps, or the passes, ran out
+        stop_reason = "max_sweeps"
+    if not settled:
+        warnings.append(f"the pieces had not settled after {MAX_PASSES} passes")
+    geometry, bends = output.drawn(w, xy, opts, warnings)
+    # The anchors of the last pass are positions, but bends only where the path turns there.
+    inner = np.r_[False, _turns(ll) >= STRAIGHT_DEG, False] if len(ll) > 2 else np.zeros(len(ll), bool)
+    inner[[0, -1]] = True
+    anchors = set(np.cumsum([len(s.result.path) - 1 for _, _, s in final])[:-1].tolist())
+    kept = [b for k, b in enumerate(bends) if k not in anchors or inner[k]]
+    pieces = []
+    for _, pl, s in final:
+        r = s.result
+        piece: dict[str, Any] = {
+            "working_crs": pl.w.label,
+            "length_m": r.length,
+            "sweeps": r.sweeps,
+            "stop_reason": r.stop_reason,
+            "obstacle_points": s.obstacle_points,
+        }
+        if opts.verify:
+            gap = r.optimality_gap
+            piece["optimality_gap"] = gap if gap is not None and math.isfinite(gap) else None
+            piece["homotopy_verified"] = r.homotopy_verified
+        pieces.append(piece)
+    diagnostics: dict[str, Any] = {
+        "sweeps": sweeps,
+        "converged": converged,
+        "stop_reason": stop_reason,
+        "processors": {
+            "initial": len(req.route.arr),
+            "final": len(ll),
+            "inserted": max(0, len(ll) - len(req.route.arr)),
+            "deleted": max(0, len(req.route.arr) - len(ll)),
+        },
+        "length_history_m": [before_m, length_m],
+        "crs": w.crs.to_string(),
+        "working_crs": f"{len(final)} gnomonic pieces",
+        "working_crs_reason": (
+            f"the route reaches more than {GNOMONIC_REACH_DEG:g} degrees from its centre, beyond any one "
+            f"gnomonic plane: it was tightened in pieces of up to {PIECE_M / 1e3:.0f} km, each in the "
+            f"gnomonic plane centred on it, over {passes} passes with the cuts moved half a piece "
+            "each pass (diagnostics.pieces)"
+        ),
+        "warnings": warnings,
+        "obstacle_points": sum(s.obstacle_points for _, _, s in final),
+        "sample_spacing_m": None,
+        "pieces": pieces,
+        "passes": passes,
+    }
+    if req.fetched:
+        diagnostics["layers"] = req.fetched
+    if opts.verify:
+        gaps = [p["optimality_gap"] for p in pieces]
+        diagnostics["optimality_gap"] = None if None in gaps else max(gaps, key=abs)
+        verified = [p["homotopy_verified"] for p in pieces]
+        diagnostics["homotopy_verified"] = None if None in verified else all(verified)
+    return {
+        "type": "Feature",
+        "geometry": geometry,
+        "properties": {
+            "length_m": length_m,
+            "input_length_m": before_m,
+            "bends": kept,
+            "diagnostics": diagnostics,
+        },
+    }
