@@ -425,3 +425,33 @@ def test_lonlat_rounded_past_an_edge_goes_onto_it(make_app):
     r = _put(c, "fiji", fc)
     assert r.status_code == 422 and "longitude 180.001" in r.text
     assert r.json()["errors"][0]["pointer"] == "/features/0/geometry/coordinates/0/1/0"
+
+
+def test_a_coastline_layer_serves_an_ocean_route_across_the_antimeridian(make_app):
+    # Natural Earth's countries stored as a layer; off Tokyo to off Washington state, across 180.
+    import pyogrio.raw
+
+    from .. import datasets
+
+    _, _, wkb, _ = pyogrio.raw.read(datasets.path("naturalearth"))
+    fc = {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "properties": {}, "geometry": orjson.loads(shapely.to_geojson(g))}
+            for g in shapely.from_wkb(wkb)
+        ],
+    }
+    c = make_app(max_body_bytes=64 * 2**20)
+    assert _put(c, "land", fc).status_code == 201
+    route = {
+        "type": "LineString",
+        "coordinates": [[141.0, 34.5], [165.0, 42.0], [-170.0, 47.0], [-145.0, 48.0], [-125.5, 47.5]],
+    }
+    by_layer = c.post("/v1/tighten", json={"route": route, "obstacles": {"layer": "land"}})
+    inline = c.post("/v1/tighten", json={"route": route, "obstacles": fc})
+    assert by_layer.status_code == 200, by_layer.text
+    a, b = by_layer.json(), inline.json()
+    assert a["properties"]["diagnostics"]["working_crs"].startswith("+proj=gnom")
+    assert a["geometry"]["type"] == "MultiLineString"  # cut where the geodesic crosses 180
+    assert a["properties"]["length_m"] == pytest.approx(b["properties"]["length_m"], abs=1e-6)
+    assert a["properties"]["diagnostics"]["layers"][0]["features_fetched"] > 0

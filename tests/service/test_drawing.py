@@ -103,6 +103,12 @@ def _chords(parts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 # antimeridian to off Washington state, each drawn by hand with a few vertices.
 ATLANTIC = [[-9.8, 38.6], [-30.0, 40.0], [-60.0, 38.0], [-73.0, 39.8]]
 PACIFIC = [[141.0, 34.5], [165.0, 42.0], [-170.0, 47.0], [-145.0, 48.0], [-125.5, 47.5]]
+# Off Panama across the Pacific to the Celebes Sea: 17 500 km, 85 degrees from its centre,
+# beyond one gnomonic plane (tests/service/test_pieces.py).
+PANAMA_CELEBES = [
+    [-80.0, 6.5], [-90, 5], [-110, 2], [-130, 0], [-150, -2], [-170, -3], [175, -2],
+    [160, 3], [145, 5], [130, 4], [122, 4],
+]  # fmt: skip
 
 
 @pytest.mark.parametrize("coords", [ATLANTIC, PACIFIC], ids=["atlantic", "pacific"])

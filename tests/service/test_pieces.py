@@ -13,13 +13,10 @@ from pyproj import Geod
 
 from service.geo.projection import GNOMONIC_REACH_DEG, around
 
-from .test_drawing import _parts, land
+from .test_drawing import PANAMA_CELEBES, _parts, land
 
 GEOD = Geod(ellps="WGS84")
-PACIFIC = [
-    [-80, 6.5], [-90, 5], [-110, 2], [-130, 0], [-150, -2], [-170, -3], [175, -2],
-    [160, 3], [145, 5], [130, 4], [122, 4],
-]  # fmt: skip
+PACIFIC = PANAMA_CELEBES
 
 
 @pytest.fixture(scope="module")
