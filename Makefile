@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test wrk readme-tools planners
+.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test wrk readme-tools planners searoute
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -65,6 +65,11 @@ planners: .venv-planners/.installed
 	$(PYTHON) -m venv .venv-planners
 	.venv-planners/bin/python -m pip install --quiet extremitypathfinder==2.7.2 pyvisgraph==0.2.1 tqdm==4.67.1
 	touch $@
+
+# Another tool's ship routes for bench/bench_searoute.py, from PyPI (pure Python, an sdist
+# only), into .venv on demand: the suite does not need it.
+searoute: $(STAMP)
+	$(BIN)/python -m pip install --quiet searoute==1.6.0
 
 # The README's examples run as pasted (tests/service/test_readme.py): curl, jq and openssl.
 readme-tools:

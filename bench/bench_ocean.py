@@ -56,6 +56,8 @@ ROUTES: dict[str, list[list[float]]] = {
     ],
     "Honolulu-Tokyo": [[-158.3, 20.9], [-175.0, 28.0], [165.0, 33.0], [145.0, 34.0], [141.0, 34.5]],
     "Singapore-Hong Kong": [[104.2, 1.2], [106.0, 4.0], [110.0, 10.0], [113.0, 18.0], [114.2, 22.1]],
+    # 17 500 km, reaching 85 degrees from its centre: beyond one gnomonic plane, in pieces.
+    "Panama-Celebes Sea": td.PANAMA_CELEBES,
 }
 REFERENCE = {"Lisbon-New York", "Reykjavik-Nuuk", "Singapore-Hong Kong"}
 
