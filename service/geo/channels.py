@@ -150,34 +150,11 @@ def _funnel(portals: list[tuple[Pt, Pt]]) -> tuple[list[Pt], int]:
     with plain orientation tests (numpy points made the search four times slower), and it
     returns the apex for the bound.  The answers do not rest on it: each is tightened by the
     core and checked exactly."""
-    apex = left = right = portals[0][0]
-    apex_i = left_i = right_i = 0
-    path = [apex]
-    i = 1
-    while i < len(portals):
-        pl, pr = portals[i]
-        if _orient(apex, right, pr) >= 0:  # the right side closes in (or holds)
-            if apex == right or _orient(apex, left, pr) < 0:
-                right, right_i = pr, i
-            else:  # it crosses the left side: the path bends round the left point
-                path.append(left)
-                apex, apex_i = left, left_i
-                left = right = apex
-                left_i = right_i = apex_i
-                i = apex_i + 1
-                continue
-        if _orient(apex, left, pl) <= 0:  # the left side closes in (or holds)
-            if apex == left or _orient(apex, right, pl) > 0:
-                left, left_i = pl, i
-            else:
-                path.append(right)
-                apex, apex_i = right, right_i
-                left = right = apex
-                left_i = right_i = apex_i
-                i = apex_i + 1
-                continue
-        i += 1
-    return path, apex_i
+    path = [portals[0][0]]
+    state = _start(path[0])
+    for k in range(1, len(portals)):
+        state = _push(state, k, portals.__getitem__, path)
+    return path, state[1]
 
 
 # A funnel's state once its portals up to some index are taken: apex, apex's portal index, the
@@ -189,8 +166,11 @@ def _start(s: Pt) -> State:
     return (s, 0, s, 0, s, 0, 0.0)
 
 
-def _push(state: State, k: int, portal: Callable[[int], tuple[Pt, Pt]]) -> State:
-    """:func:`_funnel`'s loop, from ``state`` (portals before ``k`` taken) through portal ``k``.
+def _push(
+    state: State, k: int, portal: Callable[[int], tuple[Pt, Pt]], bends: list[Pt] | None = None
+) -> State:
+    """The funnel's loop, from ``state`` (portals before ``k`` taken) through portal ``k``; each
+    new apex goes on ``bends`` when it is given.
 
     The same steps in the same order as a run from the start over portals
     ``0..k``, so the same apex and the same length to the float: that run,
@@ -208,6 +188,8 @@ def _push(state: State, k: int, portal: Callable[[int], tuple[Pt, Pt]]) -> State
             else:
                 length += math.hypot(left[0] - apex[0], left[1] - apex[1])
                 apex, apex_i = left, left_i
+                if bends is not None:
+                    bends.append(apex)
                 left = right = apex
                 left_i = right_i = apex_i
                 i = apex_i + 1
@@ -218,6 +200,8 @@ def _push(state: State, k: int, portal: Callable[[int], tuple[Pt, Pt]]) -> State
             else:
                 length += math.hypot(right[0] - apex[0], right[1] - apex[1])
                 apex, apex_i = right, right_i
+                if bends is not None:
+                    bends.append(apex)
                 left = right = apex
                 left_i = right_i = apex_i
                 i = apex_i + 1

@@ -1,14 +1,16 @@
-"""The planner's search values each channel prefix by a funnel carried from its parent's:
-the same apex and the same length, to the float, as a funnel run from the start."""
+"""The planner's search values each channel prefix by a funnel carried from its parent's: the
+same bends and length as the exact reference's funnel; and its corridor's exit bound is one."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import shapely
 from hypothesis import given
 from hypothesis import strategies as st
 
 from service.geo import channels
+from ston_core import reference
 
 
 def _walk(seed: int) -> list[tuple[channels.Pt, channels.Pt]]:
@@ -49,19 +51,25 @@ def _walk(seed: int) -> list[tuple[channels.Pt, channels.Pt]]:
 
 
 @given(st.integers(0, 2**32 - 1))
-def test_a_funnel_carried_portal_by_portal_is_the_funnel_from_the_start(seed):
+def test_a_funnel_carried_portal_by_portal_is_the_exact_references_funnel(seed):
+    """For every prefix of a random channel, the carried state through a goal in its last portal
+    gives the bends and the length of ston_core.reference's funnel (exact predicates, numpy)."""
     portals = _walk(seed)
     state = channels._start(portals[0][0])
     for k in range(1, len(portals)):
         state = channels._push(state, k, portals.__getitem__)
-        bends, apex_i = channels._funnel(portals[: k + 1])
-        assert state[0] == bends[-1] and state[1] == apex_i
-        assert state[6] == channels._length(bends)
-    # Through to a goal inside the last triangle, as a complete channel is valued.
-    goal = portals[-1][0]
-    end = channels._push(state, len(portals), lambda i: (goal, goal) if i == len(portals) else portals[i])
-    bends, _ = channels._funnel([*portals, (goal, goal)])
-    assert end[0] == bends[-1] and end[6] == channels._length(bends)
+        (lx, ly), (rx, ry) = portals[k]
+        goal = ((lx + rx) / 2, (ly + ry) / 2)
+        through = [*portals[: k + 1], (goal, goal)]
+        bends: list = []
+        end = channels._push(state, k + 1, through.__getitem__, bends)
+        chain = [*channels._funnel(portals[: k + 1])[0], *bends, goal]
+        # The goal may be taken as the last bend too: a point said twice, as the reference drops.
+        ours = [p for i, p in enumerate(chain) if i == 0 or p != chain[i - 1]]
+        length = end[6] + float(np.hypot(goal[0] - end[0][0], goal[1] - end[0][1]))
+        want = reference._funnel([(np.array(a), np.array(b)) for a, b in through])
+        assert np.array_equal(np.array(ours), want), (k, ours, want)
+        assert length == pytest.approx(float(np.hypot(*np.diff(want, axis=0).T).sum()), rel=1e-12)
 
 
 @given(
