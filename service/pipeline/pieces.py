@@ -1,22 +1,26 @@
-"""Routes beyond one gnomonic plane: tightened a piece at a time, each piece in its own plane.
+"""Routes beyond one gnomonic plane: solved a piece at a time, each piece in its own plane.
 
 A route reaching more than :data:`~service.geo.projection.GNOMONIC_REACH_DEG`
 from its centre has no gnomonic plane, the one plane where every geodesic is
 a straight line.  Such a route is cut at *anchors*, points on it every
-:data:`PIECE_M` of its length.  Each piece between two anchors is tightened
+:data:`PIECE_M` of its length.  Each piece between two anchors is solved
 with its ends held, in the gnomonic plane centred on it, against the
 obstacles cut to its own cap, and checked on geodesics as every answer is.
 The pieces are joined back at their anchors.
 
-The next pass cuts the joined path half a piece further along.  So every
-anchor of one pass lies inside a piece of the next and is let go there.  A
-pass never makes the path longer: each piece is replaced by the shortest
-path of its class with the same ends.  The passes stop when one shortens
-the path by less than :data:`SETTLED_M`.  By then each piece of the last two
-passes is taut with its ends held, and every point of the path lies inside
-such a piece, so the path is locally shortest everywhere, on geodesics,
-which at these lengths (under half the Earth's circumference) is the
-shortest path of its class.
+Tightened, each anchor is then moved onto the geodesic between the positions
+either side of it (a run of anchors with no bend between them all at once),
+where every piece of that geodesic is clear of the obstacles: the way
+through it is then straight.  Where it is not clear the path bends near the
+anchor, and the anchors move on half a piece instead, so that the next pass
+lets that bend go free inside a piece.  The pieces are solved again, and
+the passes end when no anchor moves: each piece is the shortest path of its
+class with its ends held, and the way through every anchor is straight, so
+the path is locally shortest everywhere, on geodesics.
+
+Smoothed, there is no such fixpoint to reach: one pass, then one with the
+anchors half a piece on, so that every anchor of the first lies inside a
+piece of the second and is smoothed there.
 
 The answer gives every piece of the last pass in ``diagnostics.pieces``
 (its plane, sweeps, length and, with ``verify``, its gap against the exact
@@ -44,8 +48,9 @@ from .parse import PathRecord
 
 PIECE_M = 6_000_000.0  # the length of a piece along the path: its own reach stays near 30 degrees
 MAX_PASSES = 12
-SETTLED_M = 1e-3  # a pass that shortens the path by less than this ends the passes
+SETTLED_M = 1e-3  # an anchor less than this off the geodesic through its neighbours stays where it is
 STRAIGHT_DEG = 1e-7  # an anchor where the path turns by less than this is no bend
+NUDGE_M = 0.01  # how far a bend is moved off its obstacle before it is solved again
 
 
 def needed(req: PathRecord) -> bool:
@@ -123,6 +128,35 @@ class _Pieces:
         self.rows: list[int] = []
         self.final: list[tuple[PathRecord, plane.Plane, solve.SolvedPath]] = []
         self.sweeps = 0
+        self.solved = False  # the positions are an answer's, not the route as sent
+
+    def nudged(self, rows: NDArray[np.intp] | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The positions (``rows`` of them, or all) with every bend of an answer, but the ends and
+        the anchors, moved :data:`NUDGE_M` to the outside of its turn.
+
+        A bend is an obstacle's vertex, but it comes back from its piece's plane through PROJ's
+        inverse, a fraction of a millimetre off, on either side: sent on as a route, it could
+        touch or enter the obstacle it turns round.  Moved to the outside it clears it, and
+        the next solve pulls it back onto the vertex."""
+        ll, xy = self.ll.copy(), self.xy.copy()
+        if self.solved and len(ll) > 2:
+            inner = np.ones(len(ll), dtype=bool)
+            inner[[0, -1]] = False
+            inner[self.rows] = False
+            k = np.nonzero(inner)[0]
+            a, b, c = ll[k - 1], ll[k], ll[k + 1]
+            _, back, _ = GEOD.inv(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+            on, _, _ = GEOD.inv(b[:, 0], b[:, 1], c[:, 0], c[:, 1])
+            heading = np.asarray(back) + 180.0
+            turn = (np.asarray(on) - heading + 540.0) % 360.0 - 180.0  # > 0: to the right
+            bend = np.abs(turn) >= STRAIGHT_DEG
+            k, heading, turn = k[bend], heading[bend], turn[bend]
+            if len(k):
+                out = heading + turn / 2 - 90.0 * np.sign(turn)
+                lon, lat, _ = GEOD.fwd(ll[k, 0], ll[k, 1], out, np.full(len(k), NUDGE_M))
+                ll[k] = np.column_stack([lon, lat])
+                xy[k] = from_lonlat(self.req.crs, ll[k])
+        return (ll, xy) if rows is None else (ll[rows], xy[rows])
 
     def cut(self, shift: float) -> None:
         """Anchors every piece's length along the path, starting ``shift`` of a piece on."""
@@ -133,16 +167,17 @@ class _Pieces:
         at = [d for d in at if 0.01 * step < d < total - 0.01 * step]
         self.ll, self.xy, self.rows = _cut(self.ll, self.xy, at, self.req.crs)
 
-    def tighten(self) -> None:
-        """Every piece between two anchors (or an end) tightened with its ends held."""
+    def solve(self) -> None:
+        """Every piece between two anchors (or an end) solved with its ends held."""
         bounds = [0, *self.rows, len(self.ll) - 1]
         parts_ll: list[NDArray[np.float64]] = []
         parts_xy: list[NDArray[np.float64]] = []
         self.final, rows = [], []
+        route_ll, route_xy = self.nudged()
         for i0, i1 in itertools.pairwise(bounds):
-            sub_ll = self.ll[i0 : i1 + 1]
+            sub_ll = route_ll[i0 : i1 + 1]
             rec, pl, solved = _solve(
-                self.req, self.xy[i0 : i1 + 1], sub_ll, self.settings, self.solver, self.stop
+                self.req, route_xy[i0 : i1 + 1], sub_ll, self.settings, self.solver, self.stop
             )
             res = solved.result
             self.sweeps += res.sweeps
@@ -154,6 +189,7 @@ class _Pieces:
             self.final.append((rec, pl, solved))
             rows.append(sum(len(p) for p in parts_ll) - 1)
         self.ll, self.xy, self.rows = np.vstack(parts_ll), np.vstack(parts_xy), rows[:-1]
+        self.solved = True
 
     def straighten(self) -> tuple[float, int]:
         """Anchors moved onto the geodesic between the positions either side of them, where that
@@ -196,8 +232,10 @@ class _Pieces:
         if float(np.max(off)) < SETTLED_M:
             return 0.0
         onto_xy = from_lonlat(self.req.crs, onto)
-        line_ll = np.vstack([p, onto, q])
-        line_xy = np.vstack([self.xy[a], onto_xy, self.xy[b]])
+        # Checked from the neighbours as the next solve takes them: moved off their obstacles.
+        ends_ll, ends_xy = self.nudged(np.array([a, b]))
+        line_ll = np.vstack([ends_ll[0], onto, ends_ll[1]])
+        line_xy = np.vstack([ends_xy[0], onto_xy, ends_xy[1]])
         try:
             for k in range(len(line_ll) - 1):  # each piece of the geodesic checked on its own
                 _solve(
@@ -211,33 +249,48 @@ class _Pieces:
 
 
 def path(
-    req: PathRecord, settings: Settings, solver: solve.Solver, stop: solve.Stop | None = None
+    req: PathRecord,
+    settings: Settings,
+    solver: solve.Solver,
+    stop: solve.Stop | None = None,
+    *,
+    smooth: bool = False,
 ) -> dict[str, Any]:
-    """The answer Feature for a route beyond one gnomonic plane, tightened in pieces."""
+    """The answer Feature for a route beyond one gnomonic plane, in pieces.
+
+    Tightened (``smooth`` false), the passes go on until every piece is taut
+    and the way through every cut straight.  Smoothing has no such end: it
+    takes one pass, then one with the cuts half a piece on, so every cut of
+    the first lies inside a piece of the second and is smoothed there."""
     if req.opts.snapshots:
         raise invalid(
             "/options/snapshots",
             f"the route reaches more than {GNOMONIC_REACH_DEG:g} degrees from its centre, so it is "
-            "tightened in pieces, each in its own plane, which have no sweeps in common to show",
+            "solved in pieces, each in its own plane, which have no sweeps in common to show",
         )
     before = _length(req.lonlat[id(req.route.arr)])
     work = _Pieces(req, settings, solver, stop)
     work.cut(0.0)
-    settled, passes, shift = False, 0, 0.0
-    while not settled and passes < MAX_PASSES:
-        passes += 1
-        work.tighten()
-        moved, blocked = work.straighten()
-
-        # Settled when every piece is taut and the way through every anchor straight.
-        settled = not blocked and not moved
-        if blocked:
-            # Where the path bends near an anchor, the anchors move on half a piece, so that
-            # the next pass lets the bend go free inside a piece.
-            shift = 0.5 - shift
-            work.cut(shift)
+    if smooth:
+        work.solve()
+        work.cut(0.5)
+        work.solve()
+        passes, settled = 2, True
+    else:
+        settled, passes, shift = False, 0, 0.0
+        while not settled and passes < MAX_PASSES:
+            passes += 1
+            work.solve()
+            moved, blocked = work.straighten()
+            # Settled when every piece is taut and the way through every anchor straight.
+            settled = not blocked and not moved
+            if blocked:
+                # Where the path bends near an anchor, the anchors move on half a piece, so
+                # that the next pass lets the bend go free inside a piece.
+                shift = 0.5 - shift
+                work.cut(shift)
     length = _length(work.ll)
-    return _feature(req, work.ll, work.xy, work.final, before, work.sweeps, passes, settled, length)
+    return _feature(req, work.ll, work.xy, work.final, before, work.sweeps, passes, settled, length, smooth)
 
 
 def _turns(ll: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -259,6 +312,7 @@ def _feature(
     passes: int,
     settled: bool,
     length_m: float,
+    smooth: bool,
 ) -> dict[str, Any]:
     opts = req.opts
     w = final[0][1].w  # any piece's: the drawing and the cut work in the request's CRS
@@ -312,9 +366,14 @@ def _feature(
         "working_crs": f"{len(final)} gnomonic pieces",
         "working_crs_reason": (
             f"the route reaches more than {GNOMONIC_REACH_DEG:g} degrees from its centre, beyond any one "
-            f"gnomonic plane: it was tightened in pieces of up to {PIECE_M / 1e3:.0f} km, each in the "
-            f"gnomonic plane centred on it, over {passes} passes with the cuts moved half a piece "
-            "each pass (diagnostics.pieces)"
+            f"gnomonic plane: it was {'smoothed' if smooth else 'tightened'} in pieces of up to "
+            f"{PIECE_M / 1e3:.0f} km, each in the gnomonic plane centred on it, over {passes} passes "
+            + (
+                "with the cuts moved half a piece for the second"
+                if smooth
+                else "with each cut moved onto the geodesic between its neighbours, or half a piece on"
+            )
+            + " (diagnostics.pieces)"
         ),
         "warnings": warnings,
         "obstacle_points": sum(s.obstacle_points for _, _, s in final),

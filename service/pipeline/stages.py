@@ -48,8 +48,10 @@ def _path(
             reach_ll=reach,
         )
         call.clock.lap("parse")
-        if model is TightenOptions and pieces.needed(req):  # beyond one gnomonic plane: a piece at a time
-            feature = pieces.path(req, call.settings, solver(req.opts), call.stop)
+        if pieces.needed(req):  # beyond one gnomonic plane: a piece at a time
+            feature = pieces.path(
+                req, call.settings, solver(req.opts), call.stop, smooth=model is SmoothOptions
+            )
             call.clock.lap("solve")
             return feature
         pl = plane.place(req.crs, req.route, req.layer, req.clearance_m, req.lonlat)

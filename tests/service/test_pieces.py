@@ -127,3 +127,41 @@ def test_on_the_globe_a_route_the_long_way_round_one_island_is_the_short_geodesi
     assert p["diagnostics"]["working_crs"].endswith("gnomonic pieces")
     assert p["length_m"] == pytest.approx(GEOD.inv(100, 0, -60, 0)[2], abs=1e-3)
     assert p["input_length_m"] > 2.2e7
+
+
+def test_smoothed_in_pieces_it_is_shorter_than_sent_and_no_shorter_than_taut(client, answer):
+    r = client.post(
+        "/v1/smooth",
+        json={
+            "route": {"type": "LineString", "coordinates": PACIFIC},
+            "obstacles": {"type": "FeatureCollection", "features": land()},
+            "options": {"clearance_m": 20_000},
+        },
+    )
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    p, d = doc["properties"], doc["properties"]["diagnostics"]
+    assert d["working_crs"].endswith("gnomonic pieces") and d["passes"] == 2
+    assert d["stop_reason"] == "converged" and "smoothed in pieces" in d["working_crs_reason"]
+    assert answer["properties"]["length_m"] <= p["length_m"] < p["input_length_m"]
+    # Every piece of the second pass was smoothed in its own plane and checked there.
+    assert all(x["working_crs"].startswith("+proj=gnom") for x in d["pieces"])
+
+
+def test_a_bend_goes_on_to_the_next_pass_moved_off_the_corner_it_turns_round():
+    from types import SimpleNamespace
+
+    from service.geo.projection import parse_crs
+    from service.pipeline import pieces
+
+    # Over the top corner of a square, turning right: the square is inside the turn, below.
+    square = shapely.box(0.9, 0.0, 1.0, 0.1)
+    ll = np.array([[0.0, 0.0], [1.0, 0.1], [2.0, 0.0]])
+    req = SimpleNamespace(lonlat={id(ll): ll}, route=SimpleNamespace(arr=ll), crs=parse_crs("EPSG:4326"))
+    work = pieces._Pieces(req, None, None, None)  # type: ignore[arg-type]
+    assert np.array_equal(work.nudged()[0], ll)  # the route as sent is never moved
+    work.solved = True
+    moved, _ = work.nudged()
+    assert np.array_equal(moved[[0, 2]], ll[[0, 2]])  # nor are the ends
+    assert GEOD.inv(*ll[1], *moved[1])[2] == pytest.approx(pieces.NUDGE_M, rel=1e-6)
+    assert moved[1, 1] > ll[1, 1] and not square.intersects(shapely.Point(moved[1]))
