@@ -110,14 +110,31 @@ def wall(geom: Any, size: float) -> Any:
 
 def free_space(box: Any, obstacles: list[Any]) -> Any:
     """The corridor less every obstacle shape (polygons; points and lines given as tiny
-    polygons) that meets it."""
+    polygons) that meets it.
+
+    A polygon without holes, strictly inside the corridor and meeting no other obstacle, is
+    a hole of the corridor as it is; only the others (walls shared, courtyards, the corridor's
+    edge crossed) go through a union and a difference, which cost most of this at 1e4
+    footprints."""
     if not obstacles:
         return box
     shapes = np.asarray(obstacles, dtype=object)
     near = shapes[shapely.intersects(shapes, box)]
     if not len(near):
         return box
-    return shapely.difference(box, shapely.union_all(near))
+    i, j = shapely.STRtree(near).query(near, predicate="intersects")
+    meets = np.zeros(len(near), dtype=bool)
+    meets[i[i != j]] = True
+    plain = (
+        ~meets
+        & (shapely.get_type_id(near) == shapely.GeometryType.POLYGON)
+        & (shapely.get_num_interior_rings(near) == 0)
+        & shapely.contains_properly(box, near)
+    )
+    holes = [shapely.get_coordinates(shapely.get_exterior_ring(p)) for p in near[plain]]
+    free = shapely.Polygon(shapely.get_coordinates(box.exterior), holes)
+    rest = near[~plain]
+    return free if not len(rest) else shapely.difference(free, shapely.union_all(rest))
 
 
 def _triangulate(free: Any) -> tuple[NDArray[np.float64], NDArray[np.intp], dict[tuple[int, int], list[int]]]:
