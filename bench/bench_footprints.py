@@ -19,7 +19,7 @@ whether the answer enters a polygon.
 ``--before REV`` measures the service at git revision REV too, in the same
 run: ``python -m service`` from a worktree of REV answers the same requests,
 interleaved with this tree's.  Writes
-``bench/results/footprints.json``.
+``bench/results/footprints.json`` (``--out NAME``: ``NAME.json``).
 """
 
 from __future__ import annotations
@@ -250,6 +250,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--before", help="a git revision to measure side by side")
     ap.add_argument("--only", nargs="*", help="case names")
+    ap.add_argument("--out", default="footprints", help="the results' name in bench/results (.json)")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     from _common import table, worktree, write
@@ -326,7 +327,7 @@ def main() -> None:
                 print(f"{r['case']:>13} {which:>6}: {r[f'{which}_stages']}")
             if f"{which}_problem" in r:
                 print(f"{r['case']:>13} {which:>6}: {r.get(f'{which}_status')} {r[f'{which}_problem']}")
-    print(f"wrote {write('footprints', rows, repeat=args.repeat, before=args.before)}")
+    print(f"wrote {write(args.out, rows, repeat=args.repeat, before=args.before)}")
 
 
 if __name__ == "__main__":
