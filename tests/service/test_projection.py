@@ -163,6 +163,27 @@ def test_a_point_on_the_far_side_of_the_globe_is_cut_away_and_the_plane_stays_th
     assert coords[1] == pytest.approx(near, abs=1e-12)  # the path bends at the near point
 
 
+def test_a_polygon_round_the_whole_cap_is_the_cap_and_a_route_in_it_is_refused(client):
+    # Every vertex of the polygon lies beyond the route's cap, yet the route is inside it.
+    big = [[-60.0, -60.0], [60.0, -60.0], [60.0, 60.0], [-60.0, 60.0], [-60.0, -60.0]]
+    far = [[150.0, 10.0], [151.0, 10.0], [151.0, 11.0], [150.0, 11.0], [150.0, 10.0]]  # dropped
+    body = {
+        "route": {"type": "LineString", "coordinates": [[0.0, 0.0], [0.5, 0.2], [1.0, 0.0]]},
+        "obstacles": {
+            "type": "FeatureCollection",
+            "features": [
+                {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates": [far]}},
+                {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates": [big]}},
+            ],
+        },
+    }
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 422, r.text
+    assert r.json()["errors"][0]["pointer"] == "/obstacles/features/1"
+    body["obstacles"]["features"].pop()
+    assert client.post("/v1/tighten", json=body).status_code == 200  # the far square alone is dropped
+
+
 def test_a_projected_coordinate_outside_the_area_of_use_is_422_naming_it(client):
     body = {
         "crs": "EPSG:32633",
