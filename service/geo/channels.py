@@ -112,10 +112,10 @@ def free_space(box: Any, obstacles: list[Any]) -> Any:
     """The corridor less every obstacle shape (polygons; points and lines given as tiny
     polygons) that meets it.
 
-    A polygon without holes, strictly inside the corridor and meeting no other obstacle, is
-    a hole of the corridor as it is; only the others (walls shared, courtyards, the corridor's
-    edge crossed) go through a union and a difference, which cost most of this at 1e4
-    footprints."""
+    A valid polygon without holes, strictly inside the corridor and meeting no other
+    obstacle, is a hole of the corridor as it is; only the others (walls shared, courtyards,
+    the corridor's edge crossed) go through a union and a difference, which cost most of this
+    at 1e4 footprints."""
     if not obstacles:
         return box
     shapes = np.asarray(obstacles, dtype=object)
@@ -130,6 +130,7 @@ def free_space(box: Any, obstacles: list[Any]) -> Any:
         & (shapely.get_type_id(near) == shapely.GeometryType.POLYGON)
         & (shapely.get_num_interior_rings(near) == 0)
         & shapely.contains_properly(box, near)
+        & shapely.is_valid(near)
     )
     holes = [shapely.get_coordinates(shapely.get_exterior_ring(p)) for p in near[plain]]
     free = shapely.Polygon(shapely.get_coordinates(box.exterior), holes)
