@@ -56,11 +56,12 @@ def best_answers(
     client: Any, bodies: dict[str, bytes], repeat: int, path: str = "/v1/tighten"
 ) -> dict[str, Any]:
     """Each body POSTed ``repeat`` times over ``client`` (an ``httpx.Client``): the best time in
-    seconds and its answer, or at the first refusal its status and problem."""
+    seconds and its answer, or at the first refusal its status and problem; and every time."""
     out: dict[str, Any] = {}
     for name, raw in bodies.items():
         best = float("inf")
         doc: Any = None
+        times: list[float] = []
         for _ in range(repeat):
             t = time.perf_counter()
             r = client.post(path, content=raw, headers={"content-type": "application/json"})
@@ -68,9 +69,10 @@ def best_answers(
             if r.status_code != 200:
                 doc = {"status": r.status_code, "problem": r.json()}
                 break
+            times.append(dt)
             if dt < best:
                 best, doc = dt, r.json()
-        out[name] = {"seconds": best, "answer": doc}
+        out[name] = {"seconds": best, "times": times, "answer": doc}
     return out
 
 

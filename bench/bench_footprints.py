@@ -9,7 +9,7 @@ Cases, all from data no one here drew except the synthetic city:
 - ``city-1e4``: 1e4 synthetic houses with shared walls, sent inline;
 - ``city-1e5``: 1e5 houses stored as a layer (GeoPackage), by reference.
 
-For each: the best of ``--repeat`` end-to-end requests to a real uvicorn
+For each: the best (and the median) of ``--repeat`` end-to-end requests to a real uvicorn
 on loopback (one worker, one keep-alive connection), the service's own
 stage times, ``obstacle_points``, ``length_m``
 against the exact reference (``ston_core.reference`` on the polygons'
@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import statistics
 import sys
 import tempfile
 import time
@@ -286,6 +287,7 @@ def main() -> None:
             d = ans["properties"]["diagnostics"]
             st = d["elapsed_ms"]
             row[f"{which}_ms"] = best["seconds"] * 1e3
+            row[f"{which}_median_ms"] = statistics.median(t for g in got for t in g["times"]) * 1e3
             # The stages of the work itself: parse, project, solve, serialise (not the body read).
             row[f"{which}_stages_ms"] = sum(v for k, v in st.items() if k not in ("total", "read"))
             row[f"{which}_solve_ms"] = st.get("solve")
@@ -302,6 +304,7 @@ def main() -> None:
                 row["stages/core"] = row["after_stages_ms"] / row["core_ms"]
         if "before_ms" in row and "after_ms" in row:
             row["speedup"] = row["before_ms"] / row["after_ms"]
+            row["median_speedup"] = row["before_median_ms"] / row["after_median_ms"]
         rows.append(row)
     cols = [
         "case",
@@ -311,6 +314,9 @@ def main() -> None:
         "before_ms",
         "after_ms",
         "speedup",
+        "before_median_ms",
+        "after_median_ms",
+        "median_speedup",
         "before_stages_ms",
         "after_stages_ms",
         "core_ms",
