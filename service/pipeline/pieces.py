@@ -144,11 +144,7 @@ class _Pieces:
             inner[[0, -1]] = False
             inner[self.rows] = False
             k = np.nonzero(inner)[0]
-            a, b, c = ll[k - 1], ll[k], ll[k + 1]
-            _, back, _ = GEOD.inv(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
-            on, _, _ = GEOD.inv(b[:, 0], b[:, 1], c[:, 0], c[:, 1])
-            heading = np.asarray(back) + 180.0
-            turn = (np.asarray(on) - heading + 540.0) % 360.0 - 180.0  # > 0: to the right
+            heading, turn = _turns(ll, k)
             bend = np.abs(turn) >= STRAIGHT_DEG
             k, heading, turn = k[bend], heading[bend], turn[bend]
             if len(k):
@@ -293,13 +289,14 @@ def path(
     return _feature(req, work.ll, work.xy, work.final, before, work.sweeps, passes, settled, length, smooth)
 
 
-def _turns(ll: NDArray[np.float64]) -> NDArray[np.float64]:
-    """How far the path turns at each inner vertex, in degrees."""
-    a, b, c = ll[:-2], ll[1:-1], ll[2:]
-    _, back_az, _ = GEOD.inv(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+def _turns(ll: NDArray[np.float64], k: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """At the path's inner vertices ``k``: the azimuth it arrives on, and how far it turns there,
+    in degrees (> 0 to the right)."""
+    a, b, c = ll[k - 1], ll[k], ll[k + 1]
+    _, back, _ = GEOD.inv(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
     on, _, _ = GEOD.inv(b[:, 0], b[:, 1], c[:, 0], c[:, 1])
-    turn = (np.asarray(on) - (np.asarray(back_az) + 180.0) + 180.0) % 360.0 - 180.0
-    return np.abs(turn)
+    heading = np.asarray(back) + 180.0
+    return heading, (np.asarray(on) - heading + 540.0) % 360.0 - 180.0
 
 
 def _feature(
@@ -332,8 +329,9 @@ def _feature(
         warnings.append(f"the pieces had not settled after {MAX_PASSES} passes")
     geometry, bends = output.drawn(w, xy, opts, warnings)
     # The anchors of the last pass are positions, but bends only where the path turns there.
-    inner = np.r_[False, _turns(ll) >= STRAIGHT_DEG, False] if len(ll) > 2 else np.zeros(len(ll), bool)
-    inner[[0, -1]] = True
+    inner = np.ones(len(ll), dtype=bool)
+    if len(ll) > 2:
+        inner[1:-1] = np.abs(_turns(ll, np.arange(1, len(ll) - 1))[1]) >= STRAIGHT_DEG
     anchors = set(np.cumsum([len(s.result.path) - 1 for _, _, s in final])[:-1].tolist())
     kept = [b for k, b in enumerate(bends) if k not in anchors or inner[k]]
     pieces = []
