@@ -56,6 +56,13 @@ class Problem(Exception):
         self.errors = errors or []
         self.headers = headers or {}
 
+    def repoint(self, where: Callable[[str], str]) -> None:
+        """Each error's pointer moved to ``where(pointer)`` (a member given elsewhere in the
+        body than where it was checked), and the detail said again from the errors."""
+        for e in self.errors:
+            e["pointer"] = where(e["pointer"])
+        self.detail = _detail(self.errors) or self.detail
+
     def body(self) -> dict[str, Any]:
         doc: dict[str, Any] = {
             "type": self.kind if self.kind.startswith("http") else _BASE + self.kind,
@@ -132,8 +139,12 @@ def at_pointers(errors: Any, under: str = "", skip: int = 0) -> Problem:
         }
         for e in errors
     ]
-    detail = "; ".join(f"{e['pointer']}: {e['message']}" for e in errs) or "invalid request"
-    return problem("Invalid request", detail, errors=errs)
+    return problem("Invalid request", _detail(errs) or "invalid request", errors=errs)
+
+
+def _detail(errors: list[dict[str, str]]) -> str:
+    """A detail that says every error where it is."""
+    return "; ".join(f"{e['pointer']}: {e['message']}" for e in errors)
 
 
 def quote(value: object, n: int = 80) -> str:

@@ -115,11 +115,12 @@ def _route_options(b: Batch, i: int, feature: dict[str, Any]) -> dict[str, Any]:
     except Problem as p:
         # Point at the member where it was given: this route's own options.
         here = f"/routes/features/{i}/properties/ston_options"
-        for e in p.errors:
-            key = e["pointer"].removeprefix("/options/").split("/")[0]
-            if key in own:
-                e["pointer"] = here + e["pointer"].removeprefix("/options")
-        p.detail = "; ".join(f"{e['pointer']}: {e['message']}" for e in p.errors)
+
+        def own_member(ptr: str) -> str:
+            key = ptr.removeprefix("/options/").split("/")[0]
+            return here + ptr.removeprefix("/options") if key in own else ptr
+
+        p.repoint(own_member)
         raise
     return merged
 

@@ -113,10 +113,7 @@ def batch_item(doc: Any, call: Call) -> dict[str, Any]:
             "/from": f"{at}/coordinates/" + "/".join(map(str, first)),
             "/to": f"{at}/coordinates/" + "/".join(map(str, last)),
         }
-        for e in p.errors:
-            if e.get("pointer") in ends:
-                e["pointer"] = ends[e["pointer"]]
-        p.detail = "; ".join(f"{e['pointer']}: {e['message']}" for e in p.errors) or p.detail
+        p.repoint(lambda ptr: ends.get(ptr, ptr))
         raise
     best = fc["features"][0]
     props = best["properties"]
