@@ -301,7 +301,10 @@ def channels(
             n = nodes[n][1]
         return recent, passed[n]
 
-    queue: list[tuple[float, int, int, bool]] = [(math.hypot(gp[0] - sp[0], gp[1] - sp[1]), 0, 0, False)]
+    straight = math.hypot(gp[0] - sp[0], gp[1] - sp[1])
+    queue: list[tuple[float, int, int, bool]] = [(straight, 0, 0, False)]
+    if t0 == t1:  # one triangle holds both: the straight way is a channel of one triangle
+        heapq.heappush(queue, (straight, -1, 0, True))
     visits: dict[tuple[int, int, int], int] = {}
     found: list[Channel] = []
     shared: list[float] = []

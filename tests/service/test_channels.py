@@ -12,6 +12,8 @@ from hypothesis import strategies as st
 from service.geo import channels
 from ston_core import reference
 
+from . import _polygons
+
 
 def _walk(seed: int) -> list[tuple[channels.Pt, channels.Pt]]:
     """The portals of a random channel: a walk through the Delaunay triangles of random points,
@@ -94,3 +96,57 @@ def test_no_path_leaving_the_corridor_is_shorter_than_its_exit_bound(s, g, facto
     # And the bound is the ellipse's reach but for the chords of its polygon.
     assert bound >= reach * np.cos(np.pi / channels.ELLIPSE_SIDES) ** 2 - 1e-9 * reach
     assert bound <= reach * (1 + 1e-12)
+
+
+def _visibility_length(free, s: np.ndarray, g: np.ndarray) -> float:
+    """The shortest path from s to g in ``free`` by brute force: Dijkstra over every pair of its
+    boundary's vertices (and the two points) joined when the free space covers the segment."""
+    rings = [free.exterior, *free.interiors]
+    pts = np.vstack([s, g, *[np.asarray(r.coords)[:-1] for r in rings]])
+    i, j = np.triu_indices(len(pts), 1)
+    ok = shapely.covers(free, shapely.linestrings(np.stack([pts[i], pts[j]], axis=1)))
+    d = np.hypot(*(pts[i] - pts[j]).T)
+    dist = np.full(len(pts), np.inf)
+    dist[0] = 0.0
+    done = np.zeros(len(pts), dtype=bool)
+    w = np.full((len(pts), len(pts)), np.inf)
+    w[i[ok], j[ok]] = d[ok]
+    w[j[ok], i[ok]] = d[ok]
+    for _ in range(len(pts)):
+        u = int(np.argmin(np.where(done, np.inf, dist)))
+        if u == 1 or not np.isfinite(dist[u]):
+            break
+        done[u] = True
+        dist = np.minimum(dist, dist[u] + w[u])
+    return float(dist[1])
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_the_search_finds_the_visibility_graphs_shortest_path(seed):
+    """The search is exact: on random
+    blocks of every kind but two squares meeting at a point (a pinch a channel cannot pass and a
+    segment can), its best channel is as long as the brute-force visibility graph's path.  The
+    two points may share a triangle, whose one-triangle channel is the straight way."""
+    rng = np.random.default_rng(seed)
+    kinds = [k for k in _polygons.KINDS if k != "corners"]
+    nx, ny = 4, 3
+    polys = [
+        p
+        for j in range(ny)
+        for i in range(nx)
+        for p in _polygons._shapes(str(rng.choice(kinds)), *_polygons.block_origin(i, j), rng)
+    ]
+    ends = [
+        _polygons.street_point(int(rng.integers(0, nx + 1)), int(rng.integers(0, ny + 1))) for _ in range(2)
+    ]
+    s, g = ends[0] + rng.uniform(-1.5, 1.5, 2), ends[1] + rng.uniform(-1.5, 1.5, 2)
+    if np.hypot(*(g - s)) < 1.0:
+        return
+    x0, y0 = _polygons.block_origin(0, 0)
+    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(nx, ny))
+    free = channels.free_space(box, polys)
+    search = channels.channels(free, s, g, 1)
+    if free.geom_type == "MultiPolygon":  # a courtyard is a free space of its own
+        free = next(p for p in free.geoms if p.covers(shapely.Point(s)))
+    want = _visibility_length(free, s, g)
+    assert search.found[0].length == pytest.approx(want, rel=1e-9)
