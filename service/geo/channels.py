@@ -22,6 +22,25 @@ times the work the best path took (a grid of streets has many channels of
 nearly one length: past that budget fewer alternatives are answered, and
 the answer says the search was cut short).
 
+The search drops a prefix that reaches its funnel's apex the long way, as
+Polyanya's root pruning does.  The apex ``v`` lies on the shortest path
+within the channel to every point past the prefix's last edge (a shortest
+path in a sleeve of triangles crosses each of its edges once, so its way
+to that edge is the prefix's funnel), so every completion passes ``v``
+after exactly the prefix's length to it.  When another prefix reached
+``v`` by a shorter way, that way and the same rest from ``v`` are a path
+between the two points shorter than every completion: none of them is the
+shortest path, and the prefix goes, when it is made and again when it
+comes off the queue.  The shortest path's own prefixes reach each of its
+bends by the shortest way there is, so they never go.  Where obstacles
+meet at a point (two footprints touching at a corner, a pinch no channel
+passes), a way to the point from one side would not go on from another,
+but a channel bends round a vertex only where the free space there is
+wider than a half-turn, and at a pinch at most one side is: the ways
+compared all arrive on that side.  Alternatives come from the same
+search, so each reaches every bend by the shortest way the search found to
+it: two ways that part and meet again at a corner are one channel, not two.
+
 :func:`corridor` is an ellipse round the two points, and :func:`exit_bound`
 what proves it big enough: no path that leaves it can be shorter.
 """
@@ -271,9 +290,16 @@ def _locate(corners: NDArray[np.float64], point: NDArray[np.float64]) -> int | N
 
 
 def channels(
-    free: Any, s: NDArray[np.float64], g: NDArray[np.float64], k: int = 1, *, budget: int = BUDGET
+    free: Any,
+    s: NDArray[np.float64],
+    g: NDArray[np.float64],
+    k: int = 1,
+    *,
+    budget: int = BUDGET,
+    prune: bool = True,
 ) -> Search:
     """The shortest channel from ``s`` to ``g`` through ``free``, then up to ``k - 1`` alternatives.
+    ``prune=False`` keeps the prefixes that reach their apex the long way (to check the pruning).
 
     Raises ValueError when ``s`` or ``g`` is not in ``free``."""
     verts_arr, tri, edges = _triangulate(free)
@@ -306,6 +332,7 @@ def channels(
     if t0 == t1:  # one triangle holds both: the straight way is a channel of one triangle
         heapq.heappush(queue, (straight, -1, 0, True))
     visits: dict[tuple[int, int, int], int] = {}
+    roots: dict[Pt, float] = {sp: 0.0}  # the shortest length found to each apex
     found: list[Channel] = []
     shared: list[float] = []
     expanded = complete = 0
@@ -367,6 +394,9 @@ def channels(
             if len(found) == 1:  # the alternatives get a share of the work the best path took
                 budget = min(budget, expanded * (1 + ALT_BUDGET) + 500)
             continue
+        apex, to_apex = state[n][0], state[n][6]
+        if prune and to_apex > roots.get(apex, math.inf):
+            continue  # a shorter way to its apex was found after it was queued
         expanded += 1
         if expanded > budget:
             return Search(found, expanded, complete, True, len(tri), shared)
@@ -386,7 +416,6 @@ def channels(
             seen = (nxt, *key)
             if visits.get(seen, 0) >= VISITS:
                 continue
-            visits[seen] = visits.get(seen, 0) + 1
             # Left and right as seen crossing from t into nxt: with (third, i, j) counter-clockwise,
             # i is on the right.
             third = ({a, b, c} - {i, j}).pop()
@@ -399,6 +428,14 @@ def channels(
                 passed[m] = before | recent | {nxt}
             portal = portals_up(m)
             st = _push(state[n], d, portal)
+            if prune and st[0] != apex:  # a new apex: the long way goes
+                if st[6] > roots.get(st[0], math.inf):
+                    nodes.pop()
+                    depth.pop()
+                    passed.pop(m, None)
+                    continue
+                roots[st[0]] = st[6]
+            visits[seen] = visits.get(seen, 0) + 1
             state.append(st)
             bound = st[6] + _via_segment(st[0], verts[left], verts[right], gp)
             heapq.heappush(queue, (bound, counter, m, False))

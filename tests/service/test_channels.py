@@ -123,10 +123,10 @@ def _visibility_length(free, s: np.ndarray, g: np.ndarray) -> float:
 
 @given(st.integers(0, 2**32 - 1))
 def test_the_search_finds_the_visibility_graphs_shortest_path(seed):
-    """The search is exact: on random
-    blocks of every kind but two squares meeting at a point (a pinch a channel cannot pass and a
-    segment can), its best channel is as long as the brute-force visibility graph's path.  The
-    two points may share a triangle, whose one-triangle channel is the straight way."""
+    """The search is exact, though it drops every prefix that reaches its apex the long way: on
+    random blocks of every kind but two squares meeting at a point (a pinch a channel cannot pass
+    and a segment can), its best channel is as long as the brute-force visibility graph's path.
+    The two points may share a triangle, whose one-triangle channel is the straight way."""
     rng = np.random.default_rng(seed)
     kinds = [k for k in _polygons.KINDS if k != "corners"]
     nx, ny = 4, 3
@@ -150,3 +150,41 @@ def test_the_search_finds_the_visibility_graphs_shortest_path(seed):
         free = next(p for p in free.geoms if p.covers(shapely.Point(s)))
     want = _visibility_length(free, s, g)
     assert search.found[0].length == pytest.approx(want, rel=1e-9)
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_pruning_keeps_the_best_channel_where_footprints_touch_at_a_corner(seed):
+    """With blocks of every kind, two squares meeting at a point among them (a pinch: a way to it
+    from one side does not go on from the other), the pruned search's best channel is as long as
+    the one found keeping every prefix."""
+    rng = np.random.default_rng(seed)
+    c = _polygons.city(rng, 4, 3)
+    s = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
+    g = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
+    x0, y0 = _polygons.block_origin(0, 0)
+    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(4, 3))
+    free = channels.free_space(box, c.polygons)
+    pruned = channels.channels(free, s, g, 1)
+    every = channels.channels(free, s, g, 1, prune=False)
+    assert pruned.found[0].length == pytest.approx(every.found[0].length, rel=1e-12)
+    assert pruned.expanded <= every.expanded
+
+
+def test_a_pinch_is_bent_round_on_its_one_wide_side():
+    """Two thin triangles touch at their tips; the free space is wider than a half-turn only above
+    the tip.  From below the tip, the shortest channel to a point above goes round the western
+    triangle and over the tip, though the tip is 2 m straight up from the start: the pruning
+    compares only ways that bend round the tip, and those all come over the top."""
+    west = shapely.Polygon([(0, 0), (-10, -3), (-10, -1)])
+    east = shapely.Polygon([(0, 0), (100, -1), (100, -3)])
+    free = channels.free_space(shapely.box(-20, -20, 120, 20), [west, east])
+    s, g = np.array([0.0, -2.0]), np.array([10.0, 0.3])
+    pruned = channels.channels(free, s, g, 1)
+    assert pruned.found[0].path.tolist() == [
+        [0.0, -2.0],
+        [-10.0, -3.0],
+        [-10.0, -1.0],
+        [0.0, 0.0],
+        [10.0, 0.3],
+    ]
+    assert pruned.found[0].length == channels.channels(free, s, g, 1, prune=False).found[0].length
