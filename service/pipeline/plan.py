@@ -3,9 +3,9 @@
 The stages are tighten's with a search in front:
 
 1. *parse*: the two points, the obstacles of a corridor around them (an
-   ellipse with the two points as its foci, :data:`REACH` times their
-   distance and 200 m round, whose box is fetched as any route's obstacles
-   are, from inline GeoJSON or stored layers), the options;
+   ellipse with the two points as its foci, whose box is fetched as any
+   route's obstacles are, from inline GeoJSON or stored layers), the
+   options;
 2. *project*: all of it in the working plane on the ground;
 3. *search*: the corridor's free space triangulated and its channels
    searched best first (:mod:`service.geo.channels`) for the shortest one and
@@ -17,10 +17,18 @@ The stages are tighten's with a search in front:
 
 The corridor is proven big enough when the longest path answered is no
 longer than :func:`service.geo.channels.exit_bound` (no path that leaves it
-can be shorter).  It grows to the next of :data:`REACH` when that proof
-fails, or when fewer alternatives were found than asked for while a path
-up to :data:`~service.geo.channels.MAX_STRETCH` times the best could still
-lie outside it; ``diagnostics.proven`` says whether the proof held.
+can be shorter).  The first is small, :data:`REACH` times the two points'
+distance and :data:`REACH_M` more (most ways through a street grid are
+within 15% of the straight one).  When the proof fails, the longest path
+found is a real way between the two points, so no shorter one reaches
+farther than it: the next corridor is made just big enough to prove that,
+and holds the proof.  A corridor that walls the two points apart, or holds
+fewer alternatives than asked for while a path up to
+:data:`~service.geo.channels.MAX_STRETCH` times the best could still lie
+outside it, grows :data:`GROWTH` times, up to :data:`MAX_REACH` times the
+distance.  Only the corridor that holds the proof is tightened in;
+``diagnostics.proven`` says whether it held, ``diagnostics.corridors`` how
+many corridors were searched.
 """
 
 from __future__ import annotations
@@ -40,17 +48,18 @@ from ..geo import channels, geojson, obstacles, plane
 from ..geo.clearance import originals
 from ..geo.repair import REQUEST_CROSSINGS, Budget
 from ..problems import Problem, invalid, problem
-from ..units import LONLAT_CRS
-from . import output, parse, solve
+from . import output, parse, request, solve
 from .call import Call
 from .options import RouteOptions, TightenOptions
 
 _GEOD = Geod(ellps="WGS84")
-# The corridor's reach (the sum of the ways from the two points to its edge) as a multiple of
-# their distance, tried in turn (and 200 m more): a path through a street grid is rarely more
-# than 1.5 times the straight way, and each growth doubles the excess.
-REACH = (1.25, 1.5, 2.0, 3.0, 5.0)
-REACH_M = 100.0
+# The corridor's reach (the sum of the ways from the two points to its edge): first REACH times
+# their distance and REACH_M more; grown GROWTH times when it walls them apart or holds too few
+# alternatives, up to MAX_REACH times their distance and MAX_REACH_M more.
+REACH, REACH_M = 1.15, 20.0
+REACH_ALTERNATIVES = 1.3  # the first reach when alternatives are asked for: they run wider
+GROWTH = 1.6
+MAX_REACH, MAX_REACH_M = 5.0, 100.0
 POINT_SIZE_M = 1e-6  # points and lines become squares and strips this wide, to be walls
 
 
@@ -151,22 +160,31 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
         if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 5):
             raise invalid("/options/alternatives", "must be a whole number from 1 to 5")
     t0 = time.monotonic()
-    for reach in REACH:
+    crs, ends_ll = _ends_lonlat(doc, a, b, None if "crs" in doc else call.crs)
+    dist_m = float(_GEOD.inv(*ends_ll[0], *ends_ll[1])[2])
+    reach_m = (REACH if k == 1 else REACH_ALTERNATIVES) * dist_m + REACH_M
+    most_m = MAX_REACH * dist_m + MAX_REACH_M
+    corridors = 0
+    while True:
+        corridors += 1
+        last = reach_m >= most_m
         try:
-            answer = _attempt(doc, a, b, options, k, reach, call)
+            box = _box_in_request(crs, ends_ll, min(reach_m, most_m))
+            answer = _attempt(doc, a, b, options, k, crs, box, min(reach_m, most_m), call, last=last)
         except _Walled:
-            if reach == REACH[-1]:
+            if last:
                 raise problem(
                     "No path",
                     "no path joins from and to: the obstacles wall one of them off within the "
                     "largest corridor searched",
                 ) from None
+            reach_m *= GROWTH
             continue
-        d = answer["diagnostics"]
-        best = answer["features"][0]["properties"]["length_m"]
-        room = d["exit_bound_m"] >= channels.MAX_STRETCH * best  # no alternative lies outside
-        if d["proven"] and (d["found"] >= k or room or d["search_exhausted"]):
-            break
+        except _Grow as e:
+            reach_m = max(e.reach_m, reach_m * (GROWTH if e.for_alternatives else 1.0))
+            continue
+        break
+    answer["diagnostics"]["corridors"] = corridors
     answer["diagnostics"]["elapsed_ms"] = {"total": round((time.monotonic() - t0) * 1e3, 3)}
     return answer
 
@@ -175,12 +193,37 @@ class _Walled(Exception):
     """No channel joins the two points within this corridor."""
 
 
+class _Grow(Exception):
+    """This corridor does not hold the answer: search one of at least ``reach_m``."""
+
+    def __init__(self, reach_m: float, for_alternatives: bool) -> None:
+        super().__init__(f"grow the corridor to {reach_m:.1f} m")
+        self.reach_m, self.for_alternatives = reach_m, for_alternatives
+
+
+# A corridor proves a path of length L once its reach is L / cos(pi / sides)^2, which its polygon's
+# chords bring its exit bound down to at worst (tests/service/test_channels.py), and a little more.
+PROOF = (1 + 1e-3) / math.cos(math.pi / channels.ELLIPSE_SIDES) ** 2
+
+
 def _attempt(
-    doc: dict[str, Any], a: list[float], b: list[float], options: Any, k: int, reach: float, call: Call
+    doc: dict[str, Any],
+    a: list[float],
+    b: list[float],
+    options: Any,
+    k: int,
+    crs: CRS,
+    box: list[float],
+    reach_m: float,
+    call: Call,
+    *,
+    last: bool,
 ) -> dict[str, Any]:
+    """The answer within the corridor of reach ``reach_m`` on the ground, its obstacles fetched
+    for ``box`` (in ``crs``, the request's, parsed once); :class:`_Grow` when it does not prove it (or holds too few alternatives) and is
+    not the ``last``."""
     # The corridor as a route parse understands: a ring round the box, from the start to the goal.
     # It only chooses which obstacles are fetched; it is never solved.
-    box = _box_in_request(doc, a, b, reach, None if "crs" in doc else call.crs)
     ring = [a, [box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]], b]
     body = {
         "route": {"type": "LineString", "coordinates": ring},
@@ -195,7 +238,7 @@ def _attempt(
         layers=call.layers,
         shared=call.shared,
         stop=call.stop,
-        crs=call.crs if "crs" not in doc else None,
+        crs=crs,
         within=call.within,
     )
     call.clock.lap("parse")
@@ -203,7 +246,7 @@ def _attempt(
     s, g = pl.route[0].copy(), pl.route[-1].copy()
     outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
     walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices)
-    focal = reach * float(np.hypot(*(g - s))) + REACH_M * pl.w.stretch
+    focal = reach_m * pl.w.stretch
     cor = channels.corridor(s, g, focal)
     free = channels.free_space(cor, walls)
     for end, point in (("from", s), ("to", g)):
@@ -219,6 +262,13 @@ def _attempt(
         raise _Walled
     call.clock.lap("search")
     bound = channels.exit_bound(s, g, cor)
+    longest = max(ch.length for ch in search.found)
+    if not last:
+        if longest > bound:  # the longest way found is a real one: a corridor that proves it
+            raise _Grow(longest * PROOF / pl.w.stretch, False)
+        room = bound >= channels.MAX_STRETCH * search.found[0].length  # no alternative lies outside
+        if len(search.found) < k and not room and not search.exhausted:
+            raise _Grow(0.0, True)
     features = []
     opts = RouteOptions.model_validate(options or {})
     for rank, ch in enumerate(search.found, start=1):
@@ -245,7 +295,6 @@ def _attempt(
         f["properties"]["rank"] = rank
         f["properties"]["longer_than_best_m"] = f["properties"]["length_m"] - best
         f["properties"]["ratio_to_best"] = f["properties"]["length_m"] / best
-    longest = max(ch.length for ch in search.found)
     return {
         "type": "FeatureCollection",
         "features": features,
@@ -284,20 +333,20 @@ def _tighten(opts: TightenOptions) -> Any:
     return partial(ston_core.tighten, schedule=opts.schedule)
 
 
-def _box_in_request(
-    doc: dict[str, Any], a: list[float], b: list[float], reach: float, crs: CRS | None
-) -> list[float]:
-    """The box, in the request's CRS (``crs``, a batch's parsed once, or the body's), of the
-    disc round the two points' middle that holds their corridor (half its reach, and 5% and
-    10 m more for the difference between the plane and these degrees), for fetching the
-    obstacles in it."""
-    from ..geo.projection import parse_crs, to_lonlat
+def _ends_lonlat(doc: dict[str, Any], a: list[float], b: list[float], crs: CRS | None) -> tuple[CRS, Any]:
+    """The request's CRS (``crs``, a batch's parsed once, or the body's), and from and to in lon/lat."""
+    from ..geo.projection import to_lonlat
 
     if crs is None:
-        crs = parse_crs(str(doc.get("crs") or LONLAT_CRS))
-    ll = to_lonlat(crs, np.array([a, b], dtype=float), lambda i: "/from" if i == 0 else "/to")
-    dist_m = float(_GEOD.inv(ll[0, 0], ll[0, 1], ll[1, 0], ll[1, 1])[2])
-    radius_m = 1.05 * (reach * dist_m + REACH_M) / 2 + 10.0
+        crs = request.crs(doc, ("obstacles",))
+    return crs, to_lonlat(crs, np.array([a, b], dtype=float), lambda i: "/from" if i == 0 else "/to")
+
+
+def _box_in_request(crs: CRS, ll: Any, reach_m: float) -> list[float]:
+    """The box, in the request's CRS, of the disc round the two points' middle (``ll``: both in
+    lon/lat) that holds their corridor of reach ``reach_m`` (half its reach, and 5% and 10 m more
+    for the difference between the plane and these degrees), for fetching the obstacles in it."""
+    radius_m = 1.05 * reach_m / 2 + 10.0
     lat = float(np.clip(np.abs(ll[:, 1]).max() + radius_m / 111_000.0, 0, 89.0))
     dlat = radius_m / 111_000.0
     dlon = radius_m / (111_000.0 * max(math.cos(math.radians(lat)), 1e-3))

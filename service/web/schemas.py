@@ -403,6 +403,7 @@ class RouteDiagnostics(BaseModel):
     corridor_reach_m: float = Field(
         description="the corridor is the ellipse of the points whose ways from and to add up to this"
     )
+    corridors: int = Field(description="searched, the last of them answered in")
     triangles: int = Field(description="of the corridor's constrained triangulation")
     prefixes_expanded: int
     channels_considered: int

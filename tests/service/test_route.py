@@ -366,3 +366,29 @@ def test_a_way_round_beyond_the_first_corridor_is_found_by_growing_it(client):
     long = shapely.box(x0 - 5_000, y0 + 49, x0 + 5_000, y0 + 51)
     r = client.post("/v1/route", json={"from": a, "to": b, "obstacles": _fc([long]), "crs": "EPSG:32633"})
     assert r.status_code == 422 and "largest corridor" in r.json()["detail"]
+
+
+def test_a_corridor_that_cannot_prove_its_path_gives_way_to_one_that_does(client):
+    # Two long walls across the way, each with a gap, the gaps 60 m apart: the path zigzags
+    # through them, 57% longer than the straight way, beyond the first corridor's reach.  The way
+    # found in it is a real one, so the second corridor is sized to prove it, and does.
+    x0, y0 = 500_000.0, 5_800_000.0
+    walls = [
+        shapely.box(x0 - 200, y0 + 32, x0 - 31, y0 + 34),
+        shapely.box(x0 - 29, y0 + 32, x0 + 200, y0 + 34),
+        shapely.box(x0 - 200, y0 + 65, x0 + 29, y0 + 67),
+        shapely.box(x0 + 31, y0 + 65, x0 + 200, y0 + 67),
+    ]
+    a, b = np.array([x0, y0]), np.array([x0, y0 + 100])
+    body = {"from": a.tolist(), "to": b.tolist(), "obstacles": _fc(walls), "crs": "EPSG:32633"}
+    doc = client.post("/v1/route", json={**body, "options": {"verify": True}}).json()
+    d, best = doc["diagnostics"], doc["features"][0]
+    assert d["corridors"] == 2 and d["proven"] is True
+    bends = np.asarray(best["geometry"]["coordinates"])[best["properties"]["bends"]]
+    want = Visibility(walls).path(a, b)
+    assert len(bends) == len(want) and np.allclose(bends, want, atol=1e-6)
+    assert best["properties"]["length_m"] == pytest.approx(_ground(want), rel=1e-9)
+    assert (
+        best["properties"]["length_m"] > 1.15 * 100 + 20
+        and d["exit_bound_m"] >= best["properties"]["length_m"]
+    )
