@@ -157,17 +157,28 @@ def free_space(box: Any, obstacles: list[Any]) -> Any:
     return free if not len(rest) else shapely.difference(free, shapely.union_all(rest))
 
 
-def _triangulate(free: Any) -> tuple[NDArray[np.float64], NDArray[np.intp], dict[tuple[int, int], list[int]]]:
+def _triangulate(free: Any) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
+    """The free space's constrained triangles, each counter-clockwise as vertex indices, and their
+    neighbours: ``across[t, e]`` is the triangle beyond side ``e`` of ``t`` (from its corner ``e``
+    to the next), -1 where that side is a wall."""
     tris = shapely.get_parts(shapely.constrained_delaunay_triangles(free))
     coords = shapely.get_coordinates(tris).reshape(len(tris), 4, 2)[:, :3]
-    flat = coords.reshape(-1, 2)
-    verts, inv = np.unique(flat, axis=0, return_inverse=True)
+    verts, inv = np.unique(coords.reshape(-1, 2), axis=0, return_inverse=True)
     t = inv.reshape(-1, 3)
-    edges: dict[tuple[int, int], list[int]] = {}
-    for k, (a, b, c) in enumerate(t.tolist()):
-        for i, j in ((a, b), (b, c), (c, a)):
-            edges.setdefault((i, j) if i < j else (j, i), []).append(k)
-    return verts, t, edges
+    p = verts[t]
+    cw = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (
+        p[:, 2, 0] - p[:, 0, 0]
+    ) < 0
+    t[cw] = t[cw][:, ::-1]
+    # Each side as the pair of its ends, smaller first; a side two triangles share is a pair twice.
+    a, b = t, np.roll(t, -1, axis=1)
+    key = (np.minimum(a, b) * len(verts) + np.maximum(a, b)).ravel()
+    order = np.argsort(key, kind="stable")
+    twin = np.flatnonzero(key[order][1:] == key[order][:-1])
+    across = np.full(key.shape, -1, dtype=np.intp)
+    first, second = order[twin], order[twin + 1]
+    across[first], across[second] = second // 3, first // 3
+    return verts, t, across.reshape(-1, 3)
 
 
 Pt = tuple[float, float]  # points of the search are plain tuples: a funnel step is a few float ops
@@ -302,10 +313,11 @@ def channels(
     ``prune=False`` keeps the prefixes that reach their apex the long way (to check the pruning).
 
     Raises ValueError when ``s`` or ``g`` is not in ``free``."""
-    verts_arr, tri, edges = _triangulate(free)
+    verts_arr, tri, across_arr = _triangulate(free)
     corners = verts_arr[tri]
     t0, t1 = _locate(corners, s), _locate(corners, g)
-    verts: list[Pt] = [(float(x), float(y)) for x, y in verts_arr.tolist()]
+    verts: list[Pt] = list(map(tuple, verts_arr.tolist()))
+    tris, across = tri.tolist(), across_arr.tolist()
     sp: Pt = (float(s[0]), float(s[1]))
     gp: Pt = (float(g[0]), float(g[1]))
     if t0 is None or t1 is None:
@@ -401,25 +413,18 @@ def channels(
         if expanded > budget:
             return Search(found, expanded, complete, True, len(tri), shared)
         recent, before = on_path(n)
-        a, b, c = tri[t]
-        came = nodes[n][2]
-        for i, j in ((a, b), (b, c), (c, a)):
-            key = (i, j) if i < j else (j, i)
-            if came is not None and set(key) == set(came):
-                continue
-            near = edges[key]
-            if len(near) != 2:
+        corner, beyond = tris[t], across[t]
+        for e in range(3):
+            nxt = beyond[e]
+            if nxt < 0:
                 continue  # a wall: an obstacle's edge or the corridor's
-            nxt = near[0] if near[1] == t else near[1]
             if nxt in recent or nxt in before:
-                continue  # a channel crosses a triangle once
-            seen = (nxt, *key)
+                continue  # a channel crosses a triangle once (so never back the way it came)
+            # Crossing side e of a counter-clockwise triangle, its first end is on the right.
+            right, left = corner[e], corner[e - 2]
+            seen = (nxt, left, right) if left < right else (nxt, right, left)
             if visits.get(seen, 0) >= VISITS:
                 continue
-            # Left and right as seen crossing from t into nxt: with (third, i, j) counter-clockwise,
-            # i is on the right.
-            third = ({a, b, c} - {i, j}).pop()
-            left, right = (j, i) if _orient(verts[third], verts[i], verts[j]) > 0 else (i, j)
             nodes.append((nxt, n, (left, right)))
             m = len(nodes) - 1
             d = depth[n] + 1
