@@ -227,27 +227,32 @@ def _push(
     those are all it asks for, so a step costs the portals since the apex,
     not the whole channel."""
     apex, apex_i, left, left_i, right, right_i, length = state
+    # _orient(apex, q, p) written out, with the apex's coordinates at hand: this is the search's
+    # innermost loop, and the same float operations in the same order as _orient's.
+    ax, ay = apex
     i = k
     while i <= k:
         pl, pr = portal(i)
-        if _orient(apex, right, pr) >= 0:
-            if apex == right or _orient(apex, left, pr) < 0:
+        if (right[0] - ax) * (pr[1] - ay) - (right[1] - ay) * (pr[0] - ax) >= 0:
+            if apex == right or (left[0] - ax) * (pr[1] - ay) - (left[1] - ay) * (pr[0] - ax) < 0:
                 right, right_i = pr, i
             else:
-                length += math.hypot(left[0] - apex[0], left[1] - apex[1])
+                length += math.hypot(left[0] - ax, left[1] - ay)
                 apex, apex_i = left, left_i
+                ax, ay = apex
                 if bends is not None:
                     bends.append(apex)
                 left = right = apex
                 left_i = right_i = apex_i
                 i = apex_i + 1
                 continue
-        if _orient(apex, left, pl) <= 0:
-            if apex == left or _orient(apex, right, pl) > 0:
+        if (left[0] - ax) * (pl[1] - ay) - (left[1] - ay) * (pl[0] - ax) <= 0:
+            if apex == left or (right[0] - ax) * (pl[1] - ay) - (right[1] - ay) * (pl[0] - ax) > 0:
                 left, left_i = pl, i
             else:
-                length += math.hypot(right[0] - apex[0], right[1] - apex[1])
+                length += math.hypot(right[0] - ax, right[1] - ay)
                 apex, apex_i = right, right_i
+                ax, ay = apex
                 if bends is not None:
                     bends.append(apex)
                 left = right = apex
@@ -353,7 +358,11 @@ def channels(
     def portals_up(n: int, *, to_goal: bool = False) -> Callable[[int], tuple[Pt, Pt]]:
         """Portal ``i`` of node ``n``'s channel, read back from ``n`` on first asking; with
         ``to_goal``, the goal is the portal after ``n``'s."""
-        got: dict[int, tuple[Pt, Pt]] = {depth[n] + 1: (gp, gp)} if to_goal else {}
+        own = nodes[n][2]
+        assert own is not None
+        got: dict[int, tuple[Pt, Pt]] = {depth[n]: (verts[own[0]], verts[own[1]])}
+        if to_goal:
+            got[depth[n] + 1] = (gp, gp)
 
         def portal(i: int) -> tuple[Pt, Pt]:
             if i not in got:
