@@ -37,9 +37,24 @@ meet at a point (two footprints touching at a corner, a pinch no channel
 passes), a way to the point from one side would not go on from another,
 but a channel bends round a vertex only where the free space there is
 wider than a half-turn, and at a pinch at most one side is: the ways
-compared all arrive on that side.  Alternatives come from the same
-search, so each reaches every bend by the shortest way the search found to
-it: two ways that part and meet again at a corner are one channel, not two.
+compared all arrive on that side.
+
+It drops, too, a prefix that is the long way to every point of its last
+edge.  A funnel's two tips are in sight of its apex, so the way to the
+apex and on in a straight line is a real way to each; the shortest found
+to an edge's two ends bounds the way to each point of the edge, along it
+(an edge of the triangulation lies in the free space), at worst where the
+two bounds meet.  A prefix whose apex is farther from the whole edge than
+that worst bound (its length to the apex added) is the long way to every
+point of the edge, and every completion crosses the edge somewhere: none
+is the shortest path, as above.  The shortest path's own prefixes are the
+shortest way to where it crosses each edge, so they never go.
+
+Alternatives come from the same search with the first pruning only (a way
+round another block may well reach an edge the long way, and on real
+footprints the second pruning left most requests for three paths with
+one): each reaches every bend by the shortest way the search found to it,
+so two ways that part and meet again at a corner are one channel, not two.
 
 :func:`corridor` is an ellipse round the two points, and :func:`exit_bound`
 what proves it big enough: no path that leaves it can be shorter.
@@ -267,6 +282,14 @@ def _length(path: list[Pt]) -> float:
     return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(path))
 
 
+def _to_segment(a: Pt, p: Pt, q: Pt) -> float:
+    """The distance from ``a`` to the segment ``pq``."""
+    dx, dy = q[0] - p[0], q[1] - p[1]
+    u = ((a[0] - p[0]) * dx + (a[1] - p[1]) * dy) / max(dx * dx + dy * dy, 1e-300)
+    u = min(1.0, max(0.0, u))
+    return math.hypot(p[0] + u * dx - a[0], p[1] + u * dy - a[1])
+
+
 def _via_segment(a: Pt, p: Pt, q: Pt, g: Pt) -> float:
     """min over x on segment pq of |a x| + |x g|: straight to g when the segment is crossed on the
     way (or on the way to g's mirror image, for g on a's side), else by the nearer end."""
@@ -315,7 +338,8 @@ def channels(
     prune: bool = True,
 ) -> Search:
     """The shortest channel from ``s`` to ``g`` through ``free``, then up to ``k - 1`` alternatives.
-    ``prune=False`` keeps the prefixes that reach their apex the long way (to check the pruning).
+    ``prune=False`` keeps the prefixes the long way to their apex or their last edge (to check
+    the pruning).
 
     Raises ValueError when ``s`` or ``g`` is not in ``free``."""
     verts_arr, tri, across_arr = _triangulate(free)
@@ -350,6 +374,8 @@ def channels(
         heapq.heappush(queue, (straight, -1, 0, True))
     visits: dict[tuple[int, int, int], int] = {}
     roots: dict[Pt, float] = {sp: 0.0}  # the shortest length found to each apex
+    known: dict[int, float] = {}  # the shortest real way found to each vertex
+    edges = prune and k == 1  # the long way to a whole edge goes too
     found: list[Channel] = []
     shared: list[float] = []
     expanded = complete = 0
@@ -449,6 +475,22 @@ def channels(
                     passed.pop(m, None)
                     continue
                 roots[st[0]] = st[6]
+            if edges:
+                lp, rp = verts[left], verts[right]
+                (bx, by), to_b = st[0], st[6]
+                # An end of the edge the funnel's tip: in sight of its apex, a real way to it.
+                if st[2] == lp:
+                    known[left] = min(known.get(left, math.inf), to_b + math.hypot(lp[0] - bx, lp[1] - by))
+                if st[4] == rp:
+                    known[right] = min(known.get(right, math.inf), to_b + math.hypot(rp[0] - bx, rp[1] - by))
+                dl, dr = known.get(left, math.inf), known.get(right, math.inf)
+                w = math.hypot(lp[0] - rp[0], lp[1] - rp[1])
+                worst = min(dl + w, dr + w, (dl + dr + w) / 2)  # known to every point of the edge
+                if to_b + _to_segment(st[0], lp, rp) > worst * (1 + 1e-12):  # the long way to all
+                    nodes.pop()
+                    depth.pop()
+                    passed.pop(m, None)
+                    continue
             visits[seen] = visits.get(seen, 0) + 1
             state.append(st)
             bound = st[6] + _via_segment(st[0], verts[left], verts[right], gp)
