@@ -3,7 +3,8 @@
 ``python bench/bench_route.py [--sizes 1000,10000,100000] [--queries 5]``
 writes bench/results/route.json and prints two tables.  With ``--before REV``
 it runs REV's planner (from a worktree) on the same cases and pairs first,
-then this one, and writes bench/results/route-before-after.json instead.
+then this one, and writes bench/results/route-before-after.json instead
+(``--out NAME``: ``NAME.json``).
 
 Cases: the osm-finland example (276 real buildings) and a synthetic city
 (make_city.py) of 1e3, 1e4 and 1e5 footprints, each house shrunk by 0.5 m
@@ -182,7 +183,7 @@ def _before(args: argparse.Namespace) -> dict:
         return json.loads((tree / "bench" / "results" / "route.json").read_text())
 
 
-def _side_by_side(rev: str, before: dict, rows: list[dict], alt_rows: list[dict]) -> None:
+def _side_by_side(rev: str, before: dict, rows: list[dict], alt_rows: list[dict], name: str) -> None:
     then = {r["case"]: r for r in before["planners"]}
     then_alt = {r["case"]: r for r in before["alternatives"]}
     out = []
@@ -198,7 +199,7 @@ def _side_by_side(rev: str, before: dict, rows: list[dict], alt_rows: list[dict]
                 r |= {f"{key}_before_ms": old, f"{key}_after_ms": new, f"{key}_speedup": old / new}
         r["three_over_best_after"] = alt["ratio"]
         out.append(r)
-    (RESULTS / "route-before-after.json").write_text(json.dumps({"before": rev, "cases": out}, indent=2))
+    (RESULTS / f"{name}.json").write_text(json.dumps({"before": rev, "cases": out}, indent=2))
     cols = ["case", "footprints"] + [
         f"{k}_{w}" for k in ("inline", "layer", "three") for w in ("before_ms", "after_ms", "speedup")
     ]
@@ -216,6 +217,7 @@ def main() -> None:
         help="a git revision: its planner is run on the same cases (in a worktree, without the "
         "third-party planners) beside this one, into route-before-after.json",
     )
+    ap.add_argument("--out", default="route-before-after", help="the side-by-side results' name (.json)")
     args = ap.parse_args()
     before = _before(args) if args.before else None
     rng = np.random.default_rng(5)
@@ -265,7 +267,7 @@ def main() -> None:
         print(row, flush=True)
     RESULTS.mkdir(exist_ok=True)
     if before is not None:
-        _side_by_side(args.before, before, rows, alt_rows)
+        _side_by_side(args.before, before, rows, alt_rows, args.out)
         return
     (RESULTS / "route.json").write_text(json.dumps({"planners": rows, "alternatives": alt_rows}, indent=2))
     cols = [
