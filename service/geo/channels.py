@@ -166,8 +166,7 @@ def free_space(box: Any, obstacles: list[Any]) -> Any:
         & shapely.contains_properly(box, near)
         & shapely.is_valid(near)
     )
-    holes = [shapely.get_coordinates(shapely.get_exterior_ring(p)) for p in near[plain]]
-    free = shapely.Polygon(shapely.get_coordinates(box.exterior), holes)
+    free = shapely.polygons(box.exterior, holes=shapely.get_exterior_ring(near[plain]))
     rest = near[~plain]
     return free if not len(rest) else shapely.difference(free, shapely.union_all(rest))
 

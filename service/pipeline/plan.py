@@ -279,7 +279,7 @@ def _attempt(
         plane_r = plane.Plane(pl.w, pl.w.forward(src.arr), pl.arrays, pl.layer)
         plane_r.route[0], plane_r.route[-1] = s, g
         t = time.perf_counter()
-        solved = solve.path(r, plane_r, call.settings, _tighten(opts), None, call.stop)
+        solved = solve.path(r, plane_r, call.settings, _tighten(opts), None, call.stop, outlines)
         f = output.path_feature(r, plane_r, solved, call.settings)
         p = f["properties"]
         p.pop("input_length_m", None)  # the guide route's length says nothing to a user

@@ -164,12 +164,16 @@ def path(
     solver: Solver,
     progress: Progress | None = None,
     stop: Stop | None = None,
+    outlines: obstacles.Outlines | None = None,
 ) -> SolvedPath:
     """The path among the obstacles: the core on the vertices of their outlines,
-    and the answer checked against the outlines themselves."""
+    and the answer checked against the outlines themselves.  ``outlines``: the
+    layer's, when the caller built them already (and said their warnings)."""
     opts, layer = req.opts, pl.layer
     deadline, deadline_ms = req.budget.deadline, req.budget.ms
-    outlines, found = obstacles.features(layer, pl.arrays, Budget(REQUEST_CROSSINGS, stop))
+    found: list[str] = []
+    if outlines is None:
+        outlines, found = obstacles.features(layer, pl.arrays, Budget(REQUEST_CROSSINGS, stop))
     warnings = [*req.warnings, *found]
     if "densify_m" in opts.model_fields_set:
         warnings.insert(0, DENSIFY_IGNORED)
