@@ -176,8 +176,10 @@ def _triangulate(free: Any) -> tuple[NDArray[np.float64], NDArray[np.intp], NDAr
     neighbours: ``across[t, e]`` is the triangle beyond side ``e`` of ``t`` (from its corner ``e``
     to the next), -1 where that side is a wall."""
     tris = shapely.get_parts(shapely.constrained_delaunay_triangles(free))
-    coords = shapely.get_coordinates(tris).reshape(len(tris), 4, 2)[:, :3]
-    verts, inv = np.unique(coords.reshape(-1, 2), axis=0, return_inverse=True)
+    xy = shapely.get_coordinates(tris).reshape(len(tris), 4, 2)[:, :3].reshape(-1, 2)
+    # A point as one complex number (exactly), so the vertices are found by one sort of numbers.
+    uniq, inv = np.unique(xy[:, 0] + 1j * xy[:, 1], return_inverse=True)
+    verts = np.column_stack([uniq.real, uniq.imag])
     t = inv.reshape(-1, 3)
     p = verts[t]
     cw = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (
