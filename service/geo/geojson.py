@@ -320,6 +320,7 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES, first: 
                     and g.get("type") == "Point"
                     and f.get("type") == "Feature"
                     and "crs" not in f
+                    and "crs" not in g  # the general path refuses it, naming it
                 ):
                     c = g.get("coordinates")
                     if type(c) is list and len(c) == 2 and type(c[0]) in _NUM and type(c[1]) in _NUM:

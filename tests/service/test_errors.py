@@ -21,6 +21,20 @@ def _problem(r, status):
     return doc
 
 
+_PSEUDO = {"type": "name", "properties": {"name": "EPSG:3857"}}
+_OTHER = {"type": "Point", "coordinates": [5, 5]}
+_POINT = {"type": "Point", "coordinates": [6, 6]}
+_SQUARE = {"type": "Polygon", "coordinates": [[[4, 4], [5, 4], [5, 5], [4, 4]]]}
+
+
+def _collection(*geometries):
+    """Obstacles as a FeatureCollection of plain features, the shape most layers have."""
+    return {
+        "type": "FeatureCollection",
+        "features": [{"type": "Feature", "properties": {}, "geometry": g} for g in geometries],
+    }
+
+
 def _with(**changes):
     body = dict(EXAMPLE_TIGHTEN)
     body.update(changes)
@@ -78,6 +92,34 @@ def test_nan_string_is_a_schema_error(client):
             {"obstacles": {"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1]]]}},
             "/obstacles/coordinates/0",
             "at least 4",
+        ),
+        (
+            {"obstacles": _collection(_OTHER, {**_POINT, "crs": _PSEUDO})},
+            "/obstacles/features/1/geometry/crs",
+            "cannot have a CRS of its own",
+        ),
+        (
+            {"obstacles": _collection(_OTHER, {**_SQUARE, "crs": _PSEUDO})},
+            "/obstacles/features/1/geometry/crs",
+            "cannot have a CRS of its own",
+        ),
+        (
+            {
+                "obstacles": _collection(
+                    _OTHER, {**_SQUARE, "coordinates": [[[0, 5], [1, 5], [1, 6], [0, 5]], 7]}
+                )
+            },
+            "/obstacles/features/1/geometry/coordinates/1",
+            "must be an array of positions",
+        ),
+        (
+            {
+                "obstacles": _collection(
+                    _OTHER, {**_SQUARE, "coordinates": [[[0, 5], [1, 5], [1, 6], [0, 6]]]}
+                )
+            },
+            "/obstacles/features/1/geometry/coordinates/0",
+            "must be closed",
         ),
     ],
 )
