@@ -57,7 +57,6 @@ _GEOD = Geod(ellps="WGS84")
 # their distance and REACH_M more; grown GROWTH times when it walls them apart or holds too few
 # alternatives, up to MAX_REACH times their distance and MAX_REACH_M more.
 REACH, REACH_M = 1.15, 20.0
-REACH_ALTERNATIVES = 1.3  # the first reach when alternatives are asked for: they run wider
 GROWTH = 1.6
 MAX_REACH, MAX_REACH_M = 5.0, 100.0
 POINT_SIZE_M = 1e-6  # points and lines become squares and strips this wide, to be walls
@@ -162,7 +161,7 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     t0 = time.monotonic()
     crs, ends_ll = _ends_lonlat(doc, a, b, None if "crs" in doc else call.crs)
     dist_m = float(_GEOD.inv(*ends_ll[0], *ends_ll[1])[2])
-    reach_m = (REACH if k == 1 else REACH_ALTERNATIVES) * dist_m + REACH_M
+    reach_m = REACH * dist_m + REACH_M
     most_m = MAX_REACH * dist_m + MAX_REACH_M
     corridors = 0
     while True:
@@ -220,8 +219,8 @@ def _attempt(
     last: bool,
 ) -> dict[str, Any]:
     """The answer within the corridor of reach ``reach_m`` on the ground, its obstacles fetched
-    for ``box`` (in ``crs``, the request's, parsed once); :class:`_Grow` when it does not prove it (or holds too few alternatives) and is
-    not the ``last``."""
+    for ``box`` (in ``crs``, the request's, parsed once); :class:`_Grow` when it does not prove
+    its paths the shortest (or holds too few alternatives) and is not the ``last``."""
     # The corridor as a route parse understands: a ring round the box, from the start to the goal.
     # It only chooses which obstacles are fetched; it is never solved.
     ring = [a, [box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]], b]
