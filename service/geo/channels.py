@@ -79,6 +79,9 @@ MAX_STRETCH = 2.0  # alternatives are at most this many times the best length
 VISITS = 8  # prefixes kept per (triangle, entry edge): bounds the search for alternatives
 BUDGET = 200_000  # prefixes expanded per search
 CHECKPOINT = 32  # a node in so many keeps the set of triangles its channel has passed
+# A prefix is dropped only when it is longer by more than rounding could make it: two ways of one
+# length found through different channels, a few units in the last place apart, both stay.
+TIE = 1 + 1e-12
 ALT_BUDGET = 4  # the alternatives may expand this many times what the best path took (and 500 more)
 
 
@@ -443,7 +446,7 @@ def channels(
                 budget = min(budget, expanded * (1 + ALT_BUDGET) + 500)
             continue
         apex, to_apex = state[n][0], state[n][6]
-        if prune and to_apex > roots.get(apex, math.inf):
+        if prune and to_apex > roots.get(apex, math.inf) * TIE:
             continue  # a shorter way to its apex was found after it was queued
         expanded += 1
         if expanded > budget:
@@ -470,12 +473,13 @@ def channels(
             portal = portals_up(m)
             st = _push(state[n], d, portal)
             if prune and st[0] != apex:  # a new apex: the long way goes
-                if st[6] > roots.get(st[0], math.inf):
+                best = roots.get(st[0], math.inf)
+                if st[6] > best * TIE:
                     nodes.pop()
                     depth.pop()
                     passed.pop(m, None)
                     continue
-                roots[st[0]] = st[6]
+                roots[st[0]] = min(best, st[6])
             if edges:
                 lp, rp = verts[left], verts[right]
                 (bx, by), to_b = st[0], st[6]
@@ -487,7 +491,7 @@ def channels(
                 dl, dr = known.get(left, math.inf), known.get(right, math.inf)
                 w = math.hypot(lp[0] - rp[0], lp[1] - rp[1])
                 worst = min(dl + w, dr + w, (dl + dr + w) / 2)  # known to every point of the edge
-                if to_b + _to_segment(st[0], lp, rp) > worst * (1 + 1e-12):  # the long way to all
+                if to_b + _to_segment(st[0], lp, rp) > worst * TIE:  # the long way to all
                     nodes.pop()
                     depth.pop()
                     passed.pop(m, None)
