@@ -472,15 +472,13 @@ def channels(
                 passed[m] = before | recent | {nxt}
             portal = portals_up(m)
             st = _push(state[n], d, portal)
-            if prune and st[0] != apex:  # a new apex: the long way goes
+            long_way = False
+            if prune and st[0] != apex:  # a new apex: the long way to it goes
                 best = roots.get(st[0], math.inf)
-                if st[6] > best * TIE:
-                    nodes.pop()
-                    depth.pop()
-                    passed.pop(m, None)
-                    continue
-                roots[st[0]] = min(best, st[6])
-            if edges:
+                long_way = st[6] > best * TIE
+                if not long_way:
+                    roots[st[0]] = min(best, st[6])
+            if edges and not long_way:
                 lp, rp = verts[left], verts[right]
                 (bx, by), to_b = st[0], st[6]
                 # An end of the edge the funnel's tip: in sight of its apex, a real way to it.
@@ -491,11 +489,12 @@ def channels(
                 dl, dr = known.get(left, math.inf), known.get(right, math.inf)
                 w = math.hypot(lp[0] - rp[0], lp[1] - rp[1])
                 worst = min(dl + w, dr + w, (dl + dr + w) / 2)  # known to every point of the edge
-                if to_b + _to_segment(st[0], lp, rp) > worst * TIE:  # the long way to all
-                    nodes.pop()
-                    depth.pop()
-                    passed.pop(m, None)
-                    continue
+                long_way = to_b + _to_segment(st[0], lp, rp) > worst * TIE  # the long way to all of it
+            if long_way:
+                nodes.pop()
+                depth.pop()
+                passed.pop(m, None)
+                continue
             visits[seen] = visits.get(seen, 0) + 1
             state.append(st)
             bound = st[6] + _via_segment(st[0], verts[left], verts[right], gp)
