@@ -203,10 +203,6 @@ def _triangulate(free: Any) -> tuple[NDArray[np.float64], NDArray[np.intp], NDAr
 Pt = tuple[float, float]  # points of the search are plain tuples: a funnel step is a few float ops
 
 
-def _orient(a: Pt, b: Pt, c: Pt) -> float:
-    return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-
-
 def _funnel(portals: list[tuple[Pt, Pt]]) -> tuple[list[Pt], int]:
     """The simple stupid funnel over (left, right) portals, left and right as seen going through
     them: the bends of the shortest path so far, and the index of the portal the last bend (the
@@ -246,8 +242,8 @@ def _push(
     those are all it asks for, so a step costs the portals since the apex,
     not the whole channel."""
     apex, apex_i, left, left_i, right, right_i, length = state
-    # _orient(apex, q, p) written out, with the apex's coordinates at hand: this is the search's
-    # innermost loop, and the same float operations in the same order as _orient's.
+    # Orientation tests (q - apex) x (p - apex), > 0 when p is left of apex -> q, written out with
+    # the apex's coordinates at hand: this is the search's innermost loop.
     ax, ay = apex
     i = k
     while i <= k:

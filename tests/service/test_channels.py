@@ -45,7 +45,9 @@ def _walk(seed: int) -> list[tuple[channels.Pt, channels.Pt]]:
         e, nxt = ways[int(rng.integers(len(ways)))]
         i, j = sorted(e)
         third = (set(tri[t]) - e).pop()
-        left, right = (j, i) if channels._orient(vs[third], vs[i], vs[j]) > 0 else (i, j)
+        (ax, ay), (bx, by), (cx, cy) = vs[third], vs[i], vs[j]
+        ccw = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) > 0
+        left, right = (j, i) if ccw else (i, j)
         portals.append((vs[left], vs[right]))
         seen.add(nxt)
         t = nxt
