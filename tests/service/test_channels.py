@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
+import shapely.affinity
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -121,6 +122,22 @@ def _visibility_length(free, s: np.ndarray, g: np.ndarray) -> float:
         done[u] = True
         dist = np.minimum(dist, dist[u] + w[u])
     return float(dist[1])
+
+
+@given(st.integers(0, 2**32 - 1), st.floats(-30.0, 30.0), st.floats(-30.0, 30.0), st.floats(0.3, 1.2))
+def test_the_free_space_is_the_corridor_less_every_obstacle(seed, dx, dy, size):
+    """However the corridor cuts a city of every kind of block (courtyards, shared walls, corners
+    touching), the free space is a valid polygon covering exactly the corridor less the union of
+    the obstacles: the plain holes put into the pieces that hold them lose and add no ground."""
+    rng = np.random.default_rng(seed)
+    c = _polygons.city(rng, 4, 3)
+    city = shapely.box(*_polygons.block_origin(0, 0), *_polygons.block_origin(4, 3))
+    cor = shapely.affinity.translate(shapely.affinity.scale(city.buffer(10.0), size, size), dx, dy)
+    free = channels.free_space(cor, c.polygons)
+    assert free.is_valid
+    want = shapely.difference(cor, shapely.union_all(c.polygons))
+    assert shapely.symmetric_difference(free, want).area <= 1e-9 * cor.area
+    assert shapely.get_num_geometries(free) == shapely.get_num_geometries(want)
 
 
 @given(st.integers(0, 2**32 - 1))
