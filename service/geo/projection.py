@@ -292,7 +292,7 @@ def choose(
             "where straight lines are geodesics"
         )
         # The path lies within the route's cap: the scale there bounds every length it has.
-        stretch = _gnomonic_stretch(min(reach, own + 1.0))
+        stretch = gnomonic_stretch(min(reach, own + 1.0))
         return Working(crs, label, reason, to_ll, _plane(label), 1.0, stretch)
     # Beyond one gnomonic plane's reach: the azimuthal equidistant plane, which
     # is defined to 90 degrees and more, centred on all the data.
@@ -322,7 +322,7 @@ def _plane(label: str) -> Transformer:
     )
 
 
-def _gnomonic_stretch(reach_deg: float) -> float:
+def gnomonic_stretch(reach_deg: float) -> float:
     """A bound on the gnomonic's largest scale factor within ``reach_deg`` of its centre.
 
     On the sphere it is 1 / cos^2 of the angular distance, and the scale is

@@ -3,9 +3,9 @@
 The stages are tighten's with a search in front:
 
 1. *parse*: the two points, the obstacles of a corridor around them (an
-   ellipse with the two points as its foci, whose box is fetched as any
-   route's obstacles are, from inline GeoJSON or stored layers), the
-   options;
+   ellipse with the two points as its foci, drawn on the ground a little
+   grown and fetched as any route's obstacles are, from inline GeoJSON or
+   stored layers), the options;
 2. *project*: all of it in the working plane on the ground;
 3. *search*: the corridor's free space triangulated and its channels
    searched best first (:mod:`service.geo.channels`) for the shortest one and
@@ -48,7 +48,8 @@ from ..geo import channels, geojson, obstacles, plane
 from ..geo.clearance import originals
 from ..geo.repair import REQUEST_CROSSINGS, Budget
 from ..problems import Problem, invalid, problem
-from . import output, parse, request, solve
+from ..units import EARTH_MEAN_RADIUS_M
+from . import output, parse, refs, request, solve
 from .call import Call
 from .options import RouteOptions, TightenOptions
 
@@ -167,9 +168,14 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     while True:
         corridors += 1
         last = reach_m >= most_m
+        reach = min(reach_m, most_m)
         try:
-            box = _box_in_request(crs, ends_ll, min(reach_m, most_m))
-            answer = _attempt(doc, a, b, options, k, crs, box, min(reach_m, most_m), call, last=last)
+            try:
+                ring = _ellipse_in_request(crs, ends_ll, reach)
+                answer = _attempt(doc, a, b, options, k, crs, ring, reach, call, last=last, check=True)
+            except _Uncovered:
+                ring = _box_in_request(crs, ends_ll, reach)
+                answer = _attempt(doc, a, b, options, k, crs, ring, reach, call, last=last)
         except _Walled:
             if last:
                 raise problem(
@@ -192,6 +198,10 @@ class _Walled(Exception):
     """No channel joins the two points within this corridor."""
 
 
+class _Uncovered(Exception):
+    """The obstacles were fetched for an area that does not hold the corridor in the plane."""
+
+
 class _Grow(Exception):
     """This corridor does not hold the answer: search one of at least ``reach_m``."""
 
@@ -212,20 +222,21 @@ def _attempt(
     options: Any,
     k: int,
     crs: CRS,
-    box: list[float],
+    ring: list[list[float]],
     reach_m: float,
     call: Call,
     *,
     last: bool,
+    check: bool = False,
 ) -> dict[str, Any]:
     """The answer within the corridor of reach ``reach_m`` on the ground, its obstacles fetched
-    for ``box`` (in ``crs``, the request's, parsed once); :class:`_Grow` when it does not prove
-    its paths the shortest (or holds too few alternatives) and is not the ``last``."""
-    # The corridor as a route parse understands: a ring round the box, from the start to the goal.
+    for the hull of ``ring`` (in ``crs``, the request's, parsed once); :class:`_Grow` when it
+    does not prove its paths the shortest (or holds too few alternatives) and is not the
+    ``last``.  With ``check``, :class:`_Uncovered` when that hull does not hold the corridor."""
+    # The corridor as a route parse understands: from the start round the ring to the goal.
     # It only chooses which obstacles are fetched; it is never solved.
-    ring = [a, [box[0], box[1]], [box[2], box[1]], [box[2], box[3]], [box[0], box[3]], b]
     body = {
-        "route": {"type": "LineString", "coordinates": ring},
+        "route": {"type": "LineString", "coordinates": [a, *ring, b]},
         "obstacles": doc["obstacles"],
         "options": options,
         **({"crs": doc["crs"]} if "crs" in doc else {}),
@@ -247,6 +258,8 @@ def _attempt(
     walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices)
     focal = reach_m * pl.w.stretch
     cor = channels.corridor(s, g, focal)
+    if check and not refs.covers(req.reach_ll, pl.w.lonlat(shapely.get_coordinates(cor))):
+        raise _Uncovered
     free = channels.free_space(cor, walls)
     for end, point in (("from", s), ("to", g)):
         if not shapely.covers(free, shapely.Point(point)):
@@ -341,10 +354,57 @@ def _ends_lonlat(doc: dict[str, Any], a: list[float], b: list[float], crs: CRS |
     return crs, to_lonlat(crs, np.array([a, b], dtype=float), lambda i: "/from" if i == 0 else "/to")
 
 
-def _box_in_request(crs: CRS, ll: Any, reach_m: float) -> list[float]:
-    """The box, in the request's CRS, of the disc round the two points' middle (``ll``: both in
-    lon/lat) that holds their corridor of reach ``reach_m`` (half its reach, and 5% and 10 m more
-    for the difference between the plane and these degrees), for fetching the obstacles in it."""
+# The ground's lengths are the plane's to a part in 1e4 and 2 m more (the flat ellipse drawn round
+# the geodesic middle against the geodesic one, and the plane's scale within the bound it is given).
+GROUND_SLACK, GROUND_SLACK_M = 1e-4, 2.0
+
+
+def _ellipse_in_request(crs: CRS, ll: Any, reach_m: float) -> list[list[float]]:
+    """The corners, in the request's CRS, of a polygon on the ground whose hull holds the corridor
+    of reach ``reach_m`` the plane will draw for the two points (``ll``: both in lon/lat), for
+    fetching the obstacles in it.
+
+    The plane's lengths are never shorter than the ground's, and at most its stretch longer (the
+    gnomonic's bound at the ring's own reach and a degree more, as the plane takes it), so the
+    ground ways from its corridor's corners to the two points add up to at most the stretched
+    reach: they lie in the ground ellipse of that reach.  That ellipse is drawn round the
+    geodesic middle of the two points, each corner at its distance and bearing from the middle
+    in the ellipse's own frame (the flat construction), a little grown for the difference, and
+    over cos(pi / sides) more, so that its polygon's chords hold the ellipse.  The plan checks
+    the corridor's corners all the same (:func:`_attempt`).  Under half the ground of the box
+    round its disc (:func:`_box_in_request`), and as many fewer obstacles to fetch."""
+    from ..geo.projection import gnomonic_stretch
+
+    (lon0, lat0), (lon1, lat1) = (float(v) for v in ll[0]), (float(v) for v in ll[1])
+    az, _, dist = _GEOD.inv(lon0, lat0, lon1, lat1)
+    lon, lat, _ = _GEOD.fwd(lon0, lat0, az, dist / 2)
+    half = dist / 2
+    stretch = gnomonic_stretch(math.degrees(reach_m / 2 / EARTH_MEAN_RADIUS_M) + 1.0)
+    major = max(reach_m * stretch * (1 + GROUND_SLACK) + GROUND_SLACK_M, dist * (1 + 1e-9)) / 2
+    minor = math.sqrt(major * major - half * half)
+    grow = 1 / math.cos(math.pi / channels.ELLIPSE_SIDES)
+    toward = float(_GEOD.inv(lon, lat, lon1, lat1)[0]) if half > 0 else 0.0
+    t = np.linspace(0.0, 2 * math.pi, channels.ELLIPSE_SIDES, endpoint=False)
+    x, y = grow * major * np.cos(t), grow * minor * np.sin(t)
+    n = len(t)
+    elon, elat, _ = _GEOD.fwd(
+        np.full(n, lon), np.full(n, lat), toward + np.degrees(np.arctan2(y, x)), np.hypot(x, y)
+    )
+    if crs.is_geographic:
+        return np.column_stack([elon, elat]).tolist()
+    from ..geo.projection import to_wgs84
+
+    tr = to_wgs84(crs)
+    assert tr is not None
+    xs, ys = tr.transform(elon, elat, direction="INVERSE")
+    return np.column_stack([xs, ys]).tolist()
+
+
+def _box_in_request(crs: CRS, ll: Any, reach_m: float) -> list[list[float]]:
+    """The corners of the box, in the request's CRS, of the disc round the two points' middle
+    (``ll``: both in lon/lat) that holds their corridor of reach ``reach_m`` (half its reach,
+    and 5% and 10 m more for the difference between the plane and these degrees), for fetching
+    the obstacles in it where the ellipse's hull does not hold the corridor."""
     radius_m = 1.05 * reach_m / 2 + 10.0
     lat = float(np.clip(np.abs(ll[:, 1]).max() + radius_m / 111_000.0, 0, 89.0))
     dlat = radius_m / 111_000.0
@@ -352,11 +412,12 @@ def _box_in_request(crs: CRS, ll: Any, reach_m: float) -> list[float]:
     mid, grow = ll.mean(axis=0), np.array([dlon, dlat])
     lo = np.maximum(mid - grow, [-180.0, -89.9])
     hi = np.minimum(mid + grow, [180.0, 89.9])
-    if crs.is_geographic:
-        return [float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])]
-    from ..geo.projection import to_wgs84
+    if not crs.is_geographic:
+        from ..geo.projection import to_wgs84
 
-    t = to_wgs84(crs)
-    assert t is not None
-    xs, ys = t.transform([lo[0], hi[0], lo[0], hi[0]], [lo[1], lo[1], hi[1], hi[1]], direction="INVERSE")
-    return [float(min(xs)), float(min(ys)), float(max(xs)), float(max(ys))]
+        t = to_wgs84(crs)
+        assert t is not None
+        xs, ys = t.transform([lo[0], hi[0], lo[0], hi[0]], [lo[1], lo[1], hi[1], hi[1]], direction="INVERSE")
+        lo, hi = [min(xs), min(ys)], [max(xs), max(ys)]
+    x0, y0, x1, y1 = float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+    return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]

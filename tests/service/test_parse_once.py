@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from pyproj import Transformer
 
-from service.geo import projection
+from service.geo import channels, projection
 from service.pipeline import batch, stages
 from service.settings import Settings
 
@@ -128,9 +128,10 @@ def test_a_batch_of_plans_parses_its_crs_and_obstacles_once(counted):
     assert len(answers) == 3 and all(a["properties"].get("length_m") for a in answers)
     assert calls["parse_crs"] == 1
     # The obstacles' ring (5 rows) went to lon/lat once, at the batch's parse.  Each plan took its
-    # two ends to lon/lat for its corridor's box, and the corridor's ring (six rows) for its fetch.
+    # two ends to lon/lat for its corridor, and the corridor's ring (its corners and the two ends)
+    # for its fetch.
     assert calls["to_lonlat"] == 1 + 3 * 2
-    assert calls["to_lonlat rows"] == 5 + 3 * (2 + 6)
+    assert calls["to_lonlat rows"] == 5 + 3 * (2 + channels.ELLIPSE_SIDES + 2)
 
 
 def test_the_counter_sees_a_second_parse(counted):

@@ -11,6 +11,8 @@ import orjson
 import pytest
 import shapely
 import shapely.geometry
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pyproj import Geod, Transformer
 
 from .. import datasets
@@ -392,3 +394,62 @@ def test_a_corridor_that_cannot_prove_its_path_gives_way_to_one_that_does(client
         best["properties"]["length_m"] > 1.15 * 100 + 20
         and d["exit_bound_m"] >= best["properties"]["length_m"]
     )
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(-179.999, 180.0),
+    st.floats(-80.0, 80.0),
+    st.floats(0.0, 360.0),
+    st.floats(10.0, 100_000.0),
+    st.floats(1.0, 5.0),
+)
+def test_the_obstacles_fetched_hold_the_corridor_in_the_plane(lon, lat, bearing, dist_m, factor):
+    """The ellipse drawn on the ground, whose hull the obstacles are fetched for, holds the
+    corridor the working plane draws for the same two points (anywhere, across the antimeridian
+    too, 10 m to 100 km apart, in lon/lat as in a projected CRS): the check that would fall back
+    to the box round its disc passes."""
+    from service.geo import channels, plane
+    from service.geo.geojson import Features, Source
+    from service.pipeline import plan, refs
+
+    b_lon, b_lat, _ = GEOD.fwd(lon, lat, bearing, dist_m)
+    ll = np.array([[lon, lat], [b_lon, b_lat]])
+    reach = factor * dist_m + plan.REACH_M
+    for crs in (plan.CRS.from_epsg(4326), plan.CRS.from_epsg(3857)):
+        if crs.is_projected and abs(lat) > 75:
+            continue
+        ends = (
+            ll
+            if crs.is_geographic
+            else np.column_stack(Transformer.from_crs(4326, crs, always_xy=True).transform(*ll.T))
+        )
+        ring = plan._ellipse_in_request(crs, ll, reach)
+        route = Source(np.array([ends[0], *ring, ends[1]], dtype=float), "/route/coordinates")
+        pl = plane.place(crs, route, Features())
+        s, g = pl.route[0], pl.route[-1]
+        cor = channels.corridor(s, g, reach * pl.w.stretch)
+        assert refs.covers(plane.lonlat(crs, route), pl.w.lonlat(shapely.get_coordinates(cor)))
+
+
+def test_a_fetch_that_misses_the_corridor_is_caught_and_made_again(client, town, monkeypatch):
+    """Were the ellipse drawn too small, the check against the plane's corridor catches it, and the
+    obstacles are fetched for the box round its disc instead: the same answer as ever."""
+    from service.pipeline import plan
+
+    polys, pairs, vis = town
+    a, b = pairs[1]
+    body = {"from": a.tolist(), "to": b.tolist(), "obstacles": _fc(polys), "crs": "EPSG:32633"}
+    want = client.post("/v1/route", json=body).json()["features"][0]["properties"]["length_m"]
+    drawn = plan._ellipse_in_request
+    monkeypatch.setattr(plan, "_ellipse_in_request", lambda crs, ll, reach_m: drawn(crs, ll, reach_m / 3))
+    boxes = []
+    box = plan._box_in_request
+    monkeypatch.setattr(plan, "_box_in_request", lambda *a: boxes.append(a) or box(*a))
+    r = client.post("/v1/route", json=body)
+    assert r.status_code == 200, r.text
+    best = r.json()["features"][0]
+    assert len(boxes) == r.json()["diagnostics"]["corridors"] >= 1
+    # The same path: the plane is centred on the box's ring, not the ellipse's, so not to the bit.
+    assert best["properties"]["length_m"] == pytest.approx(want, rel=1e-9)
+    assert best["properties"]["length_m"] == pytest.approx(_ground(vis.path(a, b)), rel=1e-9)
