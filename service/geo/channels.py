@@ -76,7 +76,9 @@ from numpy.typing import NDArray
 MAX_SHARED = 0.5  # of an alternative's length, within SHARE_WIDTH of a shorter one
 SHARE_WIDTH = 0.02  # of the straight distance between the ends (at least 1 m)
 MAX_STRETCH = 2.0  # alternatives are at most this many times the best length
-VISITS = 8  # prefixes kept per (triangle, entry edge): bounds the search for alternatives
+# Prefixes kept per (triangle, entry edge) once the best path is found: bounds the search for
+# alternatives.  Before, every prefix the prunings keep is searched: a cap there could drop the best.
+VISITS = 8
 BUDGET = 200_000  # prefixes expanded per search
 CHECKPOINT = 32  # a node in so many keeps the set of triangles its channel has passed
 # A prefix is dropped only when it is longer by more than rounding could make it: two ways of one
@@ -479,7 +481,7 @@ def channels(
             # Crossing side e of a counter-clockwise triangle, its first end is on the right.
             right, left = corner[e], corner[e - 2]
             seen = (nxt, left, right) if left < right else (nxt, right, left)
-            if visits.get(seen, 0) >= VISITS:
+            if found and visits.get(seen, 0) >= VISITS:  # the alternatives only: see VISITS
                 continue
             nodes.append((nxt, n, (left, right)))
             m = len(nodes) - 1

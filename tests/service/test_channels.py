@@ -171,6 +171,36 @@ def test_the_search_finds_the_visibility_graphs_shortest_path(seed):
     assert search.found[0].length == pytest.approx(want, rel=1e-9)
 
 
+@pytest.mark.parametrize("seed", [10, 23, 30, 45, 46, 47])
+def test_the_cap_on_visits_bounds_the_alternatives_only(seed, monkeypatch):
+    """However few prefixes may cross one edge into one triangle (the cap that bounds the search
+    for alternatives), the best path is still the visibility graph's: the cap applies only once
+    it is found.  With a cap of one applied from the start, seeds 10, 23, 30 and 45 (6 x 5 blocks
+    of every kind but the pinch) lost the best path for one up to 0.5% longer."""
+    monkeypatch.setattr(channels, "VISITS", 1)
+    rng = np.random.default_rng(seed)
+    kinds = [k for k in _polygons.KINDS if k != "corners"]
+    nx, ny = 6, 5
+    polys = [
+        p
+        for j in range(ny)
+        for i in range(nx)
+        for p in _polygons._shapes(str(rng.choice(kinds)), *_polygons.block_origin(i, j), rng)
+    ]
+    s, g = (
+        _polygons.street_point(int(rng.integers(0, nx + 1)), int(rng.integers(0, ny + 1)))
+        + rng.uniform(-1.5, 1.5, 2)
+        for _ in range(2)
+    )
+    x0, y0 = _polygons.block_origin(0, 0)
+    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(nx, ny))
+    free = channels.free_space(box, polys)
+    search = channels.channels(free, s, g, 1)
+    if free.geom_type == "MultiPolygon":  # a courtyard is a free space of its own
+        free = next(p for p in free.geoms if p.covers(shapely.Point(s)))
+    assert search.found[0].length == pytest.approx(_visibility_length(free, s, g), rel=1e-9)
+
+
 @given(st.integers(0, 2**32 - 1))
 def test_pruning_keeps_the_best_channel_where_footprints_touch_at_a_corner(seed):
     """With blocks of every kind, two squares meeting at a point among them (a pinch: a way to it

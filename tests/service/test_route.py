@@ -11,7 +11,7 @@ import orjson
 import pytest
 import shapely
 import shapely.geometry
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 from pyproj import Geod, Transformer
 
@@ -396,7 +396,6 @@ def test_a_corridor_that_cannot_prove_its_path_gives_way_to_one_that_does(client
     )
 
 
-@settings(max_examples=60, deadline=None)
 @given(
     st.floats(-179.999, 180.0),
     st.floats(-80.0, 80.0),
