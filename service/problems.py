@@ -101,6 +101,7 @@ KINDS: dict[str, int] = {
     "Invalid layer name": 422,
     "Invalid request": 422,
     "No path": 422,
+    "Search too large": 422,
     "Non-finite number": 422,
     "Projection failed": 422,
     "Route crosses an obstacle": 422,

@@ -85,6 +85,7 @@ CHECKPOINT = 32  # a node in so many keeps the set of triangles its channel has 
 # length found through different channels, a few units in the last place apart, both stay.
 TIE = 1 + 1e-12
 ALT_BUDGET = 4  # the alternatives may expand this many times what the best path took (and 500 more)
+STOP_EVERY = 256  # prefixes expanded between two askings whether to stop (a few milliseconds)
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,7 @@ class Search:
     exhausted: bool  # the budget ran out before the search was done
     triangles: int
     shared: list[float] = field(default_factory=list)  # each alternative's share with shorter ones
+    stopped: bool = False  # ``stop()`` said so (the deadline, the client gone) before it was done
 
 
 ELLIPSE_SIDES = 64  # of the polygon a corridor is drawn as, its corners on the ellipse
@@ -359,10 +361,12 @@ def channels(
     *,
     budget: int = BUDGET,
     prune: bool = True,
+    stop: Callable[[], bool] | None = None,
 ) -> Search:
     """The shortest channel from ``s`` to ``g`` through ``free``, then up to ``k - 1`` alternatives.
     ``prune=False`` keeps the prefixes the long way to their apex or their last edge (to check
-    the pruning).
+    the pruning).  ``stop()``, asked every :data:`STOP_EVERY` prefixes, ends the search with
+    what it found so far.
 
     Raises ValueError when ``s`` or ``g`` is not in ``free``."""
     verts_arr, tri, across_arr = _triangulate(free)
@@ -470,6 +474,8 @@ def channels(
         expanded += 1
         if expanded > budget:
             return Search(found, expanded, complete, True, len(tri), shared)
+        if stop is not None and expanded % STOP_EVERY == 0 and stop():
+            return Search(found, expanded, complete, True, len(tri), shared, stopped=True)
         recent, before = on_path(n)
         corner, beyond = tris[t], across[t]
         for e in range(3):

@@ -44,10 +44,11 @@ from pyproj import CRS, Geod
 
 import ston_core
 
+from ..errors import Deadline
 from ..geo import channels, geojson, obstacles, plane
 from ..geo.clearance import originals
 from ..geo.repair import REQUEST_CROSSINGS, Budget
-from ..problems import Problem, invalid, problem
+from ..problems import CANCELLED, Problem, invalid, problem
 from ..units import EARTH_MEAN_RADIUS_M
 from . import output, parse, refs, request, solve
 from .call import Call
@@ -266,16 +267,41 @@ def _attempt(
             where = "inside an obstacle" if req.clearance_m <= 0 else "within clearance_m of an obstacle"
             raise invalid(f"/{end}", f"lies {where}: no path starts or ends there")
     call.clock.lap("project")
+
+    def stop() -> bool:
+        return req.budget.expired() or (call.stop is not None and call.stop())
+
     try:
-        search = channels.channels(free, s, g, k)
+        search = channels.channels(free, s, g, k, stop=stop)
     except ValueError as e:
         raise invalid("/from" if str(e) == "start" else "/to", "lies on no free ground") from None
+    if search.stopped and call.stop is not None and call.stop():
+        raise CANCELLED
     if not search.found:
+        if search.stopped:
+            raise Deadline(
+                f"the deadline of {req.budget.ms} ms passed while the channels between from and to were "
+                f"searched ({search.expanded} prefixes, none reaching to); send a longer options.deadline_ms"
+            )
+        if search.exhausted:
+            raise problem(
+                "Search too large",
+                f"the search for a channel between from and to expanded its limit of {search.expanded - 1} "
+                f"prefixes through {search.triangles} triangles without reaching to: the obstacles between "
+                "them are too many for one plan; plan between nearer points",
+            )
         raise _Walled
     call.clock.lap("search")
+    if search.stopped:
+        n = len(search.found)
+        warnings = [
+            *warnings,
+            f"the deadline of {req.budget.ms} ms passed during the search: {n} of the {k} paths asked for "
+            f"{'was' if n == 1 else 'were'} found, and the corridor was not grown to prove them",
+        ]
     bound = channels.exit_bound(s, g, cor)
     longest = max(ch.length for ch in search.found)
-    if not last:
+    if not last and not search.stopped:
         if longest > bound:  # the longest way found is a real one: a corridor that proves it
             raise _Grow(longest * PROOF / pl.w.stretch, False)
         room = bound >= channels.MAX_STRETCH * search.found[0].length  # no alternative lies outside

@@ -237,3 +237,24 @@ def test_a_pinch_is_bent_round_on_its_one_wide_side():
         [10.0, 0.3],
     ]
     assert pruned.found[0].length == channels.channels(free, s, g, 1, prune=False).found[0].length
+
+
+def test_a_search_told_to_stop_ends_with_what_it_has(monkeypatch):
+    """``stop()`` is asked every STOP_EVERY prefixes; when it says so the search ends there,
+    saying it stopped, with what it found so far; when it never does, nothing changes."""
+    monkeypatch.setattr(channels, "STOP_EVERY", 8)
+    rng = np.random.default_rng(3)
+    c = _polygons.city(rng, 4, 3)
+    x0, y0 = _polygons.block_origin(0, 0)
+    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(4, 3))
+    free = channels.free_space(box, c.polygons)
+    s, g = _polygons.street_point(0, 0), _polygons.street_point(4, 3)
+    whole = channels.channels(free, s, g, 3)
+    assert not whole.stopped and len(whole.found) == 3 and whole.expanded > 8
+    asked: list[int] = []
+    cut = channels.channels(free, s, g, 3, stop=lambda: asked.append(1) or True)
+    assert cut.stopped and cut.exhausted and not cut.found
+    assert len(asked) == 1 and cut.expanded == 8
+    never = channels.channels(free, s, g, 3, stop=lambda: False)
+    assert not never.stopped and never.expanded == whole.expanded
+    assert [ch.length for ch in never.found] == [ch.length for ch in whole.found]

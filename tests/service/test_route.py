@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from dataclasses import replace
 
 import numpy as np
 import orjson
@@ -452,3 +453,60 @@ def test_a_fetch_that_misses_the_corridor_is_caught_and_made_again(client, town,
     # The same path: the plane is centred on the box's ring, not the ellipse's, so not to the bit.
     assert best["properties"]["length_m"] == pytest.approx(want, rel=1e-9)
     assert best["properties"]["length_m"] == pytest.approx(_ground(vis.path(a, b)), rel=1e-9)
+
+
+def test_a_search_past_its_deadline_says_so(client, town, monkeypatch):
+    """The channel search asks the deadline (and whether the client is still there) as it goes:
+    past it with no path found, 503 "Deadline passed" that names the search; past it with the
+    best path found but not the alternatives, that path, and a warning that says so."""
+    from service.geo import channels
+    from service.pipeline import plan
+
+    polys, pairs, _ = town
+    a, b = pairs[0]
+    body = {"from": a.tolist(), "to": b.tolist(), "obstacles": _fc(polys), "crs": "EPSG:32633"}
+    monkeypatch.setattr(channels, "STOP_EVERY", 1)
+    r = client.post("/v1/route", json={**body, "options": {"deadline_ms": 1}})
+    assert r.status_code == 503, r.text
+    assert r.json()["title"] == "Deadline passed" and "channels between from and to" in r.json()["detail"]
+    assert r.headers["Retry-After"] == "1"
+    # The best path found, then the deadline: the search as it stood.
+    search = channels.channels
+
+    def best_then_stop(free, s, g, k=1, **kw):
+        return replace(search(free, s, g, 1), stopped=True, exhausted=True)
+
+    monkeypatch.setattr(plan.channels, "channels", best_then_stop)
+    r = client.post("/v1/route", json={**body, "options": {"alternatives": 3}})
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert len(doc["features"]) == 1 and doc["diagnostics"]["search_exhausted"] is True
+    assert any("1 of the 3 paths asked for was found" in w for w in doc["diagnostics"]["warnings"])
+
+
+def test_a_search_past_its_limit_is_not_called_walled_off(client, monkeypatch):
+    """A search that spends its limit of prefixes without reaching the goal says so, and is not
+    told apart as two points walled off from each other; nor is the corridor grown for it."""
+    from service.geo import channels
+    from service.pipeline import plan
+
+    x0, y0 = 500_000.0, 5_800_000.0
+    blocks = [
+        shapely.box(x0 + 10 * i, y0 + 10 * j, x0 + 10 * i + 6, y0 + 10 * j + 6)
+        for i in range(8)
+        for j in range(8)
+    ]
+    search = channels.channels
+    calls = []
+
+    def small(free, s, g, k=1, **kw):
+        calls.append(1)
+        return search(free, s, g, k, budget=3, **kw)
+
+    monkeypatch.setattr(plan.channels, "channels", small)
+    a, b = [x0 - 3, y0 - 3], [x0 + 81, y0 + 81]
+    r = client.post("/v1/route", json={"from": a, "to": b, "obstacles": _fc(blocks), "crs": "EPSG:32633"})
+    assert r.status_code == 422, r.text
+    p = r.json()
+    assert p["title"] == "Search too large" and "limit of 3 prefixes" in p["detail"]
+    assert len(calls) == 1
