@@ -228,79 +228,104 @@ def _triangulate(free: Any) -> tuple[NDArray[np.float64], NDArray[np.intp], NDAr
 Pt = tuple[float, float]  # points of the search are plain tuples: a funnel step is a few float ops
 
 
-def _funnel(portals: list[tuple[Pt, Pt]]) -> tuple[list[Pt], int]:
-    """The simple stupid funnel over (left, right) portals, left and right as seen going through
-    them: the bends of the shortest path so far, and the index of the portal the last bend (the
-    funnel's apex) was taken at.
+def _funnel(portals: list[tuple[Pt, Pt]]) -> list[Pt]:
+    """The funnel over (left, right) portals, left and right as seen going through them: the
+    bends of the shortest path so far.
 
     The same string pulling as ``ston_core.reference``'s funnel, kept apart on purpose: the search
     runs it (as :func:`_push`, a portal at a time) for every prefix, so it works on float tuples
-    with plain orientation tests (numpy points made the search four times slower), and it
-    returns the apex for the bound.  The answers do not rest on it: each is tightened by the
-    core and checked exactly."""
+    with plain orientation tests (numpy points made the search four times slower).  The answers
+    do not rest on it: each is tightened by the core and checked exactly."""
     path = [portals[0][0]]
     state = _start(path[0])
-    for k in range(1, len(portals)):
-        state = _push(state, k, portals.__getitem__, path)
-    return path, state[1]
+    for portal in portals[1:]:
+        state = _push(state, portal, path)
+    return path
 
 
-# A funnel's state once its portals up to some index are taken: apex, apex's portal index, the
-# left and right points and their portal indices, and the path's length up to the apex.
-State = tuple[Pt, int, Pt, int, Pt, int, float]
+# A funnel's state once some portals are taken: its apex; its left and right chains, the shortest
+# ways on from the apex to the last portal's two ends (the points after the apex, each chain's
+# last the portal's end); and the path's length up to the apex.
+State = tuple[Pt, tuple[Pt, ...], tuple[Pt, ...], float]
 
 
 def _start(s: Pt) -> State:
-    return (s, 0, s, 0, s, 0, 0.0)
+    return (s, (), (), 0.0)
 
 
-def _push(
-    state: State, k: int, portal: Callable[[int], tuple[Pt, Pt]], bends: list[Pt] | None = None
-) -> State:
-    """The funnel's loop, from ``state`` (portals before ``k`` taken) through portal ``k``; each
-    new apex goes on ``bends`` when it is given.
+def _push(state: State, portal: tuple[Pt, Pt], bends: list[Pt] | None = None) -> State:
+    """The funnel from ``state`` on through ``portal``; each new apex goes on ``bends`` when it
+    is given.
 
-    The same steps in the same order as a run from the start over portals
-    ``0..k``, so the same apex and the same length to the float: that run,
-    too, has this state when it first reaches ``k``.  ``portal(i)`` gives
-    portal ``i``; a bend goes back to the portals after the new apex, and
-    those are all it asks for, so a step costs the portals since the apex,
-    not the whole channel."""
-    apex, apex_i, left, left_i, right, right_i, length = state
-    # Orientation tests (q - apex) x (p - apex), > 0 when p is left of apex -> q, written out with
-    # the apex's coordinates at hand: this is the search's innermost loop.
+    Each end of the portal goes on its own chain, after the points it makes needless (those its
+    chain would bend round the wrong way to reach it); when it empties its chain, past the apex,
+    the apex moves on along the other chain for as long as the end lies across it.  A step costs
+    the points it takes off the chains, not the portals since the apex, so a search step in a long
+    open channel is as cheap as one in a short one.  The orientation tests break ties as the
+    reference's do: a point on the line counts as narrowing its side and as crossing the other."""
+    apex, left, right, length = state
+    pl, pr = portal
     ax, ay = apex
-    i = k
-    while i <= k:
-        pl, pr = portal(i)
-        if (right[0] - ax) * (pr[1] - ay) - (right[1] - ay) * (pr[0] - ax) >= 0:
-            if apex == right or (left[0] - ax) * (pr[1] - ay) - (left[1] - ay) * (pr[0] - ax) < 0:
-                right, right_i = pr, i
-            else:
-                length += math.hypot(left[0] - ax, left[1] - ay)
-                apex, apex_i = left, left_i
+    if pr != apex and (not right or pr != right[-1]):
+        px, py = pr
+        n = len(right)
+        while n:
+            qx, qy = right[n - 2] if n > 1 else apex
+            tx, ty = right[n - 1]
+            if (tx - qx) * (py - qy) - (ty - qy) * (px - qx) < 0:
+                break  # the chain bends right round its tip on the way to pr: it stays
+            n -= 1
+        if n or not right:
+            # A chain that was empty (its end the apex) takes its point as the reference's does.
+            right = (*right[:n], pr)
+        else:
+            k = 0
+            while k < len(left):
+                lx, ly = left[k]
+                if (lx - ax) * (py - ay) - (ly - ay) * (px - ax) < 0:
+                    break  # pr is right of the way on to the left chain's point: the funnel is open
+                length += math.hypot(lx - ax, ly - ay)
+                apex = left[k]
                 ax, ay = apex
                 if bends is not None:
                     bends.append(apex)
-                left = right = apex
-                left_i = right_i = apex_i
-                i = apex_i + 1
-                continue
-        if (left[0] - ax) * (pl[1] - ay) - (left[1] - ay) * (pl[0] - ax) <= 0:
-            if apex == left or (right[0] - ax) * (pl[1] - ay) - (right[1] - ay) * (pl[0] - ax) > 0:
-                left, left_i = pl, i
-            else:
-                length += math.hypot(right[0] - ax, right[1] - ay)
-                apex, apex_i = right, right_i
+                k += 1
+            left, right = left[k:], (pr,)
+    if pl != apex and (not left or pl != left[-1]):
+        px, py = pl
+        n = len(left)
+        while n:
+            qx, qy = left[n - 2] if n > 1 else apex
+            tx, ty = left[n - 1]
+            if (tx - qx) * (py - qy) - (ty - qy) * (px - qx) > 0:
+                break
+            n -= 1
+        if n or not left:
+            left = (*left[:n], pl)
+        else:
+            k = 0
+            while k < len(right):
+                rx, ry = right[k]
+                if (rx - ax) * (py - ay) - (ry - ay) * (px - ax) > 0:
+                    break
+                length += math.hypot(rx - ax, ry - ay)
+                apex = right[k]
                 ax, ay = apex
                 if bends is not None:
                     bends.append(apex)
-                left = right = apex
-                left_i = right_i = apex_i
-                i = apex_i + 1
-                continue
-        i += 1
-    return (apex, apex_i, left, left_i, right, right_i, length)
+                k += 1
+            left, right = (pl,), right[k:]
+    return (apex, left, right, length)
+
+
+def _chain_length(apex: Pt, chain: tuple[Pt, ...]) -> float:
+    """The length of the way from ``apex`` along ``chain`` to its end."""
+    x, y = apex
+    total = 0.0
+    for px, py in chain:
+        total += math.hypot(px - x, py - y)
+        x, y = px, py
+    return total
 
 
 def _length(path: list[Pt]) -> float:
@@ -408,27 +433,6 @@ def channels(
     expanded = complete = 0
     counter = 1
 
-    def portals_up(n: int, *, to_goal: bool = False) -> Callable[[int], tuple[Pt, Pt]]:
-        """Portal ``i`` of node ``n``'s channel, read back from ``n`` on first asking; with
-        ``to_goal``, the goal is the portal after ``n``'s."""
-        own = nodes[n][2]
-        assert own is not None
-        got: dict[int, tuple[Pt, Pt]] = {depth[n]: (verts[own[0]], verts[own[1]])}
-        if to_goal:
-            got[depth[n] + 1] = (gp, gp)
-
-        def portal(i: int) -> tuple[Pt, Pt]:
-            if i not in got:
-                m = n
-                while depth[m] >= i:
-                    pair = nodes[m][2]
-                    assert pair is not None
-                    got[depth[m]] = (verts[pair[0]], verts[pair[1]])
-                    m = nodes[m][1]
-            return got[i]
-
-        return portal
-
     def portals_of(n: int) -> tuple[list[tuple[Pt, Pt]], list[int]]:
         out, path = [], []
         while n >= 0:
@@ -450,8 +454,9 @@ def channels(
         if done:
             complete += 1
             portals, path = portals_of(n)
-            bends, _ = _funnel([*portals, (gp, gp)])
-            bends.append(gp)
+            pulled = [*_funnel([*portals, (gp, gp)]), gp]
+            # The goal may be taken as the last bend too: said once.
+            bends = [p for i, p in enumerate(pulled) if i == 0 or p != pulled[i - 1]]
             line = np.array(bends)
             ch = Channel(tuple(path), line, _length(bends), _guide(portals, gp, line))
             if found:
@@ -468,7 +473,7 @@ def channels(
             if len(found) == 1:  # the alternatives get a share of the work the best path took
                 budget = min(budget, expanded * (1 + ALT_BUDGET) + 500)
             continue
-        apex, to_apex = state[n][0], state[n][6]
+        apex, to_apex = state[n][0], state[n][3]
         if prune and to_apex > roots.get(apex, math.inf) * TIE:
             continue  # a shorter way to its apex was found after it was queued
         expanded += 1
@@ -495,26 +500,24 @@ def channels(
             depth.append(d)
             if d % CHECKPOINT == 0:
                 passed[m] = before | recent | {nxt}
-            portal = portals_up(m)
-            st = _push(state[n], d, portal)
+            lp, rp = verts[left], verts[right]
+            st = _push(state[n], (lp, rp))
+            new_apex, to_b = st[0], st[3]
             long_way = False
-            if prune and st[0] != apex:  # a new apex: the long way to it goes
-                best = roots.get(st[0], math.inf)
-                long_way = st[6] > best * TIE
+            if prune and new_apex != apex:  # a new apex: the long way to it goes
+                best = roots.get(new_apex, math.inf)
+                long_way = to_b > best * TIE
                 if not long_way:
-                    roots[st[0]] = min(best, st[6])
+                    roots[new_apex] = min(best, to_b)
             if edges and not long_way:
-                lp, rp = verts[left], verts[right]
-                (bx, by), to_b = st[0], st[6]
-                # An end of the edge the funnel's tip: in sight of its apex, a real way to it.
-                if st[2] == lp:
-                    known[left] = min(known.get(left, math.inf), to_b + math.hypot(lp[0] - bx, lp[1] - by))
-                if st[4] == rp:
-                    known[right] = min(known.get(right, math.inf), to_b + math.hypot(rp[0] - bx, rp[1] - by))
-                dl, dr = known.get(left, math.inf), known.get(right, math.inf)
+                # Each chain ends at an end of the edge: the way to the apex and on along it is a
+                # real way there.
+                dl = min(known.get(left, math.inf), to_b + _chain_length(new_apex, st[1]))
+                dr = min(known.get(right, math.inf), to_b + _chain_length(new_apex, st[2]))
+                known[left], known[right] = dl, dr
                 w = math.hypot(lp[0] - rp[0], lp[1] - rp[1])
                 worst = min(dl + w, dr + w, (dl + dr + w) / 2)  # known to every point of the edge
-                long_way = to_b + _to_segment(st[0], lp, rp) > worst * TIE  # the long way to all of it
+                long_way = to_b + _to_segment(new_apex, lp, rp) > worst * TIE  # the long way to all of it
             if long_way:
                 nodes.pop()
                 depth.pop()
@@ -522,12 +525,12 @@ def channels(
                 continue
             visits[seen] = visits.get(seen, 0) + 1
             state.append(st)
-            bound = st[6] + _via_segment(st[0], verts[left], verts[right], gp)
+            bound = to_b + _via_segment(new_apex, lp, rp, gp)
             heapq.heappush(queue, (bound, counter, m, False))
             counter += 1
             if nxt == t1:
-                end = _push(st, d + 1, portals_up(m, to_goal=True))
-                whole = end[6] + math.hypot(gp[0] - end[0][0], gp[1] - end[0][1])
+                end = _push(st, (gp, gp))
+                whole = end[3] + math.hypot(gp[0] - end[0][0], gp[1] - end[0][1])
                 heapq.heappush(queue, (whole, counter, m, True))
                 counter += 1
     return Search(found, expanded, complete, False, len(tri), shared)

@@ -62,16 +62,27 @@ def test_a_funnel_carried_portal_by_portal_is_the_exact_references_funnel(seed):
     portals = _walk(seed)
     state = channels._start(portals[0][0])
     for k in range(1, len(portals)):
-        state = channels._push(state, k, portals.__getitem__)
+        state = channels._push(state, portals[k])
         (lx, ly), (rx, ry) = portals[k]
         goal = ((lx + rx) / 2, (ly + ry) / 2)
         through = [*portals[: k + 1], (goal, goal)]
         bends: list = []
-        end = channels._push(state, k + 1, through.__getitem__, bends)
-        chain = [*channels._funnel(portals[: k + 1])[0], *bends, goal]
+        end = channels._push(state, (goal, goal), bends)
+        chain = [*channels._funnel(portals[: k + 1]), *bends, goal]
         # The goal may be taken as the last bend too: a point said twice, as the reference drops.
         ours = [p for i, p in enumerate(chain) if i == 0 or p != chain[i - 1]]
-        length = end[6] + float(np.hypot(goal[0] - end[0][0], goal[1] - end[0][1]))
+        length = end[3] + float(np.hypot(goal[0] - end[0][0], goal[1] - end[0][1]))
+        # Each chain is the shortest way on from the apex to its end of the portal: the reference's
+        # funnel to that end.
+        for end_point, side in ((portals[k][0], state[1]), (portals[k][1], state[2])):
+            way = reference._funnel(
+                [(np.array(a), np.array(b)) for a, b in [*portals[: k + 1], (end_point, end_point)]]
+            )
+            mine = [*channels._funnel(portals[: k + 1]), *side]
+            mine = [p for i, p in enumerate(mine) if i == 0 or p != mine[i - 1]]
+            if mine[-1] != end_point:
+                mine.append(end_point)
+            assert np.array_equal(np.array(mine), way), (k, mine, way)
         want = reference._funnel([(np.array(a), np.array(b)) for a, b in through])
         assert np.array_equal(np.array(ours), want), (k, ours, want)
         assert length == pytest.approx(float(np.hypot(*np.diff(want, axis=0).T).sum()), rel=1e-12)
