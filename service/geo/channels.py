@@ -199,12 +199,36 @@ def _with_holes(part: Any, holes: NDArray[Any]) -> Any:
     return shapely.polygons(part.exterior, holes=[*part.interiors, *holes])
 
 
-def _triangulate(free: Any) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
+# GEOS's constrained triangulation of a polygon takes time growing as the square of its holes
+# (round a route of 1.2 km in the 1e5 city, 4 700 holes: 0.9 s; of 2.4 km, 18 000: 12 s).  A free
+# space with more holes is triangulated in strips of about this many, whose triangles are one
+# triangulation of it (0.4 s and 2.5 s).  Smaller strips triangulate faster still, but their cuts
+# cross more channels, and the search expands more prefixes than the triangulation saves.
+STRIP_HOLES = 1024
+
+
+def _triangulate(
+    free: Any, *, strips: bool = True
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
     """The free space's constrained triangles, each counter-clockwise as vertex indices, and their
     neighbours: ``across[t, e]`` is the triangle beyond side ``e`` of ``t`` (from its corner ``e``
-    to the next), -1 where that side is a wall."""
-    tris = shapely.get_parts(shapely.constrained_delaunay_triangles(free))
+    to the next), -1 where that side is a wall.
+
+    A free space of many holes is cut into strips (:func:`_strips`) and each is triangulated on
+    its own.  A strip's edge along a cut is the same chain of points in the two strips it parts
+    (each computed on both sides alike but for the last bits, which :func:`_snap_along` makes
+    one), and each triangulation keeps its polygon's edges: the triangles on the two sides meet
+    along the same sides and are neighbours as any others.  The
+    points on a cut are on the obstacles' edges or the corridor's (no cut passes through a
+    vertex, so none runs along an edge, and the cuts run one way only, so none meet): no path
+    bends at them, and no channel goes round one.  Should the two sides of a cut ever not meet
+    (a side along a cut with nothing beyond it, or one side had by three triangles), the whole
+    is triangulated at once instead, as ``strips=False`` does."""
+    pieces, axis, cuts = _strips(free) if strips else (np.array([free], dtype=object), 0, np.zeros(0))
+    tris = shapely.get_parts(shapely.constrained_delaunay_triangles(pieces))
     xy = shapely.get_coordinates(tris).reshape(len(tris), 4, 2)[:, :3].reshape(-1, 2)
+    for c in cuts:
+        _snap_along(xy, axis, c)
     # A point as one complex number (exactly), so the vertices are found by one sort of numbers.
     uniq, inv = np.unique(xy[:, 0] + 1j * xy[:, 1], return_inverse=True)
     verts = np.column_stack([uniq.real, uniq.imag])
@@ -218,11 +242,62 @@ def _triangulate(free: Any) -> tuple[NDArray[np.float64], NDArray[np.intp], NDAr
     a, b = t, np.roll(t, -1, axis=1)
     key = (np.minimum(a, b) * len(verts) + np.maximum(a, b)).ravel()
     order = np.argsort(key, kind="stable")
-    twin = np.flatnonzero(key[order][1:] == key[order][:-1])
+    same = key[order][1:] == key[order][:-1]
+    twin = np.flatnonzero(same)
     across = np.full(key.shape, -1, dtype=np.intp)
     first, second = order[twin], order[twin + 1]
     across[first], across[second] = second // 3, first // 3
+    if len(cuts):
+        ends = verts[np.stack([a.ravel(), b.ravel()], axis=1)][:, :, axis]
+        along = (ends[:, 0] == ends[:, 1]) & np.isin(ends[:, 0], cuts)
+        if (along & (across < 0)).any() or (same[1:] & same[:-1]).any():
+            return _triangulate(free, strips=False)
     return verts, t, across.reshape(-1, 3)
+
+
+SNAP_ULPS = 64  # two computations of one crossing of a cut lie within so many units in the last place
+
+
+def _snap_along(xy: NDArray[np.float64], axis: int, cut: float) -> None:
+    """The points on the cut at ``cut`` (their coordinate ``axis`` exactly it, as a clip puts
+    them), each moved onto the first of those within :data:`SNAP_ULPS` of it, in place.  The
+    clip of a hole crossing a cut may walk its ring the other way on the other side, and take
+    the crossing from its edge's other end: the same point, but for the last few bits."""
+    on = np.flatnonzero(xy[:, axis] == cut)
+    if len(on) < 2:
+        return
+    other = 1 - axis
+    v = xy[on, other]
+    order = np.argsort(v, kind="stable")
+    sv = v[order]
+    near = np.diff(sv) <= SNAP_ULPS * np.spacing(np.maximum(np.abs(sv[:-1]), np.abs(sv[1:])))
+    first = np.maximum.accumulate(np.where(np.concatenate([[True], ~near]), np.arange(len(sv)), 0))
+    xy[on[order], other] = sv[first]
+
+
+def _strips(free: Any) -> tuple[NDArray[Any], int, NDArray[np.float64]]:
+    """The free space as strips across its longer side, each holding about :data:`STRIP_HOLES`
+    holes (one strip when it has no more), the axis the cuts are across (0: x) and where they are.
+    A cut lies midway between two neighbouring distinct coordinates of the vertices, so it passes
+    through none, and the strips are taken by a clip to a box each."""
+    whole = np.array([free], dtype=object), 0, np.zeros(0)
+    k = -(-int(shapely.get_num_interior_rings(shapely.get_parts(free)).sum()) // STRIP_HOLES)
+    if k < 2:
+        return whole
+    x0, y0, x1, y1 = free.bounds
+    axis = 0 if x1 - x0 >= y1 - y0 else 1
+    coord = np.unique(shapely.get_coordinates(free)[:, axis])
+    at = (np.arange(1, k) * len(coord)) // k
+    cuts = (coord[at - 1] + coord[at]) / 2
+    cuts = np.unique(cuts[(cuts > coord[at - 1]) & (cuts < coord[at])])
+    edges = [(x0, y0)[axis] - 1.0, *cuts.tolist(), (x1, y1)[axis] + 1.0]
+    pieces = []
+    for lo, hi in itertools.pairwise(edges):
+        box = (lo, y0 - 1.0, hi, y1 + 1.0) if axis == 0 else (x0 - 1.0, lo, x1 + 1.0, hi)
+        pieces.extend(shapely.get_parts(shapely.clip_by_rect(free, *box)))
+    out = np.array(pieces, dtype=object)
+    out = out[(shapely.get_type_id(out) == shapely.GeometryType.POLYGON) & (shapely.area(out) > 0)]
+    return (out, axis, cuts) if shapely.is_valid(out).all() else whole
 
 
 Pt = tuple[float, float]  # points of the search are plain tuples: a funnel step is a few float ops

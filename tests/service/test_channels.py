@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import shapely
 import shapely.affinity
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from service.geo import channels
@@ -269,3 +269,67 @@ def test_a_search_told_to_stop_ends_with_what_it_has(monkeypatch):
     never = channels.channels(free, s, g, 3, stop=lambda: False)
     assert not never.stopped and never.expanded == whole.expanded
     assert [ch.length for ch in never.found] == [ch.length for ch in whole.found]
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(2, 6))
+def test_a_free_space_triangulated_in_strips_is_one_triangulation(seed, holes):
+    """Cut into strips of a few holes each, the free space of a city of every kind of block is
+    still one triangulation: its triangles cover it, every side along a cut has a triangle on
+    both sides, and the search's best path is the one it finds in the whole.  (A clip that
+    leaves a piece invalid, as at two blocks meeting at a corner, has the whole triangulated.)"""
+    rng = np.random.default_rng(seed)
+    c = _polygons.city(rng, 4, 3)
+    x0, y0 = _polygons.block_origin(0, 0)
+    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(4, 3))
+    free = channels.free_space(box, c.polygons)
+    s = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
+    g = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
+    assume(int(shapely.get_num_interior_rings(shapely.get_parts(free)).sum()) > 2 * holes)
+    whole = channels.channels(free, s, g, 1)
+    saved = channels.STRIP_HOLES
+    try:
+        channels.STRIP_HOLES = holes
+        pieces, axis, cuts = channels._strips(free)
+        verts, tri, across = channels._triangulate(free)
+        cut = channels.channels(free, s, g, 1)
+    finally:
+        channels.STRIP_HOLES = saved
+    # A clip can leave a ring touching itself (two blocks meeting at a corner) invalid, and then
+    # the free space is triangulated whole: only the cut ones are this test's.
+    assume(len(cuts) >= 1)
+    assert len(pieces) > len(cuts)
+    p = verts[tri]
+    u, v = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area = np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]).sum() / 2
+    assert area == pytest.approx(free.area, rel=1e-9)
+    ends = np.stack([verts[tri][:, :, axis], np.roll(verts[tri], -1, axis=1)[:, :, axis]], axis=-1).reshape(
+        -1, 2
+    )
+    along = (ends[:, 0] == ends[:, 1]) & np.isin(ends[:, 0], cuts)
+    assert along.any() and (across.ravel()[along] >= 0).all()
+    assert cut.found[0].length == pytest.approx(whole.found[0].length, rel=1e-12)
+
+
+def test_strips_whose_cut_sides_do_not_meet_give_way_to_the_whole(monkeypatch):
+    """Were two strips ever not to meet along their cut, the triangulation would hold walls in open
+    ground: they are found, and the whole is triangulated at once instead."""
+    rng = np.random.default_rng(5)
+    c = _polygons.city(rng, 4, 3)
+    x0, y0 = _polygons.block_origin(0, 0)
+    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(4, 3))
+    free = channels.free_space(box, c.polygons)
+    bx0, by0, bx1, by1 = free.bounds
+    cut = (bx0 + bx1) / 2 + 0.123
+    gap = [
+        shapely.clip_by_rect(free, bx0 - 1, by0 - 1, cut, by1 + 1),
+        shapely.clip_by_rect(free, cut + 1e-6, by0 - 1, bx1 + 1, by1 + 1),
+    ]
+    pieces = np.array(
+        [p for g in gap for p in shapely.get_parts(g) if p.geom_type == "Polygon"], dtype=object
+    )
+    monkeypatch.setattr(channels, "_strips", lambda f: (pieces, 0, np.array([cut])))
+    verts, tri, across = channels._triangulate(free)
+    whole = channels._triangulate(free, strips=False)
+    assert (
+        np.array_equal(verts, whole[0]) and np.array_equal(tri, whole[1]) and np.array_equal(across, whole[2])
+    )
