@@ -50,11 +50,14 @@ point of the edge, and every completion crosses the edge somewhere: none
 is the shortest path, as above.  The shortest path's own prefixes are the
 shortest way to where it crosses each edge, so they never go.
 
-Alternatives come from the same search with the first pruning only (a way
-round another block may well reach an edge the long way, and on real
-footprints the second pruning left most requests for three paths with
-one): each reaches every bend by the shortest way the search found to it,
-so two ways that part and meet again at a corner are one channel, not two.
+Alternatives come from the same search.  Until the best path is found it
+prunes as for the best path alone, but the prefixes the long way to their
+edge are set aside, not dropped; then they rejoin the queue, and the search
+goes on with the first pruning only (a way round another block may well
+reach an edge the long way, and on real footprints dropping them left most
+requests for three paths with one).  Each alternative reaches every bend by
+the shortest way the search found to it, so two ways that part and meet
+again at a corner are one channel, not two.
 
 :func:`corridor` is an ellipse round the two points, and :func:`exit_bound`
 what proves it big enough: no path that leaves it can be shorter.
@@ -502,7 +505,9 @@ def channels(
     visits: dict[tuple[int, int, int], int] = {}
     roots: dict[Pt, float] = {sp: 0.0}  # the shortest length found to each apex
     known: dict[int, float] = {}  # the shortest real way found to each vertex
-    edges = prune and k == 1  # the long way to a whole edge goes too
+    # Prefixes the long way to their whole last edge, set aside until the best path is found when
+    # alternatives are asked for (with one path asked for, they go).
+    waiting: list[tuple[float, int, int, bool]] = []
     found: list[Channel] = []
     shared: list[float] = []
     expanded = complete = 0
@@ -547,6 +552,9 @@ def channels(
             found.append(ch)
             if len(found) == 1:  # the alternatives get a share of the work the best path took
                 budget = min(budget, expanded * (1 + ALT_BUDGET) + 500)
+                for entry in waiting:
+                    heapq.heappush(queue, entry)
+                waiting.clear()
             continue
         apex, to_apex = state[n][0], state[n][3]
         if prune and to_apex > roots.get(apex, math.inf) * TIE:
@@ -578,13 +586,13 @@ def channels(
             lp, rp = verts[left], verts[right]
             st = _push(state[n], (lp, rp))
             new_apex, to_b = st[0], st[3]
-            long_way = False
+            long_way = aside = False
             if prune and new_apex != apex:  # a new apex: the long way to it goes
                 best = roots.get(new_apex, math.inf)
                 long_way = to_b > best * TIE
                 if not long_way:
                     roots[new_apex] = min(best, to_b)
-            if edges and not long_way:
+            if prune and not found and not long_way:
                 # Each chain ends at an end of the edge: the way to the apex and on along it is a
                 # real way there.
                 dl = min(known.get(left, math.inf), to_b + _chain_length(new_apex, st[1]))
@@ -592,22 +600,28 @@ def channels(
                 known[left], known[right] = dl, dr
                 w = math.hypot(lp[0] - rp[0], lp[1] - rp[1])
                 worst = min(dl + w, dr + w, (dl + dr + w) / 2)  # known to every point of the edge
-                long_way = to_b + _to_segment(new_apex, lp, rp) > worst * TIE  # the long way to all of it
+                aside = to_b + _to_segment(new_apex, lp, rp) > worst * TIE  # the long way to all of it
+                long_way = aside and k == 1  # alternatives may yet go through it: it waits
             if long_way:
                 nodes.pop()
                 depth.pop()
                 passed.pop(m, None)
                 continue
-            visits[seen] = visits.get(seen, 0) + 1
+            if not aside:
+                visits[seen] = visits.get(seen, 0) + 1
             state.append(st)
             bound = to_b + _via_segment(new_apex, lp, rp, gp)
-            heapq.heappush(queue, (bound, counter, m, False))
-            counter += 1
+            entries = [(bound, counter, m, False)]
             if nxt == t1:
                 end = _push(st, (gp, gp))
                 whole = end[3] + math.hypot(gp[0] - end[0][0], gp[1] - end[0][1])
-                heapq.heappush(queue, (whole, counter, m, True))
-                counter += 1
+                entries.append((whole, counter + 1, m, True))
+            counter += 2
+            for entry in entries:
+                if aside:
+                    waiting.append(entry)
+                else:
+                    heapq.heappush(queue, entry)
     return Search(found, expanded, complete, False, len(tri), shared)
 
 

@@ -333,3 +333,26 @@ def test_strips_whose_cut_sides_do_not_meet_give_way_to_the_whole(monkeypatch):
     assert (
         np.array_equal(verts, whole[0]) and np.array_equal(tri, whole[1]) and np.array_equal(across, whole[2])
     )
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_alternatives_asked_for_cost_the_best_path_nothing(seed):
+    """Until the best path is found, a search for three paths prunes as one for the best path
+    alone (what the edge pruning would drop waits instead): it finds the same best path within
+    the same number of prefixes, and then alternatives of their own classes."""
+    rng = np.random.default_rng(seed)
+    c = _polygons.city(rng, 5, 4)
+    x0, y0 = _polygons.block_origin(0, 0)
+    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(5, 4))
+    free = channels.free_space(box, c.polygons)
+    s = _polygons.street_point(int(rng.integers(0, 6)), int(rng.integers(0, 5))) + rng.uniform(-1.5, 1.5, 2)
+    g = _polygons.street_point(int(rng.integers(0, 6)), int(rng.integers(0, 5))) + rng.uniform(-1.5, 1.5, 2)
+    assume(free.covers(shapely.Point(s)) and free.covers(shapely.Point(g)))
+    one = channels.channels(free, s, g, 1)
+    assume(one.found)
+    three = channels.channels(free, s, g, 3, budget=one.expanded)
+    assert three.found[0].length == one.found[0].length and three.found[0].triangles == one.found[0].triangles
+    every = channels.channels(free, s, g, 3)
+    assert every.found[0].length == one.found[0].length
+    lengths = [ch.length for ch in every.found]
+    assert lengths == sorted(lengths) and len({ch.triangles for ch in every.found}) == len(every.found)
