@@ -1,7 +1,9 @@
 """Planning against the exact visibility-graph planners: extremitypathfinder and pyvisgraph.
 
-``python bench/bench_route.py [--sizes 1000,10000,100000] [--queries 5]``
-writes bench/results/route.json and prints two tables.  With ``--before REV``
+``python bench/bench_route.py [--sizes 1000,10000,100000] [--queries 5] [--span 400]``
+writes bench/results/route.json (``--out NAME``: ``NAME.json``) and prints
+two tables (``--span``: the largest distance in metres between a pair's two
+points, 400 by default).  With ``--before REV``
 it runs REV's planner (from a worktree) on the same cases and pairs first,
 then this one, and writes bench/results/route-before-after.json instead
 (``--out NAME``: ``NAME.json``).
@@ -210,6 +212,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", default="1000,10000,100000")
     ap.add_argument("--queries", type=int, default=5)
+    ap.add_argument("--span", type=float, default=400.0, help="largest distance between a pair's points, m")
     ap.add_argument("--epf-max", type=int, default=1000, help="largest case extremitypathfinder is run on")
     ap.add_argument("--pyvisgraph-max", type=int, default=300, help="largest case pyvisgraph is run on")
     ap.add_argument(
@@ -217,7 +220,9 @@ def main() -> None:
         help="a git revision: its planner is run on the same cases (in a worktree, without the "
         "third-party planners) beside this one, into route-before-after.json",
     )
-    ap.add_argument("--out", default="route-before-after", help="the side-by-side results' name (.json)")
+    ap.add_argument(
+        "--out", help="the results' name (.json): route-before-after with --before, else route by default"
+    )
     args = ap.parse_args()
     before = _before(args) if args.before else None
     rng = np.random.default_rng(5)
@@ -226,7 +231,7 @@ def main() -> None:
     ]
     rows, alt_rows = [], []
     for name, polys, crs in cases:
-        pairs = _pairs(polys, args.queries, rng, 400.0)
+        pairs = _pairs(polys, args.queries, rng, args.span)
         row: dict = {"case": name, "footprints": len(polys)}
         t, ours = _ours(polys, crs, pairs, None)
         row["ours_ms"] = 1e3 * statistics.median(t)
@@ -267,9 +272,10 @@ def main() -> None:
         print(row, flush=True)
     RESULTS.mkdir(exist_ok=True)
     if before is not None:
-        _side_by_side(args.before, before, rows, alt_rows, args.out)
+        _side_by_side(args.before, before, rows, alt_rows, args.out or "route-before-after")
         return
-    (RESULTS / "route.json").write_text(json.dumps({"planners": rows, "alternatives": alt_rows}, indent=2))
+    out = RESULTS / f"{args.out or 'route'}.json"
+    out.write_text(json.dumps({"span_m": args.span, "planners": rows, "alternatives": alt_rows}, indent=2))
     cols = [
         "case",
         "footprints",
