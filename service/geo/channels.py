@@ -1,13 +1,14 @@
 """Planning: the shortest path between two points among polygons, and alternatives around them.
 
-The free space of a corridor (a box around the two points, less every
-obstacle in it) is triangulated with its obstacles' edges as constraints
-(``shapely.constrained_delaunay_triangles``: GEOS's, kept by shapely, and
-exact on the obstacles' own vertices, which are the only places a shortest
-path bends).  A path from one point to the other crosses a sequence of
-triangles, a *channel*; the shortest path inside a channel is its funnel,
-and channels are homotopy classes: two different simple channels between
-the same triangles enclose an obstacle between them.
+The free space of a corridor (an ellipse around the two points, less
+every obstacle in it) is triangulated with its obstacles' edges as
+constraints (``shapely.constrained_delaunay_triangles``: GEOS's, kept by
+shapely, and exact on the obstacles' own vertices, which are the only
+places a shortest path bends; in strips when it holds many footprints, see
+:func:`_triangulate`).  A path from one point to the other crosses a
+sequence of triangles, a *channel*; the shortest path inside a channel is
+its funnel, and channels are homotopy classes: two different simple
+channels between the same triangles enclose an obstacle between them.
 
 :func:`channels` searches the channels best first (A* over channel
 prefixes, as TRA* does).  A prefix is valued by the exact length to the
@@ -221,12 +222,12 @@ def _triangulate(
     its own.  A strip's edge along a cut is the same chain of points in the two strips it parts
     (each computed on both sides alike but for the last bits, which :func:`_snap_along` makes
     one), and each triangulation keeps its polygon's edges: the triangles on the two sides meet
-    along the same sides and are neighbours as any others.  The
-    points on a cut are on the obstacles' edges or the corridor's (no cut passes through a
-    vertex, so none runs along an edge, and the cuts run one way only, so none meet): no path
-    bends at them, and no channel goes round one.  Should the two sides of a cut ever not meet
-    (a side along a cut with nothing beyond it, or one side had by three triangles), the whole
-    is triangulated at once instead, as ``strips=False`` does."""
+    along the same sides and are neighbours as any others.  The points on a cut are on the
+    obstacles' edges or the corridor's (no cut passes through a vertex, so none runs along an
+    edge, and the cuts run one way only, so none meet): no path bends at them, and no channel
+    goes round one.  Should the two sides of a cut ever not meet (a side along a cut with
+    nothing beyond it, or one side had by three triangles), the whole is triangulated at once
+    instead, as ``strips=False`` does."""
     pieces, axis, cuts = _strips(free) if strips else (np.array([free], dtype=object), 0, np.zeros(0))
     tris = shapely.get_parts(shapely.constrained_delaunay_triangles(pieces))
     xy = shapely.get_coordinates(tris).reshape(len(tris), 4, 2)[:, :3].reshape(-1, 2)
