@@ -511,6 +511,7 @@ def channels(
     waiting: list[tuple[float, int, int, bool]] = []
     found: list[Channel] = []
     shared: list[float] = []
+    zones: list[Any] = []  # each path found, widened by the share's width
     expanded = complete = 0
     counter = 1
 
@@ -539,18 +540,16 @@ def channels(
             # The goal may be taken as the last bend too: said once.
             bends = [p for i, p in enumerate(pulled) if i == 0 or p != pulled[i - 1]]
             line = np.array(bends)
-            ch = Channel(tuple(path), line, _length(bends), _guide(portals, gp, line))
+            length = _length(bends)
+            geom = shapely.LineString(line)
             if found:
-                geom = shapely.LineString(line)
-                share = max(
-                    float(shapely.intersection(geom, shapely.LineString(c.path).buffer(width)).length)
-                    / max(ch.length, 1e-12)
-                    for c in found
-                )
+                share = max(float(shapely.intersection(geom, z).length) for z in zones) / max(length, 1e-12)
                 if share > MAX_SHARED:
                     continue
                 shared.append(share)
-            found.append(ch)
+            found.append(Channel(tuple(path), line, length, _guide(portals, gp, line)))
+            if len(found) < k:  # the ground within SHARE_WIDTH of it, for the alternatives' shares
+                zones.append(geom.buffer(width))
             if len(found) == 1:  # the alternatives get a share of the work the best path took
                 budget = min(budget, expanded * (1 + ALT_BUDGET) + 500)
                 for entry in waiting:
