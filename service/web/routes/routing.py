@@ -34,8 +34,13 @@ router = APIRouter(tags=["paths"])
         400: problem_spec("Malformed JSON"),
         413: problem_spec("Body larger than the limit"),
         415: problem_spec("Body not sent as application/json or application/geo+json"),
-        422: problem_spec("Invalid input, an end inside an obstacle, or no path at all"),
-        503: problem_spec("Too many requests in flight, or the layer store unreachable; see Retry-After"),
+        422: problem_spec(
+            "Invalid input, an end inside an obstacle, no path at all, or a search too large for one plan"
+        ),
+        503: problem_spec(
+            "Too many requests in flight, the layer store unreachable, or the deadline passed before a "
+            "path was found; see Retry-After"
+        ),
     },
     openapi_extra=request_body(schemas.RouteRequest, schemas.EXAMPLE_ROUTE),
 )
