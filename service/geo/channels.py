@@ -397,18 +397,15 @@ def _push(state: State, portal: tuple[Pt, Pt], bends: list[Pt] | None = None) ->
     return (apex, left, right, length)
 
 
-def _chain_length(apex: Pt, chain: tuple[Pt, ...]) -> float:
-    """The length of the way from ``apex`` along ``chain`` to its end."""
+def _chain_length(apex: Pt, chain: tuple[Pt, ...] | list[Pt]) -> float:
+    """The length of the way from ``apex`` along ``chain`` to its end (a funnel's chain, or a
+    path after its first point)."""
     x, y = apex
     total = 0.0
     for px, py in chain:
         total += math.hypot(px - x, py - y)
         x, y = px, py
     return total
-
-
-def _length(path: list[Pt]) -> float:
-    return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(path))
 
 
 def _to_segment(a: Pt, p: Pt, q: Pt) -> float:
@@ -540,7 +537,7 @@ def channels(
             # The goal may be taken as the last bend too: said once.
             bends = [p for i, p in enumerate(pulled) if i == 0 or p != pulled[i - 1]]
             line = np.array(bends)
-            length = _length(bends)
+            length = _chain_length(bends[0], bends[1:])
             geom = shapely.LineString(line)
             if found:
                 share = max(float(shapely.intersection(geom, z).length) for z in zones) / max(length, 1e-12)
