@@ -135,6 +135,32 @@ def _visibility_length(free, s: np.ndarray, g: np.ndarray) -> float:
     return float(dist[1])
 
 
+def _city_box(nx: int, ny: int) -> shapely.Polygon:
+    """The box round ``nx`` x ``ny`` blocks and the streets about them."""
+    x0, y0 = _polygons.block_origin(0, 0)
+    return shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(nx, ny))
+
+
+def _pinchless(rng: np.random.Generator, nx: int, ny: int) -> list[shapely.Polygon]:
+    """``nx`` x ``ny`` blocks of every kind but two squares meeting at a point (a pinch a channel
+    cannot pass and a visibility graph's segment can)."""
+    kinds = [k for k in _polygons.KINDS if k != "corners"]
+    return [
+        p
+        for j in range(ny)
+        for i in range(nx)
+        for p in _polygons._shapes(str(rng.choice(kinds)), *_polygons.block_origin(i, j), rng)
+    ]
+
+
+def _visibility_from(free, s: np.ndarray, g: np.ndarray) -> float:
+    """:func:`_visibility_length` in the piece of ``free`` that holds ``s`` (a courtyard is a free
+    space of its own)."""
+    if free.geom_type == "MultiPolygon":
+        free = next(p for p in free.geoms if p.covers(shapely.Point(s)))
+    return _visibility_length(free, s, g)
+
+
 @given(st.integers(0, 2**32 - 1), st.floats(-30.0, 30.0), st.floats(-30.0, 30.0), st.floats(0.3, 1.2))
 def test_the_free_space_is_the_corridor_less_every_obstacle(seed, dx, dy, size):
     """However the corridor cuts a city of every kind of block (courtyards, shared walls, corners
@@ -158,27 +184,18 @@ def test_the_search_finds_the_visibility_graphs_shortest_path(seed):
     and a segment can), its best channel is as long as the brute-force visibility graph's path.
     The two points may share a triangle, whose one-triangle channel is the straight way."""
     rng = np.random.default_rng(seed)
-    kinds = [k for k in _polygons.KINDS if k != "corners"]
     nx, ny = 4, 3
-    polys = [
-        p
-        for j in range(ny)
-        for i in range(nx)
-        for p in _polygons._shapes(str(rng.choice(kinds)), *_polygons.block_origin(i, j), rng)
-    ]
+    polys = _pinchless(rng, nx, ny)
     ends = [
         _polygons.street_point(int(rng.integers(0, nx + 1)), int(rng.integers(0, ny + 1))) for _ in range(2)
     ]
     s, g = ends[0] + rng.uniform(-1.5, 1.5, 2), ends[1] + rng.uniform(-1.5, 1.5, 2)
     if np.hypot(*(g - s)) < 1.0:
         return
-    x0, y0 = _polygons.block_origin(0, 0)
-    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(nx, ny))
+    box = _city_box(nx, ny)
     free = channels.free_space(box, polys)
     search = channels.channels(free, s, g, 1)
-    if free.geom_type == "MultiPolygon":  # a courtyard is a free space of its own
-        free = next(p for p in free.geoms if p.covers(shapely.Point(s)))
-    want = _visibility_length(free, s, g)
+    want = _visibility_from(free, s, g)
     assert search.found[0].length == pytest.approx(want, rel=1e-9)
 
 
@@ -190,26 +207,17 @@ def test_the_cap_on_visits_bounds_the_alternatives_only(seed, monkeypatch):
     of every kind but the pinch) lost the best path for one up to 0.5% longer."""
     monkeypatch.setattr(channels, "VISITS", 1)
     rng = np.random.default_rng(seed)
-    kinds = [k for k in _polygons.KINDS if k != "corners"]
     nx, ny = 6, 5
-    polys = [
-        p
-        for j in range(ny)
-        for i in range(nx)
-        for p in _polygons._shapes(str(rng.choice(kinds)), *_polygons.block_origin(i, j), rng)
-    ]
+    polys = _pinchless(rng, nx, ny)
     s, g = (
         _polygons.street_point(int(rng.integers(0, nx + 1)), int(rng.integers(0, ny + 1)))
         + rng.uniform(-1.5, 1.5, 2)
         for _ in range(2)
     )
-    x0, y0 = _polygons.block_origin(0, 0)
-    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(nx, ny))
+    box = _city_box(nx, ny)
     free = channels.free_space(box, polys)
     search = channels.channels(free, s, g, 1)
-    if free.geom_type == "MultiPolygon":  # a courtyard is a free space of its own
-        free = next(p for p in free.geoms if p.covers(shapely.Point(s)))
-    assert search.found[0].length == pytest.approx(_visibility_length(free, s, g), rel=1e-9)
+    assert search.found[0].length == pytest.approx(_visibility_from(free, s, g), rel=1e-9)
 
 
 @given(st.integers(0, 2**32 - 1))
@@ -221,8 +229,7 @@ def test_pruning_keeps_the_best_channel_where_footprints_touch_at_a_corner(seed)
     c = _polygons.city(rng, 4, 3)
     s = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
     g = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
-    x0, y0 = _polygons.block_origin(0, 0)
-    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(4, 3))
+    box = _city_box(4, 3)
     free = channels.free_space(box, c.polygons)
     pruned = channels.channels(free, s, g, 1)
     every = channels.channels(free, s, g, 1, prune=False)
@@ -256,8 +263,7 @@ def test_a_search_told_to_stop_ends_with_what_it_has(monkeypatch):
     monkeypatch.setattr(channels, "STOP_EVERY", 8)
     rng = np.random.default_rng(3)
     c = _polygons.city(rng, 4, 3)
-    x0, y0 = _polygons.block_origin(0, 0)
-    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(4, 3))
+    box = _city_box(4, 3)
     free = channels.free_space(box, c.polygons)
     s, g = _polygons.street_point(0, 0), _polygons.street_point(4, 3)
     whole = channels.channels(free, s, g, 3)
@@ -279,8 +285,7 @@ def test_a_free_space_triangulated_in_strips_is_one_triangulation(seed, holes):
     leaves a piece invalid, as at two blocks meeting at a corner, has the whole triangulated.)"""
     rng = np.random.default_rng(seed)
     c = _polygons.city(rng, 4, 3)
-    x0, y0 = _polygons.block_origin(0, 0)
-    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(4, 3))
+    box = _city_box(4, 3)
     free = channels.free_space(box, c.polygons)
     s = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
     g = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
@@ -315,8 +320,7 @@ def test_strips_whose_cut_sides_do_not_meet_give_way_to_the_whole(monkeypatch):
     ground: they are found, and the whole is triangulated at once instead."""
     rng = np.random.default_rng(5)
     c = _polygons.city(rng, 4, 3)
-    x0, y0 = _polygons.block_origin(0, 0)
-    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(4, 3))
+    box = _city_box(4, 3)
     free = channels.free_space(box, c.polygons)
     bx0, by0, bx1, by1 = free.bounds
     cut = (bx0 + bx1) / 2 + 0.123
@@ -342,8 +346,7 @@ def test_alternatives_asked_for_cost_the_best_path_nothing(seed):
     the same number of prefixes, and then alternatives of their own classes."""
     rng = np.random.default_rng(seed)
     c = _polygons.city(rng, 5, 4)
-    x0, y0 = _polygons.block_origin(0, 0)
-    box = shapely.box(x0 - _polygons.STREET, y0 - _polygons.STREET, *_polygons.block_origin(5, 4))
+    box = _city_box(5, 4)
     free = channels.free_space(box, c.polygons)
     s = _polygons.street_point(int(rng.integers(0, 6)), int(rng.integers(0, 5))) + rng.uniform(-1.5, 1.5, 2)
     g = _polygons.street_point(int(rng.integers(0, 6)), int(rng.integers(0, 5))) + rng.uniform(-1.5, 1.5, 2)
