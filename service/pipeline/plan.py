@@ -47,6 +47,7 @@ import ston_core
 from ..errors import Deadline
 from ..geo import channels, geojson, obstacles, plane
 from ..geo.clearance import originals
+from ..geo.projection import from_lonlat, gnomonic_stretch, to_lonlat
 from ..geo.repair import REQUEST_CROSSINGS, Budget
 from ..problems import CANCELLED, Problem, invalid, problem
 from ..units import EARTH_MEAN_RADIUS_M
@@ -373,8 +374,6 @@ def _tighten(opts: TightenOptions) -> Any:
 
 def _ends_lonlat(doc: dict[str, Any], a: list[float], b: list[float], crs: CRS | None) -> tuple[CRS, Any]:
     """The request's CRS (``crs``, a batch's parsed once, or the body's), and from and to in lon/lat."""
-    from ..geo.projection import to_lonlat
-
     if crs is None:
         crs = request.crs(doc, ("obstacles",))
     return crs, to_lonlat(crs, np.array([a, b], dtype=float), lambda i: "/from" if i == 0 else "/to")
@@ -399,7 +398,6 @@ def _ellipse_in_request(crs: CRS, ll: Any, reach_m: float) -> list[list[float]]:
     over cos(pi / sides) more, so that its polygon's chords hold the ellipse.  The plan checks
     the corridor's corners all the same (:func:`_attempt`).  Under half the ground of the box
     round its disc (:func:`_box_in_request`), and as many fewer obstacles to fetch."""
-    from ..geo.projection import gnomonic_stretch
 
     (lon0, lat0), (lon1, lat1) = (float(v) for v in ll[0]), (float(v) for v in ll[1])
     az, _, dist = _GEOD.inv(lon0, lat0, lon1, lat1)
@@ -416,14 +414,7 @@ def _ellipse_in_request(crs: CRS, ll: Any, reach_m: float) -> list[list[float]]:
     elon, elat, _ = _GEOD.fwd(
         np.full(n, lon), np.full(n, lat), toward + np.degrees(np.arctan2(y, x)), np.hypot(x, y)
     )
-    if crs.is_geographic:
-        return np.column_stack([elon, elat]).tolist()
-    from ..geo.projection import to_wgs84
-
-    tr = to_wgs84(crs)
-    assert tr is not None
-    xs, ys = tr.transform(elon, elat, direction="INVERSE")
-    return np.column_stack([xs, ys]).tolist()
+    return from_lonlat(crs, np.column_stack([elon, elat])).tolist()
 
 
 def _box_in_request(crs: CRS, ll: Any, reach_m: float) -> list[list[float]]:
@@ -438,12 +429,6 @@ def _box_in_request(crs: CRS, ll: Any, reach_m: float) -> list[list[float]]:
     mid, grow = ll.mean(axis=0), np.array([dlon, dlat])
     lo = np.maximum(mid - grow, [-180.0, -89.9])
     hi = np.minimum(mid + grow, [180.0, 89.9])
-    if not crs.is_geographic:
-        from ..geo.projection import to_wgs84
-
-        t = to_wgs84(crs)
-        assert t is not None
-        xs, ys = t.transform([lo[0], hi[0], lo[0], hi[0]], [lo[1], lo[1], hi[1], hi[1]], direction="INVERSE")
-        lo, hi = [min(xs), min(ys)], [max(xs), max(ys)]
-    x0, y0, x1, y1 = float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+    xy = from_lonlat(crs, np.array([lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]]))
+    (x0, y0), (x1, y1) = xy.min(axis=0).tolist(), xy.max(axis=0).tolist()
     return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
