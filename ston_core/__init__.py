@@ -16,7 +16,7 @@ from ._hull import hull
 from ._index import ObstacleIndex
 from ._results import HullResult, ProcessorCounts, TightenResult
 from ._smooth import smooth
-from ._tighten import tighten
+from ._tighten import tighten, tighten_many
 from ._types import Schedule
 
 __all__ = [
@@ -30,6 +30,7 @@ __all__ = [
     "reference",
     "smooth",
     "tighten",
+    "tighten_many",
 ]
 
 __version__ = "0.1.0"

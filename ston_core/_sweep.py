@@ -59,6 +59,15 @@ class SweepState:
     created_history: list[int] = field(default_factory=list)
     selected_history: list[int] = field(default_factory=list)
     snapshots: dict[int, NDArray[np.float64]] = field(default_factory=dict)
+    # Several open strings swept as one (:func:`ston_core.tighten_many`): each processor's string;
+    # per string its insertions and retirements; per sweep (0 the start) each string's length;
+    # per sweep, each string's processors that saw an empty triangle and that moved for
+    # obstacles.  The strings' ends are never moved, so no processor's neighbour is another's.
+    parts: NDArray[np.intp] | None = None
+    part_changes: NDArray[np.intp] | None = None
+    part_lengths: list[NDArray[np.float64]] = field(default_factory=list)
+    part_counts: list[NDArray[np.intp]] = field(default_factory=list)
+    part_snapshots: dict[int, NDArray[np.intp]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -98,6 +107,22 @@ def string_length(points: NDArray[np.float64], closed: bool, measure: Measure | 
     return float(measure(np.vstack([points, points[:1]]) if closed and len(points) else points))
 
 
+def _each_length(state: SweepState, measure: Measure | None) -> NDArray[np.float64]:
+    """Each string's length, of a run of several (``state.parts``)."""
+    assert state.parts is not None
+    cuts = np.flatnonzero(np.diff(state.parts)) + 1
+    return np.array([string_length(p, False, measure) for p in np.split(state.points, cuts)])
+
+
+def _length(state: SweepState, measure: Measure | None) -> float:
+    """The string's length; of several, the sum of theirs (the ends that join them are no segment)."""
+    if state.parts is None:
+        return string_length(state.points, state.closed, measure)
+    each = _each_length(state, measure)
+    state.part_lengths.append(each)
+    return float(each.sum())
+
+
 def _pick(todo: NDArray[np.bool_], closed: bool) -> NDArray[np.intp]:
     """Pairwise non-adjacent processors among those still ``todo`` this sweep.
 
@@ -128,6 +153,8 @@ class Pass(NamedTuple):
     deleted: int
     counts: NDArray[np.intp] | None  # per old processor, how many it became; None when none changed
     cut: bool  # the limit struck before every processor of the pass was looked at
+    empty: NDArray[np.bool_]  # per candidate, whether it saw an empty triangle
+    seen: NDArray[np.bool_]  # per candidate, whether it moved for obstacles
 
 
 _BATCH = 16  # from this many processors seeing obstacles, moving them at once beats a loop
@@ -253,14 +280,15 @@ def _half_sweep(
     edit = _Edit(P.copy(), state.holds.copy(), np.ones(k, dtype=np.intp))
     abc = (a, b, c)
     deletions = _empty_triangles(edit, cand, empty, abc, fast, max(0, k - min_k))
-    selected, cut = _seeing_obstacles(
+    seen, cut = _seeing_obstacles(
         edit, cand, ~empty, counts, obs, abc, index, fast, alpha, standoff, expired, enough
     )
     inserted = sum(len(v[0]) - 1 for v in edit.chains.values())
     changed = bool(deletions or edit.chains)
     state.points, state.holds = _splice(edit) if changed else (edit.points, edit.holds)
-    created = int(np.count_nonzero(empty))
-    return Pass(edit.moved, created, selected, inserted, deletions, edit.keep if changed else None, cut)
+    created, selected = int(np.count_nonzero(empty)), int(np.count_nonzero(seen))
+    keep = edit.keep if changed else None
+    return Pass(edit.moved, created, selected, inserted, deletions, keep, cut, empty, seen)
 
 
 def _empty_triangles(
@@ -313,11 +341,11 @@ def _seeing_obstacles(
     standoff: float,
     expired: Limit | None,
     enough: float,
-) -> tuple[int, bool]:
+) -> tuple[NDArray[np.bool_], bool]:
     """The processors whose triangle holds obstacles: pulled toward a lone one (the paper's
     schedule) or replaced by processors at the obstacles' hull on their side (sec. 4), many
-    at once where numpy can take them together.  Returns how many moved, and whether the
-    limit cut the pass short."""
+    at once where numpy can take them together.  Returns which of ``cand`` moved, and whether
+    the limit cut the pass short."""
     a, b, c = abc
     starts = np.concatenate(([0], np.cumsum(counts)))
     pts = index.points
@@ -325,7 +353,7 @@ def _seeing_obstacles(
     def count(A: NDArray[np.float64], B: NDArray[np.float64], C: NDArray[np.float64]) -> NDArray[np.intp]:
         return np.bincount(index.query_triangles(A, B, C)[0], minlength=len(A))
 
-    selected = 0
+    moved = np.zeros(len(cand), dtype=bool)
     rows = np.nonzero(seeing)[0]
     settled: dict[int, _moves.Move | None] = {}
     if fast and (len(rows) >= _BATCH or len(obs) >= _BATCH_PAIRS):
@@ -334,14 +362,14 @@ def _seeing_obstacles(
         done = _vectorised.settle(a, b, c, rows, counts, obs, pts[obs], standoff, count, expired)
         if len(done.rows):
             edit.move(cand[done.rows], done.points, done.holds, b[done.rows])
-            selected += len(done.rows)
+            moved[done.rows] = True
         settled, rows = done.moves, done.left
     for n_done, j in enumerate(rows.tolist()):
         if j in settled:
             mv = settled[j]
         else:
             if expired is not None and n_done % CHECK_EVERY == CHECK_EVERY - 1 and expired():
-                return selected, True
+                return moved, True
             ids = obs[starts[j] : starts[j + 1]]
             S = pts[ids]
             if not fast and len(ids) == 1:
@@ -351,7 +379,7 @@ def _seeing_obstacles(
         if mv is None:
             continue
         m = int(cand[j])
-        selected += 1
+        moved[j] = True
         new_pts, new_holds = mv
         if len(new_pts) == 1:
             edit.moved = max(edit.moved, math.dist(new_pts[0], b[j]))
@@ -362,7 +390,7 @@ def _seeing_obstacles(
             edit.keep[m] = len(new_pts)
             if edit.moved < enough:  # past it the exact size of this move changes nothing
                 edit.moved = max(edit.moved, _displacement(a[j], b[j], c[j], new_pts))
-    return selected, False
+    return moved, False
 
 
 def _splice(edit: _Edit) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
@@ -389,9 +417,9 @@ def run(state: SweepState, index: ObstacleIndex, params: Params) -> SweepState:
     are checked before every pass and every few processors within one;
     ``stop`` ends the run with ``stop_reason == "cancelled"``."""
     expired = limit(params.deadline, params.stop)
-    state.length_history.append(string_length(state.points, state.closed, params.measure))
+    state.length_history.append(_length(state, params.measure))
     if 0 in params.snapshots:
-        state.snapshots[0] = state.points.copy()
+        _snapshot(state, 0)
     churn = 0  # sweeps running of steady churn
     while state.sweeps < params.max_sweeps:
         if expired is not None and expired():
@@ -422,6 +450,7 @@ class Sweep(NamedTuple):
     selected: int
     changed: bool
     cut_short: bool
+    by_part: NDArray[np.intp] | None = None  # of several strings: per string, created and selected
 
 
 def _sweep(state: SweepState, index: ObstacleIndex, params: Params, expired: Limit | None) -> Sweep:
@@ -433,8 +462,14 @@ def _sweep(state: SweepState, index: ObstacleIndex, params: Params, expired: Lim
     alpha = min(1.0, params.beta * (1.0 + state.sweeps / params.T))
     k = len(state.points)
     todo = np.ones(k, dtype=bool)
+    parts = state.parts
+    by_part = None
     if not state.closed:
         todo[[0, -1]] = False
+        if parts is not None:
+            joins = np.flatnonzero(np.diff(parts))
+            todo[joins] = todo[joins + 1] = False
+            by_part = np.zeros((int(parts[-1]) + 1, 2), dtype=np.intp)
     elif k < 3:
         todo[:] = False
     moved, created, selected, passes = 0.0, 0, 0, 0
@@ -460,6 +495,9 @@ def _sweep(state: SweepState, index: ObstacleIndex, params: Params, expired: Lim
         cut_short |= done.cut
         passes += 1
         todo[cand] = False
+        if parts is not None:
+            _tally(state, parts, cand, done, by_part)
+            parts = state.parts
         if done.counts is not None:
             todo = np.repeat(todo, done.counts)
         if state.closed and len(state.points) < 3:
@@ -472,19 +510,45 @@ def _sweep(state: SweepState, index: ObstacleIndex, params: Params, expired: Lim
         changed |= bool(done.inserted or done.deleted)
         if done.cut:
             break
-    return Sweep(moved, created, selected, changed, cut_short)
+    return Sweep(moved, created, selected, changed, cut_short, by_part)
+
+
+def _tally(
+    state: SweepState, parts: NDArray[np.intp], cand: NDArray[np.intp], done: Pass, by_part: Any
+) -> None:
+    """A pass over several strings counted string by string (``parts``: each old processor's)."""
+    n = len(by_part)
+    owner = parts[cand]
+    by_part[:, 0] += np.bincount(owner[done.empty], minlength=n)
+    by_part[:, 1] += np.bincount(owner[done.seen], minlength=n)
+    if done.counts is not None:
+        c = done.counts
+        assert state.part_changes is not None
+        state.part_changes[:, 0] += np.bincount(parts, weights=np.maximum(c - 1, 0), minlength=n).astype(
+            np.intp
+        )
+        state.part_changes[:, 1] += np.bincount(parts, weights=c == 0, minlength=n).astype(np.intp)
+        state.parts = np.repeat(parts, c)
+
+
+def _snapshot(state: SweepState, sweep: int) -> None:
+    state.snapshots[sweep] = state.points.copy()
+    if state.parts is not None:
+        state.part_snapshots[sweep] = state.parts.copy()
 
 
 def _record(state: SweepState, params: Params, sweep: Sweep) -> None:
     """The sweep counted, its length and counts kept, its snapshot taken, the caller told."""
     state.sweeps += 1
-    state.length_history.append(string_length(state.points, state.closed, params.measure))
+    state.length_history.append(_length(state, params.measure))
     if params.callback is not None:
         params.callback(state.sweeps, state.length_history[-1], state.points.copy())
     state.created_history.append(sweep.created)
     state.selected_history.append(sweep.selected)
+    if sweep.by_part is not None:
+        state.part_counts.append(sweep.by_part)
     if state.sweeps in params.snapshots:
-        state.snapshots[state.sweeps] = state.points.copy()
+        _snapshot(state, state.sweeps)
 
 
 def _churn(state: SweepState, sweep: Sweep, move_tol: float, churn: int) -> int:

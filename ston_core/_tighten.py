@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -19,7 +20,7 @@ from ._types import Callback, Limit, Measure, Schedule
 from ._validate import as_points, check_options, extent_and_magnitude
 from .errors import RouteTouchesObstacleError
 
-__all__ = ["tighten"]
+__all__ = ["tighten", "tighten_many"]
 
 _TRIANGULATE_S = 1.5e-5  # seconds per obstacle to build the exact reference, with room to spare
 
@@ -29,12 +30,16 @@ def index_of(obstacles: ArrayLike | ObstacleIndex) -> ObstacleIndex:
 
 
 def check_route_clear(
-    route: NDArray[np.float64], index: ObstacleIndex, owner: NDArray[np.intp] | None = None
+    route: NDArray[np.float64],
+    index: ObstacleIndex,
+    owner: NDArray[np.intp] | None = None,
+    name: str = "route",
 ) -> None:
     """Raise if an obstacle lies exactly on the route (its homotopy class is undefined).
 
     ``owner[i]`` is the caller's obstacle that the index's point ``i`` stands
-    for (a sample of a clearance disc stands for the disc's centre)."""
+    for (a sample of a clearance disc stands for the disc's centre); ``name``
+    is what the message calls the route."""
     a, b = route[:-1], route[1:]
     tri, obs = index.query_triangles(a, b, b)
     if len(tri):
@@ -45,7 +50,7 @@ def check_route_clear(
             orig = int(owner[orig])
             what = f"the clearance disc of obstacle {orig}, at {index.points[o].tolist()},"
         raise RouteTouchesObstacleError(
-            f"{what} lies on route segment {s}; a route through an obstacle has no homotopy class",
+            f"{what} lies on {name} segment {s}; a route through an obstacle has no homotopy class",
             orig,
             s,
         )
@@ -108,7 +113,7 @@ def solve_path(
     verify: bool,
     input_route: NDArray[np.float64],
 ) -> TightenResult:
-    deadline, stop, measure = params.deadline, params.stop, params.measure
+    measure = params.measure
     start, end = input_route[0].copy(), input_route[-1].copy()
     work = dedupe_consecutive(route)
     state = SweepState(points=work.copy(), holds=np.full(len(work), -1, dtype=np.intp), closed=False)
@@ -119,25 +124,6 @@ def solve_path(
     path = state.points.copy()
     path[0], path[-1] = start, end
     length = string_length(path, False, measure)
-    exact = gap = None
-    verified = None
-    expired = limit(deadline, stop)
-    # The triangulation cannot be interrupted: start verify only when it
-    # should fit before the deadline (about 11 us per obstacle, measured).
-    fits = deadline is None or time.monotonic() + _TRIANGULATE_S * len(index.points) < deadline
-    if verify and fits and (expired is None or not expired()):
-        # Under the same limits as the solve: past them verify is left undone.
-        from .reference import Reference, WalkStopped
-
-        try:
-            ref = Reference(index.points, input_route)
-            exact_path, exact = ref.shortest(input_route, expired)
-            if measure is not None:  # compare like with like: both paths by the caller's measure
-                exact = string_length(exact_path, False, measure)
-            verified = ref.signature(input_route, expired) == ref.signature(path, expired)
-            gap = (length / exact - 1.0) if exact > 0 else (0.0 if length == 0 else math.inf)
-        except WalkStopped:
-            exact = gap = verified = None
     return TightenResult(
         path=path,
         length=length,
@@ -150,10 +136,39 @@ def solve_path(
         created_history=np.asarray(state.created_history, dtype=np.intp),
         selected_history=np.asarray(state.selected_history, dtype=np.intp),
         snapshots=dict(state.snapshots),
-        exact_length=exact,
-        optimality_gap=gap,
-        homotopy_verified=verified,
+        **(_verified(index, input_route, path, length, params) if verify else {}),
     )
+
+
+def _verified(
+    index: ObstacleIndex,
+    input_route: NDArray[np.float64],
+    path: NDArray[np.float64],
+    length: float,
+    params: Params,
+) -> dict[str, Any]:
+    """The exact reference's length, the gap to it and whether the homotopy class was kept, as
+    :class:`TightenResult`'s fields; empty past the run's limits (they are then None)."""
+    deadline, stop, measure = params.deadline, params.stop, params.measure
+    expired = limit(deadline, stop)
+    # The triangulation cannot be interrupted: start verify only when it
+    # should fit before the deadline (about 11 us per obstacle, measured).
+    fits = deadline is None or time.monotonic() + _TRIANGULATE_S * len(index.points) < deadline
+    if not fits or (expired is not None and expired()):
+        return {}
+    # Under the same limits as the solve: past them verify is left undone.
+    from .reference import Reference, WalkStopped
+
+    try:
+        ref = Reference(index.points, input_route)
+        exact_path, exact = ref.shortest(input_route, expired)
+        if measure is not None:  # compare like with like: both paths by the caller's measure
+            exact = string_length(exact_path, False, measure)
+        verified = ref.signature(input_route, expired) == ref.signature(path, expired)
+    except WalkStopped:
+        return {}
+    gap = (length / exact - 1.0) if exact > 0 else (0.0 if length == 0 else math.inf)
+    return {"exact_length": exact, "optimality_gap": gap, "homotopy_verified": verified}
 
 
 def tighten(
@@ -256,3 +271,115 @@ def tighten(
     asked = (beta, T, epsilon, max_sweeps, standoff, deadline, stop, snapshots, callback, measure)
     params = path_params(dedupe_consecutive(r), index, schedule, *asked)
     return solve_path(r, index, params, verify=verify, input_route=r)
+
+
+def tighten_many(
+    routes: Sequence[ArrayLike],
+    obstacles: ArrayLike | ObstacleIndex,
+    *,
+    beta: float = 0.01,
+    T: float = 5000,
+    epsilon: float = 1e-5,
+    max_sweeps: int | None = None,
+    deadline: float | None = None,
+    schedule: Schedule = "fast",
+    snapshots: Iterable[int] = (),
+    verify: bool = False,
+    standoff: float = 1e-10,
+    measure: Measure | None = None,
+    stop: Limit | None = None,
+) -> list[TightenResult]:
+    """Shortest paths homotopic to each of ``routes`` among the same point ``obstacles``, by STON,
+    the routes swept together.
+
+    Each route is tightened as :func:`tighten` tightens it, and the moves are
+    the same: the routes are laid end to end as one string whose ends, and
+    every route's ends, never move, so no processor's triangle reaches into
+    another route.  Each pass updates non-adjacent processors of every route
+    at once, so a sweep costs about what one route's does: for a few routes
+    of a few dozen processors (a planner's alternatives) the per-pass cost,
+    not the processors, is most of the time.
+
+    The run stops when every route has converged, or at a limit, so every
+    result has the run's ``sweeps`` and ``stop_reason``.  The tolerances are
+    scaled to the data as :func:`tighten` scales them, over all the routes
+    and the obstacles.
+
+    Parameters
+    ----------
+    routes : sequence of array_like, each shape (k, 2)
+        The initial strings, each k >= 2.
+    obstacles, beta, T, epsilon, max_sweeps, deadline, schedule, snapshots, verify, standoff, measure, stop
+        As in :func:`tighten`; ``verify`` compares each route's path with its own exact reference.
+
+    Returns
+    -------
+    list of TightenResult
+        One per route, in their order.
+
+    Raises
+    ------
+    StonError
+        As :func:`tighten`; a message names the route (``routes[2]``).
+
+    Examples
+    --------
+    >>> from ston_core import tighten_many
+    >>> over, under = tighten_many([[[0, 0], [1, 2], [2, 0]], [[0, 0], [1, -2], [2, 0]]], [[1, 0.5]])
+    >>> len(over.path), round(over.length, 6), under.path.tolist()
+    (3, 2.236068, [[0.0, 0.0], [2.0, 0.0]])
+    """
+    rs = [as_points(r, f"routes[{i}]", min_points=2) for i, r in enumerate(routes)]
+    if not rs:
+        return []
+    index = index_of(obstacles)
+    check_options(beta, T, epsilon, schedule, max_sweeps)
+    tails, heads = np.vstack([r[:-1] for r in rs]), np.vstack([r[1:] for r in rs])
+    if len(index.query_triangles(tails, heads, heads)[0]):  # every route's segments at once
+        for i, r in enumerate(rs):  # the first one that touches, named
+            check_route_clear(r, index, name=f"routes[{i}]")
+    asked = (beta, T, epsilon, max_sweeps, standoff, deadline, stop, snapshots, None, measure)
+    if len(rs) == 1:  # one string: tighten's own run, with nothing to tell apart
+        params = path_params(dedupe_consecutive(rs[0]), index, schedule, *asked)
+        return [solve_path(rs[0], index, params, verify=verify, input_route=rs[0])]
+    work = []
+    for r in rs:
+        w = dedupe_consecutive(r)
+        work.append(w if len(w) >= 2 else np.vstack([r[0], r[-1]]))
+    params = path_params(np.vstack(work), index, schedule, *asked)
+    n = len(work)
+    parts = np.repeat(np.arange(n), [len(w) for w in work])
+    state = SweepState(
+        points=np.vstack(work),
+        holds=np.full(len(parts), -1, dtype=np.intp),
+        closed=False,
+        parts=parts,
+        part_changes=np.zeros((n, 2), dtype=np.intp),
+    )
+    run(state, index, params)
+    assert state.parts is not None and state.part_changes is not None
+    lengths = np.array(state.part_lengths)
+    counts = np.array(state.part_counts, dtype=np.intp).reshape(-1, n, 2)
+    out = []
+    for i, r in enumerate(rs):
+        path = state.points[state.parts == i].copy()
+        path[0], path[-1] = r[0], r[-1]  # bit for bit (dedupe takes -0.0 for 0.0)
+        length = float(lengths[-1, i])  # the ends never moved: the last sweep's
+        inserted, deleted = (int(v) for v in state.part_changes[i])
+        out.append(
+            TightenResult(
+                path=path,
+                length=length,
+                input_length=string_length(r, False, measure),
+                sweeps=state.sweeps,
+                converged=state.stop_reason == "converged",
+                stop_reason=state.stop_reason,
+                processors=ProcessorCounts(len(work[i]), len(path), inserted, deleted),
+                length_history=lengths[:, i],
+                created_history=counts[:, i, 0],
+                selected_history=counts[:, i, 1],
+                snapshots={s: pts[state.part_snapshots[s] == i] for s, pts in state.snapshots.items()},
+                **(_verified(index, r, path, length, params) if verify else {}),
+            )
+        )
+    return out

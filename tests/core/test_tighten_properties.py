@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 from hypothesis import assume, given
+from hypothesis import strategies as st
 
-from ston_core import tighten
+from ston_core import tighten, tighten_many
 from ston_core.errors import RouteTouchesObstacleError
 from ston_core.reference import Reference
 
@@ -70,3 +71,40 @@ def test_near_collinear_obstacles_perturbed_by_ulps(obstacles, route):
     ref = _check_common(route, obs, r)
     _, exact = ref.shortest(route)
     assert r.length <= exact * (1 + 1e-6) + 1e-12
+
+
+@given(obstacle_sets(), st.lists(routes(), min_size=1, max_size=4), st.sampled_from(["fast", "paper"]))
+def test_routes_swept_together_are_each_tightened_as_alone(obstacles, rs, schedule):
+    # Laid end to end as one string, the routes' moves are each route's own: every result is its
+    # route's exact path, with its own counts, lengths and histories.
+    limits = {"max_sweeps": 300} if schedule == "paper" else {}
+    try:
+        many = tighten_many(rs, obstacles, schedule=schedule, verify=True, snapshots=(0, 1), **limits)
+    except RouteTouchesObstacleError:
+        assume(False)
+        raise
+    assert len(many) == len(rs)
+    for route, r in zip(rs, many, strict=True):
+        _check_common(route, obstacles, r)
+        p = r.processors
+        assert p.final == len(r.path) == p.initial + p.inserted - p.deleted
+        assert (
+            len(r.length_history) == r.sweeps + 1 == len(r.created_history) + 1 == len(r.selected_history) + 1
+        )
+        assert r.length_history[-1] == pytest.approx(r.length, rel=1e-12, abs=1e-15)
+        assert r.snapshots[0][0].tolist() == route[0].tolist() and len(r.snapshots[0]) == p.initial
+        assert r.homotopy_verified is True
+        if schedule == "fast":
+            assert r.stop_reason == "converged"
+            assert -1e-9 <= r.optimality_gap <= 1e-6
+            alone = tighten(route, obstacles)
+            assert r.length == pytest.approx(alone.length, rel=1e-9, abs=1e-12)
+
+
+def test_a_route_of_many_that_touches_an_obstacle_is_named():
+    with pytest.raises(RouteTouchesObstacleError, match=r"lies on routes\[1\] segment 0"):
+        tighten_many([[[0, 0], [1, 0]], [[0, 1], [1, 0]]], [[0.5, 0.5]])
+
+
+def test_no_routes_give_no_results():
+    assert tighten_many([], [[0.5, 0.5]]) == []
