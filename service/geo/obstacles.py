@@ -232,9 +232,11 @@ def grow(
     return grown
 
 
-def touching(route: NDArray[np.float64], index: ston_core.ObstacleIndex) -> int | None:
-    """The first obstacle (row of the array ``index`` was built from) within TOUCH_M of the route."""
-    a, b = route[:-1], route[1:]
+def touching(routes: list[NDArray[np.float64]], index: ston_core.ObstacleIndex) -> int | None:
+    """The first obstacle (row of the array ``index`` was built from) within TOUCH_M of one of the
+    routes, all looked for at once."""
+    a = np.vstack([r[:-1] for r in routes])
+    b = np.vstack([r[1:] for r in routes])
     d = b - a
     length = np.hypot(*d.T)
     ok = length > 0

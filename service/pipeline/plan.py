@@ -308,21 +308,27 @@ def _attempt(
         room = bound >= channels.MAX_STRETCH * search.found[0].length  # no alternative lies outside
         if len(search.found) < k and not room and not search.exhausted:
             raise _Grow(0.0, True)
-    features = []
     opts = RouteOptions.model_validate(options or {})
-    for rank, ch in enumerate(search.found, start=1):
-        guide_xy = pl.w.inverse(ch.guide)
+    r = replace(req, opts=opts, warnings=list(warnings))
+    guides = [ch.guide.copy() for ch in search.found]
+    for guide in guides:
+        guide[0], guide[-1] = s, g
+    t = time.perf_counter()
+    solved = solve.paths(r, pl, guides, call.settings, call.stop, outlines)
+    together = round((time.perf_counter() - t) * 1e3, 3)
+    features = []
+    for rank, (guide, one) in enumerate(zip(guides, solved, strict=True), start=1):
+        t = time.perf_counter()
+        guide_xy = pl.w.inverse(guide)
         guide_xy[0], guide_xy[-1] = a, b
         src = geojson.Source(np.asarray(guide_xy, dtype=float), "/route/coordinates")
-        r = replace(req, route=src, opts=opts, warnings=list(warnings))
-        plane_r = plane.Plane(pl.w, pl.w.forward(src.arr), pl.arrays, pl.layer)
-        plane_r.route[0], plane_r.route[-1] = s, g
-        t = time.perf_counter()
-        solved = solve.path(r, plane_r, call.settings, _tighten(opts), None, call.stop, outlines)
-        f = output.path_feature(r, plane_r, solved, call.settings)
+        f = output.path_feature(
+            replace(r, route=src), plane.Plane(pl.w, guide, pl.arrays, pl.layer), one, call.settings
+        )
         p = f["properties"]
         p.pop("input_length_m", None)  # the guide route's length says nothing to a user
-        p["diagnostics"]["elapsed_ms"] = {"tighten": round((time.perf_counter() - t) * 1e3, 3)}
+        draw = round((time.perf_counter() - t) * 1e3, 3)
+        p["diagnostics"]["elapsed_ms"] = {"tighten": together, "draw": draw}
         p["rank"] = rank
         if rank > 1:
             p["shared_with_shorter"] = round(search.shared[rank - 2], 4)

@@ -69,23 +69,24 @@ def _frames(
 
 
 def _solver_shapes(
-    req: PathRecord, pl: Plane, outlines: obstacles.Outlines, limit: int, route: NDArray[np.float64]
-) -> tuple[obstacles.Outlines | None, NDArray[np.float64], list[str]]:
-    """What the string keeps out of, and the route (``pl.route``, or its detour) it starts from.
+    req: PathRecord, pl: Plane, outlines: obstacles.Outlines, limit: int, routes: list[NDArray[np.float64]]
+) -> tuple[obstacles.Outlines | None, list[NDArray[np.float64]], list[str]]:
+    """What the strings keep out of, and the routes (``pl.route``, or its detour; or a plan's
+    guides, all between the same two ends) they start from.
 
     Without a clearance these are the features themselves (None).  With one
-    they are the features grown by it, and the route is first pushed out of
+    they are the features grown by it, and each route is first pushed out of
     them on its own side.
     """
     layer, w, clearance_m = pl.layer, pl.w, req.clearance_m
     if clearance_m <= 0:
-        return None, route, []
+        return None, routes, []
     # A part per million more, so that no rounding between planes puts the
     # path a nanometre inside the clearance on the ground.
     r = clearance_m * w.stretch * (1 + 1e-6)
     shapes = outlines.pairs()
     grown = obstacles.grow(layer, pl.arrays, outlines, r, limit)
-    grown, warnings = clearance.open_ends(grown, route, r, layer.describe)
+    grown, warnings = clearance.open_ends(grown, routes[0], r, layer.describe)
     plain = clearance.originals(layer, pl.arrays, shapes)
     geoms: dict[int, Any] = {}
     for fid, g in plain:  # a repaired polygon can come in parts: the gap is to the whole feature
@@ -95,12 +96,15 @@ def _solver_shapes(
         width = float(geoms[fa].distance(geoms[fb])) / w.stretch if fa != fb else 0.0
         return clearance.gap_problem(fa, fb, width, clearance_m, layer.describe, place_of(w, p))
 
-    pushed, moved = clearance.push_out(route, grown, plain, r, explain)
-    if moved:
-        warnings.append(
-            f"the route passed closer than clearance_m to obstacles; {moved} of its points were pushed out to it"
-        )
-    return obstacles.Outlines.of(grown), pushed, warnings
+    starts = []
+    for route in routes:
+        pushed, moved = clearance.push_out(route, grown, plain, r, explain)
+        if moved:
+            warnings.append(
+                f"the route passed closer than clearance_m to obstacles; {moved} of its points were pushed out to it"
+            )
+        starts.append(pushed)
+    return obstacles.Outlines.of(grown), starts, warnings
 
 
 def _detour(
@@ -169,21 +173,18 @@ def path(
     """The path among the obstacles: the core on the vertices of their outlines,
     and the answer checked against the outlines themselves.  ``outlines``: the
     layer's, when the caller built them already (and said their warnings)."""
-    opts, layer = req.opts, pl.layer
-    deadline, deadline_ms = req.budget.deadline, req.budget.ms
+    layer = pl.layer
     found: list[str] = []
     if outlines is None:
         outlines, found = obstacles.features(layer, pl.arrays, Budget(REQUEST_CROSSINGS, stop))
     warnings = [*req.warnings, *found]
-    if "densify_m" in opts.model_fields_set:
-        warnings.insert(0, DENSIFY_IGNORED)
 
     def named(fid: int, at: NDArray[np.float64]) -> Obstacle:
         return Obstacle(layer.pointer(fid), layer.describe(fid), place_of(pl.w, at))
 
     route_w = pl.route
     detours: list[dict[str, Any]] = []
-    if opts.on_crossing == "detour":
+    if req.opts.on_crossing == "detour":
         route_w, detours, searched = _detour(pl, outlines, named)
         if detours:
             # The obstacles must be known wherever a way round was searched, not only where it runs.
@@ -196,14 +197,63 @@ def path(
                 f"{'were' if n > 1 else 'was'} replaced by the shortest way round before tightening "
                 "(diagnostics.detours)"
             )
-    bad = obstacles.violation(route_w, outlines, ends=True)
-    if bad is not None:
-        raise crosses(named(bad.fid, bad.at), bad.how)
-    grown, start_w, more = _solver_shapes(req, pl, outlines, settings.max_obstacle_vertices, route_w)
-    warnings += more
+    callback = _frames(progress, pl.w)
+
+    def one(starts: list[NDArray[np.float64]], index: ston_core.ObstacleIndex, **kw: Any) -> list[Any]:
+        return [solver(starts[0], index, callback=callback, **kw)]
+
+    return _solve(req, pl, [route_w], settings, one, stop, outlines, warnings, detours)[0]
+
+
+def paths(
+    req: PathRecord,
+    pl: Plane,
+    routes: list[NDArray[np.float64]],
+    settings: Settings,
+    stop: Stop | None,
+    outlines: obstacles.Outlines,
+) -> list[SolvedPath]:
+    """Several routes between the same two ends (a plan's guides, in the plane) among the same
+    obstacles, each tightened by the core and checked as :func:`path` checks its answer: one
+    set of vertices and one index for all, and one sweep loop (:func:`ston_core.tighten_many`)."""
+    schedule = req.opts.schedule
+
+    def many(starts: list[NDArray[np.float64]], index: ston_core.ObstacleIndex, **kw: Any) -> list[Any]:
+        return ston_core.tighten_many(starts, index, schedule=schedule, **kw)
+
+    return _solve(req, pl, routes, settings, many, stop, outlines, list(req.warnings), [])
+
+
+def _solve(
+    req: PathRecord,
+    pl: Plane,
+    routes: list[NDArray[np.float64]],
+    settings: Settings,
+    run: Callable[..., list[ston_core.TightenResult]],
+    stop: Stop | None,
+    outlines: obstacles.Outlines,
+    warnings: list[str],
+    detours: list[dict[str, Any]],
+) -> list[SolvedPath]:
+    """The routes (in the plane, clear of every obstacle) through ``run`` (the core, with the
+    request's options), each answer checked against the obstacles themselves."""
+    opts, layer = req.opts, pl.layer
+    deadline, deadline_ms = req.budget.deadline, req.budget.ms
+    if "densify_m" in opts.model_fields_set:
+        warnings = [DENSIFY_IGNORED, *warnings]
+
+    def named(fid: int, at: NDArray[np.float64]) -> Obstacle:
+        return Obstacle(layer.pointer(fid), layer.describe(fid), place_of(pl.w, at))
+
+    for route_w in routes:
+        bad = obstacles.violation(route_w, outlines, ends=True)
+        if bad is not None:
+            raise crosses(named(bad.fid, bad.at), bad.how)
+    grown, starts, more = _solver_shapes(req, pl, outlines, settings.max_obstacle_vertices, routes)
+    warnings = [*warnings, *more]
     if grown is None:
         points = [(f, pl.arrays[id(a)]) for f, a in layer.points]
-        obs = obstacles.vertices(points, outlines).without_near(pl.route[[0, -1]])
+        obs = obstacles.vertices(points, outlines).without_near(routes[0][[0, -1]])
         keep_out = outlines
     else:
         obs = obstacles.vertices([], grown)
@@ -213,12 +263,12 @@ def path(
         return named(int(obs.fids[i]), obs.points[i])
 
     index = ston_core.ObstacleIndex(obs.points)
-    hit = obstacles.touching(start_w, index)
+    hit = obstacles.touching(starts, index)
     if hit is not None:
         raise touches(locate(hit))
     try:
-        res = solver(
-            start_w,
+        results = run(
+            starts,
             index,
             beta=opts.beta,
             T=opts.T,
@@ -227,27 +277,30 @@ def path(
             deadline=deadline,
             snapshots=opts.snapshots,
             verify=opts.verify,
-            callback=_frames(progress, pl.w),
             measure=pl.w.ground_length,
             stop=stop,
         )
     except StonError as e:
         raise from_core(e, "/obstacles", locate) from None
-    if res.stop_reason == "cancelled":
-        raise CANCELLED
-    cert, note = certify.check(pl.w, res.path, keep_out)
-    if cert is not None:
-        raise uncertified(named(cert.fid, cert.at), cert.how)
-    if note:
-        warnings.append(note)
-    if res.stop_reason == "deadline":
-        warnings.append(f"stopped at the deadline of {deadline_ms} ms before converging")
-    if opts.verify and res.homotopy_verified is None:
-        warnings.append(
-            f"verify did not finish within the deadline of {deadline_ms} ms: "
-            "homotopy_verified and optimality_gap are unknown"
-        )
-    return SolvedPath(res, len(index.points), warnings, detours)
+    out = []
+    for res in results:
+        if res.stop_reason == "cancelled":
+            raise CANCELLED
+        notes = list(warnings)
+        cert, note = certify.check(pl.w, res.path, keep_out)
+        if cert is not None:
+            raise uncertified(named(cert.fid, cert.at), cert.how)
+        if note:
+            notes.append(note)
+        if res.stop_reason == "deadline":
+            notes.append(f"stopped at the deadline of {deadline_ms} ms before converging")
+        if opts.verify and res.homotopy_verified is None:
+            notes.append(
+                f"verify did not finish within the deadline of {deadline_ms} ms: "
+                "homotopy_verified and optimality_gap are unknown"
+            )
+        out.append(SolvedPath(res, len(index.points), notes, detours))
+    return out
 
 
 @dataclass(frozen=True)

@@ -424,7 +424,11 @@ class RouteProperties(BaseModel):
     shared_with_shorter: float | None = Field(
         None, description="an alternative's share of its length within reach of a shorter path"
     )
-    diagnostics: PathDiagnostics = Field(description="as /v1/tighten gives them, for this path's tightening")
+    diagnostics: PathDiagnostics = Field(
+        description="as /v1/tighten gives them, for this path's tightening; the paths are tightened together "
+        "in one run of the core (ston_core.tighten_many), so elapsed_ms.tighten is that run's, the same in "
+        "each, and elapsed_ms.draw this path's own"
+    )
 
 
 class RouteFeature(BaseModel):
