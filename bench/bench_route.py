@@ -17,7 +17,9 @@ same bends.  Per case, side by side in one run:
 
 - ours: ``POST /v1/route`` through the pipeline in process, inline obstacles
   (set-up and query are one: the corridor is triangulated per query), and
-  through a stored layer for the cities; then with ``alternatives: 3``;
+  through a stored layer for the cities; then one path against
+  ``alternatives: 3``, inline, each pair's best of ``--repeat`` runs (3), the
+  two interleaved;
 - extremitypathfinder 2.7.2: ``store`` + ``prepare`` (set-up), then
   ``find_shortest_path`` (query);
 - pyvisgraph 0.2.1: ``build`` (set-up), then ``shortest_path``.
@@ -135,6 +137,27 @@ def _ours(
     return times, lengths
 
 
+def _alternatives(polys: list, crs: str, pairs: list, repeat: int) -> dict:
+    """One path against three, inline, per pair best of ``repeat`` runs, the two interleaved so
+    that the machine's drift falls on both alike."""
+    one, three = [], []
+    for pair in pairs:
+        t1, t3 = [], []
+        for _ in range(repeat):
+            t1 += _ours(polys, crs, [pair], None)[0]
+            t3 += _ours(polys, crs, [pair], None, k=3)[0]
+        one.append(min(t1))
+        three.append(min(t3))
+    return {
+        "best_ms": 1e3 * statistics.median(one),
+        "three_ms": 1e3 * statistics.median(three),
+        "ratio": statistics.median(three) / statistics.median(one),
+        "pair_ratio_median": statistics.median(b / a for a, b in zip(one, three, strict=True)),
+        "pair_ratio_max": max(b / a for a, b in zip(one, three, strict=True)),
+        "repeat": repeat,
+    }
+
+
 PLANNERS = ROOT / ".venv-planners" / "bin" / "python"
 
 
@@ -213,6 +236,9 @@ def main() -> None:
     ap.add_argument("--sizes", default="1000,10000,100000")
     ap.add_argument("--queries", type=int, default=5)
     ap.add_argument("--span", type=float, default=400.0, help="largest distance between a pair's points, m")
+    ap.add_argument(
+        "--repeat", type=int, default=3, help="one path against three: each pair's best of so many runs"
+    )
     ap.add_argument("--epf-max", type=int, default=1000, help="largest case extremitypathfinder is run on")
     ap.add_argument("--pyvisgraph-max", type=int, default=300, help="largest case pyvisgraph is run on")
     ap.add_argument(
@@ -241,15 +267,7 @@ def main() -> None:
             tl, via = _ours(polys, crs, pairs, layers)
             row["ours_layer_ms"] = 1e3 * statistics.median(tl)
             assert np.allclose(via, ours, rtol=1e-9)
-        t3, _ = _ours(polys, crs, pairs, None, k=3)
-        alt_rows.append(
-            {
-                "case": name,
-                "best_ms": row["ours_ms"],
-                "three_ms": 1e3 * statistics.median(t3),
-                "ratio": statistics.median(t3) / statistics.median(t),
-            }
-        )
+        alt_rows.append({"case": name, **_alternatives(polys, crs, pairs, args.repeat)})
         if len(polys) <= args.epf_max:
             e = _theirs("epf", polys, pairs)
             row |= {
@@ -290,7 +308,7 @@ def main() -> None:
         "max_rel_diff_pyvisgraph",
     ]
     print(table(rows, cols))
-    print(table(alt_rows, ["case", "best_ms", "three_ms", "ratio"]))
+    print(table(alt_rows, ["case", "best_ms", "three_ms", "ratio", "pair_ratio_median", "pair_ratio_max"]))
 
 
 if __name__ == "__main__":
