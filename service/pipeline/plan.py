@@ -10,10 +10,11 @@ The stages are tighten's with a search in front:
 3. *search*: the corridor's free space triangulated and its channels
    searched best first (:mod:`service.geo.channels`) for the shortest one and
    up to ``alternatives - 1`` others;
-4. *tighten*: each channel's guide route, through the middle of the edges
-   it crosses, made taut by the STON core among the obstacles' vertices and
-   checked as ``/v1/tighten`` checks its answers; ``verify`` compares each
-   with the exact shortest path of its homotopy class.
+4. *tighten*: each channel's guide route, close to the funnel inside every
+   edge it crosses, made taut by the STON core among the obstacles'
+   vertices, all the paths in one run (:func:`service.pipeline.solve.paths`),
+   and each checked as ``/v1/tighten`` checks its answers; ``verify``
+   compares each with the exact shortest path of its homotopy class.
 
 The corridor is proven big enough when the longest path answered is no
 longer than :func:`service.geo.channels.exit_bound` (no path that leaves it
@@ -42,8 +43,6 @@ import numpy as np
 import shapely
 from pyproj import CRS, Geod
 
-import ston_core
-
 from ..errors import Deadline
 from ..geo import channels, geojson, obstacles, plane
 from ..geo.clearance import originals
@@ -53,7 +52,7 @@ from ..problems import CANCELLED, Problem, invalid, problem
 from ..units import EARTH_MEAN_RADIUS_M
 from . import output, parse, refs, request, solve
 from .call import Call
-from .options import RouteOptions, TightenOptions
+from .options import RouteOptions
 
 _GEOD = Geod(ellps="WGS84")
 # The corridor's reach (the sum of the ways from the two points to its edge): first REACH times
@@ -370,12 +369,6 @@ def _walls(pl: plane.Plane, outlines: obstacles.Outlines, clearance_m: float, li
         return [channels.wall(geom, POINT_SIZE_M) for geom in shapes]
     r = clearance_m * pl.w.stretch * (1 + 1e-6)  # as the solve grows them (solve._solver_shapes)
     return [geom for _fid, geom in obstacles.grow(pl.layer, pl.arrays, outlines, r, limit)]
-
-
-def _tighten(opts: TightenOptions) -> Any:
-    from functools import partial
-
-    return partial(ston_core.tighten, schedule=opts.schedule)
 
 
 def _ends_lonlat(doc: dict[str, Any], a: list[float], b: list[float], crs: CRS | None) -> tuple[CRS, Any]:
