@@ -22,7 +22,7 @@ class Call:
     progress: Progress | None = None  # follows the solve
     stop: Stop | None = None  # true once the client hung up
     layers: Layers | None = None  # resolves references to stored obstacle layers
-    shared: dict[str, Local] | None = None  # a batch's inline obstacles, parsed once
+    shared: dict[str, Local] | None = None  # inline obstacles parsed once, for a batch or a plan
     route_ptr: str = "/route"  # where the route sits in the body (a batch's routes sit elsewhere)
     crs: CRS | None = None  # a batch's CRS, parsed once for all its routes
     within: TimeBudget | None = None  # what is left of a batch's budget bounds each route's

@@ -166,6 +166,8 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     reach_m = REACH * dist_m + REACH_M
     most_m = MAX_REACH * dist_m + MAX_REACH_M
     corridors = 0
+    if call.shared is None:  # the inline obstacles are parsed once, for every corridor searched
+        call = replace(call, shared={})
     while True:
         corridors += 1
         last = reach_m >= most_m

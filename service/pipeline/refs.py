@@ -54,8 +54,8 @@ def obstacles(
 
     From inline GeoJSON as from a stored layer, only the features that meet
     the route's grown hull are taken (every coordinate is checked all the
-    same).  ``shared`` holds inline items already parsed for a batch, by
-    pointer.  A stored layer's features near the route are counted from its
+    same).  ``shared`` holds inline items already parsed (for a batch, or
+    by a plan's corridor before), by pointer, and takes those parsed here.  A stored layer's features near the route are counted from its
     index before any is read, and refused above ``max_vertices``; the fetch
     stops when ``expired()`` (the deadline, or the client gone) says so.  A
     layer named twice in one request is fetched once.  The inline features'
@@ -76,7 +76,11 @@ def obstacles(
     for item, p in zip(items, ptrs, strict=True):
         if not is_reference(item):
             # Inline obstacles as a layer's: only the features near the route.
-            local = shared[p] if shared and p in shared else Local(geojson.layer(item, p), crs)
+            local = shared.get(p) if shared is not None else None
+            if local is None:
+                local = Local(geojson.layer(item, p), crs)
+                if shared is not None:
+                    shared[p] = local
             if near_area is None:
                 near_area = area(route_ll, grow_m)
             near = local.near(near_area, lonlat)

@@ -510,3 +510,24 @@ def test_a_search_past_its_limit_is_not_called_walled_off(client, monkeypatch):
     p = r.json()
     assert p["title"] == "Search too large" and "limit of 3 prefixes" in p["detail"]
     assert len(calls) == 1
+
+
+def test_every_corridor_of_a_plan_takes_the_inline_obstacles_parsed_once(client, monkeypatch):
+    # The wall above: several corridors are searched, and the FeatureCollection is walked once.
+    from service.geo import geojson
+
+    walks = []
+    walk = geojson.layer
+
+    def counted(value, ptr, *args, **kwargs):
+        walks.append(ptr)
+        return walk(value, ptr, *args, **kwargs)
+
+    monkeypatch.setattr(geojson, "layer", counted)
+    x0, y0 = 500_000.0, 5_800_000.0
+    wall = shapely.box(x0 - 250, y0 + 49, x0 + 250, y0 + 51)
+    body = {"from": [x0, y0], "to": [x0, y0 + 100], "obstacles": _fc([wall]), "crs": "EPSG:32633"}
+    r = client.post("/v1/route", json=body)
+    assert r.status_code == 200, r.text
+    assert r.json()["diagnostics"]["corridors"] >= 3
+    assert walks == ["/obstacles"]
