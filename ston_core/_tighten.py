@@ -374,7 +374,7 @@ def tighten_many(
                 sweeps=state.sweeps,
                 converged=state.stop_reason == "converged",
                 stop_reason=state.stop_reason,
-                processors=ProcessorCounts(len(work[i]), len(path), inserted, deleted),
+                processors=ProcessorCounts(len(r), len(path), inserted, deleted),  # as tighten counts
                 length_history=lengths[:, i],
                 created_history=counts[:, i, 0],
                 selected_history=counts[:, i, 1],

@@ -87,12 +87,14 @@ def test_routes_swept_together_are_each_tightened_as_alone(obstacles, rs, schedu
     for route, r in zip(rs, many, strict=True):
         _check_common(route, obstacles, r)
         p = r.processors
-        assert p.final == len(r.path) == p.initial + p.inserted - p.deleted
+        # The sweeps start from the route less its repeated points (two at the least).
+        swept = max(2, 1 + int(np.count_nonzero(np.any(np.diff(route, axis=0) != 0, axis=1))))
+        assert p.initial == len(route) and p.final == len(r.path) == swept + p.inserted - p.deleted
         assert (
             len(r.length_history) == r.sweeps + 1 == len(r.created_history) + 1 == len(r.selected_history) + 1
         )
         assert r.length_history[-1] == pytest.approx(r.length, rel=1e-12, abs=1e-15)
-        assert r.snapshots[0][0].tolist() == route[0].tolist() and len(r.snapshots[0]) == p.initial
+        assert r.snapshots[0][0].tolist() == route[0].tolist() and len(r.snapshots[0]) == swept
         assert r.homotopy_verified is True
         if schedule == "fast":
             assert r.stop_reason == "converged"
@@ -108,3 +110,14 @@ def test_a_route_of_many_that_touches_an_obstacle_is_named():
 
 def test_no_routes_give_no_results():
     assert tighten_many([], [[0.5, 0.5]]) == []
+
+
+def test_a_route_with_repeated_points_is_counted_as_tighten_counts_it():
+    route = np.array([[0, 0], [0, 0], [1, 2], [1, 2], [1, 2], [2, 0], [2, 0]], float)
+    other = np.array([[0, 0.2], [1, -1], [2, 0.2]])
+    obstacles = np.array([[1, 0.5]])
+    many, alone = tighten_many([route, other], obstacles)[0], tighten(route, obstacles)
+    assert many.processors == alone.processors and many.processors.initial == 7
+    # The standoff is scaled to the extent of both routes, so the bend sits a few 1e-11 elsewhere.
+    assert many.length == pytest.approx(alone.length, rel=1e-9)
+    assert len(many.path) == len(alone.path) and np.allclose(many.path, alone.path, atol=1e-9)
