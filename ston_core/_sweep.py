@@ -463,13 +463,12 @@ def _sweep(state: SweepState, index: ObstacleIndex, params: Params, expired: Lim
     k = len(state.points)
     todo = np.ones(k, dtype=bool)
     parts = state.parts
-    by_part = None
+    by_part = None if parts is None else np.zeros((int(parts[-1]) + 1, 2), dtype=np.intp)
     if not state.closed:
         todo[[0, -1]] = False
         if parts is not None:
             joins = np.flatnonzero(np.diff(parts))
             todo[joins] = todo[joins + 1] = False
-            by_part = np.zeros((int(parts[-1]) + 1, 2), dtype=np.intp)
     elif k < 3:
         todo[:] = False
     moved, created, selected, passes = 0.0, 0, 0, 0
@@ -495,7 +494,7 @@ def _sweep(state: SweepState, index: ObstacleIndex, params: Params, expired: Lim
         cut_short |= done.cut
         passes += 1
         todo[cand] = False
-        if parts is not None:
+        if parts is not None and by_part is not None:
             _tally(state, parts, cand, done, by_part)
             parts = state.parts
         if done.counts is not None:
@@ -514,7 +513,7 @@ def _sweep(state: SweepState, index: ObstacleIndex, params: Params, expired: Lim
 
 
 def _tally(
-    state: SweepState, parts: NDArray[np.intp], cand: NDArray[np.intp], done: Pass, by_part: Any
+    state: SweepState, parts: NDArray[np.intp], cand: NDArray[np.intp], done: Pass, by_part: NDArray[np.intp]
 ) -> None:
     """A pass over several strings counted string by string (``parts``: each old processor's)."""
     n = len(by_part)

@@ -65,6 +65,15 @@ def dedupe_consecutive(route: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def first_string(
+    route: NDArray[np.float64], start: NDArray[np.float64], end: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The string a route's sweeps start from: the route less its repeated points, and never
+    fewer than its two ends (a route that stays at one point is that point twice)."""
+    work = dedupe_consecutive(route)
+    return work if len(work) >= 2 else np.vstack([start, end])
+
+
 def path_params(
     route: NDArray[np.float64],
     index: ObstacleIndex,
@@ -115,11 +124,8 @@ def solve_path(
 ) -> TightenResult:
     measure = params.measure
     start, end = input_route[0].copy(), input_route[-1].copy()
-    work = dedupe_consecutive(route)
+    work = first_string(route, start, end)
     state = SweepState(points=work.copy(), holds=np.full(len(work), -1, dtype=np.intp), closed=False)
-    if len(work) < 2:
-        state.points = np.vstack([start, end])
-        state.holds = np.full(2, -1, dtype=np.intp)
     run(state, index, params)
     path = state.points.copy()
     path[0], path[-1] = start, end
@@ -342,10 +348,7 @@ def tighten_many(
     if len(rs) == 1:  # one string: tighten's own run, with nothing to tell apart
         params = path_params(dedupe_consecutive(rs[0]), index, schedule, *asked)
         return [solve_path(rs[0], index, params, verify=verify, input_route=rs[0])]
-    work = []
-    for r in rs:
-        w = dedupe_consecutive(r)
-        work.append(w if len(w) >= 2 else np.vstack([r[0], r[-1]]))
+    work = [first_string(r, r[0], r[-1]) for r in rs]
     params = path_params(np.vstack(work), index, schedule, *asked)
     n = len(work)
     parts = np.repeat(np.arange(n), [len(w) for w in work])

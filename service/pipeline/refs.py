@@ -55,8 +55,9 @@ def obstacles(
     From inline GeoJSON as from a stored layer, only the features that meet
     the route's grown hull are taken (every coordinate is checked all the
     same).  ``shared`` holds inline items already parsed (for a batch, or
-    by a plan's corridor before), by pointer, and takes those parsed here.  A stored layer's features near the route are counted from its
-    index before any is read, and refused above ``max_vertices``; the fetch
+    by a plan's corridor before), by pointer, and takes those parsed here.
+    A stored layer's features near the route are counted from its index
+    before any is read, and refused above ``max_vertices``; the fetch
     stops when ``expired()`` (the deadline, or the client gone) says so.  A
     layer named twice in one request is fetched once.  The inline features'
     lon/lat rows, taken there while they were parsed, go into ``lonlat``."""
