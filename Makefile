@@ -44,13 +44,13 @@ $(STAMP): pyproject.toml requirements.lock $(LEAFLET) tests/datasets.py | $(BIN)
 install: $(STAMP)
 
 lint: $(STAMP)
-	$(BIN)/ruff check ston_core service tests bench
-	$(BIN)/ruff format --check ston_core service tests bench
+	$(BIN)/ruff check ston_core ston_plan service tests bench
+	$(BIN)/ruff format --check ston_core ston_plan service tests bench
 	$(BIN)/mypy
 
 format: $(STAMP)
-	$(BIN)/ruff check --fix ston_core service tests bench
-	$(BIN)/ruff format ston_core service tests bench
+	$(BIN)/ruff check --fix ston_core ston_plan service tests bench
+	$(BIN)/ruff format ston_core ston_plan service tests bench
 
 # PostgreSQL with PostGIS for the layer store tests, from Debian's packages;
 # the suite starts a throwaway cluster of its own (tests/layers/_postgres.py).

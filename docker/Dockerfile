@@ -21,6 +21,7 @@ COPY requirements.lock ./
 RUN python -m venv /opt/ston && /opt/ston/bin/pip install --quiet --no-deps -r requirements.lock
 COPY pyproject.toml README.md ./
 COPY ston_core ston_core
+COPY ston_plan ston_plan
 COPY service service
 COPY examples examples
 COPY --from=assets /vendor service/static/vendor

@@ -1,4 +1,4 @@
-"""The shape of the code: two packages, imports one way, and no import cycle."""
+"""The shape of the code: three packages, imports one way, and no import cycle."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("ston_core", "service")
+PACKAGES = ("ston_core", "ston_plan", "service")
 
 
 def _modules() -> dict[str, Path]:
@@ -56,6 +56,25 @@ def test_the_core_never_imports_the_service():
         if m.startswith("ston_core")
     }
     assert not any(leaks.values()), leaks
+
+
+def test_the_planner_engine_imports_neither_the_service_nor_a_framework():
+    """``ston_plan`` stands on numpy and shapely alone: the service uses it, never the other way."""
+    graph = _graph()
+    leaks = {
+        m: sorted(t for t in ts if t.startswith("service"))
+        for m, ts in graph.items()
+        if m.startswith("ston_plan")
+    }
+    assert not any(leaks.values()), leaks
+    assert any(m.startswith("ston_plan") for m in graph)
+    for path in (ROOT / "ston_plan").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            if isinstance(node, ast.ImportFrom) and not node.level:
+                names = [node.module or ""]
+            bad = [n for n in names if n.split(".")[0] in (*FRAMEWORKS, "pyproj", "pydantic")]
+            assert not bad, f"{path.name} imports {bad}"
 
 
 def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:

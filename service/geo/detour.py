@@ -6,7 +6,7 @@ it enters the first to where it leaves the last, its pieces between them
 counted in when they are shorter than ``margin``, and runs into a
 courtyard the crossed features wall in taken with the next) is replaced by the
 shortest way round from just before the run to just after it: the best
-channel of the planner (:mod:`.channels`) through the free space among all
+channel of the planner (:mod:`ston_plan`) through the free space among all
 the obstacles near it, not only those crossed, so the way round one never
 runs through its neighbour.  The string then tightens from there as from
 any route.  The way round fixes the homotopy class the answer is the
@@ -27,7 +27,8 @@ import shapely
 import shapely.ops
 from numpy.typing import NDArray
 
-from . import channels
+import ston_plan
+
 from .obstacles import Outlines, violations
 
 GROWTHS = 4  # times a run's corridor may double when no way round is found in it
@@ -79,7 +80,7 @@ def around(
             raise EndInside(v.fid, v.at)
     line = shapely.LineString(route)
     runs = _runs(line, outlines, {v.fid for v in bad}, margin, wall)
-    walls = [channels.wall(g, wall) for g in outlines.geoms]
+    walls = [ston_plan.wall(g, wall) for g in outlines.geoms]
     tree = shapely.STRtree(walls)
     along = np.r_[0.0, np.cumsum(np.hypot(*np.diff(route, axis=0).T))]
     parts: list[NDArray[np.float64]] = [route[:1]]
@@ -119,7 +120,7 @@ def _runs(
     rows = np.nonzero(np.isin(outlines.fids, list(fids)))[0]
     pieces: list[tuple[float, float, int]] = []
     for r in rows.tolist():
-        shape = channels.wall(outlines.geoms[r], wall)
+        shape = ston_plan.wall(outlines.geoms[r], wall)
         for piece in shapely.get_parts(shapely.intersection(line, shape)):
             if piece.is_empty:
                 continue
@@ -162,13 +163,13 @@ def _way_round(
         near = [walls[i] for i in tree.query(box).tolist()]
         # Only the piece of free ground both ends are on is searched; when they are on different
         # pieces (a courtyard's wall between them), no channel joins them in this box.
-        pieces = shapely.get_parts(channels.free_space(box, near))
+        pieces = shapely.get_parts(ston_plan.free_space(box, near))
         on = [[k for k, p in enumerate(pieces) if p.covers(shapely.Point(e))] for e in (s, g)]
         if not on[0] or not on[1]:
             return None, box  # s or g is on no free ground: a run's end in an obstacle it does not cross
         common = sorted(set(on[0]) & set(on[1]))
         if common:
-            search = channels.channels(pieces[common[0]], s, g, 1)
+            search = ston_plan.channels(ston_plan.mesh(pieces[common[0]]), s, g, 1)
             if search.found:
                 return np.asarray(search.found[0].guide, dtype=float), box
         reach *= 2

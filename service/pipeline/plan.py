@@ -8,7 +8,7 @@ The stages are tighten's with a search in front:
    stored layers), the options;
 2. *project*: all of it in the working plane on the ground;
 3. *search*: the corridor's free space triangulated and its channels
-   searched best first (:mod:`service.geo.channels`) for the shortest one and
+   searched best first (:mod:`ston_plan`) for the shortest one and
    up to ``alternatives - 1`` others;
 4. *tighten*: each channel's guide route, close to the funnel inside every
    edge it crosses, made taut by the STON core among the obstacles'
@@ -17,7 +17,7 @@ The stages are tighten's with a search in front:
    compares each with the exact shortest path of its homotopy class.
 
 The corridor is proven big enough when the longest path answered is no
-longer than :func:`service.geo.channels.exit_bound` (no path that leaves it
+longer than :func:`ston_plan.exit_bound` (no path that leaves it
 can be shorter).  The first is small, :data:`REACH` times the two points'
 distance and :data:`REACH_M` more (most ways through a street grid are
 within 15% of the straight one).  When the proof fails, the longest path
@@ -25,7 +25,7 @@ found is a real way between the two points, so no shorter one reaches
 farther than it: the next corridor is made just big enough to prove that,
 and holds the proof.  A corridor that walls the two points apart, or holds
 fewer alternatives than asked for while a path up to
-:data:`~service.geo.channels.MAX_STRETCH` times the best could still lie
+:data:`~ston_plan.MAX_STRETCH` times the best could still lie
 outside it, grows :data:`GROWTH` times, up to :data:`MAX_REACH` times the
 distance.  Only the corridor that holds the proof is tightened in;
 ``diagnostics.proven`` says whether it held, ``diagnostics.corridors`` how
@@ -43,8 +43,10 @@ import numpy as np
 import shapely
 from pyproj import CRS, Geod
 
+import ston_plan
+
 from ..errors import Deadline
-from ..geo import channels, geojson, obstacles, plane
+from ..geo import geojson, obstacles, plane
 from ..geo.clearance import originals
 from ..geo.projection import from_lonlat, gnomonic_stretch, to_lonlat
 from ..geo.repair import REQUEST_CROSSINGS, Budget
@@ -214,8 +216,8 @@ class _Grow(Exception):
 
 
 # A corridor proves a path of length L once its reach is L / cos(pi / sides)^2, which its polygon's
-# chords bring its exit bound down to at worst (tests/service/test_channels.py), and a little more.
-PROOF = (1 + 1e-3) / math.cos(math.pi / channels.ELLIPSE_SIDES) ** 2
+# chords bring its exit bound down to at worst (tests/service/test_ston_plan.py), and a little more.
+PROOF = (1 + 1e-3) / math.cos(math.pi / ston_plan.ELLIPSE_SIDES) ** 2
 
 
 def _attempt(
@@ -260,10 +262,10 @@ def _attempt(
     outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
     walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices)
     focal = reach_m * pl.w.stretch
-    cor = channels.corridor(s, g, focal)
+    cor = ston_plan.corridor(s, g, focal)
     if check and not refs.covers(req.reach_ll, pl.w.lonlat(shapely.get_coordinates(cor))):
         raise _Uncovered
-    free = channels.free_space(cor, walls)
+    free = ston_plan.free_space(cor, walls)
     for end, point in (("from", s), ("to", g)):
         if not shapely.covers(free, shapely.Point(point)):
             where = "inside an obstacle" if req.clearance_m <= 0 else "within clearance_m of an obstacle"
@@ -274,9 +276,9 @@ def _attempt(
         return req.budget.expired() or (call.stop is not None and call.stop())
 
     try:
-        search = channels.channels(free, s, g, k, stop=stop)
-    except ValueError as e:
-        raise invalid("/from" if str(e) == "start" else "/to", "lies on no free ground") from None
+        search = ston_plan.channels(ston_plan.mesh(free), s, g, k, stop=stop)
+    except ston_plan.OffMesh as e:
+        raise invalid("/from" if e.end == "start" else "/to", "lies on no free ground") from None
     if search.stopped and call.stop is not None and call.stop():
         raise CANCELLED
     if not search.found:
@@ -301,12 +303,12 @@ def _attempt(
             f"the deadline of {req.budget.ms} ms passed during the search: {n} of the {k} paths asked for "
             f"{'was' if n == 1 else 'were'} found, and the corridor was not grown to prove them",
         ]
-    bound = channels.exit_bound(s, g, cor)
+    bound = ston_plan.exit_bound(s, g, cor)
     longest = max(ch.length for ch in search.found)
     if not last and not search.stopped:
         if longest > bound:  # the longest way found is a real one: a corridor that proves it
             raise _Grow(longest * PROOF / pl.w.stretch, False)
-        room = bound >= channels.MAX_STRETCH * search.found[0].length  # no alternative lies outside
+        room = bound >= ston_plan.MAX_STRETCH * search.found[0].length  # no alternative lies outside
         if len(search.found) < k and not room and not search.exhausted:
             raise _Grow(0.0, True)
     opts = RouteOptions.model_validate(options or {})
@@ -354,8 +356,8 @@ def _attempt(
             "prefixes_expanded": search.expanded,
             "channels_considered": search.complete,
             "search_exhausted": search.exhausted,
-            "rule": f"alternatives share at most {channels.MAX_SHARED:.0%} of their length with a shorter one "
-            f"and are at most {channels.MAX_STRETCH:g} times the best",
+            "rule": f"alternatives share at most {ston_plan.MAX_SHARED:.0%} of their length with a shorter one "
+            f"and are at most {ston_plan.MAX_STRETCH:g} times the best",
             "crs": req.crs.srs,
             "working_crs": features[0]["properties"]["diagnostics"]["working_crs"],
             "warnings": warnings,
@@ -368,7 +370,7 @@ def _walls(pl: plane.Plane, outlines: obstacles.Outlines, clearance_m: float, li
     strips), or with a clearance every obstacle grown by it, as the tightening grows them."""
     if clearance_m <= 0:
         shapes = [geom for _fid, geom in originals(pl.layer, pl.arrays, outlines.pairs())]
-        return [channels.wall(geom, POINT_SIZE_M) for geom in shapes]
+        return [ston_plan.wall(geom, POINT_SIZE_M) for geom in shapes]
     r = clearance_m * pl.w.stretch * (1 + 1e-6)  # as the solve grows them (solve._solver_shapes)
     return [geom for _fid, geom in obstacles.grow(pl.layer, pl.arrays, outlines, r, limit)]
 
@@ -407,9 +409,9 @@ def _ellipse_in_request(crs: CRS, ll: Any, reach_m: float) -> list[list[float]]:
     stretch = gnomonic_stretch(math.degrees(reach_m / 2 / EARTH_MEAN_RADIUS_M) + 1.0)
     major = max(reach_m * stretch * (1 + GROUND_SLACK) + GROUND_SLACK_M, dist * (1 + 1e-9)) / 2
     minor = math.sqrt(major * major - half * half)
-    grow = 1 / math.cos(math.pi / channels.ELLIPSE_SIDES)
+    grow = 1 / math.cos(math.pi / ston_plan.ELLIPSE_SIDES)
     toward = float(_GEOD.inv(lon, lat, lon1, lat1)[0]) if half > 0 else 0.0
-    t = np.linspace(0.0, 2 * math.pi, channels.ELLIPSE_SIDES, endpoint=False)
+    t = np.linspace(0.0, 2 * math.pi, ston_plan.ELLIPSE_SIDES, endpoint=False)
     x, y = grow * major * np.cos(t), grow * minor * np.sin(t)
     n = len(t)
     elon, elat, _ = _GEOD.fwd(

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from pyproj import Transformer
 
-from service.geo import channels, projection
+import ston_plan
+from service.geo import projection
 from service.pipeline import batch, stages
 from service.settings import Settings
 
@@ -131,7 +132,7 @@ def test_a_batch_of_plans_parses_its_crs_and_obstacles_once(counted):
     # two ends to lon/lat for its corridor, and the corridor's ring (its corners and the two ends)
     # for its fetch.
     assert calls["to_lonlat"] == 1 + 3 * 2
-    assert calls["to_lonlat rows"] == 5 + 3 * (2 + channels.ELLIPSE_SIDES + 2)
+    assert calls["to_lonlat rows"] == 5 + 3 * (2 + ston_plan.ELLIPSE_SIDES + 2)
 
 
 def test_the_counter_sees_a_second_parse(counted):

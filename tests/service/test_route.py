@@ -409,7 +409,8 @@ def test_the_obstacles_fetched_hold_the_corridor_in_the_plane(lon, lat, bearing,
     corridor the working plane draws for the same two points (anywhere, across the antimeridian
     too, 10 m to 100 km apart, in lon/lat as in a projected CRS): the check that would fall back
     to the box round its disc passes."""
-    from service.geo import channels, plane
+    import ston_plan
+    from service.geo import plane
     from service.geo.geojson import Features, Source
     from service.pipeline import plan, refs
 
@@ -428,7 +429,7 @@ def test_the_obstacles_fetched_hold_the_corridor_in_the_plane(lon, lat, bearing,
         route = Source(np.array([ends[0], *ring, ends[1]], dtype=float), "/route/coordinates")
         pl = plane.place(crs, route, Features())
         s, g = pl.route[0], pl.route[-1]
-        cor = channels.corridor(s, g, reach * pl.w.stretch)
+        cor = ston_plan.corridor(s, g, reach * pl.w.stretch)
         assert refs.covers(plane.lonlat(crs, route), pl.w.lonlat(shapely.get_coordinates(cor)))
 
 
@@ -459,24 +460,24 @@ def test_a_search_past_its_deadline_says_so(client, town, monkeypatch):
     """The channel search asks the deadline (and whether the client is still there) as it goes:
     past it with no path found, 503 "Deadline passed" that names the search; past it with the
     best path found but not the alternatives, that path, and a warning that says so."""
-    from service.geo import channels
-    from service.pipeline import plan
+    import ston_plan
+    from ston_plan import _search
 
     polys, pairs, _ = town
     a, b = pairs[0]
     body = {"from": a.tolist(), "to": b.tolist(), "obstacles": _fc(polys), "crs": "EPSG:32633"}
-    monkeypatch.setattr(channels, "STOP_EVERY", 1)
+    monkeypatch.setattr(_search, "STOP_EVERY", 1)
     r = client.post("/v1/route", json={**body, "options": {"deadline_ms": 1}})
     assert r.status_code == 503, r.text
     assert r.json()["title"] == "Deadline passed" and "channels between from and to" in r.json()["detail"]
     assert r.headers["Retry-After"] == "1"
     # The best path found, then the deadline: the search as it stood.
-    search = channels.channels
+    search = ston_plan.channels
 
-    def best_then_stop(free, s, g, k=1, **kw):
-        return replace(search(free, s, g, 1), stopped=True, exhausted=True)
+    def best_then_stop(mesh, s, g, k=1, **kw):
+        return replace(search(mesh, s, g, 1), stopped=True, exhausted=True)
 
-    monkeypatch.setattr(plan.channels, "channels", best_then_stop)
+    monkeypatch.setattr(ston_plan, "channels", best_then_stop)
     r = client.post("/v1/route", json={**body, "options": {"alternatives": 3}})
     assert r.status_code == 200, r.text
     doc = r.json()
@@ -487,8 +488,7 @@ def test_a_search_past_its_deadline_says_so(client, town, monkeypatch):
 def test_a_search_past_its_limit_is_not_called_walled_off(client, monkeypatch):
     """A search that spends its limit of prefixes without reaching the goal says so, and is not
     told apart as two points walled off from each other; nor is the corridor grown for it."""
-    from service.geo import channels
-    from service.pipeline import plan
+    import ston_plan
 
     x0, y0 = 500_000.0, 5_800_000.0
     blocks = [
@@ -496,14 +496,14 @@ def test_a_search_past_its_limit_is_not_called_walled_off(client, monkeypatch):
         for i in range(8)
         for j in range(8)
     ]
-    search = channels.channels
+    search = ston_plan.channels
     calls = []
 
-    def small(free, s, g, k=1, **kw):
+    def small(mesh, s, g, k=1, **kw):
         calls.append(1)
-        return search(free, s, g, k, budget=3, **kw)
+        return search(mesh, s, g, k, budget=3, **kw)
 
-    monkeypatch.setattr(plan.channels, "channels", small)
+    monkeypatch.setattr(ston_plan, "channels", small)
     a, b = [x0 - 3, y0 - 3], [x0 + 81, y0 + 81]
     r = client.post("/v1/route", json={"from": a, "to": b, "obstacles": _fc(blocks), "crs": "EPSG:32633"})
     assert r.status_code == 422, r.text

@@ -10,13 +10,13 @@ import shapely.affinity
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from service.geo import channels
+import ston_plan
 from ston_core import reference
+from ston_plan import _funnel, _mesh, _search
+from tests.service import _polygons
 
-from . import _polygons
 
-
-def _walk(seed: int) -> list[tuple[channels.Pt, channels.Pt]]:
+def _walk(seed: int) -> list[tuple[_funnel.Pt, _funnel.Pt]]:
     """The portals of a random channel: a walk through the Delaunay triangles of random points,
     never into a triangle twice, each edge crossed given (left, right) as seen crossing it."""
     rng = np.random.default_rng(seed)
@@ -32,7 +32,7 @@ def _walk(seed: int) -> list[tuple[channels.Pt, channels.Pt]]:
     vs = [(float(x), float(y)) for x, y in verts.tolist()]
     t = int(rng.integers(len(tri)))
     start = tuple(np.mean([vs[v] for v in tri[t]], axis=0).tolist())
-    portals: list[tuple[channels.Pt, channels.Pt]] = [(start, start)]
+    portals: list[tuple[_funnel.Pt, _funnel.Pt]] = [(start, start)]
     seen = {t}
     for _ in range(40):
         ways = []
@@ -60,15 +60,15 @@ def test_a_funnel_carried_portal_by_portal_is_the_exact_references_funnel(seed):
     """For every prefix of a random channel, the carried state through a goal in its last portal
     gives the bends and the length of ston_core.reference's funnel (exact predicates, numpy)."""
     portals = _walk(seed)
-    state = channels._start(portals[0][0])
+    state = _funnel._start(portals[0][0])
     for k in range(1, len(portals)):
-        state = channels._push(state, portals[k])
+        state = _funnel._push(state, portals[k])
         (lx, ly), (rx, ry) = portals[k]
         goal = ((lx + rx) / 2, (ly + ry) / 2)
         through = [*portals[: k + 1], (goal, goal)]
         bends: list = []
-        end = channels._push(state, (goal, goal), bends)
-        chain = [*channels._funnel(portals[: k + 1]), *bends, goal]
+        end = _funnel._push(state, (goal, goal), bends)
+        chain = [*_funnel._funnel(portals[: k + 1]), *bends, goal]
         # The goal may be taken as the last bend too: a point said twice, as the reference drops.
         ours = [p for i, p in enumerate(chain) if i == 0 or p != chain[i - 1]]
         length = end[3] + float(np.hypot(goal[0] - end[0][0], goal[1] - end[0][1]))
@@ -78,7 +78,7 @@ def test_a_funnel_carried_portal_by_portal_is_the_exact_references_funnel(seed):
             way = reference._funnel(
                 [(np.array(a), np.array(b)) for a, b in [*portals[: k + 1], (end_point, end_point)]]
             )
-            mine = [*channels._funnel(portals[: k + 1]), *side]
+            mine = [*_funnel._funnel(portals[: k + 1]), *side]
             mine = [p for i, p in enumerate(mine) if i == 0 or p != mine[i - 1]]
             if mine[-1] != end_point:
                 mine.append(end_point)
@@ -98,9 +98,9 @@ def test_no_path_leaving_the_corridor_is_shorter_than_its_exit_bound(s, g, facto
     s, g = np.array(s), np.array(g)
     d = float(np.hypot(*(g - s)))
     reach = factor * d + 1.0
-    cor = channels.corridor(s, g, reach)
+    cor = ston_plan.corridor(s, g, reach)
     assert cor.is_valid and cor.contains(shapely.Point(s)) and cor.contains(shapely.Point(g))
-    bound = channels.exit_bound(s, g, cor)
+    bound = ston_plan.exit_bound(s, g, cor)
     # A point on the corridor's edge, and one beyond it: the way through either is no shorter.
     edge = cor.exterior.interpolate(where, normalized=True)
     x = np.array(edge.coords[0])
@@ -108,7 +108,7 @@ def test_no_path_leaving_the_corridor_is_shorter_than_its_exit_bound(s, g, facto
     for p in (x, beyond):
         assert float(np.hypot(*(p - s)) + np.hypot(*(g - p))) >= bound * (1 - 1e-12)
     # And the bound is the ellipse's reach but for the chords of its polygon.
-    assert bound >= reach * np.cos(np.pi / channels.ELLIPSE_SIDES) ** 2 - 1e-9 * reach
+    assert bound >= reach * np.cos(np.pi / ston_plan.ELLIPSE_SIDES) ** 2 - 1e-9 * reach
     assert bound <= reach * (1 + 1e-12)
 
 
@@ -170,7 +170,7 @@ def test_the_free_space_is_the_corridor_less_every_obstacle(seed, dx, dy, size):
     c = _polygons.city(rng, 4, 3)
     city = shapely.box(*_polygons.block_origin(0, 0), *_polygons.block_origin(4, 3))
     cor = shapely.affinity.translate(shapely.affinity.scale(city.buffer(10.0), size, size), dx, dy)
-    free = channels.free_space(cor, c.polygons)
+    free = ston_plan.free_space(cor, c.polygons)
     assert free.is_valid
     want = shapely.difference(cor, shapely.union_all(c.polygons))
     assert shapely.symmetric_difference(free, want).area <= 1e-9 * cor.area
@@ -193,8 +193,8 @@ def test_the_search_finds_the_visibility_graphs_shortest_path(seed):
     if np.hypot(*(g - s)) < 1.0:
         return
     box = _city_box(nx, ny)
-    free = channels.free_space(box, polys)
-    search = channels.channels(free, s, g, 1)
+    free = ston_plan.free_space(box, polys)
+    search = _search.channels(_mesh.mesh(free), s, g, 1)
     want = _visibility_from(free, s, g)
     assert search.found[0].length == pytest.approx(want, rel=1e-9)
 
@@ -205,7 +205,7 @@ def test_the_cap_on_visits_bounds_the_alternatives_only(seed, monkeypatch):
     for alternatives), the best path is still the visibility graph's: the cap applies only once
     it is found.  With a cap of one applied from the start, seeds 10, 23, 30 and 45 (6 x 5 blocks
     of every kind but the pinch) lost the best path for one up to 0.5% longer."""
-    monkeypatch.setattr(channels, "VISITS", 1)
+    monkeypatch.setattr(_search, "VISITS", 1)
     rng = np.random.default_rng(seed)
     nx, ny = 6, 5
     polys = _pinchless(rng, nx, ny)
@@ -215,8 +215,8 @@ def test_the_cap_on_visits_bounds_the_alternatives_only(seed, monkeypatch):
         for _ in range(2)
     )
     box = _city_box(nx, ny)
-    free = channels.free_space(box, polys)
-    search = channels.channels(free, s, g, 1)
+    free = ston_plan.free_space(box, polys)
+    search = _search.channels(_mesh.mesh(free), s, g, 1)
     assert search.found[0].length == pytest.approx(_visibility_from(free, s, g), rel=1e-9)
 
 
@@ -230,9 +230,9 @@ def test_pruning_keeps_the_best_channel_where_footprints_touch_at_a_corner(seed)
     s = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
     g = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
     box = _city_box(4, 3)
-    free = channels.free_space(box, c.polygons)
-    pruned = channels.channels(free, s, g, 1)
-    every = channels.channels(free, s, g, 1, prune=False)
+    free = ston_plan.free_space(box, c.polygons)
+    pruned = _search.channels(_mesh.mesh(free), s, g, 1)
+    every = _search.channels(_mesh.mesh(free), s, g, 1, prune=False)
     assert pruned.found[0].length == pytest.approx(every.found[0].length, rel=1e-12)
     assert pruned.expanded <= every.expanded
 
@@ -244,9 +244,9 @@ def test_a_pinch_is_bent_round_on_its_one_wide_side():
     compares only ways that bend round the tip, and those all come over the top."""
     west = shapely.Polygon([(0, 0), (-10, -3), (-10, -1)])
     east = shapely.Polygon([(0, 0), (100, -1), (100, -3)])
-    free = channels.free_space(shapely.box(-20, -20, 120, 20), [west, east])
+    free = ston_plan.free_space(shapely.box(-20, -20, 120, 20), [west, east])
     s, g = np.array([0.0, -2.0]), np.array([10.0, 0.3])
-    pruned = channels.channels(free, s, g, 1)
+    pruned = _search.channels(_mesh.mesh(free), s, g, 1)
     assert pruned.found[0].path.tolist() == [
         [0.0, -2.0],
         [-10.0, -3.0],
@@ -254,25 +254,25 @@ def test_a_pinch_is_bent_round_on_its_one_wide_side():
         [0.0, 0.0],
         [10.0, 0.3],
     ]
-    assert pruned.found[0].length == channels.channels(free, s, g, 1, prune=False).found[0].length
+    assert pruned.found[0].length == _search.channels(_mesh.mesh(free), s, g, 1, prune=False).found[0].length
 
 
 def test_a_search_told_to_stop_ends_with_what_it_has(monkeypatch):
     """``stop()`` is asked every STOP_EVERY prefixes; when it says so the search ends there,
     saying it stopped, with what it found so far; when it never does, nothing changes."""
-    monkeypatch.setattr(channels, "STOP_EVERY", 8)
+    monkeypatch.setattr(_search, "STOP_EVERY", 8)
     rng = np.random.default_rng(3)
     c = _polygons.city(rng, 4, 3)
     box = _city_box(4, 3)
-    free = channels.free_space(box, c.polygons)
+    free = ston_plan.free_space(box, c.polygons)
     s, g = _polygons.street_point(0, 0), _polygons.street_point(4, 3)
-    whole = channels.channels(free, s, g, 3)
+    whole = _search.channels(_mesh.mesh(free), s, g, 3)
     assert not whole.stopped and len(whole.found) == 3 and whole.expanded > 8
     asked: list[int] = []
-    cut = channels.channels(free, s, g, 3, stop=lambda: asked.append(1) or True)
+    cut = _search.channels(_mesh.mesh(free), s, g, 3, stop=lambda: asked.append(1) or True)
     assert cut.stopped and cut.exhausted and not cut.found
     assert len(asked) == 1 and cut.expanded == 8
-    never = channels.channels(free, s, g, 3, stop=lambda: False)
+    never = _search.channels(_mesh.mesh(free), s, g, 3, stop=lambda: False)
     assert not never.stopped and never.expanded == whole.expanded
     assert [ch.length for ch in never.found] == [ch.length for ch in whole.found]
 
@@ -286,19 +286,19 @@ def test_a_free_space_triangulated_in_strips_is_one_triangulation(seed, holes):
     rng = np.random.default_rng(seed)
     c = _polygons.city(rng, 4, 3)
     box = _city_box(4, 3)
-    free = channels.free_space(box, c.polygons)
+    free = ston_plan.free_space(box, c.polygons)
     s = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
     g = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
     assume(int(shapely.get_num_interior_rings(shapely.get_parts(free)).sum()) > 2 * holes)
-    whole = channels.channels(free, s, g, 1)
-    saved = channels.STRIP_HOLES
+    whole = _search.channels(_mesh.mesh(free), s, g, 1)
+    saved = _mesh.STRIP_HOLES
     try:
-        channels.STRIP_HOLES = holes
-        pieces, axis, cuts = channels._strips(free)
-        verts, tri, across = channels._triangulate(free)
-        cut = channels.channels(free, s, g, 1)
+        _mesh.STRIP_HOLES = holes
+        pieces, axis, cuts = _mesh._strips(free)
+        verts, tri, across = _mesh._triangulate(free)
+        cut = _search.channels(_mesh.mesh(free), s, g, 1)
     finally:
-        channels.STRIP_HOLES = saved
+        _mesh.STRIP_HOLES = saved
     # A clip can leave a ring touching itself (two blocks meeting at a corner) invalid, and then
     # the free space is triangulated whole: only the cut ones are this test's.
     assume(len(cuts) >= 1)
@@ -321,7 +321,7 @@ def test_strips_whose_cut_sides_do_not_meet_give_way_to_the_whole(monkeypatch):
     rng = np.random.default_rng(5)
     c = _polygons.city(rng, 4, 3)
     box = _city_box(4, 3)
-    free = channels.free_space(box, c.polygons)
+    free = ston_plan.free_space(box, c.polygons)
     bx0, by0, bx1, by1 = free.bounds
     cut = (bx0 + bx1) / 2 + 0.123
     gap = [
@@ -331,9 +331,9 @@ def test_strips_whose_cut_sides_do_not_meet_give_way_to_the_whole(monkeypatch):
     pieces = np.array(
         [p for g in gap for p in shapely.get_parts(g) if p.geom_type == "Polygon"], dtype=object
     )
-    monkeypatch.setattr(channels, "_strips", lambda f: (pieces, 0, np.array([cut])))
-    verts, tri, across = channels._triangulate(free)
-    whole = channels._triangulate(free, strips=False)
+    monkeypatch.setattr(_mesh, "_strips", lambda f: (pieces, 0, np.array([cut])))
+    verts, tri, across = _mesh._triangulate(free)
+    whole = _mesh._triangulate(free, strips=False)
     assert (
         np.array_equal(verts, whole[0]) and np.array_equal(tri, whole[1]) and np.array_equal(across, whole[2])
     )
@@ -347,15 +347,15 @@ def test_alternatives_asked_for_cost_the_best_path_nothing(seed):
     rng = np.random.default_rng(seed)
     c = _polygons.city(rng, 5, 4)
     box = _city_box(5, 4)
-    free = channels.free_space(box, c.polygons)
+    free = ston_plan.free_space(box, c.polygons)
     s = _polygons.street_point(int(rng.integers(0, 6)), int(rng.integers(0, 5))) + rng.uniform(-1.5, 1.5, 2)
     g = _polygons.street_point(int(rng.integers(0, 6)), int(rng.integers(0, 5))) + rng.uniform(-1.5, 1.5, 2)
     assume(free.covers(shapely.Point(s)) and free.covers(shapely.Point(g)))
-    one = channels.channels(free, s, g, 1)
+    one = _search.channels(_mesh.mesh(free), s, g, 1)
     assume(one.found)
-    three = channels.channels(free, s, g, 3, budget=one.expanded)
+    three = _search.channels(_mesh.mesh(free), s, g, 3, budget=one.expanded)
     assert three.found[0].length == one.found[0].length and three.found[0].triangles == one.found[0].triangles
-    every = channels.channels(free, s, g, 3)
+    every = _search.channels(_mesh.mesh(free), s, g, 3)
     assert every.found[0].length == one.found[0].length
     lengths = [ch.length for ch in every.found]
     assert lengths == sorted(lengths) and len({ch.triangles for ch in every.found}) == len(every.found)

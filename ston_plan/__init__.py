@@ -1,0 +1,56 @@
+"""ston_plan: the planner engine, the shortest path between two points among polygons.
+
+A free space (a stored layer's whole map, or a corridor round the two
+points) is triangulated once into a :class:`Mesh`; :func:`channels` searches
+it best first for the shortest channel and alternatives in other homotopy
+classes, exactly, and gives each a guide route inside it for the STON core to
+tighten.  It depends on numpy and shapely only, and on nothing of the
+service above it.
+
+>>> import numpy as np, shapely
+>>> import ston_plan
+>>> free = ston_plan.free_space(shapely.box(0, 0, 10, 4), [shapely.box(4, 1, 6, 4)])
+>>> m = ston_plan.mesh(free)
+>>> found = ston_plan.channels(m, np.array([1.0, 3.0]), np.array([9.0, 3.0])).found
+>>> round(found[0].length, 6)  # under the wall, round its two lower corners
+9.211103
+"""
+
+from ._corridor import ELLIPSE_SIDES, corridor, exit_bound, free_space, wall
+from ._mesh import Mesh, mesh, of_triangles
+from ._search import (
+    ALT_BUDGET,
+    BUDGET,
+    MAX_SHARED,
+    MAX_STRETCH,
+    SHARE_WIDTH,
+    STOP_EVERY,
+    VISITS,
+    Channel,
+    Search,
+    channels,
+)
+from .errors import OffMesh, PlanError
+
+__all__ = [
+    "ALT_BUDGET",
+    "BUDGET",
+    "ELLIPSE_SIDES",
+    "MAX_SHARED",
+    "MAX_STRETCH",
+    "SHARE_WIDTH",
+    "STOP_EVERY",
+    "VISITS",
+    "Channel",
+    "Mesh",
+    "OffMesh",
+    "PlanError",
+    "Search",
+    "channels",
+    "corridor",
+    "exit_bound",
+    "free_space",
+    "mesh",
+    "of_triangles",
+    "wall",
+]

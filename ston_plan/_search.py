@@ -1,0 +1,323 @@
+"""The search: the shortest channel between two points of a mesh, and alternatives around it.
+
+A path from one point to the other crosses a sequence of triangles of the
+mesh (:mod:`._mesh`), a *channel*; the shortest path inside a channel is
+its funnel, and channels are homotopy classes: two different simple
+channels between the same triangles enclose an obstacle between them.
+
+:func:`channels` searches the channels best first (A* over channel
+prefixes, as TRA* does).  A prefix is valued by the exact length to the
+apex of its funnel plus the straight way on from there through its last
+edge to the goal, a lower bound of every channel that extends it; the first
+complete channel taken is the shortest of all.  The search goes on for the
+alternatives, taking each next complete channel in order of length that
+shares at most :data:`MAX_SHARED` of its length with every one taken before
+(alternatives, not the best path nudged past one more obstacle), up to
+:data:`MAX_STRETCH` times the best length, and within :data:`ALT_BUDGET`
+times the work the best path took (a grid of streets has many channels of
+nearly one length: past that budget fewer alternatives are answered, and
+the answer says the search was cut short).
+
+The search drops a prefix that reaches its funnel's apex the long way, as
+Polyanya's root pruning does.  The apex ``v`` lies on the shortest path
+within the channel to every point past the prefix's last edge (a shortest
+path in a sleeve of triangles crosses each of its edges once, so its way
+to that edge is the prefix's funnel), so every completion passes ``v``
+after exactly the prefix's length to it.  When another prefix reached
+``v`` by a shorter way, that way and the same rest from ``v`` are a path
+between the two points shorter than every completion: none of them is the
+shortest path, and the prefix goes, when it is made and again when it
+comes off the queue.  The shortest path's own prefixes reach each of its
+bends by the shortest way there is, so they never go.  Where obstacles
+meet at a point (two footprints touching at a corner, a pinch no channel
+passes), a way to the point from one side would not go on from another,
+but a channel bends round a vertex only where the free space there is
+wider than a half-turn, and at a pinch at most one side is: the ways
+compared all arrive on that side.
+
+It drops, too, a prefix that is the long way to every point of its last
+edge.  A funnel's two tips are in sight of its apex, so the way to the
+apex and on in a straight line is a real way to each; the shortest found
+to an edge's two ends bounds the way to each point of the edge, along it
+(an edge of the triangulation lies in the free space), at worst where the
+two bounds meet.  A prefix whose apex is farther from the whole edge than
+that worst bound (its length to the apex added) is the long way to every
+point of the edge, and every completion crosses the edge somewhere: none
+is the shortest path, as above.  The shortest path's own prefixes are the
+shortest way to where it crosses each edge, so they never go.
+
+Alternatives come from the same search.  Until the best path is found it
+prunes as for the best path alone, but the prefixes the long way to their
+edge are set aside, not dropped; then they rejoin the queue, and the search
+goes on with the first pruning only (a way round another block may well
+reach an edge the long way, and on real footprints dropping them left most
+requests for three paths with one).  Each alternative reaches every bend by
+the shortest way the search found to it, so two ways that part and meet
+again at a corner are one channel, not two.
+
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+from ._funnel import Pt, State, _chain_length, _funnel, _push, _start, _to_segment, _via_segment
+from ._mesh import Mesh
+from .errors import OffMesh
+
+MAX_SHARED = 0.5  # of an alternative's length, within SHARE_WIDTH of a shorter one
+SHARE_WIDTH = 0.02  # of the straight distance between the ends (at least 1 m)
+MAX_STRETCH = 2.0  # alternatives are at most this many times the best length
+# Prefixes kept per (triangle, entry edge) once the best path is found: bounds the search for
+# alternatives.  Before, every prefix the prunings keep is searched: a cap there could drop the best.
+VISITS = 8
+BUDGET = 200_000  # prefixes expanded per search
+CHECKPOINT = 32  # a node in so many keeps the set of triangles its channel has passed
+# A prefix is dropped only when it is longer by more than rounding could make it: two ways of one
+# length found through different channels, a few units in the last place apart, both stay.
+TIE = 1 + 1e-12
+ALT_BUDGET = 4  # the alternatives may expand this many times what the best path took (and 500 more)
+STOP_EVERY = 256  # prefixes expanded between two askings whether to stop (a few milliseconds)
+
+
+@dataclass(frozen=True)
+class Channel:
+    """A channel: its triangles, its funnel (the shortest path within it) and that path's length,
+    and a guide route inside it, off every obstacle, close to the funnel."""
+
+    triangles: tuple[int, ...]
+    path: NDArray[np.float64]
+    length: float
+    guide: NDArray[np.float64]
+
+
+@dataclass
+class Search:
+    """What :func:`channels` found, and how far it looked."""
+
+    found: list[Channel]
+    expanded: int
+    complete: int  # complete channels taken off the queue
+    exhausted: bool  # the budget ran out before the search was done
+    triangles: int
+    shared: list[float] = field(default_factory=list)  # each alternative's share with shorter ones
+    stopped: bool = False  # ``stop()`` said so (the deadline, the client gone) before it was done
+
+
+# A mesh of at most so many triangles is read as Python lists, made once a search (as fast a read
+# as there is); a larger one (a whole map's) row by row as the search reaches it.
+LIST_TRIANGLES = 50_000
+
+
+class _Rows(dict[int, Any]):
+    """A mesh array read a row at a time, each row made a Python list (or tuple) once."""
+
+    def __init__(self, arr: NDArray[Any], kind: type) -> None:
+        super().__init__()
+        self.arr, self.kind = arr, kind
+
+    def __missing__(self, k: int) -> Any:
+        v = self[k] = self.kind(self.arr[k].tolist())
+        return v
+
+
+def channels(
+    mesh: Mesh,
+    s: NDArray[np.float64],
+    g: NDArray[np.float64],
+    k: int = 1,
+    *,
+    budget: int = BUDGET,
+    prune: bool = True,
+    stop: Callable[[], bool] | None = None,
+) -> Search:
+    """The shortest channel from ``s`` to ``g`` through ``mesh``, then up to ``k - 1`` alternatives.
+    ``prune=False`` keeps the prefixes the long way to their apex or their last edge (to check
+    the pruning).  ``stop()``, asked every :data:`STOP_EVERY` prefixes, ends the search with
+    what it found so far.
+
+    Raises :class:`~.errors.OffMesh` when ``s`` or ``g`` lies in no triangle of ``mesh``."""
+    t0, t1 = mesh.locate(s), mesh.locate(g)
+    if t0 is None or t1 is None:
+        raise OffMesh("start" if t0 is None else "goal")
+    n_tri = len(mesh)
+    verts: Any
+    if n_tri <= LIST_TRIANGLES:
+        verts = list(map(tuple, mesh.verts.tolist()))
+        tris, across = mesh.tris.tolist(), mesh.across.tolist()
+    else:
+        verts, tris, across = _Rows(mesh.verts, tuple), _Rows(mesh.tris, list), _Rows(mesh.across, list)
+    sp: Pt = (float(s[0]), float(s[1]))
+    gp: Pt = (float(g[0]), float(g[1]))
+    width = max(1.0, SHARE_WIDTH * float(math.hypot(*(g - s))))
+    # A node: (triangle, parent node, portal as (left vertex, right vertex)); beside it, its depth
+    # (its portal's index: the start is portal 0) and its funnel's state through that portal.
+    nodes: list[tuple[int, int, tuple[int, int] | None]] = [(t0, -1, None)]
+    depth: list[int] = [0]
+    state: list[State] = [_start(sp)]
+    # The triangles of the channel up to every node whose depth is a multiple of CHECKPOINT, so a
+    # node's own are those since its last such ancestor and that ancestor's.
+    passed: dict[int, frozenset[int]] = {0: frozenset((t0,))}
+
+    def on_path(n: int) -> tuple[set[int], frozenset[int]]:
+        recent = set()
+        while depth[n] % CHECKPOINT:
+            recent.add(nodes[n][0])
+            n = nodes[n][1]
+        return recent, passed[n]
+
+    straight = math.hypot(gp[0] - sp[0], gp[1] - sp[1])
+    queue: list[tuple[float, int, int, bool]] = [(straight, 0, 0, False)]
+    if t0 == t1:  # one triangle holds both: the straight way is a channel of one triangle
+        heapq.heappush(queue, (straight, -1, 0, True))
+    visits: dict[tuple[int, int, int], int] = {}
+    roots: dict[Pt, float] = {sp: 0.0}  # the shortest length found to each apex
+    known: dict[int, float] = {}  # the shortest real way found to each vertex
+    # Prefixes the long way to their whole last edge, set aside until the best path is found when
+    # alternatives are asked for (with one path asked for, they go).
+    waiting: list[tuple[float, int, int, bool]] = []
+    found: list[Channel] = []
+    shared: list[float] = []
+    zones: list[Any] = []  # each path found, widened by the share's width
+    expanded = complete = 0
+    counter = 1
+
+    def portals_of(n: int) -> tuple[list[tuple[Pt, Pt]], list[int]]:
+        out, path = [], []
+        while n >= 0:
+            t, parent, portal = nodes[n]
+            path.append(t)
+            if portal is not None:
+                out.append((verts[portal[0]], verts[portal[1]]))
+            n = parent
+        out.append((sp, sp))
+        out.reverse()
+        path.reverse()
+        return out, path
+
+    while queue and len(found) < k:
+        f, _, n, done = heapq.heappop(queue)
+        if found and f > MAX_STRETCH * found[0].length:
+            break
+        t = nodes[n][0]
+        if done:
+            complete += 1
+            portals, path = portals_of(n)
+            pulled = [*_funnel([*portals, (gp, gp)]), gp]
+            # The goal may be taken as the last bend too: said once.
+            bends = [p for i, p in enumerate(pulled) if i == 0 or p != pulled[i - 1]]
+            line = np.array(bends)
+            length = _chain_length(bends[0], bends[1:])
+            geom = shapely.LineString(line)
+            if found:
+                share = max(float(shapely.intersection(geom, z).length) for z in zones) / max(length, 1e-12)
+                if share > MAX_SHARED:
+                    continue
+                shared.append(share)
+            found.append(Channel(tuple(path), line, length, _guide(portals, gp, line)))
+            if len(found) < k:  # the ground within SHARE_WIDTH of it, for the alternatives' shares
+                zones.append(geom.buffer(width))
+            if len(found) == 1:  # the alternatives get a share of the work the best path took
+                budget = min(budget, expanded * (1 + ALT_BUDGET) + 500)
+                for entry in waiting:
+                    heapq.heappush(queue, entry)
+                waiting.clear()
+            continue
+        apex, to_apex = state[n][0], state[n][3]
+        if prune and to_apex > roots.get(apex, math.inf) * TIE:
+            continue  # a shorter way to its apex was found after it was queued
+        expanded += 1
+        if expanded > budget:
+            return Search(found, expanded, complete, True, n_tri, shared)
+        if stop is not None and expanded % STOP_EVERY == 0 and stop():
+            return Search(found, expanded, complete, True, n_tri, shared, stopped=True)
+        recent, before = on_path(n)
+        corner, beyond = tris[t], across[t]
+        for e in range(3):
+            nxt = beyond[e]
+            if nxt < 0:
+                continue  # a wall: an obstacle's edge or the corridor's
+            if nxt in recent or nxt in before:
+                continue  # a channel crosses a triangle once (so never back the way it came)
+            # Crossing side e of a counter-clockwise triangle, its first end is on the right.
+            right, left = corner[e], corner[e - 2]
+            seen = (nxt, left, right) if left < right else (nxt, right, left)
+            if found and visits.get(seen, 0) >= VISITS:  # the alternatives only: see VISITS
+                continue
+            nodes.append((nxt, n, (left, right)))
+            m = len(nodes) - 1
+            d = depth[n] + 1
+            depth.append(d)
+            if d % CHECKPOINT == 0:
+                passed[m] = before | recent | {nxt}
+            lp, rp = verts[left], verts[right]
+            st = _push(state[n], (lp, rp))
+            new_apex, to_b = st[0], st[3]
+            long_way = aside = False
+            if prune and new_apex != apex:  # a new apex: the long way to it goes
+                best = roots.get(new_apex, math.inf)
+                long_way = to_b > best * TIE
+                if not long_way:
+                    roots[new_apex] = min(best, to_b)
+            if prune and not found and not long_way:
+                # Each chain ends at an end of the edge: the way to the apex and on along it is a
+                # real way there.
+                dl = min(known.get(left, math.inf), to_b + _chain_length(new_apex, st[1]))
+                dr = min(known.get(right, math.inf), to_b + _chain_length(new_apex, st[2]))
+                known[left], known[right] = dl, dr
+                w = math.hypot(lp[0] - rp[0], lp[1] - rp[1])
+                worst = min(dl + w, dr + w, (dl + dr + w) / 2)  # known to every point of the edge
+                aside = to_b + _to_segment(new_apex, lp, rp) > worst * TIE  # the long way to all of it
+                long_way = aside and k == 1  # alternatives may yet go through it: it waits
+            if long_way:
+                nodes.pop()
+                depth.pop()
+                passed.pop(m, None)
+                continue
+            if not aside:
+                visits[seen] = visits.get(seen, 0) + 1
+            state.append(st)
+            bound = to_b + _via_segment(new_apex, lp, rp, gp)
+            entries = [(bound, counter, m, False)]
+            if nxt == t1:
+                end = _push(st, (gp, gp))
+                whole = end[3] + math.hypot(gp[0] - end[0][0], gp[1] - end[0][1])
+                entries.append((whole, counter + 1, m, True))
+            counter += 2
+            for entry in entries:
+                if aside:
+                    waiting.append(entry)
+                else:
+                    heapq.heappush(queue, entry)
+    return Search(found, expanded, complete, False, n_tri, shared)
+
+
+HUG = 0.05  # a guide point's share of the way from the funnel's crossing of an edge to its middle
+
+
+def _guide(portals: list[tuple[Pt, Pt]], g: Pt, funnel: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The start, a point inside every edge the channel crosses, the goal: a route inside it.
+
+    Each point is where the funnel (the shortest path in the channel) crosses
+    the edge, moved :data:`HUG` of the way to the edge's middle: strictly
+    inside the edge, so each step lies inside the triangle the two edges
+    share, and the route runs off every obstacle but close to the taut path."""
+    edges = np.array(portals[1:], dtype=float).reshape(-1, 2, 2)
+    if not len(edges):
+        return np.array([portals[0][0], g])
+    mids = edges.mean(axis=1)
+    hits = shapely.intersection(shapely.LineString(funnel), shapely.linestrings(edges))
+    at = mids.copy()
+    for k, h in enumerate(hits.tolist()):
+        c = shapely.get_coordinates(h)
+        if len(c):
+            at[k] = c[0] + HUG * (mids[k] - c[0])
+    return np.vstack([portals[0][0], at, g])
