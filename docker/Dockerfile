@@ -28,12 +28,17 @@ COPY --from=assets /vendor service/static/vendor
 RUN pip install --quiet hatchling==1.29.0 \
     && pip wheel --quiet --no-deps --no-build-isolation --wheel-dir /wheels . \
     && /opt/ston/bin/pip install --quiet --no-deps /wheels/*.whl
+# The planner's kernels compiled here, at build time, into numba's cache: no start pays for it.
+ENV NUMBA_CACHE_DIR=/opt/ston/numba-cache
+RUN /opt/ston/bin/python -c "import ston_plan; print(f'kernels compiled in {ston_plan.warm():.1f} s')"
 
 FROM python:3.11-slim
 COPY --from=build /opt/ston /opt/ston
 RUN useradd --uid 10001 --no-create-home --shell /usr/sbin/nologin ston \
-    && mkdir -p /var/lib/ston && chown 10001:10001 /var/lib/ston
+    && mkdir -p /var/lib/ston && chown 10001:10001 /var/lib/ston \
+    && chown -R 10001:10001 /opt/ston/numba-cache
 ENV PATH=/opt/ston/bin:$PATH \
+    NUMBA_CACHE_DIR=/opt/ston/numba-cache \
     PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     # One solver thread per worker process: BLAS must not oversubscribe the cores.

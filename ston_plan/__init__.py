@@ -16,7 +16,7 @@ service above it.
 9.211103
 """
 
-from ._corridor import ELLIPSE_SIDES, corridor, exit_bound, free_space, wall
+from ._corridor import ELLIPSE_SIDES, POINT_WALL, corridor, exit_bound, free_space, wall
 from ._mesh import Mesh, mesh, of_triangles
 from ._search import (
     ALT_BUDGET,
@@ -32,12 +32,30 @@ from ._search import (
 )
 from .errors import OffMesh, PlanError
 
+
+def warm() -> float:
+    """Compile the search's kernels (or load them from numba's cache) by planning once on a tiny
+    mesh, for one path and for alternatives, so that no request pays for it; its seconds."""
+    import time
+
+    import numpy as np
+    import shapely
+
+    t = time.perf_counter()
+    free = free_space(shapely.box(0, 0, 10, 10), [shapely.box(4, 2, 6, 8)])
+    m = mesh(free)
+    for k in (1, 3):
+        channels(m, np.array([1.0, 5.0]), np.array([9.0, 5.0]), k, stop=lambda: False)
+    return time.perf_counter() - t
+
+
 __all__ = [
     "ALT_BUDGET",
     "BUDGET",
     "ELLIPSE_SIDES",
     "MAX_SHARED",
     "MAX_STRETCH",
+    "POINT_WALL",
     "SHARE_WIDTH",
     "STOP_EVERY",
     "VISITS",
@@ -53,4 +71,5 @@ __all__ = [
     "mesh",
     "of_triangles",
     "wall",
+    "warm",
 ]

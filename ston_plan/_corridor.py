@@ -47,7 +47,10 @@ def exit_bound(s: NDArray[np.float64], g: NDArray[np.float64], cor: Any) -> floa
     )
 
 
-def wall(geom: Any, size: float) -> Any:
+POINT_WALL = 1e-6  # points and lines are walls as squares and strips this wide (in the plane's units)
+
+
+def wall(geom: Any, size: float = POINT_WALL) -> Any:
     """An obstacle as a wall of the free space: polygons as they are, points and lines as
     squares and strips ``size`` wide (the tightening sees the points themselves)."""
     if geom.geom_type in ("Polygon", "MultiPolygon"):

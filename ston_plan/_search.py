@@ -69,6 +69,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
+from . import _kernel
 from ._funnel import Pt, State, _chain_length, _funnel, _push, _start, _to_segment, _via_segment
 from ._mesh import Mesh
 from .errors import OffMesh
@@ -129,7 +130,7 @@ class _Rows(dict[int, Any]):
         return v
 
 
-def channels(
+def channels_python(
     mesh: Mesh,
     s: NDArray[np.float64],
     g: NDArray[np.float64],
@@ -298,6 +299,161 @@ def channels(
                 else:
                     heapq.heappush(queue, entry)
     return Search(found, expanded, complete, False, n_tri, shared)
+
+
+def channels(
+    mesh: Mesh,
+    s: NDArray[np.float64],
+    g: NDArray[np.float64],
+    k: int = 1,
+    *,
+    budget: int = BUDGET,
+    prune: bool = True,
+    stop: Callable[[], bool] | None = None,
+) -> Search:
+    """As :func:`channels_python`, with the search compiled (:mod:`._kernel`): the same prefixes in
+    the same order, and the same answer, at a few hundredths of its cost a prefix."""
+    t0, t1 = mesh.locate(s), mesh.locate(g)
+    if t0 is None or t1 is None:
+        raise OffMesh("start" if t0 is None else "goal")
+    verts, tris, across = mesh.verts, mesh.tris, mesh.across
+    nv, n_tri = len(verts), len(mesh)
+    sp: Pt = (float(s[0]), float(s[1]))
+    gp: Pt = (float(g[0]), float(g[1]))
+    ends = np.array([sp, gp], dtype=np.float64)
+    # An end on a corner of its triangle is that vertex, as the Python search compares points.
+    sid, gid = nv, nv + 1
+    for c in tris[t0].tolist():
+        if (float(verts[c, 0]), float(verts[c, 1])) == sp:
+            sid = c
+    for c in tris[t1].tolist():
+        if (float(verts[c, 0]), float(verts[c, 1])) == gp:
+            gid = c
+    st = _State(1024, nv + 2, n_tri)
+    nodes, cnt = st.nodes, st.cnt
+    nodes[0] = (t0, -1, -1, -1, 0, sid, 0, 0, 0, 0, 0)  # the root is a checkpoint: its set is t0
+    st.sets[0] = t0
+    cnt[_kernel.C_SETS] = 1
+    st.nlen[0] = 0.0
+    st.roots[sid] = 0.0
+    cnt[_kernel.C_NODES], cnt[_kernel.C_COUNTER], cnt[_kernel.C_BUDGET] = 1, 1, budget
+    cnt[_kernel.C_PENDING] = -1
+    straight = math.hypot(gp[0] - sp[0], gp[1] - sp[1])
+    cnt[_kernel.C_HEAP] = _kernel.heap_push(st.hf, st.hc, st.hn, st.hd, 0, straight, 0, 0, False)
+    if t0 == t1:
+        cnt[_kernel.C_HEAP] = _kernel.heap_push(st.hf, st.hc, st.hn, st.hd, 1, straight, -1, 0, True)
+    width = max(1.0, SHARE_WIDTH * float(math.hypot(*(g - s))))
+    found: list[Channel] = []
+    shared: list[float] = []
+    zones: list[Any] = []
+    stretch_of = math.inf
+    every = STOP_EVERY if stop is not None else 0
+
+    def searched(exhausted: bool, stopped: bool = False) -> Search:
+        return Search(
+            found,
+            int(cnt[_kernel.C_EXPANDED]),
+            int(cnt[_kernel.C_COMPLETE]),
+            exhausted,
+            n_tri,
+            shared,
+            stopped,
+        )
+
+    while True:
+        status = _kernel.run(
+            verts, tris, across, ends, t1, gid, k == 1, prune, every, stretch_of,
+            st.nodes, st.nlen, st.pool, st.sets, st.hf, st.hc, st.hn, st.hd, st.wf, st.wc, st.wn, st.wd,
+            st.roots, st.known, st.visits, cnt, VISITS, TIE,
+        )  # fmt: skip
+        if status == _kernel.GROW:
+            st.grow()
+            continue
+        if status == _kernel.ASK:
+            if stop is not None and stop():
+                return searched(True, True)
+            continue
+        if status == _kernel.BUDGET:
+            return searched(True)
+        if status != _kernel.COMPLETE:
+            break
+        portals, path = st.portals(int(cnt[_kernel.C_OUT]), verts, sp)
+        pulled = [*_funnel([*portals, (gp, gp)]), gp]
+        bends = [p for i, p in enumerate(pulled) if i == 0 or p != pulled[i - 1]]
+        line = np.array(bends)
+        length = _chain_length(bends[0], bends[1:])
+        geom = shapely.LineString(line)
+        if found:
+            share = max(float(shapely.intersection(geom, z).length) for z in zones) / max(length, 1e-12)
+            if share > MAX_SHARED:
+                continue
+            shared.append(share)
+        found.append(Channel(tuple(path), line, length, _guide(portals, gp, line)))
+        if len(found) >= k:
+            break
+        zones.append(geom.buffer(width))
+        if len(found) == 1:
+            cnt[_kernel.C_BUDGET] = min(budget, int(cnt[_kernel.C_EXPANDED]) * (1 + ALT_BUDGET) + 500)
+            _kernel.release(st.hf, st.hc, st.hn, st.hd, st.wf, st.wc, st.wn, st.wd, cnt)
+            stretch_of = MAX_STRETCH * found[0].length
+        cnt[_kernel.C_FOUND] = len(found)
+    return searched(False)
+
+
+class _State:
+    """The compiled search's arrays: those it grows by doubling when it says so, and those over the
+    mesh's vertices (and the two ends) and triangle sides."""
+
+    def __init__(self, cap: int, points: int, triangles: int) -> None:
+        self.nodes = np.zeros((cap, _kernel.N_FIELDS), dtype=np.int64)
+        self.nlen = np.zeros(cap, dtype=np.float64)
+        self.pool = np.zeros(8 * cap, dtype=np.int64)
+        self.sets = np.zeros(8 * cap, dtype=np.int64)
+        self.hf, self.hc = np.zeros(cap, dtype=np.float64), np.zeros(cap, dtype=np.int64)
+        self.hn, self.hd = np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.bool_)
+        self.wf, self.wc = np.zeros(cap, dtype=np.float64), np.zeros(cap, dtype=np.int64)
+        self.wn, self.wd = np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.bool_)
+        self.roots = np.full(points, np.inf)
+        self.known = np.full(points, np.inf)
+        self.visits = np.zeros(3 * triangles, dtype=np.int32)
+        self.cnt = np.zeros(_kernel.N_COUNTERS, dtype=np.int64)
+
+    def grow(self) -> None:
+        """Every array that is more than half full, twice as long."""
+        c = self.cnt
+        for names, used in (
+            (("nodes", "nlen"), c[_kernel.C_NODES]),
+            (("pool",), c[_kernel.C_POOL]),
+            (("sets",), c[_kernel.C_SETS]),
+            (("hf", "hc", "hn", "hd"), c[_kernel.C_HEAP]),
+            (("wf", "wc", "wn", "wd"), c[_kernel.C_WAIT]),
+        ):
+            if 2 * used >= len(getattr(self, names[0])) - 64:
+                for name in names:
+                    old = getattr(self, name)
+                    new = np.zeros((2 * len(old), *old.shape[1:]), dtype=old.dtype)
+                    new[: len(old)] = old
+                    setattr(self, name, new)
+
+    def portals(self, n: int, verts: NDArray[np.float64], sp: Pt) -> tuple[list[tuple[Pt, Pt]], list[int]]:
+        """The portals of node ``n``'s channel from the start, and its triangles."""
+        out: list[tuple[Pt, Pt]] = []
+        path: list[int] = []
+        while n >= 0:
+            tri, parent, left, right = self.nodes[n, :4].tolist()
+            path.append(tri)
+            if parent >= 0:
+                out.append(
+                    (
+                        (float(verts[left, 0]), float(verts[left, 1])),
+                        (float(verts[right, 0]), float(verts[right, 1])),
+                    )
+                )
+            n = parent
+        out.append((sp, sp))
+        out.reverse()
+        path.reverse()
+        return out, path
 
 
 HUG = 0.05  # a guide point's share of the way from the funnel's crossing of an edge to its middle
