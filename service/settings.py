@@ -95,6 +95,12 @@ class Settings(BaseSettings):
         return value
 
     layer_cache_bytes: int = Field(256 * 1024 * 1024, ge=0, description="each worker's layer tile cache")
+    mesh_cache_bytes: int = Field(
+        512 * 1024 * 1024, ge=0, description="each worker's navigation meshes of layers, one per version"
+    )
+    max_mesh_vertices: int = Field(
+        2_000_000, ge=0, description="a layer of more vertices is planned through by corridors, not meshed"
+    )
     job_workers: int = Field(
         1,
         ge=1,

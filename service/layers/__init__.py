@@ -13,16 +13,25 @@ from typing import Any
 from ..errors import LayerChanged, ServiceError, StoreUnavailable, VersionGone
 from ..problems import from_service
 from .cache import Fetched, TileCache, region
+from .meshes import LayerMesh, Meshes
 from .model import LayerMeta, check_name
 from .store import Store
 
 
 class Layers:
-    """A worker's view of the store: metadata always fresh, features through the cache."""
+    """A worker's view of the store: metadata always fresh, features through the cache, and each
+    layer version's navigation mesh once it is built."""
 
-    def __init__(self, store: Store, cache_bytes: int) -> None:
+    def __init__(
+        self,
+        store: Store,
+        cache_bytes: int,
+        mesh_bytes: int = 512 * 1024 * 1024,
+        mesh_vertices: int = 2_000_000,
+    ) -> None:
         self.store = store
         self.cache = TileCache(cache_bytes)
+        self.meshes = Meshes(store, mesh_bytes, mesh_vertices)
 
     def call(self, fn: Any, *args: Any, **kw: Any) -> Any:
         """A store call whose failures are answered from the error table (503, 507, 412, ...)."""
@@ -68,7 +77,9 @@ def open_layers(data_dir: str | None, database_url: str | None) -> Layers:
 
     s = Settings()
     url = database_url or (s.database_url.get_secret_value() if s.database_url else None)
-    return Layers(open_store(data_dir or s.data_dir, url), s.layer_cache_bytes)
+    return Layers(
+        open_store(data_dir or s.data_dir, url), s.layer_cache_bytes, s.mesh_cache_bytes, s.max_mesh_vertices
+    )
 
 
 def open_store(data_dir: str, database_url: str | None) -> Store:
@@ -83,8 +94,10 @@ def open_store(data_dir: str, database_url: str | None) -> Store:
 
 __all__ = [
     "Fetched",
+    "LayerMesh",
     "LayerMeta",
     "Layers",
+    "Meshes",
     "Store",
     "StoreUnavailable",
     "check_name",

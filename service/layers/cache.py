@@ -27,6 +27,7 @@ from .model import LayerMeta
 from .parts import Parts, feature_parts
 from .store import Box, Rows, Store, VersionGone
 
+TREE_FEATURES = 256  # more features than this are tested against a region through a tree of their boxes
 MAX_TILES = 1024  # a region over more tiles than this is fetched whole, past the cache
 TILE_SLACK = 4  # the tiles around a route may hold this many times the vertices it may use
 # What a cached feature costs in RSS, measured with bench/bench_cache_memory.py:
@@ -182,7 +183,13 @@ def region(
     # A feature on a tile edge is in both tiles: keep it once.
     fids, first = np.unique(fids, return_index=True)
     geoms = geoms[first]
-    hit = shapely.intersects(geoms, area) if len(geoms) else np.zeros(0, dtype=bool)
+    hit = np.zeros(len(geoms), dtype=bool)
+    if len(geoms) > TREE_FEATURES:
+        # The same test, through a tree of the features' boxes: a few times faster over many small
+        # features than one prepared test each (a sleeve round a long path across 9 000 islands).
+        hit[shapely.STRtree(geoms).query(area, predicate="intersects")] = True
+    elif len(geoms):
+        hit = shapely.intersects(geoms, area)
     info["features_fetched"] = int(hit.sum())
     info["fetch_ms"] = round((time.perf_counter() - t0) * 1e3, 3)
     kept = first[hit].tolist()

@@ -57,6 +57,7 @@ def read_path(
     crs: CRS | None = None,
     within: TimeBudget | None = None,
     reach_ll: NDArray[np.float64] | None = None,
+    area_ll: Any = None,
 ) -> PathRecord:
     """``layers`` resolves references to stored obstacle layers; ``shared`` and
     ``route_ptr`` serve a batch: its inline obstacles parsed once, and where
@@ -65,7 +66,8 @@ def read_path(
     it covers fetching the obstacles as well as the solve; ``stop()`` (the
     client gone) ends a fetch.  ``reach_ll``: lon/lat points beyond the
     route the path may reach (a detour's), whose hull the obstacles are
-    taken for as well."""
+    taken for as well.  ``area_ll``: the lon/lat area whose obstacles are
+    taken instead of the route's hull's (see :func:`.refs.obstacles`)."""
     body = request.body(doc, ("route", "obstacles"))
     opts = request.options(model, body.get("options"))
     budget = request.budget(opts, settings, within)
@@ -106,6 +108,7 @@ def read_path(
         max_vertices=settings.max_obstacle_vertices,
         expired=expired,
         lonlat=lonlat,
+        near=area_ll,
     )
     nv = layer.vertex_count()
     if nv > settings.max_obstacle_vertices:

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+from numpy.typing import NDArray
 from pyproj import CRS, Geod
 
 import ston_plan
@@ -50,8 +51,10 @@ from ..geo import geojson, obstacles, plane
 from ..geo.clearance import originals
 from ..geo.projection import from_lonlat, gnomonic_stretch, to_lonlat
 from ..geo.repair import REQUEST_CROSSINGS, Budget
+from ..layers.meshes import LayerMesh
+from ..layers.model import NAME as LAYER_NAME
 from ..problems import CANCELLED, Problem, invalid, problem
-from ..units import EARTH_MEAN_RADIUS_M
+from ..units import EARTH_MEAN_RADIUS_M, M_PER_DEG_LAT, M_PER_DEG_LON
 from . import output, parse, refs, request, solve
 from .call import Call
 from .options import RouteOptions
@@ -63,7 +66,6 @@ _GEOD = Geod(ellps="WGS84")
 REACH, REACH_M = 1.15, 20.0
 GROWTH = 1.6
 MAX_REACH, MAX_REACH_M = 5.0, 100.0
-POINT_SIZE_M = 1e-6  # points and lines become squares and strips this wide, to be walls
 
 
 def _point(doc: dict[str, Any], key: str) -> list[float]:
@@ -167,6 +169,15 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     dist_m = float(_GEOD.inv(*ends_ll[0], *ends_ll[1])[2])
     reach_m = REACH * dist_m + REACH_M
     most_m = MAX_REACH * dist_m + MAX_REACH_M
+    lm, why = _layer_mesh(doc, options, call)
+    if lm is not None:
+        answer = _on_mesh(doc, a, b, options, k, crs, ends_ll, lm, call)
+        if answer is not None:
+            answer["diagnostics"]["planner"] = {"by": "mesh", "mesh": "ready"}
+            answer["diagnostics"]["corridors"] = 0
+            answer["diagnostics"]["elapsed_ms"] = {"total": round((time.monotonic() - t0) * 1e3, 3)}
+            return answer
+        why = "ready, but the mesh's paths did not hold (an end off its free ground, or the layer replaced)"
     corridors = 0
     if call.shared is None:  # the inline obstacles are parsed once, for every corridor searched
         call = replace(call, shared={})
@@ -195,8 +206,147 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
             continue
         break
     answer["diagnostics"]["corridors"] = corridors
+    answer["diagnostics"]["planner"] = {"by": "corridors", "mesh": why}
     answer["diagnostics"]["elapsed_ms"] = {"total": round((time.monotonic() - t0) * 1e3, 3)}
     return answer
+
+
+def _layer_mesh(doc: dict[str, Any], options: Any, call: Call) -> tuple[LayerMesh | None, str]:
+    """The mesh of the one stored layer the request plans through, when it is ready; else None,
+    and why not (for ``diagnostics.planner.mesh``).  A layer's mesh is of its obstacles as they
+    are: a plan with a clearance, or through inline obstacles or several sources, takes its
+    corridors."""
+    ref = doc["obstacles"]
+    if isinstance(ref, list) and len(ref) == 1:
+        ref = ref[0]
+    if call.layers is None or not refs.is_reference(ref) or set(ref) - {"layer", "version"}:
+        return None, "not used: the obstacles are not one stored layer"
+    clearance = options.get("clearance_m", 0) if isinstance(options, dict) else 0
+    if not isinstance(clearance, (int, float)) or clearance != 0:
+        return None, "not used: a mesh is of the obstacles without a clearance"
+    name = ref.get("layer")
+    if not isinstance(name, str) or not LAYER_NAME.fullmatch(name):
+        return None, "not used: no such layer"
+    meta = call.layers.current(name)
+    if meta is None or ref.get("version") not in (None, meta.version):
+        return None, "not used: no such layer version"
+    lm = call.layers.meshes.get(meta)
+    return lm, "ready" if lm is not None else call.layers.meshes.state(meta)
+
+
+# A plan on a mesh gives way to its corridors when the tightening finds a guide on an obstacle (its
+# plane's lines bent a hair in the request's) or the layer replaced since the mesh's version.
+GIVE_WAY = (
+    "Route crosses an obstacle",
+    "Route touches an obstacle",
+    "Layer version conflict",
+    "Layer changed",
+)
+
+
+def _on_mesh(
+    doc: dict[str, Any],
+    a: list[float],
+    b: list[float],
+    options: Any,
+    k: int,
+    crs: CRS,
+    ends_ll: NDArray[np.float64],
+    lm: LayerMesh,
+    call: Call,
+) -> dict[str, Any] | None:
+    """The answer planned on the layer's mesh: its channels searched, then only the obstacles along
+    the paths found fetched (at the mesh's version) and the paths tightened among them as in a
+    corridor.  None when an end lies off the mesh's free ground, or the paths found do not hold
+    (see :data:`GIVE_WAY`): the corridors then answer, or say what is wrong."""
+    opts = request.options(RouteOptions, options)
+    budget = request.budget(opts, call.settings, call.within)
+
+    def stop() -> bool:
+        return budget.expired() or (call.stop is not None and call.stop())
+
+    s, g = lm.forward(ends_ll)
+    try:
+        search = ston_plan.channels(lm.mesh, s, g, k, stop=stop)
+    except ston_plan.OffMesh:
+        return None
+    if search.stopped and call.stop is not None and call.stop():
+        raise CANCELLED
+    if not search.found:
+        _none_found(search, budget.ms)
+        raise problem(
+            "No path",
+            f"no path joins from and to: the obstacles of layer {lm.name!r} wall one of them off",
+        )
+    call.clock.lap("search")
+    guides_ll = [lm.lonlat(ch.guide) for ch in search.found]
+    for gl in guides_ll:
+        gl[0], gl[-1] = ends_ll[0], ends_ll[1]
+    # How far each guide strays from its funnel: both are straight in each triangle between the
+    # channel's edges, so the most is at a guide point.
+    apart = [
+        float(shapely.distance(shapely.points(ch.guide), shapely.LineString(ch.path)).max())
+        for ch in search.found
+    ]
+    ring = from_lonlat(crs, np.vstack(guides_ll)).tolist()
+    pin = {"layer": lm.name, "version": lm.version}
+    pinned = {**doc, "obstacles": [pin] if isinstance(doc["obstacles"], list) else pin}
+    try:
+        return _attempt(
+            pinned,
+            a,
+            b,
+            options,
+            k,
+            crs,
+            ring,
+            0.0,
+            replace(call, within=budget),
+            last=True,
+            planned=(search, guides_ll, apart),
+        )
+    except Problem as p:
+        if p.title in GIVE_WAY:
+            return None
+        raise
+
+
+SLEEVE_M = 1.0  # the sleeves round a mesh's paths reach this much farther than their funnels
+
+
+def _sleeves(guides_ll: list[NDArray[np.float64]], apart: list[float]) -> Any:
+    """The lon/lat area within which each guide (as far as ``apart`` from its funnel, in the mesh's
+    plane, whose lengths are never shorter than the ground's) and its funnel lie, and
+    :data:`SLEEVE_M` more.  Every obstacle either can touch is in it: a path made taut from the
+    guide bends only at vertices of its funnel, and the shortest path of its homotopy class among
+    these obstacles is the one among all of them, so no obstacle outside changes the answer.  A
+    circle of so many metres is drawn as a circle of degrees of latitude or of longitude at the
+    paths' farthest latitude, whichever is longer, and 5% more for the buffer's chords.  None
+    (the guides' hull, as for any route) when a guide crosses the antimeridian."""
+    if any(float(np.ptp(gl[:, 0])) > 180 for gl in guides_ll):
+        return None
+    parts = []
+    for gl, d in zip(guides_ll, apart, strict=True):
+        top = min(float(np.abs(gl[:, 1]).max()), 89.0)
+        per_deg = min(M_PER_DEG_LAT, M_PER_DEG_LON * math.cos(math.radians(top)))
+        parts.append(shapely.LineString(gl).buffer((d + SLEEVE_M) / per_deg * 1.05, quad_segs=4))
+    return shapely.union_all(parts)
+
+
+def _none_found(search: ston_plan.Search, budget_ms: int) -> None:
+    """Raise what a search that found no channel says, when it was stopped or ran out."""
+    if search.stopped:
+        raise Deadline(
+            f"the deadline of {budget_ms} ms passed while the channels between from and to were "
+            f"searched ({search.expanded} prefixes, none reaching to); send a longer options.deadline_ms"
+        )
+    if search.exhausted:
+        raise problem(
+            "Search too large",
+            f"the search for a channel between from and to expanded its limit of {search.expanded - 1} "
+            f"prefixes through {search.triangles} triangles without reaching to: the obstacles between "
+            "them are too many for one plan; plan between nearer points",
+        )
 
 
 class _Walled(Exception):
@@ -233,11 +383,15 @@ def _attempt(
     *,
     last: bool,
     check: bool = False,
+    planned: tuple[ston_plan.Search, list[NDArray[np.float64]], list[float]] | None = None,
 ) -> dict[str, Any]:
     """The answer within the corridor of reach ``reach_m`` on the ground, its obstacles fetched
     for the hull of ``ring`` (in ``crs``, the request's, parsed once); :class:`_Grow` when it
     does not prove its paths the shortest (or holds too few alternatives) and is not the
-    ``last``.  With ``check``, :class:`_Uncovered` when that hull does not hold the corridor."""
+    ``last``.  With ``check``, :class:`_Uncovered` when that hull does not hold the corridor.
+    ``planned``: the search done already on a layer's mesh, each path's guide in lon/lat, and
+    how far each lies from its funnel at most (metres in the mesh's plane); the obstacles are
+    then fetched for the sleeves round the guides (:func:`_sleeves`), ``ring`` only their points."""
     # The corridor as a route parse understands: from the start round the ring to the goal.
     # It only chooses which obstacles are fetched; it is never solved.
     body = {
@@ -255,11 +409,19 @@ def _attempt(
         stop=call.stop,
         crs=crs,
         within=call.within,
+        area_ll=None if planned is None else _sleeves(planned[1], planned[2]),
     )
     call.clock.lap("parse")
     pl = plane.place(req.crs, req.route, req.layer, lonlat=req.lonlat)
     s, g = pl.route[0].copy(), pl.route[-1].copy()
     outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
+    if planned is not None:
+        search, guides_ll, _ = planned
+        call.clock.lap("project")
+        guides = [pl.w.forward(from_lonlat(req.crs, gl), ll=gl) for gl in guides_ll]
+        return _answer(
+            req, pl, outlines, a, b, options, k, search, guides, list(warnings), call, math.inf, None
+        )
     walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices)
     focal = reach_m * pl.w.stretch
     cor = ston_plan.corridor(s, g, focal)
@@ -282,18 +444,7 @@ def _attempt(
     if search.stopped and call.stop is not None and call.stop():
         raise CANCELLED
     if not search.found:
-        if search.stopped:
-            raise Deadline(
-                f"the deadline of {req.budget.ms} ms passed while the channels between from and to were "
-                f"searched ({search.expanded} prefixes, none reaching to); send a longer options.deadline_ms"
-            )
-        if search.exhausted:
-            raise problem(
-                "Search too large",
-                f"the search for a channel between from and to expanded its limit of {search.expanded - 1} "
-                f"prefixes through {search.triangles} triangles without reaching to: the obstacles between "
-                "them are too many for one plan; plan between nearer points",
-            )
+        _none_found(search, req.budget.ms)
         raise _Walled
     call.clock.lap("search")
     if search.stopped:
@@ -311,11 +462,33 @@ def _attempt(
         room = bound >= ston_plan.MAX_STRETCH * search.found[0].length  # no alternative lies outside
         if len(search.found) < k and not room and not search.exhausted:
             raise _Grow(0.0, True)
+    guides = [ch.guide.copy() for ch in search.found]
+    return _answer(req, pl, outlines, a, b, options, k, search, guides, warnings, call, bound, focal)
+
+
+def _answer(
+    req: Any,
+    pl: plane.Plane,
+    outlines: obstacles.Outlines,
+    a: list[float],
+    b: list[float],
+    options: Any,
+    k: int,
+    search: ston_plan.Search,
+    guides: list[NDArray[np.float64]],
+    warnings: list[str],
+    call: Call,
+    bound: float,
+    focal: float | None,
+) -> dict[str, Any]:
+    """The paths of ``search`` (each ``guides`` one, in the plane) made taut together and checked,
+    as a FeatureCollection; ``bound`` the exit bound of the corridor searched (infinite on a
+    layer's mesh, which holds every path), ``focal`` its reach in the plane (None on a mesh)."""
+    longest = max(ch.length for ch in search.found)
     opts = RouteOptions.model_validate(options or {})
     r = replace(req, opts=opts, warnings=list(warnings))
-    guides = [ch.guide.copy() for ch in search.found]
     for guide in guides:
-        guide[0], guide[-1] = s, g
+        guide[0], guide[-1] = pl.route[0], pl.route[-1]
     t = time.perf_counter()
     solved = solve.paths(r, pl, guides, call.settings, call.stop, outlines)
     together = round((time.perf_counter() - t) * 1e3, 3)
@@ -350,8 +523,8 @@ def _attempt(
             "alternatives_asked": k,
             "found": len(features),
             "proven": longest <= bound,
-            "exit_bound_m": bound / pl.w.stretch,
-            "corridor_reach_m": focal / pl.w.stretch,
+            "exit_bound_m": bound / pl.w.stretch if math.isfinite(bound) else None,
+            "corridor_reach_m": focal / pl.w.stretch if focal is not None else None,
             "triangles": search.triangles,
             "prefixes_expanded": search.expanded,
             "channels_considered": search.complete,
@@ -370,7 +543,7 @@ def _walls(pl: plane.Plane, outlines: obstacles.Outlines, clearance_m: float, li
     strips), or with a clearance every obstacle grown by it, as the tightening grows them."""
     if clearance_m <= 0:
         shapes = [geom for _fid, geom in originals(pl.layer, pl.arrays, outlines.pairs())]
-        return [ston_plan.wall(geom, POINT_SIZE_M) for geom in shapes]
+        return [ston_plan.wall(geom) for geom in shapes]
     r = clearance_m * pl.w.stretch * (1 + 1e-6)  # as the solve grows them (solve._solver_shapes)
     return [geom for _fid, geom in obstacles.grow(pl.layer, pl.arrays, outlines, r, limit)]
 

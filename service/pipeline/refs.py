@@ -48,6 +48,7 @@ def obstacles(
     max_vertices: int | None = None,
     expired: Callable[[], bool] | None = None,
     lonlat: dict[int, NDArray[np.float64]] | None = None,
+    near: Any = None,
 ) -> tuple[geojson.Features, list[dict[str, Any]], list[tuple[str, Box]]]:
     """The obstacle layer of a request, in its CRS; what was fetched from each stored layer; and
     each source with features but none near the route, named, with the lon/lat box of them all.
@@ -60,7 +61,9 @@ def obstacles(
     before any is read, and refused above ``max_vertices``; the fetch
     stops when ``expired()`` (the deadline, or the client gone) says so.  A
     layer named twice in one request is fetched once.  The inline features'
-    lon/lat rows, taken there while they were parsed, go into ``lonlat``."""
+    lon/lat rows, taken there while they were parsed, go into ``lonlat``.
+    ``near``: the lon/lat area to take the features of instead of the route's
+    grown hull (a plan's sleeves round the paths it found on a mesh)."""
     if not isinstance(value, list):
         items, ptrs = [value], [ptr]
     else:
@@ -73,7 +76,7 @@ def obstacles(
     fetched: list[dict[str, Any]] = []
     missed: list[tuple[str, Box]] = []
     seen: set[tuple[Any, Any]] = set()
-    near_area = None
+    near_area = near
     for item, p in zip(items, ptrs, strict=True):
         if not is_reference(item):
             # Inline obstacles as a layer's: only the features near the route.

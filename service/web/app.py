@@ -11,6 +11,8 @@ from typing import Any
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 
+import ston_plan
+
 from ..layers import Layers, open_store
 from ..settings import Settings, get_settings
 from .admission import Admission
@@ -28,6 +30,8 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     # the collector's sight, so the full collections that a large request's
     # many small objects trigger do not walk numpy, scipy and pydantic too
     # (they cost up to 0.2 s at 10k features before this).
+    # The planner's compiled search, compiled (or loaded from numba's cache) before the first request.
+    ston_plan.warm()
     gc.collect()
     gc.freeze()
     yield
@@ -53,7 +57,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         slots, int(slots * settings.batch_share), settings.max_queue, settings.max_queue_wait_ms / 1e3
     )
     url = settings.database_url.get_secret_value() if settings.database_url else None
-    app.state.layers = Layers(open_store(settings.data_dir, url), settings.layer_cache_bytes)
+    app.state.layers = Layers(
+        open_store(settings.data_dir, url),
+        settings.layer_cache_bytes,
+        settings.mesh_cache_bytes,
+        settings.max_mesh_vertices,
+    )
     app.state.jobs = open_jobs(app.state.layers.store, settings.data_dir)
     app.state.runner = Runner(app.state.jobs, settings, app.state.admission, app.state.layers)
     install(app)

@@ -391,20 +391,34 @@ class RouteRequest(BaseModel):
     options: RouteOptions | None = None
 
 
+class RoutePlanner(BaseModel):
+    by: Literal["mesh", "corridors"] = Field(
+        description="mesh: searched on the stored layer's navigation mesh, built once per layer version; "
+        "corridors: the free space of ellipses round the two points triangulated for this request"
+    )
+    mesh: str = Field(
+        description="the layer's mesh: ready, building (corridors answer meanwhile), not built, "
+        "not meshed (and why), or not used (and why)"
+    )
+
+
 class RouteDiagnostics(BaseModel):
     alternatives_asked: int
     found: int
     proven: bool = Field(
-        description="the corridor searched is proven big enough: no path leaving it is shorter"
+        description="the shortest path is proven: on a layer's mesh always (it holds the whole layer), "
+        "in a corridor when it is proven big enough (no path leaving it is shorter)"
     )
-    exit_bound_m: float = Field(
-        description="no path that leaves the corridor is shorter than this (plane metres)"
+    exit_bound_m: float | None = Field(
+        description="no path that leaves the corridor is shorter than this (plane metres); null on a mesh"
     )
-    corridor_reach_m: float = Field(
-        description="the corridor is the ellipse of the points whose ways from and to add up to this"
+    corridor_reach_m: float | None = Field(
+        description="the corridor is the ellipse of the points whose ways from and to add up to this; "
+        "null on a mesh"
     )
-    corridors: int = Field(description="searched, the last of them answered in")
-    triangles: int = Field(description="of the corridor's constrained triangulation")
+    corridors: int = Field(description="searched, the last of them answered in (0 on a layer's mesh)")
+    planner: RoutePlanner
+    triangles: int = Field(description="of the mesh or the corridor's constrained triangulation")
     prefixes_expanded: int
     channels_considered: int
     search_exhausted: bool

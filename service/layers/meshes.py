@@ -1,0 +1,195 @@
+"""Each worker's navigation meshes: one per layer version, built once, bounded in bytes.
+
+A layer's mesh is the constrained triangulation (:func:`ston_plan.mesh`) of
+its whole free space: a box round all its features less every one of them,
+in the layer's own gnomonic plane, centred on its data, whose straight lines
+are geodesics.  A plan through the layer then searches the mesh alone (no
+corridor, no triangulation per query) and fetches only the obstacles along
+the paths it found, to tighten them.
+
+A mesh is built in the background on its version's first use (or when the
+version is written through this worker), never twice at once; until it is
+ready, plans take their corridors as before.  Keys carry the version, so a
+replaced layer's mesh is never used again and ages out of the LRU, as the
+tile cache's tiles do.  A layer that one gnomonic plane does not hold well
+(a world coastline) is not meshed: :meth:`Meshes.state` says why, and plans
+through it keep their corridors.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from pyproj import CRS
+
+import ston_plan
+
+from ..geo.projection import Working, around, choose, gnomonic_stretch
+from .model import LayerMeta
+from .store import Store
+
+# The farthest a layer's data may lie from its plane's centre to be meshed: the gnomonic's scale
+# there is 1.33, and a channel's guide drawn in that plane is still a fine start for the tightening.
+MESH_REACH_DEG = 30.0
+# The box round the data grows by this share of its diagonal, and this many metres more: every
+# shortest path between two points within the data's box lies in the hull of the data and the two.
+MARGIN, MARGIN_M = 0.25, 100.0
+WGS84 = CRS.from_epsg(4326)
+RETRY_S = 60.0  # a build that failed (the store unreachable, say) is not tried again for so long
+
+
+@dataclass(frozen=True, eq=False)
+class LayerMesh:
+    """A layer version's mesh, and the plane it is drawn in."""
+
+    name: str
+    version: str
+    plane: Working  # WGS 84 lon/lat -> the layer's gnomonic plane
+    mesh: ston_plan.Mesh
+    build_s: float
+
+    @property
+    def nbytes(self) -> int:
+        return self.mesh.nbytes
+
+    def forward(self, ll: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Lon/lat to the mesh's plane."""
+        return self.plane.forward(ll, ll=ll)
+
+    def lonlat(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The mesh's plane to lon/lat."""
+        return self.plane.lonlat(xy)
+
+
+def build(store: Store, meta: LayerMeta, max_vertices: int) -> LayerMesh:
+    """The mesh of ``meta``'s version, from every one of its features.  ValueError (its message a
+    reason for :meth:`Meshes.state`) when the layer is not to be meshed."""
+    t0 = time.perf_counter()
+    if meta.vertices > max_vertices:
+        raise ValueError(f"{meta.vertices} vertices, above the mesh limit of {max_vertices}")
+    if not meta.features:
+        raise ValueError("the layer is empty")
+    x0, y0, x1, y1 = meta.bbox
+    rows = store.rows(meta, (x0, y0, x1, y1))
+    geoms = rows.shapes()
+    ll = shapely.get_coordinates(geoms)
+    if around(ll).reach > MESH_REACH_DEG:
+        raise ValueError(f"its data reach beyond {MESH_REACH_DEG:g} degrees of one gnomonic plane")
+    w = choose(WGS84, ll)
+    if (
+        w.plane is None
+        or not w.label.startswith("+proj=gnom")
+        or w.stretch > gnomonic_stretch(MESH_REACH_DEG)
+    ):
+        raise ValueError(f"its data reach beyond {MESH_REACH_DEG:g} degrees of one gnomonic plane")
+    flat = shapely.transform(geoms, lambda xy: w.forward(xy, ll=xy))
+    walls = [ston_plan.wall(g) for g in flat]
+    bx0, by0, bx1, by1 = shapely.total_bounds(flat)
+    grow = MARGIN * float(np.hypot(bx1 - bx0, by1 - by0)) + MARGIN_M
+    box = shapely.box(bx0 - grow, by0 - grow, bx1 + grow, by1 + grow)
+    mesh = ston_plan.mesh(ston_plan.free_space(box, walls))
+    return LayerMesh(meta.name, meta.version, w, mesh, time.perf_counter() - t0)
+
+
+class Meshes:
+    """The meshes of one worker, built in the background, never twice, bounded by ``max_bytes``."""
+
+    def __init__(self, store: Store, max_bytes: int, max_vertices: int) -> None:
+        self.store, self.max_bytes, self.max_vertices = store, max_bytes, max_vertices
+        self._ready: OrderedDict[tuple[str, str], LayerMesh] = OrderedDict()
+        self._building: dict[tuple[str, str], threading.Event] = {}
+        self._refused: dict[tuple[str, str], str] = {}
+        self._failed: dict[tuple[str, str], tuple[float, str]] = {}
+        self._lock = threading.Lock()
+        self.bytes = self.built = self.hits = self.misses = 0
+
+    def get(self, meta: LayerMeta, wait: float = 0.0) -> LayerMesh | None:
+        """The mesh of ``meta``'s version when it is ready (after up to ``wait`` seconds); else
+        None, its build begun in the background unless it is under way or refused already."""
+        key = (meta.name, meta.version)
+        with self._lock:
+            m = self._ready.get(key)
+            if m is not None:
+                self._ready.move_to_end(key)
+                self.hits += 1
+                return m
+            self.misses += 1
+            done = self._building.get(key)
+            failed = self._failed.get(key)
+            if failed is not None and time.monotonic() - failed[0] > RETRY_S:
+                del self._failed[key]
+                failed = None
+            if done is None and key not in self._refused and failed is None:
+                done = self._building[key] = threading.Event()
+                threading.Thread(
+                    target=self._build, args=(meta, done), name=f"mesh-{meta.name}", daemon=True
+                ).start()
+        if done is not None and wait > 0 and done.wait(wait):
+            with self._lock:
+                return self._ready.get(key)
+        return None
+
+    def state(self, meta: LayerMeta) -> str:
+        """``ready``, ``building``, ``not built`` or ``not meshed: <why>``, for the diagnostics."""
+        key = (meta.name, meta.version)
+        with self._lock:
+            if key in self._ready:
+                return "ready"
+            if key in self._building:
+                return "building"
+            if key in self._refused:
+                return f"not meshed: {self._refused[key]}"
+            if key in self._failed:
+                return (
+                    f"not built: its build failed ({self._failed[key][1]}), tried again within {RETRY_S:g} s"
+                )
+        return "not built"
+
+    def _build(self, meta: LayerMeta, done: threading.Event) -> None:
+        """Build and keep one mesh.  A layer not to be meshed is remembered as refused; any other
+        failure (the store unreachable, the version replaced while it was read) for
+        :data:`RETRY_S`, after which a use tries again."""
+        key = (meta.name, meta.version)
+        try:
+            self._put(key, build(self.store, meta, self.max_vertices))
+        except ValueError as e:
+            with self._lock:
+                self._refused[key] = str(e)
+        except Exception as e:  # plans keep their corridors meanwhile; a later use tries again
+            with self._lock:
+                self._failed[key] = (time.monotonic(), f"{type(e).__name__}: {e}"[:200])
+        finally:
+            with self._lock:
+                self._building.pop(key, None)
+            done.set()
+
+    def _put(self, key: tuple[str, str], m: LayerMesh) -> None:
+        with self._lock:
+            self.built += 1
+            if m.nbytes > self.max_bytes:
+                self._refused[key] = f"its mesh of {m.nbytes} bytes is above the cache's {self.max_bytes}"
+                return
+            self._ready[key] = m
+            self.bytes += m.nbytes
+            while self.bytes > self.max_bytes:
+                _, gone = self._ready.popitem(last=False)
+                self.bytes -= gone.nbytes
+
+    def stats(self) -> dict[str, Any]:
+        with self._lock:
+            return {
+                "meshes": len(self._ready),
+                "bytes": self.bytes,
+                "max_bytes": self.max_bytes,
+                "building": len(self._building),
+                "built": self.built,
+                "hits": self.hits,
+                "misses": self.misses,
+            }

@@ -1,0 +1,157 @@
+"""A layer's navigation mesh: plans on it are the corridors' plans, it is built once per version
+and never used for another, and the meshes a worker keeps are bounded."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+import shapely
+from pyproj import Transformer
+
+from service.layers import Layers
+from service.layers.model import Prepared
+from service.pipeline import plan
+from service.pipeline.clock import Clock
+from service.pipeline.stages import Call
+from service.settings import Settings
+
+from .. import datasets
+
+SETTINGS = Settings(max_deadline_ms=600_000, default_deadline_ms=600_000)
+
+
+def _bubenec_ll() -> np.ndarray:
+    buildings, _ = datasets.bubenec()
+    to = Transformer.from_crs(3857, 4326, always_xy=True).transform
+    return np.array([shapely.transform(b, to, interleaved=False) for b in buildings], dtype=object)
+
+
+def _put(store, name: str, geoms: np.ndarray):
+    meta, _ = store.put(name, Prepared(geoms, list(range(len(geoms))), [b"{}"] * len(geoms)))
+    return meta
+
+
+def _pairs(geoms: np.ndarray, n: int, seed: int) -> list[tuple[list[float], list[float]]]:
+    """Points between the buildings (a metre from every one, and in no courtyard), in lon/lat, far
+    enough apart that a path must wind among them."""
+    rng = np.random.default_rng(seed)
+    blocks = shapely.get_parts(shapely.union_all(geoms))  # a yard walled in by touching houses too
+    tree = shapely.STRtree(shapely.polygons(shapely.get_exterior_ring(blocks)))
+    x0, y0, x1, y1 = shapely.total_bounds(geoms)
+    out = []
+    while len(out) < n:
+        a, b = rng.uniform([x0, y0], [x1, y1], (2, 2))
+        if np.hypot(*(a - b)) < 0.3 * (x1 - x0):
+            continue
+        if any(len(tree.query(shapely.Point(p).buffer(1.5e-5), "intersects")) for p in (a, b)):
+            continue
+        out.append((a.tolist(), b.tolist()))
+    return out
+
+
+def _route(layers: Layers, a, b, name: str = "town", **options):
+    doc = {"from": a, "to": b, "obstacles": {"layer": name}, "options": options}
+    return plan.route(doc, Call(SETTINGS, Clock(), layers=layers))
+
+
+def test_plans_on_a_layers_mesh_are_its_corridors_plans(store):
+    """On Bubeneč's 144 real footprints, stored: once the mesh is built, each plan is made on it
+    (no corridor), and its paths are the corridors' to 1e-9 of their length, alternatives too."""
+    geoms = _bubenec_ll()
+    meta = _put(store, "town", geoms)
+    meshed = Layers(store, 64 << 20)
+    cornered = Layers(store, 64 << 20, mesh_bytes=0)  # a mesh too large for its cache: corridors
+    assert meshed.meshes.get(meta, wait=120) is not None
+    assert cornered.meshes.get(meta, wait=120) is None
+    for a, b in _pairs(geoms, 6, 1):
+        for k in (1, 3):
+            got = _route(meshed, a, b, alternatives=k)
+            want = _route(cornered, a, b, alternatives=k)
+            assert got["diagnostics"]["planner"]["by"] == "mesh"
+            assert got["diagnostics"]["corridors"] == 0 and got["diagnostics"]["proven"] is True
+            assert want["diagnostics"]["planner"]["by"] == "corridors"
+            assert want["diagnostics"]["planner"]["mesh"].startswith("not meshed: its mesh of")
+            lengths = [f["properties"]["length_m"] for f in got["features"]]
+            assert lengths[0] == pytest.approx(want["features"][0]["properties"]["length_m"], rel=1e-9)
+            if k == 1:
+                assert len(lengths) == 1
+            assert lengths == sorted(lengths)
+
+
+def test_a_mesh_is_built_once_in_the_background_and_never_used_for_another_version(store):
+    """The first plan through a new version is answered by corridors while its mesh is built, in
+    the background, once however many ask at the same time; a layer replaced by one with a wall
+    across the way is planned round the wall, never on the old version's mesh."""
+    geoms = _bubenec_ll()
+    meta = _put(store, "town", geoms)
+    layers = Layers(store, 64 << 20)
+    (a, b), *_ = _pairs(geoms, 1, 2)
+    first = _route(layers, a, b)
+    assert first["diagnostics"]["planner"]["by"] == "corridors"
+    assert first["diagnostics"]["planner"]["mesh"] in ("building", "ready")
+    threads = [
+        threading.Thread(target=layers.meshes.get, args=(meta,), kwargs={"wait": 120}) for _ in range(4)
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert layers.meshes.get(meta, wait=120) is not None
+    assert layers.meshes.stats()["built"] == 1
+    old = _route(layers, a, b)
+    assert old["diagnostics"]["planner"]["by"] == "mesh"
+    # A wall across the whole town between the two points' middle: the way round it is longer.
+    mid = (np.array(a) + np.array(b)) / 2
+    d = np.array(b) - np.array(a)
+    n = np.array([-d[1], d[0]]) / np.hypot(*d)
+    wall = shapely.LineString([mid - 0.006 * n, mid + 0.006 * n]).buffer(2e-6)
+    wall = shapely.difference(wall, shapely.union_all([shapely.Point(p).buffer(3e-5) for p in (a, b)]))
+    new = _put(store, "town", np.array([*geoms, wall], dtype=object))
+    assert new.version != meta.version
+    during = _route(layers, a, b)  # the new version's mesh is not built yet: corridors
+    assert during["diagnostics"]["planner"]["by"] == "corridors"
+    assert layers.meshes.get(new, wait=120) is not None
+    after = _route(layers, a, b)
+    assert after["diagnostics"]["planner"]["by"] == "mesh"
+    longer = after["features"][0]["properties"]["length_m"]
+    assert longer == pytest.approx(during["features"][0]["properties"]["length_m"], rel=1e-9)
+    assert longer > old["features"][0]["properties"]["length_m"] + 1.0
+
+
+def test_the_meshes_a_worker_keeps_are_bounded_by_their_bytes(store):
+    """Filled past its limit, the cache drops the least recently used meshes and never holds more
+    bytes than it may; a mesh larger than the whole cache is refused, and says why."""
+    geoms = _bubenec_ll()
+    metas = [_put(store, f"town-{i}", geoms[i * 30 : (i + 1) * 30]) for i in range(4)]
+    probe = Layers(store, 64 << 20)
+    sizes = [probe.meshes.get(m, wait=120).nbytes for m in metas]
+    limit = sizes[0] + sizes[1] + sizes[2] // 2
+    layers = Layers(store, 64 << 20, mesh_bytes=limit)
+    for m in metas:
+        assert layers.meshes.get(m, wait=120) is not None
+        assert layers.meshes.stats()["bytes"] <= limit
+    stats = layers.meshes.stats()
+    assert stats["meshes"] < len(metas) and stats["built"] == len(metas)
+    assert layers.meshes.state(metas[-1]) == "ready" and layers.meshes.state(metas[0]) == "not built"
+    tiny = Layers(store, 64 << 20, mesh_bytes=min(sizes) - 1)
+    assert tiny.meshes.get(metas[0], wait=120) is None
+    assert tiny.meshes.state(metas[0]).startswith("not meshed: its mesh of")
+    assert tiny.meshes.stats()["bytes"] == 0
+
+
+def test_a_layer_one_gnomonic_plane_cannot_hold_is_planned_by_corridors(store):
+    """The world's countries reach beyond one plane: not meshed, and said so; plans through them
+    keep their corridors."""
+    import pyogrio.raw
+
+    _, _, wkb, _ = pyogrio.raw.read(datasets.path("naturalearth"))
+    world = np.asarray(shapely.from_wkb(wkb), dtype=object)
+    meta = _put(store, "world", world)
+    layers = Layers(store, 64 << 20)
+    assert layers.meshes.get(meta, wait=120) is None
+    assert "gnomonic plane" in layers.meshes.state(meta)
+    out = _route(layers, [4.5, 42.8], [6.0, 41.5], name="world")  # across the Gulf of Lion
+    assert out["diagnostics"]["planner"]["by"] == "corridors"
+    assert "gnomonic plane" in out["diagnostics"]["planner"]["mesh"]
