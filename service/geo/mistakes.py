@@ -19,7 +19,7 @@ import shapely.ops
 from numpy.typing import NDArray
 from pyproj import CRS, Geod
 
-from .projection import to_lonlat
+from .projection import crs_name, to_lonlat
 
 _GEOD = Geod(ellps="WGS84")
 OUTSIDE_SHARE = 0.25  # how far outside its CRS's area of use (a share of its size) a route may lie
@@ -30,7 +30,7 @@ Box = tuple[float, float, float, float]  # min lon, min lat, max lon, max lat
 
 def scale(crs: CRS, xy: NDArray[np.float64], ll: NDArray[np.float64]) -> list[str]:
     """The route's coordinates ``xy`` (as sent, in ``crs``) and ``ll`` (in lon/lat) against the CRS."""
-    name = crs.to_string()
+    name = crs_name(crs)
     if crs.is_projected and np.all(np.abs(xy[:, 0]) <= 180) and np.all(np.abs(xy[:, 1]) <= 90):
         unit = crs.axis_info[0].unit_name if crs.axis_info else "metre"
         return [

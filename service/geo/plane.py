@@ -15,7 +15,7 @@ from pyproj import CRS
 
 from ..problems import Place
 from . import cap, geojson
-from .projection import Around, Working, around, check_finite, choose, to_lonlat, to_wgs84
+from .projection import Around, Working, around, check_finite, choose, crs_name, to_lonlat, to_wgs84
 
 
 @dataclass(frozen=True)
@@ -35,7 +35,7 @@ class Plane:
 def place_of(w: Working, pw: NDArray[np.float64]) -> Place:
     """A working-plane point as a message names it: in the request's CRS."""
     x, y = w.inverse(pw.reshape(1, 2))[0]
-    return Place((float(x), float(y)), w.crs.to_string(), w.geographic)
+    return Place((float(x), float(y)), crs_name(w.crs), w.geographic)
 
 
 def lonlat(crs: CRS, route: geojson.Source) -> NDArray[np.float64]:

@@ -172,6 +172,15 @@ def _per_crs(fn: Callable[[CRS], _T]) -> Callable[[CRS], _T]:
 
 
 @_per_crs
+def crs_name(crs: CRS) -> str:
+    """The CRS as the service names it (``CRS.to_string()``: its authority code, or its PROJ
+    string), found once per CRS.  For a CRS with no code (a site grid's transverse Mercator, a
+    ``.prj`` file's WKT) pyproj looks for one in PROJ's database on every call: 100 ms the first
+    time and 12 ms each time after, several times a request."""
+    return crs.to_string()
+
+
+@_per_crs
 def to_wgs84(crs: CRS) -> Transformer | None:
     """Request CRS to WGS 84 lon/lat, or None when it is WGS 84 lon/lat in degrees already."""
     if crs.is_geographic and crs.equals(WGS84, ignore_axis_order=True):
@@ -268,7 +277,7 @@ def choose(
     to_ll = to_wgs84(crs)
     if ll is None:
         ll = to_lonlat(crs, coords, where)
-    name = crs.to_string()
+    name = crs_name(crs)
     if crs.is_projected:
         err = _scale_error(crs, ll)
         unit = crs.axis_info[0].unit_conversion_factor if crs.axis_info else 1.0
@@ -427,7 +436,7 @@ def check_area_of_use(crs: CRS, xy: NDArray[np.float64], where: Callable[[int], 
         i = int(np.argmax(out))
         raise invalid(
             where(i),
-            f"{xy[i].tolist()} is far outside the area of use of {crs.to_string()} "
+            f"{xy[i].tolist()} is far outside the area of use of {crs_name(crs)} "
             f"({name}: x {x0:.0f} to {x1:.0f}, y {y0:.0f} to {y1:.0f})",
             "Coordinates cannot be projected",
         )

@@ -16,7 +16,7 @@ import ston_core
 
 from ..geo import drawing
 from ..geo.plane import Plane
-from ..geo.projection import Working
+from ..geo.projection import Working, crs_name
 from ..problems import problem
 from ..settings import Settings
 from .parse import HullRecord, PathRecord
@@ -137,7 +137,7 @@ def _run(
         "stop_reason": res.stop_reason,
         "processors": {"initial": p.initial, "final": p.final, "inserted": p.inserted, "deleted": p.deleted},
         "length_history_m": res.length_history.tolist(),
-        "crs": w.crs.to_string(),
+        "crs": crs_name(w.crs),
         "working_crs": w.label,
         "working_crs_reason": w.reason,
         "warnings": warnings,

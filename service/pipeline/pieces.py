@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..geo import geojson, plane
-from ..geo.projection import GEOD, GNOMONIC_REACH_DEG, around, from_lonlat
+from ..geo.projection import GEOD, GNOMONIC_REACH_DEG, around, crs_name, from_lonlat
 from ..problems import Problem, invalid
 from ..settings import Settings
 from . import output, solve
@@ -360,7 +360,7 @@ def _feature(
             "deleted": max(0, len(req.route.arr) - len(ll)),
         },
         "length_history_m": [before_m, length_m],
-        "crs": w.crs.to_string(),
+        "crs": crs_name(w.crs),
         "working_crs": f"{len(final)} gnomonic pieces",
         "working_crs_reason": (
             f"the route reaches more than {GNOMONIC_REACH_DEG:g} degrees from its centre, beyond any one "

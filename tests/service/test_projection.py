@@ -203,3 +203,28 @@ def test_a_hull_of_points_spanning_the_globe_is_422(client):
     pts = [[0, 0], [120, 0], [-120, 0], [0, 60]]
     r = client.post("/v1/hull", json={"points": {"type": "MultiPoint", "coordinates": pts}})
     assert r.status_code == 422 and "degrees from the centre" in r.json()["detail"]
+
+
+def test_a_crs_without_a_code_is_named_once_not_once_a_request(client, monkeypatch):
+    """A site grid's CRS has no authority code, and pyproj searches PROJ's database for one each time
+    it is named (12 ms and more): the service names each CRS once, however many requests use it."""
+    from pyproj import CRS
+
+    grid = "+proj=tmerc +lat_0=50.08 +lon_0=14.4 +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+    named = []
+    to_string = CRS.to_string
+
+    def counted(self):
+        named.append(1)
+        return to_string(self)
+
+    monkeypatch.setattr(CRS, "to_string", counted)
+    body = {
+        "route": {"type": "LineString", "coordinates": [[-300.0, 0.0], [0.0, 40.0], [300.0, 0.0]]},
+        "crs": grid,
+        "obstacles": {"type": "MultiPoint", "coordinates": [[0.0, 20.0], [100.0, 5.0]]},
+    }
+    for _ in range(3):
+        r = client.post("/v1/tighten", json=body)
+        assert r.status_code == 200, r.text
+    assert len(named) <= 1
