@@ -212,18 +212,9 @@ def channels_python(
         if done:
             complete += 1
             portals, path = portals_of(n)
-            pulled = [*_funnel([*portals, (gp, gp)]), gp]
-            # The goal may be taken as the last bend too: said once.
-            bends = [p for i, p in enumerate(pulled) if i == 0 or p != pulled[i - 1]]
-            line = np.array(bends)
-            length = _chain_length(bends[0], bends[1:])
-            geom = shapely.LineString(line)
-            if found:
-                share = max(float(shapely.intersection(geom, z).length) for z in zones) / max(length, 1e-12)
-                if share > MAX_SHARED:
-                    continue
-                shared.append(share)
-            found.append(Channel(tuple(path), line, length, _guide(portals, gp, line)))
+            geom = _take(portals, path, gp, found, shared, zones)
+            if geom is None:
+                continue
             if len(found) < k:  # the ground within SHARE_WIDTH of it, for the alternatives' shares
                 zones.append(geom.buffer(width))
             if len(found) == 1:  # the alternatives get a share of the work the best path took
@@ -378,17 +369,9 @@ def channels(
         if status != _kernel.COMPLETE:
             break
         portals, path = st.portals(int(cnt[_kernel.C_OUT]), verts, sp)
-        pulled = [*_funnel([*portals, (gp, gp)]), gp]
-        bends = [p for i, p in enumerate(pulled) if i == 0 or p != pulled[i - 1]]
-        line = np.array(bends)
-        length = _chain_length(bends[0], bends[1:])
-        geom = shapely.LineString(line)
-        if found:
-            share = max(float(shapely.intersection(geom, z).length) for z in zones) / max(length, 1e-12)
-            if share > MAX_SHARED:
-                continue
-            shared.append(share)
-        found.append(Channel(tuple(path), line, length, _guide(portals, gp, line)))
+        geom = _take(portals, path, gp, found, shared, zones)
+        if geom is None:
+            continue
         if len(found) >= k:
             break
         zones.append(geom.buffer(width))
@@ -398,6 +381,33 @@ def channels(
             stretch_of = MAX_STRETCH * found[0].length
         cnt[_kernel.C_FOUND] = len(found)
     return searched(False)
+
+
+def _take(
+    portals: list[tuple[Pt, Pt]],
+    path: list[int],
+    gp: Pt,
+    found: list[Channel],
+    shared: list[float],
+    zones: list[Any],
+) -> Any:
+    """A complete channel off the queue: its funnel, and whether it is an answer.  The first always
+    is; each next one when it shares at most :data:`MAX_SHARED` of its length with the ``zones``
+    round those found before.  Taken, it goes on ``found`` (its share on ``shared``) and its line
+    is returned; else None."""
+    pulled = [*_funnel([*portals, (gp, gp)]), gp]
+    # The goal may be taken as the last bend too: said once.
+    bends = [p for i, p in enumerate(pulled) if i == 0 or p != pulled[i - 1]]
+    line = np.array(bends)
+    length = _chain_length(bends[0], bends[1:])
+    geom = shapely.LineString(line)
+    if found:
+        share = max(float(shapely.intersection(geom, z).length) for z in zones) / max(length, 1e-12)
+        if share > MAX_SHARED:
+            return None
+        shared.append(share)
+    found.append(Channel(tuple(path), line, length, _guide(portals, gp, line)))
+    return geom
 
 
 class _State:
