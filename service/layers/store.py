@@ -13,9 +13,12 @@ from numpy.typing import NDArray
 from ..errors import VersionGone
 from .model import LayerMeta, Match, Source
 
-__all__ = ["Box", "Rows", "Store", "VersionGone"]
+__all__ = ["MAX_ROW", "Box", "Rows", "Store", "VersionGone"]
 
 Box = tuple[float, float, float, float]  # lon/lat: min lon, min lat, max lon, max lat
+# Above any row number a store holds: a paging cursor past it is refused before a store sees it
+# (SQLite's and PostgreSQL's integers are 64-bit, and a cursor is taken one past).
+MAX_ROW = 2**62
 
 
 @dataclass

@@ -455,3 +455,20 @@ def test_a_coastline_layer_serves_an_ocean_route_across_the_antimeridian(make_ap
     assert a["geometry"]["type"] == "MultiLineString"  # cut where the geodesic crosses 180
     assert a["properties"]["length_m"] == pytest.approx(b["properties"]["length_m"], abs=1e-6)
     assert a["properties"]["diagnostics"]["layers"][0]["features_fetched"] > 0
+
+
+def test_a_paging_cursor_past_every_row_is_refused_not_a_500(make_app):
+    """A cursor of 2^63 - 1 (one past it would overflow the stores' 64-bit integers) gets a 4xx
+    that names it, on the layer's features and on its OGC items alike; one within range pages."""
+    c = make_app()
+    assert _put(c, "city", feature_collection(houses(3))).status_code == 201
+    big = str(2**63 - 1)
+    r = c.get("/v1/layers/city/features", params={"after": big})
+    assert r.status_code == 422, r.text
+    assert "after" in r.text
+    for key in ("after", "before"):
+        r = c.get("/ogc/collections/city/items", params={key: big})
+        assert r.status_code == 400, r.text
+        assert key in r.json()["detail"]
+    r = c.get("/v1/layers/city/features", params={"after": str(2**62)})
+    assert r.status_code == 200 and r.json()["features"] == []

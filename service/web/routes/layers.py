@@ -21,7 +21,7 @@ from ...errors import LayerChanged, PreconditionFailed, VersionGone
 from ...geo import mistakes
 from ...layers import LayerMeta, Layers, check_name
 from ...layers.model import MAX_ATTRIBUTION, Attributed
-from ...layers.store import Rows
+from ...layers.store import MAX_ROW, Rows
 from ...pipeline.imports import geojson_importer
 from ...problems import Problem, from_service, problem
 from ...settings import Settings
@@ -235,7 +235,9 @@ async def layer_features(
         None, description="minlon,minlat,maxlon,maxlat in WGS 84 degrees; the whole layer if absent"
     ),
     limit: int = Query(1000, ge=1, le=MAX_FEATURES_LIMIT, description="at most this many features"),
-    after: int | None = Query(None, ge=-1, description="the page after this row: what a next link gives"),
+    after: int | None = Query(
+        None, ge=-1, le=MAX_ROW, description="the page after this row: what a next link gives"
+    ),
     version: str | None = Query(None, max_length=64, description="the version a next link pages through"),
 ) -> Response:
     """Pages hold at most ``limit`` features, 200 000 vertices (counted from the

@@ -37,7 +37,7 @@ from starlette.responses import Response
 from ...errors import LayerChanged, VersionGone
 from ...geo import mistakes
 from ...layers import LayerMeta, Layers
-from ...layers.store import Box, Rows
+from ...layers.store import MAX_ROW, Box, Rows
 from ...problems import Problem, from_service, problem
 from ..processes import CONFORMANCE as PROCESSES_CONFORMANCE
 from ..runner import GEOJSON
@@ -385,15 +385,15 @@ def _encoder(crs: str) -> Callable[[Rows], list[bytes]]:
     return encode
 
 
-def _int(q: dict[str, str], key: str, low: int) -> int | None:
+def _int(q: dict[str, str], key: str, low: int, high: int) -> int | None:
     if key not in q:
         return None
     try:
         v = int(q[key])
     except ValueError:
         raise _bad(key, f"{q[key][:40]!r} is not a whole number") from None
-    if v < low:
-        raise _bad(key, f"must be at least {low}")
+    if not low <= v <= high:
+        raise _bad(key, f"must be from {low} to {high}")
     return v
 
 
@@ -418,8 +418,8 @@ async def items(request: Request, name: str) -> Response:
     crs = _crs(q.get("crs"), "crs")
     boxes = _bbox(q.get("bbox"), _crs(q.get("bbox-crs"), "bbox-crs"))
     box = boxes[0] if boxes else None
-    limit = min(_int(q, "limit", 1) or DEFAULT_LIMIT, MAX_FEATURES_LIMIT)
-    after, before = _int(q, "after", -1), _int(q, "before", 0)
+    limit = min(_int(q, "limit", 1, MAX_ROW) or DEFAULT_LIMIT, MAX_FEATURES_LIMIT)
+    after, before = _int(q, "after", -1, MAX_ROW), _int(q, "before", 0, MAX_ROW)
     if after is not None and before is not None:
         raise _bad("before", "a page is either after a row or before one, not both")
     version = q.get("version")
