@@ -333,6 +333,15 @@ def _sleeves(guides_ll: list[NDArray[np.float64]], apart: list[float]) -> Any:
     return shapely.union_all(parts)
 
 
+def _cut_short(search: ston_plan.Search, k: int, budget_ms: int, how: str) -> str:
+    """The warning of a search the deadline stopped after it found some of the paths asked for."""
+    n = len(search.found)
+    return (
+        f"the deadline of {budget_ms} ms passed during the search: {n} of the {k} paths asked for "
+        f"{'was' if n == 1 else 'were'} found{how}"
+    )
+
+
 def _none_found(search: ston_plan.Search, budget_ms: int) -> None:
     """Raise what a search that found no channel says, when it was stopped or ran out."""
     if search.stopped:
@@ -366,7 +375,7 @@ class _Grow(Exception):
 
 
 # A corridor proves a path of length L once its reach is L / cos(pi / sides)^2, which its polygon's
-# chords bring its exit bound down to at worst (tests/service/test_ston_plan.py), and a little more.
+# chords bring its exit bound down to at worst (tests/plan/test_search.py), and a little more.
 PROOF = (1 + 1e-3) / math.cos(math.pi / ston_plan.ELLIPSE_SIDES) ** 2
 
 
@@ -418,6 +427,8 @@ def _attempt(
     if planned is not None:
         search, guides_ll, _ = planned
         call.clock.lap("project")
+        if search.stopped:
+            warnings = [*warnings, _cut_short(search, k, req.budget.ms, " on the layer's mesh")]
         guides = [pl.w.forward(from_lonlat(req.crs, gl), ll=gl) for gl in guides_ll]
         return _answer(
             req, pl, outlines, a, b, options, k, search, guides, list(warnings), call, math.inf, None
@@ -448,11 +459,9 @@ def _attempt(
         raise _Walled
     call.clock.lap("search")
     if search.stopped:
-        n = len(search.found)
         warnings = [
             *warnings,
-            f"the deadline of {req.budget.ms} ms passed during the search: {n} of the {k} paths asked for "
-            f"{'was' if n == 1 else 'were'} found, and the corridor was not grown to prove them",
+            _cut_short(search, k, req.budget.ms, ", and the corridor was not grown to prove them"),
         ]
     bound = ston_plan.exit_bound(s, g, cor)
     longest = max(ch.length for ch in search.found)

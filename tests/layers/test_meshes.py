@@ -155,3 +155,30 @@ def test_a_layer_one_gnomonic_plane_cannot_hold_is_planned_by_corridors(store):
     out = _route(layers, [4.5, 42.8], [6.0, 41.5], name="world")  # across the Gulf of Lion
     assert out["diagnostics"]["planner"]["by"] == "corridors"
     assert "gnomonic plane" in out["diagnostics"]["planner"]["mesh"]
+
+
+def test_a_mesh_search_the_deadline_stops_answers_what_it_found_and_says_so(store, monkeypatch):
+    """Stopped after its best path but before the alternatives asked for, a plan on the mesh answers
+    that path with a warning that says how many of the paths were found."""
+    from dataclasses import replace
+
+    import ston_plan
+
+    geoms = _bubenec_ll()
+    meta = _put(store, "town", geoms)
+    layers = Layers(store, 64 << 20)
+    assert layers.meshes.get(meta, wait=120) is not None
+    search = ston_plan.channels
+
+    def best_then_stop(mesh, s, g, k=1, **kw):
+        return replace(search(mesh, s, g, 1), stopped=True, exhausted=True)
+
+    monkeypatch.setattr(ston_plan, "channels", best_then_stop)
+    (a, b), *_ = _pairs(geoms, 1, 3)
+    out = _route(layers, a, b, alternatives=3)
+    assert out["diagnostics"]["planner"]["by"] == "mesh"
+    assert len(out["features"]) == 1 and out["diagnostics"]["search_exhausted"] is True
+    assert any(
+        "1 of the 3 paths asked for was found on the layer's mesh" in w
+        for w in out["diagnostics"]["warnings"]
+    )
