@@ -43,6 +43,7 @@ MESH_REACH_DEG = 30.0
 MARGIN, MARGIN_M = 0.25, 100.0
 WGS84 = CRS.from_epsg(4326)
 RETRY_S = 60.0  # a build that failed (the store unreachable, say) is not tried again for so long
+REMEMBER = 1024  # versions refused or failed kept in mind at most, the oldest forgotten first
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,6 +97,14 @@ def build(store: Store, meta: LayerMeta, max_vertices: int) -> LayerMesh:
     box = shapely.box(bx0 - grow, by0 - grow, bx1 + grow, by1 + grow)
     mesh = ston_plan.mesh(ston_plan.free_space(box, walls))
     return LayerMesh(meta.name, meta.version, w, mesh, time.perf_counter() - t0)
+
+
+def _remember(d: dict[Any, Any], key: Any, value: Any) -> None:
+    """``d[key] = value``, ``d`` holding at most :data:`REMEMBER` entries (the oldest go first)."""
+    d.pop(key, None)
+    d[key] = value
+    while len(d) > REMEMBER:
+        d.pop(next(iter(d)))
 
 
 class Meshes:
@@ -161,10 +170,10 @@ class Meshes:
             self._put(key, build(self.store, meta, self.max_vertices))
         except ValueError as e:
             with self._lock:
-                self._refused[key] = str(e)
+                _remember(self._refused, key, str(e))
         except Exception as e:  # plans keep their corridors meanwhile; a later use tries again
             with self._lock:
-                self._failed[key] = (time.monotonic(), f"{type(e).__name__}: {e}"[:200])
+                _remember(self._failed, key, (time.monotonic(), f"{type(e).__name__}: {e}"[:200]))
         finally:
             with self._lock:
                 self._building.pop(key, None)
@@ -174,7 +183,9 @@ class Meshes:
         with self._lock:
             self.built += 1
             if m.nbytes > self.max_bytes:
-                self._refused[key] = f"its mesh of {m.nbytes} bytes is above the cache's {self.max_bytes}"
+                _remember(
+                    self._refused, key, f"its mesh of {m.nbytes} bytes is above the cache's {self.max_bytes}"
+                )
                 return
             self._ready[key] = m
             self.bytes += m.nbytes

@@ -182,3 +182,19 @@ def test_a_mesh_search_the_deadline_stops_answers_what_it_found_and_says_so(stor
         "1 of the 3 paths asked for was found on the layer's mesh" in w
         for w in out["diagnostics"]["warnings"]
     )
+
+
+def test_the_versions_a_worker_refused_to_mesh_are_bounded(store, monkeypatch):
+    """Each refused version is remembered (so it is not built again at every plan), but only the
+    latest REMEMBER of them: the oldest are forgotten, and a use of one tries again."""
+    from service.layers import meshes
+
+    monkeypatch.setattr(meshes, "REMEMBER", 2)
+    geoms = _bubenec_ll()
+    metas = [_put(store, f"town-{i}", geoms[i * 10 : (i + 1) * 10]) for i in range(3)]
+    layers = Layers(store, 64 << 20, mesh_bytes=1)  # every mesh is larger than the cache
+    for m in metas:
+        assert layers.meshes.get(m, wait=120) is None
+    assert layers.meshes.state(metas[0]) == "not built"  # forgotten
+    assert all(layers.meshes.state(m).startswith("not meshed") for m in metas[1:])
+    assert layers.meshes.get(metas[0], wait=120) is None and layers.meshes.stats()["built"] == 4
