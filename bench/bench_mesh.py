@@ -17,7 +17,8 @@ seed: *short* ones at most 5% of the map's width apart, *long* ones at least
 case it reports:
 
 - the mesh's build time and peak memory (the process's resident set, sampled
-  every 5 ms, above what it held before);
+  every 5 ms, above what it held before), and the time another worker on the
+  same store takes to load it instead;
 - per query kind, the p50 and p95 of ``POST /v1/route`` through the layer
   in process (``plan.route``, the stages without HTTP), with the mesh built;
   with ``--http`` the same through a real server (uvicorn on loopback, one
@@ -149,6 +150,10 @@ def measure(spec: dict[str, Any]) -> dict[str, Any]:
 
         ston_plan.warm()
         lm, dt, peak = _peak_while(lambda: layers.meshes.get(meta, wait=3600))
+        fresh = Layers(store, 512 * 1024 * 1024)  # another worker on the store: loads what this one stored
+        t = time.perf_counter()
+        loaded = fresh.meshes.get(meta)
+        out["mesh_load_s"] = round(time.perf_counter() - t, 3) if loaded is not None else None
         out["mesh"] = {
             "build_s": round(dt, 3),
             "peak_rss_mb": round(peak / 2**20, 1),
@@ -263,7 +268,17 @@ def _q(rows: list[dict[str, Any]], p: float) -> float | None:
     return float(np.percentile(ms, p)) if ms else None
 
 
-HEAD = ["case", "queries", "n", "unanswered", "mesh build s", "build peak MB", "p50 ms", "p95 ms"]
+HEAD = [
+    "case",
+    "queries",
+    "n",
+    "unanswered",
+    "mesh build s",
+    "build peak MB",
+    "mesh load s",
+    "p50 ms",
+    "p95 ms",
+]
 HTTP = ["http p50", "http p95"]
 BEFORE = [
     "before n",
@@ -292,6 +307,7 @@ def report(results: dict[str, Any]) -> str:
                 "unanswered": sum("error" in r for r in after),
                 "mesh build s": mesh.get("build_s"),
                 "build peak MB": mesh.get("peak_rss_mb"),
+                "mesh load s": res["after"].get("mesh_load_s"),
                 "p50 ms": _q(after, 50),
                 "p95 ms": _q(after, 95),
             }

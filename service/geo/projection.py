@@ -323,6 +323,12 @@ def choose(
     return Working(crs, label, reason, to_ll, _plane(label), 1.0, stretch)
 
 
+def lonlat_plane(label: str, reason: str, stretch: float) -> Working:
+    """The working plane ``label`` (a PROJ string, as :func:`choose` writes it) for WGS 84 lon/lat
+    data: a plane chosen before and kept (a layer's mesh's)."""
+    return Working(WGS84, label, reason, None, _plane(label), 1.0, stretch)
+
+
 @lru_cache(maxsize=256)
 def _plane(label: str) -> Transformer:
     return Transformer.from_pipeline(

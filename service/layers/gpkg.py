@@ -5,6 +5,7 @@ pyogrio (GDAL), whose GPKG driver builds the R-tree spatial index and uses
 it for the box filter.  A layer is a directory::
 
     data/layers/<name>/<version>.gpkg   one per version, written once
+    data/layers/<name>/<version>.mesh.npz  its navigation mesh, once a worker has built it
     data/layers/<name>/current.json     the metadata of the version in force
     data/layers/.locks/<name>.lock      held by the one writer of the layer
 
@@ -46,6 +47,7 @@ from .model import LayerMeta, Match, Prepared, Source, check_match
 from .store import Box, Rows, VersionGone
 
 _PARTIAL = ".partial"
+_MESH = ".mesh.npz"  # beside <version>.gpkg: that version's navigation mesh
 
 
 _PROBE = 4 << 20  # bytes a failed write must still find room for, to have failed for another reason
@@ -150,7 +152,9 @@ class GeoPackageStore:
                 _clean(d)
             keep = {meta.version, old.version if old else None}
             for f in d.iterdir():
-                if f.suffix == ".gpkg" and f.stem not in keep:
+                if (f.suffix == ".gpkg" and f.stem not in keep) or (
+                    f.name.endswith(_MESH) and f.name[: -len(_MESH)] not in keep
+                ):
                     f.unlink(missing_ok=True)
             return meta, old is None
 
@@ -184,6 +188,25 @@ class GeoPackageStore:
 
     def _path(self, meta: LayerMeta) -> Path:
         return self._dir(meta.name) / f"{meta.version}.gpkg"
+
+    def mesh(self, meta: LayerMeta) -> bytes | None:
+        try:
+            return (self._dir(meta.name) / f"{meta.version}{_MESH}").read_bytes()
+        except FileNotFoundError:
+            return None
+
+    def put_mesh(self, meta: LayerMeta, blob: bytes) -> None:
+        """Written whole to a partial file and renamed into place, so a reader finds all of it or
+        none; a version no longer stored gets none (its file is gone)."""
+        d = self._dir(meta.name)
+        if not self._path(meta).exists():
+            return
+        tmp = d / f"{uuid.uuid4().hex}{_PARTIAL}.mesh"
+        try:
+            tmp.write_bytes(blob)
+            os.replace(tmp, d / f"{meta.version}{_MESH}")
+        except FileNotFoundError:  # the layer written or deleted meanwhile, its partial files swept
+            tmp.unlink(missing_ok=True)
 
     def count(self, meta: LayerMeta, bbox: Box) -> tuple[int, int]:
         """Features whose index boxes meet ``bbox``, and their vertices, from the R-tree alone."""

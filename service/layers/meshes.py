@@ -7,9 +7,11 @@ are geodesics.  A plan through the layer then searches the mesh alone (no
 corridor, no triangulation per query) and fetches only the obstacles along
 the paths it found, to tighten them.
 
-A mesh is built in the background on its version's first use (or when the
-version is written through this worker), never twice at once; until it is
-ready, plans take their corridors as before.  Keys carry the version, so a
+On its version's first use a worker loads the mesh stored beside the version
+(:meth:`Store.put_mesh`: a sidecar file in GeoPackage, a table in PostGIS),
+which another worker or replica built; when there is none, it builds it in
+the background, never twice at once, and stores it.  Until it is ready, plans
+take their corridors as before.  Keys carry the version, so a
 replaced layer's mesh is never used again and ages out of the LRU, as the
 tile cache's tiles do.  A layer that one gnomonic plane does not hold well
 (a world coastline) is not meshed: :meth:`Meshes.state` says why, and plans
@@ -18,6 +20,8 @@ through it keep their corridors.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import threading
 import time
 from collections import OrderedDict
@@ -31,7 +35,7 @@ from pyproj import CRS
 
 import ston_plan
 
-from ..geo.projection import Working, around, choose, gnomonic_stretch
+from ..geo.projection import Working, around, choose, gnomonic_stretch, lonlat_plane
 from .model import LayerMeta
 from .store import Store
 
@@ -107,6 +111,41 @@ def _remember(d: dict[Any, Any], key: Any, value: Any) -> None:
         d.pop(next(iter(d)))
 
 
+def dump(lm: LayerMesh) -> bytes:
+    """The mesh as a store keeps it: numpy's .npz of its arrays, its plane and its version."""
+    m, buf = lm.mesh, io.BytesIO()
+    np.savez(
+        buf,
+        verts=m.verts,
+        tris=m.tris,
+        across=m.across,
+        starts=m.starts,
+        items=m.items,
+        grid=np.array([m.origin[0], m.origin[1], m.cell, lm.plane.stretch, lm.build_s]),
+        shape=np.array(m.shape, dtype=np.int64),
+        text=np.array([lm.name, lm.version, lm.plane.label, lm.plane.reason]),
+    )
+    return buf.getvalue()
+
+
+def load(blob: bytes, meta: LayerMeta) -> LayerMesh:
+    """A stored mesh; ValueError when it is not ``meta``'s version's (a mesh is never used for a
+    version it was not built for) or is not a mesh at all."""
+    try:
+        with np.load(io.BytesIO(blob), allow_pickle=False) as z:
+            name, version, label, reason = (str(t) for t in z["text"])
+            ox, oy, cell, stretch, build_s = (float(v) for v in z["grid"])
+            nx, ny = (int(v) for v in z["shape"])
+            mesh = ston_plan.Mesh(
+                z["verts"], z["tris"], z["across"], (ox, oy), cell, (nx, ny), z["starts"], z["items"]
+            )
+    except (OSError, EOFError, KeyError, ValueError) as e:
+        raise ValueError(f"the stored mesh is unreadable ({e})") from None
+    if (name, version) != (meta.name, meta.version):
+        raise ValueError(f"the stored mesh is of {name!r} version {version}, not {meta.version}")
+    return LayerMesh(name, version, lonlat_plane(label, reason, stretch), mesh, build_s)
+
+
 class Meshes:
     """The meshes of one worker, built in the background, never twice, bounded by ``max_bytes``."""
 
@@ -117,7 +156,7 @@ class Meshes:
         self._refused: dict[tuple[str, str], str] = {}
         self._failed: dict[tuple[str, str], tuple[float, str]] = {}
         self._lock = threading.Lock()
-        self.bytes = self.built = self.hits = self.misses = 0
+        self.bytes = self.built = self.loaded = self.hits = self.misses = 0
 
     def get(self, meta: LayerMeta, wait: float = 0.0) -> LayerMesh | None:
         """The mesh of ``meta``'s version when it is ready (after up to ``wait`` seconds); else
@@ -135,11 +174,22 @@ class Meshes:
             if failed is not None and time.monotonic() - failed[0] > RETRY_S:
                 del self._failed[key]
                 failed = None
-            if done is None and key not in self._refused and failed is None:
+            mine = done is None and key not in self._refused and failed is None
+            if mine:
                 done = self._building[key] = threading.Event()
-                threading.Thread(
-                    target=self._build, args=(meta, done), name=f"mesh-{meta.name}", daemon=True
-                ).start()
+        if mine:
+            assert done is not None
+            stored = self._stored(meta)  # a mesh another worker built: loaded here, not built again
+            if stored is not None:
+                self._put(key, stored, loaded=True)
+                with self._lock:
+                    self._building.pop(key, None)
+                    kept = self._ready.get(key)  # None when it is larger than the whole cache
+                done.set()
+                return kept
+            threading.Thread(
+                target=self._build, args=(meta, done), name=f"mesh-{meta.name}", daemon=True
+            ).start()
         if done is not None and wait > 0 and done.wait(wait):
             with self._lock:
                 return self._ready.get(key)
@@ -167,7 +217,10 @@ class Meshes:
         :data:`RETRY_S`, after which a use tries again."""
         key = (meta.name, meta.version)
         try:
-            self._put(key, build(self.store, meta, self.max_vertices))
+            lm = build(self.store, meta, self.max_vertices)
+            self._put(key, lm)
+            with contextlib.suppress(Exception):  # a store that cannot keep it: the others build theirs
+                self.store.put_mesh(meta, dump(lm))  # for the other workers and replicas on this store
         except ValueError as e:
             with self._lock:
                 _remember(self._refused, key, str(e))
@@ -179,9 +232,21 @@ class Meshes:
                 self._building.pop(key, None)
             done.set()
 
-    def _put(self, key: tuple[str, str], m: LayerMesh) -> None:
+    def _stored(self, meta: LayerMeta) -> LayerMesh | None:
+        """The mesh of ``meta``'s version from the store, or None (none stored, an unreadable one,
+        the store unreachable: this worker then builds its own)."""
+        try:
+            blob = self.store.mesh(meta)
+            return None if blob is None else load(blob, meta)
+        except Exception:
+            return None
+
+    def _put(self, key: tuple[str, str], m: LayerMesh, loaded: bool = False) -> None:
         with self._lock:
-            self.built += 1
+            if loaded:
+                self.loaded += 1
+            else:
+                self.built += 1
             if m.nbytes > self.max_bytes:
                 _remember(
                     self._refused, key, f"its mesh of {m.nbytes} bytes is above the cache's {self.max_bytes}"
@@ -201,6 +266,7 @@ class Meshes:
                 "max_bytes": self.max_bytes,
                 "building": len(self._building),
                 "built": self.built,
+                "loaded": self.loaded,
                 "hits": self.hits,
                 "misses": self.misses,
             }

@@ -39,6 +39,12 @@ CREATE TABLE IF NOT EXISTS ston_layers (
     previous_tbl text,
     meta jsonb NOT NULL
 );
+CREATE TABLE IF NOT EXISTS ston_meshes (
+    name text NOT NULL,
+    version text NOT NULL,
+    data bytea NOT NULL,
+    PRIMARY KEY (name, version)
+);
 """
 
 
@@ -122,6 +128,7 @@ class PostGISStore:
                 )
                 if old is not None and old[1]:
                     c.execute(sql.SQL("DROP TABLE IF EXISTS {}").format(sql.Identifier(old[1])))
+                c.execute("DELETE FROM ston_meshes WHERE name = %s AND version <> %s", (name, meta.version))
         except psycopg.errors.DiskFull as e:
             raise StoreFull(
                 f"the PostGIS store has no room left for layer {name!r} ({str(e).strip()[:120]}); "
@@ -151,10 +158,31 @@ class PostGISStore:
                 return False
             check_match(if_match, LayerMeta.load(row[2]), name)
             c.execute("DELETE FROM ston_layers WHERE name = %s", (name,))
+            c.execute("DELETE FROM ston_meshes WHERE name = %s", (name,))
             for t in row[:2]:
                 if t:
                     c.execute(sql.SQL("DROP TABLE IF EXISTS {}").format(sql.Identifier(t)))
         return True
+
+    def mesh(self, meta: LayerMeta) -> bytes | None:
+        with self._conn() as c:
+            row = c.execute(
+                "SELECT data FROM ston_meshes WHERE name = %s AND version = %s", (meta.name, meta.version)
+            ).fetchone()
+        return bytes(row[0]) if row else None
+
+    def put_mesh(self, meta: LayerMeta, blob: bytes) -> None:
+        """Under the layer's lock, only while its version is in force; the other versions' go."""
+        with self._conn() as c, c.transaction():
+            c.execute("SELECT pg_advisory_xact_lock(hashtext(%s))", (meta.name,))
+            current = c.execute("SELECT version FROM ston_layers WHERE name = %s", (meta.name,)).fetchone()
+            if current is None or current[0] != meta.version:
+                return
+            c.execute("DELETE FROM ston_meshes WHERE name = %s AND version <> %s", (meta.name, meta.version))
+            c.execute(
+                "INSERT INTO ston_meshes (name, version, data) VALUES (%s, %s, %s) ON CONFLICT DO NOTHING",
+                (meta.name, meta.version, blob),
+            )
 
     def _table(self, c: Any, meta: LayerMeta) -> str:
         found = c.execute(

@@ -80,6 +80,14 @@ class Store(Protocol):
         """Features of ``meta``'s version whose geometry meets the lon/lat box, in row order,
         through the spatial index (what the tile cache reads; pages go through :meth:`page`)."""
 
+    def mesh(self, meta: LayerMeta) -> bytes | None:
+        """The navigation mesh stored beside ``meta``'s version (:mod:`.meshes` writes and reads
+        it), or None."""
+
+    def put_mesh(self, meta: LayerMeta, blob: bytes) -> None:
+        """Store the mesh of ``meta``'s version beside it, while that version is in force; the
+        meshes of versions gone go with them."""
+
     def state(self) -> dict[str, Any]:
         """For ``/readyz``: ``{"store": kind, "ok": bool, ...}``."""
 

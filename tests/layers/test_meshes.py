@@ -133,7 +133,7 @@ def test_the_meshes_a_worker_keeps_are_bounded_by_their_bytes(store):
         assert layers.meshes.get(m, wait=120) is not None
         assert layers.meshes.stats()["bytes"] <= limit
     stats = layers.meshes.stats()
-    assert stats["meshes"] < len(metas) and stats["built"] == len(metas)
+    assert stats["meshes"] < len(metas) and stats["built"] + stats["loaded"] == len(metas)
     assert layers.meshes.state(metas[-1]) == "ready" and layers.meshes.state(metas[0]) == "not built"
     tiny = Layers(store, 64 << 20, mesh_bytes=min(sizes) - 1)
     assert tiny.meshes.get(metas[0], wait=120) is None
@@ -197,4 +197,67 @@ def test_the_versions_a_worker_refused_to_mesh_are_bounded(store, monkeypatch):
         assert layers.meshes.get(m, wait=120) is None
     assert layers.meshes.state(metas[0]) == "not built"  # forgotten
     assert all(layers.meshes.state(m).startswith("not meshed") for m in metas[1:])
-    assert layers.meshes.get(metas[0], wait=120) is None and layers.meshes.stats()["built"] == 4
+    assert layers.meshes.get(metas[0], wait=120) is None  # asked again: loaded or built, and refused
+    assert layers.meshes.stats()["built"] + layers.meshes.stats()["loaded"] == 4
+    assert layers.meshes.state(metas[0]).startswith("not meshed")
+
+
+def test_a_second_worker_plans_on_the_mesh_another_built_without_building_it(make_app):
+    """Two apps on one store, as two workers or two replicas: once the first has built the layer's
+    mesh (on its first plan, in the background) and stored it beside the version, the second's very
+    first plan is made on it, loaded, not built; the two answer the same path."""
+    import orjson
+
+    from .conftest import TOKEN
+
+    geoms = _bubenec_ll()
+    fc = {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "properties": {}, "geometry": orjson.loads(shapely.to_geojson(g))}
+            for g in geoms
+        ],
+    }
+    one, two = make_app(), make_app()
+    r = one.put(
+        "/v1/layers/town",
+        content=orjson.dumps(fc),
+        headers={"Authorization": f"Bearer {TOKEN}", "Content-Type": "application/json"},
+    )
+    assert r.status_code == 201, r.text
+    meta = one.app.state.layers.store.meta("town")
+    (a, b), *_ = _pairs(geoms, 1, 4)
+    body = {"from": a, "to": b, "obstacles": {"layer": "town"}}
+    first = one.post("/v1/route", json=body).json()
+    assert first["diagnostics"]["planner"]["by"] == "corridors"  # its mesh is being built
+    assert one.app.state.layers.meshes.get(meta, wait=120) is not None
+    assert two.app.state.layers.store.mesh(meta) is not None  # stored beside the version
+    got = two.post("/v1/route", json=body).json()
+    assert got["diagnostics"]["planner"]["by"] == "mesh"
+    stats = two.app.state.layers.meshes.stats()
+    assert (stats["built"], stats["loaded"]) == (0, 1)
+    want = one.post("/v1/route", json=body).json()
+    assert want["diagnostics"]["planner"]["by"] == "mesh"
+    assert got["features"][0]["geometry"] == want["features"][0]["geometry"]
+
+
+def test_a_stored_mesh_goes_with_its_version_and_is_never_used_for_another(store):
+    """A mesh is stored for the version it was built for; replaced twice, that version's mesh is gone
+    from the store; and a stored mesh offered for another version is refused."""
+    from service.layers import meshes
+
+    geoms = _bubenec_ll()
+    v1 = _put(store, "town", geoms)
+    lm = Layers(store, 64 << 20).meshes.get(v1, wait=120)
+    assert lm is not None and store.mesh(v1) is not None
+    v2 = _put(store, "town", geoms[:-1])
+    with pytest.raises(ValueError, match="not " + v2.version):
+        meshes.load(meshes.dump(lm), v2)
+    with pytest.raises(ValueError, match="unreadable"):
+        meshes.load(b"not a mesh", v2)
+    store.put_mesh(v1, meshes.dump(lm))  # a late build of a version no longer in force is not kept as v2's
+    assert store.mesh(v2) is None
+    _put(store, "town", geoms[:-2])
+    assert store.mesh(v1) is None
+    again = meshes.load(meshes.dump(lm), v1)
+    assert np.array_equal(again.mesh.tris, lm.mesh.tris) and again.plane.label == lm.plane.label
