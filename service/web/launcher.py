@@ -61,6 +61,7 @@ def serve(host: str, port: int, workers: int) -> None:
     import uvicorn
 
     s = get_settings()
+    _claim(host, port)  # a port another server holds fails here, once, whatever the workers
     if workers > 1 and hasattr(socket, "SO_REUSEPORT"):
         _supervise(host, port, workers, _config(s))
         return
@@ -87,6 +88,34 @@ def _listener(host: str, port: int) -> socket.socket:
     return sock
 
 
+def _claim(host: str, port: int) -> None:
+    """Exit with status 1 and one line when another process listens on the port.
+
+    The workers' sockets set SO_REUSEPORT to share it among themselves, and
+    the kernel lets any process of the same user join such a group: a second
+    server started on a busy port would silently answer part of its traffic
+    with its own settings.  A probe without SO_REUSEPORT is refused by any
+    socket already bound there (a group's, or a single server's), and is
+    closed before the workers bind theirs."""
+    import sys
+
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    probe = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
+    try:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a closed server's TIME_WAIT is no owner
+        probe.bind((host, port))
+    except OSError as e:
+        print(
+            f"ston: cannot serve on {host}:{port}: {e.strerror or e} (another server is there; stop it, "
+            "or give another --port)",
+            file=sys.stderr,
+            flush=True,
+        )
+        raise SystemExit(1) from None
+    finally:
+        probe.close()
+
+
 def _worker(host: str, port: int, config: dict[str, Any]) -> None:  # pragma: no cover - a child process
     import uvicorn
 
@@ -101,7 +130,6 @@ def _supervise(host: str, port: int, workers: int, config: dict[str, Any]) -> No
     import signal
     import sys
 
-    _listener(host, port).close()  # a port that cannot be had fails here, once, not in every worker
     ctx = multiprocessing.get_context("spawn")
     stopping = threading.Event()
 
