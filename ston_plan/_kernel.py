@@ -218,7 +218,8 @@ def _heap_pop(hf, hc, hn, hd, size):
 
 @njit(cache=True)
 def release(hf, hc, hn, hd, wf, wc, wn, wd, cnt):
-    """The waiting prefixes back on the queue (once the best path is found)."""
+    """The waiting prefixes back on the queue (once the best path is found); the caller has made
+    room for them all."""
     size = cnt[C_HEAP]
     for i in range(cnt[C_WAIT]):
         size = heap_push(hf, hc, hn, hd, size, wf[i], wc[i], wn[i], wd[i])
@@ -293,10 +294,11 @@ def run(
     per (triangle, entry side), over ``3 * triangle + side``."""
     gx, gy = ends[1, 0], ends[1, 1]
     while True:
-        # Room for what one expansion can add: two nodes, their chains and the goal's, four entries.
+        # Room for what one expansion can add: three nodes (the root's three sides), their chains
+        # and the goal's, two entries each.
         if cnt[C_PENDING] < 0 and cnt[C_HEAP] == 0:
             return DONE
-        if cnt[C_NODES] + 3 > len(nlen) or cnt[C_HEAP] + 5 > len(hf) or cnt[C_WAIT] + 5 > len(wf):
+        if cnt[C_NODES] + 4 > len(nlen) or cnt[C_HEAP] + 7 > len(hf) or cnt[C_WAIT] + 7 > len(wf):
             return GROW
         if cnt[C_PENDING] >= 0:
             n = cnt[C_PENDING]
@@ -319,7 +321,7 @@ def run(
                 cnt[C_PENDING] = n
                 return ASK
         span = nodes[n, N_LL] + nodes[n, N_RL] + 2  # a child's chains in the pool, at most
-        if cnt[C_POOL] + 4 * (span + 2) > len(pool) or cnt[C_SETS] + 2 * (nodes[n, N_DEPTH] + 2) > len(sets):
+        if cnt[C_POOL] + 4 * (span + 2) > len(pool) or cnt[C_SETS] + 3 * (nodes[n, N_DEPTH] + 2) > len(sets):
             cnt[C_PENDING] = n
             return GROW
         t = nodes[n, N_TRI]

@@ -320,7 +320,7 @@ def channels(
     for c in tris[t1].tolist():
         if (float(verts[c, 0]), float(verts[c, 1])) == gp:
             gid = c
-    st = _State(1024, nv + 2, n_tri)
+    st = _State(START, nv + 2, n_tri)
     nodes, cnt = st.nodes, st.cnt
     nodes[0] = (t0, -1, -1, -1, 0, sid, 0, 0, 0, 0, 0)  # the root is a checkpoint: its set is t0
     st.sets[0] = t0
@@ -377,7 +377,7 @@ def channels(
         zones.append(geom.buffer(width))
         if len(found) == 1:
             cnt[_kernel.C_BUDGET] = min(budget, int(cnt[_kernel.C_EXPANDED]) * (1 + ALT_BUDGET) + 500)
-            _kernel.release(st.hf, st.hc, st.hn, st.hd, st.wf, st.wc, st.wn, st.wd, cnt)
+            st.release()
             stretch_of = MAX_STRETCH * found[0].length
         cnt[_kernel.C_FOUND] = len(found)
     return searched(False)
@@ -410,6 +410,9 @@ def _take(
     return geom
 
 
+START = 1024  # nodes (and queue entries) the compiled search starts with room for; it doubles them
+
+
 class _State:
     """The compiled search's arrays: those it grows by doubling when it says so, and those over the
     mesh's vertices (and the two ends) and triangle sides."""
@@ -429,21 +432,21 @@ class _State:
         self.cnt = np.zeros(_kernel.N_COUNTERS, dtype=np.int64)
 
     def grow(self) -> None:
-        """Every array that is more than half full, twice as long."""
+        """Every growing array twice as long: the search asks rarely (the sizes double), and it
+        may need more of any one of them than is free at once (a long chain, every waiting
+        prefix back on the queue)."""
+        for name in ("nodes", "nlen", "pool", "sets", "hf", "hc", "hn", "hd", "wf", "wc", "wn", "wd"):
+            old = getattr(self, name)
+            new = np.zeros((2 * len(old), *old.shape[1:]), dtype=old.dtype)
+            new[: len(old)] = old
+            setattr(self, name, new)
+
+    def release(self) -> None:
+        """The waiting prefixes back on the queue, with room made for them first."""
         c = self.cnt
-        for names, used in (
-            (("nodes", "nlen"), c[_kernel.C_NODES]),
-            (("pool",), c[_kernel.C_POOL]),
-            (("sets",), c[_kernel.C_SETS]),
-            (("hf", "hc", "hn", "hd"), c[_kernel.C_HEAP]),
-            (("wf", "wc", "wn", "wd"), c[_kernel.C_WAIT]),
-        ):
-            if 2 * used >= len(getattr(self, names[0])) - 64:
-                for name in names:
-                    old = getattr(self, name)
-                    new = np.zeros((2 * len(old), *old.shape[1:]), dtype=old.dtype)
-                    new[: len(old)] = old
-                    setattr(self, name, new)
+        while c[_kernel.C_HEAP] + c[_kernel.C_WAIT] + 8 > len(self.hf):
+            self.grow()
+        _kernel.release(self.hf, self.hc, self.hn, self.hd, self.wf, self.wc, self.wn, self.wd, c)
 
     def portals(self, n: int, verts: NDArray[np.float64], sp: Pt) -> tuple[list[tuple[Pt, Pt]], list[int]]:
         """The portals of node ``n``'s channel from the start, and its triangles."""
