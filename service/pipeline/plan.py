@@ -69,13 +69,23 @@ MAX_REACH, MAX_REACH_M = 5.0, 100.0
 
 
 def _point(doc: dict[str, Any], key: str) -> list[float]:
-    v = doc.get(key)
+    """``from`` or ``to``: a position, a GeoJSON Point, or a Feature holding one (as a map client's
+    marker gives it), in the request's crs."""
+    v, ptr = doc.get(key), f"/{key}"
+    if isinstance(v, dict) and v.get("type") == "Feature":
+        v, ptr = v.get("geometry"), f"{ptr}/geometry"
+    if isinstance(v, dict):
+        if v.get("type") != "Point":
+            raise invalid(f"{ptr}/type", "must be Point: from and to are points")
+        v, ptr = v.get("coordinates"), f"{ptr}/coordinates"
     if not (
         isinstance(v, list)
         and len(v) in (2, 3)
-        and all(isinstance(c, (int, float)) and math.isfinite(c) for c in v)
+        and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in v)
     ):
-        raise invalid(f"/{key}", "must be a position [x, y] in the request's crs")
+        raise invalid(
+            ptr, "must be a position [x, y] in the request's crs (or a GeoJSON Point, or a Feature of one)"
+        )
     return [float(v[0]), float(v[1])]
 
 

@@ -6,7 +6,7 @@ Options are validated with the models of :mod:`service.pipeline.options`.  Geome
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -377,15 +377,33 @@ class BatchAnswer(BaseModel):
     summary: BatchSummary
 
 
+PointPosition = Annotated[list[float], Field(min_length=2, max_length=3)]
+
+
+class PointGeometry(BaseModel):
+    type: Literal["Point"]
+    coordinates: PointPosition
+
+
+class PointFeature(BaseModel):
+    """A Feature of one Point, as a map client's marker gives it (Leaflet's ``toGeoJSON()``)."""
+
+    type: Literal["Feature"]
+    geometry: PointGeometry
+    properties: dict[str, Any] | None = None
+
+
 class RouteRequest(BaseModel):
     """Two points and the obstacles between them; the path is planned, not given."""
 
     model_config = {"populate_by_name": True}
 
-    from_: list[float] = Field(
-        alias="from", min_length=2, max_length=3, description="the start, [x, y] in crs"
+    from_: PointPosition | PointGeometry | PointFeature = Field(
+        alias="from", description="the start: [x, y] in crs, or a GeoJSON Point, or a Feature holding one"
     )
-    to: list[float] = Field(min_length=2, max_length=3, description="the goal, [x, y] in crs")
+    to: PointPosition | PointGeometry | PointFeature = Field(
+        description="the goal: [x, y] in crs, or a GeoJSON Point, or a Feature holding one"
+    )
     obstacles: Any = Field(description="GeoJSON, a layer reference {layer: name}, or a list of them")
     crs: str | None = Field(None, description="of every coordinate (default EPSG:4326)")
     options: RouteOptions | None = None

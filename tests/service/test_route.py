@@ -196,6 +196,19 @@ def test_a_longer_way_round_than_the_straight_line(client, town):
         ({"options": {"alternatives": 6}}, "/options/alternatives", "from 1 to 5"),
         ({"from": [0.0, 0.0], "to": [0.0, 0.0]}, "/to", "the same point"),
         ({"colour": 1}, "/colour", "not a member"),
+        ({"from": {"type": "LineString", "coordinates": [[0, 0], [1, 1]]}}, "/from/type", "must be Point"),
+        ({"to": {"type": "Point", "coordinates": [13.39]}}, "/to/coordinates", "must be a position"),
+        (
+            {
+                "from": {
+                    "type": "Feature",
+                    "properties": {},
+                    "geometry": {"type": "Point", "coordinates": [True, 1]},
+                }
+            },
+            "/from/geometry/coordinates",
+            "must be a position",
+        ),
     ],
 )
 def test_bad_requests_say_where(client, change, pointer, words):
@@ -208,6 +221,24 @@ def test_bad_requests_say_where(client, change, pointer, words):
     assert r.status_code == 422, r.text
     e = r.json()["errors"][0]
     assert e["pointer"] == pointer and words in e["message"]
+
+
+def test_from_and_to_as_points_and_point_features_plan_as_positions(client, town):
+    """A map client sends its markers as GeoJSON (Leaflet's ``toGeoJSON()``: a Point Feature) or as
+    Points: the same plan as the bare positions."""
+    polys, pairs, _ = town
+    a, b = pairs[2]
+    body = {"obstacles": _fc(polys), "crs": "EPSG:32633"}
+    want = client.post("/v1/route", json={**body, "from": a.tolist(), "to": b.tolist()}).json()
+    point = {"type": "Point", "coordinates": a.tolist()}
+    feature = {
+        "type": "Feature",
+        "properties": {"title": "goal"},
+        "geometry": {"type": "Point", "coordinates": b.tolist()},
+    }
+    r = client.post("/v1/route", json={**body, "from": point, "to": feature})
+    assert r.status_code == 200, r.text
+    assert r.json()["features"][0]["geometry"] == want["features"][0]["geometry"]
 
 
 def test_an_end_inside_a_building_is_422(client, town):
