@@ -199,3 +199,20 @@ def test_hull_stopped_at_the_deadline_encloses_every_point(client):
     poly = shape(doc["geometry"])
     assert poly.is_valid and poly.buffer(1e-6).contains(MultiPoint(pts))
     assert poly.area >= MultiPoint(pts).convex_hull.area
+
+
+def test_every_status_an_ogc_execution_sends_for_a_bad_body_is_in_the_document(client):
+    """A body without a Content-Type (415) or of broken JSON (400) on an OGC process execution is
+    answered as the document says it may be."""
+    documented = client.get("/openapi.json").json()["paths"]["/ogc/processes/{name}/execution"]["post"][
+        "responses"
+    ]
+    r = client.post("/ogc/processes/tighten/execution", content=b'{"inputs": {}}')
+    assert r.status_code == 415 and "415" in documented
+    r = client.post(
+        "/ogc/processes/tighten/execution",
+        content=b'{"inputs": ',
+        headers={"Content-Type": "application/json"},
+    )
+    assert r.status_code == 400 and "400" in documented
+    assert {"408", "413"} <= set(documented)

@@ -114,7 +114,12 @@ async def process(request: Request, name: str) -> Response:
     responses={
         200: {"description": "The result, as /v1 answers the same body", "content": {GEOJSON: {}}},
         201: {"description": "A job was made: its status, and Location"},
+        400: problem_spec("Malformed JSON"),
         404: problem_spec("No such process"),
+        408: problem_spec("The body did not arrive within STON_BODY_TIMEOUT_S"),
+        409: problem_spec("A referenced layer is not at the version the inputs name"),
+        413: problem_spec("Body larger than the limit"),
+        415: problem_spec("Body not sent as application/json or application/geo+json"),
         422: problem_spec("Invalid inputs, with pointers under /inputs"),
         429: problem_spec("This client has as many jobs accepted or running as it may"),
         503: problem_spec("Too many requests in flight; see Retry-After"),
