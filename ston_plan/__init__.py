@@ -4,7 +4,7 @@ A free space (a stored layer's whole map, or a corridor round the two
 points) is triangulated once into a :class:`Mesh`; :func:`channels` searches
 it best first for the shortest channel and alternatives in other homotopy
 classes, exactly, and gives each a guide route inside it for the STON core to
-tighten.  It depends on numpy and shapely only, and on nothing of the
+tighten.  It depends on numpy, shapely and numba only, and on nothing of the
 service above it.
 
 >>> import numpy as np, shapely
