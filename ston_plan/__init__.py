@@ -17,7 +17,7 @@ service above it.
 """
 
 from ._corridor import ELLIPSE_SIDES, POINT_WALL, corridor, exit_bound, free_space, wall
-from ._mesh import Mesh, mesh, of_triangles
+from ._mesh import Mesh, mesh, of_triangles, walled_in
 from ._search import (
     ALT_BUDGET,
     BUDGET,
@@ -71,5 +71,6 @@ __all__ = [
     "mesh",
     "of_triangles",
     "wall",
+    "walled_in",
     "warm",
 ]

@@ -210,3 +210,52 @@ def _strips(free: Any) -> tuple[NDArray[Any], int, NDArray[np.float64]]:
     out = np.array(pieces, dtype=object)
     out = out[(shapely.get_type_id(out) == shapely.GeometryType.POLYGON) & (shapely.area(out) > 0)]
     return (out, axis, cuts) if shapely.is_valid(out).all() else whole
+
+
+def walled_in(mesh: Mesh, t0: int, t1: int) -> tuple[bool, bool]:
+    """Whether the free ground holding triangle ``t0`` (the start's), and that holding ``t1`` (the
+    goal's), is walled in: a piece of the mesh that never reaches its outer box.
+
+    The mesh of a whole layer is a box less the obstacles: the ground round a
+    point in a courtyard, or in a yard closed by touching houses, is a piece of
+    its own, away from the box.  The two pieces are walked a triangle at a
+    time by turns, each until it reaches a side on the box (open ground) or
+    has no triangle left (walled in), and the walks end when one end is found
+    walled in: the cost is about twice the smaller piece's.  The other end is
+    then said to be open, though it may be walled in too.  ``(False, False)``
+    when the two ends are on one piece."""
+    if t0 == t1:
+        return False, False
+    edge = _box_sides(mesh, mesh.verts.min(axis=0), mesh.verts.max(axis=0))
+    seen = [{t0}, {t1}]
+    todo = [[t0], [t1]]
+    state: list[bool | None] = [None, None]  # True: walled in; False: reaches the box
+    while (state[0] is None or state[1] is None) and True not in state:
+        for i in (0, 1):
+            if state[i] is not None:
+                continue
+            if not todo[i]:
+                state[i] = True
+                continue
+            t = todo[i].pop()
+            if edge[t]:
+                state[i] = False
+                continue
+            for n in mesh.across[t].tolist():
+                if n >= 0 and n not in seen[i]:
+                    if n in seen[1 - i]:
+                        return False, False  # one piece after all
+                    seen[i].add(n)
+                    todo[i].append(n)
+    return bool(state[0]), bool(state[1])
+
+
+def _box_sides(mesh: Mesh, lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Each triangle: whether one of its walls lies on the mesh's outer box."""
+    a = mesh.verts[mesh.tris]
+    b = mesh.verts[np.roll(mesh.tris, -1, axis=1)]
+    side = np.zeros(mesh.across.shape, dtype=bool)
+    for k in (0, 1):
+        for v in (lo[k], hi[k]):
+            side |= (a[..., k] == v) & (b[..., k] == v)
+    return np.asarray((side & (mesh.across < 0)).any(axis=1), dtype=bool)

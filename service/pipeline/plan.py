@@ -284,9 +284,14 @@ def _on_mesh(
         raise CANCELLED
     if not search.found:
         _none_found(search, budget.ms)
+        t0, t1 = lm.mesh.locate(s), lm.mesh.locate(g)
+        assert t0 is not None and t1 is not None  # the search found both
+        start_in, goal_in = ston_plan.walled_in(lm.mesh, t0, t1)
+        end = "from" if start_in else "to" if goal_in else "one of them"
         raise problem(
             "No path",
-            f"no path joins from and to: the obstacles of layer {lm.name!r} wall one of them off",
+            f"no path joins from and to: the obstacles of layer {lm.name!r} wall {end} in "
+            "(a courtyard, or a yard closed by touching buildings)",
         )
     call.clock.lap("search")
     guides_ll = [lm.lonlat(ch.guide) for ch in search.found]

@@ -261,3 +261,27 @@ def test_a_stored_mesh_goes_with_its_version_and_is_never_used_for_another(store
     assert store.mesh(v1) is None
     again = meshes.load(meshes.dump(lm), v1)
     assert np.array_equal(again.mesh.tris, lm.mesh.tris) and again.plane.label == lm.plane.label
+
+
+def test_no_path_on_a_mesh_names_the_end_a_courtyard_walls_in(store):
+    """One end in one of Bubeneč's courtyards (a hole of a block, off every building), the other in
+    the street: no path, and the answer says which end the buildings wall in."""
+    from service.problems import Problem
+
+    geoms = _bubenec_ll()
+    meta = _put(store, "town", geoms)
+    layers = Layers(store, 64 << 20)
+    assert layers.meshes.get(meta, wait=120) is not None
+    blocks = shapely.get_parts(shapely.union_all(geoms))
+    yards = [shapely.Polygon(r) for b in blocks for r in b.interiors if shapely.Polygon(r).area > 1e-9]
+    yard = next(
+        y
+        for y in yards
+        if not shapely.intersects(shapely.union_all(geoms), y.buffer(-1e-6).representative_point())
+    )
+    inside = list(yard.buffer(-1e-6).representative_point().coords[0])
+    (street, _), *_ = _pairs(geoms, 1, 5)
+    for a, b, end in ((inside, street, "from"), (street, inside, "to")):
+        with pytest.raises(Problem) as e:
+            _route(layers, a, b)
+        assert e.value.title == "No path" and f"wall {end} in" in e.value.detail

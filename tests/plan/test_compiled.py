@@ -112,3 +112,16 @@ def test_warming_compiles_every_kernel_a_search_calls_from_python():
     ston_plan.warm()
     for kernel in (_kernel.run, _kernel.heap_push, _kernel.release):
         assert kernel.signatures, kernel
+
+
+def test_the_end_a_hollow_obstacle_walls_in_is_named():
+    """A square ring of wall: the ground inside it is a piece of the mesh that never reaches the
+    box, and that end is the one walled in, whichever it is; two ends outside share one piece."""
+    ring = shapely.box(40, 40, 60, 60).difference(shapely.box(45, 45, 55, 55))
+    m = ston_plan.mesh(ston_plan.free_space(shapely.box(0, 0, 100, 100), [ring]))
+    inside, outside, other = (np.array(p, dtype=float) for p in ([50, 50], [10, 10], [90, 20]))
+    t_in, t_out, t_other = m.locate(inside), m.locate(outside), m.locate(other)
+    assert not ston_plan.channels(m, inside, outside).found
+    assert ston_plan.walled_in(m, t_in, t_out) == (True, False)
+    assert ston_plan.walled_in(m, t_out, t_in) == (False, True)
+    assert ston_plan.walled_in(m, t_out, t_other) == (False, False)
