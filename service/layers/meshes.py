@@ -35,12 +35,13 @@ from pyproj import CRS
 
 import ston_plan
 
-from ..geo.projection import Working, around, choose, gnomonic_stretch, lonlat_plane
+from ..geo.projection import Working, around, choose, lonlat_plane
 from .model import LayerMeta
 from .store import Store
 
 # The farthest a layer's data may lie from its plane's centre to be meshed: the gnomonic's scale
-# there is 1.33, and a channel's guide drawn in that plane is still a fine start for the tightening.
+# there is 1.33 (``gnomonic_stretch(30)``), and a channel's guide drawn in that plane is still a
+# fine start for the tightening.
 MESH_REACH_DEG = 30.0
 # The box round the data grows by this share of its diagonal, and this many metres more: every
 # shortest path between two points within the data's box lies in the hull of the data and the two.
@@ -73,27 +74,30 @@ class LayerMesh:
         return self.plane.lonlat(xy)
 
 
+class NotMeshed(Exception):
+    """A layer version that is not to be meshed; the message says why, for :meth:`Meshes.state`."""
+
+
 def build(store: Store, meta: LayerMeta, max_vertices: int) -> LayerMesh:
-    """The mesh of ``meta``'s version, from every one of its features.  ValueError (its message a
-    reason for :meth:`Meshes.state`) when the layer is not to be meshed."""
+    """The mesh of ``meta``'s version, from every one of its features; :class:`NotMeshed` when the
+    layer is not to be meshed.
+
+    Data within :data:`MESH_REACH_DEG` of their centre are within the gnomonic's reach, so
+    :func:`choose` draws them in a gnomonic plane centred on them, its scale at most
+    ``gnomonic_stretch(MESH_REACH_DEG)``."""
     t0 = time.perf_counter()
     if meta.vertices > max_vertices:
-        raise ValueError(f"{meta.vertices} vertices, above the mesh limit of {max_vertices}")
+        raise NotMeshed(f"{meta.vertices} vertices, above the mesh limit of {max_vertices}")
     if not meta.features:
-        raise ValueError("the layer is empty")
+        raise NotMeshed("the layer is empty")
     x0, y0, x1, y1 = meta.bbox
     rows = store.rows(meta, (x0, y0, x1, y1))
     geoms = rows.shapes()
     ll = shapely.get_coordinates(geoms)
-    if around(ll).reach > MESH_REACH_DEG:
-        raise ValueError(f"its data reach beyond {MESH_REACH_DEG:g} degrees of one gnomonic plane")
-    w = choose(WGS84, ll)
-    if (
-        w.plane is None
-        or not w.label.startswith("+proj=gnom")
-        or w.stretch > gnomonic_stretch(MESH_REACH_DEG)
-    ):
-        raise ValueError(f"its data reach beyond {MESH_REACH_DEG:g} degrees of one gnomonic plane")
+    on = around(ll)
+    if on.reach > MESH_REACH_DEG:
+        raise NotMeshed(f"its data reach beyond {MESH_REACH_DEG:g} degrees of one gnomonic plane")
+    w = choose(WGS84, ll, where_on=on)
     flat = shapely.transform(geoms, lambda xy: w.forward(xy, ll=xy))
     walls = [ston_plan.wall(g) for g in flat]
     bx0, by0, bx1, by1 = shapely.total_bounds(flat)
@@ -221,7 +225,7 @@ class Meshes:
             self._put(key, lm)
             with contextlib.suppress(Exception):  # a store that cannot keep it: the others build theirs
                 self.store.put_mesh(meta, dump(lm))  # for the other workers and replicas on this store
-        except ValueError as e:
+        except NotMeshed as e:
             with self._lock:
                 _remember(self._refused, key, str(e))
         except Exception as e:  # plans keep their corridors meanwhile; a later use tries again
