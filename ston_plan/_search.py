@@ -113,23 +113,6 @@ class Search:
     stopped: bool = False  # ``stop()`` said so (the deadline, the client gone) before it was done
 
 
-# A mesh of at most so many triangles is read as Python lists, made once a search (as fast a read
-# as there is); a larger one (a whole map's) row by row as the search reaches it.
-LIST_TRIANGLES = 50_000
-
-
-class _Rows(dict[int, Any]):
-    """A mesh array read a row at a time, each row made a Python list (or tuple) once."""
-
-    def __init__(self, arr: NDArray[Any], kind: type) -> None:
-        super().__init__()
-        self.arr, self.kind = arr, kind
-
-    def __missing__(self, k: int) -> Any:
-        v = self[k] = self.kind(self.arr[k].tolist())
-        return v
-
-
 def channels_python(
     mesh: Mesh,
     s: NDArray[np.float64],
@@ -150,12 +133,8 @@ def channels_python(
     if t0 is None or t1 is None:
         raise OffMesh("start" if t0 is None else "goal")
     n_tri = len(mesh)
-    verts: Any
-    if n_tri <= LIST_TRIANGLES:
-        verts = list(map(tuple, mesh.verts.tolist()))
-        tris, across = mesh.tris.tolist(), mesh.across.tolist()
-    else:
-        verts, tris, across = _Rows(mesh.verts, tuple), _Rows(mesh.tris, list), _Rows(mesh.across, list)
+    verts: list[Pt] = list(map(tuple, mesh.verts.tolist()))
+    tris, across = mesh.tris.tolist(), mesh.across.tolist()
     sp: Pt = (float(s[0]), float(s[1]))
     gp: Pt = (float(g[0]), float(g[1]))
     width = max(1.0, SHARE_WIDTH * float(math.hypot(*(g - s))))
