@@ -48,26 +48,28 @@ def _graph() -> dict[str, set[str]]:
     return {name: _imports(name, path, known) for name, path in known.items()}
 
 
-def test_the_core_never_imports_the_service():
+def _service_imports(package: str) -> dict[str, list[str]]:
+    """The modules of ``package`` that import the service, and what they import of it (after
+    checking there are modules of it to read)."""
     graph = _graph()
+    assert any(m.startswith(package) for m in graph), package
     leaks = {
         m: sorted(t for t in ts if t.startswith("service"))
         for m, ts in graph.items()
-        if m.startswith("ston_core")
+        if m.startswith(package)
     }
-    assert not any(leaks.values()), leaks
+    return {m: ts for m, ts in leaks.items() if ts}
+
+
+def test_the_core_never_imports_the_service():
+    leaks = _service_imports("ston_core")
+    assert not leaks, leaks
 
 
 def test_the_planner_engine_imports_neither_the_service_nor_a_framework():
-    """``ston_plan`` stands on numpy and shapely alone: the service uses it, never the other way."""
-    graph = _graph()
-    leaks = {
-        m: sorted(t for t in ts if t.startswith("service"))
-        for m, ts in graph.items()
-        if m.startswith("ston_plan")
-    }
-    assert not any(leaks.values()), leaks
-    assert any(m.startswith("ston_plan") for m in graph)
+    """``ston_plan`` stands on numpy, shapely and numba: the service uses it, never the other way."""
+    leaks = _service_imports("ston_plan")
+    assert not leaks, leaks
     for path in (ROOT / "ston_plan").rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
