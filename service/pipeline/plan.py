@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -303,7 +303,8 @@ def _on_mesh(
         float(shapely.distance(shapely.points(ch.guide), shapely.LineString(ch.path)).max())
         for ch in search.found
     ]
-    ring = from_lonlat(crs, np.vstack(guides_ll)).tolist()
+    planned = _Planned(search, guides_ll, [from_lonlat(crs, gl) for gl in guides_ll], apart)
+    ring = np.vstack(planned.guides_xy).tolist()
     pin = {"layer": lm.name, "version": lm.version}
     pinned = {**doc, "obstacles": [pin] if isinstance(doc["obstacles"], list) else pin}
     try:
@@ -318,12 +319,23 @@ def _on_mesh(
             0.0,
             replace(call, within=budget),
             last=True,
-            planned=(search, guides_ll, apart),
+            planned=planned,
         )
     except Problem as p:
         if p.title in GIVE_WAY:
             return None
         raise
+
+
+@dataclass(frozen=True)
+class _Planned:
+    """A search done on a layer's mesh, handed to the tightening: each path's guide in lon/lat and
+    in the request's CRS, and how far at most it lies from its funnel (metres in the mesh's plane)."""
+
+    search: ston_plan.Search
+    guides_ll: list[NDArray[np.float64]]
+    guides_xy: list[NDArray[np.float64]]
+    apart: list[float]
 
 
 SLEEVE_M = 1.0  # the sleeves round a mesh's paths reach this much farther than their funnels
@@ -407,15 +419,14 @@ def _attempt(
     *,
     last: bool,
     check: bool = False,
-    planned: tuple[ston_plan.Search, list[NDArray[np.float64]], list[float]] | None = None,
+    planned: _Planned | None = None,
 ) -> dict[str, Any]:
     """The answer within the corridor of reach ``reach_m`` on the ground, its obstacles fetched
     for the hull of ``ring`` (in ``crs``, the request's, parsed once); :class:`_Grow` when it
     does not prove its paths the shortest (or holds too few alternatives) and is not the
     ``last``.  With ``check``, :class:`_Uncovered` when that hull does not hold the corridor.
-    ``planned``: the search done already on a layer's mesh, each path's guide in lon/lat, and
-    how far each lies from its funnel at most (metres in the mesh's plane); the obstacles are
-    then fetched for the sleeves round the guides (:func:`_sleeves`), ``ring`` only their points."""
+    ``planned``: the search done already on a layer's mesh (:class:`_Planned`); the obstacles are
+    then fetched for the sleeves round its guides (:func:`_sleeves`), ``ring`` only their points."""
     # The corridor as a route parse understands: from the start round the ring to the goal.
     # It only chooses which obstacles are fetched; it is never solved.
     body = {
@@ -433,20 +444,21 @@ def _attempt(
         stop=call.stop,
         crs=crs,
         within=call.within,
-        area_ll=None if planned is None else _sleeves(planned[1], planned[2]),
+        area_ll=None if planned is None else _sleeves(planned.guides_ll, planned.apart),
     )
     call.clock.lap("parse")
     pl = plane.place(req.crs, req.route, req.layer, lonlat=req.lonlat)
     s, g = pl.route[0].copy(), pl.route[-1].copy()
     outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
     if planned is not None:
-        search, guides_ll, _ = planned
         call.clock.lap("project")
-        if search.stopped:
-            warnings = [*warnings, _cut_short(search, k, req.budget.ms, " on the layer's mesh")]
-        guides = [pl.w.forward(from_lonlat(req.crs, gl), ll=gl) for gl in guides_ll]
+        if planned.search.stopped:
+            warnings = [*warnings, _cut_short(planned.search, k, req.budget.ms, " on the layer's mesh")]
+        guides = [
+            pl.w.forward(xy, ll=gl) for xy, gl in zip(planned.guides_xy, planned.guides_ll, strict=True)
+        ]
         return _answer(
-            req, pl, outlines, a, b, options, k, search, guides, list(warnings), call, math.inf, None
+            req, pl, outlines, a, b, options, k, planned.search, guides, list(warnings), call, math.inf, None
         )
     walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices)
     focal = reach_m * pl.w.stretch
