@@ -55,6 +55,33 @@ def _config(s: Any) -> dict[str, Any]:
     }
 
 
+def banner(host: str, port: int, workers: int, s: Any) -> str:
+    """What a newcomer needs once the server is up: where the page, the docs and
+    the API are, and whether layer writes are open."""
+    from .routes.page import STATIC
+
+    shown = "localhost" if host in ("0.0.0.0", "::", "") else (f"[{host}]" if ":" in host else host)
+    base = f"http://{shown}:{port}"
+    page = f"{base}/"
+    if not (STATIC / "vendor" / "leaflet" / "leaflet.js").is_file():
+        page += "  (answers 503: the page's scripts are not built; run `make static` with npm)"
+    store = "PostGIS (STON_DATABASE_URL)" if s.database_url else f"GeoPackage files in {s.data_dir}"
+    writes = (
+        "on, with 'Authorization: Bearer $STON_ADMIN_TOKEN'"
+        if s.admin_token
+        else "off (they answer 403): set STON_ADMIN_TOKEN to open them"
+    )
+    return "\n".join(
+        [
+            f"ston: {workers} worker{'s' if workers != 1 else ''} on http://{host}:{port}",
+            f"  map page      {page}",
+            f"  API docs      {base}/docs  (ReDoc {base}/redoc, the OpenAPI document {base}/openapi.json)",
+            f"  OGC API       {base}/ogc",
+            f"  layers        {store}; writes {writes}",
+        ]
+    )
+
+
 def serve(host: str, port: int, workers: int) -> None:
     for var in _ONE_THREAD:  # before any worker imports numpy
         os.environ.setdefault(var, "1")
@@ -65,6 +92,9 @@ def serve(host: str, port: int, workers: int) -> None:
     if workers > 1 and hasattr(socket, "SO_REUSEPORT"):
         _supervise(host, port, workers, _config(s))
         return
+    import sys
+
+    print(banner(host, port, workers, s), file=sys.stderr, flush=True)
     uvicorn.run("service.main:app", host=host, port=port, workers=workers, **_config(s))
 
 
@@ -148,7 +178,7 @@ def _supervise(host: str, port: int, workers: int, config: dict[str, Any]) -> No
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    print(f"ston: {workers} workers on http://{host}:{port}", file=sys.stderr, flush=True)
+    print(banner(host, port, workers, get_settings()), file=sys.stderr, flush=True)
     while not stopping.is_set():
         for k, p in enumerate(procs):
             if not p.is_alive() and not stopping.is_set():

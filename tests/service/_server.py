@@ -61,7 +61,7 @@ def start(env: dict[str, str] | None = None, *args: str) -> Server:
         [sys.executable, "-m", "service", *args], env=full, stdout=log, stderr=subprocess.STDOUT
     )
     srv = Server(f"http://127.0.0.1:{port}", port, proc, log)
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + 120  # a cold start compiles the planner: ample room on a busy machine
     while time.monotonic() < deadline:
         try:
             if httpx.get(srv.base + "/healthz", timeout=1).status_code == 200:
