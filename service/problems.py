@@ -107,6 +107,8 @@ KINDS: dict[str, int] = {
     "Route crosses an obstacle": 422,
     "Unknown CRS": 422,
     "Unknown field": 422,
+    "Invalid filter": 422,
+    "Several layers": 422,
     "Unreadable file": 422,
     "Too many jobs": 429,
     "Internal error": 500,

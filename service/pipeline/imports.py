@@ -132,6 +132,8 @@ def file_importer(
     """Every feature of one layer of a file GDAL reads, with its attributes as properties, in chunks."""
     src = str(path)
     try:
+        if layer is None:
+            layer = _only_layer(src)
         info = pyogrio.read_info(src, layer=layer)
     except READ_ERRORS as e:
         raise problem("Unreadable file", f"{src}: {e}") from None
@@ -149,6 +151,23 @@ def file_importer(
     imp = Importer([], limit)
     imp.source = _file_chunks(imp, src, layer, target, fields, id_field, where, total, progress)
     return imp
+
+
+def _only_layer(src: str) -> str | None:
+    """The layer to read when none is named: the file's one layer, or an OpenStreetMap
+    extract's ``multipolygons`` (its buildings and areas, the obstacles it holds).
+    Any other file of several layers is refused, naming them, rather than read from
+    whichever GDAL lists first."""
+    names = [str(n) for n, _ in pyogrio.list_layers(src)]
+    if len(names) <= 1:
+        return None
+    if "multipolygons" in names and "points" in names:
+        return "multipolygons"
+    raise problem(
+        "Several layers",
+        f"{src} has {len(names)} layers ({', '.join(names[:10])}{', ...' if len(names) > 10 else ''}); "
+        "name one with --source-layer",
+    )
 
 
 def _file_chunks(
@@ -183,6 +202,13 @@ def _file_chunks(
             )
         except READ_ERRORS as e:
             raise problem("Unreadable file", f"{src}: {e}") from None
+        except ValueError as e:  # GDAL's word on a filter it cannot apply: the only ValueError here
+            if where is None:
+                raise
+            raise problem(
+                "Invalid filter",
+                f"{name} cannot be filtered by {where!r} (OGR SQL on its fields: {', '.join(fields) or 'none'}): {e}",
+            ) from None
         # Real extracts hold broken shapes (an OpenStreetMap ring of two nodes):
         # GEOS mends what it can; what it cannot is dropped and reported.
         geoms = np.asarray(shapely.from_wkb(wkb, on_invalid="fix"), dtype=object)

@@ -225,3 +225,63 @@ def test_a_real_openstreetmap_extract(tmp_path, capsys):
     assert main(["tighten", str(route), "--layer", "town", "--data-dir", data, "-o", str(out), "-q"]) == 0
     props = json.loads(out.read_text())["properties"]
     assert props["length_m"] < props["input_length_m"] and props["diagnostics"]["stop_reason"] == "converged"
+
+
+def test_a_filter_the_file_cannot_take_is_one_line_and_status_2(tmp_path, capsys):
+    """A --where naming a field the file's layer lacks (an extract's points have no
+    ``building``) is the file's mistake, said in one line: never a traceback."""
+    pbf = Path(__file__).resolve().parents[2] / "examples" / "osm-finland" / "town.osm.pbf"
+    args = [
+        "layer",
+        "import",
+        "town",
+        str(pbf),
+        "--source-layer",
+        "points",
+        "--where",
+        "building IS NOT NULL",
+    ]
+    assert main([*args, "-q", "--data-dir", str(tmp_path / "data")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "cannot be filtered by 'building IS NOT NULL'" in err and "town.osm.pbf (layer points)" in err
+    # Nothing was stored.
+    assert main(["layer", "ls", "--data-dir", str(tmp_path / "data")]) == 0
+    assert "town" not in capsys.readouterr().out
+
+
+def test_a_file_of_several_layers_is_read_from_the_one_that_holds_obstacles_or_refused(tmp_path, capsys):
+    """An OpenStreetMap extract with no --source-layer is read from its multipolygons, whose
+    buildings are obstacles, not from GDAL's first layer (its points).  Any other file of
+    several layers is refused, naming them."""
+    pbf = Path(__file__).resolve().parents[2] / "examples" / "osm-finland" / "town.osm.pbf"
+    data = str(tmp_path / "data")
+    assert (
+        main(
+            ["layer", "import", "town", str(pbf), "--where", "building IS NOT NULL", "-q", "--data-dir", data]
+        )
+        == 0
+    )
+    meta = json.loads(capsys.readouterr().out)
+    assert "MultiPolygon" in meta["geometry_types"] and "Point" not in meta["geometry_types"]
+    assert meta["features"] > 2000
+    two = tmp_path / "two.gpkg"
+    for name in ("roads", "houses"):
+        pyogrio.raw.write(
+            str(two),
+            geometry=np.array([shapely.to_wkb(shapely.Point(13.4, 52.5))], dtype=object),
+            field_data=[],
+            fields=[],
+            layer=name,
+            driver="GPKG",
+            geometry_type="Point",
+            crs="EPSG:4326",
+            append=two.exists(),
+        )
+    assert main(["layer", "import", "two", str(two), "-q", "--data-dir", data]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "2 layers (roads, houses)" in err and "--source-layer" in err
+    assert (
+        main(["layer", "import", "two", str(two), "--source-layer", "houses", "-q", "--data-dir", data]) == 0
+    )
+    assert json.loads(capsys.readouterr().out)["features"] == 1
