@@ -5,3 +5,8 @@ The ASGI app is :data:`service.web.app.app`.  All geometry work is done by
 turns line and polygon obstacles into point obstacles and answers errors as
 RFC 9457 problem documents.
 """
+
+#: The name the package is published under (``pip install ston-route``); its
+#: command is ``ston`` and its import packages ``ston_core``, ``ston_plan`` and
+#: ``service``.
+DISTRIBUTION = "ston-route"

@@ -43,6 +43,7 @@ import pyogrio.raw
 import shapely
 from pyproj import CRS
 
+from .. import DISTRIBUTION
 from ..geo.projection import parse_crs, shapes_from_lonlat, shapes_to_lonlat
 from ..pipeline.fleet import Item, Spec, run_dask, run_local
 from ..pipeline.imports import READ_ERRORS
@@ -492,7 +493,7 @@ def _cluster(args: argparse.Namespace) -> Iterator[Any]:
         from distributed import Client, LocalCluster
     except ModuleNotFoundError:
         raise BatchCliError(
-            "--workers and --scheduler need dask.distributed: pip install 'ston[fleet]'"
+            f"--workers and --scheduler need dask.distributed: pip install '{DISTRIBUTION}[fleet]'"
         ) from None
     if args.scheduler is not None:
         with Client(args.scheduler) as client:

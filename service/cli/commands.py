@@ -19,6 +19,7 @@ from typing import Any, get_args
 
 from ston_core.errors import EngineError
 
+from .. import DISTRIBUTION
 from ..layers import open_layers
 from ..pipeline.options import SCHEDULES, RouteOptions, SmoothOptions, TightenOptions, describe
 from ..problems import from_core
@@ -254,7 +255,7 @@ def _parser() -> argparse.ArgumentParser:
         epilog="Coordinates are read and written in --crs (default EPSG:4326, lon/lat). "
         "Exit status: 0 done, 2 bad input or arguments.",
     )
-    ap.add_argument("--version", action="version", version=f"%(prog)s {version('ston')}")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {version(DISTRIBUTION)}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
@@ -393,7 +394,7 @@ def _plot(args: argparse.Namespace) -> None:
     except ModuleNotFoundError as e:
         if e.name is None or not e.name.startswith("matplotlib"):
             raise
-        raise CliError("ston plot needs matplotlib: pip install 'ston[cli]'") from None
+        raise CliError(f"ston plot needs matplotlib: pip install '{DISTRIBUTION}[cli]'") from None
     for name in ("beta", "epsilon", "densify_m", "verify", "schedule", "on_crossing"):
         setattr(args, name, getattr(args, name, None))
     args.command = mode

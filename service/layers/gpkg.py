@@ -31,7 +31,7 @@ import shutil
 import sqlite3
 import uuid
 from collections.abc import Iterator, Sequence
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -131,7 +131,7 @@ class GeoPackageStore:
                         written += 1
                 if not written:
                     _write(tmp, name, Prepared(np.empty(0, dtype=object), [], []), append=False)
-                created = datetime.now(timezone.utc).isoformat(timespec="seconds")
+                created = datetime.now(UTC).isoformat(timespec="seconds")
                 meta = source.meta(name, created, self.kind)
                 if old is not None and old.version == meta.version:
                     return old, False  # the same features: the version in force stands, created time and all

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import uuid
 from collections.abc import Sequence
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
@@ -109,7 +109,7 @@ class PostGISStore:
                         ):
                             cp.write_row((i, fid_json.decode(), props.decode(), n, h))
                             i += 1
-                created = datetime.now(timezone.utc).isoformat(timespec="seconds")
+                created = datetime.now(UTC).isoformat(timespec="seconds")
                 meta = source.meta(name, created, self.kind)
                 if old is not None and old[2]["version"] == meta.version:
                     c.execute(sql.SQL("DROP TABLE {}").format(t))

@@ -141,7 +141,7 @@ class Admission:
             return
         try:
             await asyncio.wait_for(asyncio.shield(fut), self.max_wait_s)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             if not self._abandon(w):
                 raise self._busy() from None
             # Granted just as the wait ran out: the slot is this request's after all.

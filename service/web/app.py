@@ -13,6 +13,7 @@ from fastapi.middleware.cors import CORSMiddleware
 
 import ston_plan
 
+from .. import DISTRIBUTION
 from ..layers import Layers, open_store
 from ..settings import Settings, get_settings
 from .admission import Admission
@@ -48,7 +49,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         docs_url=None,  # served from the package's own assets: routes/docs.py
         redoc_url=None,
         title="STON route service",
-        version=package_version("ston"),
+        version=package_version(DISTRIBUTION),
         description="Route tightening, smoothing and convex hulls over GeoJSON, by the STON network.",
     )
     app.state.settings = settings

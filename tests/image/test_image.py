@@ -207,7 +207,7 @@ def test_no_compiler_or_npm_and_the_cli_says_what_it_needs(container):
     ours = [
         line for line in p.stderr.splitlines() if not line.startswith(("subprocess exited", "Error: exit"))
     ]
-    assert ours == ["ston: error: ston plot needs matplotlib: pip install 'ston[cli]'"], p.stderr
+    assert ours == ["ston: error: ston plot needs matplotlib: pip install 'ston-route[cli]'"], p.stderr
 
 
 def test_sigterm_stops_it_gracefully(server):

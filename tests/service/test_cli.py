@@ -154,12 +154,12 @@ def test_version_and_plot_without_matplotlib_say_what_to_install(monkeypatch, ca
 
     from service.cli import commands
 
-    assert ston("--version").stdout.strip() == f"ston {version('ston')}"
+    assert ston("--version").stdout.strip() == f"ston {version('ston-route')}"
     # As after `make serve`: the runtime install has no matplotlib.
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     assert commands.main(["plot", "hull", str(EX / "hull/points.geojson"), "-o", "x.png"]) == 2
     err = capsys.readouterr().err
-    assert err == "ston: error: ston plot needs matplotlib: pip install 'ston[cli]'\n"
+    assert err == "ston: error: ston plot needs matplotlib: pip install 'ston-route[cli]'\n"
 
 
 def test_a_solver_failure_exits_70_with_one_line(monkeypatch, capsys, tmp_path):

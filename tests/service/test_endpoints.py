@@ -109,7 +109,7 @@ def test_v1_info_and_health(client):
     # The API's version is the package's.
     from importlib.metadata import version
 
-    assert client.get("/openapi.json").json()["info"]["version"] == version("ston")
+    assert client.get("/openapi.json").json()["info"]["version"] == version("ston-route")
     assert client.get("/healthz").json() == {"status": "ok"}
     assert client.get("/readyz").status_code == 200
 
