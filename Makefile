@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test wrk readme-tools planners searoute
+.PHONY: docs test lint format bench install clean serve openapi fuzz static gallery browser postgis lock buildah image image-test wrk readme-tools planners searoute
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,7 +30,7 @@ static: $(LEAFLET)
 # browser download of its own).
 browser:
 	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
-	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null)
+	  sh scripts/apt-install.sh "the map page's browser test" chromium chromium-driver
 
 # Runtime dependencies are held at the versions of requirements.lock, the
 # same the image installs; `make lock` writes it anew from pyproject.toml.
@@ -47,19 +47,19 @@ $(STAMP): pyproject.toml requirements.lock $(LEAFLET) tests/datasets.py | $(BIN)
 install: $(STAMP)
 
 lint: $(STAMP)
-	$(BIN)/ruff check ston_core ston_plan service tests bench
-	$(BIN)/ruff format --check ston_core ston_plan service tests bench
+	$(BIN)/ruff check ston_core ston_plan service tests bench scripts
+	$(BIN)/ruff format --check ston_core ston_plan service tests bench scripts
 	$(BIN)/mypy
 
 format: $(STAMP)
-	$(BIN)/ruff check --fix ston_core ston_plan service tests bench
-	$(BIN)/ruff format ston_core ston_plan service tests bench
+	$(BIN)/ruff check --fix ston_core ston_plan service tests bench scripts
+	$(BIN)/ruff format ston_core ston_plan service tests bench scripts
 
 # PostgreSQL with PostGIS for the layer store tests, from Debian's packages;
 # the suite starts a throwaway cluster of its own (tests/layers/_postgres.py).
 postgis:
 	@ls /usr/share/postgresql/*/extension/postgis.control >/dev/null 2>&1 || \
-	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql-15-postgis-3 >/dev/null)
+	  sh scripts/apt-install.sh "the PostGIS store's tests" postgresql-15-postgis-3
 
 # The planners bench/bench_route.py compares with, from PyPI, in a virtualenv of their own:
 # extremitypathfinder needs numpy < 2, which the service's pins rule out.
@@ -77,9 +77,14 @@ searoute: $(STAMP)
 # The README's examples run as pasted (tests/service/test_readme.py): curl, jq and openssl.
 readme-tools:
 	@command -v curl >/dev/null && command -v jq >/dev/null && command -v openssl >/dev/null || \
-	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq curl jq openssl >/dev/null)
+	  sh scripts/apt-install.sh "the docs' examples" curl jq openssl
 
-test: lint browser postgis readme-tools
+# The docs site (MkDocs, Material theme) from docs/ into site/, in strict mode:
+# a broken link or anchor fails the build.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+
+test: lint docs browser postgis readme-tools
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest -q
 	$(MAKE) image-test
 
@@ -90,7 +95,7 @@ test: lint browser postgis readme-tools
 IMAGE_TAG ?= localhost/ston-service:test
 buildah:
 	@command -v buildah >/dev/null && command -v debootstrap >/dev/null || \
-	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq buildah debootstrap >/dev/null)
+	  sh scripts/apt-install.sh "the container image" buildah debootstrap
 
 image: buildah
 	bash docker/standins.sh
@@ -126,7 +131,7 @@ openapi: $(STAMP)
 
 # wrk drives the load benchmark from its own process (Debian's package).
 wrk:
-	@command -v wrk >/dev/null || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wrk >/dev/null)
+	@command -v wrk >/dev/null || sh scripts/apt-install.sh "the load benchmark" wrk
 
 bench: $(STAMP) wrk
 	$(BIN)/python bench/bench_tighten.py
@@ -146,4 +151,4 @@ gallery: $(STAMP)
 	$(BIN)/ston plot hull examples/hull/points.geojson -o docs/gallery/hull.png --title "Convex hull as a closed band" -q
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis node_modules service/static/vendor
+	rm -rf $(VENV) site .pytest_cache .mypy_cache .ruff_cache .hypothesis node_modules service/static/vendor

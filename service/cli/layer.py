@@ -76,7 +76,7 @@ def add_parser(sub: Any) -> None:
     lp = sub.add_parser(
         "layer",
         help="import, list and remove obstacle layers",
-        description="Obstacle layers stored once and referenced by name (see the README).",
+        description="Obstacle layers stored once and referenced by name (see docs/guides/layers.md).",
     )
     lsub = lp.add_subparsers(dest="layer_command", required=True, metavar="ACTION")
 

@@ -2,7 +2,7 @@
 
 An answer is a chain of geodesics between its bends, and an obstacle's edge
 is the geodesic between its two vertices (the convention of the service:
-see the README's "Lines on the ellipsoid").  The solve's plane makes them
+see "Lines on the ellipsoid" in docs/guides/requests.md).  The solve's plane makes them
 straight only nearly.  In the ellipsoidal gnomonic plane geodesics through
 the centre are straight, and the others bow, more the longer they are and
 the farther they pass from it: Tokyo to Seattle's one 7 500 km geodesic

@@ -1,15 +1,19 @@
-"""Every example in the README runs as pasted, against a real server.
+"""Every example in the README and the guides runs as pasted, against a real server.
 
-Each ```sh and ```python block is run in order, in a scratch directory that
-holds the repository's ``examples``, with ``localhost:8000`` and
-``127.0.0.1:8000`` pointed at the suite's own uvicorn, whose admin token is
-``STON_ADMIN_TOKEN`` in the environment.  So the two lines of the layers
-example that start a server of its own (``export STON_ADMIN_TOKEN=...`` and
-``make serve &``) are left out, and nothing else is changed.  ``curl``
-fails on an HTTP error (``--fail-with-body``), so a 4xx is a failed
-example.  A block the suite cannot run here says why, in a
+Each ```sh and ```python block of a page is run in order, in a scratch
+directory of its own that holds the repository's ``examples``, with
+``localhost:8000`` and ``127.0.0.1:8000`` pointed at the suite's own uvicorn
+(one server with an empty store for all the pages, so each page makes the
+layers it reads), whose admin token is ``STON_ADMIN_TOKEN`` in the
+environment.  So the lines that start a server of its own (``export
+STON_ADMIN_TOKEN=...`` and ``make serve &``) are left out, and nothing else
+is changed.  ``curl`` fails on an HTTP error (``--fail-with-body``), so a
+4xx is a failed example.  A block the suite cannot run here says why, in a
 ``<!-- readme-test: skip (...) -->`` line just above it; an unmarked block
-that cannot run is a failure.  Needs curl, jq and openssl (``make
+that cannot run is a failure.  A ```json block under a
+``<!-- readme-test: answer -->`` line is what the block before it prints:
+the same JSON values, one a line.  ``ston`` is on PATH as ``source
+.venv/bin/activate`` puts it.  Needs curl, jq and openssl (``make
 readme-tools``).
 """
 
@@ -22,23 +26,20 @@ import subprocess
 import sys
 from pathlib import Path
 
-import httpx
 import orjson
 import pytest
-import shapely
-from pyproj import Transformer
 
-from .. import datasets
 from ._server import start
 
 ROOT = Path(__file__).resolve().parents[2]
 TOKEN = "readme-token"
-_FENCE = re.compile(r"^( *)```(sh|python)\s*$")
+_FENCE = re.compile(r"^( *)```(sh|python|json)\s*$")
 _SETUP = ("export STON_ADMIN_TOKEN=", "make serve &")
 
 
 def blocks(text: str) -> list[tuple[int, str, str, str | None]]:
-    """(line, language, code, why skipped or None) of each fenced sh or python block."""
+    """(line, language, code, why skipped or None) of each fenced sh or python block, and of
+    each json block marked as the answer of the block before it (language ``answer``)."""
     lines = text.splitlines()
     out = []
     k = 0
@@ -50,6 +51,14 @@ def blocks(text: str) -> list[tuple[int, str, str, str | None]]:
         indent, lang = len(m.group(1)), m.group(2)
         before = next((lines[j].strip() for j in range(k - 1, -1, -1) if lines[j].strip()), "")
         skip = re.fullmatch(r"<!-- readme-test: skip \((.+)\) -->", before)
+        if lang == "json":
+            if before != "<!-- readme-test: answer -->":
+                k += 1
+                while not lines[k].strip().startswith("```"):
+                    k += 1
+                k += 1
+                continue
+            lang = "answer"
         body = []
         k += 1
         while not lines[k].strip().startswith("```"):
@@ -60,15 +69,55 @@ def blocks(text: str) -> list[tuple[int, str, str, str | None]]:
     return out
 
 
-README = (ROOT / "README.md").read_text()
-BLOCKS = blocks(README)
+def _pages() -> list[Path]:
+    """The README, then the site's pages in the order of its navigation."""
+    import yaml
+
+    nav = yaml.safe_load((ROOT / "mkdocs.yml").read_text())["nav"]
+
+    def walk(items: list) -> list[str]:
+        out = []
+        for item in items:
+            for value in item.values():
+                out += walk(value) if isinstance(value, list) else [value]
+        return out
+
+    return [ROOT / "README.md", *(ROOT / "docs" / name for name in walk(nav))]
+
+
+PAGES = _pages()
+BLOCKS = {page: blocks(page.read_text()) for page in PAGES}
+RUN = [
+    (page, line, lang, code, answer)
+    for page, found in BLOCKS.items()
+    for k, (line, lang, code, why) in enumerate(found)
+    if why is None and lang != "answer"
+    for answer in [found[k + 1][2] if k + 1 < len(found) and found[k + 1][1] == "answer" else None]
+]
 
 
 def test_every_block_is_run_or_says_why_not():
-    assert len(BLOCKS) >= 15
-    skipped = [(line, why) for line, _, _, why in BLOCKS if why]
+    every = [b for found in BLOCKS.values() for b in found]
+    assert len(every) >= 25
+    skipped = [(line, why) for line, _, _, why in every if why]
     assert all(len(why) > 10 for _, why in skipped)
-    assert sum(1 for *_, why in BLOCKS if why is None) >= 8  # most are run
+    assert len(RUN) >= 15  # most are run
+    # Every answer shown follows a block that is run.
+    for found in BLOCKS.values():
+        for k, (line, lang, _, _) in enumerate(found):
+            if lang == "answer":
+                assert k > 0 and found[k - 1][1] in ("sh", "python") and found[k - 1][3] is None, line
+    # The README shows five requests with their answers.
+    assert sum(1 for b in BLOCKS[ROOT / "README.md"] if b[1] == "answer") >= 5
+
+
+def test_every_page_of_the_site_is_in_its_navigation():
+    pages = {p.resolve() for p in PAGES[1:]}
+    assert {p.resolve() for p in (ROOT / "docs").rglob("*.md")} == pages
+
+
+def test_the_readme_is_short():
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 300
 
 
 @pytest.fixture(scope="module")
@@ -77,29 +126,20 @@ def server(tmp_path_factory):
         assert shutil.which(tool), f"{tool} is required: run `make readme-tools`"
     data = tmp_path_factory.mktemp("readme-data")
     srv = start({"STON_ADMIN_TOKEN": TOKEN, "STON_DATA_DIR": str(data)})
-    # The OGC examples read a layer "city": Bubeneč's footprints (momepy's), no one's drawing.
-    b, _ = datasets.bubenec()
-    to_ll = Transformer.from_crs(3857, 4326, always_xy=True).transform
-    feats = [
-        {"type": "Feature", "properties": {"n": i}, "geometry": orjson.loads(shapely.to_geojson(g))}
-        for i, g in enumerate(shapely.transform(b, to_ll, interleaved=False))
-    ]
-    r = httpx.put(
-        f"{srv.base}/v1/layers/city",
-        content=orjson.dumps({"type": "FeatureCollection", "features": feats}),
-        headers={"Authorization": f"Bearer {TOKEN}", "Content-Type": "application/geo+json"},
-        timeout=60,
-    )
-    assert r.status_code == 201, r.text
     yield srv
     srv.stop()
 
 
-@pytest.fixture(scope="module")
-def scratch(tmp_path_factory):
-    d = tmp_path_factory.mktemp("readme-run")
-    (d / "examples").symlink_to(ROOT / "examples")
-    return d
+_SCRATCH: dict[Path, Path] = {}
+
+
+def _scratch(page: Path, tmp_path_factory) -> Path:
+    """One scratch directory a page, kept across its blocks: they run in order and chain."""
+    if page not in _SCRATCH:
+        d = tmp_path_factory.mktemp("docs-run")
+        (d / "examples").symlink_to(ROOT / "examples")
+        _SCRATCH[page] = d
+    return _SCRATCH[page]
 
 
 def _pointed(code: str, base: str) -> str:
@@ -108,14 +148,15 @@ def _pointed(code: str, base: str) -> str:
 
 
 @pytest.mark.parametrize(
-    ("line", "lang", "code"),
+    ("page", "line", "lang", "code", "answer"),
     [
-        pytest.param(line, lang, code, id=f"README.md:{line}")
-        for line, lang, code, why in BLOCKS
-        if why is None
+        pytest.param(page, line, lang, code, answer, id=f"{page.relative_to(ROOT)}:{line}")
+        for page, line, lang, code, answer in RUN
     ],
 )
-def test_the_example_runs_as_pasted(server, scratch, line, lang, code):
+def test_the_example_runs_as_pasted(server, tmp_path_factory, page, line, lang, code, answer):
+    scratch = _scratch(page, tmp_path_factory)
+    where = f"{page.relative_to(ROOT)}:{line}"
     env = {
         **os.environ,
         "STON_ADMIN_TOKEN": TOKEN,
@@ -133,9 +174,11 @@ def test_the_example_runs_as_pasted(server, scratch, line, lang, code):
         r = subprocess.run(
             [sys.executable, "-c", code], cwd=scratch, env=env, capture_output=True, text=True, timeout=300
         )
-    assert r.returncode == 0, (
-        f"README.md:{line} failed ({r.returncode}):\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}"
-    )
+    assert r.returncode == 0, f"{where} failed ({r.returncode}):\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}"
+    if answer is not None:
+        printed = [orjson.loads(x) for x in r.stdout.splitlines() if x.strip()]
+        shown = [orjson.loads(x) for x in answer.splitlines() if x.strip()]
+        assert printed == shown, f"{where} printed\n{r.stdout}\nbut the page shows\n{answer}"
     # Whatever JSON an example printed holds no problem document.
     for text in re.split(r"[\n\x1e]", r.stdout):
         text = text.strip()
@@ -144,4 +187,4 @@ def test_the_example_runs_as_pasted(server, scratch, line, lang, code):
                 doc = orjson.loads(text)
             except orjson.JSONDecodeError:
                 continue
-            assert not (isinstance(doc.get("status"), int) and doc["status"] >= 400), (line, text[:500])
+            assert not (isinstance(doc.get("status"), int) and doc["status"] >= 400), (where, text[:500])
