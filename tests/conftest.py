@@ -6,6 +6,12 @@ from hypothesis import HealthCheck, settings
 # Layers written by tests go to a directory of their own, never ./data.
 os.environ.setdefault("STON_DATA_DIR", tempfile.mkdtemp(prefix="ston-test-data-"))
 
+# A solve in the suite ends by its sweep count (max_sweeps) or a deadline it asks
+# for, never by the machine's clock: the default deadline, here and in every server
+# the suite starts, is far beyond any solve, so a busy machine only makes it slower.
+os.environ.setdefault("STON_DEFAULT_DEADLINE_MS", "600000")
+os.environ.setdefault("STON_MAX_DEADLINE_MS", "600000")
+
 # CI runs are derandomised so a failure reproduces; locally, explore more.
 settings.register_profile(
     "ci",

@@ -35,7 +35,7 @@ def test_k8s_deployment_is_locked_down():
 def test_k8s_termination_outlasts_the_longest_deadline_and_memory_fits_the_workers():
     kinds = _k8s()
     pod = kinds["Deployment"]["spec"]["template"]["spec"]
-    assert pod["terminationGracePeriodSeconds"] > Settings().max_deadline_ms / 1000
+    assert pod["terminationGracePeriodSeconds"] > Settings.model_fields["max_deadline_ms"].default / 1000
     (c,) = pod["containers"]
     env = {e["name"]: e.get("value") for e in c["env"]}
     limit = c["resources"]["limits"]["memory"]
