@@ -42,6 +42,10 @@ class Source:
     single: bool = False
     fids: NDArray[np.intp] | None = None
     parts: NDArray[np.intp] | None = None  # a joined MultiLineString: the first row of each part
+    # Parts joined where one ends at x = ±180 and the next starts at ∓180 (RFC 7946
+    # §3.1.9's cut at the antimeridian): the same point only if x is longitude,
+    # which the caller, knowing the CRS, checks (:func:`check_seams`).
+    seams: tuple[int, ...] = ()
     # ``arr`` holds WGS 84 lon/lat whatever the request's CRS: a stored layer's
     # features, which go from lon/lat straight to the working plane.
     lonlat: bool = False
@@ -426,17 +430,36 @@ def _connected(parts: list[Any], cp: str) -> Source:
     if not parts:
         raise invalid(cp, "needs at least 1 part")
     arrs = [positions(p, f"{cp}/{i}", 2) for i, p in enumerate(parts)]
+    seams = []
     for i in range(1, len(arrs)):
-        if not np.array_equal(arrs[i - 1][-1], arrs[i][0]):
-            raise invalid(
-                f"{cp}/{i}/0",
-                f"part {i} starts at {arrs[i][0].tolist()}, not where part {i - 1} ends "
-                f"({arrs[i - 1][-1].tolist()}); a MultiLineString route must be one connected path",
-                "Route is not connected",
-            )
+        end, start = arrs[i - 1][-1], arrs[i][0]
+        if np.array_equal(end, start):
+            continue
+        if abs(end[0]) == 180 and start[0] == -end[0] and start[1] == end[1]:
+            seams.append(i)
+            continue
+        raise _unconnected(cp, i, start, end)
     sizes = [len(arrs[0])] + [len(a) - 1 for a in arrs[1:]]
     starts = np.cumsum([0, *sizes[:-1]]).astype(np.intp)
-    return Source(np.vstack([arrs[0], *(a[1:] for a in arrs[1:])]), cp, parts=starts)
+    return Source(np.vstack([arrs[0], *(a[1:] for a in arrs[1:])]), cp, parts=starts, seams=tuple(seams))
+
+
+def _unconnected(cp: str, i: int, start: NDArray[np.float64], end: NDArray[np.float64]) -> Exception:
+    return invalid(
+        f"{cp}/{i}/0",
+        f"part {i} starts at {start.tolist()}, not where part {i - 1} ends "
+        f"({end.tolist()}); a MultiLineString route must be one connected path",
+        "Route is not connected",
+    )
+
+
+def check_seams(source: Source, geographic: bool) -> None:
+    """Refuse the antimeridian joins of a route whose x is not longitude: there ±180 are
+    two places, and the parts do not meet."""
+    if source.seams and not geographic and source.parts is not None:
+        i = source.seams[0]
+        end = source.arr[int(source.parts[i]) - 1]  # the row the two parts share
+        raise _unconnected(source.ptr, i, np.array([-end[0], end[1]]), end)
 
 
 def legacy_crs(obj: Any, ptr: str) -> str | None:

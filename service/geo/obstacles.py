@@ -58,8 +58,11 @@ string converges to it.
 left out (a door at a corner), and a door may lie anywhere on a wall.  A
 door's end may project a nanometre inside its wall: then the first segment
 crosses that wall within a nanometre of the door, and so does the answer's,
-never deeper.  Any other vertex within ``TOUCH_M`` of the route is refused
-with 422, as a route through an obstacle has no homotopy class.
+never deeper.  A vertex the route touches elsewhere is taken to the side a
+taut string holds it on (:func:`unpin`: an answer sent back touches every
+corner it bends at); one with no such side (straight through a point
+obstacle) is refused with 422, as a route through an obstacle has no
+homotopy class.
 
 *The certificate.*  Every answer is still checked with shapely against the
 features themselves (:func:`violation`): by the theorem it cannot fire, and
@@ -247,6 +250,132 @@ def touching(routes: list[NDArray[np.float64]], index: ston_core.ObstacleIndex) 
     c0, c1, c2, c3 = a - d + n, a - d - n, b + d - n, b + d + n
     _, hit = index.query_triangles(np.vstack([c0, c0]), np.vstack([c1, c2]), np.vstack([c2, c3]))
     return int(index.original_index[hit[0]]) if len(hit) else None
+
+
+def _hits(route: NDArray[np.float64], index: ston_core.ObstacleIndex) -> list[tuple[int, int]]:
+    """Every (segment, obstacle row) pair with the obstacle within TOUCH_M of the segment."""
+    a, b = route[:-1], route[1:]
+    d = b - a
+    length = np.hypot(*d.T)
+    seg = np.nonzero(length > 0)[0]
+    if not len(seg) or len(index.points) == 0:
+        return []
+    a, b, d = a[seg], b[seg], d[seg] / length[seg, None] * TOUCH_M
+    n = np.c_[-d[:, 1], d[:, 0]]
+    c0, c1, c2, c3 = a - d + n, a - d - n, b + d - n, b + d + n
+    tri, hit = index.query_triangles(np.vstack([c0, c0]), np.vstack([c1, c2]), np.vstack([c2, c3]))
+    pairs = {(int(seg[t % len(seg)]), int(index.original_index[h])) for t, h in zip(tri, hit, strict=True)}
+    return sorted(pairs)
+
+
+def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    return v / math.hypot(*v)
+
+
+def _clear_side(
+    at: NDArray[np.float64], sides: list[NDArray[np.float64]], step: float, polygons: list[Any]
+) -> NDArray[np.float64] | None:
+    """The first of ``sides`` that ``step`` along leads out of every one of ``polygons``."""
+    for side in sides:
+        x, y = at + step * side
+        if not any(shapely.contains_xy(p, x, y) for p in polygons):
+            return at + step * side
+    return None
+
+
+def unpin(
+    routes: list[NDArray[np.float64]], obs: Obstacles, outlines: Outlines
+) -> tuple[list[NDArray[np.float64]], int]:
+    """The routes with every obstacle vertex they touch taken to one side, as a taut string
+    would hold it, and how many places were moved.
+
+    A path answer runs along walls and bends at corners and point obstacles, so
+    sent back as a route it touches them everywhere.  Such a route still has a
+    well-defined class, and this makes it explicit, a few micrometres off:
+
+    - A route vertex on an obstacle vertex where the route turns: the obstacle
+      lies inside the turn (the string wraps it), so the vertex steps out along
+      the turn's outer bisector, far enough that both legs clear the obstacle.
+      If that side lies inside the obstacle's own polygon (a reflex corner), it
+      steps the other way.
+    - A route that runs straight over a polygon's vertex (along a wall, or
+      through a corner it grazes): a vertex is put there, on the side outside
+      the polygon.
+    - Straight over a point obstacle, or between two polygons that meet
+      there, no side is right: the place is left as it is, and the caller's
+      check refuses it, as before.
+
+    The ends are never moved (a door on a wall is an end)."""
+    if len(obs.points) == 0:
+        return routes, 0
+    index = ston_core.ObstacleIndex(obs.points)
+    is_poly = (
+        np.isin(shapely.get_type_id(outlines.geoms), [3, 6]) if len(outlines.geoms) else np.zeros(0, bool)
+    )
+
+    def polygons_of(rows: list[int]) -> list[Any]:
+        owners = set(obs.fids[rows].tolist())
+        return [
+            g for g, f, p in zip(outlines.geoms, outlines.fids, is_poly, strict=True) if p and f in owners
+        ]
+
+    out, moved = [], 0
+    for route in routes:
+        hits = _hits(route, index)
+        if not hits:
+            out.append(route)
+            continue
+        r = route.copy()
+        at_vertex: dict[int, list[int]] = {}
+        on_segment: dict[int, list[int]] = {}
+        for s, o in hits:
+            p = obs.points[o]
+            ends = [k for k in (s, s + 1) if math.hypot(*(route[k] - p)) <= 2 * TOUCH_M]
+            if ends:
+                at_vertex.setdefault(ends[0], []).append(o)
+            else:
+                on_segment.setdefault(s, []).append(o)
+        for k, rows in sorted(at_vertex.items()):
+            if k == 0 or k == len(route) - 1:
+                continue  # an end: a door, left to the end rules
+            u1, u2 = _unit(route[k - 1] - route[k]), _unit(route[k + 1] - route[k])
+            inner = u1 + u2
+            polys = polygons_of(rows)
+            if math.hypot(*inner) > 1e-9:
+                half = math.sqrt(max(0.0, (1 - float(u1 @ u2)) / 2))  # sin of half the angle at the vertex
+                step = 2 * TOUCH_M / max(half, 1e-3)
+                sides = [-_unit(inner), _unit(inner)] if polys else [-_unit(inner)]
+            elif polys:
+                step, sides = 2 * TOUCH_M, [np.array([-u2[1], u2[0]]), np.array([u2[1], -u2[0]])]
+            else:
+                continue  # straight through a point obstacle: no class
+            new = _clear_side(route[k], sides, step, polys)
+            if new is not None:
+                r[k] = new
+                moved += 1
+        inserts: list[tuple[int, float, NDArray[np.float64]]] = []
+        for s, rows in on_segment.items():
+            polys = polygons_of(rows)
+            if not polys:
+                continue  # a point obstacle on the segment: no class
+            d = _unit(route[s + 1] - route[s])
+            normal = np.array([-d[1], d[0]])
+            for o in rows:
+                p = obs.points[o]
+                t = float((p - route[s]) @ d)
+                foot = route[s] + t * d
+                new = _clear_side(foot, [normal, -normal], 2 * TOUCH_M, polys)
+                if new is not None:
+                    inserts.append((s, t, new))
+                    moved += 1
+        if inserts:
+            pieces, last = [], 0
+            for s, _, new in sorted(inserts, key=lambda x: (x[0], x[1])):
+                pieces += [r[last : s + 1], new[None, :]]
+                last = s + 1
+            r = np.vstack([*pieces, r[last:]])
+        out.append(r)
+    return out, moved
 
 
 @dataclass(frozen=True)

@@ -93,6 +93,7 @@ def read_path(
         )
     if crs is None:
         crs = request.crs(body, ("route", "obstacles"))
+    geojson.check_seams(route, crs.is_geographic)
     clearance_m = float(getattr(opts, "clearance_m", 0.0))
     ll = plane.lonlat(crs, route)
     lonlat = {id(route.arr): ll}

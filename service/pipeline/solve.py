@@ -262,6 +262,8 @@ def _solve(
     def locate(i: int) -> Obstacle:
         return named(int(obs.fids[i]), obs.points[i])
 
+    # An answer sent back touches the walls and corners it wraps: take it to that side.
+    starts, _ = obstacles.unpin(starts, obs, keep_out)
     index = ston_core.ObstacleIndex(obs.points)
     hit = obstacles.touching(starts, index)
     if hit is not None:
