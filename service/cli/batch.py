@@ -53,6 +53,22 @@ from .layer import store_arguments
 
 CHUNK = 200  # results written per append
 _APPENDS = {"GPKG", "ESRI Shapefile", "GeoJSONSeq", "SQLite", "CSV"}
+# Formats that are WGS 84 lon/lat by definition: GPX always, GeoJSON by RFC 7946
+# (unless --keep-crs asks for the routes' own CRS, in GDAL's legacy crs member).
+_LONLAT_ALWAYS = {"GPX"}
+_RFC7946 = {
+    "GeoJSON": {"RFC7946": "YES", "COORDINATE_PRECISION": "15"},
+    "GeoJSONSeq": {"COORDINATE_PRECISION": "15"},
+}
+
+
+def output_crs(driver: str, routes_crs: CRS, keep_crs: bool) -> CRS:
+    """The CRS OUTPUT is written in: lon/lat where the format says so, else the routes'."""
+    if driver in _LONLAT_ALWAYS or (driver in _RFC7946 and not keep_crs):
+        return parse_crs(LONLAT_CRS)
+    return routes_crs
+
+
 _OUT_FIELDS = ["ston_index", "length_before_m", "length_m", "sweeps", "stop_reason", "error"]
 
 
@@ -100,6 +116,13 @@ def add_parser(sub: Any) -> None:
     store_arguments(p)
     p.add_argument("--server", help="take --layer from this STON service, e.g. http://localhost:8000")
     p.add_argument("--format", dest="driver", help="GDAL driver for OUTPUT (default: from its name)")
+    p.add_argument(
+        "--keep-crs",
+        action="store_true",
+        dest="keep_crs",
+        help="GeoJSON OUTPUT in the routes' CRS (a legacy crs member) rather than RFC 7946 lon/lat; "
+        "GPX is always lon/lat",
+    )
     p.add_argument("--errors", help="the error report, CSV (default OUTPUT's name + .errors.csv)")
     p.add_argument("--resume", action="store_true", help="skip routes already in OUTPUT")
     p.add_argument("--workers", type=int, help="run on a Dask LocalCluster of this many processes")
@@ -247,9 +270,12 @@ def _done(path: Path) -> set[int]:
 class _Writer:
     """Results in input order: contiguous runs are written as they are complete."""
 
-    def __init__(self, path: Path, driver: str, routes: Routes, append: bool, skip: set[int]) -> None:
+    def __init__(
+        self, path: Path, driver: str, routes: Routes, append: bool, skip: set[int], keep_crs: bool = False
+    ) -> None:
         self.path, self.driver, self.routes = path, driver, routes
-        self.crs, self.fields = routes.crs, routes.fields
+        self.crs, self.fields = output_crs(driver, routes.crs, keep_crs), routes.fields
+        self.rfc7946 = driver in _RFC7946 and not keep_crs
         self.can_append = driver in _APPENDS
         self.exists = append
         self.pending: dict[int, tuple[Any, dict[str, Any]]] = {}
@@ -280,11 +306,13 @@ class _Writer:
             geoms_arr = np.array([_single(g) for g in geoms_arr], dtype=object)
         names = self.fields + _OUT_FIELDS
         data, mask = _columns([r for _, r in self.buffer], names)
-        options = (
+        options: dict[str, Any] = (
             {"dataset_options": {"GPX_USE_EXTENSIONS": "YES"}}
             if self.driver == "GPX" and not self.exists
             else {}
         )
+        if self.rfc7946 and not self.exists:
+            options["layer_options"] = _RFC7946[self.driver]
         pyogrio.raw.write(
             self.path,
             np.array(shapely.to_wkb(geoms_arr), dtype=object),
@@ -439,7 +467,9 @@ def run(args: argparse.Namespace) -> None:
         raise BatchCliError("--server gives a layer: name it with --layer")
     where = (args.obstacles, args.obstacles_layer, args.layer, args.data_dir, args.database_url, args.server)
     spec = Spec(args.mode, options, *where)
-    writer = _Writer(out, driver, routes, bool(skip), skip)
+    if args.keep_crs and driver not in _RFC7946:
+        raise BatchCliError(f"--keep-crs is for GeoJSON output; {driver} is written in its own CRS already")
+    writer = _Writer(out, driver, routes, bool(skip), skip, keep_crs=args.keep_crs)
     errors_path = Path(args.errors or f"{out}.errors.csv")
     failures: list[list[Any]] = []
     t0 = time.perf_counter()

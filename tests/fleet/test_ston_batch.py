@@ -488,3 +488,105 @@ def test_route_mode_on_a_local_cluster_answers_as_one_process(cluster):
         assert p["diagnostics"]["planning"]["alternatives_asked"] == 2
     assert there[2]["properties"]["problem"] == here[2]["properties"]["problem"]
     assert there[2]["properties"]["problem"]["errors"][0]["pointer"].endswith("/geometry/coordinates/1")
+
+
+@pytest.mark.parametrize(
+    ("mode", "out", "keep"),
+    [
+        ("route", "paths.gpx", False),
+        ("tighten", "tight.gpx", False),
+        ("tighten", "tight.geojson", False),
+        ("route", "paths.geojsonl", False),
+        ("tighten", "tight.geojson", True),
+        ("tighten", "tight.gpkg", False),
+    ],
+)
+def test_every_file_lands_where_it_belongs_read_back_by_gdal(tmp_path, mode, out, keep):
+    """Routes in EPSG:3857 (as QGIS writes a web map's layer): GPX is WGS 84 lon/lat by
+    definition and GeoJSON by RFC 7946, so both are written so; --keep-crs keeps a GeoJSON
+    in the routes' CRS, and a GeoPackage keeps it always.  GDAL reads each file back, and
+    every position is within 1e-9° (or 1e-4 m) of the answer's own, on the ground."""
+    from pyproj import Transformer
+
+    to_m = Transformer.from_crs("EPSG:4326", "EPSG:3857", always_xy=True)
+    lines = [shapely.transform(g, lambda xy: np.column_stack(to_m.transform(*xy.T))) for g in _routes(2)]
+    src = tmp_path / "routes.gpkg"
+    names = np.array(["r0", "r1"], dtype=object)
+    pyogrio.raw.write(
+        src,
+        np.array(shapely.to_wkb(lines), dtype=object),
+        [names],
+        ["name"],
+        driver="GPKG",
+        crs="EPSG:3857",
+        geometry_type="LineString",
+    )
+    dest = tmp_path / out
+    args = [
+        "batch",
+        mode,
+        str(src),
+        str(dest),
+        "--obstacles",
+        OBSTACLES,
+        "-q",
+        *(["--keep-crs"] if keep else []),
+    ]
+    assert main(args) == 0
+    layer = "routes" if out.endswith(".gpx") else None  # lines in, <rte> out
+    _, _, wkb, _ = pyogrio.raw.read(dest, layer=layer)
+    got = [shapely.get_coordinates(g) for g in shapely.from_wkb(wkb)]
+    assert len(got) == 2
+    text = dest.read_text() if not out.endswith(".gpkg") else ""
+    lonlat = out.endswith((".gpx", ".geojson", ".geojsonl")) and not keep
+    if lonlat:
+        for xy in got:
+            assert np.all(np.abs(xy[:, 0] - 13.39) < 0.05) and np.all(np.abs(xy[:, 1] - 52.52) < 0.05)
+        assert '"crs"' not in text  # RFC 7946: no crs member
+    else:
+        for xy in got:
+            assert np.all(np.abs(xy[:, 0] - 1.4907e6) < 1e4) and np.all(np.abs(xy[:, 1] - 6.887e6) < 1e4)
+    # The same answers the service gives, in the CRS each file says.
+    from fastapi.testclient import TestClient
+
+    from service.web.app import app
+
+    obstacles = json.loads(Path(OBSTACLES).read_text())
+    with TestClient(app) as c:
+        for line, xy in zip(lines, got, strict=True):
+            # The route asked in lon/lat, with the obstacles file's own lon/lat.
+            ends = np.column_stack(to_m.transform(*shapely.get_coordinates(line).T, direction="INVERSE"))
+            body = {"obstacles": obstacles}
+            if mode == "route":
+                body |= {"from": ends[0].tolist(), "to": ends[-1].tolist()}
+                answer = c.post("/v1/route", json=body).json()["features"][0]
+            else:
+                body |= {"route": {"type": "LineString", "coordinates": ends.tolist()}}
+                answer = c.post("/v1/tighten", json=body).json()
+            want = np.asarray(answer["geometry"]["coordinates"])
+            assert xy.shape == want.shape
+            if lonlat:
+                assert np.max(np.abs(xy - want)) < 1e-9
+            else:
+                assert np.max(np.abs(xy - np.column_stack(to_m.transform(*want.T)))) < 1e-4
+
+
+def test_keep_crs_is_for_geojson_only(tmp_path, capsys):
+    src = tmp_path / "routes.geojson"
+    _write(src, _routes(1), "GeoJSON")
+    assert (
+        main(
+            [
+                "batch",
+                "tighten",
+                str(src),
+                str(tmp_path / "o.gpx"),
+                "--obstacles",
+                OBSTACLES,
+                "--keep-crs",
+                "-q",
+            ]
+        )
+        == 2
+    )
+    assert "--keep-crs is for GeoJSON output" in capsys.readouterr().err
