@@ -44,7 +44,7 @@ import shapely
 from ..errors import PreconditionFailed, StoreFull
 from ..units import LONLAT_CRS
 from .model import LayerMeta, Match, Prepared, Source, check_match
-from .store import Box, Rows, VersionGone
+from .store import Box, Rows, VersionGone, as_row, id_candidates
 
 _PARTIAL = ".partial"
 _MESH = ".mesh.npz"  # beside <version>.gpkg: that version's navigation mesh
@@ -131,6 +131,7 @@ class GeoPackageStore:
                         written += 1
                 if not written:
                     _write(tmp, name, Prepared(np.empty(0, dtype=object), [], []), append=False)
+                _index_ids(tmp, name)
                 created = datetime.now(UTC).isoformat(timespec="seconds")
                 meta = source.meta(name, created, self.kind)
                 if old is not None and old.version == meta.version:
@@ -283,8 +284,19 @@ class GeoPackageStore:
         """The features of the given rows (as :meth:`page` names them) whose shapes meet the box."""
         if not rows:
             return Rows(np.zeros(0, dtype=np.int64), [], [], [], np.zeros(0, dtype=object))
+        return self._where(meta, f"fid IN ({','.join(str(r + 1) for r in rows)})", bbox)
+
+    def with_id(self, meta: LayerMeta, feature_id: str) -> Rows:
+        # OGR SQL string literals, quotes doubled: the id never leaves a literal.
+        wanted = ", ".join("'" + c.replace("'", "''") + "'" for c in id_candidates(feature_id))
+        where = f"feature_id IN ({wanted})"
+        row = as_row(feature_id)
+        if row is not None:
+            where += f" OR (feature_id = 'null' AND fid = {row + 1})"
+        return self._where(meta, where, None)
+
+    def _where(self, meta: LayerMeta, where: str, bbox: Box | None) -> Rows:
         path = self._path(meta)
-        where = f"fid IN ({','.join(str(r + 1) for r in rows)})"
         try:
             _, fids, wkb, fields = pyogrio.raw.read(
                 path, layer=meta.name, columns=["feature_id", "properties"], return_fids=True, where=where
@@ -355,6 +367,14 @@ def _clean(d: Path) -> None:
     for f in d.iterdir():
         if _PARTIAL in f.name:
             f.unlink(missing_ok=True)
+
+
+def _index_ids(path: Path, name: str) -> None:
+    """An index on the features' ids, which OGC API item requests look them up by.  (The
+    name is checked by :func:`~.model.check_name`: it is safe inside quotes.)"""
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute(f'CREATE INDEX IF NOT EXISTS "{name}_feature_id" ON "{name}" (feature_id)')
+        db.commit()
 
 
 def _write(path: Path, name: str, prepared: Prepared, *, append: bool) -> None:

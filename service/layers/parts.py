@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from ..geo import geojson
 from ..problems import quote
+from .store import feature_id
 
 Parts = list[list[tuple[str, Any]]]  # per feature: ("point" | "line", xy) or ("polygon", [ring xy, ...])
 
@@ -59,7 +60,8 @@ def layer_of_parts(
 ) -> geojson.Features:
     """Lon/lat features (their :func:`feature_parts`) as an obstacle layer whose
     sources hold lon/lat, so they go straight to the working plane; messages
-    name feature k as ``feature {rows[k]} (id ...) of {source}``."""
+    name feature k by its one id, ``feature {id} of {source}``: the id it was
+    stored with, or else its row ``rows[k]``."""
     out = geojson.Features(ptr)
     pf: list[int] = []
     pxy: list[NDArray[np.float64]] = []
@@ -80,10 +82,8 @@ def layer_of_parts(
         out.sources.append(geojson.Source(arr, ptr, True, lonlat=True))
 
     def names(fid: int) -> tuple[str, str]:
-        row = int(rows[fid])
-        fid_value = orjson.loads(ids[fid])
-        label = f"feature {row}" + (f" (id {quote(fid_value)})" if fid_value is not None else "")
-        return ptr, f"{label} of {source}"
+        # The one id the layer's features and its OGC items give it (feature_id).
+        return ptr, f"feature {quote(orjson.loads(feature_id(int(rows[fid]), ids[fid])))} of {source}"
 
     out.names = names
     return out

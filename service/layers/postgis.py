@@ -28,7 +28,7 @@ from psycopg_pool import ConnectionPool, PoolTimeout
 
 from ..errors import PreconditionFailed, StoreBusy, StoreFull, StoreUnavailable
 from .model import LayerMeta, Match, Source, check_match
-from .store import Box, Rows, VersionGone
+from .store import Box, Rows, VersionGone, as_row, id_candidates
 
 _SCHEMA = """
 CREATE EXTENSION IF NOT EXISTS postgis;
@@ -118,6 +118,7 @@ class PostGISStore:
                 c.execute(sql.SQL("ALTER TABLE {} RENAME TO {}").format(t, sql.Identifier(tbl)))
                 t = sql.Identifier(tbl)
                 c.execute(sql.SQL("CREATE INDEX ON {} USING gist (geom)").format(t))
+                c.execute(sql.SQL("CREATE INDEX ON {} ((feature_id::text))").format(t))  # OGC item lookups
                 c.execute(sql.SQL("ANALYZE {}").format(t))
                 doc = orjson.dumps(meta.__dict__).decode()
                 c.execute(
@@ -257,18 +258,27 @@ class PostGISStore:
 
     def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box | None) -> Rows:
         """The features of the given rows whose shapes meet the box (all of them without one)."""
+        shape = " AND ST_Intersects(geom, ST_MakeEnvelope(%s, %s, %s, %s, 4326))" if bbox is not None else ""
+        return self._where(meta, "fid = ANY(%s)" + shape, (list(rows), *(bbox or ())))
+
+    def with_id(self, meta: LayerMeta, feature_id: str) -> Rows:
+        row = as_row(feature_id)
+        return self._where(
+            meta,
+            "feature_id::text = ANY(%s) OR (feature_id::text = 'null' AND fid = %s)",
+            (id_candidates(feature_id), -1 if row is None else row),
+        )
+
+    def _where(self, meta: LayerMeta, where: str, args: tuple[Any, ...]) -> Rows:
         with self._conn() as c:
             t = sql.Identifier(self._table(c, meta))
-            shape = (
-                " AND ST_Intersects(geom, ST_MakeEnvelope(%s, %s, %s, %s, 4326))" if bbox is not None else ""
-            )
             q = sql.SQL(
-                "SELECT fid, feature_id::text, ST_AsBinary(geom), properties::text FROM {} WHERE fid = ANY(%s)"
-                + shape
+                "SELECT fid, feature_id::text, ST_AsBinary(geom), properties::text FROM {} WHERE "
+                + where
                 + " ORDER BY fid"
             ).format(t)
             try:
-                got = c.execute(q, (list(rows), *(bbox or ()))).fetchall()
+                got = c.execute(q, args).fetchall()
             except psycopg.errors.UndefinedTable:
                 raise VersionGone(meta.version) from None
         return Rows(

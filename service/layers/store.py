@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+import orjson
 import shapely
 from numpy.typing import NDArray
 
@@ -41,6 +42,34 @@ class Rows:
             self.geoms = np.asarray(parsed, dtype=object)
         return self.geoms
 
+    def feature_ids(self) -> list[bytes]:
+        """Each feature's one id, as JSON: :func:`feature_id`."""
+        return [feature_id(r, i) for r, i in zip(self.fids.tolist(), self.ids, strict=True)]
+
+
+def feature_id(row: int, stored: bytes) -> bytes:
+    """A feature's id, as JSON, the same in every answer and message: the id it came with
+    (the GeoJSON ``id``, the file's id field or FID), or else its row in the layer."""
+    return stored if stored != b"null" else b"%d" % row
+
+
+def id_candidates(text: str) -> list[str]:
+    """The stored forms (JSON) an id written in a URL may have: the string itself, and the
+    number it spells, if it spells one.  A row stands for a feature with no id of its own."""
+    out = [orjson.dumps(text).decode()]
+    try:
+        value = orjson.loads(text)
+    except orjson.JSONDecodeError:
+        return out
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        out.append(orjson.dumps(value).decode())
+    return out
+
+
+def as_row(text: str) -> int | None:
+    """The row an id written in a URL names, for a feature with no id of its own."""
+    return int(text) if text.isascii() and text.isdigit() and len(text) < 19 else None
+
 
 class Store(Protocol):
     kind: str
@@ -68,6 +97,10 @@ class Store(Protocol):
 
     def rows_of(self, meta: LayerMeta, rows: Sequence[int], bbox: Box | None) -> Rows:
         """Those rows' features whose shapes meet the box, with their properties."""
+
+    def with_id(self, meta: LayerMeta, feature_id: str) -> Rows:
+        """The features whose id (:func:`feature_id`) is ``feature_id`` as a URL writes it,
+        with their properties: one, unless the data gave several the same id."""
 
     def rows(
         self,

@@ -129,8 +129,24 @@ def file_importer(
     where: str | None = None,
     progress: Progress | None = None,
 ) -> Importer:
-    """Every feature of one layer of a file GDAL reads, with its attributes as properties, in chunks."""
+    """Every feature of one layer of a file GDAL reads, with its attributes as properties, in chunks.
+
+    A GeoJSON FeatureCollection asked for with none of GDAL's options is read as
+    ``PUT /v1/layers/{name}`` reads a body (:func:`geojson_importer`), so the same
+    file stored either way gives the same features with the same ids (each
+    feature's ``id`` member), not GDAL's FIDs or an ``id`` property."""
     src = str(path)
+    if (
+        layer is None
+        and crs is None
+        and id_field is None
+        and where is None
+        and Path(src).suffix.lower() in (".geojson", ".json")
+        and Path(src).is_file()
+    ):
+        body = Path(src).read_bytes()
+        if _LEADS_WITH_TYPE.match(body) or _top(body, "type") == ["FeatureCollection"]:
+            return geojson_importer(body, limit)
     try:
         if layer is None:
             layer = _only_layer(src)

@@ -287,7 +287,7 @@ def test_mixed_obstacles_and_messages_name_the_layer_feature(make_app):
     assert r.status_code == 422
     doc = r.json()
     assert doc["errors"][0]["pointer"] == "/obstacles/1"
-    assert "feature 0 (id 'h0') of layer 'city'" in doc["detail"]
+    assert "feature 'h0' of layer 'city'" in doc["detail"]
 
 
 def test_reference_errors(make_app):

@@ -57,6 +57,8 @@ def _write(path, driver, crs="EPSG:4326"):
         driver=driver,
         crs=crs,
         geometry_type="Polygon",
+        # A GeoJSON feature's id is its id member (RFC 7946), which GDAL writes from this field.
+        layer_options={"ID_FIELD": "id"} if driver == "GeoJSON" else {},
     )
     return p
 
@@ -285,3 +287,63 @@ def test_a_file_of_several_layers_is_read_from_the_one_that_holds_obstacles_or_r
         main(["layer", "import", "two", str(two), "--source-layer", "houses", "-q", "--data-dir", data]) == 0
     )
     assert json.loads(capsys.readouterr().out)["features"] == 1
+
+
+@pytest.mark.parametrize("with_ids", [True, False])
+def test_put_and_import_of_one_geojson_file_give_the_same_ids_everywhere(tmp_path, capsys, with_ids):
+    """One id per feature: the GeoJSON ``id`` member when the file has one (its ``id``
+    property is a property), else the row, the same through PUT and ``ston layer import``,
+    in /v1/layers, in OGC items (looked up by it) and in the errors that name a feature."""
+    doc = json.loads(
+        (Path(__file__).resolve().parents[2] / "examples" / "buildings" / "obstacles.geojson").read_text()
+    )
+    for k, f in enumerate(doc["features"]):  # each has an ``id`` property, "B00", ...
+        if with_ids:
+            f["id"] = 100 + k
+    src = tmp_path / "b.geojson"
+    src.write_text(json.dumps(doc))
+    data = tmp_path / "data"
+    assert main(["layer", "import", "cli", str(src), "--data-dir", str(data), "-q"]) == 0
+    capsys.readouterr()
+    srv = _server.start({"STON_ADMIN_TOKEN": "t", "STON_DATA_DIR": str(data)})
+    try:
+        r = httpx.put(
+            f"{srv.base}/v1/layers/put",
+            content=src.read_bytes(),
+            headers={"Authorization": "Bearer t", "Content-Type": "application/geo+json"},
+            timeout=60,
+        )
+        assert r.status_code == 201, r.text
+        seen = {}
+        for name in ("cli", "put"):
+            v1 = httpx.get(f"{srv.base}/v1/layers/{name}/features?limit=100").json()["features"]
+            ogc = httpx.get(f"{srv.base}/ogc/collections/{name}/items?limit=100").json()["features"]
+            assert [f["id"] for f in v1] == [f["id"] for f in ogc]
+            assert [f["properties"]["id"] for f in v1] == [f["properties"]["id"] for f in doc["features"]]
+            seen[name] = [f["id"] for f in v1]
+            # An item is found by that id, and is that feature.
+            third = v1[3]
+            item = httpx.get(f"{srv.base}/ogc/collections/{name}/items/{third['id']}").json()
+            assert item["id"] == third["id"] and item["properties"] == third["properties"]
+            # An error names the feature by the same id.
+            inside = shapely.geometry.shape(third["geometry"]).representative_point()
+            body = {
+                "route": {"type": "LineString", "coordinates": [[inside.x, inside.y], [13.40, 52.52]]},
+                "obstacles": {"layer": name},
+            }
+            detail = httpx.post(f"{srv.base}/v1/tighten", json=body, timeout=60).json()["detail"]
+            assert f"inside feature {third['id']!r} of layer {name!r}".replace("'", "") in detail.replace(
+                "'", ""
+            )
+        assert (
+            seen["cli"]
+            == seen["put"]
+            == (
+                [100 + k for k in range(len(doc["features"]))]
+                if with_ids
+                else list(range(len(doc["features"])))
+            )
+        )
+    finally:
+        log = srv.stop()
+    assert "Traceback" not in log

@@ -266,8 +266,10 @@ def test_gdal_oapif_reads_exactly_the_stored_features(server):
         f"OAPIF:{server.ogc}", layer="buildings", PAGE_SIZE=25, return_fids=True
     )
     assert len(wkb) == len(stored) == 144
-    # The features' ids are GDAL's FIDs, and their properties its fields.
-    assert list(fids) == list(range(144)) and list(fields[0]) == [f["properties"]["n"] for f in stored]
+    # The features' ids are the ones they were stored with (strings, so GDAL gives them as its
+    # field ``id`` and numbers its FIDs itself), and their properties its other fields.
+    assert list(fields[0]) == [f["id"] for f in stored] == [f"b{i}" for i in range(144)]
+    assert list(fields[1]) == [f["properties"]["n"] for f in stored] and len(set(fids)) == 144
     got = shapely.from_wkb(wkb)
     want = [shapely.geometry.shape(f["geometry"]) for f in stored]
     assert all(shapely.equals_exact(a, b, 0) for a, b in zip(got, want, strict=True))

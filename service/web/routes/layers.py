@@ -287,10 +287,9 @@ def _pinned(layers: Layers, meta: LayerMeta, version: str) -> LayerMeta:
 def _encode(rows: Rows) -> list[bytes]:
     """The /v1 form of a feature: its own id as stored, or else its row."""
     return [
-        b'{"type":"Feature","id":%s,"geometry":%s,"properties":%s}'
-        % (i if i != b"null" else b"%d" % fid, g.encode(), p)
-        for fid, i, g, p in zip(
-            rows.fids.tolist(), rows.ids, shapely.to_geojson(rows.shapes()), rows.props or [], strict=True
+        b'{"type":"Feature","id":%s,"geometry":%s,"properties":%s}' % (i, g.encode(), p)
+        for i, g, p in zip(
+            rows.feature_ids(), shapely.to_geojson(rows.shapes()), rows.props or [], strict=True
         )
     ]
 

@@ -45,6 +45,8 @@ from . import _conditional, _pages
 from ._docs import problem_spec
 from .layers import MAX_FEATURES_LIMIT, _meta_or_404, _pinned
 
+MAX_ID_CHARS = 1000  # longer than any id a layer holds is taken as none, unread
+
 router = APIRouter(prefix="/ogc", tags=["OGC API – Features"])
 
 CRS84 = "http://www.opengis.net/def/crs/OGC/1.3/CRS84"
@@ -376,10 +378,8 @@ def _encoder(crs: str) -> Callable[[Rows], list[bytes]]:
         if move is not None:
             shapes = shapely.transform(shapes, move)
         return [
-            b'{"type":"Feature","id":%d,"geometry":%s,"properties":%s}' % (fid, g.encode(), p)
-            for fid, g, p in zip(
-                rows.fids.tolist(), shapely.to_geojson(shapes), rows.props or [], strict=True
-            )
+            b'{"type":"Feature","id":%s,"geometry":%s,"properties":%s}' % (i, g.encode(), p)
+            for i, g, p in zip(rows.feature_ids(), shapely.to_geojson(shapes), rows.props or [], strict=True)
         ]
 
     return encode
@@ -500,16 +500,17 @@ async def item(request: Request, name: str, feature_id: str) -> Response:
 
     def work() -> tuple[bytes | None, LayerMeta]:
         meta = _meta_or_404(layers, name)
-        if not (feature_id.isascii() and feature_id.isdigit()) or int(feature_id) >= meta.features:
+        if len(feature_id) > MAX_ID_CHARS:
             return None, meta
-        rows = layers.store.rows_of(meta, [int(feature_id)], None)
+        rows = layers.store.with_id(meta, feature_id)
         return (_encoder(crs)(rows)[0] if len(rows.fids) else None), meta
 
     body, meta = await anyio.to_thread.run_sync(layers.call, work)
     if body is None:
         raise problem(
             "Unknown feature",
-            f"layer {name!r} has no feature {feature_id[:40]!r}: ids are rows, 0 to {meta.features - 1}",
+            f"layer {name!r} has no feature with id {feature_id[:40]!r}: a feature's id is the one it was "
+            "stored with, or its row when it had none, as its items say",
         )
     base = base_url(request)
     links = orjson.dumps(
