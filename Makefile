@@ -84,8 +84,14 @@ readme-tools:
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
+# The suite runs on TEST_WORKERS processes (pytest-xdist), a file to a worker so
+# that a module's server starts once.  Schemathesis collapses its per-operation
+# tests into one under xdist, so its file runs on its own, in the main process.
+TEST_WORKERS ?= 2
+SERIAL := tests/service/test_schemathesis.py
 test: lint docs browser postgis readme-tools
-	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest -q --durations=15
+	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15 --ignore=$(SERIAL)
+	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest -q $(SERIAL)
 	$(MAKE) image-test
 
 # The container image, built and started for real.  The official bases cannot
