@@ -13,6 +13,8 @@ the warnings to add (an empty list when nothing looks wrong):
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import shapely
 import shapely.ops
@@ -28,16 +30,24 @@ FAR_M = 50_000.0  # obstacles this far from the route, and ten times its length,
 Box = tuple[float, float, float, float]  # min lon, min lat, max lon, max lat
 
 
-def scale(crs: CRS, xy: NDArray[np.float64], ll: NDArray[np.float64]) -> list[str]:
-    """The route's coordinates ``xy`` (as sent, in ``crs``) and ``ll`` (in lon/lat) against the CRS."""
+ROUTE = "route"
+ENDS = "from and to"  # a plan's two points: what its warnings speak of
+
+
+def scale(crs: CRS, xy: NDArray[np.float64], ll: NDArray[np.float64], subject: str = ROUTE) -> list[str]:
+    """The route's coordinates ``xy`` (as sent, in ``crs``) and ``ll`` (in lon/lat) against the CRS;
+    ``subject`` is what the request calls them (a plan's ``from and to``)."""
     name = crs_name(crs)
     if crs.is_projected and np.all(np.abs(xy[:, 0]) <= 180) and np.all(np.abs(xy[:, 1]) <= 90):
         unit = crs.axis_info[0].unit_name if crs.axis_info else "metre"
-        return [
+        said = (
             f"every route coordinate is within ±180 and ±90: they look like longitude and latitude in "
-            f"degrees, but {name} is in {unit}s, so the route is {_extent(xy)} {unit}s across near "
-            f'{name}\'s origin; if they are degrees, send "crs": "EPSG:4326"'
-        ]
+            f"degrees, but {name} is in {unit}s, so the route is {_extent(xy)} {unit}s across"
+            if subject == ROUTE
+            else f"every coordinate of {subject} is within ±180 and ±90: they look like longitude and "
+            f"latitude in degrees, but {name} is in {unit}s, so {subject} are {_extent(xy)} {unit}s apart"
+        )
+        return [f'{said} near {name}\'s origin; if they are degrees, send "crs": "EPSG:4326"']
     area = crs.area_of_use if crs.is_projected else None
     if area is None:
         return []
@@ -54,8 +64,9 @@ def scale(crs: CRS, xy: NDArray[np.float64], ll: NDArray[np.float64]) -> list[st
     )
     if out <= OUTSIDE_SHARE:
         return []
+    lies = "the route lies" if subject == ROUTE else f"{subject} lie"
     return [
-        f"the route lies outside the area of use of {name} (lon {area.west:g}..{area.east:g}, lat "
+        f"{lies} outside the area of use of {name} (lon {area.west:g}..{area.east:g}, lat "
         f"{south:g}..{north:g}: {area.name.split('.')[0]}), by {out:.0%} of its size; is that the "
         "CRS its coordinates are in?"
     ]
@@ -66,7 +77,11 @@ def _extent(xy: NDArray[np.float64]) -> str:
 
 
 def far(
-    crs: CRS, xy: NDArray[np.float64], ll: NDArray[np.float64], missed: list[tuple[str, Box]]
+    crs: CRS,
+    xy: NDArray[np.float64],
+    ll: NDArray[np.float64],
+    missed: list[tuple[str, Box]],
+    subject: str = ROUTE,
 ) -> list[str]:
     """``missed`` names each obstacle source (``/obstacles``, ``layer 'city'``) that has features,
     none near the route, with the lon/lat box of all of them; warned about when the route lies
@@ -77,24 +92,32 @@ def far(
     swapped = _swapped(crs, xy)
     length_m = float(_GEOD.line_length(ll[:, 0], ll[:, 1]))
     warnings = []
+    near_m = max(FAR_M, 10 * length_m)
+
+    def gap(shape: Any, extent: Any) -> float:
+        if shape.intersects(extent):
+            return 0.0
+        a, b = shapely.ops.nearest_points(shape, extent)
+        return float(_GEOD.inv(a.x, a.y, b.x, b.y)[2])
+
     for name, box in missed:
         extent = shapely.box(*box)
-        if route.intersects(extent):
-            continue  # the route is among them, only in a gap: nothing amiss
-        a, b = shapely.ops.nearest_points(route, extent)
-        gap_m = float(_GEOD.inv(a.x, a.y, b.x, b.y)[2])
-        if gap_m < max(FAR_M, 10 * length_m):
-            continue
+        gap_m = gap(route, extent)
+        if gap_m < near_m:
+            continue  # among them, only in a gap, or near enough: nothing amiss
         km = gap_m / 1000
+        them = "the route" if subject == ROUTE else subject
         message = (
-            f"none of the obstacles of {name} is near the route: they lie in lon {box[0]:.6g}..{box[2]:.6g}, "
-            f"lat {box[1]:.6g}..{box[3]:.6g}, {km:,.0f} km from it"
+            f"none of the obstacles of {name} is near {them}: they lie in lon {box[0]:.6g}..{box[2]:.6g}, "
+            f"lat {box[1]:.6g}..{box[3]:.6g}, {km:,.0f} km from {'it' if subject == ROUTE else 'them'}"
         )
-        if swapped is not None and shapely.MultiPoint(swapped).envelope.intersects(extent):
+        # Swapped, it would be near them, as a route is near what it is planned among.
+        if swapped is not None and gap(shapely.MultiPoint(swapped).envelope, extent) < near_m:
             message += (
                 "; with each route coordinate's two numbers swapped the route would lie among them: "
-                f"are they in the order {_order(crs)}?"
-            )
+                if subject == ROUTE
+                else f"; with the two numbers of each of {subject} swapped they would lie among them: "
+            ) + f"are they in the order {_order(crs)}?"
         warnings.append(message)
     return warnings
 

@@ -58,6 +58,7 @@ def read_path(
     within: TimeBudget | None = None,
     reach_ll: NDArray[np.float64] | None = None,
     area_ll: Any = None,
+    subject: str = mistakes.ROUTE,
 ) -> PathRecord:
     """``layers`` resolves references to stored obstacle layers; ``shared`` and
     ``route_ptr`` serve a batch: its inline obstacles parsed once, and where
@@ -67,7 +68,8 @@ def read_path(
     client gone) ends a fetch.  ``reach_ll``: lon/lat points beyond the
     route the path may reach (a detour's), whose hull the obstacles are
     taken for as well.  ``area_ll``: the lon/lat area whose obstacles are
-    taken instead of the route's hull's (see :func:`.refs.obstacles`)."""
+    taken instead of the route's hull's (see :func:`.refs.obstacles`).  ``subject``: what the
+    warnings about the coordinates speak of; a plan's (``from and to``) are its route's ends."""
     body = request.body(doc, ("route", "obstacles"))
     opts = request.options(model, body.get("options"))
     budget = request.budget(opts, settings, within)
@@ -114,7 +116,11 @@ def read_path(
     nv = layer.vertex_count()
     if nv > settings.max_obstacle_vertices:
         raise geojson.too_many(nv, settings.max_obstacle_vertices, "/obstacles")
-    warnings = mistakes.scale(crs, route.arr, ll) + mistakes.far(crs, route.arr, ll, missed)
+    said = slice(None) if subject == mistakes.ROUTE else [0, -1]
+    xy_said, ll_said = route.arr[said], ll[said]
+    warnings = mistakes.scale(crs, xy_said, ll_said, subject) + mistakes.far(
+        crs, xy_said, ll_said, missed, subject
+    )
     return PathRecord(opts, crs, route, lonlat, layer, fetched, clearance_m, budget, reach, warnings)
 
 

@@ -47,7 +47,7 @@ from pyproj import CRS, Geod
 import ston_plan
 
 from ..errors import Deadline
-from ..geo import geojson, obstacles, plane
+from ..geo import geojson, mistakes, obstacles, plane
 from ..geo.clearance import originals
 from ..geo.projection import from_lonlat, gnomonic_stretch, to_lonlat
 from ..geo.repair import REQUEST_CROSSINGS, Budget
@@ -445,11 +445,13 @@ def _attempt(
         crs=crs,
         within=call.within,
         area_ll=None if planned is None else _sleeves(planned.guides_ll, planned.apart),
+        subject=mistakes.ENDS,
     )
     call.clock.lap("parse")
     pl = plane.place(req.crs, req.route, req.layer, lonlat=req.lonlat)
     s, g = pl.route[0].copy(), pl.route[-1].copy()
     outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
+    warnings = [*req.warnings, *warnings]  # the likely mistakes in from and to come first
     if planned is not None:
         call.clock.lap("project")
         if planned.search.stopped:

@@ -56,3 +56,92 @@ def test_obstacles_far_away_for_another_reason(client):
     # A route among them, only in a gap: nothing to say.
     gap = {"type": "LineString", "coordinates": [[13.3895, 52.5175], [13.3896, 52.5175]]}
     assert not any("near the route" in w for w in _warnings(client, {"route": gap, "obstacles": OBSTACLES}))
+
+
+# -- the same warnings on every entry point --
+
+SWAPPED = [[y, x] for x, y in ROUTE["coordinates"]]
+
+
+def _as_routes(coords):
+    return {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "properties": {}, "geometry": {"type": "LineString", "coordinates": coords}}
+        ],
+    }
+
+
+def _one(doc):
+    """The one answer's warnings, whatever shape the entry point answers in."""
+    if "result" in doc:  # an OGC execution's document
+        doc = doc["result"]
+    if doc.get("type") == "FeatureCollection" and "summary" in doc:  # a batch: its one route
+        doc = doc["features"][0]
+    if doc.get("type") == "FeatureCollection":  # a plan: said once for all its paths, and on each
+        each = [f["properties"]["diagnostics"]["warnings"] for f in doc["features"]]
+        assert all(w == doc["diagnostics"]["warnings"] for w in each)
+        return doc["diagnostics"]["warnings"]
+    return doc["properties"]["diagnostics"]["warnings"]
+
+
+ENTRIES = {
+    "tighten": ("/v1/tighten", lambda c, extra: {"route": {"type": "LineString", "coordinates": c}, **extra}),
+    "smooth": ("/v1/smooth", lambda c, extra: {"route": {"type": "LineString", "coordinates": c}, **extra}),
+    "route": ("/v1/route", lambda c, extra: {"from": c[0], "to": c[-1], **extra}),
+    "tighten batch": ("/v1/tighten/batch", lambda c, extra: {"routes": _as_routes(c), **extra}),
+    "smooth batch": ("/v1/smooth/batch", lambda c, extra: {"routes": _as_routes(c), **extra}),
+    "route batch": ("/v1/route/batch", lambda c, extra: {"routes": _as_routes(c), **extra}),
+    "OGC tighten": (
+        "/ogc/processes/tighten/execution",
+        lambda c, extra: {
+            "inputs": {"route": {"type": "LineString", "coordinates": c}, **extra},
+            "response": "document",
+        },
+    ),
+    "OGC tighten-batch": (
+        "/ogc/processes/tighten-batch/execution",
+        lambda c, extra: {"inputs": {"routes": _as_routes(c), **extra}, "response": "document"},
+    ),
+}
+
+
+@pytest.mark.parametrize("entry", list(ENTRIES))
+def test_every_entry_point_warns_of_the_same_mistakes(client, entry):
+    path, body = ENTRIES[entry]
+    what = "from and to" if "route" in entry else "route"
+    said = {}
+    for mistake, coords, extra in (
+        ("degrees in metres", ROUTE["coordinates"], {"obstacles": OBSTACLES, "crs": "EPSG:3857"}),
+        ("latitude first", SWAPPED, {"obstacles": OBSTACLES}),
+        ("none", ROUTE["coordinates"], {"obstacles": OBSTACLES}),
+    ):
+        r = client.post(path, json=body(coords, extra))
+        assert r.status_code == 200, (entry, mistake, r.text[:400])
+        said[mistake] = _one(r.json())
+    assert said["none"] == []
+    (w,) = said["degrees in metres"]
+    assert "look like longitude and latitude in degrees, but EPSG:3857 is in metres" in w
+    assert (f"so {what} are" if what != "route" else "so the route is") in w
+    (w,) = said["latitude first"]
+    assert f"none of the obstacles of /obstacles is near {'the route' if what == 'route' else what}" in w
+    assert "are they in the order longitude, latitude" in w
+
+
+def test_the_cli_says_the_same_warnings(tmp_path, capsys):
+    from service.cli import main
+
+    route = tmp_path / "swapped.geojson"
+    route.write_text(json.dumps({"type": "LineString", "coordinates": SWAPPED}))
+    for args in (
+        ["tighten", str(route), str(EX / "obstacles.geojson")],
+        [
+            "route",
+            ",".join(map(str, SWAPPED[0])),
+            ",".join(map(str, SWAPPED[-1])),
+            str(EX / "obstacles.geojson"),
+        ],
+    ):
+        assert main([*args, "-o", str(tmp_path / "out.geojson")]) == 0, args
+        err = capsys.readouterr().err
+        assert "ston: warning: none of the obstacles" in err and "longitude, latitude" in err, err
