@@ -369,6 +369,20 @@ def _cut_short(search: ston_plan.Search, k: int, budget_ms: int, how: str) -> st
     )
 
 
+def _fewer(search: ston_plan.Search, k: int, n: int) -> str:
+    """The warning of a plan that found fewer paths than asked for, and why."""
+    found = f"{k} paths were asked for and {n} {'was' if n == 1 else 'were'} found"
+    if search.exhausted:
+        return (
+            f"{found}: the search reached its limit of {search.expanded - 1} prefixes first; "
+            "plan between nearer points for more"
+        )
+    return (
+        f"{found}: every other way between from and to is more than {ston_plan.MAX_STRETCH:g} times "
+        f"the best, or shares more than {ston_plan.MAX_SHARED:.0%} of its length with a shorter path"
+    )
+
+
 def _none_found(search: ston_plan.Search, budget_ms: int) -> None:
     """Raise what a search that found no channel says, when it was stopped or ran out."""
     if search.stopped:
@@ -524,6 +538,8 @@ def _answer(
     layer's mesh, which holds every path), ``focal`` its reach in the plane (None on a mesh)."""
     longest = max(ch.length for ch in search.found)
     opts = RouteOptions.model_validate(options or {})
+    if len(guides) < k and not search.stopped:  # a deadline's shortfall is said by _cut_short
+        warnings = [*warnings, _fewer(search, k, len(guides))]
     r = replace(req, opts=opts, warnings=list(warnings))
     for guide in guides:
         guide[0], guide[-1] = pl.route[0], pl.route[-1]

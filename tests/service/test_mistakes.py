@@ -145,3 +145,30 @@ def test_the_cli_says_the_same_warnings(tmp_path, capsys):
         assert main([*args, "-o", str(tmp_path / "out.geojson")]) == 0, args
         err = capsys.readouterr().err
         assert "ston: warning: none of the obstacles" in err and "longitude, latitude" in err, err
+
+
+def test_fewer_paths_than_asked_for_are_said_and_why(client):
+    # One building between from and to: two ways round it, and no third.
+    block = [
+        [13.3900, 52.5165],
+        [13.3910, 52.5165],
+        [13.3910, 52.5176],
+        [13.3900, 52.5176],
+        [13.3900, 52.5165],
+    ]
+    body = {
+        "from": [13.3880, 52.5170],
+        "to": [13.3930, 52.5170],
+        "obstacles": {"type": "Polygon", "coordinates": [block]},
+        "options": {"alternatives": 4},
+    }
+    doc = client.post("/v1/route", json=body).json()
+    assert doc["diagnostics"]["found"] == 2 and doc["diagnostics"]["alternatives_asked"] == 4
+    (w,) = doc["diagnostics"]["warnings"]
+    assert (
+        w.startswith("4 paths were asked for and 2 were found: every other way") and "2 times the best" in w
+    )
+    assert all(f["properties"]["diagnostics"]["warnings"] == [w] for f in doc["features"])
+    # As many as asked: nothing to say.
+    doc = client.post("/v1/route", json={**body, "options": {"alternatives": 2}}).json()
+    assert doc["diagnostics"]["warnings"] == []
