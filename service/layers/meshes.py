@@ -222,9 +222,11 @@ class Meshes:
         key = (meta.name, meta.version)
         try:
             lm = build(self.store, meta, self.max_vertices)
+            # Stored before it is used here, so that a mesh this worker plans on is one the other
+            # workers and replicas on the store can load (a store that cannot keep it: they build theirs).
+            with contextlib.suppress(Exception):
+                self.store.put_mesh(meta, dump(lm))
             self._put(key, lm)
-            with contextlib.suppress(Exception):  # a store that cannot keep it: the others build theirs
-                self.store.put_mesh(meta, dump(lm))  # for the other workers and replicas on this store
         except NotMeshed as e:
             with self._lock:
                 _remember(self._refused, key, str(e))
