@@ -137,7 +137,7 @@ def batch_item(doc: Any, call: Call) -> dict[str, Any]:
             "/from": f"{at}/coordinates/" + "/".join(map(str, first)),
             "/to": f"{at}/coordinates/" + "/".join(map(str, last)),
         }
-        p.repoint(lambda ptr: ends.get(ptr, ptr))
+        p.repoint(lambda ptr: ends.get(ptr, ptr or at))  # the corridor: the item as a whole
         raise
     best = fc["features"][0]
     props = best["properties"]
@@ -369,6 +369,59 @@ def _cut_short(search: ston_plan.Search, k: int, budget_ms: int, how: str) -> st
     )
 
 
+def _to_the_ends(p: Problem, last: int) -> None:
+    """A problem found in the corridor's route (never the user's: its first position is from,
+    its ``last`` to, the rest the corridor round them) said of from, to, or the corridor."""
+    for e in p.errors:
+        ptr = e["pointer"]
+        if not ptr.startswith("/route/coordinates/"):
+            continue
+        k = ptr.removeprefix("/route/coordinates/").split("/")[0]
+        e["pointer"] = "/from" if k == "0" else "/to" if k == str(last) else ""
+        if p.title == "Coordinates cannot be projected":  # the corridor's reach, not a point's
+            e["message"] = (
+                "from and to, with the corridor searched round them, reach too far for one plane: "
+                f"{'the corridor reaches a point where ' if e['pointer'] == '' else ''}{e['message']}; "
+                "plan between nearer points"
+            )
+    p.repoint(lambda ptr: ptr)
+
+
+def _end_inside(
+    pl: plane.Plane, outlines: obstacles.Outlines, end: str, point: NDArray[np.float64], clearance_m: float
+) -> Problem:
+    """The 422 of an end on no free ground, naming the feature it lies in (or within the
+    clearance of), in the request's terms."""
+    reach = max(clearance_m * pl.w.stretch, 2 * ston_plan.POINT_WALL)
+    here = shapely.Point(point)
+    fid = None
+    if outlines.tree is not None:
+        near = outlines.tree.query(here, predicate="dwithin", distance=reach)
+        if len(near):
+            # The one it lies deepest in: a polygon holding it before one it is merely near.
+            fid = int(outlines.fids[near[int(np.argmin(shapely.distance(outlines.geoms[near], here)))]])
+    if fid is None:
+        for fids, a in pl.layer.points:
+            d = np.hypot(*(pl.arrays[id(a)] - point).T)
+            if len(d) and float(d.min()) <= reach:
+                fid = int(fids[int(np.argmin(d))])
+                break
+    how = "inside" if clearance_m <= 0 else "within clearance_m of"
+    if fid is None:  # not found again: said without a name rather than not at all
+        return invalid(f"/{end}", f"lies {how} an obstacle: no path starts or ends there")
+    name = pl.layer.describe(fid)
+    message = f"lies {how} {name}: no path starts or ends there"
+    return Problem(
+        422,
+        "Invalid request",
+        f"/{end}: {message}",
+        errors=[
+            {"pointer": f"/{end}", "message": message},
+            {"pointer": pl.layer.pointer(fid), "message": f"{end} lies here"},
+        ],
+    )
+
+
 def _fewer(search: ston_plan.Search, k: int, n: int) -> str:
     """The warning of a plan that found fewer paths than asked for, and why."""
     found = f"{k} paths were asked for and {n} {'was' if n == 1 else 'were'} found"
@@ -449,20 +502,24 @@ def _attempt(
         "options": options,
         **({"crs": doc["crs"]} if "crs" in doc else {}),
     }
-    req = parse.read_path(
-        body,
-        RouteOptions,
-        call.settings,
-        layers=call.layers,
-        shared=call.shared,
-        stop=call.stop,
-        crs=crs,
-        within=call.within,
-        area_ll=None if planned is None else _sleeves(planned.guides_ll, planned.apart),
-        subject=mistakes.ENDS,
-    )
-    call.clock.lap("parse")
-    pl = plane.place(req.crs, req.route, req.layer, lonlat=req.lonlat)
+    try:
+        req = parse.read_path(
+            body,
+            RouteOptions,
+            call.settings,
+            layers=call.layers,
+            shared=call.shared,
+            stop=call.stop,
+            crs=crs,
+            within=call.within,
+            area_ll=None if planned is None else _sleeves(planned.guides_ll, planned.apart),
+            subject=mistakes.ENDS,
+        )
+        call.clock.lap("parse")
+        pl = plane.place(req.crs, req.route, req.layer, lonlat=req.lonlat)
+    except Problem as p:
+        _to_the_ends(p, len(ring) + 1)
+        raise
     s, g = pl.route[0].copy(), pl.route[-1].copy()
     outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
     warnings = [*req.warnings, *warnings]  # the likely mistakes in from and to come first
@@ -484,8 +541,7 @@ def _attempt(
     free = ston_plan.free_space(cor, walls)
     for end, point in (("from", s), ("to", g)):
         if not shapely.covers(free, shapely.Point(point)):
-            where = "inside an obstacle" if req.clearance_m <= 0 else "within clearance_m of an obstacle"
-            raise invalid(f"/{end}", f"lies {where}: no path starts or ends there")
+            raise _end_inside(pl, outlines, end, point, req.clearance_m)
     call.clock.lap("project")
 
     def stop() -> bool:

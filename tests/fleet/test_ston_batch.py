@@ -467,7 +467,7 @@ def test_route_mode_plans_each_pair_as_ston_route_does(tmp_path):
         assert got["stop_reason"][k] == "converged" and got["error"][k] is None
     # The pair ending inside a building: its own line kept, the problem pointing at that end.
     assert got["length_m"][2] is None or np.isnan(float(got["length_m"][2]))
-    assert "/coordinates/1" in got["error"][2] and "inside an obstacle" in got["error"][2]
+    assert "/coordinates/1" in got["error"][2] and "lies inside feature 0 of" in got["error"][2]
     assert got["geometry"][2].equals(_pairs()[2])
 
 

@@ -562,3 +562,55 @@ def test_every_corridor_of_a_plan_takes_the_inline_obstacles_parsed_once(client,
     assert r.status_code == 200, r.text
     assert r.json()["diagnostics"]["corridors"] >= 3
     assert walks == ["/obstacles"]
+
+
+def test_an_end_inside_a_building_names_it_and_far_ends_are_said_of_from_and_to(client):
+    """Errors speak of what the request sent: the feature an end lies in (its index and id), and
+    from or to, never the corridor route the planner builds round them."""
+    block = [[13.388, 52.516], [13.389, 52.516], [13.389, 52.517], [13.388, 52.517], [13.388, 52.516]]
+    obstacles = {
+        "type": "FeatureCollection",
+        "features": [
+            {
+                "type": "Feature",
+                "id": "shed",
+                "properties": {},
+                "geometry": {"type": "Point", "coordinates": [13.395, 52.518]},
+            },
+            {
+                "type": "Feature",
+                "id": "B7",
+                "properties": {},
+                "geometry": {"type": "Polygon", "coordinates": [block]},
+            },
+        ],
+    }
+    r = client.post(
+        "/v1/route", json={"from": [13.3885, 52.5165], "to": [13.40, 52.52], "obstacles": obstacles}
+    )
+    assert r.status_code == 422, r.text
+    doc = r.json()
+    assert doc["errors"][0]["pointer"] == "/from"
+    assert "lies inside obstacle feature 1 (id 'B7')" in doc["errors"][0]["message"]
+    assert doc["errors"][1]["pointer"] == "/obstacles/features/1"
+    # With a clearance, an end near a wall is within the clearance of that feature.
+    r = client.post(
+        "/v1/route",
+        json={
+            "from": [13.40, 52.52],
+            "to": [13.3892, 52.5165],
+            "obstacles": obstacles,
+            "options": {"clearance_m": 30},
+        },
+    )
+    assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/to"
+    assert "within clearance_m of obstacle feature 1 (id 'B7')" in r.json()["errors"][0]["message"]
+    # Ends a quarter of the globe apart: said of from or to, never of /route/coordinates/N.
+    r = client.post(
+        "/v1/route",
+        json={"from": [0, 0], "to": [90, 0], "obstacles": {"type": "Point", "coordinates": [45, 0.5]}},
+    )
+    assert r.status_code == 422
+    pointers = [e["pointer"] for e in r.json()["errors"]]
+    assert all(not p.startswith("/route") for p in pointers) and pointers[0] in ("/from", "/to", "")
+    assert "plan between nearer points" in r.json()["detail"]
