@@ -264,7 +264,22 @@ def _run_batch(
     progress: Callable[[int, str], None] | None,
     slot: Callable[[str, float], Any] | None,
 ) -> tuple[bytes, str]:
-    b = batch.parse(inputs, process.mode, settings)
+    return run_parsed(
+        process, batch.parse(inputs, process.mode, settings), settings, layers, stop, progress, slot
+    )
+
+
+def run_parsed(
+    process: Process,
+    b: Any,
+    settings: Settings,
+    layers: Any,
+    stop: Callable[[], bool],
+    progress: Callable[[int, str], None] | None,
+    slot: Callable[[str, float], Any] | None,
+) -> tuple[bytes, str]:
+    """A parsed batch (:func:`.batch.parse`) run route by route, each under ``slot``, until
+    ``stop()`` says its client has gone."""
     n = len(b.routes)
     answers: list[Any] = []
     summary: dict[str, Any] = {}

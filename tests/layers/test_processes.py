@@ -288,3 +288,35 @@ def test_a_worker_holds_a_bounded_number_of_jobs(tmp_path):
         )
         assert second.status_code == 503 and second.headers["retry-after"] == "5"
         assert c.delete(first.headers["location"].removeprefix("http://testserver")).status_code == 200
+
+
+def test_a_synchronous_batch_stops_when_its_client_hangs_up_and_gives_its_slot_back():
+    """A synchronous tighten-batch execution runs as /v1/tighten/batch does: a slot per route,
+    and the client's hang-up stops it between sweeps.  Before, it held the worker's only slot
+    for the whole batch, whoever was waiting."""
+    # The batch may run 300 s; a request waits up to 100 s for the slot, ample once the batch stops.
+    env = {
+        "STON_MAX_IN_FLIGHT": "1",
+        "STON_MAX_QUEUE_WAIT_MS": "100000",
+        "STON_DEFAULT_BATCH_DEADLINE_MS": "300000",
+    }
+    srv = start({**env, "STON_DATA_DIR": tempfile.mkdtemp()})
+    try:
+        feature = WINDING["route"]  # a Feature
+        endless = {"schedule": "paper", "epsilon": 1e-12, "max_sweeps": 10**6}
+        slow = {
+            "inputs": {
+                "routes": {"type": "FeatureCollection", "features": [feature] * 40},  # minutes of work
+                "obstacles": WINDING["obstacles"],
+                "options": endless,
+            }
+        }
+        with pytest.raises(httpx.ReadTimeout):  # the client gives up and hangs up
+            httpx.post(f"{srv.base}/ogc/processes/tighten-batch/execution", json=slow, timeout=3)
+        # The slot comes back once the batch has stopped: a small request waiting for it is served.
+        small = {**WINDING, "options": {"max_sweeps": 5}}
+        r = httpx.post(f"{srv.base}/v1/tighten", json=small, timeout=200)
+        assert r.status_code == 200, r.text[:300]
+    finally:
+        log = srv.stop()
+    assert "Traceback" not in log

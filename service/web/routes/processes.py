@@ -14,6 +14,7 @@ jobs accepted or running (429 beyond); finished ones are kept
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import anyio
@@ -21,7 +22,8 @@ import orjson
 from fastapi import APIRouter, Request
 from starlette.responses import Response
 
-from ...problems import Problem, problem
+from ...pipeline import batch
+from ...problems import CANCELLED, Problem, problem
 from ...settings import Settings
 from ..body import parse_json
 from ..jobs import Job, Jobs, now
@@ -33,11 +35,11 @@ from ..processes import (
     inputs_of,
     owner_of,
     response_of,
-    run_one,
+    run_parsed,
     settle,
     within_inputs,
 )
-from ..runner import GEOJSON, read_body, solve
+from ..runner import GEOJSON, read_body, solve, watch
 from . import ogc
 from ._docs import problem_spec
 
@@ -149,20 +151,43 @@ async def execute(request: Request, name: str) -> Response:
                 body, media_type=media, headers={"Server-Timing": answer.headers.get("server-timing", "")}
             )
         return answer
+    # As /v1/tighten/batch runs: the parse under a batch slot (503 at once when none is to be
+    # had), then a slot per route, and the client's hang-up stops it between routes.
+    admission = request.app.state.admission
     raw = [await read_body(request, settings.max_body_bytes)]
-    async with request.app.state.admission.slot("batch"):
 
-        def run() -> tuple[bytes, str]:
-            doc = parse_json(raw.pop())
-            inputs = inputs_of(doc)
-            try:
-                return as_response(
-                    *run_one(p, inputs, settings, layers, stop=lambda: False), response_of(doc)
-                )
-            except Problem as e:
-                raise within_inputs(e) from None
+    def parse() -> tuple[Any, str]:
+        doc = parse_json(raw.pop())
+        try:
+            return batch.parse(inputs_of(doc), p.mode, settings), response_of(doc)
+        except Problem as e:
+            raise within_inputs(e) from None
 
-        body, media = await anyio.to_thread.run_sync(run)
+    async with admission.slot("batch"):
+        b, response = await anyio.to_thread.run_sync(parse)
+    gone = threading.Event()
+
+    def slot(kind: str, until: float) -> Any:
+        return admission.held(kind, gone.is_set, until)
+
+    def run() -> tuple[bytes, str]:
+        try:
+            return as_response(*run_parsed(p, b, settings, layers, gone.is_set, None, slot), response)
+        except Problem as e:
+            raise within_inputs(e) from None
+
+    failed: Exception | None = None
+    async with anyio.create_task_group() as tg:
+        tg.start_soon(watch, request, gone)
+        try:
+            body, media = await anyio.to_thread.run_sync(run)
+        except Exception as e:  # raised below, outside the group, so it is not wrapped in a group
+            failed = e
+        tg.cancel_scope.cancel()
+    if failed is not None:
+        raise failed
+    if gone.is_set():
+        raise CANCELLED
     return Response(body, media_type=media)
 
 
