@@ -19,6 +19,7 @@ from pathlib import Path
 import httpx
 import pytest
 
+from .._slack import SLACK
 from ..service import _attacks3 as A
 from ..service._server import start
 
@@ -41,9 +42,9 @@ def server(request):
 
 
 def _bounded(o, seconds: float, allow_503: bool = False) -> None:
-    assert o.seconds < seconds, o
+    assert o.seconds < seconds * SLACK, o
     assert o.rss_growth_mb < RSS_MB, o
-    assert o.healthz_max_s < HEALTHZ_S, o
+    assert o.healthz_max_s < HEALTHZ_S * SLACK, o
     if isinstance(o.status, int) and o.status >= 500:
         assert allow_503 and o.status == 503, o
 

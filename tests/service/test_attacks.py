@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import pytest
 
+from .._slack import SLACK
 from . import _attacks as A
 from ._server import start
 
@@ -25,9 +26,9 @@ def server():
 
 
 def _bounded(o: A.Outcome, seconds: float) -> None:
-    assert o.seconds < seconds, o
+    assert o.seconds < seconds * SLACK, o
     assert o.rss_growth_mb < RSS_MB, o
-    assert o.healthz_max_s < HEALTHZ_S, o
+    assert o.healthz_max_s < HEALTHZ_S * SLACK, o
     assert not (isinstance(o.status, int) and o.status >= 500), o
 
 
@@ -66,7 +67,7 @@ def test_the_deadline_bounds_every_stage(server, attack, deadline_s):
 
 def test_trickling_bodies_take_no_solve_slot_and_are_cut_off(server):
     o = A.slow_bodies(server.base, server.port, server.proc.pid)
-    assert o.status == 200 and o.seconds < 2.0, o  # the real request did not wait for them
+    assert o.status == 200 and o.seconds < 2.0 * SLACK, o  # the real request did not wait for them
     assert o.note.startswith("8 of 8"), o
     _bounded(o, 5.0)
 

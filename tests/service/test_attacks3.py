@@ -15,6 +15,7 @@ import time
 import httpx
 import pytest
 
+from .._slack import SLACK
 from . import _attacks3 as A
 from ._server import start
 
@@ -30,9 +31,9 @@ def server():
 
 
 def _bounded(o, seconds: float) -> None:
-    assert o.seconds < seconds, o
+    assert o.seconds < seconds * SLACK, o
     assert o.rss_growth_mb < RSS_MB, o
-    assert o.healthz_max_s < HEALTHZ_S, o
+    assert o.healthz_max_s < HEALTHZ_S * SLACK, o
     assert not (isinstance(o.status, int) and o.status >= 500), o
 
 

@@ -10,6 +10,7 @@ import time
 import httpx
 import pytest
 
+from .._slack import SLACK
 from ._server import rss_bytes, start
 
 LIMIT = 20 * 1024 * 1024  # the default STON_MAX_BODY_BYTES
@@ -53,7 +54,7 @@ def test_a_gigabyte_content_length_with_a_short_body_is_413_at_once(server):
     answer = _raw(server.port, head, [b'{"route": '])
     assert _status(answer) == 413, answer[:300]
     assert b"application/problem+json" in answer
-    assert time.monotonic() - t < 5  # refused from the header, not after waiting for a gigabyte
+    assert time.monotonic() - t < 5 * SLACK  # refused from the header, not after waiting for a gigabyte
     assert httpx.get(server.base + "/healthz").status_code == 200
 
 

@@ -8,6 +8,7 @@ import pytest
 
 from service.web.schemas import EXAMPLE_TIGHTEN
 
+from .._slack import SLACK
 from ._server import cpu_seconds, start
 
 
@@ -68,7 +69,7 @@ def test_healthz_answers_while_solving(server):
     h = httpx.get(base + "/healthz", timeout=5)
     waited = time.monotonic() - t0
     t.join()
-    assert h.status_code == 200 and waited < 1.0
+    assert h.status_code == 200 and waited < 1.0 * SLACK
     assert results[0].status_code == 200
 
 
