@@ -98,6 +98,11 @@ class Settings(BaseSettings):
     mesh_cache_bytes: int = Field(
         512 * 1024 * 1024, ge=0, description="each worker's navigation meshes of layers, one per version"
     )
+    mesh_on_write: bool = Field(
+        True,
+        description="begin a version's navigation mesh in the background when a PUT writes it; "
+        "off, a mesh is built on the version's first plan",
+    )
     max_mesh_vertices: int = Field(
         2_000_000, ge=0, description="a layer of more vertices is planned through by corridors, not meshed"
     )

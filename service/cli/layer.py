@@ -217,20 +217,38 @@ def _import(args: argparse.Namespace) -> None:
         if args.server:
             query = f"?attribution={urllib.parse.quote(credit)}" if credit else ""
             meta = _remote(args, "PUT", f"/{args.name}{query}", raw=_collection(source))
+            total = time.perf_counter() - t0
+            meshed = "built by the server, in the background"
         else:
             from ..layers.model import Attributed
 
             layers = _local(args)
             # Read, repaired and written a chunk at a time: the file is never all in memory.
-            meta = layers.call(layers.store.put, args.name, Attributed(source, credit))[0].doc()
-    total = time.perf_counter() - t0
+            stored = layers.call(layers.store.put, args.name, Attributed(source, credit))[0]
+            meta = stored.doc()
+            total = time.perf_counter() - t0
+            meshed = _mesh(layers, stored, s)
     rate = meta["features"] / total if total > 0 else 0.0
     print(json.dumps(meta, indent=2))
     print(
         f"imported {meta['features']} features into {meta['store']} layer {meta['name']} "
-        f"in {total:.1f} s ({rate:,.0f} rows/s)",
+        f"in {total:.1f} s ({rate:,.0f} rows/s); navigation mesh: {meshed}",
         file=sys.stderr,
     )
+
+
+def _mesh(layers: Any, meta: Any, s: Settings) -> str:
+    """The version's navigation mesh, built here and stored beside it, so that a server on the
+    same store plans on it from its first request; what became of it, in words."""
+    from ..layers.meshes import NotMeshed, build, dump
+
+    t0 = time.perf_counter()
+    try:
+        lm = build(layers.store, meta, s.max_mesh_vertices)
+    except NotMeshed as e:
+        return f"none ({e}): plans through it search corridors"
+    layers.store.put_mesh(meta, dump(lm))
+    return f"built in {time.perf_counter() - t0:.1f} s ({len(lm.mesh.tris):,} triangles) and stored"
 
 
 def _collection(source: Any) -> bytes:

@@ -29,7 +29,13 @@ HEALTHZ_S = 0.5
 
 @pytest.fixture(scope="module", params=["geopackage", "postgis"])
 def server(request):
-    env = {"STON_ADMIN_TOKEN": A.TOKEN, "STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-attack-")}
+    # These attacks measure each write's own memory and time; the navigation mesh a PUT begins
+    # is other work, after it, bounded by STON_MESH_CACHE_BYTES (tests/layers/test_meshes.py).
+    env = {
+        "STON_ADMIN_TOKEN": A.TOKEN,
+        "STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-attack-"),
+        "STON_MESH_ON_WRITE": "false",
+    }
     if request.param == "postgis":
         env["STON_DATABASE_URL"] = request.getfixturevalue("postgres").url
     srv = start(env)

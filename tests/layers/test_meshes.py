@@ -204,7 +204,7 @@ def test_the_versions_a_worker_refused_to_mesh_are_bounded(store, monkeypatch):
 
 def test_a_second_worker_plans_on_the_mesh_another_built_without_building_it(make_app):
     """Two apps on one store, as two workers or two replicas: once the first has built the layer's
-    mesh (on its first plan, in the background) and stored it beside the version, the second's very
+    mesh (begun by the PUT, in the background) and stored it beside the version, the second's very
     first plan is made on it, loaded, not built; the two answer the same path."""
     import orjson
 
@@ -226,11 +226,12 @@ def test_a_second_worker_plans_on_the_mesh_another_built_without_building_it(mak
     )
     assert r.status_code == 201, r.text
     meta = one.app.state.layers.store.meta("town")
+    # The PUT began the version's mesh, before any plan asked for it.
+    assert one.app.state.layers.meshes.state(meta) in ("building", "ready")
     (a, b), *_ = _pairs(geoms, 1, 4)
     body = {"from": a, "to": b, "obstacles": {"layer": "town"}}
-    first = one.post("/v1/route", json=body).json()
-    assert first["diagnostics"]["planner"]["by"] == "corridors"  # its mesh is being built
     assert one.app.state.layers.meshes.get(meta, wait=120) is not None
+    assert one.app.state.layers.meshes.stats()["built"] == 1
     assert two.app.state.layers.store.mesh(meta) is not None  # stored beside the version
     got = two.post("/v1/route", json=body).json()
     assert got["diagnostics"]["planner"]["by"] == "mesh"
@@ -285,3 +286,72 @@ def test_no_path_on_a_mesh_names_the_end_a_courtyard_walls_in(store):
         with pytest.raises(Problem) as e:
             _route(layers, a, b)
         assert e.value.title == "No path" and f"wall {end} in" in e.value.detail
+
+
+def test_an_import_builds_and_stores_the_mesh_so_a_server_plans_on_it_at_once(tmp_path, capsys):
+    """``ston layer import`` into a local store builds the version's mesh and stores it beside the
+    version; a server on that store then makes its very first plan on it, loaded, not built."""
+    import json
+    from pathlib import Path
+
+    from fastapi.testclient import TestClient
+
+    from service.cli import main
+    from service.web.app import create_app
+
+    pbf = Path(__file__).resolve().parents[2] / "examples" / "osm-finland" / "town.osm.pbf"
+    data = tmp_path / "data"
+    assert (
+        main(
+            [
+                "layer",
+                "import",
+                "town",
+                str(pbf),
+                "--where",
+                "building IS NOT NULL",
+                "-q",
+                "--data-dir",
+                str(data),
+            ]
+        )
+        == 0
+    )
+    captured = capsys.readouterr()
+    assert "navigation mesh: built in" in captured.err and "and stored" in captured.err
+    meta = json.loads(captured.out)
+    with TestClient(create_app(Settings(data_dir=str(data), max_deadline_ms=600_000))) as c:
+        body = {"from": [26.9410, 60.5318], "to": [26.9515, 60.5352], "obstacles": {"layer": "town"}}
+        got = c.post("/v1/route", json=body).json()
+        assert got["diagnostics"]["planner"] == {"by": "mesh", "mesh": "ready"}, got["diagnostics"]
+        stats = c.app.state.layers.meshes.stats()
+        assert (stats["built"], stats["loaded"]) == (0, 1)
+        assert got["features"][0]["properties"]["diagnostics"]["layers"][0]["version"] == meta["version"]
+
+
+def test_a_put_begins_the_mesh_unless_told_not_to(make_app):
+    """STON_MESH_ON_WRITE=false: a PUT writes the version and nothing more; its mesh waits for
+    the version's first plan."""
+    import orjson
+
+    from .conftest import TOKEN
+
+    geoms = _bubenec_ll()[:20]
+    fc = {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "properties": {}, "geometry": orjson.loads(shapely.to_geojson(g))}
+            for g in geoms
+        ],
+    }
+    for on, name in ((False, "lazy"), (True, "eager")):
+        c = make_app(mesh_on_write=on)
+        r = c.put(
+            f"/v1/layers/{name}",
+            content=orjson.dumps(fc),
+            headers={"Authorization": f"Bearer {TOKEN}", "Content-Type": "application/json"},
+        )
+        assert r.status_code == 201, r.text
+        meta = c.app.state.layers.store.meta(name)
+        state = c.app.state.layers.meshes.state(meta)
+        assert (state in ("building", "ready")) if on else state == "not built", (on, state)

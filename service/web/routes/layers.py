@@ -148,6 +148,10 @@ async def put_layer(
 
     async with request.app.state.admission.slot():
         meta, created = await _watched(request, gone, work)
+    # The version's navigation mesh is begun now, in the background (loaded instead when another
+    # worker stored it), so that the first plan through the layer finds it ready or nearly so.
+    if settings.mesh_on_write:
+        layers.meshes.get(meta)
     return _json(meta.doc(), 201 if created else 200, meta.version, Location=f"/v1/layers/{name}")
 
 
