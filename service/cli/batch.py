@@ -49,6 +49,7 @@ from ..pipeline.fleet import Item, Spec, run_dask, run_local
 from ..pipeline.imports import READ_ERRORS
 from ..pipeline.options import SCHEDULES, SmoothOptions, TightenOptions, describe
 from ..units import LONLAT_CRS
+from ._words import for_cli
 from .layer import store_arguments
 
 CHUNK = 200  # results written per append
@@ -130,6 +131,12 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--schedule", choices=SCHEDULES, help=describe(TightenOptions, "schedule"))
     p.add_argument(
         "--clearance-m", type=float, dest="clearance_m", help=describe(SmoothOptions, "clearance_m")
+    )
+    p.add_argument(
+        "--on-crossing",
+        choices=["refuse", "detour"],
+        dest="on_crossing",
+        help="a route that crosses an obstacle: refused (its error row), or taken round it first",
     )
     p.add_argument("--max-sweeps", type=int, dest="max_sweeps")
     p.add_argument("--deadline-ms", type=int, dest="deadline_ms", help="per route")
@@ -458,9 +465,11 @@ def run(args: argparse.Namespace) -> None:
     todo = [it for it in items if it[0] not in skip]
     options = {
         k: v
-        for k in ("schedule", "clearance_m", "max_sweeps", "deadline_ms")
+        for k in ("schedule", "clearance_m", "max_sweeps", "deadline_ms", "on_crossing")
         if (v := getattr(args, k)) is not None
     }
+    if args.mode == "route" and "on_crossing" in options:
+        raise BatchCliError("--on-crossing is tighten's and smooth's: a planned path crosses nothing")
     if args.mode == "tighten" and "clearance_m" in options:
         raise BatchCliError("--clearance-m is smooth's and route's option")
     if args.server and not args.layer:
@@ -492,9 +501,9 @@ def run(args: argparse.Namespace) -> None:
                 }
                 geometry = answer["geometry"]
             else:
-                row["error"] = problem["detail"]
+                row["error"] = for_cli(problem["detail"])
                 geometry = inputs[index]["geometry"]
-                failures.append([index, problem["status"], problem["title"], problem["detail"]])
+                failures.append([index, problem["status"], problem["title"], row["error"]])
             writer.add(index, geometry, row)
             if step:
                 step()

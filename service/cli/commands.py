@@ -26,6 +26,7 @@ from ..problems import from_core
 from ..settings import offline, serve_arguments
 from ..units import LONLAT_CRS
 from . import batch, layer
+from ._words import for_cli
 
 EXIT_INPUT = 2
 EXIT_SOFTWARE = 70  # sysexits EX_SOFTWARE: the solver failed, not the input
@@ -36,31 +37,6 @@ class CliError(Exception):
 
 
 # The service's messages name its endpoints; a CLI user is told the command that does the same.
-_CLI_WORDS = (
-    (
-        "the routes of POST /v1/tighten/batch or /v1/smooth/batch",
-        "a routes file to `ston batch tighten|smooth`",
-    ),
-    ("PUT /v1/layers/", "`ston layer import` NAME FILE: "),
-    ('options.on_crossing "detour"', "--on-crossing detour"),
-)
-
-
-def for_cli(message: str) -> str:
-    """A service message in a CLI user's terms."""
-    for api, cli in _CLI_WORDS:
-        if api in message:
-            if api.startswith(
-                "PUT"
-            ):  # "PUT /v1/layers/city creates it" -> "`ston layer import city FILE` creates it"
-                head, _, tail = message.partition(api)
-                name, _, rest = tail.partition(" ")
-                message = f"{head}`ston layer import {name} FILE` {rest}"
-            else:
-                message = message.replace(api, cli)
-    return message
-
-
 def _read(path: str, what: str) -> Any:
     try:
         text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")

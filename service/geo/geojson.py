@@ -46,6 +46,7 @@ class Source:
     # §3.1.9's cut at the antimeridian): the same point only if x is longitude,
     # which the caller, knowing the CRS, checks (:func:`check_seams`).
     seams: tuple[int, ...] = ()
+    z: bool = False  # some position carried a third number (an elevation), dropped here
     # ``arr`` holds WGS 84 lon/lat whatever the request's CRS: a stored layer's
     # features, which go from lon/lat straight to the working plane.
     lonlat: bool = False
@@ -421,8 +422,13 @@ def route(obj: Any, ptr: str = "/route") -> Source:
     if t == "LineString":
         if len(c) < 2:
             raise invalid(cp, f"need at least 2 route points, got {len(c)}")
-        return Source(positions(c, cp, 2), cp)
+        return Source(positions(c, cp, 2), cp, z=_has_z(c))
     return _connected(c, cp)
+
+
+def _has_z(positions_: list[Any]) -> bool:
+    """Whether any of the (checked) positions has a third number."""
+    return any(len(p) == 3 for p in positions_)
 
 
 def _connected(parts: list[Any], cp: str) -> Source:
@@ -441,7 +447,9 @@ def _connected(parts: list[Any], cp: str) -> Source:
         raise _unconnected(cp, i, start, end)
     sizes = [len(arrs[0])] + [len(a) - 1 for a in arrs[1:]]
     starts = np.cumsum([0, *sizes[:-1]]).astype(np.intp)
-    return Source(np.vstack([arrs[0], *(a[1:] for a in arrs[1:])]), cp, parts=starts, seams=tuple(seams))
+    joined = np.vstack([arrs[0], *(a[1:] for a in arrs[1:])])
+    z = any(_has_z(part) for part in parts)
+    return Source(joined, cp, parts=starts, seams=tuple(seams), z=z)
 
 
 def _unconnected(cp: str, i: int, start: NDArray[np.float64], end: NDArray[np.float64]) -> Exception:

@@ -8,7 +8,8 @@ the warnings to add (an empty list when nothing looks wrong):
   (far outside it a request is refused, by ``projection.check_area_of_use``);
 - :func:`far`: obstacles nowhere near the route, with a hint when the
   route's axes swapped would put it among them (latitude first);
-- :func:`swapped_bbox`: a box that misses a layer while its swap meets it.
+- :func:`swapped_bbox`: a box that misses a layer while its swap meets it;
+- :data:`ELEVATION_DROPPED`: a route whose positions carry elevations, which the answer cannot.
 """
 
 from __future__ import annotations
@@ -30,6 +31,10 @@ FAR_M = 50_000.0  # obstacles this far from the route, and ten times its length,
 Box = tuple[float, float, float, float]  # min lon, min lat, max lon, max lat
 
 
+ELEVATION_DROPPED = (
+    "the route's positions carry a third number (an elevation), which the answer does not: it is a "
+    "path on the ground, and its bends are new points with no elevation of their own"
+)
 ROUTE = "route"
 ENDS = "from and to"  # a plan's two points: what its warnings speak of
 

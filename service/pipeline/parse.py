@@ -121,6 +121,8 @@ def read_path(
     warnings = mistakes.scale(crs, xy_said, ll_said, subject) + mistakes.far(
         crs, xy_said, ll_said, missed, subject
     )
+    if route.z and subject == mistakes.ROUTE:
+        warnings.append(mistakes.ELEVATION_DROPPED)
     return PathRecord(opts, crs, route, lonlat, layer, fetched, clearance_m, budget, reach, warnings)
 
 

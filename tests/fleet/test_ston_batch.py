@@ -590,3 +590,54 @@ def test_keep_crs_is_for_geojson_only(tmp_path, capsys):
         == 2
     )
     assert "--keep-crs is for GeoJSON output" in capsys.readouterr().err
+
+
+def test_on_crossing_detour_takes_a_crossing_route_round(tmp_path, capsys):
+    """A route straight through a building is an error row by default, and with --on-crossing
+    detour is taken round it first, as the service's option does."""
+    first = shapely.from_geojson(json.dumps(_FIRST))
+    x0, y0, x1, y1 = first.bounds
+    across = shapely.LineString([[x0 - 5e-5, (y0 + y1) / 2], [x1 + 5e-5, (y0 + y1) / 2]])
+    src = tmp_path / "routes.gpkg"
+    _write(src, [*_routes(1), across], "GPKG")
+    refused, detoured = tmp_path / "refused.gpkg", tmp_path / "detoured.gpkg"
+    assert main(["batch", "tighten", str(src), str(refused), "--obstacles", OBSTACLES, "-q"]) == 0
+    assert (
+        main(
+            [
+                "batch",
+                "tighten",
+                str(src),
+                str(detoured),
+                "--obstacles",
+                OBSTACLES,
+                "--on-crossing",
+                "detour",
+                "-q",
+            ]
+        )
+        == 0
+    )
+    a, b = _read(refused), _read(detoured)
+    assert (
+        "enters the interior of feature 0" in a["error"][1]
+        and "--on-crossing detour takes it round" in a["error"][1]
+    )
+    assert not b["error"][1] and b["length_m"][1] > 0
+    assert (
+        main(
+            [
+                "batch",
+                "route",
+                str(src),
+                str(tmp_path / "p.gpkg"),
+                "--obstacles",
+                OBSTACLES,
+                "--on-crossing",
+                "detour",
+                "-q",
+            ]
+        )
+        == 2
+    )
+    assert "--on-crossing is tighten's and smooth's" in capsys.readouterr().err

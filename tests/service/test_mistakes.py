@@ -172,3 +172,20 @@ def test_fewer_paths_than_asked_for_are_said_and_why(client):
     # As many as asked: nothing to say.
     doc = client.post("/v1/route", json={**body, "options": {"alternatives": 2}}).json()
     assert doc["diagnostics"]["warnings"] == []
+
+
+def test_a_route_with_elevations_is_told_they_are_dropped(client):
+    route = {
+        "type": "LineString",
+        "coordinates": [[x, y, 30.0 + k] for k, (x, y) in enumerate(ROUTE["coordinates"])],
+    }
+    (w,) = _warnings(client, {"route": route, "obstacles": OBSTACLES})
+    assert "carry a third number (an elevation)" in w
+    parts = {
+        "type": "MultiLineString",
+        "coordinates": [ROUTE["coordinates"][:2], [ROUTE["coordinates"][1], [*ROUTE["coordinates"][2], 5.0]]],
+    }
+    (w,) = _warnings(client, {"route": parts, "obstacles": OBSTACLES})
+    assert "an elevation" in w
+    # None carried: nothing said.
+    assert _warnings(client, {"route": ROUTE, "obstacles": OBSTACLES}) == []
