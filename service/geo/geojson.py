@@ -428,7 +428,7 @@ def route(obj: Any, ptr: str = "/route") -> Source:
 
 def _has_z(positions_: list[Any]) -> bool:
     """Whether any of the (checked) positions has a third number."""
-    return any(len(p) == 3 for p in positions_)
+    return 3 in set(map(len, positions_))  # at C speed: a route may have 1e5 positions
 
 
 def _connected(parts: list[Any], cp: str) -> Source:

@@ -284,7 +284,7 @@ def _clear_side(
 
 
 def unpin(
-    routes: list[NDArray[np.float64]], obs: Obstacles, outlines: Outlines
+    routes: list[NDArray[np.float64]], obs: Obstacles, outlines: Outlines, index: ston_core.ObstacleIndex
 ) -> tuple[list[NDArray[np.float64]], int]:
     """The routes with every obstacle vertex they touch taken to one side, as a taut string
     would hold it, and how many places were moved.
@@ -305,10 +305,10 @@ def unpin(
       there, no side is right: the place is left as it is, and the caller's
       check refuses it, as before.
 
-    The ends are never moved (a door on a wall is an end)."""
+    The ends are never moved (a door on a wall is an end).  ``index`` is the solver's, built
+    from ``obs.points``."""
     if len(obs.points) == 0:
         return routes, 0
-    index = ston_core.ObstacleIndex(obs.points)
     is_poly = (
         np.isin(shapely.get_type_id(outlines.geoms), [3, 6]) if len(outlines.geoms) else np.zeros(0, bool)
     )

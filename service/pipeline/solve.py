@@ -262,9 +262,9 @@ def _solve(
     def locate(i: int) -> Obstacle:
         return named(int(obs.fids[i]), obs.points[i])
 
-    # An answer sent back touches the walls and corners it wraps: take it to that side.
-    starts, _ = obstacles.unpin(starts, obs, keep_out)
     index = ston_core.ObstacleIndex(obs.points)
+    # An answer sent back touches the walls and corners it wraps: take it to that side.
+    starts, _ = obstacles.unpin(starts, obs, keep_out, index)
     hit = obstacles.touching(starts, index)
     if hit is not None:
         raise touches(locate(hit))
