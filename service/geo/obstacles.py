@@ -309,15 +309,17 @@ def unpin(
     from ``obs.points``."""
     if len(obs.points) == 0:
         return routes, 0
-    is_poly = (
-        np.isin(shapely.get_type_id(outlines.geoms), [3, 6]) if len(outlines.geoms) else np.zeros(0, bool)
-    )
+    by_fid: dict[int, list[Any]] | None = None
 
     def polygons_of(rows: list[int]) -> list[Any]:
-        owners = set(obs.fids[rows].tolist())
-        return [
-            g for g, f, p in zip(outlines.geoms, outlines.fids, is_poly, strict=True) if p and f in owners
-        ]
+        nonlocal by_fid
+        if by_fid is None:  # once, and only for a route that touches something
+            by_fid = {}
+            if len(outlines.geoms):
+                poly = np.isin(shapely.get_type_id(outlines.geoms), [3, 6])
+                for g, f in zip(outlines.geoms[poly], outlines.fids[poly].tolist(), strict=True):
+                    by_fid.setdefault(f, []).append(g)
+        return [g for f in set(obs.fids[rows].tolist()) for g in by_fid.get(f, [])]
 
     out, moved = [], 0
     for route in routes:
