@@ -19,6 +19,7 @@ refused, as without the option.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,8 +62,16 @@ class NoWayRound(Exception):
         self.fid, self.at = fid, at
 
 
+class Stopped(Exception):
+    """``stop()`` said to stop (the deadline passed, or the client left) before a way round was found."""
+
+
 def around(
-    route: NDArray[np.float64], outlines: Outlines, margin: float, wall: float
+    route: NDArray[np.float64],
+    outlines: Outlines,
+    margin: float,
+    wall: float,
+    stop: Callable[[], bool] | None = None,
 ) -> tuple[NDArray[np.float64], list[Detour]]:
     """``route`` with every run through obstacles replaced by the shortest way round it.
 
@@ -71,7 +80,12 @@ def around(
     walls of the free space.  Returns the new route, whose vertices outside
     the runs are the route's own, bit for bit, and the detours in order along
     it; the route itself and no detours when it crosses nothing.  Raises
-    :class:`EndInside` and :class:`NoWayRound`."""
+    :class:`EndInside` and :class:`NoWayRound`, and :class:`Stopped` when
+    ``stop()`` says so, between runs, between growths and within a search.
+
+    The walls are the features' parts (a city sent as one MultiPolygon is its
+    houses), and a run's corridor is grown round the parts it crosses, not
+    round the whole of every feature it enters."""
     bad = violations(route, outlines, ends=True)
     if not bad:
         return route, []
@@ -80,8 +94,15 @@ def around(
             raise EndInside(v.fid, v.at)
     line = shapely.LineString(route)
     runs = _runs(line, outlines, {v.fid for v in bad}, margin, wall)
-    walls = [ston_plan.wall(g, wall) for g in outlines.geoms]
+    pieces, owner = shapely.get_parts(outlines.geoms, return_index=True)
+    walls = [ston_plan.wall(g, wall) for g in pieces]
+    part_fid = outlines.fids[owner]
     tree = shapely.STRtree(walls)
+
+    def halt() -> None:
+        if stop is not None and stop():
+            raise Stopped
+
     along = np.r_[0.0, np.cumsum(np.hypot(*np.diff(route, axis=0).T))]
     parts: list[NDArray[np.float64]] = [route[:1]]
     at, detours = 0.0, []
@@ -91,12 +112,14 @@ def around(
         # A run that ends in a courtyard (a space the crossed features wall in) has no way round
         # of its own: it is taken with the next runs, until the way round reaches open ground.
         for j in range(i, len(runs)):
+            halt()
             b = runs[j][1]
             fids += [f for f in runs[j][2] if f not in fids]
             s, g = (np.asarray(line.interpolate(d).coords[0]) for d in (a, b))
-            crossed = np.nonzero(np.isin(outlines.fids, fids))[0]
-            lo, hi = _bounds([s, g, *(walls[r] for r in crossed.tolist())])
-            way, box = _way_round(s, g, lo, hi, walls, tree)
+            run = shapely.ops.substring(line, a, b)
+            crossed = [k for k in tree.query(run, predicate="intersects").tolist() if part_fid[k] in fids]
+            lo, hi = _bounds([s, g, *(walls[k] for k in crossed)])
+            way, box = _way_round(s, g, lo, hi, walls, tree, halt)
             if way is not None:
                 break
         if way is None:
@@ -153,12 +176,23 @@ def _way_round(
     hi: NDArray[np.float64],
     walls: list[Any],
     tree: shapely.STRtree,
+    halt: Callable[[], None],
 ) -> tuple[NDArray[np.float64] | None, Any]:
     """The guide route of the best channel from ``s`` to ``g`` among ``walls``, in a corridor
     round the box ``lo``-``hi`` (the run's ends and the features it crossed) grown until one
     is found, and that corridor; None for the route when none is."""
     reach = max(float(np.hypot(*(hi - lo))) / 4, 1e-9)
+    stopped = [False]
+
+    def asked() -> bool:
+        try:
+            halt()
+        except Stopped:
+            stopped[0] = True
+        return stopped[0]
+
     for _ in range(GROWTHS + 1):
+        halt()
         box = shapely.box(*(lo - reach), *(hi + reach))
         near = [walls[i] for i in tree.query(box).tolist()]
         # Only the piece of free ground both ends are on is searched; when they are on different
@@ -169,8 +203,10 @@ def _way_round(
             return None, box  # s or g is on no free ground: a run's end in an obstacle it does not cross
         common = sorted(set(on[0]) & set(on[1]))
         if common:
-            search = ston_plan.channels(ston_plan.mesh(pieces[common[0]]), s, g, 1)
+            search = ston_plan.channels(ston_plan.mesh(pieces[common[0]]), s, g, 1, stop=asked)
             if search.found:
                 return np.asarray(search.found[0].guide, dtype=float), box
+            if stopped[0]:
+                raise Stopped
         reach *= 2
     return None, box

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 import ston_core
 from ston_core.errors import StonError
 
+from ..errors import Deadline
 from ..geo import certify, clearance, detour, obstacles
 from ..geo.plane import Plane, place_of
 from ..geo.projection import Working
@@ -108,16 +109,32 @@ def _solver_shapes(
 
 
 def _detour(
-    pl: Plane, outlines: obstacles.Outlines, named: Callable[[int, NDArray[np.float64]], Obstacle]
+    pl: Plane,
+    outlines: obstacles.Outlines,
+    named: Callable[[int, NDArray[np.float64]], Obstacle],
+    budget: Any,
+    stop: Stop | None,
 ) -> tuple[NDArray[np.float64], list[dict[str, Any]], NDArray[np.float64]]:
     """The route taken round what it crosses (:mod:`service.geo.detour`), each detour as the
     answer reports it (the features, where the route entered, the lengths on the ground), and
-    the corners of the corridors the ways round were searched in."""
+    the corners of the corridors the ways round were searched in.  The search ends at the
+    request's deadline (503) or when its client leaves, as a solve does."""
     w = pl.w
+
+    def halt() -> bool:
+        return budget.expired() or (stop is not None and stop())
+
     try:
         route, found = detour.around(
-            pl.route, outlines, DETOUR_MARGIN_M * w.stretch, DETOUR_WALL_M * w.stretch
+            pl.route, outlines, DETOUR_MARGIN_M * w.stretch, DETOUR_WALL_M * w.stretch, halt
         )
+    except detour.Stopped:
+        if stop is not None and stop():
+            raise CANCELLED from None
+        raise Deadline(
+            f"the deadline of {budget.ms} ms passed while the ways round the obstacles the route "
+            "crosses were searched; send a longer options.deadline_ms, or a route that crosses less"
+        ) from None
     except detour.EndInside as e:
         raise crosses(named(e.fid, e.at), "cannot be taken round, as an end of it lies in") from None
     except detour.NoWayRound as e:
@@ -185,7 +202,7 @@ def path(
     route_w = pl.route
     detours: list[dict[str, Any]] = []
     if req.opts.on_crossing == "detour":
-        route_w, detours, searched = _detour(pl, outlines, named)
+        route_w, detours, searched = _detour(pl, outlines, named, req.budget, stop)
         if detours:
             # The obstacles must be known wherever a way round was searched, not only where it runs.
             ll = pl.w.lonlat(np.vstack([route_w, searched]))
