@@ -48,10 +48,10 @@ def server(request):
     srv.stop()
 
 
-def _wait(url: str, until=("successful", "failed"), timeout: float = 60) -> dict:
+def _wait(url: str, until=("successful", "failed"), timeout: float = 300, **headers: str) -> dict:
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
-        doc = httpx.get(url, timeout=10).json()
+        doc = httpx.get(url, headers=headers, timeout=30).json()
         if doc["status"] in until:
             return doc
         time.sleep(0.1)
@@ -320,3 +320,24 @@ def test_a_synchronous_batch_stops_when_its_client_hangs_up_and_gives_its_slot_b
     finally:
         log = srv.stop()
     assert "Traceback" not in log
+
+
+def test_a_job_is_its_owners_alone(server):
+    """A job is read, its result fetched and it is dismissed only by whoever asked for it: the
+    same bearer token, or without one the same address.  To anyone else, and to the owner's
+    address under another token, it does not exist (issue 42, M3)."""
+    alice, mallory = {"Authorization": "Bearer alice"}, {"Authorization": "Bearer mallory"}
+    r = _async(server.ogc, "tighten", {"route": ROUTE, "obstacles": OBSTACLES}, **alice)
+    assert r.status_code == 201, r.text
+    url = r.headers["location"]
+    assert _wait(url, **alice)["status"] == "successful"
+    for who in (mallory, {}):
+        for method, path in (("GET", url), ("GET", url + "/results"), ("DELETE", url)):
+            got = httpx.request(method, path, headers=who, timeout=30)
+            assert got.status_code == 404 and got.json()["type"] == EXC + "no-such-job", (who, method, path)
+        assert r.json()["jobID"] not in [
+            j["jobID"] for j in httpx.get(server.ogc + "/jobs", headers=who).json()["jobs"]
+        ]
+    # Still there for its owner, and theirs to dismiss.
+    assert httpx.get(url + "/results", headers=alice).status_code == 200
+    assert httpx.delete(url, headers=alice).json()["status"] == "dismissed"

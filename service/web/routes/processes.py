@@ -232,7 +232,10 @@ async def _job_or_404(request: Request, job_id: str) -> Job:
         return settle(job, jobs, settings.job_stale_s) if job is not None else None
 
     job = await anyio.to_thread.run_sync(request.app.state.layers.call, get)
-    if job is None or job.status == "dismissed":
+    # A job is read, its result fetched and it is dismissed by whoever asked for it (the same
+    # bearer token, or without one the same address), on any worker or replica.  To anyone
+    # else it does not exist: a 404, as for an id never given, so ids reveal nothing.
+    if job is None or job.status == "dismissed" or job.owner != _owner(request):
         raise _no_job(job_id)
     return job
 
