@@ -341,3 +341,32 @@ def test_a_job_is_its_owners_alone(server):
     # Still there for its owner, and theirs to dismiss.
     assert httpx.get(url + "/results", headers=alice).status_code == 200
     assert httpx.delete(url, headers=alice).json()["status"] == "dismissed"
+
+
+def test_jobs_a_killed_worker_left_do_not_hold_the_cap(request):
+    """A client at its cap whose jobs died with their worker (kill -9) is not refused for them:
+    once their heartbeat is stale, the next submission settles them and is accepted (issue 42,
+    L1).  Before, they counted until the client listed its jobs."""
+    env = _env("geopackage", request, STON_MAX_JOBS_PER_CLIENT="1")
+    doomed = start(env)
+    try:
+        slow = {**WINDING, "options": {"schedule": "paper", "epsilon": 1e-12, "max_sweeps": 10**6}}
+        job = _async(doomed.base + "/ogc", "tighten", slow).json()
+        _wait(f"{doomed.base}/ogc/jobs/{job['jobID']}", until=("running",))
+        doomed.proc.kill()  # no goodbye: the job is left running, untouched
+        doomed.proc.wait(10)
+    finally:
+        doomed.stop()
+    srv = start(env)
+    try:
+        deadline = time.monotonic() + 120  # ample: the heartbeat is stale 3 s after the kill
+        while True:
+            r = _async(srv.base + "/ogc", "hull", {"points": OBSTACLES})
+            if r.status_code != 429 or time.monotonic() > deadline:
+                break
+            time.sleep(0.5)
+        assert r.status_code == 201, r.text[:300]
+        lost = httpx.get(f"{srv.base}/ogc/jobs/{job['jobID']}", timeout=30).json()
+        assert lost["status"] == "failed" and "submit it again" in lost["message"]
+    finally:
+        srv.stop()

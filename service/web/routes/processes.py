@@ -200,6 +200,11 @@ async def _execute_async(request: Request, p: Process, settings: Settings) -> Re
     def create() -> Job:
         jobs.purge(now() - settings.job_retention_s)
         if jobs.active(owner) >= settings.max_jobs_per_client:
+            # Jobs that a worker which stopped (killed, say) left running count no more: settled
+            # as failed before the count is final, not only when the client lists its jobs.
+            for j in jobs.owned(owner, MAX_LISTED):
+                settle(j, jobs, settings.job_stale_s)
+        if jobs.active(owner) >= settings.max_jobs_per_client:
             raise problem(
                 "Too many jobs",
                 f"this client has {settings.max_jobs_per_client} jobs accepted or running, the most it may; "
