@@ -238,7 +238,8 @@ def run_one(
 ) -> tuple[bytes, str]:
     """The process's result for ``inputs``, as bytes and their media type; raises Problem."""
     if process.is_batch:
-        return _run_batch(process, inputs, settings, layers, stop=stop, progress=progress, slot=slot)
+        b = batch.parse(inputs, process.mode, settings)
+        return run_parsed(process, b, settings, layers, stop, progress, slot)
 
     def sweep(k: int, length: float, _coords: Any = None) -> None:
         if progress is not None:
@@ -252,21 +253,6 @@ def run_one(
                 raise CANCELLED
             feature = process.solve(inputs, settings, Clock(), stop, layers, sweep)
     return orjson.dumps(feature), "application/geo+json"
-
-
-def _run_batch(
-    process: Process,
-    inputs: dict[str, Any],
-    settings: Settings,
-    layers: Any,
-    *,
-    stop: Callable[[], bool],
-    progress: Callable[[int, str], None] | None,
-    slot: Callable[[str, float], Any] | None,
-) -> tuple[bytes, str]:
-    return run_parsed(
-        process, batch.parse(inputs, process.mode, settings), settings, layers, stop, progress, slot
-    )
 
 
 def run_parsed(

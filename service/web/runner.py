@@ -8,7 +8,7 @@ import threading
 import time
 from collections.abc import AsyncIterator, Callable
 from contextlib import AbstractContextManager, nullcontext
-from typing import Any
+from typing import Any, TypeVar
 
 import anyio
 import orjson
@@ -76,6 +76,26 @@ async def watch(request: Request, gone: threading.Event) -> None:
         await anyio.sleep(0.05)
 
 
+T = TypeVar("T")
+
+
+async def watched(request: Request, gone: threading.Event, fn: Callable[..., T], *args: Any) -> T:
+    """``fn(*args)`` in a worker thread, with ``gone`` set meanwhile if the client hangs up.
+    What ``fn`` raises is raised here, outside the task group, so it is never wrapped in one."""
+    failed: BaseException | None = None
+    out: Any = None
+    async with anyio.create_task_group() as tg:
+        tg.start_soon(watch, request, gone)
+        try:
+            out = await anyio.to_thread.run_sync(fn, *args)
+        except BaseException as e:
+            failed = e
+        tg.cancel_scope.cancel()
+    if failed is not None:
+        raise failed
+    return out
+
+
 JSON_TYPES = ("application/json", "application/geo+json")
 
 
@@ -116,16 +136,7 @@ async def solve(request: Request, work: Work) -> Response:
         # Parsing a large body takes a while too: off the event loop with the
         # solve.  The bytes travel in a list so the thread can drop the last
         # reference once they are parsed.
-        failed: Exception | None = None
-        async with anyio.create_task_group() as tg:
-            tg.start_soon(watch, request, gone)
-            try:
-                feature = await anyio.to_thread.run_sync(_parse_and_work, work, box, settings, clock, gone)
-            except Exception as e:  # raised below, outside the group, so it is not wrapped in a group
-                failed = e
-            tg.cancel_scope.cancel()
-        if failed is not None:
-            raise failed
+        feature = await watched(request, gone, _parse_and_work, work, box, settings, clock, gone)
         if gone.is_set():
             raise CANCELLED
     t = time.perf_counter()

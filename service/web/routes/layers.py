@@ -26,7 +26,7 @@ from ...pipeline.imports import geojson_importer
 from ...problems import Problem, from_service, problem
 from ...settings import Settings
 from .. import schemas
-from ..runner import GEOJSON, read_body, watch
+from ..runner import GEOJSON, read_body, watched
 from . import _conditional, _pages
 from ._docs import problem_spec, ref, request_body
 
@@ -147,28 +147,12 @@ async def put_layer(
         return layers.call(layers.store.put, name, source, if_match=_conditional.strong(match))
 
     async with request.app.state.admission.slot():
-        meta, created = await _watched(request, gone, work)
+        meta, created = await watched(request, gone, work)
     # The version's navigation mesh is begun now, in the background (loaded instead when another
     # worker stored it), so that the first plan through the layer finds it ready or nearly so.
     if settings.mesh_on_write:
         layers.meshes.get(meta)
     return _json(meta.doc(), 201 if created else 200, meta.version, Location=f"/v1/layers/{name}")
-
-
-async def _watched(request: Request, gone: threading.Event, work: Any) -> Any:
-    """``work()`` in a worker thread, with ``gone`` set when the client hangs up."""
-    failed: BaseException | None = None
-    out: Any = None
-    async with anyio.create_task_group() as tg:
-        tg.start_soon(watch, request, gone)
-        try:
-            out = await anyio.to_thread.run_sync(work)
-        except BaseException as e:  # raised below, outside the group
-            failed = e
-        tg.cancel_scope.cancel()
-    if failed is not None:
-        raise failed
-    return out
 
 
 @router.get("", summary="The stored layers", responses={503: _READ[503]})

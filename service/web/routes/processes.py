@@ -39,7 +39,7 @@ from ..processes import (
     settle,
     within_inputs,
 )
-from ..runner import GEOJSON, read_body, solve, watch
+from ..runner import GEOJSON, read_body, solve, watched
 from . import ogc
 from ._docs import problem_spec
 
@@ -176,16 +176,7 @@ async def execute(request: Request, name: str) -> Response:
         except Problem as e:
             raise within_inputs(e) from None
 
-    failed: Exception | None = None
-    async with anyio.create_task_group() as tg:
-        tg.start_soon(watch, request, gone)
-        try:
-            body, media = await anyio.to_thread.run_sync(run)
-        except Exception as e:  # raised below, outside the group, so it is not wrapped in a group
-            failed = e
-        tg.cancel_scope.cancel()
-    if failed is not None:
-        raise failed
+    body, media = await watched(request, gone, run)
     if gone.is_set():
         raise CANCELLED
     return Response(body, media_type=media)
