@@ -235,37 +235,37 @@ def grow(
     return grown
 
 
-def touching(routes: list[NDArray[np.float64]], index: ston_core.ObstacleIndex) -> int | None:
-    """The first obstacle (row of the array ``index`` was built from) within TOUCH_M of one of the
-    routes, all looked for at once."""
-    a = np.vstack([r[:-1] for r in routes])
-    b = np.vstack([r[1:] for r in routes])
-    d = b - a
-    length = np.hypot(*d.T)
-    ok = length > 0
-    if not ok.any() or len(index.points) == 0:
-        return None
-    a, b, d = a[ok], b[ok], d[ok] / length[ok, None] * TOUCH_M
-    n = np.c_[-d[:, 1], d[:, 0]]
-    c0, c1, c2, c3 = a - d + n, a - d - n, b + d - n, b + d + n
-    _, hit = index.query_triangles(np.vstack([c0, c0]), np.vstack([c1, c2]), np.vstack([c2, c3]))
-    return int(index.original_index[hit[0]]) if len(hit) else None
-
-
-def _hits(route: NDArray[np.float64], index: ston_core.ObstacleIndex) -> list[tuple[int, int]]:
-    """Every (segment, obstacle row) pair with the obstacle within TOUCH_M of the segment."""
-    a, b = route[:-1], route[1:]
+def _near(
+    a: NDArray[np.float64], b: NDArray[np.float64], index: ston_core.ObstacleIndex
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Each (segment a[k]-b[k], obstacle row) with the obstacle within TOUCH_M of the segment, as
+    two arrays in the index's order: the segment's rectangle, grown by TOUCH_M all round, is
+    tested as two triangles against the index."""
     d = b - a
     length = np.hypot(*d.T)
     seg = np.nonzero(length > 0)[0]
     if not len(seg) or len(index.points) == 0:
-        return []
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
     a, b, d = a[seg], b[seg], d[seg] / length[seg, None] * TOUCH_M
     n = np.c_[-d[:, 1], d[:, 0]]
     c0, c1, c2, c3 = a - d + n, a - d - n, b + d - n, b + d + n
     tri, hit = index.query_triangles(np.vstack([c0, c0]), np.vstack([c1, c2]), np.vstack([c2, c3]))
-    pairs = {(int(seg[t % len(seg)]), int(index.original_index[h])) for t, h in zip(tri, hit, strict=True)}
-    return sorted(pairs)
+    return seg[np.asarray(tri, dtype=np.intp) % len(seg)], np.asarray(
+        index.original_index[hit], dtype=np.intp
+    )
+
+
+def touching(routes: list[NDArray[np.float64]], index: ston_core.ObstacleIndex) -> int | None:
+    """The first obstacle (row of the array ``index`` was built from) within TOUCH_M of one of the
+    routes, all looked for at once."""
+    _, rows = _near(np.vstack([r[:-1] for r in routes]), np.vstack([r[1:] for r in routes]), index)
+    return int(rows[0]) if len(rows) else None
+
+
+def _hits(route: NDArray[np.float64], index: ston_core.ObstacleIndex) -> list[tuple[int, int]]:
+    """Every (segment, obstacle row) pair with the obstacle within TOUCH_M of the segment."""
+    segs, rows = _near(route[:-1], route[1:], index)
+    return sorted(set(zip(segs.tolist(), rows.tolist(), strict=True)))
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -16,7 +16,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import orjson
 import pytest
 import shapely
 from hypothesis import assume, given
@@ -24,19 +23,10 @@ from hypothesis import strategies as st
 
 from .. import datasets
 from .test_drawing import PACIFIC, land
+from .test_route import _fc
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 REL = 1e-9
-
-
-def _fc(geoms) -> dict:
-    return {
-        "type": "FeatureCollection",
-        "features": [
-            {"type": "Feature", "properties": {}, "geometry": orjson.loads(shapely.to_geojson(g))}
-            for g in geoms
-        ],
-    }
 
 
 def _post(client, path: str, body: dict) -> dict:
