@@ -31,7 +31,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numpy as np
 import shapely
@@ -41,6 +41,7 @@ from pyproj.exceptions import CRSError
 
 from ..problems import invalid, quote
 from ..units import EARTH_LEAST_RADIUS_M, EARTH_MEAN_RADIUS_M, LONLAT_CRS
+from ._lru import Lru
 
 GEOD = Geod(ellps="WGS84")
 WGS84 = CRS.from_user_input(LONLAT_CRS)
@@ -139,33 +140,52 @@ def parse_crs(text: object) -> CRS:
     return crs
 
 
-@lru_cache(maxsize=32)  # keys are at most MAX_CRS_CHARS long
 def _crs(text: str) -> CRS | None:
+    hit = CRS_CACHE.get(text)
+    if hit is not None:
+        return hit.crs
     try:
-        return CRS.from_user_input(text)
+        crs = CRS.from_user_input(text)
     except CRSError:
         return None
+    CRS_CACHE.put(text, _Known(crs))
+    return crs
 
+
+class _Known:
+    """What the service has worked out about one CRS, each fact on first use."""
+
+    __slots__ = ("crs", "facts")
+
+    def __init__(self, crs: CRS) -> None:
+        self.crs = crs
+        self.facts: dict[str, Any] = {}
+
+
+# A CRS with its transformer to WGS 84 and its Proj holds about 80 kB of PROJ's memory
+# (RSS measured over 200 site grids); its text counts besides, as it is up to MAX_CRS_CHARS.
+CRS_ENTRY_BYTES = 80_000
+CRS_CACHE: Lru[str, _Known] = Lru(
+    "crs", entries=64, max_bytes=8 * 2**20, cost=lambda k: len(k) + CRS_ENTRY_BYTES
+)
 
 _T = TypeVar("_T")
 
 
 def _per_crs(fn: Callable[[CRS], _T]) -> Callable[[CRS], _T]:
-    """Cache ``fn`` by the CRS object itself, not by its hash: a pyproj CRS
-    hashes by writing its WKT, which costs a fifth of a millisecond a call.
-    Request CRSs come from the parse cache above, so the same text gives the
-    same object; the cache keeps what it holds alive, and at most 64 of them."""
-    memo: dict[int, tuple[CRS, _T]] = {}
+    """Cache ``fn`` with the CRS's other facts, under the text it was made from (``CRS.srs``:
+    the same text is the same CRS).  A pyproj CRS hashes by writing its WKT, which costs a
+    fifth of a millisecond a call; its text is hashed once."""
+    key = fn.__name__
 
     def cached(crs: CRS) -> _T:
-        hit = memo.get(id(crs))
-        if hit is not None and hit[0] is crs:
-            return hit[1]
-        value = fn(crs)
-        if len(memo) >= 64:
-            memo.pop(next(iter(memo)))
-        memo[id(crs)] = (crs, value)
-        return value
+        known = CRS_CACHE.get(crs.srs)
+        if known is None:
+            known = _Known(crs)
+            CRS_CACHE.put(crs.srs, known)
+        if key not in known.facts:
+            known.facts[key] = fn(known.crs)
+        return cast(_T, known.facts[key])
 
     cached.__doc__ = fn.__doc__
     return cached
@@ -173,11 +193,17 @@ def _per_crs(fn: Callable[[CRS], _T]) -> Callable[[CRS], _T]:
 
 @_per_crs
 def crs_name(crs: CRS) -> str:
-    """The CRS as the service names it (``CRS.to_string()``: its authority code, or its PROJ
-    string), found once per CRS.  For a CRS with no code (a site grid's transverse Mercator, a
-    ``.prj`` file's WKT) pyproj looks for one in PROJ's database on every call: 100 ms the first
-    time and 12 ms each time after, several times a request."""
-    return crs.to_string()
+    """The CRS as the service names it: the code it was given by or carries (``EPSG:32633``,
+    ``OGC:CRS84``), else the EPSG code PROJ finds for it at full confidence, else its text.
+
+    The search is for EPSG codes only: searching every authority PROJ knows (ESRI, IGNF,
+    IAU...) for a site grid's transverse Mercator takes 230 ms and finds nothing; EPSG
+    alone takes 20 ms."""
+    own = crs.to_json_dict().get("id")
+    if isinstance(own, dict) and "authority" in own and "code" in own:
+        return f"{own['authority']}:{own['code']}"
+    found = crs.to_authority("EPSG", min_confidence=100)
+    return ":".join(found) if found else str(crs.srs)
 
 
 @_per_crs
@@ -329,7 +355,7 @@ def lonlat_plane(label: str, reason: str, stretch: float) -> Working:
     return Working(WGS84, label, reason, None, _plane(label), 1.0, stretch)
 
 
-@lru_cache(maxsize=256)
+@lru_cache(maxsize=16)  # a plan or a batch asks for one plane several times; one takes 0.07 ms to make
 def _plane(label: str) -> Transformer:
     return Transformer.from_pipeline(
         "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step "
