@@ -252,6 +252,10 @@ def _geometry(
                 "Geometry nested too deep",
             )
         for i, sub in enumerate(geoms):
+            if sub is None:
+                raise invalid(
+                    f"{ptr}/geometries/{i}", "must be a geometry: only a Feature's geometry may be null"
+                )
             _geometry(sub, f"{ptr}/geometries/{i}", fid, layer, allowed, depth=depth + 1)
         return
     if t not in GEOMETRY_TYPES:
@@ -297,6 +301,28 @@ def _list(v: Any, ptr: str, min_len: int = 0) -> None:
         )
 
 
+def _feature_id(f: dict[str, Any], ptr: str) -> Any:
+    """A feature's id, None when it has none; 422 for one that is neither a string nor a number."""
+    fid = f.get("id")
+    if fid is not None and type(fid) not in _ID:
+        raise invalid(f"{ptr}/id", "must be a string or a number (RFC 7946 3.2)")
+    return fid
+
+
+_PROPERTIES = (dict, type(None))  # RFC 7946 3.2: an object or null (or absent, as many writers leave it)
+
+
+def _properties(f: dict[str, Any], ptr: str) -> None:
+    if type(f.get("properties")) not in _PROPERTIES:
+        raise invalid(f"{ptr}/properties", "must be an object or null (RFC 7946 3.2)")
+
+
+def check_feature(f: dict[str, Any], ptr: str) -> None:
+    """422 for a Feature's id or properties of a type RFC 7946 does not allow."""
+    _feature_id(f, ptr)
+    _properties(f, ptr)
+
+
 def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES, first: int = 0) -> Features:
     """Any GeoJSON object: FeatureCollection, Feature, GeometryCollection or a geometry.
 
@@ -328,11 +354,18 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES, first: 
                     and "crs" not in g  # the general path refuses it, naming it
                 ):
                     c = g.get("coordinates")
-                    if type(c) is list and len(c) == 2 and type(c[0]) in _NUM and type(c[1]) in _NUM:
+                    fid = f.get("id")
+                    if (
+                        type(c) is list
+                        and len(c) == 2
+                        and type(c[0]) in _NUM
+                        and type(c[1]) in _NUM
+                        and (fid is None or type(fid) in _ID)
+                        and type(f.get("properties")) in _PROPERTIES
+                    ):
                         fids.append(i)
                         coords.append(c)
-                        fid = f.get("id")
-                        if fid is not None and type(fid) in _ID:
+                        if fid is not None:
                             out.ids[i] = fid
                         continue
             fp = f"{ptr}/features/{i}"
@@ -340,16 +373,18 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES, first: 
                 raise invalid(fp, "must be a Feature")
             if "crs" in f:
                 raise invalid(f"{fp}/crs", _OWN_CRS, "Unsupported CRS")
-            if type(f.get("id")) in _ID:
+            if _feature_id(f, fp) is not None:
                 out.ids[i] = f["id"]
+            _properties(f, fp)
             if "geometry" not in f:
                 raise invalid(f"{fp}/geometry", "is required (it may be null)")
             _geometry(f["geometry"], f"{fp}/geometry", i, out, allowed)
         out.add_bulk_points(fids, coords, ptr + "/features/{}/geometry/coordinates")
         out.resolve()
     elif t == "Feature":
-        if type(obj.get("id")) in _ID:
+        if _feature_id(obj, ptr) is not None:
             out.ids[0] = obj["id"]
+        _properties(obj, ptr)
         if "geometry" not in obj:
             raise invalid(f"{ptr}/geometry", "is required (it may be null)")
         _geometry(obj["geometry"], f"{ptr}/geometry", 0, out, allowed)
@@ -407,6 +442,7 @@ def route(obj: Any, ptr: str = "/route") -> Source:
         if not isinstance(obj, dict) or obj.get("type") != "Feature":
             raise invalid(ptr, "must be a Feature holding a LineString")
     if obj.get("type") == "Feature":
+        check_feature(obj, ptr)
         g = obj.get("geometry")
         gp = f"{ptr}/geometry"
         if not isinstance(g, dict):

@@ -31,6 +31,7 @@ from ..settings import Settings
 from . import refs, request, stages
 from .clock import Clock, TimeBudget
 from .local import Local
+from .options import MAX_DEADLINE_MS, whole
 
 SUMMARY_FAILURES = 100  # failures listed in the summary; every one is in its own feature
 
@@ -62,6 +63,7 @@ def parse(doc: Any, mode: str, settings: Settings) -> Batch:
     extra = sorted(set(doc) - {"routes", "obstacles", "crs", "options", "deadline_ms"})
     if extra:
         raise invalid(f"/{extra[0]}", "is not a known member of a batch")
+    refs.check_items(doc["obstacles"], "/obstacles")  # once for the batch, not once per route
     fc = doc["routes"]
     if (
         not isinstance(fc, dict)
@@ -78,13 +80,14 @@ def parse(doc: Any, mode: str, settings: Settings) -> Batch:
             f"{len(routes)} routes is above the batch limit of {settings.max_batch_routes}",
             "Batch too large",
         )
-    raw = doc.get("options") or {}
+    raw = doc.get("options")
+    raw = {} if raw is None else raw
     if not isinstance(raw, dict):
         raise invalid("/options", "must be an object")
     request.options(stages.MODES[mode].options, raw)  # 422 for the whole batch
-    ms = doc.get("deadline_ms")
-    if ms is not None and (type(ms) is not int or ms < 1):
-        raise invalid("/deadline_ms", "must be a whole number of milliseconds, at least 1")
+    ms = whole(doc.get("deadline_ms"))
+    if ms is not None and (type(ms) is not int or not 1 <= ms <= MAX_DEADLINE_MS):
+        raise invalid("/deadline_ms", f"must be a whole number of milliseconds, from 1 to {MAX_DEADLINE_MS}")
     budget = TimeBudget.asked(ms, settings.default_batch_deadline_ms, settings.max_batch_deadline_ms)
     crs = request.crs(doc, ("obstacles",))
     b = Batch(mode, routes, doc["obstacles"], crs, raw, budget)

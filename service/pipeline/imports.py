@@ -39,10 +39,34 @@ CHUNK = 5_000  # features per chunk, from a body or a file: about 6 MB of Python
 _LEADS_WITH_TYPE = re.compile(rb'\A\s*\{\s*"type"\s*:\s*"FeatureCollection"')
 
 
+# yajl, ijson's fast parser, refuses integers beyond 64 bits ("integer overflow"), which JSON
+# allows; a body with a run of 19 digits or more is read by ijson's own Python parser instead
+# (several times slower), and such integers become floats, as orjson reads them in every other body.
+_LONG_DIGITS = re.compile(rb"[0-9]{19,}")
+_INT64 = 2**63
+
+
+def _items(body: bytes, prefix: str) -> Iterator[Any]:
+    if _LONG_DIGITS.search(body) is None:
+        return ijson.items(io.BytesIO(body), prefix, use_float=True)
+    slow = ijson.get_backend("python")
+    return (_floats_for_big_ints(v) for v in slow.items(io.BytesIO(body), prefix, use_float=True))
+
+
+def _floats_for_big_ints(v: Any) -> Any:
+    if type(v) is int:
+        return float(v) if not -_INT64 <= v < 2 * _INT64 else v
+    if isinstance(v, dict):
+        return {k: _floats_for_big_ints(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_floats_for_big_ints(x) for x in v]
+    return v
+
+
 def _top(body: bytes, key: str) -> list[Any]:
     """The body's top-level ``key`` member (empty if absent), by a pass of the streaming parser."""
     try:
-        return list(ijson.items(io.BytesIO(body), key, use_float=True))
+        return list(_items(body, key))
     except ijson.JSONError as e:
         raise problem("Malformed JSON", f"the body is not valid JSON: {str(e)[:120]}") from None
 
@@ -68,7 +92,7 @@ def geojson_importer(body: bytes, limit: int, stop: Callable[[], bool] | None = 
 
 
 def _body_chunks(body: bytes, crs: CRS, stop: Callable[[], bool] | None) -> Iterator[Raw]:
-    items = ijson.items(io.BytesIO(body), "features.item", use_float=True)
+    items = _items(body, "features.item")
     first = 0
     while True:
         try:
@@ -76,11 +100,22 @@ def _body_chunks(body: bytes, crs: CRS, stop: Callable[[], bool] | None) -> Iter
         except ijson.JSONError as e:
             raise problem("Malformed JSON", f"the body is not valid JSON: {str(e)[:120]}") from None
         if not feats:
+            if first == 0:
+                _features_member(body)
             return
         if stop is not None and stop():
             raise CANCELLED
         yield _checked(feats, first, crs)
         first += len(feats)
+
+
+def _features_member(body: bytes) -> None:
+    """422 unless the collection has a ``features`` array (RFC 7946 3.3), for a body that gave none."""
+    got = _top(body, "features")
+    if not got:
+        raise invalid("/features", "is required: a FeatureCollection holds its features in an array")
+    if not isinstance(got[0], list):
+        raise invalid("/features", "must be an array of features")
 
 
 def _checked(feats: list[Any], first: int, crs: CRS) -> Raw:

@@ -8,9 +8,9 @@ and a batch's overrides all say what the core does.
 from __future__ import annotations
 
 import inspect
-from typing import Any, Literal, get_args
+from typing import Annotated, Any, Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 import ston_core
 from ston_core import Schedule
@@ -23,17 +23,30 @@ def _core(fn: Any, name: str) -> Any:
     return inspect.signature(fn).parameters[name].default
 
 
+MAX_DEADLINE_MS = 2**53 - 1  # the largest integer every JSON parser reads exactly; the server caps it lower
 DRAW_TOLERANCE_M = 0.5  # under a pixel of a web map at street zoom (0.6 m at zoom 18 on the equator)
 
 
+def whole(v: Any) -> Any:
+    """A JSON number with no fraction (``3.0``) is an integer, as JSON Schema counts them."""
+    return int(v) if type(v) is float and v.is_integer() else v
+
+
 class _Options(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # Strict: a number is a JSON number and a flag a JSON boolean, as the OpenAPI document says;
+    # "5" or true for a number is refused rather than read as one.  Integers serve for numbers.
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     max_sweeps: int | None = Field(None, ge=0, le=10_000_000, description="stop after this many sweeps")
     deadline_ms: int | None = Field(
-        None, ge=1, description="stop and answer with the string as it stands; capped by the server maximum"
+        None,
+        ge=1,
+        le=MAX_DEADLINE_MS,
+        description="stop and answer with the string as it stands; capped by the server maximum",
     )
-    snapshots: list[int] = Field(default_factory=list, max_length=200, description="sweeps to record")
+    snapshots: list[Annotated[int, Field(ge=0, le=10_000_000)]] = Field(
+        default_factory=list, max_length=200, description="sweeps to record"
+    )
     stream_every: int = Field(
         1,
         ge=1,
@@ -41,6 +54,18 @@ class _Options(BaseModel):
         description="with Accept: application/geo+json-seq, send the string every this many sweeps "
         "(doubled after each 200 frames, so long runs are thinned, never cut off)",
     )
+
+    @field_validator(
+        "max_sweeps", "deadline_ms", "stream_every", "alternatives", mode="before", check_fields=False
+    )
+    @classmethod
+    def _whole_number(cls, v: Any) -> Any:
+        return whole(v)
+
+    @field_validator("snapshots", mode="before")
+    @classmethod
+    def _whole_numbers(cls, v: Any) -> Any:
+        return [whole(x) for x in v] if isinstance(v, list) else v
 
 
 class TightenOptions(_Options):

@@ -73,6 +73,7 @@ def _point(doc: dict[str, Any], key: str) -> list[float]:
     marker gives it), in the request's crs."""
     v, ptr = doc.get(key), f"/{key}"
     if isinstance(v, dict) and v.get("type") == "Feature":
+        geojson.check_feature(v, ptr)
         v, ptr = v.get("geometry"), f"{ptr}/geometry"
     if isinstance(v, dict):
         if v.get("type") != "Point":

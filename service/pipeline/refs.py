@@ -64,13 +64,10 @@ def obstacles(
     lon/lat rows, taken there while they were parsed, go into ``lonlat``.
     ``near``: the lon/lat area to take the features of instead of the route's
     grown hull (a plan's sleeves round the paths it found on a mesh)."""
+    check_items(value, ptr)
     if not isinstance(value, list):
         items, ptrs = [value], [ptr]
     else:
-        if not value:
-            raise invalid(ptr, "must hold at least one layer reference or GeoJSON object")
-        if len(value) > MAX_ITEMS:
-            raise invalid(ptr, f"holds {len(value)} items, above the limit of {MAX_ITEMS}")
         items, ptrs = value, [f"{ptr}/{k}" for k in range(len(value))]
     parts: list[geojson.Features] = []
     fetched: list[dict[str, Any]] = []
@@ -120,19 +117,8 @@ def _fetch(
     max_vertices: int | None,
     expired: Callable[[], bool] | None,
 ) -> Fetched:
-    extra = sorted(set(ref) - {"layer", "version"})
-    if extra:
-        raise invalid(f"{ptr}/{extra[0]}", "is not a member of a layer reference (layer, version)")
-    name = ref["layer"]
-    if not isinstance(name, str):
-        raise invalid(f"{ptr}/layer", "must be a layer name")
-    try:
-        check_name(name)
-    except Problem as e:
-        raise invalid(f"{ptr}/layer", e.errors[0]["message"], e.title) from None
-    pinned = ref.get("version")
-    if pinned is not None and not isinstance(pinned, str):
-        raise invalid(f"{ptr}/version", "must be a layer version string")
+    check_reference(ref, ptr)
+    name, pinned = ref["layer"], ref.get("version")
     meta = layers.current(name)
     if meta is None:
         raise invalid(
@@ -164,6 +150,36 @@ def covers(reach_ll: NDArray[np.float64], ll: NDArray[np.float64]) -> bool:
 
     hull = shapely.MultiPoint(unwrapped(reach_ll)).convex_hull.buffer(1e-9)
     return bool(shapely.contains_xy(hull, *unwrapped(ll).T).all())
+
+
+def check_items(value: Any, ptr: str) -> None:
+    """422 for an obstacles list that is empty or longer than MAX_ITEMS, or a layer reference
+    that is not one (what it names is looked up when it is fetched)."""
+    if isinstance(value, list):
+        if not value:
+            raise invalid(ptr, "must hold at least one layer reference or GeoJSON object")
+        if len(value) > MAX_ITEMS:
+            raise invalid(ptr, f"holds {len(value)} items, above the limit of {MAX_ITEMS}")
+    for k, item in enumerate(value if isinstance(value, list) else [value]):
+        if is_reference(item):
+            check_reference(item, f"{ptr}/{k}" if isinstance(value, list) else ptr)
+
+
+def check_reference(ref: dict[str, Any], ptr: str) -> None:
+    """422 unless ``ref`` is ``{"layer": name, "version": optional string}`` with a valid name."""
+    extra = sorted(set(ref) - {"layer", "version"})
+    if extra:
+        raise invalid(f"{ptr}/{extra[0]}", "is not a member of a layer reference (layer, version)")
+    name = ref["layer"]
+    if not isinstance(name, str):
+        raise invalid(f"{ptr}/layer", "must be a layer name")
+    try:
+        check_name(name)
+    except Problem as e:
+        raise invalid(f"{ptr}/layer", e.errors[0]["message"], e.title) from None
+    pinned = ref.get("version")
+    if pinned is not None and not isinstance(pinned, str):
+        raise invalid(f"{ptr}/version", "must be a layer version string")
 
 
 def area(route_ll: NDArray[np.float64], grow_m: float) -> Any:

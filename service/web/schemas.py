@@ -8,34 +8,178 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
+from fastapi import Path
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..pipeline.options import HullOptions, RouteOptions, SmoothOptions, TightenOptions
+from ..geo.projection import MAX_CRS_CHARS
+from ..layers.model import NAME
+from ..pipeline.options import MAX_DEADLINE_MS, HullOptions, RouteOptions, SmoothOptions, TightenOptions
+from ..pipeline.refs import MAX_ITEMS
 from ..units import LONLAT_CRS
 
+# -- GeoJSON (RFC 7946), as the parser in service.geo.geojson reads it.  Foreign members are
+# allowed, as the RFC allows them; what no schema can say (coordinates within the CRS's range,
+# rings that close, polygons that do not cross themselves) is answered 422 with a pointer.
 
-class Geometry(BaseModel):
-    """A GeoJSON object (RFC 7946)."""
+PositionIn = Annotated[list[float], Field(min_length=2, max_length=3, description="x, y and an optional z")]
+Ring = Annotated[list[PositionIn], Field(min_length=4, description="closed: its last position is its first")]
+Line = Annotated[list[PositionIn], Field(min_length=2)]
 
+
+class _GeoJSON(BaseModel):
     model_config = ConfigDict(extra="allow")
-    type: str
+
+    bbox: Any = Field(None, description="ignored: the service works the extent out itself")
+
+
+class PointIn(_GeoJSON):
+    type: Literal["Point"]
+    coordinates: PositionIn
+
+
+class MultiPointIn(_GeoJSON):
+    type: Literal["MultiPoint"]
+    coordinates: list[PositionIn]
+
+
+class LineStringIn(_GeoJSON):
+    type: Literal["LineString"]
+    coordinates: Line
+
+
+class MultiLineStringIn(_GeoJSON):
+    type: Literal["MultiLineString"]
+    coordinates: list[Line]
+
+
+class PolygonIn(_GeoJSON):
+    type: Literal["Polygon"]
+    coordinates: Annotated[list[Ring], Field(min_length=1)]
+
+
+class MultiPolygonIn(_GeoJSON):
+    type: Literal["MultiPolygon"]
+    coordinates: list[Annotated[list[Ring], Field(min_length=1)]]
+
+
+class GeometryCollectionIn(_GeoJSON):
+    type: Literal["GeometryCollection"]
+    geometries: list[GeometryIn]
+
+
+GeometryIn = Annotated[
+    PointIn
+    | MultiPointIn
+    | LineStringIn
+    | MultiLineStringIn
+    | PolygonIn
+    | MultiPolygonIn
+    | GeometryCollectionIn,
+    Field(discriminator="type"),
+]
+
+
+class FeatureIn(_GeoJSON):
+    type: Literal["Feature"]
+    geometry: GeometryIn | None
+    properties: dict[str, Any] | None = None
+    id: str | float | None = None
+
+
+class FeatureCollectionIn(_GeoJSON):
+    type: Literal["FeatureCollection"]
+    features: list[FeatureIn]
+
+
+Geometry = Annotated[GeometryIn | FeatureIn | FeatureCollectionIn, Field(description="any GeoJSON object")]
+
+
+class RouteLineFeature(_GeoJSON):
+    type: Literal["Feature"]
+    geometry: Annotated[LineStringIn | MultiLineStringIn, Field(discriminator="type")]
+    properties: dict[str, Any] | None = None
+    id: str | float | None = None
+
+
+class RouteCollection(_GeoJSON):
+    type: Literal["FeatureCollection"]
+    features: list[RouteLineFeature] = Field(min_length=1, max_length=1, description="the route")
+
+
+RouteIn = Annotated[
+    LineStringIn | MultiLineStringIn | RouteLineFeature | RouteCollection,
+    Field(
+        description="a LineString (a MultiLineString when it is cut at the antimeridian), a Feature "
+        "holding one, or a FeatureCollection of that one Feature"
+    ),
+]
+
+
+LAYER_NAME_PATTERN = f"^{NAME.pattern}$"
+_NUMBER = r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+BBOX_PATTERN = f"^{_NUMBER}(?:,{_NUMBER}){{3}}$"  # four JSON-style numbers, commas, no spaces
+# A layer's name in a path.  The pattern is the document's; the route checks the name itself, so
+# that a bad one gets the "Invalid layer name" problem rather than a generic one.
+LayerName = Annotated[
+    str,
+    Path(
+        description="lower-case letters, digits, '_' and '-', starting with a letter or digit",
+        json_schema_extra={"pattern": LAYER_NAME_PATTERN},
+    ),
+]
 
 
 class LayerRef(BaseModel):
     """A stored obstacle layer, by name; only its features near the route are used."""
 
     model_config = ConfigDict(extra="forbid")
-    layer: str = Field(pattern=r"^[a-z0-9][a-z0-9_-]{0,63}$", description="the layer's name")
+    layer: str = Field(pattern=LAYER_NAME_PATTERN, description="the layer's name")
     version: str | None = Field(None, description="answer 409 unless the layer is at this version")
 
 
+CrsIn = (
+    Annotated[
+        str,
+        Field(
+            min_length=1,
+            max_length=MAX_CRS_CHARS,
+            pattern=r"\S",
+            description="the CRS of every coordinate in the request and its answer: an authority code "
+            "('EPSG:32633'), a PROJ string, WKT or PROJJSON; absent or null, WGS 84 lon/lat",
+        ),
+    ]
+    | None
+)
+
+
+class LegacyCrsName(BaseModel):
+    name: str = Field(min_length=1, max_length=MAX_CRS_CHARS, pattern=r"\S")
+
+
+class LegacyCrs(BaseModel):
+    """The GeoJSON 2008 ``crs`` member: ``{"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::3067"}}``."""
+
+    type: Literal["name"]
+    properties: LegacyCrsName
+
+
+Obstacles = (
+    Geometry
+    | LayerRef
+    | Annotated[list[Geometry | LayerRef], Field(min_length=1, max_length=MAX_ITEMS, description="up to 16")]
+)
+
+
 class TightenRequest(BaseModel):
-    route: Geometry = Field(description="a LineString, or a Feature holding one")
-    obstacles: Geometry | LayerRef | list[Geometry | LayerRef] = Field(
+    model_config = ConfigDict(extra="forbid")
+
+    type: Any = Field(None, description="ignored: a body written as a GeoJSON object may keep it")
+    route: RouteIn
+    obstacles: Obstacles = Field(
         description='any GeoJSON (points, lines and polygons), a stored layer {"layer": name}, '
         "or a list of up to 16 of either"
     )
-    crs: str = Field(LONLAT_CRS, description="CRS of every coordinate in the request and response")
+    crs: CrsIn | LegacyCrs = LONLAT_CRS
     options: TightenOptions | None = None
 
 
@@ -44,8 +188,11 @@ class SmoothRequest(TightenRequest):
 
 
 class HullRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    type: Any = Field(None, description="ignored: a body written as a GeoJSON object may keep it")
     points: Geometry = Field(description="any GeoJSON; every vertex counts")
-    crs: str = LONLAT_CRS
+    crs: CrsIn | LegacyCrs = LONLAT_CRS
     options: HullOptions | None = None
 
 
@@ -296,7 +443,7 @@ class LayerBody(BaseModel):
     model_config = ConfigDict(extra="allow")
     type: Literal["FeatureCollection"]
     features: list[dict[str, Any]]
-    crs: str | dict[str, Any] | None = None
+    crs: CrsIn | LegacyCrs = None
 
 
 class Layer(BaseModel):
@@ -319,22 +466,27 @@ class Layer(BaseModel):
 class RouteFeatures(BaseModel):
     model_config = ConfigDict(extra="allow")
     type: Literal["FeatureCollection"]
-    features: list[dict[str, Any]] = Field(
-        description="LineString features; each one's id and properties come back with its answer, and "
-        "properties.ston_options overrides the batch's options for it"
+    features: list[Any] = Field(
+        min_length=1,
+        description="LineString features, each answered in its place (one that is not a route gets a "
+        "problem there, and the rest are solved); each one's id and properties come back with its answer, and "
+        "properties.ston_options overrides the batch's options for it",
     )
 
 
 class TightenBatch(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     routes: RouteFeatures
-    obstacles: Geometry | LayerRef | list[Geometry | LayerRef] = Field(
+    obstacles: Obstacles = Field(
         description="as on /v1/tighten: inline GeoJSON, a stored layer, or a list of either"
     )
-    crs: str = LONLAT_CRS
+    crs: CrsIn | LegacyCrs = LONLAT_CRS
     options: TightenOptions | None = None
     deadline_ms: int | None = Field(
         None,
         ge=1,
+        le=MAX_DEADLINE_MS,
         description="for the whole batch: by default STON_DEFAULT_BATCH_DEADLINE_MS, at most "
         "STON_MAX_BATCH_DEADLINE_MS; routes not started by then are answered as skipped, and each route's "
         "own deadline ends with the batch's",
@@ -346,10 +498,12 @@ class SmoothBatch(TightenBatch):
 
 
 class PlanFeatures(RouteFeatures):
-    features: list[dict[str, Any]] = Field(
-        description="LineString or MultiPoint features: each one's first position is from, its last is to; "
+    features: list[Any] = Field(
+        min_length=1,
+        description="LineString or MultiPoint features, each answered in its place as on the tighten "
+        "batch: each one's first position is from, its last is to; "
         "its id and properties come back with its answer, and properties.ston_options overrides the "
-        "batch's options (alternatives, clearance_m, ...) for it"
+        "batch's options (alternatives, clearance_m, ...) for it",
     )
 
 
@@ -380,23 +534,24 @@ class BatchAnswer(BaseModel):
 PointPosition = Annotated[list[float], Field(min_length=2, max_length=3)]
 
 
-class PointGeometry(BaseModel):
+class PointGeometry(_GeoJSON):
     type: Literal["Point"]
     coordinates: PointPosition
 
 
-class PointFeature(BaseModel):
+class PointFeature(_GeoJSON):
     """A Feature of one Point, as a map client's marker gives it (Leaflet's ``toGeoJSON()``)."""
 
     type: Literal["Feature"]
     geometry: PointGeometry
     properties: dict[str, Any] | None = None
+    id: str | float | None = None
 
 
 class RouteRequest(BaseModel):
     """Two points and the obstacles between them; the path is planned, not given."""
 
-    model_config = {"populate_by_name": True}
+    model_config = ConfigDict(populate_by_name=True, extra="forbid")
 
     from_: PointPosition | PointGeometry | PointFeature = Field(
         alias="from", description="the start: [x, y] in crs, or a GeoJSON Point, or a Feature holding one"
@@ -404,8 +559,8 @@ class RouteRequest(BaseModel):
     to: PointPosition | PointGeometry | PointFeature = Field(
         description="the goal: [x, y] in crs, or a GeoJSON Point, or a Feature holding one"
     )
-    obstacles: Any = Field(description="GeoJSON, a layer reference {layer: name}, or a list of them")
-    crs: str | None = Field(None, description="of every coordinate (default EPSG:4326)")
+    obstacles: Obstacles = Field(description="GeoJSON, a layer reference {layer: name}, or a list of them")
+    crs: CrsIn | LegacyCrs = None
     options: RouteOptions | None = None
 
 

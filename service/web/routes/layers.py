@@ -6,7 +6,6 @@ with no token configured they answer 403 and say how to enable them.
 
 from __future__ import annotations
 
-import hmac
 import re
 import threading
 from typing import Any
@@ -25,7 +24,7 @@ from ...layers.store import MAX_ROW, Rows
 from ...pipeline.imports import geojson_importer
 from ...problems import Problem, from_service, problem
 from ...settings import Settings
-from .. import schemas
+from .. import auth, schemas
 from ..runner import GEOJSON, read_body, watched
 from . import _conditional, _pages
 from ._docs import problem_spec, ref, request_body
@@ -48,9 +47,7 @@ def _authorise(request: Request) -> None:
             "this server takes no layer writes: set STON_ADMIN_TOKEN on it, then send "
             "'Authorization: Bearer <token>'",
         )
-    scheme, _, token = request.headers.get("authorization", "").partition(" ")
-    expected = settings.admin_token.get_secret_value().encode()
-    if scheme.lower() != "bearer" or not hmac.compare_digest(token.strip().encode(), expected):
+    if not auth.is_admin(request):
         raise problem(
             "Unauthorised",
             "layer writes need 'Authorization: Bearer <token>' with the server's STON_ADMIN_TOKEN",
@@ -108,7 +105,7 @@ _META = {
 )
 async def put_layer(
     request: Request,
-    name: str,
+    name: schemas.LayerName,
     attribution: str | None = Query(
         None,
         max_length=MAX_ATTRIBUTION,
@@ -168,7 +165,7 @@ async def list_layers(request: Request) -> Response:
     response_class=Response,
     responses={**_READ, 200: _META, 304: {"description": "If-None-Match holds the version in force"}},
 )
-async def get_layer(request: Request, name: str) -> Response:
+async def get_layer(request: Request, name: schemas.LayerName) -> Response:
     layers = _layers(request)
     tags = _conditional.parse(request.headers.get("if-none-match"))
     meta = await anyio.to_thread.run_sync(_meta_or_404, layers, name)
@@ -178,6 +175,9 @@ async def get_layer(request: Request, name: str) -> Response:
 
 
 _V1_ORDER = "minlon,minlat,maxlon,maxlat in WGS 84 degrees"
+
+
+_BBOX = re.compile(schemas.BBOX_PATTERN)
 
 
 def _bbox(text: str | None, meta: LayerMeta) -> tuple[float, float, float, float] | None:
@@ -190,12 +190,10 @@ def _bbox(text: str | None, meta: LayerMeta) -> tuple[float, float, float, float
             "Invalid request", f"bbox: {message}", errors=[{"parameter": "bbox", "message": message}]
         )
 
-    parts = text.split(",")
-    try:
-        v = [float(p) for p in parts]
-    except ValueError:
-        raise bad(f"{text[:80]!r} is not four numbers minlon,minlat,maxlon,maxlat") from None
-    if len(v) != 4 or not all(abs(x) < float("inf") for x in v):
+    if not _BBOX.match(text):
+        raise bad(f"{text[:80]!r} is not four numbers minlon,minlat,maxlon,maxlat")
+    v = [float(p) for p in text.split(",")]
+    if not all(abs(x) < float("inf") for x in v):
         raise bad(f"{text[:80]!r} is not four numbers minlon,minlat,maxlon,maxlat")
     if not (-180 <= v[0] <= v[2] <= 180 and -90 <= v[1] <= v[3] <= 90):
         raise bad("needs -180 <= minlon <= maxlon <= 180 and -90 <= minlat <= maxlat <= 90 (WGS 84 degrees)")
@@ -218,9 +216,11 @@ def _bbox(text: str | None, meta: LayerMeta) -> tuple[float, float, float, float
 )
 async def layer_features(
     request: Request,
-    name: str,
+    name: schemas.LayerName,
     bbox: str | None = Query(
-        None, description="minlon,minlat,maxlon,maxlat in WGS 84 degrees; the whole layer if absent"
+        None,
+        description="minlon,minlat,maxlon,maxlat in WGS 84 degrees; the whole layer if absent",
+        json_schema_extra={"pattern": schemas.BBOX_PATTERN},
     ),
     limit: int = Query(1000, ge=1, le=MAX_FEATURES_LIMIT, description="at most this many features"),
     after: int | None = Query(
@@ -315,7 +315,7 @@ def _page(
     response_class=Response,
     responses=_WRITE,
 )
-async def delete_layer(request: Request, name: str) -> Response:
+async def delete_layer(request: Request, name: schemas.LayerName) -> Response:
     """``If-Match`` (a version, or ``*``) makes the removal conditional on the version in force."""
     _authorise(request)
     check_name(name)

@@ -39,6 +39,7 @@ from ...geo import mistakes
 from ...layers import LayerMeta, Layers
 from ...layers.store import MAX_ROW, Box, Rows
 from ...problems import Problem, from_service, problem
+from .. import schemas
 from ..processes import CONFORMANCE as PROCESSES_CONFORMANCE
 from ..runner import GEOJSON
 from . import _conditional, _pages
@@ -360,7 +361,7 @@ async def collections(request: Request) -> Response:
     response_class=Response,
     responses={**_LAYER, 304: {"description": "If-None-Match holds the version in force"}},
 )
-async def collection(request: Request, name: str) -> Response:
+async def collection(request: Request, name: schemas.LayerName) -> Response:
     query(request, frozenset({"f"}))
     layers = _layers(request)
     meta = await anyio.to_thread.run_sync(layers.call, _meta_or_404, layers, name)
@@ -410,7 +411,7 @@ def _int(q: dict[str, str], key: str, low: int, high: int) -> int | None:
         413: problem_spec("One feature alone is larger than a page"),
     },
 )
-async def items(request: Request, name: str) -> Response:
+async def items(request: Request, name: schemas.LayerName) -> Response:
     """``limit`` (default 10, at most 10 000; more is taken as the most), ``bbox`` and
     ``bbox-crs``, ``crs``; ``datetime`` is accepted and matches every feature, as layers have no
     time.  ``after``/``before`` and ``version`` are what the ``next`` and ``prev`` links carry."""
@@ -493,7 +494,7 @@ async def items(request: Request, name: str) -> Response:
         409: problem_spec("The layer was replaced while the feature was read; retry"),
     },
 )
-async def item(request: Request, name: str, feature_id: str) -> Response:
+async def item(request: Request, name: schemas.LayerName, feature_id: str) -> Response:
     q = query(request, frozenset({"crs", "f"}))
     crs = _crs(q.get("crs"), "crs")
     layers = _layers(request)
