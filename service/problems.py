@@ -95,6 +95,7 @@ KINDS: dict[str, int] = {
     "Feature too large": 413,
     "Layer too large": 413,
     "Payload too large": 413,
+    "Result too large": 413,
     "Unsupported media type": 415,
     "Clearance cannot be kept": 422,
     "Conflicting CRS": 422,
@@ -111,6 +112,7 @@ KINDS: dict[str, int] = {
     "Several layers": 422,
     "Unreadable file": 422,
     "Too many jobs": 429,
+    "Results kept too large": 429,
     "Internal error": 500,
     "Job failed": 500,
     "Path failed its check": 500,
@@ -119,6 +121,7 @@ KINDS: dict[str, int] = {
     "Map page not built": 503,
     "Service busy": 503,
     "Skipped": 503,
+    "Job store full": 507,
     "Client closed request": CLIENT_CLOSED,
 }
 

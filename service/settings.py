@@ -65,6 +65,12 @@ class Settings(BaseSettings):
         "of the OGC API; by default the address each request was sent to",
     )
     tile_attribution: str | None = Field(None, description="the tiles' attribution, shown on the map")
+    trusted_proxies: str = Field(
+        "",
+        description="comma-separated addresses or networks (10.0.0.0/8) of the reverse proxies whose "
+        "X-Forwarded-For and X-Forwarded-Proto are believed; by default none, and a client is the address "
+        "that connected",
+    )
     max_batch_routes: int = Field(10_000, ge=1, description="routes in one batch; more get 422")
     default_batch_deadline_ms: int = Field(
         60_000, ge=1, description="a batch's whole deadline when it sends no deadline_ms"
@@ -116,6 +122,20 @@ class Settings(BaseSettings):
     )
     job_retention_s: int = Field(
         86_400, ge=60, description="a finished job and its result are kept this long"
+    )
+    max_job_result_bytes: int = Field(
+        64 * 2**20, ge=1, description="a job whose result is larger fails, saying so, and keeps none"
+    )
+    max_jobs_kept_per_client: int = Field(
+        100, ge=1, description="jobs one client may have kept (not yet dismissed or forgotten); more get 429"
+    )
+    max_job_bytes_per_client: int = Field(
+        512 * 2**20,
+        ge=1,
+        description="bytes of results one client may have kept; past them, new jobs get 429",
+    )
+    max_job_bytes: int = Field(
+        4 * 2**30, ge=1, description="bytes of results all clients together may have kept; past them, 507"
     )
     job_stale_s: float = Field(
         30.0, gt=0, description="a running job untouched this long belonged to a worker that stopped: failed"

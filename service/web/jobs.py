@@ -52,7 +52,7 @@ class Job:
 
     id: str
     process: str
-    owner: str  # who asked: the hash of their token, or their address
+    owner: str  # who asked (``auth.owner``): their client, and the key they sent
     status: str = "accepted"
     message: str = "queued"
     progress: int = 0  # per cent
@@ -115,9 +115,21 @@ class Jobs(Protocol):
 
     def result(self, job_id: str) -> bytes | None: ...
 
+    def result_size(self, job_id: str) -> int | None:
+        """Bytes of the job's result, None when it has none."""
+
+    def result_part(self, job_id: str, start: int, size: int) -> bytes:
+        """``size`` bytes of the result from byte ``start`` (0-based): a read a piece at a time."""
+
+    def kept(self, client: str) -> tuple[int, int]:
+        """The client's jobs not yet dismissed or forgotten, and the bytes of their results."""
+
+    def kept_bytes(self) -> int:
+        """Bytes of every job's result."""
+
     def owned(self, owner: str, limit: int) -> list[Job]: ...
 
-    def active(self, owner: str) -> int: ...
+    def active(self, client: str) -> int: ...
 
     def delete(self, job_id: str) -> None: ...
 
@@ -191,9 +203,33 @@ class _SqlJobs:
         )
         return [self._job_of(r) for r in rows]
 
-    def active(self, owner: str) -> int:
+    def result_size(self, job_id: str) -> int | None:
+        rows = self._fetch("SELECT length(result) FROM {t} WHERE id = ?", (job_id,))
+        return None if not rows or rows[0][0] is None else int(rows[0][0])
+
+    def result_part(self, job_id: str, start: int, size: int) -> bytes:
+        rows = self._fetch("SELECT substr(result, ?, ?) FROM {t} WHERE id = ?", (start + 1, size, job_id))
+        return bytes(rows[0][0]) if rows and rows[0][0] is not None else b""
+
+    _CLIENTS = "(owner = ? OR substr(owner, 1, ?) = ?)"  # a client's jobs, under every key it sent
+
+    def kept(self, client: str) -> tuple[int, int]:
         rows = self._fetch(
-            "SELECT count(*) FROM {t} WHERE owner = ? AND status IN ('accepted', 'running')", (owner,)
+            f"SELECT count(*), coalesce(sum(length(result)), 0) FROM {{t}} WHERE {self._CLIENTS} "
+            "AND status <> 'dismissed'",
+            (client, len(client) + 1, client + " "),
+        )
+        return int(rows[0][0]), int(rows[0][1])
+
+    def kept_bytes(self) -> int:
+        rows = self._fetch("SELECT coalesce(sum(length(result)), 0) FROM {t}", ())
+        return int(rows[0][0])
+
+    def active(self, client: str) -> int:
+        """The client's jobs accepted or running, under every key it used (see ``auth.owner``)."""
+        rows = self._fetch(
+            f"SELECT count(*) FROM {{t}} WHERE {self._CLIENTS} AND status IN ('accepted', 'running')",
+            (client, len(client) + 1, client + " "),
         )
         return int(rows[0][0])
 

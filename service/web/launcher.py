@@ -50,7 +50,10 @@ def _config(s: Any) -> dict[str, Any]:
         # Workers that recycle at the same moment leave nobody to answer.
         "limit_max_requests_jitter": max(1, s.limit_max_requests // 5) if s.limit_max_requests else 0,
         "timeout_graceful_shutdown": 30,
-        "proxy_headers": True,
+        # A client's address (the owner of its jobs, in the access log) is the connection's, unless
+        # the connection comes from a proxy the operator named.
+        "proxy_headers": bool(s.trusted_proxies.strip()),
+        "forwarded_allow_ips": s.trusted_proxies.strip() or None,
         "access_log": False,  # the service writes its own JSON access line
     }
 

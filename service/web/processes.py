@@ -13,7 +13,6 @@ partitions it.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import threading
 import time
@@ -193,11 +192,20 @@ def response_of(doc: Any) -> str:
     return str(doc.get("response", "raw")) if isinstance(doc, dict) else "raw"
 
 
+RESULT_PIECE = 1 << 20  # a stored result is read and sent a MiB at a time
+
+
+def as_response_parts(media: str, response: str) -> tuple[bytes, bytes, str]:
+    """What goes before and after a stored result to answer as the request asked, and its type."""
+    if response == "document":
+        return b'{"result":', b"}", "application/json"
+    return b"", b"", media
+
+
 def as_response(body: bytes, media: str, response: str) -> tuple[bytes, str]:
     """The result as the request asked for it."""
-    if response == "document":
-        return b'{"result":' + body + b"}", "application/json"
-    return body, media
+    head, tail, media = as_response_parts(media, response)
+    return head + body + tail, media
 
 
 def inputs_of(doc: Any) -> dict[str, Any]:
@@ -346,13 +354,6 @@ def _run_dask(
     ), "application/geo+json"
 
 
-def owner_of(authorization: str | None, address: str | None) -> str:
-    """Who a job is for: the hash of their bearer token, or else their address."""
-    if authorization:
-        return "token:" + hashlib.sha256(authorization.encode()).hexdigest()[:16]
-    return f"addr:{address or 'unknown'}"
-
-
 class Runner:
     """One worker's jobs: a bounded pool, a heartbeat for the running ones, and their stop flags."""
 
@@ -430,6 +431,13 @@ class Runner:
                 )
             if stop.is_set():
                 return
+            if len(body) > self.settings.max_job_result_bytes:
+                raise problem(
+                    "Result too large",
+                    f"the result is {len(body)} bytes, above the {self.settings.max_job_result_bytes} a job "
+                    "may keep (STON_MAX_JOB_RESULT_BYTES); split the batch, or ask for bends only "
+                    '(options.draw: "bends")',
+                )
             job.status, job.progress, job.message, job.media = "successful", 100, "done", media
             job.finished = job.updated = now()
             self.jobs.finish(job, body)

@@ -224,16 +224,27 @@ def test_a_replica_answers_for_a_job_and_a_killed_worker_says_its_job_failed(ser
 
 
 def test_a_client_has_a_cap_on_jobs_at_once(request):
-    srv = start({"STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-cap-"), "STON_MAX_JOBS_PER_CLIENT": "1"})
+    """The cap is per client: the operator (the checked admin token) or an address.  Tokens made
+    up per job are keys to the jobs, not new clients, so they do not get round it (issue 42, M3)."""
+    srv = start(
+        {
+            "STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-cap-"),
+            "STON_MAX_JOBS_PER_CLIENT": "1",
+            "STON_ADMIN_TOKEN": "the-operator",
+        }
+    )
     try:
         slow = {**WINDING, "options": {"schedule": "paper", "deadline_ms": 30000}}
         first = _async(srv.base + "/ogc", "tighten", slow)
         assert first.status_code == 201
         second = _async(srv.base + "/ogc", "tighten", slow)
         assert second.status_code == 429 and second.headers["retry-after"] == "5"
-        # Another client (another token) is counted apart.
+        for k in range(5):
+            made_up = _async(srv.base + "/ogc", "tighten", slow, Authorization=f"Bearer invented-{k}")
+            assert made_up.status_code == 429, made_up.text
+        # The operator is another client, counted apart.
         assert (
-            _async(srv.base + "/ogc", "tighten", slow, Authorization="Bearer someone-else").status_code == 201
+            _async(srv.base + "/ogc", "tighten", slow, Authorization="Bearer the-operator").status_code == 201
         )
         httpx.delete(f"{srv.base}/ogc/jobs/{first.json()['jobID']}")
         assert _async(srv.base + "/ogc", "hull", {"points": OBSTACLES}).status_code == 201
@@ -370,3 +381,98 @@ def test_jobs_a_killed_worker_left_do_not_hold_the_cap(request):
         assert lost["status"] == "failed" and "submit it again" in lost["message"]
     finally:
         srv.stop()
+
+
+@pytest.mark.parametrize("trusted", ["", "127.0.0.1"])
+def test_x_forwarded_for_names_the_client_only_from_a_trusted_proxy(trusted):
+    """Without STON_TRUSTED_PROXIES a client is the address that connected, whatever its
+    X-Forwarded-For says, so no one can pose as another address to list its jobs (issue 42, M3);
+    behind a proxy the operator named, the forwarded address is the client."""
+    srv = start({"STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-xff-"), "STON_TRUSTED_PROXIES": trusted})
+    try:
+        posing = {"X-Forwarded-For": "203.0.113.7"}
+        r = _async(srv.base + "/ogc", "hull", {"points": OBSTACLES}, **posing)
+        assert r.status_code == 201, r.text
+        job = r.json()["jobID"]
+
+        def listed(**headers: str) -> bool:
+            return job in [
+                j["jobID"] for j in httpx.get(srv.base + "/ogc/jobs", headers=headers).json()["jobs"]
+            ]
+
+        if trusted:
+            assert listed(**posing) and not listed()
+        else:
+            assert listed() and listed(**posing)
+            # Another forwarded address sees the same jobs: the header is not believed at all.
+            assert listed(**{"X-Forwarded-For": "198.51.100.1"})
+    finally:
+        srv.stop()
+
+
+def test_a_result_is_read_in_pieces_and_what_a_client_keeps_is_counted(store, tmp_path):
+    """Both job stores give a result back a piece at a time, byte for byte, and count a client's
+    jobs and bytes kept under every key it sent (issue 42, M4)."""
+    from service.web.jobs import Job, open_jobs
+
+    jobs = open_jobs(store, str(tmp_path))
+    body = bytes(range(256)) * (10 * 1024 + 3)  # 2.5 MiB and a little: pieces of 1 MiB and a remainder
+    mine, keyed, theirs = (
+        Job.new("tighten", "addr:1.2.3.4"),
+        Job.new("hull", "addr:1.2.3.4 key:k"),
+        Job.new("hull", "addr:1.2.3.40"),
+    )
+    for j, result in ((mine, body), (keyed, b"{}"), (theirs, b"[1]")):
+        jobs.create(j)
+        j.status, j.finished = "successful", time.time()
+        jobs.finish(j, result)
+    assert jobs.result_size(mine.id) == len(body)
+    piece = 1 << 20
+    assert b"".join(jobs.result_part(mine.id, s, piece) for s in range(0, len(body), piece)) == body
+    assert jobs.kept("addr:1.2.3.4") == (2, len(body) + 2)  # not 1.2.3.40's, a longer address
+    assert jobs.kept_bytes() >= len(body) + 5
+    assert jobs.result_size("no-such-job") is None
+
+
+def test_kept_jobs_and_their_bytes_are_bounded_per_client_and_in_all(tmp_path):
+    srv = start(
+        {
+            "STON_DATA_DIR": str(tmp_path / "a"),
+            "STON_MAX_JOBS_KEPT_PER_CLIENT": "2",
+            "STON_MAX_JOB_RESULT_BYTES": "20000",  # a hull answer is 1.1 kB, 60 routes 70 kB
+        }
+    )
+    try:
+        hull = {"points": OBSTACLES}
+        done = [_wait(_async(srv.base + "/ogc", "hull", hull).headers["location"]) for _ in range(2)]
+        assert all(d["status"] == "successful" for d in done)
+        third = _async(srv.base + "/ogc", "hull", hull)
+        assert third.status_code == 429 and "jobs kept" in third.json()["detail"], third.text
+        httpx.delete(f"{srv.base}/ogc/jobs/{done[0]['jobID']}")
+        assert _async(srv.base + "/ogc", "hull", hull).status_code == 201
+        # A result above STON_MAX_JOB_RESULT_BYTES fails its job, saying so, and is not kept.
+        big = {"routes": {"type": "FeatureCollection", "features": [ROUTE] * 60}, "obstacles": OBSTACLES}
+        httpx.delete(f"{srv.base}/ogc/jobs/{done[1]['jobID']}")
+        f = _wait(_async(srv.base + "/ogc", "tighten-batch", big).headers["location"])
+        assert f["status"] == "failed" and "STON_MAX_JOB_RESULT_BYTES" in f["message"], f
+        r = httpx.get(f"{srv.base}/ogc/jobs/{f['jobID']}/results")
+        assert r.status_code == 413 and r.json()["title"] == "Result too large"
+    finally:
+        srv.stop()
+    # Bytes: one client past its own bound gets 429, and every client past the server's 507.
+    for bound, status in (("STON_MAX_JOB_BYTES_PER_CLIENT", 429), ("STON_MAX_JOB_BYTES", 507)):
+        srv = start({"STON_DATA_DIR": str(tmp_path / bound), bound: "1000"})
+        try:
+            batch = {"routes": {"type": "FeatureCollection", "features": [ROUTE] * 3}, "obstacles": OBSTACLES}
+            assert _wait(_async(srv.base + "/ogc", "tighten-batch", batch).headers["location"])["status"] == (
+                "successful"
+            )
+            refused = _async(srv.base + "/ogc", "hull", {"points": OBSTACLES}, Authorization="Bearer other")
+            assert refused.status_code == status, refused.text
+            # Sync execution keeps nothing, and is still answered.
+            sync = httpx.post(
+                f"{srv.base}/ogc/processes/hull/execution", json={"inputs": {"points": OBSTACLES}}, timeout=60
+            )
+            assert sync.status_code == 200
+        finally:
+            srv.stop()

@@ -15,25 +15,28 @@ jobs accepted or running (429 beyond); finished ones are kept
 from __future__ import annotations
 
 import threading
+from collections.abc import AsyncIterator
 from typing import Any
 
 import anyio
 import orjson
 from fastapi import APIRouter, Request
-from starlette.responses import Response
+from starlette.responses import Response, StreamingResponse
 
 from ...pipeline import batch
 from ...problems import CANCELLED, Problem, problem
 from ...settings import Settings
+from .. import auth
 from ..body import parse_json
 from ..jobs import Job, Jobs, now
 from ..processes import (
     PROCESSES,
+    RESULT_PIECE,
     Process,
     Runner,
     as_response,
+    as_response_parts,
     inputs_of,
-    owner_of,
     response_of,
     run_parsed,
     settle,
@@ -78,7 +81,7 @@ def _runner(request: Request) -> Runner:
 
 
 def _owner(request: Request) -> str:
-    return owner_of(request.headers.get("authorization"), request.client.host if request.client else None)
+    return auth.owner(request)
 
 
 def _json(doc: Any, status: int = 200, **headers: str) -> Response:
@@ -123,8 +126,12 @@ async def process(request: Request, name: str) -> Response:
         413: problem_spec("Body larger than the limit"),
         415: problem_spec("Body not sent as application/json or application/geo+json"),
         422: problem_spec("Invalid inputs, with pointers under /inputs"),
-        429: problem_spec("This client has as many jobs accepted or running as it may"),
+        429: problem_spec(
+            "This client has as many jobs accepted or running, or kept, or as many bytes of results "
+            "kept, as it may"
+        ),
         503: problem_spec("Too many requests in flight; see Retry-After"),
+        507: problem_spec("The results of all jobs kept take as many bytes as the server keeps"),
     },
 )
 async def execute(request: Request, name: str) -> Response:
@@ -187,20 +194,42 @@ async def _execute_async(request: Request, p: Process, settings: Settings) -> Re
     doc = await anyio.to_thread.run_sync(parse_json, raw)
     inputs, response = inputs_of(doc), response_of(doc)
     jobs, owner, runner = _jobs(request), _owner(request), _runner(request)
+    client = auth.client(request)
 
     def create() -> Job:
         jobs.purge(now() - settings.job_retention_s)
-        if jobs.active(owner) >= settings.max_jobs_per_client:
+        if jobs.active(client) >= settings.max_jobs_per_client:
             # Jobs that a worker which stopped (killed, say) left running count no more: settled
             # as failed before the count is final, not only when the client lists its jobs.
             for j in jobs.owned(owner, MAX_LISTED):
                 settle(j, jobs, settings.job_stale_s)
-        if jobs.active(owner) >= settings.max_jobs_per_client:
+        if jobs.active(client) >= settings.max_jobs_per_client:
             raise problem(
                 "Too many jobs",
                 f"this client has {settings.max_jobs_per_client} jobs accepted or running, the most it may; "
                 "wait for one to finish, or dismiss one (DELETE /ogc/jobs/{id})",
                 headers={"Retry-After": "5"},
+            )
+        count, kept = jobs.kept(client)
+        if count >= settings.max_jobs_kept_per_client:
+            raise problem(
+                "Too many jobs",
+                f"this client has {count} jobs kept, the most it may; dismiss some (DELETE /ogc/jobs/{{id}}) "
+                f"or wait for them to be forgotten ({settings.job_retention_s} s after they end)",
+                headers={"Retry-After": "60"},
+            )
+        if kept >= settings.max_job_bytes_per_client:
+            raise problem(
+                "Results kept too large",
+                f"this client's kept results take {kept} bytes, the most it may is "
+                f"{settings.max_job_bytes_per_client}; dismiss some jobs (DELETE /ogc/jobs/{{id}})",
+                headers={"Retry-After": "60"},
+            )
+        if jobs.kept_bytes() >= settings.max_job_bytes:
+            raise problem(
+                "Job store full",
+                f"the kept results of all jobs take {settings.max_job_bytes} bytes or more, the most this "
+                "server keeps; submit again once some are dismissed or forgotten",
             )
         if runner.pending() >= settings.max_queue:
             raise problem(
@@ -288,11 +317,22 @@ async def job_results(request: Request, job_id: str) -> Response:
             f"job {job.id} is {job.status} ({job.progress}%: {job.message}); poll /ogc/jobs/{job.id}",
             kind=_EXC + "result-not-ready",
         )
-    body = await anyio.to_thread.run_sync(request.app.state.layers.call, _jobs(request).result, job.id)
-    if body is None:
+    jobs, call = _jobs(request), request.app.state.layers.call
+    size = await anyio.to_thread.run_sync(call, jobs.result_size, job.id)
+    if size is None:
         raise _no_job(job_id)
-    out, media = as_response(body, job.media, job.response)
-    return Response(out, media_type=media)
+    head, tail, media = as_response_parts(job.media, job.response)
+
+    async def pieces() -> AsyncIterator[bytes]:
+        # A piece at a time from the store, so that a large result is never held whole.
+        yield head
+        for start in range(0, size, RESULT_PIECE):
+            yield await anyio.to_thread.run_sync(call, jobs.result_part, job.id, start, RESULT_PIECE)
+        yield tail
+
+    return StreamingResponse(
+        pieces(), media_type=media, headers={"Content-Length": str(len(head) + size + len(tail))}
+    )
 
 
 @router.delete(
