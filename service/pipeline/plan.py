@@ -57,6 +57,7 @@ from ..problems import CANCELLED, Problem, invalid, problem
 from ..units import EARTH_MEAN_RADIUS_M, M_PER_DEG_LAT, M_PER_DEG_LON
 from . import output, parse, refs, request, solve
 from .call import Call
+from .clock import TimeBudget
 from .options import RouteOptions
 
 _GEOD = Geod(ellps="WGS84")
@@ -176,6 +177,12 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
         if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 5):
             raise invalid("/options/alternatives", "must be a whole number from 1 to 5")
     t0 = time.monotonic()
+    # One budget for the whole plan, from here: every corridor tried, with its parse and its
+    # triangulation, spends from it (the options are checked in full where they are parsed).
+    ms = options.get("deadline_ms") if isinstance(options, dict) else None
+    ms = ms if type(ms) is int and ms >= 1 else None
+    st = call.settings
+    call = replace(call, within=TimeBudget.asked(ms, st.default_deadline_ms, st.max_deadline_ms, call.within))
     crs, ends_ll = _ends_lonlat(doc, a, b, None if "crs" in doc else call.crs)
     dist_m = float(_GEOD.inv(*ends_ll[0], *ends_ll[1])[2])
     reach_m = REACH * dist_m + REACH_M
@@ -437,6 +444,15 @@ def _fewer(search: ston_plan.Search, k: int, n: int) -> str:
     )
 
 
+def _in_time(budget: TimeBudget, done: str) -> None:
+    """503 once the plan's deadline has passed, between its stages."""
+    if budget.expired():
+        raise Deadline(
+            f"the deadline of {budget.ms} ms passed before the search began ({done}); send a longer "
+            "options.deadline_ms, or plan between nearer points"
+        )
+
+
 def _none_found(search: ston_plan.Search, budget_ms: int) -> None:
     """Raise what a search that found no channel says, when it was stopped or ran out."""
     if search.stopped:
@@ -539,7 +555,9 @@ def _attempt(
     cor = ston_plan.corridor(s, g, focal)
     if check and not refs.covers(req.reach_ll, pl.w.lonlat(shapely.get_coordinates(cor))):
         raise _Uncovered
+    _in_time(req.budget, "the corridor's obstacles were read")
     free = ston_plan.free_space(cor, walls)
+    _in_time(req.budget, "the corridor's free space was made")
     for end, point in (("from", s), ("to", g)):
         if not shapely.covers(free, shapely.Point(point)):
             raise _end_inside(pl, outlines, end, point, req.clearance_m)
