@@ -46,7 +46,7 @@ class Settings(BaseSettings):
         le=1,
         description="the share of a worker's solve slots that batches together may hold (at least 1)",
     )
-    header_timeout_s: float = Field(10.0, gt=0, description="request headers must arrive within this")
+    header_timeout_s: float = Field(5.0, gt=0, description="request headers must arrive within this")
     body_timeout_s: float = Field(30.0, gt=0, description="the whole request body must arrive within this")
     write_timeout_s: float = Field(30.0, gt=0, description="a client that reads nothing this long is dropped")
     keep_alive_s: int = Field(5, ge=1, description="idle keep-alive connections close after this")
