@@ -20,6 +20,16 @@ def _idle(port: int) -> socket.socket:
     return s
 
 
+def _closed(s: socket.socket, wait_s: float) -> bool:
+    s.settimeout(wait_s)
+    try:
+        return s.recv(1) == b""
+    except ConnectionResetError:
+        return True
+    except TimeoutError:
+        return False
+
+
 def test_healthz_and_readyz_are_answered_past_a_flood_of_idle_connections():
     srv = _server.start({"STON_MAX_CONNECTIONS": str(CAP), "STON_HEADER_TIMEOUT_S": "60"})
     held: list[socket.socket] = []
@@ -29,14 +39,10 @@ def test_healthz_and_readyz_are_answered_past_a_flood_of_idle_connections():
         for path in ("/healthz", "/readyz", "/healthz"):
             r = httpx.get(srv.base + path, timeout=30)
             assert r.status_code == 200, (path, r.status_code, r.text)
-        # The oldest idle connections were the ones closed: the first is gone, the last still open.
-        held[0].settimeout(30)
-        assert held[0].recv(1) == b""
-        held[-1].settimeout(0.2)
-        try:
-            assert held[-1].recv(1) != b""  # pragma: no cover - it sent no request, so gets nothing
-        except TimeoutError:
-            pass
+        # The oldest idle connections were the ones closed (aborted: an end of file or a reset),
+        # and the newest is still open: it sent no request, so it is sent nothing.
+        assert _closed(held[0], wait_s=30)
+        assert not _closed(held[-1], wait_s=0.2)
     finally:
         for s in held:
             s.close()
