@@ -7,9 +7,12 @@ attacker waits at most ``--client-timeout`` seconds for an answer.
 
 ``--round 3`` runs the third review's attacks instead (the layer stores,
 streams and batches, ``tests/service/_attacks3.py``), on the GeoPackage
-store or, with ``--postgis``, on a throwaway PostGIS cluster.
+store or, with ``--postgis``, on a throwaway PostGIS cluster.  ``--round 4``
+runs the fourth's (``tests/service/_attacks4.py``: connection floods, a
+plan's deadline, jobs' owners and bounds, paging cursors), one line per
+finding with the figure the review measured.
 
-Run ``python bench/attack.py [--repo DIR] [--name before] [--round 3]``; writes
+Run ``python bench/attack.py [--repo DIR] [--name before] [--round 3|4]``; writes
 ``bench/results/attack-NAME.json``.
 """
 
@@ -28,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 from tests.service import _attacks as A  # noqa: E402
 from tests.service import _attacks3 as A3  # noqa: E402
+from tests.service import _attacks4 as A4  # noqa: E402
 from tests.service._server import start  # noqa: E402
 
 
@@ -70,12 +74,40 @@ def _round3(postgis_url: str | None) -> list[tuple[dict[str, str], object]]:
     ]
 
 
+def _round4() -> list[tuple[dict[str, str], object]]:
+    """The fourth review's attacks: (extra environment, attack) each, each with a store of its
+    own, so that one attack's jobs never count against the next."""
+    import tempfile
+
+    def own(**env: str) -> dict[str, str]:
+        return {"STON_DATA_DIR": tempfile.mkdtemp(prefix="ston-attack4-"), **env}
+
+    return [
+        (own(STON_HEADER_TIMEOUT_S="60"), lambda s: A4.idle_flood(s.base, s.port, s.proc.pid)),
+        (own(), lambda s: A4.plan_deadline(s.base, s.proc.pid)),
+        (own(), lambda s: A4.invented_tokens(s.base, s.proc.pid)),
+        (own(), lambda s: A4.forwarded_for(s.base, s.proc.pid)),
+        (own(STON_MAX_JOB_BYTES_PER_CLIENT="2000000"), lambda s: A4.kept_results(s.base, s.proc.pid)),
+        (own(STON_ADMIN_TOKEN=A4.TOKEN), lambda s: A4.large_cursor(s.base, s.proc.pid)),
+    ]
+
+
+def _more_files() -> None:
+    """As many open files as allowed: a flood holds a thousand sockets."""
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    want = 65536 if hard == resource.RLIM_INFINITY else hard
+    if soft < want:
+        resource.setrlimit(resource.RLIMIT_NOFILE, (want, hard))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repo", type=Path, default=ROOT, help="serve the service from this checkout")
     ap.add_argument("--name", default="after", help="label for the results file")
     ap.add_argument("--client-timeout", type=float, default=60.0)
-    ap.add_argument("--round", type=int, choices=(2, 3), default=2, help="which review's attacks")
+    ap.add_argument("--round", type=int, choices=(2, 3, 4), default=2, help="which review's attacks")
     ap.add_argument("--postgis", action="store_true", help="round 3 on a throwaway PostGIS cluster")
     args = ap.parse_args()
     A.CLIENT_TIMEOUT_S = args.client_timeout
@@ -107,6 +139,9 @@ def main() -> None:
 
             cluster = Cluster()
         runs = _round3(cluster.url if cluster else None)
+    if args.round == 4:
+        _more_files()
+        runs = _round4()
     rows = []
     for extra, attack in runs:
         srv = start({**env, **extra})  # a fresh server each, so one attack's leftovers never slow the next
