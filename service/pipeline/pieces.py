@@ -274,7 +274,9 @@ def path(
         passes, settled = 2, True
     else:
         settled, passes, shift = False, 0, 0.0
-        while not settled and passes < MAX_PASSES:
+        # Past the deadline no pass is begun: each would stop its pieces at once, and the path,
+        # never settling, would be passed over again up to MAX_PASSES times.
+        while not settled and passes < MAX_PASSES and not (passes and req.budget.expired()):
             passes += 1
             work.solve()
             moved, blocked = work.straighten()
