@@ -40,14 +40,15 @@ _LEADS_WITH_TYPE = re.compile(rb'\A\s*\{\s*"type"\s*:\s*"FeatureCollection"')
 
 
 # yajl, ijson's fast parser, refuses integers beyond 64 bits ("integer overflow"), which JSON
-# allows; a body with a run of 19 digits or more is read by ijson's own Python parser instead
-# (several times slower), and such integers become floats, as orjson reads them in every other body.
-_LONG_DIGITS = re.compile(rb"[0-9]{19,}")
+# allows; a body with an integer of 19 digits or more (not the digits of a fraction, nor a
+# number with one) is read by ijson's own Python parser instead (several times slower), and
+# such integers become floats, as orjson reads them in every other body.
+_LONG_INTEGER = re.compile(rb"(?<![0-9.])[0-9]{19,}(?![0-9.eE])")
 _INT64 = 2**63
 
 
 def _items(body: bytes, prefix: str) -> Iterator[Any]:
-    if _LONG_DIGITS.search(body) is None:
+    if _LONG_INTEGER.search(body) is None:
         return ijson.items(io.BytesIO(body), prefix, use_float=True)
     slow = ijson.get_backend("python")
     return (_floats_for_big_ints(v) for v in slow.items(io.BytesIO(body), prefix, use_float=True))

@@ -472,3 +472,34 @@ def test_a_paging_cursor_past_every_row_is_refused_not_a_500(make_app):
         assert key in r.json()["detail"]
     r = c.get("/v1/layers/city/features", params={"after": str(2**62)})
     assert r.status_code == 200 and r.json()["features"] == []
+
+
+def test_integers_past_64_bits_are_read_as_orjson_reads_them(make_app):
+    """JSON allows integers of any size; ijson's fast parser refuses those past 64 bits, so a
+    body that has one is read by its Python parser, and the integer kept as a float, as every
+    other body's is (issue 42: a PUT of one was 400 "Malformed JSON")."""
+    c = make_app()
+    big = 478547082982872449024
+    raw = (
+        '{"type":"FeatureCollection","features":[{"type":"Feature","id":"a","properties":{"n":'
+        + str(big)
+        + ',"m":-99999999999999999999},"geometry":{"type":"Point","coordinates":[13.4,52.5]}}]}'
+    ).encode()
+    r = c.put("/v1/layers/big", content=raw, headers={**AUTH, "Content-Type": "application/json"})
+    assert r.status_code == 201, r.text
+    props = c.get("/v1/layers/big/features").json()["features"][0]["properties"]
+    assert props == {"n": float(big), "m": -1e20} == orjson.loads(raw)["features"][0]["properties"]
+
+
+def test_only_an_integer_of_19_digits_takes_the_slower_parser():
+    from service.pipeline.imports import _LONG_INTEGER
+
+    assert _LONG_INTEGER.search(b'{"n": 1234567890123456789012}')
+    assert _LONG_INTEGER.search(b"[-1234567890123456789012, 1]")
+    for fast in (
+        b"[13.3880000000000000000000001]",
+        b"[1234567890123456789012.5]",
+        b"[12345678901234567890e3]",
+    ):
+        assert _LONG_INTEGER.search(fast) is None, fast
+    assert _LONG_INTEGER.search(b"[123456789012345678]") is None  # 18 digits: within 64 bits
