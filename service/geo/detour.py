@@ -99,8 +99,10 @@ def around(
     part_fid = outlines.fids[owner]
     tree = shapely.STRtree(walls)
 
+    asked: Callable[[], bool] = stop if stop is not None else (lambda: False)
+
     def halt() -> None:
-        if stop is not None and stop():
+        if asked():
             raise Stopped
 
     along = np.r_[0.0, np.cumsum(np.hypot(*np.diff(route, axis=0).T))]
@@ -119,7 +121,7 @@ def around(
             run = shapely.ops.substring(line, a, b)
             crossed = [k for k in tree.query(run, predicate="intersects").tolist() if part_fid[k] in fids]
             lo, hi = _bounds([s, g, *(walls[k] for k in crossed)])
-            way, box = _way_round(s, g, lo, hi, walls, tree, halt)
+            way, box = _way_round(s, g, lo, hi, walls, tree, asked)
             if way is not None:
                 break
         if way is None:
@@ -176,23 +178,16 @@ def _way_round(
     hi: NDArray[np.float64],
     walls: list[Any],
     tree: shapely.STRtree,
-    halt: Callable[[], None],
+    stop: Callable[[], bool],
 ) -> tuple[NDArray[np.float64] | None, Any]:
     """The guide route of the best channel from ``s`` to ``g`` among ``walls``, in a corridor
     round the box ``lo``-``hi`` (the run's ends and the features it crossed) grown until one
-    is found, and that corridor; None for the route when none is."""
+    is found, and that corridor; None for the route when none is.  :class:`Stopped` when
+    ``stop()`` says so, between growths or within the search."""
     reach = max(float(np.hypot(*(hi - lo))) / 4, 1e-9)
-    stopped = [False]
-
-    def asked() -> bool:
-        try:
-            halt()
-        except Stopped:
-            stopped[0] = True
-        return stopped[0]
-
     for _ in range(GROWTHS + 1):
-        halt()
+        if stop():
+            raise Stopped
         box = shapely.box(*(lo - reach), *(hi + reach))
         near = [walls[i] for i in tree.query(box).tolist()]
         # Only the piece of free ground both ends are on is searched; when they are on different
@@ -203,10 +198,10 @@ def _way_round(
             return None, box  # s or g is on no free ground: a run's end in an obstacle it does not cross
         common = sorted(set(on[0]) & set(on[1]))
         if common:
-            search = ston_plan.channels(ston_plan.mesh(pieces[common[0]]), s, g, 1, stop=asked)
+            search = ston_plan.channels(ston_plan.mesh(pieces[common[0]]), s, g, 1, stop=stop)
             if search.found:
                 return np.asarray(search.found[0].guide, dtype=float), box
-            if stopped[0]:
+            if search.stopped:
                 raise Stopped
         reach *= 2
     return None, box
