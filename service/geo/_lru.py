@@ -16,8 +16,7 @@ class Lru(Generic[K, V]):
     """At most ``entries`` items of at most ``max_bytes`` in all, each costing ``cost(key)``
     bytes; the least recently used go first.  Safe to share between threads."""
 
-    def __init__(self, name: str, entries: int, max_bytes: int, cost: Callable[[K], int]) -> None:
-        self.name = name
+    def __init__(self, entries: int, max_bytes: int, cost: Callable[[K], int]) -> None:
         self.entries = entries
         self.max_bytes = max_bytes
         self._cost = cost
@@ -55,8 +54,3 @@ class Lru(Generic[K, V]):
     def nbytes(self) -> int:
         """What the entries held cost, by ``cost``."""
         return self._bytes
-
-    def clear(self) -> None:
-        with self._lock:
-            self._items.clear()
-            self._bytes = 0

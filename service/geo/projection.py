@@ -165,9 +165,7 @@ class _Known:
 # A CRS with its transformer to WGS 84 and its Proj holds about 80 kB of PROJ's memory
 # (RSS measured over 200 site grids); its text counts besides, as it is up to MAX_CRS_CHARS.
 CRS_ENTRY_BYTES = 80_000
-CRS_CACHE: Lru[str, _Known] = Lru(
-    "crs", entries=64, max_bytes=8 * 2**20, cost=lambda k: len(k) + CRS_ENTRY_BYTES
-)
+CRS_CACHE: Lru[str, _Known] = Lru(entries=64, max_bytes=8 * 2**20, cost=lambda k: len(k) + CRS_ENTRY_BYTES)
 
 _T = TypeVar("_T")
 

@@ -113,8 +113,6 @@ class Jobs(Protocol):
     def finish(self, job: Job, result: bytes | None) -> None:
         """Write its final status, and its result when it has one."""
 
-    def result(self, job_id: str) -> bytes | None: ...
-
     def result_size(self, job_id: str) -> int | None:
         """Bytes of the job's result, None when it has none."""
 
@@ -193,10 +191,6 @@ class _SqlJobs:
             (*(d[k] for k in _FIELDS), result, job.id),
         )
 
-    def result(self, job_id: str) -> bytes | None:
-        rows = self._fetch("SELECT result FROM {t} WHERE id = ?", (job_id,))
-        return bytes(rows[0][0]) if rows and rows[0][0] is not None else None
-
     def owned(self, owner: str, limit: int) -> list[Job]:
         rows = self._fetch(
             f"SELECT {self._NAMES} FROM {{t}} WHERE owner = ? ORDER BY created DESC LIMIT ?", (owner, limit)
@@ -213,11 +207,16 @@ class _SqlJobs:
 
     _CLIENTS = "(owner = ? OR substr(owner, 1, ?) = ?)"  # a client's jobs, under every key it sent
 
+    @staticmethod
+    def _client(client: str) -> tuple[str, int, str]:
+        """The values of ``_CLIENTS`` for ``client``: itself, or itself and a key after a space."""
+        return client, len(client) + 1, client + " "
+
     def kept(self, client: str) -> tuple[int, int]:
         rows = self._fetch(
             f"SELECT count(*), coalesce(sum(length(result)), 0) FROM {{t}} WHERE {self._CLIENTS} "
             "AND status <> 'dismissed'",
-            (client, len(client) + 1, client + " "),
+            self._client(client),
         )
         return int(rows[0][0]), int(rows[0][1])
 
@@ -229,7 +228,7 @@ class _SqlJobs:
         """The client's jobs accepted or running, under every key it used (see ``auth.owner``)."""
         rows = self._fetch(
             f"SELECT count(*) FROM {{t}} WHERE {self._CLIENTS} AND status IN ('accepted', 'running')",
-            (client, len(client) + 1, client + " "),
+            self._client(client),
         )
         return int(rows[0][0])
 

@@ -35,7 +35,7 @@ def test_the_crs_cache_keeps_its_entries_and_bytes_when_filled_past_them():
 
 
 def test_a_byte_bound_evicts_before_the_entry_bound_and_an_entry_too_big_is_not_kept():
-    lru: Lru[str, int] = Lru("t", entries=100, max_bytes=1000, cost=len)
+    lru: Lru[str, int] = Lru(entries=100, max_bytes=1000, cost=len)
     for k in range(30):
         lru.put(f"{k:03d}" + "x" * 97, k)  # 100 bytes each
         assert lru.nbytes <= 1000
@@ -50,7 +50,7 @@ def test_a_byte_bound_evicts_before_the_entry_bound_and_an_entry_too_big_is_not_
 
 
 def test_the_lru_holds_under_threads():
-    lru: Lru[int, int] = Lru("t", entries=50, max_bytes=10**9, cost=lambda k: 1)
+    lru: Lru[int, int] = Lru(entries=50, max_bytes=10**9, cost=lambda k: 1)
 
     def fill(base: int) -> None:
         for k in range(2000):
