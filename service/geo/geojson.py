@@ -301,26 +301,18 @@ def _list(v: Any, ptr: str, min_len: int = 0) -> None:
         )
 
 
-def _feature_id(f: dict[str, Any], ptr: str) -> Any:
-    """A feature's id, None when it has none; 422 for one that is neither a string nor a number."""
-    fid = f.get("id")
-    if fid is not None and type(fid) not in _ID:
-        raise invalid(f"{ptr}/id", "must be a string or a number (RFC 7946 3.2)")
-    return fid
-
-
 _PROPERTIES = (dict, type(None))  # RFC 7946 3.2: an object or null (or absent, as many writers leave it)
 
 
-def _properties(f: dict[str, Any], ptr: str) -> None:
+def check_feature(f: dict[str, Any], ptr: str) -> Any:
+    """The Feature's id (None when it has none); 422 for an id or properties of a type RFC 7946
+    (3.2) does not allow."""
+    fid = f.get("id")
+    if fid is not None and type(fid) not in _ID:
+        raise invalid(f"{ptr}/id", "must be a string or a number (RFC 7946 3.2)")
     if type(f.get("properties")) not in _PROPERTIES:
         raise invalid(f"{ptr}/properties", "must be an object or null (RFC 7946 3.2)")
-
-
-def check_feature(f: dict[str, Any], ptr: str) -> None:
-    """422 for a Feature's id or properties of a type RFC 7946 does not allow."""
-    _feature_id(f, ptr)
-    _properties(f, ptr)
+    return fid
 
 
 def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES, first: int = 0) -> Features:
@@ -373,18 +365,16 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES, first: 
                 raise invalid(fp, "must be a Feature")
             if "crs" in f:
                 raise invalid(f"{fp}/crs", _OWN_CRS, "Unsupported CRS")
-            if _feature_id(f, fp) is not None:
-                out.ids[i] = f["id"]
-            _properties(f, fp)
+            if (fid := check_feature(f, fp)) is not None:
+                out.ids[i] = fid
             if "geometry" not in f:
                 raise invalid(f"{fp}/geometry", "is required (it may be null)")
             _geometry(f["geometry"], f"{fp}/geometry", i, out, allowed)
         out.add_bulk_points(fids, coords, ptr + "/features/{}/geometry/coordinates")
         out.resolve()
     elif t == "Feature":
-        if _feature_id(obj, ptr) is not None:
-            out.ids[0] = obj["id"]
-        _properties(obj, ptr)
+        if (fid := check_feature(obj, ptr)) is not None:
+            out.ids[0] = fid
         if "geometry" not in obj:
             raise invalid(f"{ptr}/geometry", "is required (it may be null)")
         _geometry(obj["geometry"], f"{ptr}/geometry", 0, out, allowed)

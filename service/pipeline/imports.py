@@ -132,12 +132,9 @@ def _checked(feats: list[Any], first: int, crs: CRS) -> Raw:
     ids: list[Any] = []
     props: list[bytes] = []
     texts: list[bytes | None] = []
-    for i, f in enumerate(feats, first):
-        p = f.get("properties")
-        if p is not None and not isinstance(p, dict):
-            raise invalid(f"/features/{i}/properties", "must be an object or null")
-        ids.append(f.get("id") if type(f.get("id")) in (str, int, float) else None)
-        props.append(kept_json(p or {}))
+    for f in feats:  # geojson.layer has checked each one's id and properties (RFC 7946 3.2)
+        ids.append(f.get("id"))
+        props.append(kept_json(f.get("properties") or {}))
         texts.append(kept_json(f["geometry"]) if f.get("geometry") is not None else None)
     geoms = np.empty(len(texts), dtype=object)
     present = [i for i, t in enumerate(texts) if t is not None]
