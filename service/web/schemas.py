@@ -79,11 +79,16 @@ GeometryIn = Annotated[
 ]
 
 
-class FeatureIn(_GeoJSON):
+class _FeatureIn(_GeoJSON):
+    """What every Feature has besides its geometry (RFC 7946 3.2)."""
+
     type: Literal["Feature"]
-    geometry: GeometryIn | None
     properties: dict[str, Any] | None = None
     id: str | float | None = None
+
+
+class FeatureIn(_FeatureIn):
+    geometry: GeometryIn | None
 
 
 class FeatureCollectionIn(_GeoJSON):
@@ -94,11 +99,8 @@ class FeatureCollectionIn(_GeoJSON):
 Geometry = Annotated[GeometryIn | FeatureIn | FeatureCollectionIn, Field(description="any GeoJSON object")]
 
 
-class RouteLineFeature(_GeoJSON):
-    type: Literal["Feature"]
+class RouteLineFeature(_FeatureIn):
     geometry: Annotated[LineStringIn | MultiLineStringIn, Field(discriminator="type")]
-    properties: dict[str, Any] | None = None
-    id: str | float | None = None
 
 
 class RouteCollection(_GeoJSON):
@@ -539,13 +541,10 @@ class PointGeometry(_GeoJSON):
     coordinates: PointPosition
 
 
-class PointFeature(_GeoJSON):
+class PointFeature(_FeatureIn):
     """A Feature of one Point, as a map client's marker gives it (Leaflet's ``toGeoJSON()``)."""
 
-    type: Literal["Feature"]
     geometry: PointGeometry
-    properties: dict[str, Any] | None = None
-    id: str | float | None = None
 
 
 class RouteRequest(BaseModel):
