@@ -58,7 +58,7 @@ from ..units import EARTH_MEAN_RADIUS_M, M_PER_DEG_LAT, M_PER_DEG_LON
 from . import output, parse, refs, request, solve
 from .call import Call
 from .clock import TimeBudget
-from .options import RouteOptions
+from .options import RouteOptions, whole
 
 _GEOD = Geod(ellps="WGS84")
 # The corridor's reach (the sum of the ways from the two points to its edge): first REACH times
@@ -179,7 +179,7 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     t0 = time.monotonic()
     # One budget for the whole plan, from here: every corridor tried, with its parse and its
     # triangulation, spends from it (the options are checked in full where they are parsed).
-    ms = options.get("deadline_ms") if isinstance(options, dict) else None
+    ms = whole(options.get("deadline_ms")) if isinstance(options, dict) else None
     ms = ms if type(ms) is int and ms >= 1 else None
     st = call.settings
     call = replace(call, within=TimeBudget.asked(ms, st.default_deadline_ms, st.max_deadline_ms, call.within))
