@@ -22,30 +22,23 @@ def server():
     srv.stop()
 
 
-def _ends() -> tuple[list[float], list[float], dict]:
+def _plan(server, deadline_ms: int) -> httpx.Response:
+    """osm-finland's street, from its first point to its last, among its 276 buildings."""
     route = json.loads((FINLAND / "route.geojson").read_text())
     xy = route["geometry"]["coordinates"] if route.get("type") == "Feature" else route["coordinates"]
-    return xy[0], xy[-1], json.loads((FINLAND / "obstacles.geojson").read_text())
+    obstacles = json.loads((FINLAND / "obstacles.geojson").read_text())
+    body = {"from": xy[0], "to": xy[-1], "obstacles": obstacles, "options": {"deadline_ms": deadline_ms}}
+    return httpx.post(server.base + "/v1/route", json=body, timeout=600)
 
 
 def test_a_deadline_shorter_than_the_reading_of_the_obstacles_is_a_503_before_the_search(server):
-    a, b, obstacles = _ends()
     # 276 buildings take well over a millisecond to read: the deadline has passed before the search.
-    r = httpx.post(
-        server.base + "/v1/route",
-        json={"from": a, "to": b, "obstacles": obstacles, "options": {"deadline_ms": 1}},
-        timeout=120,
-    )
+    r = _plan(server, 1)
     assert r.status_code == 503 and r.headers["retry-after"] == "1", r.text
     assert "before the search began" in r.json()["detail"]
 
 
 def test_the_same_plan_with_time_enough_is_answered(server):
-    a, b, obstacles = _ends()
-    r = httpx.post(
-        server.base + "/v1/route",
-        json={"from": a, "to": b, "obstacles": obstacles, "options": {"deadline_ms": 600_000}},
-        timeout=600,
-    )
+    r = _plan(server, 600_000)
     assert r.status_code == 200, r.text
     assert r.json()["features"][0]["properties"]["length_m"] > 0
