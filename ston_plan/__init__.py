@@ -17,6 +17,8 @@ service above it.
 """
 
 from ._corridor import ELLIPSE_SIDES, POINT_WALL, corridor, exit_bound, free_space, wall
+from ._graph import Graph
+from ._graph import build as graph
 from ._mesh import Mesh, mesh, of_triangles, walled_in
 from ._search import (
     ALT_BUDGET,
@@ -44,8 +46,10 @@ def warm() -> float:
     t = time.perf_counter()
     free = free_space(shapely.box(0, 0, 10, 10), [shapely.box(4, 2, 6, 8)])
     m = mesh(free)
+    a, b = np.array([1.0, 5.0]), np.array([9.0, 5.0])
     for k in (1, 3):
-        channels(m, np.array([1.0, 5.0]), np.array([9.0, 5.0]), k, stop=lambda: False)
+        channels(m, a, b, k, stop=lambda: False)
+    channels(m, a, b, graph=graph(m), stop=lambda: False)
     return time.perf_counter() - t
 
 
@@ -60,6 +64,7 @@ __all__ = [
     "STOP_EVERY",
     "VISITS",
     "Channel",
+    "Graph",
     "Mesh",
     "OffMesh",
     "PlanError",
@@ -68,6 +73,7 @@ __all__ = [
     "corridor",
     "exit_bound",
     "free_space",
+    "graph",
     "mesh",
     "of_triangles",
     "wall",

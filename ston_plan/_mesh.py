@@ -14,10 +14,12 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 import shapely
+from numba import njit
 from numpy.typing import NDArray
 
 # The grid's cells hold about this many triangles each, on average over the mesh's box.
@@ -52,8 +54,35 @@ class Mesh:
 
     @property
     def nbytes(self) -> int:
-        """The memory its arrays hold."""
-        return sum(a.nbytes for a in (self.verts, self.tris, self.across, self.starts, self.items))
+        """The memory its arrays hold, with those the interval search reads."""
+        held = (self.verts, self.tris, self.across, self.starts, self.items, self.back)
+        return sum(a.nbytes for a in held) + self.wedges.nbytes
+
+    @cached_property
+    def back(self) -> NDArray[np.int8]:
+        """``back[t, e]``: which side of ``across[t, e]`` is side ``e`` of ``t`` (-1 at a wall)."""
+        nb = self.across[np.maximum(self.across, 0)]  # the neighbours' own neighbours
+        own = np.arange(len(self.tris))[:, None, None]
+        out = np.argmax(nb == own, axis=2).astype(np.int8)
+        out[self.across < 0] = -1
+        return out
+
+    @cached_property
+    def span(self) -> float:
+        """The larger side of the box round its vertices."""
+        return float(np.ptp(self.verts, axis=0).max()) if len(self.verts) else 0.0
+
+    @cached_property
+    def everywhere(self) -> NDArray[np.bool_]:
+        """Every triangle, as a search's mask of the triangles it may enter."""
+        return np.ones(len(self.tris), dtype=bool)
+
+    @cached_property
+    def wedges(self) -> Wedges:
+        """The mesh's wedges: about each vertex, the runs of its triangles joined by the sides
+        that meet there (one about a vertex in the open, one each side where obstacles touch at
+        a point: a pinch no path goes through)."""
+        return _wedges(self)
 
     def locate(self, point: NDArray[np.float64] | tuple[float, float]) -> int | None:
         """The first triangle that holds ``point``, its sides included; None when none does."""
@@ -77,6 +106,91 @@ class Mesh:
         inside = ((s1 >= 0) & (s2 >= 0) & (s3 >= 0)) | ((s1 <= 0) & (s2 <= 0) & (s3 <= 0))
         hit = np.flatnonzero(inside)
         return int(cand[hit[0]]) if len(hit) else None
+
+
+@dataclass(frozen=True, eq=False)
+class Wedges:
+    """A mesh's wedges.  ``of[t, k]`` is the wedge that corner ``k`` of triangle ``t`` lies in;
+    wedge ``w`` is about vertex ``vertex[w]``, ``angle[w]`` radians of free ground wide, with
+    ``walls[w]`` walls (2 at an obstacle's corner, 0 in the open).  ``w1[w]`` and ``w2[w]`` are
+    the directions its two walls leave the vertex in (zero in the open); ``turns[w]`` whether a
+    shortest path may bend there: at a wall, and where the wedge is wider than a half-turn (or
+    within rounding of one, a wall's straight run, which costs a search nodes, never a path)."""
+
+    of: NDArray[np.int64]
+    vertex: NDArray[np.int64]
+    angle: NDArray[np.float64]
+    walls: NDArray[np.int64]
+    w1: NDArray[np.float64]
+    w2: NDArray[np.float64]
+    turns: NDArray[np.bool_]
+
+    def __len__(self) -> int:
+        return len(self.vertex)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(
+            a.nbytes for a in (self.of, self.vertex, self.angle, self.walls, self.w1, self.w2, self.turns)
+        )
+
+
+def _wedges(m: Mesh) -> Wedges:
+    """The wedges of ``m``: its triangles' corners joined across every side that is no wall."""
+    n = len(m.tris)
+    parent = _join(m.tris, m.across, m.back.astype(np.int64))
+    roots, of = np.unique(parent, return_inverse=True)
+    of = of.reshape(n, 3).astype(np.int64)
+    vertex = m.tris.ravel()[np.unique(of.ravel(), return_index=True)[1]].astype(np.int64)
+    p = m.verts[m.tris]
+    angle = np.zeros(len(roots))
+    for k in range(3):
+        u, v = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
+        np.add.at(angle, of[:, k], np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0], (u * v).sum(axis=1)))
+    # A wall side k of t (from corner k to k + 1) bounds the wedge of each of its two ends.
+    t, side = np.nonzero(m.across < 0)
+    a, b = m.tris[t, side], m.tris[t, (side + 1) % 3]
+    slot = np.concatenate([of[t, side], of[t, (side + 1) % 3]])
+    d = np.concatenate([m.verts[b] - m.verts[a], m.verts[a] - m.verts[b]])
+    order = np.argsort(slot, kind="stable")
+    slot, d = slot[order], d[order]
+    walls = np.bincount(slot, minlength=len(roots)).astype(np.int64)
+    at = np.searchsorted(slot, np.arange(len(roots)))
+    two = (walls == 2)[:, None]
+    w1 = np.where(two, d[np.minimum(at, max(len(d) - 1, 0))] if len(d) else 0.0, 0.0)
+    w2 = np.where(two, d[np.minimum(at + 1, max(len(d) - 1, 0))] if len(d) else 0.0, 0.0)
+    turns = (walls > 0) & (angle > math.pi * (1 - 1e-9))
+    return Wedges(of, vertex, angle, walls, w1, w2, turns)
+
+
+@njit(cache=True)
+def _join(tris, across, back):
+    """Union-find over the triangles' corners (``3 * t + k``): each corner joined to the same
+    vertex's corner in the triangle across either side that meets it.  Answers each corner's
+    representative."""
+    n = len(tris)
+    parent = np.arange(3 * n)
+    for t in range(n):
+        for k in range(3):
+            o = across[t, k]
+            if o < 0:
+                continue
+            j = back[t, k]  # side j of o is side k of t, the other way round
+            for a, b in ((3 * t + k, 3 * o + (j + 1) % 3), (3 * t + (k + 1) % 3, 3 * o + j)):
+                while parent[a] != a:
+                    parent[a] = parent[parent[a]]
+                    a = parent[a]
+                while parent[b] != b:
+                    parent[b] = parent[parent[b]]
+                    b = parent[b]
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+    for i in range(3 * n):
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        parent[i] = r
+    return parent
 
 
 def mesh(free: Any, *, strips: bool = True) -> Mesh:

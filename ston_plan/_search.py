@@ -67,9 +67,10 @@ from typing import Any
 
 import numpy as np
 import shapely
+from numba import njit
 from numpy.typing import NDArray
 
-from . import _kernel
+from . import _graph, _interval, _kernel
 from ._funnel import Pt, State, _chain_length, _funnel, _push, _start, _to_segment, _via_segment
 from ._mesh import Mesh
 from .errors import OffMesh
@@ -280,13 +281,140 @@ def channels(
     budget: int = BUDGET,
     prune: bool = True,
     stop: Callable[[], bool] | None = None,
+    graph: _graph.Graph | None = None,
 ) -> Search:
     """As :func:`channels_python`, with the search compiled (:mod:`._kernel`): the same prefixes in
     the same order, and the same answer, 5 to 50 times faster (about 3 us a prefix on a city's
-    mesh of 60 000 triangles, against 8 to 20 us)."""
+    mesh of 60 000 triangles, against 8 to 20 us).
+
+    One path (``k == 1``) is searched otherwise, and faster: over the mesh's tangent ``graph``
+    when it is given (:mod:`._graph`), else by intervals (:mod:`._interval`), ``budget`` counting
+    the corners or the intervals expanded.  Should the channel handed on not give the length the
+    search found (which no test has seen), the channel search answers."""
     t0, t1 = mesh.locate(s), mesh.locate(g)
     if t0 is None or t1 is None:
         raise OffMesh("start" if t0 is None else "goal")
+    if k == 1 and prune:
+        if graph is not None:
+            one = by_graph(mesh, graph, s, g, t0, t1, budget=budget, stop=stop)
+        else:
+            one = shortest(mesh, s, g, t0, t1, budget=budget, stop=stop)
+        if one is not None:
+            return one
+    return _by_channels(mesh, s, g, t0, t1, k, budget=budget, prune=prune, stop=stop)
+
+
+def by_channels(
+    mesh: Mesh,
+    s: NDArray[np.float64],
+    g: NDArray[np.float64],
+    k: int = 1,
+    *,
+    budget: int = BUDGET,
+    prune: bool = True,
+    stop: Callable[[], bool] | None = None,
+) -> Search:
+    """The compiled channel search alone, for every ``k``: :func:`channels_python`'s prefixes in
+    the same order."""
+    t0, t1 = mesh.locate(s), mesh.locate(g)
+    if t0 is None or t1 is None:
+        raise OffMesh("start" if t0 is None else "goal")
+    return _by_channels(mesh, s, g, t0, t1, k, budget=budget, prune=prune, stop=stop)
+
+
+def by_graph(
+    mesh: Mesh,
+    graph: _graph.Graph,
+    s: NDArray[np.float64],
+    g: NDArray[np.float64],
+    t0: int,
+    t1: int,
+    *,
+    budget: int = BUDGET,
+    stop: Callable[[], bool] | None = None,
+) -> Search | None:
+    """The shortest path over ``mesh``'s tangent ``graph``, handed on as the channel it runs in:
+    the interval search, let into the triangles the path touches alone, gives the channel, its
+    funnel and guide.  None when that channel's path is not the graph's, to within 1e-9."""
+    length, bends, expanded, cut = _graph.query(mesh, graph, s, g, t0, t1, budget)
+    if bends is None:
+        return Search([], expanded, 0, cut, len(mesh))
+    allowed = _graph.along(mesh, bends)
+    allowed[t0] = allowed[t1] = True
+    one = shortest(mesh, s, g, t0, t1, budget=budget, stop=stop, allowed=allowed)
+    if one is None or not one.found or abs(one.found[0].length - length) > 1e-9 * max(length, 1.0):
+        return None
+    return Search(one.found, expanded + one.expanded, 1, False, len(mesh))
+
+
+def shortest(
+    mesh: Mesh,
+    s: NDArray[np.float64],
+    g: NDArray[np.float64],
+    t0: int,
+    t1: int,
+    *,
+    budget: int = BUDGET,
+    stop: Callable[[], bool] | None = None,
+    allowed: NDArray[np.bool_] | None = None,
+) -> Search | None:
+    """The shortest path from ``s`` (in triangle ``t0``) to ``g`` (in ``t1``) by the interval
+    search, as a :class:`Search` of one channel at most: the triangles its nodes entered, whose
+    funnel is the path; through the triangles ``allowed`` alone when given.  None when that
+    funnel's length is not the search's, to within 1e-9."""
+    verts, tris, n_tri = mesh.verts, mesh.tris, len(mesh)
+    sp: Pt = (float(s[0]), float(s[1]))
+    gp: Pt = (float(g[0]), float(g[1]))
+    status, st = _interval.search(
+        mesh,
+        s,
+        t0,
+        g,
+        t1,
+        budget=budget,
+        stop=stop,
+        every=STOP_EVERY if stop is not None else 0,
+        tie=TIE,
+        allowed=allowed,
+    )
+
+    def searched(found: list[Channel], exhausted: bool, stopped: bool = False) -> Search:
+        return Search(found, int(st.cnt[_interval.C_EXPANDED]), len(found), exhausted, n_tri, [], stopped)
+
+    if status == _interval.ASK:
+        return searched([], True, True)
+    if status == _interval.BUDGET:
+        return searched([], True)
+    if status == _interval.DONE:
+        return searched([], False)
+    path, sides = st.channel(int(st.cnt[_interval.C_OUT]))
+    portals: list[tuple[Pt, Pt]] = [(sp, sp)]
+    for t, e in zip(path[1:], sides[1:], strict=True):
+        left, right = tris[t, e], tris[t, (e + 1) % 3]
+        portals.append(
+            ((float(verts[left, 0]), float(verts[left, 1])), (float(verts[right, 0]), float(verts[right, 1])))
+        )
+    found: list[Channel] = []
+    _take(portals, path, gp, found, [], [])
+    length = float(st.out[0])
+    if abs(found[0].length - length) > 1e-9 * max(length, 1.0):
+        return None
+    return searched(found, False)
+
+
+def _by_channels(
+    mesh: Mesh,
+    s: NDArray[np.float64],
+    g: NDArray[np.float64],
+    t0: int,
+    t1: int,
+    k: int,
+    *,
+    budget: int,
+    prune: bool,
+    stop: Callable[[], bool] | None,
+) -> Search:
+    """The channel search of :func:`channels`, compiled."""
     verts, tris, across = mesh.verts, mesh.tris, mesh.across
     nv, n_tri = len(verts), len(mesh)
     sp: Pt = (float(s[0]), float(s[1]))
@@ -463,10 +591,43 @@ def _guide(portals: list[tuple[Pt, Pt]], g: Pt, funnel: NDArray[np.float64]) -> 
     if not len(edges):
         return np.array([portals[0][0], g])
     mids = edges.mean(axis=1)
-    hits = shapely.intersection(shapely.LineString(funnel), shapely.linestrings(edges))
-    at = mids.copy()
-    for k, h in enumerate(hits.tolist()):
-        c = shapely.get_coordinates(h)
-        if len(c):
-            at[k] = c[0] + HUG * (mids[k] - c[0])
+    at, hit = _crossings(np.ascontiguousarray(funnel, dtype=np.float64), edges)
+    at = np.where(hit[:, None], at + HUG * (mids - at), mids)
     return np.vstack([portals[0][0], at, g])
+
+
+@njit(cache=True)
+def _crossings(funnel, edges):
+    """Where the funnel first meets each edge, the edges in the order it crosses them (so the
+    search for each goes on from the funnel's piece that met the one before); and whether it
+    does (a funnel along an edge meets it where it reaches it)."""
+    m = len(edges)
+    at = np.zeros((m, 2))
+    hit = np.zeros(m, dtype=np.bool_)
+    j0 = 0
+    for i in range(m):
+        ax, ay, bx, by = edges[i, 0, 0], edges[i, 0, 1], edges[i, 1, 0], edges[i, 1, 1]
+        for j in range(j0, len(funnel) - 1):
+            px, py, qx, qy = funnel[j, 0], funnel[j, 1], funnel[j + 1, 0], funnel[j + 1, 1]
+            d1 = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+            d2 = (bx - ax) * (qy - ay) - (by - ay) * (qx - ax)
+            d3 = (qx - px) * (ay - py) - (qy - py) * (ax - px)
+            d4 = (qx - px) * (by - py) - (qy - py) * (bx - px)
+            if d1 * d2 > 0.0 or d3 * d4 > 0.0:
+                continue
+            if d1 == d2:  # along the edge's line: where the piece reaches the edge
+                ex, ey = bx - ax, by - ay
+                ee = max(ex * ex + ey * ey, 1e-300)
+                u0 = ((px - ax) * ex + (py - ay) * ey) / ee
+                u1 = ((qx - ax) * ex + (qy - ay) * ey) / ee
+                if max(u0, u1) < 0.0 or min(u0, u1) > 1.0:
+                    continue
+                u = min(max(u0, 0.0), 1.0)
+                at[i, 0], at[i, 1] = ax + u * ex, ay + u * ey
+            else:
+                t = d1 / (d1 - d2)
+                at[i, 0], at[i, 1] = px + t * (qx - px), py + t * (qy - py)
+            hit[i] = True
+            j0 = j
+            break
+    return at, hit

@@ -1,12 +1,13 @@
-"""The compiled search stays within its arrays.
+"""The compiled searches stay within their arrays.
 
 numba checks no index unless told to, so a write past an array's end
 corrupts memory silently (a free() that aborts the process, later).  The
-search is run here compiled afresh with ``NUMBA_BOUNDSCHECK=1``, in a
+searches are run here compiled afresh with ``NUMBA_BOUNDSCHECK=1``, in a
 process of its own with a numba cache of its own, starting with room for 8
-nodes so that every array is outgrown, for one path and for alternatives
-(whose waiting prefixes all go back on the queue at once): an index out of
-bounds raises there, and the test fails."""
+nodes so that every array is outgrown: the channel search for one path and
+for alternatives (whose waiting prefixes all go back on the queue at once),
+the interval search, and the tangent graph's build and search.  An index
+out of bounds raises there, and the test fails."""
 
 from __future__ import annotations
 
@@ -25,7 +26,10 @@ CODE = textwrap.dedent(
     from ston_plan import _search
     from tests.service import _polygons
 
+    from ston_plan import _interval
+
     _search.START = 8  # every array outgrown at once, the queue too small for the waiting prefixes
+    _interval.START = 8
     for seed in range(4):
         rng = np.random.default_rng(seed)
         nx, ny = 14, 12
@@ -35,9 +39,12 @@ CODE = textwrap.dedent(
         m = ston_plan.mesh(ston_plan.free_space(box, c.polygons))
         s, g = _polygons.street_point(0, 0) + 0.5, _polygons.street_point(nx, ny) - 0.5
         for k in (1, 3):
-            got, want = ston_plan.channels(m, s, g, k), _search.channels_python(m, s, g, k)
+            got, want = _search.by_channels(m, s, g, k), _search.channels_python(m, s, g, k)
             assert [x.triangles for x in got.found] == [x.triangles for x in want.found], (seed, k)
             assert got.expanded == want.expanded, (seed, k)
+        # The interval search and the tangent graph (its sweeps, landmarks and search) too.
+        one, graphed = ston_plan.channels(m, s, g), ston_plan.channels(m, s, g, graph=ston_plan.graph(m))
+        assert abs(one.found[0].length - graphed.found[0].length) <= 1e-9 * one.found[0].length, seed
     # Far more prefixes waiting than the queue has room for: all go back on it, in heap order.
     from ston_plan import _kernel
 
@@ -58,7 +65,7 @@ CODE = textwrap.dedent(
 )
 
 
-def test_the_compiled_search_stays_within_its_arrays(tmp_path):
+def test_the_compiled_searches_stay_within_their_arrays(tmp_path):
     env = {**os.environ, "NUMBA_BOUNDSCHECK": "1", "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT)}
     out = subprocess.run(
         [sys.executable, "-c", CODE], env=env, cwd=ROOT, capture_output=True, text=True, timeout=900

@@ -50,12 +50,12 @@ def test_the_compiled_search_is_the_python_search(seed, k, prune):
         want = _search.channels_python(m, s, g, k, prune=prune)
     except ston_plan.OffMesh as e:  # an end jittered into a footprint: the same error, the same end
         try:
-            ston_plan.channels(m, s, g, k, prune=prune)
+            _search.by_channels(m, s, g, k, prune=prune)
         except ston_plan.OffMesh as f:
             assert f.end == e.end
             return
         raise AssertionError("the compiled search took an end the Python search refused") from None
-    _same(ston_plan.channels(m, s, g, k, prune=prune), want)
+    _same(_search.by_channels(m, s, g, k, prune=prune), want)
 
 
 @settings(max_examples=10, deadline=None)
@@ -64,7 +64,7 @@ def test_a_budget_ends_both_searches_at_the_same_prefix(seed, budget):
     m, s, g = _case(seed)
     if m.locate(s) is None or m.locate(g) is None:
         return
-    _same(ston_plan.channels(m, s, g, 3, budget=budget), _search.channels_python(m, s, g, 3, budget=budget))
+    _same(_search.by_channels(m, s, g, 3, budget=budget), _search.channels_python(m, s, g, 3, budget=budget))
 
 
 def test_the_compiled_search_grows_its_arrays_as_it_goes():
@@ -76,7 +76,7 @@ def test_the_compiled_search_grows_its_arrays_as_it_goes():
     box = shapely.box(x0 - 6, y0 - 6, *_polygons.block_origin(12, 10))
     m = ston_plan.mesh(ston_plan.free_space(box, c.polygons))
     s, g = _polygons.street_point(0, 0) + 0.5, _polygons.street_point(12, 10) - 0.5
-    got = ston_plan.channels(m, s, g, 3)
+    got = _search.by_channels(m, s, g, 3)
     assert got.expanded > 1024  # more nodes than it starts with room for
     _same(got, _search.channels_python(m, s, g, 3))
 

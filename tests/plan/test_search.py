@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 import ston_plan
 from ston_core import reference
-from ston_plan import _funnel, _mesh, _search
+from ston_plan import _funnel, _graph, _mesh, _search
 from tests.service import _polygons
 
 
@@ -177,11 +177,21 @@ def test_the_free_space_is_the_corridor_less_every_obstacle(seed, dx, dy, size):
     assert shapely.get_num_geometries(free) == shapely.get_num_geometries(want)
 
 
-@given(st.integers(0, 2**32 - 1))
-def test_the_search_finds_the_visibility_graphs_shortest_path(seed):
-    """The search is exact, though it drops every prefix that reaches its apex the long way: on
+SEARCHES = {
+    "channels": lambda m, s, g: _search.by_channels(m, s, g, 1),
+    "intervals": lambda m, s, g: _search.channels(m, s, g, 1),
+    "tangent graph": lambda m, s, g: _search.channels(m, s, g, 1, graph=ston_plan.graph(m)),
+}
+
+
+@pytest.mark.parametrize("how", SEARCHES)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_the_search_finds_the_visibility_graphs_shortest_path(how, seed):
+    """Each search is exact, though each prunes: the channel search every prefix that reaches its
+    apex the long way, the interval search every interval whose root was reached a shorter way,
+    the tangent graph every piece not tangent at both ends and every turn that is not taut.  On
     random blocks of every kind but two squares meeting at a point (a pinch a channel cannot pass
-    and a segment can), its best channel is as long as the brute-force visibility graph's path.
+    and a segment can), the best path each finds is as long as the brute-force visibility graph's.
     The two points may share a triangle, whose one-triangle channel is the straight way."""
     rng = np.random.default_rng(seed)
     nx, ny = 4, 3
@@ -194,7 +204,7 @@ def test_the_search_finds_the_visibility_graphs_shortest_path(seed):
         return
     box = _city_box(nx, ny)
     free = ston_plan.free_space(box, polys)
-    search = _search.channels(_mesh.mesh(free), s, g, 1)
+    search = SEARCHES[how](_mesh.mesh(free), s, g)
     want = _visibility_from(free, s, g)
     assert search.found[0].length == pytest.approx(want, rel=1e-9)
 
@@ -216,7 +226,7 @@ def test_the_cap_on_visits_bounds_the_alternatives_only(seed, monkeypatch):
     )
     box = _city_box(nx, ny)
     free = ston_plan.free_space(box, polys)
-    search = _search.channels(_mesh.mesh(free), s, g, 1)
+    search = _search.by_channels(_mesh.mesh(free), s, g, 1)
     assert search.found[0].length == pytest.approx(_visibility_from(free, s, g), rel=1e-9)
 
 
@@ -231,10 +241,14 @@ def test_pruning_keeps_the_best_channel_where_footprints_touch_at_a_corner(seed)
     g = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
     box = _city_box(4, 3)
     free = ston_plan.free_space(box, c.polygons)
-    pruned = _search.channels(_mesh.mesh(free), s, g, 1)
-    every = _search.channels(_mesh.mesh(free), s, g, 1, prune=False)
+    m = _mesh.mesh(free)
+    pruned = _search.by_channels(m, s, g, 1)
+    every = _search.by_channels(m, s, g, 1, prune=False)
     assert pruned.found[0].length == pytest.approx(every.found[0].length, rel=1e-12)
     assert pruned.expanded <= every.expanded
+    # The interval search and the tangent graph, which have pinches of their own to get right.
+    for how in ("intervals", "tangent graph"):
+        assert SEARCHES[how](m, s, g).found[0].length == pytest.approx(every.found[0].length, rel=1e-12)
 
 
 def test_a_pinch_is_bent_round_on_its_one_wide_side():
@@ -246,7 +260,7 @@ def test_a_pinch_is_bent_round_on_its_one_wide_side():
     east = shapely.Polygon([(0, 0), (100, -1), (100, -3)])
     free = ston_plan.free_space(shapely.box(-20, -20, 120, 20), [west, east])
     s, g = np.array([0.0, -2.0]), np.array([10.0, 0.3])
-    pruned = _search.channels(_mesh.mesh(free), s, g, 1)
+    pruned = _search.by_channels(_mesh.mesh(free), s, g, 1)
     assert pruned.found[0].path.tolist() == [
         [0.0, -2.0],
         [-10.0, -3.0],
@@ -254,7 +268,12 @@ def test_a_pinch_is_bent_round_on_its_one_wide_side():
         [0.0, 0.0],
         [10.0, 0.3],
     ]
-    assert pruned.found[0].length == _search.channels(_mesh.mesh(free), s, g, 1, prune=False).found[0].length
+    assert (
+        pruned.found[0].length == _search.by_channels(_mesh.mesh(free), s, g, 1, prune=False).found[0].length
+    )
+    m = _mesh.mesh(free)
+    for how in ("intervals", "tangent graph"):
+        assert SEARCHES[how](m, s, g).found[0].path.tolist() == pruned.found[0].path.tolist()
 
 
 def test_a_search_told_to_stop_ends_with_what_it_has(monkeypatch):
@@ -351,7 +370,7 @@ def test_alternatives_asked_for_cost_the_best_path_nothing(seed):
     s = _polygons.street_point(int(rng.integers(0, 6)), int(rng.integers(0, 5))) + rng.uniform(-1.5, 1.5, 2)
     g = _polygons.street_point(int(rng.integers(0, 6)), int(rng.integers(0, 5))) + rng.uniform(-1.5, 1.5, 2)
     assume(free.covers(shapely.Point(s)) and free.covers(shapely.Point(g)))
-    one = _search.channels(_mesh.mesh(free), s, g, 1)
+    one = _search.by_channels(_mesh.mesh(free), s, g, 1)
     assume(one.found)
     three = _search.channels(_mesh.mesh(free), s, g, 3, budget=one.expanded)
     assert three.found[0].length == one.found[0].length and three.found[0].triangles == one.found[0].triangles
@@ -359,3 +378,91 @@ def test_alternatives_asked_for_cost_the_best_path_nothing(seed):
     assert every.found[0].length == one.found[0].length
     lengths = [ch.length for ch in every.found]
     assert lengths == sorted(lengths) and len({ch.triangles for ch in every.found}) == len(every.found)
+
+
+def _city_ends(seed: int) -> tuple[ston_plan.Mesh, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    c = _polygons.city(rng, 4, 3)
+    m = _mesh.mesh(ston_plan.free_space(_city_box(4, 3), c.polygons))
+    return m, _polygons.street_point(0, 0), _polygons.street_point(4, 3)
+
+
+def test_the_interval_search_told_to_stop_ends_with_nothing_and_says_so(monkeypatch):
+    """One path by intervals asks ``stop()`` every STOP_EVERY intervals, as the channel search asks
+    every so many prefixes; told to stop, it ends there with no path, saying so."""
+    monkeypatch.setattr(_search, "STOP_EVERY", 8)
+    m, s, g = _city_ends(3)
+    whole = _search.channels(m, s, g, 1)
+    assert not whole.stopped and len(whole.found) == 1 and whole.expanded > 8
+    asked: list[int] = []
+    cut = _search.channels(m, s, g, 1, stop=lambda: asked.append(1) or True)
+    assert cut.stopped and cut.exhausted and not cut.found
+    assert len(asked) == 1 and cut.expanded == 8
+    never = _search.channels(m, s, g, 1, stop=lambda: False)
+    assert never.found[0].length == whole.found[0].length and never.expanded == whole.expanded
+
+
+def test_a_graph_path_whose_channel_disagrees_gives_way_to_the_channel_search(monkeypatch):
+    """The tangent graph's path is handed on as the channel the interval search finds among the
+    triangles it touches; should that channel's length not be the graph's, the channel search
+    answers instead, as though there were no graph."""
+    m, s, g = _city_ends(5)
+    graph = ston_plan.graph(m)
+    real = _graph.query
+    found = _search.channels(m, s, g, 1, graph=graph)
+    assert found.found[0].length == pytest.approx(_search.by_channels(m, s, g, 1).found[0].length, rel=1e-12)
+
+    def wrong(*args):  # a graph that claims a path 1% shorter than the one it draws
+        length, bends, expanded, cut = real(*args)
+        return 0.99 * length, bends, expanded, cut
+
+    monkeypatch.setattr(_graph, "query", wrong)
+    fell = _search.channels(m, s, g, 1, graph=graph)
+    want = _search.by_channels(m, s, g, 1)
+    assert fell.found[0].triangles == want.found[0].triangles and fell.expanded == want.expanded
+
+
+def test_the_tangent_graph_is_stored_as_it_was_built():
+    """A graph's arrays are all it is: one rebuilt from them answers as the one built."""
+    m, s, g = _city_ends(7)
+    graph = ston_plan.graph(m)
+    again = ston_plan.Graph(
+        graph.corners.copy(),
+        graph.indptr.copy(),
+        graph.nbr.copy(),
+        graph.w1.copy(),
+        graph.w2.copy(),
+        graph.landmarks.copy(),
+        graph.dist.copy(),
+        graph.wedges,
+    )
+    a, b = _search.channels(m, s, g, 1, graph=graph), _search.channels(m, s, g, 1, graph=again)
+    assert a.found[0].length == b.found[0].length and a.expanded == b.expanded
+    # Every corner's ways go to corners, and each landmark's lengths are a way's: finite, and no
+    # shorter than the straight line.
+    assert graph.indptr[-1] == len(graph.nbr) and (graph.nbr < len(graph.corners)).all()
+    xy = m.verts[m.wedges.vertex[graph.corners]]
+    for k, c in enumerate(graph.landmarks.tolist()):
+        d = graph.dist[k]
+        straight = np.hypot(*(xy - xy[c]).T)
+        ok = np.isfinite(d)
+        assert (d[ok] >= straight[ok] * (1 - 1e-12)).all() and ok.mean() > 0.9
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_one_path_by_intervals_or_the_graph_is_the_channel_searchs(seed):
+    """Between any two street points of a city of every kind of block (courtyards, shared walls,
+    squares touching at a corner), the interval search and the tangent graph find the best path
+    the unpruned channel search finds, or, like it, none (an end walled in)."""
+    rng = np.random.default_rng(seed)
+    c = _polygons.city(rng, 4, 3)
+    m = _mesh.mesh(ston_plan.free_space(_city_box(4, 3), c.polygons))
+    s = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
+    g = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
+    assume(m.locate(s) is not None and m.locate(g) is not None)
+    want = _search.by_channels(m, s, g, 1, prune=False)
+    for how in ("intervals", "tangent graph"):
+        got = SEARCHES[how](m, s, g)
+        assert len(got.found) == len(want.found), how
+        if want.found:
+            assert got.found[0].length == pytest.approx(want.found[0].length, rel=1e-12), how

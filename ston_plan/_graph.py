@@ -1,0 +1,470 @@
+"""The tangent graph of a mesh: the shortest path between two points by a search over corners.
+
+A shortest path among polygons bends only at obstacles' corners with more
+than a half-turn of free ground round them (convex corners), and each of
+its straight pieces is tangent to the obstacles at both its ends: it does
+not cut into either obstacle there.  The *tangent graph* joins every two
+convex corners in sight of each other by such a piece (Lozano-Perez and
+Wesley's visibility graph, less the pieces no shortest path uses).  It is
+built once per mesh, a corner at a time: what a corner sees is swept over
+the mesh by the interval search without bends (:mod:`._interval`).
+
+A query sweeps what its two ends see (a few hundred triangles in a city),
+then searches the graph best first (A*, the straight way to the goal as the
+bound) and only along *taut* turns: a path that turns at a corner the way
+its obstacle does not lie can be pulled shorter, so it is never followed.
+The first time the goal comes off the queue its path is the shortest.
+
+The path found is then handed on as a channel: the interval search, let
+into the triangles the path touches alone (:func:`along`), gives its
+triangles, funnel and guide, which the service draws and checks.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from . import _interval
+from ._kernel import _heap_pop, heap_push
+from ._mesh import Mesh
+
+CONVEX = 0.0  # a corner's free ground exceeds a half-turn by more than this (radians) to be one
+NOWHERE = np.array([np.nan, np.nan])
+
+
+@dataclass(frozen=True, eq=False)
+class Graph:
+    """A mesh's tangent graph.  ``corners`` are the convex corners' wedge ids; corner ``i``'s
+    neighbours are ``nbr[indptr[i] : indptr[i + 1]]`` (corner indices).  ``w1[i]`` and ``w2[i]``
+    are the directions its two walls leave it in, zero where obstacles touch there (where every
+    piece counts as tangent and every turn as taut).  ``dist[k]`` is the length of the shortest
+    way from corner ``landmarks[k]`` to every corner (infinite where none): the search's bound
+    (see :func:`astar`)."""
+
+    corners: NDArray[np.int64]
+    indptr: NDArray[np.int64]
+    nbr: NDArray[np.int32]
+    w1: NDArray[np.float64]
+    w2: NDArray[np.float64]
+    landmarks: NDArray[np.int64]  # corner indices
+    dist: NDArray[np.float64]  # (landmarks, corners): the shortest way from each landmark to each corner
+    wedges: int  # the mesh's
+
+    @cached_property
+    def index(self) -> NDArray[np.int64]:
+        """Each wedge's corner index, -1 for a wedge that is no convex corner (and for the start)."""
+        out = np.full(self.wedges + 1, -1, dtype=np.int64)
+        out[self.corners] = np.arange(len(self.corners))
+        return out
+
+    @property
+    def nbytes(self) -> int:
+        held = (self.corners, self.indptr, self.nbr, self.w1, self.w2, self.landmarks, self.dist, self.index)
+        return sum(a.nbytes for a in held)
+
+    @property
+    def edges(self) -> int:
+        return len(self.nbr)
+
+
+def _corners(mesh: Mesh) -> NDArray[np.int64]:
+    """The convex corners: the wedges (:class:`~._mesh.Wedges`) at a wall wider than a half-turn."""
+    w = mesh.wedges
+    return np.flatnonzero((w.walls == 2) & (w.angle > math.pi + CONVEX))
+
+
+@njit(cache=True)
+def _tangent(w1x, w1y, w2x, w2y, dx, dy):
+    """Whether the line in direction d through a corner whose walls leave it in directions w1 and
+    w2 keeps out of the obstacle there (its wedge is under a half-turn): neither d nor -d points
+    strictly into the wedge.  True where the walls are not known (zero)."""
+    s = w1x * w2y - w1y * w2x
+    if s == 0.0:
+        return True
+    for sign in (1.0, -1.0):
+        ex, ey = sign * dx, sign * dy
+        if (w1x * ey - w1y * ex) * s > 0.0 and (ex * w2y - ey * w2x) * s > 0.0:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _tangent_at(w1, w2, js, d):
+    """For each corner ``js[k]`` seen from a point along ``d[k]``: whether that way is tangent there."""
+    out = np.empty(len(js), dtype=np.bool_)
+    for k in range(len(js)):
+        j = js[k]
+        out[k] = _tangent(w1[j, 0], w1[j, 1], w2[j, 0], w2[j, 1], d[k, 0], d[k, 1])
+    return out
+
+
+@njit(cache=True)
+def _tangent_both(w1, w2, i, js, d):
+    """For each corner ``js[k]`` in sight of corner ``i`` (``d[k]`` the way to it): whether the
+    piece between them is tangent at both ends."""
+    out = np.empty(len(js), dtype=np.bool_)
+    for k in range(len(js)):
+        j = js[k]
+        dx, dy = d[k, 0], d[k, 1]
+        out[k] = _tangent(w1[i, 0], w1[i, 1], w2[i, 0], w2[i, 1], dx, dy) and _tangent(
+            w1[j, 0], w1[j, 1], w2[j, 0], w2[j, 1], dx, dy
+        )
+    return out
+
+
+def build(mesh: Mesh, workers: int | None = None) -> Graph:
+    """The tangent graph of ``mesh``: each convex corner's sweep, kept to the pieces tangent at
+    both ends, in ``workers`` threads (the sweeps run compiled, without the GIL; default: one
+    per CPU); then the landmarks' ways to every corner."""
+    wedges = mesh.wedges
+    ids = _corners(mesh)
+    w1, w2 = wedges.w1[ids], wedges.w2[ids]
+    nw = len(wedges)
+    index = np.full(nw + 1, -1, dtype=np.int64)
+    index[ids] = np.arange(len(ids))
+    incident = _a_triangle_in(mesh)
+    xy_c = mesh.verts[wedges.vertex[ids]]
+    marks = _landmarks(xy_c, LANDMARKS)
+    mark_set = set(marks.tolist())
+    n = len(ids)
+    out: list[NDArray[np.int32]] = [np.zeros(0, dtype=np.int32)] * n
+    seeds: dict[int, NDArray[np.int64]] = {}
+    workers = max(1, workers or os.cpu_count() or 1)
+
+    def work(part: int) -> None:
+        st = _interval.State(nw + 1)
+        for i in range(part, n, workers):
+            js = index[_sweep(mesh, st, xy_c[i], int(incident[ids[i]]))]
+            js = js[(js >= 0) & (js != i)]
+            d = xy_c[js] - xy_c[i]
+            out[i] = js[_tangent_both(w1, w2, i, js, d)].astype(np.int32)
+            if i in mark_set:  # a landmark is where its ways start: they need not leave it tangent
+                seeds[i] = js[_tangent_at(w1, w2, js, -d)]
+
+    with ThreadPoolExecutor(workers) as pool:
+        list(pool.map(work, range(workers)))
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum([len(o) for o in out], out=indptr[1:])
+    nbr = np.concatenate(out) if n else np.zeros(0, dtype=np.int32)
+    with ThreadPoolExecutor(workers) as pool:
+        rows = list(pool.map(lambda k: _dijkstra(indptr, nbr, xy_c, int(k), seeds[int(k)]), marks.tolist()))
+    dist = np.array(rows).reshape(len(marks), n)
+    return Graph(ids, indptr, nbr, w1, w2, marks, dist, nw)
+
+
+LANDMARKS = 16  # corners whose ways to every corner bound the search (ALT: Goldberg and Harrelson)
+
+
+def _landmarks(xy: NDArray[np.float64], k: int) -> NDArray[np.int64]:
+    """Up to ``k`` corners round the map's edge: in each of ``k`` equal angles about the corners'
+    centre, the one farthest from it (the planar choice, which bounds well the ways that cross
+    the map)."""
+    if not len(xy):
+        return np.zeros(0, dtype=np.int64)
+    d = xy - xy.mean(axis=0)
+    sector = np.floor((np.arctan2(d[:, 1], d[:, 0]) + math.pi) / (2 * math.pi) * k).astype(np.int64) % k
+    r = np.hypot(d[:, 0], d[:, 1])
+    out = []
+    for j in range(k):
+        idx = np.flatnonzero(sector == j)
+        if len(idx):
+            out.append(int(idx[np.argmax(r[idx])]))
+    return np.array(out, dtype=np.int64)
+
+
+@njit(cache=True, nogil=True)
+def _dijkstra(indptr, nbr, xy, src, seeds):
+    """The shortest way from corner ``src`` to every corner of the graph, its first piece to any
+    of the corners ``seeds`` in its sight (tangent there, not necessarily at ``src``).  A way
+    from ``src`` as far as a corner and on through the graph is a way of the search's kind from
+    ``src`` to the goal, so the lengths bound the search (see :func:`astar`)."""
+    n = len(xy)
+    g = np.full(n, np.inf)
+    cap = 1024
+    hf = np.empty(cap)
+    hc = np.empty(cap, dtype=np.int64)
+    hn = np.empty(cap, dtype=np.int64)
+    hd = np.zeros(cap, dtype=np.bool_)
+    g[src] = 0.0
+    size = 0
+    counter = 0
+    for v in seeds:
+        g[v] = math.hypot(xy[v, 0] - xy[src, 0], xy[v, 1] - xy[src, 1])
+        if size + 1 > len(hf):
+            hf, hc, hn, hd = _grown(hf, hc, hn, hd, size)
+        size = heap_push(hf, hc, hn, hd, size, g[v], counter, v, False)
+        counter += 1
+    while size > 0:
+        f, _, u, _, size = _heap_pop(hf, hc, hn, hd, size)
+        if f > g[u]:
+            continue
+        for k in range(indptr[u], indptr[u + 1]):
+            v = nbr[k]
+            d = g[u] + math.hypot(xy[v, 0] - xy[u, 0], xy[v, 1] - xy[u, 1])
+            if d < g[v]:
+                g[v] = d
+                if size + 1 > len(hf):
+                    hf, hc, hn, hd = _grown(hf, hc, hn, hd, size)
+                size = heap_push(hf, hc, hn, hd, size, d, counter, v, False)
+                counter += 1
+    return g
+
+
+@njit(cache=True, nogil=True)
+def _grown(hf, hc, hn, hd, size):
+    """The heap's arrays, twice as long."""
+    cap = 2 * len(hf)
+    hf2 = np.empty(cap)
+    hc2 = np.empty(cap, dtype=np.int64)
+    hn2 = np.empty(cap, dtype=np.int64)
+    hd2 = np.zeros(cap, dtype=np.bool_)
+    hf2[:size], hc2[:size], hn2[:size], hd2[:size] = hf[:size], hc[:size], hn[:size], hd[:size]
+    return hf2, hc2, hn2, hd2
+
+
+def _a_triangle_in(mesh: Mesh) -> NDArray[np.int64]:
+    """For each wedge, one triangle of it."""
+    of = mesh.wedges.of.ravel()
+    out = np.full(len(mesh.wedges), -1, dtype=np.int64)
+    out[of[::-1]] = np.repeat(np.arange(len(mesh.tris)), 3)[::-1]
+    return out
+
+
+def _seen(mesh: Mesh, st: _interval.State) -> NDArray[np.int64]:
+    """The wedges a sweep saw: of the triangles it entered, those it found a length to."""
+    n = int(st.cnt[_interval.C_NODES])
+    touched = np.unique(mesh.wedges.of[st.ni[:n, _interval.I_TRI]])
+    return touched[np.isfinite(st.best[touched])]
+
+
+def _sweep(mesh: Mesh, st: _interval.State, p: NDArray[np.float64], t0: int) -> NDArray[np.int64]:
+    """The wedges in straight sight of ``p`` (in triangle ``t0``), by the interval search with no
+    bends, reusing ``st``'s arrays (left as they were found)."""
+    _, st = _interval.search(mesh, p, t0, NOWHERE, -1, turn=False, state=st)
+    n = int(st.cnt[_interval.C_NODES])
+    touched = np.unique(mesh.wedges.of[st.ni[:n, _interval.I_TRI]])
+    seen = touched[np.isfinite(st.best[touched])]
+    st.best[touched] = np.inf
+    st.known[touched] = np.inf
+    st.best[-1] = np.inf
+    st.known[-1] = np.inf
+    return seen
+
+
+@njit(cache=True)
+def _taut(px, py, cx, cy, qx, qy, w1x, w1y, w2x, w2y):
+    """Whether the turn p -> c -> q at a corner whose walls leave it in directions w1, w2 goes
+    round the obstacle (the obstacle lies inside the turn): a turn the other way, or one that
+    misses the obstacle, can be pulled shorter.  Straight on, and where the walls are not known,
+    count as taut."""
+    ux, uy, vx, vy = cx - px, cy - py, qx - cx, qy - cy
+    turn = ux * vy - uy * vx
+    if turn == 0.0 or (w1x == 0.0 and w1y == 0.0):
+        return True
+    n1 = math.hypot(w1x, w1y)
+    n2 = math.hypot(w2x, w2y)
+    mx, my = w1x / n1 + w2x / n2, w1y / n1 + w2y / n2  # into the obstacle, its wedge under a half-turn
+    if turn > 0.0:  # left: the obstacle between the way on and the way back, counter-clockwise
+        return vx * my - vy * mx > 0.0 and mx * (-uy) - my * (-ux) > 0.0
+    return (-ux) * my - (-uy) * mx > 0.0 and mx * vy - my * vx > 0.0
+
+
+@njit(cache=True)
+def astar(xy, indptr, nbr, w1, w2, dist, lg, from_s, to_g, sx, sy, gx, gy, budget):
+    """A* over the corners (``xy``, their graph ``indptr``/``nbr``) from the start, which sees the
+    corners ``from_s``, to the goal, seen from each corner ``i`` at ``to_g[i]`` (infinite where not),
+    along taut turns only.  Answers the goal's length (infinite: no path), the parents (the start
+    is ``n``, the goal ``n + 1``) and the corners expanded (negative: the budget ran out).
+
+    A corner is valued by its length plus the larger of the straight way to the goal and the
+    landmarks' bound (ALT's, one way round): the way from a landmark to the goal (``lg``) is at
+    most its way to the corner (``dist``) and on from there, the paths this search follows being
+    among those the landmark's lengths range over.  Both bounds are consistent, so a corner's
+    first length off the queue is its shortest."""
+    n = len(xy)
+    s_id, g_id = n, n + 1
+    g = np.full(n + 2, np.inf)
+    parent = np.full(n + 2, -1, dtype=np.int64)
+    closed = np.zeros(n + 2, dtype=np.bool_)
+    bound = np.full(n + 2, -1.0)
+    cap = 1024
+    hf = np.empty(cap)
+    hc = np.empty(cap, dtype=np.int64)
+    hn = np.empty(cap, dtype=np.int64)
+    hd = np.zeros(cap, dtype=np.bool_)
+    size = heap_push(hf, hc, hn, hd, 0, math.hypot(gx - sx, gy - sy), 0, s_id, False)
+    counter = 1
+    g[s_id] = 0.0
+    expanded = 0
+    while size > 0:
+        _, _, u, _, size = _heap_pop(hf, hc, hn, hd, size)
+        if closed[u]:
+            continue
+        closed[u] = True
+        if u == g_id:
+            return g[u], parent, expanded
+        expanded += 1
+        if expanded > budget:
+            return np.inf, parent, -expanded
+        if u == s_id:
+            ux, uy = sx, sy
+            lo, hi = 0, len(from_s)
+        else:
+            ux, uy = xy[u, 0], xy[u, 1]
+            lo, hi = indptr[u], indptr[u + 1]
+        p = parent[u]
+        if p >= 0:
+            px = sx if p == s_id else xy[p, 0]
+            py = sy if p == s_id else xy[p, 1]
+        for k in range(lo, hi + 1):
+            if k == hi:  # the goal, when this corner sees it
+                if u == s_id or to_g[u] == np.inf:
+                    continue
+                v = g_id
+                vx, vy = gx, gy
+            else:
+                v = from_s[k] if u == s_id else nbr[k]
+                vx, vy = xy[v, 0], xy[v, 1]
+            if closed[v]:
+                continue
+            if p >= 0 and not _taut(px, py, ux, uy, vx, vy, w1[u, 0], w1[u, 1], w2[u, 0], w2[u, 1]):
+                continue
+            d = g[u] + math.hypot(vx - ux, vy - uy)
+            if d < g[v]:
+                g[v] = d
+                parent[v] = u
+                if size + 1 > len(hf):
+                    hf, hc, hn, hd = _grown(hf, hc, hn, hd, size)
+                h = bound[v]
+                if h < 0.0:  # a corner's bound, worked out once
+                    h = math.hypot(gx - vx, gy - vy)
+                    if v < n:
+                        for j in range(len(lg)):
+                            if lg[j] < np.inf:
+                                h = max(h, lg[j] - dist[j, v])
+                    bound[v] = h
+                size = heap_push(hf, hc, hn, hd, size, d + h, counter, v, False)
+                counter += 1
+    return np.inf, parent, expanded
+
+
+def query(
+    mesh: Mesh, graph: Graph, s: NDArray[np.float64], g: NDArray[np.float64], t0: int, t1: int, budget: int
+) -> tuple[float, NDArray[np.float64] | None, int, bool]:
+    """The shortest path from ``s`` (in triangle ``t0``) to ``g`` (in ``t1``): its length, its
+    bends from ``s`` to ``g`` (None when there is no path), the corners expanded, and whether the
+    budget ran out first."""
+    index = graph.index
+    xy = mesh.verts[mesh.wedges.vertex[graph.corners]]
+    status, st = _interval.search(mesh, s, t0, g, t1, turn=False)
+    if status == _interval.FOUND:  # the start sees the goal
+        return float(st.out[0]), np.array([s, g], dtype=np.float64), 0, False
+    seen, ends = [], []
+    for p, sweep in ((s, st), (g, _interval.search(mesh, g, t1, NOWHERE, -1, turn=False)[1])):
+        js = index[_seen(mesh, sweep)]
+        js = js[js >= 0]
+        seen.append(js)
+        ends.append(js[_tangent_at(graph.w1, graph.w2, js, xy[js] - p)])
+    to_g = np.full(len(xy), np.inf)
+    to_g[ends[1]] = np.hypot(*(xy[ends[1]] - g).T)
+    # The way from each landmark to the goal: straight when it sees the goal, else by the corner
+    # the goal is seen from last.
+    lg = np.full(len(graph.landmarks), np.inf)
+    if len(ends[1]):
+        lg = (graph.dist[:, ends[1]] + to_g[ends[1]]).min(axis=1)
+    direct = np.isin(graph.landmarks, seen[1])
+    lg[direct] = np.minimum(lg[direct], np.hypot(*(xy[graph.landmarks[direct]] - g).T))
+    length, parent, expanded = astar(
+        xy, graph.indptr, graph.nbr, graph.w1, graph.w2, graph.dist, lg, ends[0].astype(np.int64), to_g,
+        float(s[0]), float(s[1]), float(g[0]), float(g[1]), budget,
+    )  # fmt: skip
+    if not math.isfinite(length):
+        return math.inf, None, abs(expanded), expanded < 0
+    bends = [g]
+    u = parent[len(xy) + 1]
+    while u != len(xy):
+        bends.append(xy[u])
+        u = parent[u]
+    bends.append(s)
+    return float(length), np.array(bends[::-1], dtype=np.float64), expanded, False
+
+
+def along(mesh: Mesh, bends: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """The triangles of ``mesh`` that the path through ``bends`` touches (to within rounding): they
+    hold the path's channel, every triangle it crosses and the fans round the corners it touches
+    or bends at."""
+    mark = np.zeros(len(mesh.tris), dtype=np.bool_)
+    nx, ny = mesh.shape
+    _touch(
+        mesh.verts, mesh.tris, mesh.starts, mesh.items, mesh.origin[0], mesh.origin[1], mesh.cell, nx, ny,
+        np.ascontiguousarray(bends, dtype=np.float64), 1e-9 * max(mesh.span, 1.0), mark,
+    )  # fmt: skip
+    return mark
+
+
+@njit(cache=True)
+def _touch(verts, tris, starts, items, ox, oy, cell, nx, ny, bends, eps, mark):
+    """Mark the triangles within about ``eps`` of a piece of the path ``bends``: of those the grid
+    lists in the cells round the piece's, each that no axis separates from it by more than
+    ``eps`` (the piece's normal and direction, and the triangle's sides' normals)."""
+    seen = np.full(len(tris), -1, dtype=np.int64)  # the last piece each triangle was tested for
+    for j in range(len(bends) - 1):
+        ax, ay, bx, by = bends[j, 0], bends[j, 1], bends[j + 1, 0], bends[j + 1, 1]
+        length = math.hypot(bx - ax, by - ay)
+        steps = max(1, math.ceil(length / (cell / 2)))
+        last = -1
+        for i in range(steps + 1):
+            px = ax + (bx - ax) * i / steps
+            py = ay + (by - ay) * i / steps
+            cx = math.floor((px - ox) / cell)
+            cy = math.floor((py - oy) / cell)
+            if cy * nx + cx == last:
+                continue
+            last = cy * nx + cx
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    x, y = cx + dx, cy + dy
+                    if x < 0 or x >= nx or y < 0 or y >= ny:
+                        continue
+                    c = y * nx + x
+                    for k in range(starts[c], starts[c + 1]):
+                        t = items[k]
+                        if seen[t] == j:
+                            continue
+                        seen[t] = j
+                        if not mark[t] and _near(verts, tris, t, ax, ay, bx, by, eps):
+                            mark[t] = True
+
+
+@njit(cache=True, inline="always")
+def _near(verts, tris, t, ax, ay, bx, by, eps):
+    """Whether no axis separates triangle ``t`` from the segment a-b by more than ``eps``."""
+    for axis in range(5):
+        if axis == 0:
+            nx_, ny_ = ay - by, bx - ax
+        elif axis == 1:
+            nx_, ny_ = bx - ax, by - ay
+        else:
+            k = axis - 2
+            u, v = tris[t, k], tris[t, (k + 1) % 3]
+            nx_, ny_ = verts[u, 1] - verts[v, 1], verts[v, 0] - verts[u, 0]
+        norm = math.hypot(nx_, ny_)
+        if norm == 0.0:
+            continue
+        nx_, ny_ = nx_ / norm, ny_ / norm
+        lo, hi = math.inf, -math.inf
+        for k in range(3):
+            q = verts[tris[t, k], 0] * nx_ + verts[tris[t, k], 1] * ny_
+            lo, hi = min(lo, q), max(hi, q)
+        sa, sb = ax * nx_ + ay * ny_, bx * nx_ + by * ny_
+        if hi < min(sa, sb) - eps or lo > max(sa, sb) + eps:
+            return False
+    return True
