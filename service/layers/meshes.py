@@ -59,11 +59,12 @@ class LayerMesh:
     version: str
     plane: Working  # WGS 84 lon/lat -> the layer's gnomonic plane
     mesh: ston_plan.Mesh
+    graph: ston_plan.Graph  # the mesh's tangent graph, which one path is searched over
     build_s: float
 
     @property
     def nbytes(self) -> int:
-        return self.mesh.nbytes
+        return self.mesh.nbytes + self.graph.nbytes
 
     def forward(self, ll: NDArray[np.float64]) -> NDArray[np.float64]:
         """Lon/lat to the mesh's plane."""
@@ -104,7 +105,8 @@ def build(store: Store, meta: LayerMeta, max_vertices: int) -> LayerMesh:
     grow = MARGIN * float(np.hypot(bx1 - bx0, by1 - by0)) + MARGIN_M
     box = shapely.box(bx0 - grow, by0 - grow, bx1 + grow, by1 + grow)
     mesh = ston_plan.mesh(ston_plan.free_space(box, walls))
-    return LayerMesh(meta.name, meta.version, w, mesh, time.perf_counter() - t0)
+    graph = ston_plan.graph(mesh)
+    return LayerMesh(meta.name, meta.version, w, mesh, graph, time.perf_counter() - t0)
 
 
 def _remember(d: dict[Any, Any], key: Any, value: Any) -> None:
@@ -116,10 +118,18 @@ def _remember(d: dict[Any, Any], key: Any, value: Any) -> None:
 
 
 def dump(lm: LayerMesh) -> bytes:
-    """The mesh as a store keeps it: numpy's .npz of its arrays, its plane and its version."""
-    m, buf = lm.mesh, io.BytesIO()
+    """The mesh as a store keeps it: numpy's .npz of its arrays and its graph's, its plane and its
+    version."""
+    m, gr, buf = lm.mesh, lm.graph, io.BytesIO()
     np.savez(
         buf,
+        g_corners=gr.corners,
+        g_indptr=gr.indptr,
+        g_nbr=gr.nbr,
+        g_w1=gr.w1,
+        g_w2=gr.w2,
+        g_landmarks=gr.landmarks,
+        g_dist=gr.dist,
         verts=m.verts,
         tris=m.tris,
         across=m.across,
@@ -143,11 +153,21 @@ def load(blob: bytes, meta: LayerMeta) -> LayerMesh:
             mesh = ston_plan.Mesh(
                 z["verts"], z["tris"], z["across"], (ox, oy), cell, (nx, ny), z["starts"], z["items"]
             )
+            graph = ston_plan.Graph(
+                z["g_corners"],
+                z["g_indptr"],
+                z["g_nbr"],
+                z["g_w1"],
+                z["g_w2"],
+                z["g_landmarks"],
+                z["g_dist"],
+                len(mesh.wedges),
+            )
     except (OSError, EOFError, KeyError, ValueError) as e:
         raise ValueError(f"the stored mesh is unreadable ({e})") from None
     if (name, version) != (meta.name, meta.version):
         raise ValueError(f"the stored mesh is of {name!r} version {version}, not {meta.version}")
-    return LayerMesh(name, version, lonlat_plane(label, reason, stretch), mesh, build_s)
+    return LayerMesh(name, version, lonlat_plane(label, reason, stretch), mesh, graph, build_s)
 
 
 class Meshes:

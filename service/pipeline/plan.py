@@ -285,7 +285,7 @@ def _on_mesh(
 
     s, g = lm.forward(ends_ll)
     try:
-        search = ston_plan.channels(lm.mesh, s, g, k, stop=stop)
+        search = ston_plan.channels(lm.mesh, s, g, k, stop=stop, graph=lm.graph)
     except ston_plan.OffMesh:
         return None
     if search.stopped and call.stop is not None and call.stop():

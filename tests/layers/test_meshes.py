@@ -355,3 +355,27 @@ def test_a_put_begins_the_mesh_unless_told_not_to(make_app):
         meta = c.app.state.layers.store.meta(name)
         state = c.app.state.layers.meshes.state(meta)
         assert (state in ("building", "ready")) if on else state == "not built", (on, state)
+
+
+def test_a_plan_from_a_door_through_a_layer_is_the_same_plan_with_the_obstacles_inline(store):
+    """From and to on the walls of stored footprints (a door mid-wall, a corner): through the
+    layer's mesh the plan is answered, as long as the one given the same footprints inline."""
+    squares = [shapely.box(13.400, 52.500, 13.401, 52.501), shapely.box(13.402, 52.500, 13.403, 52.501)]
+    meta = _put(store, "doors", np.array(squares, dtype=object))
+    layers = Layers(store, 64 << 20)
+    assert layers.meshes.get(meta, wait=120) is not None
+    inline = [
+        {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [np.asarray(p.exterior.coords).tolist()]}}
+        for p in squares
+    ]
+    ends = [
+        ([13.4005, 52.500], [13.4025, 52.5012]),  # mid-wall to the open
+        ([13.401, 52.5005], [13.4035, 52.5005]),  # an east wall, past the second square
+        ([13.400, 52.500], [13.4035, 52.5012]),  # a corner
+    ]
+    for a, b in ends:
+        through = _route(layers, a, b, "doors")
+        given = plan.route({"from": a, "to": b, "obstacles": inline}, Call(SETTINGS, Clock(), layers=layers))
+        assert through["diagnostics"]["planner"]["by"] == "mesh" and through["diagnostics"]["proven"] is True
+        length = through["features"][0]["properties"]["length_m"]
+        assert length == pytest.approx(given["features"][0]["properties"]["length_m"], rel=1e-9)
