@@ -365,7 +365,10 @@ def test_a_plan_from_a_door_through_a_layer_is_the_same_plan_with_the_obstacles_
     layers = Layers(store, 64 << 20)
     assert layers.meshes.get(meta, wait=120) is not None
     inline = [
-        {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [np.asarray(p.exterior.coords).tolist()]}}
+        {
+            "type": "Feature",
+            "geometry": {"type": "Polygon", "coordinates": [np.asarray(p.exterior.coords).tolist()]},
+        }
         for p in squares
     ]
     ends = [
