@@ -12,7 +12,7 @@ from typing import Any
 
 from ..errors import LayerChanged, ServiceError, StoreUnavailable, VersionGone
 from ..problems import from_service
-from .cache import Fetched, TileCache, region
+from .cache import Fetched, TileCache, region, warm
 from .meshes import LayerMesh, Meshes
 from .model import LayerMeta, check_name
 from .store import Store
@@ -31,7 +31,9 @@ class Layers:
     ) -> None:
         self.store = store
         self.cache = TileCache(cache_bytes)
-        self.meshes = Meshes(store, mesh_bytes, mesh_vertices)
+        # A meshed layer's tiles are read in once its mesh is ready (when they fit the cache well):
+        # a plan on the mesh reads its obstacles from memory, not the store, even the first time.
+        self.meshes = Meshes(store, mesh_bytes, mesh_vertices, on_ready=lambda m: warm(store, self.cache, m))
 
     def call(self, fn: Any, *args: Any, **kw: Any) -> Any:
         """A store call whose failures are answered from the error table (503, 507, 412, ...)."""

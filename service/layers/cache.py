@@ -77,6 +77,11 @@ class TileCache:
         self._lock = threading.Lock()
         self.bytes = self.hits = self.misses = 0
 
+    def has(self, key: tuple[Any, ...]) -> bool:
+        """Whether the tile is cached, looked at without counting a hit or a miss."""
+        with self._lock:
+            return key in self._tiles
+
     def get(self, key: tuple[Any, ...]) -> Tile | None:
         with self._lock:
             t = self._tiles.get(key)
@@ -196,6 +201,30 @@ def region(
     return Fetched(meta, fids[hit], [ids[k] for k in kept], geoms[hit], [parts[k] for k in kept], info)
 
 
+WARM_SHARE = 0.5  # a layer is read into the cache whole only when it takes at most this share of it
+WARM_TILES = 256  # tiles read at a time
+
+
+def warm(store: Store, cache: TileCache, meta: LayerMeta) -> int:
+    """Read every tile of ``meta``'s version into the cache (those it lacks), when the whole layer
+    takes at most :data:`WARM_SHARE` of it: the first plan in a region then reads no obstacle
+    from the store.  Answers the tiles read; 0 when the layer is too large to warm."""
+    if PER_FEATURE * meta.features + PER_VERTEX * meta.vertices > WARM_SHARE * cache.max_bytes:
+        return 0
+    d = meta.tile_deg
+    x0, y0, x1, y1 = meta.bbox
+    keys = {
+        (i, j): (store.kind, meta.name, meta.version, i, j)
+        for i in range(math.floor(x0 / d), math.floor(x1 / d) + 1)
+        for j in range(math.floor(y0 / d), math.floor(y1 / d) + 1)
+    }
+    missing = [ij for ij, k in keys.items() if not cache.has(k)]
+    for at in range(0, len(missing), WARM_TILES):
+        for ij, t in _fetch_tiles(store, meta, missing[at : at + WARM_TILES]).items():
+            cache.put(keys[ij], t)
+    return len(missing)
+
+
 def _box_of(tiles: list[tuple[int, int]], d: float) -> Box:
     i0 = min(i for i, _ in tiles)
     i1 = max(i for i, _ in tiles)
@@ -215,4 +244,4 @@ def _fetch_tiles(
     return {ij: _tile(rows, row[tile_of == k]) for k, ij in enumerate(missing)}
 
 
-__all__ = ["Fetched", "TileCache", "VersionGone", "region"]
+__all__ = ["Fetched", "TileCache", "VersionGone", "region", "warm"]

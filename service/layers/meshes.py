@@ -25,6 +25,7 @@ import io
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -173,8 +174,17 @@ def load(blob: bytes, meta: LayerMeta) -> LayerMesh:
 class Meshes:
     """The meshes of one worker, built in the background, never twice, bounded by ``max_bytes``."""
 
-    def __init__(self, store: Store, max_bytes: int, max_vertices: int) -> None:
+    def __init__(
+        self,
+        store: Store,
+        max_bytes: int,
+        max_vertices: int,
+        on_ready: Callable[[LayerMeta], Any] | None = None,
+    ) -> None:
+        """``on_ready(meta)`` is called once a version's mesh is ready here, built (in the build's
+        thread, before those waiting on it are told) or loaded (in a thread of its own)."""
         self.store, self.max_bytes, self.max_vertices = store, max_bytes, max_vertices
+        self.on_ready = on_ready
         self._ready: OrderedDict[tuple[str, str], LayerMesh] = OrderedDict()
         self._building: dict[tuple[str, str], threading.Event] = {}
         self._refused: dict[tuple[str, str], str] = {}
@@ -210,6 +220,8 @@ class Meshes:
                     self._building.pop(key, None)
                     kept = self._ready.get(key)  # None when it is larger than the whole cache
                 done.set()
+                if self.on_ready is not None:
+                    threading.Thread(target=self._ready_hook, args=(meta,), daemon=True).start()
                 return kept
             threading.Thread(
                 target=self._build, args=(meta, done), name=f"mesh-{meta.name}", daemon=True
@@ -247,6 +259,7 @@ class Meshes:
             with contextlib.suppress(Exception):
                 self.store.put_mesh(meta, dump(lm))
             self._put(key, lm)
+            self._ready_hook(meta)
         except NotMeshed as e:
             with self._lock:
                 _remember(self._refused, key, str(e))
@@ -257,6 +270,11 @@ class Meshes:
             with self._lock:
                 self._building.pop(key, None)
             done.set()
+
+    def _ready_hook(self, meta: LayerMeta) -> None:
+        if self.on_ready is not None:
+            with contextlib.suppress(Exception):  # a warm-up that fails costs only its speed-up
+                self.on_ready(meta)
 
     def _stored(self, meta: LayerMeta) -> LayerMesh | None:
         """The mesh of ``meta``'s version from the store, or None (none stored, an unreadable one,

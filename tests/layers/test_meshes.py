@@ -382,3 +382,21 @@ def test_a_plan_from_a_door_through_a_layer_is_the_same_plan_with_the_obstacles_
         assert through["diagnostics"]["planner"]["by"] == "mesh" and through["diagnostics"]["proven"] is True
         length = through["features"][0]["properties"]["length_m"]
         assert length == pytest.approx(given["features"][0]["properties"]["length_m"], rel=1e-9)
+
+
+def test_a_meshed_layer_is_read_into_the_tile_cache_so_its_first_plans_read_no_store(store):
+    """Once a version's mesh is ready, its tiles are in the worker's cache (when the layer takes at
+    most half of it): plans anywhere on the layer find every obstacle tile there, none missed.  A
+    cache too small to hold it well is left to fill as plans go."""
+    geoms = _bubenec_ll()
+    meta = _put(store, "town", geoms)
+    layers = Layers(store, 64 << 20)
+    assert layers.meshes.get(meta, wait=120) is not None
+    assert layers.cache.stats()["tiles"] > 0 and layers.cache.stats()["misses"] == 0
+    for a, b in _pairs(geoms, 3, 2):
+        assert _route(layers, a, b)["diagnostics"]["planner"]["by"] == "mesh"
+    stats = layers.cache.stats()
+    assert stats["hits"] > 0 and stats["misses"] == 0
+    small = Layers(store, int(len(geoms) * 440 / 2))  # the layer would take twice its cache
+    assert small.meshes.get(meta, wait=120) is not None
+    assert small.cache.stats()["tiles"] == 0
