@@ -173,7 +173,7 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     options = dict(doc.get("options") or {}) if isinstance(doc.get("options"), dict) else doc.get("options")
     k = 1
     if isinstance(options, dict):
-        k = options.pop("alternatives", 1)
+        k = whole(options.pop("alternatives", 1))  # 2.0 is the integer 2, as the document counts it
         if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 5):
             raise invalid("/options/alternatives", "must be a whole number from 1 to 5")
     t0 = time.monotonic()

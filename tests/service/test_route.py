@@ -180,6 +180,16 @@ def test_alternatives_are_other_homotopy_classes_and_not_nudges(client, town):
         assert any(loop.contains(p.representative_point()) for p in polys)
 
 
+def test_alternatives_as_an_integral_number_are_that_many(client, town):
+    """``alternatives: 2.0`` is the integer 2, as JSON Schema (and the OpenAPI document) counts it."""
+    polys, pairs, _ = town
+    a, b = pairs[1]
+    body = {"from": a.tolist(), "to": b.tolist(), "obstacles": _fc(polys), "crs": "EPSG:32633"}
+    two = client.post("/v1/route", json={**body, "options": {"alternatives": 2.0}})
+    assert two.status_code == 200, two.text
+    assert two.json()["diagnostics"]["alternatives_asked"] == 2
+
+
 def test_a_longer_way_round_than_the_straight_line(client, town):
     polys, pairs, _ = town
     a, b = pairs[1]
@@ -194,6 +204,7 @@ def test_a_longer_way_round_than_the_straight_line(client, town):
     [
         ({"to": "here"}, "/to", "must be a position"),
         ({"options": {"alternatives": 6}}, "/options/alternatives", "from 1 to 5"),
+        ({"options": {"alternatives": 2.5}}, "/options/alternatives", "from 1 to 5"),
         ({"from": [0.0, 0.0], "to": [0.0, 0.0]}, "/to", "the same point"),
         ({"colour": 1}, "/colour", "not a member"),
         ({"from": {"type": "LineString", "coordinates": [[0, 0], [1, 1]]}}, "/from/type", "must be Point"),
