@@ -121,6 +121,28 @@ def test_landing_page_and_conformance(server):
         assert p in paths, p
 
 
+def test_the_document_gives_every_query_parameter_each_resource_takes(server):
+    """Each OGC resource's query parameters are in the OpenAPI document, with their schemas: a
+    parameter the document does not give is refused (/conf/core/query-param-unknown), and one it
+    gives is taken, in the forms its schema allows."""
+    doc = httpx.get(server.base + "/openapi.json").json()
+    given = {
+        p: {q["name"] for q in op["get"].get("parameters", []) if q["in"] == "query"}
+        for p, op in doc["paths"].items()
+        if p.startswith("/ogc") and "get" in op
+    }
+    assert given["/ogc/collections/{name}/items"] == {
+        "bbox", "bbox-crs", "crs", "limit", "after", "before", "version", "datetime", "f",
+    }  # fmt: skip
+    assert given["/ogc/collections/{name}/items/{feature_id}"] == {"crs", "f"}
+    assert given["/ogc/processes"] == given["/ogc/jobs"] == {"f", "limit"}
+    assert all(given[p] == {"f"} for p in ("/ogc", "/ogc/conformance", "/ogc/collections"))
+    items = server.ogc + "/collections/countries/items"
+    for params in ({"crs": "[EPSG:4326]"}, {"bbox": "5,45,0,15,55,100"}, {"bbox": "-1e1,4.5e1,15,55"}):
+        assert httpx.get(items, params=params).status_code == 200, params
+    assert len(httpx.get(server.ogc + "/processes", params={"limit": 2}).json()["processes"]) == 2
+
+
 def test_collections(server):
     # /conf/core/fc-md-op, /conf/core/fc-md-success, /conf/core/fc-md-links, /conf/core/fc-md-extent
     doc = httpx.get(server.ogc + "/collections").json()
@@ -169,6 +191,13 @@ def test_items_limit_links_and_numbers(server):
         {"crs": "EPSG:27700"},
         {"bbox": "5,52,10,50"},  # south above north (west above east spans the antimeridian)
         {"bbox-crs": "urn:nowhere"},
+        # What the document's patterns refuse, the server refuses: numbers as JSON writes them.
+        {"limit": "1_000"},
+        {"limit": " 7"},
+        {"bbox": "5, 45, 15, 55"},
+        {"bbox": "5,45,15,inf"},
+        {"crs": "[[EPSG:4326]]"},
+        {"crs": "[http://www.opengis.net/def/crs/EPSG/0/4326]"},
     ):
         bad = httpx.get(server.ogc + "/collections/countries/items", params=params)
         assert bad.status_code == 400, (params, bad.text)

@@ -20,6 +20,7 @@ asks.  The solvers are OGC API – Processes beside these
 from __future__ import annotations
 
 import html
+import re
 from collections.abc import Callable
 from functools import cache
 from typing import Any
@@ -69,13 +70,68 @@ CONFORMANCE = (
 DEFAULT_LIMIT = 10
 MERCATOR_LAT = 85.0511287798066  # where EPSG:3857's square world ends
 JSON = "application/json"
-_ITEMS_PARAMS = frozenset({"bbox", "bbox-crs", "crs", "limit", "after", "before", "version", "datetime", "f"})
 _F = {"json", "geojson", "application/json", GEOJSON, "html", "text/html"}
 HTML = "text/html"
+WHOLE = re.compile(r"-?[0-9]{1,19}")  # a query's whole number: digits, no sign but minus, no spaces
+_NUMBER = r"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?"
+BBOX = re.compile(rf"{_NUMBER}(?:,{_NUMBER}){{3}}(?:,{_NUMBER},{_NUMBER})?")  # four numbers, or six
+_CRS_FORMS = sorted({*CRSS, *_SHORT, *(f"[{k}]" for k in _SHORT)})
 
-_BAD: dict[int | str, dict[str, Any]] = {400: problem_spec("An unknown or malformed query parameter, named")}
+# Every query parameter a resource here takes, as the OpenAPI document gives it: one home for what
+# :func:`query` lets through and what the document says (``params`` makes the document's part).
+QUERY: dict[str, dict[str, Any]] = {
+    "f": {
+        "description": "the answer's format: json (the default) or html",
+        "schema": {"type": "string", "enum": sorted(_F)},
+    },
+    "limit": {
+        "description": "at most this many items (past the most a page holds, the most)",
+        "schema": {"type": "integer", "minimum": 1, "maximum": MAX_ROW},
+    },
+    "bbox": {
+        "description": "the items meeting this box: min x, min y, max x, max y (or six numbers, "
+        "with heights), in bbox-crs's axis order; west past east crosses the antimeridian",
+        "schema": {"type": "string", "pattern": f"^{BBOX.pattern}$"},
+    },
+    "bbox-crs": {
+        "description": "bbox's CRS (default CRS84)",
+        "schema": {"type": "string", "enum": _CRS_FORMS},
+    },
+    "crs": {
+        "description": "the answer's CRS (default CRS84)",
+        "schema": {"type": "string", "enum": _CRS_FORMS},
+    },
+    "datetime": {
+        "description": "accepted, and met by every item: layers have no time",
+        "schema": {"type": "string"},
+    },
+    "after": {
+        "description": "the page after this row (what a next link carries)",
+        "schema": {"type": "integer", "minimum": -1, "maximum": MAX_ROW},
+    },
+    "before": {
+        "description": "the page before this row (what a prev link carries)",
+        "schema": {"type": "integer", "minimum": 0, "maximum": MAX_ROW},
+    },
+    "version": {
+        "description": "the layer version paged (what next and prev links carry); 409 once it is gone",
+        "schema": {"type": "string"},
+    },
+}
+ITEMS_PARAMS = ("bbox", "bbox-crs", "crs", "limit", "after", "before", "version", "datetime", "f")
+F_ONLY = ("f",)
+FEATURE_PARAMS = ("crs", "f")
+LIST_PARAMS = ("f", "limit")
+
+
+def params(names: tuple[str, ...]) -> dict[str, Any]:
+    """The OpenAPI document's ``parameters`` for a resource taking the query parameters ``names``."""
+    return {"parameters": [{"name": n, "in": "query", "required": False, **QUERY[n]} for n in names]}
+
+
+BAD: dict[int | str, dict[str, Any]] = {400: problem_spec("An unknown or malformed query parameter, named")}
 _LAYER: dict[int | str, dict[str, Any]] = {
-    **_BAD,
+    **BAD,
     404: problem_spec("No such collection (layer), or no such feature"),
     422: problem_spec("An invalid collection name"),
     503: problem_spec("The layer store is unreachable; see Retry-After"),
@@ -95,7 +151,7 @@ def _bad(parameter: str, message: str) -> Problem:
     )
 
 
-def query(request: Request, allowed: frozenset[str]) -> dict[str, str]:
+def query(request: Request, allowed: tuple[str, ...]) -> dict[str, str]:
     """The query parameters, each once; 400 for one this resource does not know (Part 1,
     /req/core/query-param-unknown)."""
     out: dict[str, str] = {}
@@ -185,7 +241,8 @@ def _features_table(features: list[Any]) -> str:
 def _crs(text: str | None, parameter: str) -> str:
     if text is None:
         return CRS84
-    uri = _SHORT.get(text.strip("[]"), text)
+    bracketed = text.startswith("[") and text.endswith("]")  # a safe CURIE, [EPSG:4326]
+    uri = _SHORT.get(text[1:-1]) if bracketed else _SHORT.get(text, text)
     if uri not in CRSS:
         raise _bad(parameter, f"{text[:120]!r} is not one this service gives; it gives {', '.join(CRSS)}")
     return uri
@@ -223,10 +280,7 @@ def _bbox(text: str | None, crs: str) -> list[Box] | None:
     edge is east of its east edge (a box across the antimeridian, OGC 17-069r4 7.15.3)."""
     if text is None:
         return None
-    try:
-        v = [float(p) for p in text.split(",")]
-    except ValueError:
-        v = []
+    v = [float(p) for p in text.split(",")] if BBOX.fullmatch(text) else []
     if len(v) == 6:  # with heights: min x, min y, min z, max x, max y, max z
         v = [v[0], v[1], v[3], v[4]]
     if len(v) != 4 or not all(np.isfinite(v)):
@@ -270,9 +324,15 @@ def _collection(base: str, meta: LayerMeta) -> dict[str, Any]:
     }
 
 
-@router.get("", summary="The OGC API landing page", response_class=Response, responses=_BAD)
+@router.get(
+    "",
+    summary="The OGC API landing page",
+    response_class=Response,
+    responses=BAD,
+    openapi_extra=params(F_ONLY),
+)
 async def landing(request: Request) -> Response:
-    query(request, frozenset({"f"}))
+    query(request, F_ONLY)
     base = base_url(request)
     root = base.removesuffix("/ogc")
     return answer(
@@ -320,10 +380,11 @@ async def landing(request: Request) -> Response:
     "/conformance",
     summary="The conformance classes this API implements",
     response_class=Response,
-    responses=_BAD,
+    responses=BAD,
+    openapi_extra=params(F_ONLY),
 )
 async def conformance(request: Request) -> Response:
-    query(request, frozenset({"f"}))
+    query(request, F_ONLY)
     return answer(request, {"conformsTo": [*CONFORMANCE, *PROCESSES_CONFORMANCE]}, "Conformance")
 
 
@@ -335,10 +396,11 @@ def _layers(request: Request) -> Layers:
     "/collections",
     summary="Every stored layer, as a collection",
     response_class=Response,
-    responses={**_BAD, 503: _LAYER[503]},
+    responses={**BAD, 503: _LAYER[503]},
+    openapi_extra=params(F_ONLY),
 )
 async def collections(request: Request) -> Response:
-    query(request, frozenset({"f"}))
+    query(request, F_ONLY)
     layers = _layers(request)
     metas = await anyio.to_thread.run_sync(layers.call, layers.store.list)
     base = base_url(request)
@@ -360,9 +422,10 @@ async def collections(request: Request) -> Response:
     summary="One layer, as a collection",
     response_class=Response,
     responses={**_LAYER, 304: {"description": "If-None-Match holds the version in force"}},
+    openapi_extra=params(F_ONLY),
 )
 async def collection(request: Request, name: schemas.LayerName) -> Response:
-    query(request, frozenset({"f"}))
+    query(request, F_ONLY)
     layers = _layers(request)
     meta = await anyio.to_thread.run_sync(layers.call, _meta_or_404, layers, name)
     tags = _conditional.parse(request.headers.get("if-none-match"))
@@ -386,13 +449,12 @@ def _encoder(crs: str) -> Callable[[Rows], list[bytes]]:
     return encode
 
 
-def _int(q: dict[str, str], key: str, low: int, high: int) -> int | None:
+def whole_number(q: dict[str, str], key: str, low: int, high: int) -> int | None:
     if key not in q:
         return None
-    try:
-        v = int(q[key])
-    except ValueError:
-        raise _bad(key, f"{q[key][:40]!r} is not a whole number") from None
+    if not WHOLE.fullmatch(q[key]):
+        raise _bad(key, f"{q[key][:40]!r} is not a whole number")
+    v = int(q[key])
     if not low <= v <= high:
         raise _bad(key, f"must be from {low} to {high}")
     return v
@@ -410,17 +472,18 @@ def _int(q: dict[str, str], key: str, low: int, high: int) -> int | None:
         ),
         413: problem_spec("One feature alone is larger than a page"),
     },
+    openapi_extra=params(ITEMS_PARAMS),
 )
 async def items(request: Request, name: schemas.LayerName) -> Response:
     """``limit`` (default 10, at most 10 000; more is taken as the most), ``bbox`` and
     ``bbox-crs``, ``crs``; ``datetime`` is accepted and matches every feature, as layers have no
     time.  ``after``/``before`` and ``version`` are what the ``next`` and ``prev`` links carry."""
-    q = query(request, _ITEMS_PARAMS)
+    q = query(request, ITEMS_PARAMS)
     crs = _crs(q.get("crs"), "crs")
     boxes = _bbox(q.get("bbox"), _crs(q.get("bbox-crs"), "bbox-crs"))
     box = boxes[0] if boxes else None
-    limit = min(_int(q, "limit", 1, MAX_ROW) or DEFAULT_LIMIT, MAX_FEATURES_LIMIT)
-    after, before = _int(q, "after", -1, MAX_ROW), _int(q, "before", 0, MAX_ROW)
+    limit = min(whole_number(q, "limit", 1, MAX_ROW) or DEFAULT_LIMIT, MAX_FEATURES_LIMIT)
+    after, before = whole_number(q, "after", -1, MAX_ROW), whole_number(q, "before", 0, MAX_ROW)
     if after is not None and before is not None:
         raise _bad("before", "a page is either after a row or before one, not both")
     version = q.get("version")
@@ -493,9 +556,10 @@ async def items(request: Request, name: schemas.LayerName) -> Response:
         200: {"description": "A GeoJSON Feature", "content": {GEOJSON: {}}},
         409: problem_spec("The layer was replaced while the feature was read; retry"),
     },
+    openapi_extra=params(FEATURE_PARAMS),
 )
 async def item(request: Request, name: schemas.LayerName, feature_id: str) -> Response:
-    q = query(request, frozenset({"crs", "f"}))
+    q = query(request, FEATURE_PARAMS)
     crs = _crs(q.get("crs"), "crs")
     layers = _layers(request)
 

@@ -89,13 +89,18 @@ def _json(doc: Any, status: int = 200, **headers: str) -> Response:
 
 
 @router.get(
-    "/processes", summary="The processes: tighten, smooth, hull and the batches", response_class=Response
+    "/processes",
+    summary="The processes: tighten, smooth, hull and the batches",
+    response_class=Response,
+    responses=ogc.BAD,
+    openapi_extra=ogc.params(ogc.LIST_PARAMS),
 )
 async def processes(request: Request) -> Response:
-    ogc.query(request, frozenset({"f", "limit"}))
+    q = ogc.query(request, ogc.LIST_PARAMS)
+    limit = ogc.whole_number(q, "limit", 1, ogc.MAX_ROW) or len(PROCESSES)
     base = ogc.base_url(request)
     doc = {
-        "processes": [p.summary(base) for p in PROCESSES.values()],
+        "processes": [p.summary(base) for p in list(PROCESSES.values())[:limit]],
         "links": [{"rel": "self", "type": JSON, "href": f"{base}/processes", "title": "the processes"}],
     }
     return ogc.answer(request, doc, "Processes")
@@ -105,10 +110,11 @@ async def processes(request: Request) -> Response:
     "/processes/{name}",
     summary="One process's description: its inputs and output, from the /v1 models",
     response_class=Response,
-    responses={404: problem_spec("No such process")},
+    responses={**ogc.BAD, 404: problem_spec("No such process")},
+    openapi_extra=ogc.params(ogc.F_ONLY),
 )
 async def process(request: Request, name: str) -> Response:
-    ogc.query(request, frozenset({"f"}))
+    ogc.query(request, ogc.F_ONLY)
     return ogc.answer(request, _process(name).description_doc(ogc.base_url(request)), name)
 
 
@@ -265,14 +271,21 @@ async def _job_or_404(request: Request, job_id: str) -> Job:
     return job
 
 
-@router.get("/jobs", summary="This client's jobs, newest first", response_class=Response)
+@router.get(
+    "/jobs",
+    summary="This client's jobs, newest first",
+    response_class=Response,
+    responses=ogc.BAD,
+    openapi_extra=ogc.params(ogc.LIST_PARAMS),
+)
 async def job_list(request: Request) -> Response:
-    ogc.query(request, frozenset({"f", "limit"}))
+    q = ogc.query(request, ogc.LIST_PARAMS)
+    limit = min(ogc.whole_number(q, "limit", 1, ogc.MAX_ROW) or MAX_LISTED, MAX_LISTED)
     jobs, owner, settings = _jobs(request), _owner(request), request.app.state.settings
     base = ogc.base_url(request)
 
     def listed() -> list[Job]:
-        return [settle(j, jobs, settings.job_stale_s) for j in jobs.owned(owner, MAX_LISTED)]
+        return [settle(j, jobs, settings.job_stale_s) for j in jobs.owned(owner, limit)]
 
     found = await anyio.to_thread.run_sync(request.app.state.layers.call, listed)
     doc = {
@@ -286,10 +299,11 @@ async def job_list(request: Request) -> Response:
     "/jobs/{job_id}",
     summary="A job's status and progress",
     response_class=Response,
-    responses={404: problem_spec("No such job")},
+    responses={**ogc.BAD, 404: problem_spec("No such job")},
+    openapi_extra=ogc.params(ogc.F_ONLY),
 )
 async def job_status(request: Request, job_id: str) -> Response:
-    ogc.query(request, frozenset({"f"}))
+    ogc.query(request, ogc.F_ONLY)
     job = await _job_or_404(request, job_id)
     return ogc.answer(request, job.status_info(ogc.base_url(request)), f"Job {job.id}")
 
@@ -299,12 +313,14 @@ async def job_status(request: Request, job_id: str) -> Response:
     summary="A job's result, once it has one",
     response_class=Response,
     responses={
+        **ogc.BAD,
         200: {"description": "The result, as /v1 answers", "content": {GEOJSON: {}}},
         404: problem_spec("No such job, or its result is not ready"),
     },
+    openapi_extra=ogc.params(ogc.F_ONLY),
 )
 async def job_results(request: Request, job_id: str) -> Response:
-    ogc.query(request, frozenset({"f"}))
+    ogc.query(request, ogc.F_ONLY)
     job = await _job_or_404(request, job_id)
     if job.status == "failed":
         doc = job.problem or problem("Job failed", job.message).body()
