@@ -38,10 +38,14 @@ browser:
 # packages, taken out once into .venv/datasets (tests/datasets.py).
 # The package was named `ston` before it was published as ston-route: a .venv
 # made then holds both, and the old one's `ston` script would shadow the new.
+# The planner's kernels are compiled once at install into numba's cache (beside their modules), as
+# the image compiles them at its build: a server then starts in about a second, not half a minute.
+WARM = $(BIN)/python -c "import ston_plan; print(f'planner kernels compiled in {ston_plan.warm():.1f} s')"
 $(STAMP): pyproject.toml requirements.lock $(LEAFLET) tests/datasets.py | $(BIN)/python
 	@$(BIN)/python -m pip uninstall --quiet --yes ston 2>/dev/null || true
 	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[dev,bench]'
 	$(BIN)/python -m tests.datasets
+	$(WARM)
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -120,6 +124,7 @@ fuzz: $(STAMP)
 $(VENV)/.installed: pyproject.toml requirements.lock $(LEAFLET) | $(BIN)/python
 	@$(BIN)/python -m pip uninstall --quiet --yes ston 2>/dev/null || true
 	$(BIN)/python -m pip install --quiet -c requirements.lock -e .
+	$(WARM)
 	touch $(VENV)/.installed
 
 lock:
