@@ -4,8 +4,10 @@ A free space (a stored layer's whole map, or a corridor round the two
 points) is triangulated once into a :class:`Mesh`; :func:`channels` searches
 it best first for the shortest channel and alternatives in other homotopy
 classes, exactly, and gives each a guide route inside it for the STON core to
-tighten.  It depends on numpy, shapely and numba only, and on nothing of the
-service above it.
+tighten.  One path is searched by intervals (Polyanya's search), or, on a
+mesh searched many times, over its tangent :func:`graph`, built once.  It
+depends on numpy, shapely and numba only, and on nothing of the service
+above it.
 
 >>> import numpy as np, shapely
 >>> import ston_plan
@@ -13,6 +15,9 @@ service above it.
 >>> m = ston_plan.mesh(free)
 >>> found = ston_plan.channels(m, np.array([1.0, 3.0]), np.array([9.0, 3.0])).found
 >>> round(found[0].length, 6)  # under the wall, round its two lower corners
+9.211103
+>>> g = ston_plan.graph(m)  # the mesh's tangent graph: once, then every query over it
+>>> round(ston_plan.channels(m, np.array([1.0, 3.0]), np.array([9.0, 3.0]), graph=g).found[0].length, 6)
 9.211103
 """
 
