@@ -10,10 +10,11 @@ built once per mesh, a corner at a time: what a corner sees is swept over
 the mesh by the interval search without bends (:mod:`._interval`).
 
 A query sweeps what its two ends see (a few hundred triangles in a city),
-then searches the graph best first (A*, the straight way to the goal as the
-bound) and only along *taut* turns: a path that turns at a corner the way
-its obstacle does not lie can be pulled shorter, so it is never followed.
-The first time the goal comes off the queue its path is the shortest.
+then searches the graph best first (A*, bounded by the straight way to the
+goal and by 16 landmarks' ways, see :func:`astar`) and only along *taut*
+turns: a path that turns at a corner the way its obstacle does not lie can
+be pulled shorter, so it is never followed.  The first time the goal comes
+off the queue its path is the shortest.
 
 The path found is then handed on as a channel: the interval search, let
 into the triangles the path touches alone (:func:`along`), gives its
@@ -44,8 +45,8 @@ NOWHERE = np.array([np.nan, np.nan])
 class Graph:
     """A mesh's tangent graph.  ``corners`` are the convex corners' wedge ids; corner ``i``'s
     neighbours are ``nbr[indptr[i] : indptr[i + 1]]`` (corner indices).  ``w1[i]`` and ``w2[i]``
-    are the directions its two walls leave it in, zero where obstacles touch there (where every
-    piece counts as tangent and every turn as taut).  ``dist[k]`` is the length of the shortest
+    are the directions its wedge's two walls leave it in (where obstacles touch at a point, each
+    side is a wedge and a corner of its own).  ``dist[k]`` is the length of the shortest
     way from corner ``landmarks[k]`` to every corner (infinite where none): the search's bound
     (see :func:`astar`)."""
 

@@ -97,7 +97,8 @@ def _clip(ux, uy, vx, vy, c0, c1, keep_negative, lo, hi):
 def _add(ni, nf, hf, hc, hn, hd, cnt, known, root, g, rx, ry, tri, side, parent, u, v, ux, uy, vx, vy, lo, hi,
          gx, gy, tie):  # fmt: skip
     """A node entering ``tri`` by ``side`` over the part [lo, hi] of the segment u -> v (a far
-    side of its parent's triangle, u its first corner there), when that part has a length.  The
+    side of its parent's triangle, u its first corner there; ``u`` and ``v`` are the two corners'
+    wedges, their coordinates ``ux`` ... ``vy``), when that part has a length.  The
     start's root never enters the start's triangle again (its fan round a start on a vertex
     would go round and round)."""
     if not hi > lo or (root == cnt[C_START_ROOT] and tri == cnt[C_START_TRI]):
