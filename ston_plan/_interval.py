@@ -248,34 +248,38 @@ def run(verts, tris, across, back, wedge, wv, turns, allowed, ends, t1, ni, nf, 
             lo, hi = _clip(ox, oy, lx_, ly_, cq_o, cq_l, False, lo, hi)
             _add(ni, nf, hf, hc, hn, hd, cnt, known, root, g, rx, ry, a2, back[t, s2], n, ow, lw,
                  ox, oy, lx_, ly_, lo, hi, gx, gy, tie)  # fmt: skip
-        # Behind the interval's right end, when it is a corner: right of the ray through it.
+        # Behind the interval's right end, when it is a corner: right of the ray through it; behind
+        # its left end, left of the ray through that.
         if qx == rx_ and qy == ry_ and turns[rw]:
-            g2 = g + math.hypot(rx_ - rx, ry_ - ry)
-            if g2 <= best[rw] * tie:
-                best[rw] = min(best[rw], g2)
-            if turn and g2 <= best[rw] * tie:
-                if a1 >= 0:
-                    lo, hi = _clip(rx_, ry_, ox, oy, cq_r, cq_o, True, 0.0, 1.0)
-                    _add(ni, nf, hf, hc, hn, hd, cnt, known, rw, g2, rx_, ry_, a1, back[t, s1], n, rw, ow,
-                         rx_, ry_, ox, oy, lo, hi, gx, gy, tie)  # fmt: skip
-                if a2 >= 0:
-                    lo, hi = _clip(ox, oy, lx_, ly_, cq_o, cq_l, True, 0.0, 1.0)
-                    _add(ni, nf, hf, hc, hn, hd, cnt, known, rw, g2, rx_, ry_, a2, back[t, s2], n, ow, lw,
-                         ox, oy, lx_, ly_, lo, hi, gx, gy, tie)  # fmt: skip
-        # Behind its left end, when that is a corner: left of the ray through it.
+            _behind(ni, nf, hf, hc, hn, hd, cnt, known, best, turn, rw, g + math.hypot(rx_ - rx, ry_ - ry),
+                    rx_, ry_, n, a1, a2, back[t, s1], back[t, s2], rw, ow, lw, rx_, ry_, ox, oy, lx_, ly_,
+                    cq_r, cq_o, cq_l, True, gx, gy, tie)  # fmt: skip
         if px == lx_ and py == ly_ and turns[lw]:
-            g2 = g + math.hypot(lx_ - rx, ly_ - ry)
-            if g2 <= best[lw] * tie:
-                best[lw] = min(best[lw], g2)
-            if turn and g2 <= best[lw] * tie:
-                if a1 >= 0:
-                    lo, hi = _clip(rx_, ry_, ox, oy, cp_r, cp_o, False, 0.0, 1.0)
-                    _add(ni, nf, hf, hc, hn, hd, cnt, known, lw, g2, lx_, ly_, a1, back[t, s1], n, rw, ow,
-                         rx_, ry_, ox, oy, lo, hi, gx, gy, tie)  # fmt: skip
-                if a2 >= 0:
-                    lo, hi = _clip(ox, oy, lx_, ly_, cp_o, cp_l, False, 0.0, 1.0)
-                    _add(ni, nf, hf, hc, hn, hd, cnt, known, lw, g2, lx_, ly_, a2, back[t, s2], n, ow, lw,
-                         ox, oy, lx_, ly_, lo, hi, gx, gy, tie)  # fmt: skip
+            _behind(ni, nf, hf, hc, hn, hd, cnt, known, best, turn, lw, g + math.hypot(lx_ - rx, ly_ - ry),
+                    lx_, ly_, n, a1, a2, back[t, s1], back[t, s2], rw, ow, lw, rx_, ry_, ox, oy, lx_, ly_,
+                    cp_r, cp_o, cp_l, False, gx, gy, tie)  # fmt: skip
+
+
+@njit(cache=True)
+def _behind(ni, nf, hf, hc, hn, hd, cnt, known, best, turn, cw, g2, cx, cy, n, a1, a2, b1, b2, rw, ow, lw,
+            rx_, ry_, ox, oy, lx_, ly_, c_r, c_o, c_l, right, gx, gy, tie):  # fmt: skip
+    """The corner ``cw`` (at cx, cy) an end of node ``n``'s interval lies on, reached at ``g2``:
+    its length kept when it is the shortest found, and (when paths ``turn``) the parts of
+    its triangle's far sides (beyond ``a1`` and ``a2``) behind it, on the ``right`` of the ray through it (c_r, c_o, c_l:
+    the ray's cross products at R, O and L) or its left, become nodes with the corner as root."""
+    if not g2 <= best[cw] * tie:
+        return
+    best[cw] = min(best[cw], g2)
+    if not turn:
+        return
+    if a1 >= 0:
+        lo, hi = _clip(rx_, ry_, ox, oy, c_r, c_o, right, 0.0, 1.0)
+        _add(ni, nf, hf, hc, hn, hd, cnt, known, cw, g2, cx, cy, a1, b1, n, rw, ow,
+             rx_, ry_, ox, oy, lo, hi, gx, gy, tie)  # fmt: skip
+    if a2 >= 0:
+        lo, hi = _clip(ox, oy, lx_, ly_, c_o, c_l, right, 0.0, 1.0)
+        _add(ni, nf, hf, hc, hn, hd, cnt, known, cw, g2, cx, cy, a2, b2, n, ow, lw,
+             ox, oy, lx_, ly_, lo, hi, gx, gy, tie)  # fmt: skip
 
 
 START = 1024  # nodes (and queue entries) the search starts with room for; it doubles them
