@@ -241,22 +241,25 @@ def _a_triangle_in(mesh: Mesh) -> NDArray[np.int64]:
 
 def _seen(mesh: Mesh, st: _interval.State) -> NDArray[np.int64]:
     """The wedges a sweep saw: of the triangles it entered, those it found a length to."""
-    n = int(st.cnt[_interval.C_NODES])
-    touched = np.unique(mesh.wedges.of[st.ni[:n, _interval.I_TRI]])
+    touched = _touched(mesh, st)
     return touched[np.isfinite(st.best[touched])]
+
+
+def _touched(mesh: Mesh, st: _interval.State) -> NDArray[np.int64]:
+    """The wedges of the triangles a search's nodes entered."""
+    n = int(st.cnt[_interval.C_NODES])
+    return np.unique(mesh.wedges.of[st.ni[:n, _interval.I_TRI]])
 
 
 def _sweep(mesh: Mesh, st: _interval.State, p: NDArray[np.float64], t0: int) -> NDArray[np.int64]:
     """The wedges in straight sight of ``p`` (in triangle ``t0``), by the interval search with no
     bends, reusing ``st``'s arrays (left as they were found)."""
     _, st = _interval.search(mesh, p, t0, NOWHERE, -1, turn=False, state=st)
-    n = int(st.cnt[_interval.C_NODES])
-    touched = np.unique(mesh.wedges.of[st.ni[:n, _interval.I_TRI]])
+    touched = _touched(mesh, st)
     seen = touched[np.isfinite(st.best[touched])]
-    st.best[touched] = np.inf
-    st.known[touched] = np.inf
-    st.best[-1] = np.inf
-    st.known[-1] = np.inf
+    for lengths in (st.best, st.known):  # all a sweep sets: the wedges of its triangles, the start's
+        lengths[touched] = np.inf
+        lengths[-1] = np.inf
     return seen
 
 

@@ -130,9 +130,7 @@ def channels_python(
     what it found so far.
 
     Raises :class:`~.errors.OffMesh` when ``s`` or ``g`` lies in no triangle of ``mesh``."""
-    t0, t1 = mesh.locate(s), mesh.locate(g)
-    if t0 is None or t1 is None:
-        raise OffMesh("start" if t0 is None else "goal")
+    t0, t1 = _located(mesh, s, g)
     n_tri = len(mesh)
     verts: list[Pt] = list(map(tuple, mesh.verts.tolist()))
     tris, across = mesh.tris.tolist(), mesh.across.tolist()
@@ -291,9 +289,7 @@ def channels(
     when it is given (:mod:`._graph`), else by intervals (:mod:`._interval`), ``budget`` counting
     the corners or the intervals expanded.  Should the channel handed on not give the length the
     search found (which no test has seen), the channel search answers."""
-    t0, t1 = mesh.locate(s), mesh.locate(g)
-    if t0 is None or t1 is None:
-        raise OffMesh("start" if t0 is None else "goal")
+    t0, t1 = _located(mesh, s, g)
     if k == 1 and prune:
         if graph is not None:
             one = by_graph(mesh, graph, s, g, t0, t1, budget=budget, stop=stop)
@@ -316,9 +312,7 @@ def by_channels(
 ) -> Search:
     """The compiled channel search alone, for every ``k``: :func:`channels_python`'s prefixes in
     the same order."""
-    t0, t1 = mesh.locate(s), mesh.locate(g)
-    if t0 is None or t1 is None:
-        raise OffMesh("start" if t0 is None else "goal")
+    t0, t1 = _located(mesh, s, g)
     return _by_channels(mesh, s, g, t0, t1, k, budget=budget, prune=prune, stop=stop)
 
 
@@ -489,6 +483,14 @@ def _by_channels(
             stretch_of = MAX_STRETCH * found[0].length
         cnt[_kernel.C_FOUND] = len(found)
     return searched(False)
+
+
+def _located(mesh: Mesh, s: NDArray[np.float64], g: NDArray[np.float64]) -> tuple[int, int]:
+    """The triangles holding ``s`` and ``g``; :class:`~.errors.OffMesh` when one lies in none."""
+    t0, t1 = mesh.locate(s), mesh.locate(g)
+    if t0 is None or t1 is None:
+        raise OffMesh("start" if t0 is None else "goal")
+    return t0, t1
 
 
 def _take(
