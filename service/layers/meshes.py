@@ -26,7 +26,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -118,19 +118,18 @@ def _remember(d: dict[Any, Any], key: Any, value: Any) -> None:
         d.pop(next(iter(d)))
 
 
+# The tangent graph's arrays, as a stored mesh keeps them (beside the mesh's, each as ``g_<name>``):
+# every field of it but its wedge count, which is the mesh's own.
+GRAPH_ARRAYS = tuple(f.name for f in fields(ston_plan.Graph) if f.name != "wedges")
+
+
 def dump(lm: LayerMesh) -> bytes:
     """The mesh as a store keeps it: numpy's .npz of its arrays and its graph's, its plane and its
     version."""
     m, gr, buf = lm.mesh, lm.graph, io.BytesIO()
     np.savez(
         buf,
-        g_corners=gr.corners,
-        g_indptr=gr.indptr,
-        g_nbr=gr.nbr,
-        g_w1=gr.w1,
-        g_w2=gr.w2,
-        g_landmarks=gr.landmarks,
-        g_dist=gr.dist,
+        **{f"g_{name}": getattr(gr, name) for name in GRAPH_ARRAYS},
         verts=m.verts,
         tris=m.tris,
         across=m.across,
@@ -154,16 +153,7 @@ def load(blob: bytes, meta: LayerMeta) -> LayerMesh:
             mesh = ston_plan.Mesh(
                 z["verts"], z["tris"], z["across"], (ox, oy), cell, (nx, ny), z["starts"], z["items"]
             )
-            graph = ston_plan.Graph(
-                z["g_corners"],
-                z["g_indptr"],
-                z["g_nbr"],
-                z["g_w1"],
-                z["g_w2"],
-                z["g_landmarks"],
-                z["g_dist"],
-                len(mesh.wedges),
-            )
+            graph = ston_plan.Graph(**{n: z[f"g_{n}"] for n in GRAPH_ARRAYS}, wedges=len(mesh.wedges))
     except (OSError, EOFError, KeyError, ValueError) as e:
         raise ValueError(f"the stored mesh is unreadable ({e})") from None
     if (name, version) != (meta.name, meta.version):
