@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import shapely
 import shapely.affinity
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
 import ston_plan
@@ -297,6 +297,7 @@ def test_a_search_told_to_stop_ends_with_what_it_has(monkeypatch):
 
 
 @given(st.integers(0, 2**32 - 1), st.integers(2, 6))
+@example(999999, 2)  # a corner the interval search saw a rounding error short of, and never bent round
 def test_a_free_space_triangulated_in_strips_is_one_triangulation(seed, holes):
     """Cut into strips of a few holes each, the free space of a city of every kind of block is
     still one triangulation: its triangles cover it, every side along a cut has a triangle on
