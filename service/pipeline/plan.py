@@ -10,9 +10,10 @@ The stages are tighten's with a search in front:
 3. *search*: the corridor's free space triangulated and its channels
    searched best first (:mod:`ston_plan`) for the shortest one and
    up to ``alternatives - 1`` others;
-4. *tighten*: each channel's guide route, close to the funnel inside every
-   edge it crosses, made taut by the STON core among the obstacles'
-   vertices, all the paths in one run (:func:`service.pipeline.solve.paths`),
+4. *tighten*: each channel's guide route (inside the channel, a few vertices
+   a bend, close to its funnel: :class:`ston_plan.Channel`), made taut by
+   the STON core among the obstacles' vertices, all the paths in one run
+   (:func:`service.pipeline.solve.paths`),
    and each checked as ``/v1/tighten`` checks its answers; ``verify``
    compares each with the exact shortest path of its homotopy class.
 
@@ -305,12 +306,7 @@ def _on_mesh(
     guides_ll = [lm.lonlat(ch.guide) for ch in search.found]
     for gl in guides_ll:
         gl[0], gl[-1] = ends_ll[0], ends_ll[1]
-    # How far each guide strays from its funnel: both are straight in each triangle between the
-    # channel's edges, so the most is at a guide point.
-    apart = [
-        float(shapely.distance(shapely.points(ch.guide), shapely.LineString(ch.path)).max())
-        for ch in search.found
-    ]
+    apart = [ch.apart for ch in search.found]
     planned = _Planned(search, guides_ll, [from_lonlat(crs, gl) for gl in guides_ll], apart)
     ring = np.vstack(planned.guides_xy).tolist()
     pin = {"layer": lm.name, "version": lm.version}

@@ -6,7 +6,8 @@ searches are run here compiled afresh with ``NUMBA_BOUNDSCHECK=1``, in a
 process of its own with a numba cache of its own, starting with room for 8
 nodes so that every array is outgrown: the channel search for one path and
 for alternatives (whose waiting prefixes all go back on the queue at once),
-the interval search, and the tangent graph's build and search.  An index
+the interval search, the tangent graph's build and search, and the pull of
+each path's guide.  An index
 out of bounds raises there, and the test fails."""
 
 from __future__ import annotations

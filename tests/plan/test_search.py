@@ -467,3 +467,63 @@ def test_one_path_by_intervals_or_the_graph_is_the_channel_searchs(seed):
         assert len(got.found) == len(want.found), how
         if want.found:
             assert got.found[0].length == pytest.approx(want.found[0].length, rel=1e-12), how
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_a_guide_is_a_few_points_inside_its_channel_and_as_near_its_funnel_as_it_says(seed):
+    """Each path's guide (the route the core tightens) runs from the start to the goal inside its
+    channel's triangles and off every wall, with no more vertices than the edges it crosses, and
+    no point of it or of the funnel is farther from the other than its ``apart``."""
+    rng = np.random.default_rng(seed)
+    c = _polygons.city(rng, 5, 4)
+    free = ston_plan.free_space(_city_box(5, 4), c.polygons)
+    m = _mesh.mesh(free)
+    s = _polygons.street_point(int(rng.integers(0, 6)), int(rng.integers(0, 5))) + rng.uniform(-1.5, 1.5, 2)
+    g = _polygons.street_point(int(rng.integers(0, 6)), int(rng.integers(0, 5))) + rng.uniform(-1.5, 1.5, 2)
+    assume(free.covers(shapely.Point(s)) and free.covers(shapely.Point(g)) and np.hypot(*(g - s)) > 1.0)
+    search = _search.channels(m, s, g, 3)
+    assume(search.found)
+    for ch in search.found:
+        guide, path = shapely.LineString(ch.guide), shapely.LineString(ch.path)
+        assert np.array_equal(ch.guide[0], s) and np.array_equal(ch.guide[-1], g)
+        sleeve = shapely.union_all(shapely.polygons(m.verts[m.tris[list(ch.triangles)]]))
+        assert sleeve.buffer(1e-9).covers(guide)
+        assert shapely.distance(guide, shapely.union_all(c.polygons)) > 0
+        assert len(ch.guide) <= len(ch.triangles) + 1
+        assert shapely.hausdorff_distance(guide, path, densify=0.01) <= ch.apart * (1 + 1e-9) + 1e-9
+
+
+def test_guides_have_a_vertex_or_two_a_bend_not_one_an_edge():
+    """Over the same cities, seeds fixed: the guides have at most twice the funnels' vertices, and
+    under half the edges they cross (a string of a few processors a bend for the core to tighten)."""
+    guides = funnels = crossed = 0
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        c = _polygons.city(rng, 5, 4)
+        free = ston_plan.free_space(_city_box(5, 4), c.polygons)
+        s, g = (
+            _polygons.street_point(0, int(rng.integers(0, 5))),
+            _polygons.street_point(5, int(rng.integers(0, 5))),
+        )
+        for ch in _search.channels(_mesh.mesh(free), s, g, 3).found:
+            guides, funnels, crossed = (
+                guides + len(ch.guide),
+                funnels + len(ch.path),
+                crossed + len(ch.triangles),
+            )
+    assert funnels > 100 and guides <= 2 * funnels and guides < crossed / 2
+
+
+def test_a_guide_straight_along_a_street_is_its_two_ends():
+    """From one end of a street to the other, across every triangle between its blocks, the guide
+    is the straight way, and lies on the funnel."""
+    c = _polygons.city(np.random.default_rng(0), 5, 1)
+    free = ston_plan.free_space(_city_box(5, 1), c.polygons)
+    m = _mesh.mesh(free)
+    s, g = (
+        _polygons.street_point(0, 0) + np.array([0.5, 0.2]),
+        _polygons.street_point(5, 0) + np.array([-0.5, 0.2]),
+    )
+    ch = _search.channels(m, s, g, 1).found[0]
+    assert len(ch.triangles) > 5
+    assert np.array_equal(ch.guide, [s, g]) and ch.apart == pytest.approx(0.0, abs=1e-9)
