@@ -44,6 +44,8 @@ class Tile:
     geoms: NDArray[np.object_]
     parts: Parts  # each feature's coordinate arrays, computed once here, not once per request
     nbytes: int
+    boxes: NDArray[np.float64]  # each feature's (x0, y0, x1, y1), as the store's index has it
+    vertices: NDArray[np.int64]  # and its vertices: a region's count, read from the tiles it has
 
 
 @dataclass
@@ -65,9 +67,10 @@ def _tile(rows: Rows, sel: NDArray[np.intp] | None = None) -> Tile:
         sel = np.arange(len(rows.fids))
     geoms = rows.shapes()[sel]
     parts = feature_parts(geoms)
-    vertices = int(shapely.get_num_coordinates(geoms).sum()) if len(geoms) else 0
-    nbytes = PER_FEATURE * len(sel) + PER_VERTEX * vertices + sum(len(rows.ids[r]) for r in sel)
-    return Tile(rows.fids[sel], [rows.ids[r] for r in sel], geoms, parts, nbytes)
+    counts = shapely.get_num_coordinates(geoms).astype(np.int64)
+    nbytes = PER_FEATURE * len(sel) + PER_VERTEX * int(counts.sum()) + sum(len(rows.ids[r]) for r in sel)
+    boxes = shapely.bounds(geoms).reshape(-1, 4)
+    return Tile(rows.fids[sel], [rows.ids[r] for r in sel], geoms, parts, nbytes, boxes, counts)
 
 
 class TileCache:
@@ -142,10 +145,12 @@ def region(
     tiles: list[Tile] = []
     info["tiles"] = info["tiles_cached"] = 0
 
-    def bounded(box: Box, cap: int | None, what: str) -> None:
+    def bounded(box: Box, cap: int | None, what: str, cached: list[Tile] | None = None) -> None:
+        """TooMuchData when the features whose boxes meet ``box`` have more than ``cap`` vertices:
+        counted from the ``cached`` tiles when they hold the box, else from the store's index."""
         if cap is None:
             return
-        _, v = store.count(meta, box)
+        v = _count(cached, box) if cached is not None else store.count(meta, box)[1]
         if v > cap:
             raise TooMuchData(
                 f"{v} vertices of layer {meta.name!r} lie {what} (counted from its index), above the limit of "
@@ -159,15 +164,20 @@ def region(
 
     for piece in getattr(area, "geoms", [area]):
         x0, y0, x1, y1 = (float(v) for v in piece.bounds)
-        bounded((x0, y0, x1, y1), max_vertices, "near the route")
         ix = range(math.floor(x0 / d), math.floor(x1 / d) + 1)
         iy = range(math.floor(y0 / d), math.floor(y1 / d) + 1)
         if len(ix) * len(iy) > MAX_TILES:
+            bounded((x0, y0, x1, y1), max_vertices, "near the route")
             tiles.append(_tile(store.rows(meta, (x0, y0, x1, y1))))
             continue
         keys = {(i, j): (store.kind, meta.name, meta.version, i, j) for i in ix for j in iy}
         have = {ij: cache.get(k) for ij, k in keys.items()}
         missing = [ij for ij, t in have.items() if t is None]
+        # The tiles hold every feature that meets the box, so with all of them cached the count
+        # needs no store: it is theirs, of the features whose boxes meet the box (one whose box
+        # meets it but whose shape meets none of its tiles is never read, and not counted).
+        cached = None if missing else [t for t in have.values() if t is not None]
+        bounded((x0, y0, x1, y1), max_vertices, "near the route", cached)
         if missing:
             box = _box_of(missing, d)
             bounded(
@@ -223,6 +233,17 @@ def warm(store: Store, cache: TileCache, meta: LayerMeta) -> int:
         for ij, t in _fetch_tiles(store, meta, missing[at : at + WARM_TILES]).items():
             cache.put(keys[ij], t)
     return len(missing)
+
+
+def _count(tiles: list[Tile], box: Box) -> int:
+    """The vertices of the features of ``tiles`` whose boxes meet ``box``, each feature once."""
+    boxes = np.concatenate([t.boxes for t in tiles])
+    vertices = np.concatenate([t.vertices for t in tiles])
+    fids = np.concatenate([t.fids for t in tiles])
+    x0, y0, x1, y1 = box
+    meet = (boxes[:, 2] >= x0) & (boxes[:, 0] <= x1) & (boxes[:, 3] >= y0) & (boxes[:, 1] <= y1)
+    _, first = np.unique(fids[meet], return_index=True)
+    return int(vertices[meet][first].sum())
 
 
 def _box_of(tiles: list[tuple[int, int]], d: float) -> Box:

@@ -8,7 +8,15 @@ from service.layers.cache import Tile, TileCache
 
 
 def _tile(nbytes: int) -> Tile:
-    return Tile(np.zeros(1, dtype=np.int64), [b"1"], np.empty(1, dtype=object), [[]], nbytes)
+    return Tile(
+        np.zeros(1, dtype=np.int64),
+        [b"1"],
+        np.empty(1, dtype=object),
+        [[]],
+        nbytes,
+        np.zeros((1, 4)),
+        np.ones(1, np.int64),
+    )
 
 
 def test_the_byte_bound_holds_and_the_least_recent_goes_first():
@@ -40,3 +48,40 @@ def test_replacing_a_key_keeps_the_count_right():
     cache.put(("k",), _tile(400))
     cache.put(("k",), _tile(500))
     assert cache.bytes == 500 and cache.stats()["tiles"] == 1
+
+
+def test_a_region_whose_tiles_are_cached_is_counted_from_them_and_bounded_alike(store):
+    """The vertex bound of a region is the store index's count until its tiles are cached, then
+    theirs, read without the store: the same count over real footprints, the same refusal above
+    the limit, and no store query for it."""
+    import pytest
+    import shapely
+    from pyproj import Transformer
+
+    from service.errors import TooMuchData
+    from service.layers.cache import region
+    from service.layers.model import Prepared
+
+    from .. import datasets
+
+    buildings, _ = datasets.bubenec()
+    to = Transformer.from_crs(3857, 4326, always_xy=True).transform
+    geoms = np.array([shapely.transform(b, to, interleaved=False) for b in buildings], dtype=object)
+    meta, _ = store.put("town", Prepared(geoms, list(range(len(geoms))), [b"{}"] * len(geoms)))
+    x0, y0, x1, y1 = shapely.total_bounds(geoms)
+    area = shapely.box(x0, y0, (x0 + x1) / 2, (y0 + y1) / 2)
+    cache = TileCache(64 << 20)
+    want = store.count(meta, area.bounds)[1]
+    first = region(store, cache, meta, area, max_vertices=want)  # read through the store, and cached
+    counted = []
+    real = store.count
+    store.count = lambda m, box: counted.append(box) or real(m, box)
+    again = region(store, cache, meta, area, max_vertices=want)
+    assert counted == [] and np.array_equal(again.fids, first.fids)
+    with pytest.raises(TooMuchData, match=f"^{want} vertices"):
+        region(store, cache, meta, area, max_vertices=want - 1)
+    assert counted == []
+    store.count = real
+    fresh = TileCache(64 << 20)
+    with pytest.raises(TooMuchData, match=f"^{want} vertices"):
+        region(store, fresh, meta, area, max_vertices=want - 1)
