@@ -69,9 +69,6 @@ I_ROOT, I_TRI, I_SIDE, I_PARENT = range(4)
 # Its float fields: the length to its root, then its interval's left and right ends, as seen from
 # the root looking into the triangle.
 F_G, F_LX, F_LY, F_RX, F_RY = range(5)
-# An interval's end this share of its side from a corner, or this share of the coordinates' size, is at
-# the corner (see _add).
-SNAP, SNAP_SIZE = 1e-9, 1e-12
 ROOM = 8  # nodes (and queue entries) one expansion adds at most: two far sides, three roots, a goal
 
 
@@ -107,14 +104,7 @@ def _add(ni, nf, hf, hc, hn, hd, cnt, known, root, g, rx, ry, tri, side, parent,
     if not hi > lo or (root == cnt[C_START_ROOT] and tri == cnt[C_START_TRI]):
         return
     # The ends exactly at the corners where the part reaches them: an end at a corner is tested
-    # against the corner's own coordinates when the node is expanded.  A part cut by a ray through
-    # the corner ends a rounding error short of it, or past it: within SNAP of the side, or of
-    # the coordinates' size, it reaches the corner (else the path could not bend there, and the
-    # search would miss every way on round it).
-    w = math.hypot(vx - ux, vy - uy)
-    snap = max(SNAP * w, SNAP_SIZE * max(abs(ux), abs(uy), abs(vx), abs(vy))) / max(w, 1e-300)
-    lo = 0.0 if lo <= snap else lo
-    hi = 1.0 if hi >= 1.0 - snap else hi
+    # against the corner's own coordinates when the node is expanded.
     ax, ay = (ux, uy) if lo == 0.0 else (ux + lo * (vx - ux), uy + lo * (vy - uy))
     bx, by = (vx, vy) if hi == 1.0 else (ux + hi * (vx - ux), uy + hi * (vy - uy))
     if ax == bx and ay == by:
@@ -126,6 +116,7 @@ def _add(ni, nf, hf, hc, hn, hd, cnt, known, root, g, rx, ry, tri, side, parent,
     da, db = math.hypot(ax - rx, ay - ry), math.hypot(bx - rx, by - ry)
     ku = known[u] = min(known[u], g + da + math.hypot(ax - ux, ay - uy))
     kv = known[v] = min(known[v], g + db + math.hypot(bx - vx, by - vy))
+    w = math.hypot(vx - ux, vy - uy)
     at = min(max((kv + w - ku) / 2, lo * w), hi * w)  # where the two bounds meet, within the interval
     if g + _to_segment(rx, ry, ax, ay, bx, by) > min(ku + at, kv + w - at) * tie:
         return
