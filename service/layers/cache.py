@@ -35,6 +35,7 @@ TILE_SLACK = 4  # the tiles around a route may hold this many times the vertices
 # came to 434, 475 and 16 924 bytes a feature; these two fit all three within 25%.
 PER_FEATURE = 440  # the shapely object, its id, the parts' arrays and lists
 PER_VERTEX = 17  # GEOS's and the parts' coordinates
+PER_TREE = 84  # a tile's tree of its features' boxes, measured the same way (2e5 boxes in 10 trees)
 
 
 @dataclass
@@ -46,6 +47,7 @@ class Tile:
     nbytes: int
     boxes: NDArray[np.float64]  # each feature's (x0, y0, x1, y1), as the store's index has it
     vertices: NDArray[np.int64]  # and its vertices: a region's count, read from the tiles it has
+    tree: shapely.STRtree  # of the features' boxes, built once here
 
 
 @dataclass
@@ -68,9 +70,22 @@ def _tile(rows: Rows, sel: NDArray[np.intp] | None = None) -> Tile:
     geoms = rows.shapes()[sel]
     parts = feature_parts(geoms)
     counts = shapely.get_num_coordinates(geoms).astype(np.int64)
-    nbytes = PER_FEATURE * len(sel) + PER_VERTEX * int(counts.sum()) + sum(len(rows.ids[r]) for r in sel)
+    nbytes = (
+        (PER_FEATURE + PER_TREE) * len(sel)
+        + PER_VERTEX * int(counts.sum())
+        + sum(len(rows.ids[r]) for r in sel)
+    )
     boxes = shapely.bounds(geoms).reshape(-1, 4)
-    return Tile(rows.fids[sel], [rows.ids[r] for r in sel], geoms, parts, nbytes, boxes, counts)
+    return Tile(
+        rows.fids[sel],
+        [rows.ids[r] for r in sel],
+        geoms,
+        parts,
+        nbytes,
+        boxes,
+        counts,
+        shapely.STRtree(geoms),
+    )
 
 
 class TileCache:
@@ -191,24 +206,27 @@ def region(
         tiles += [t for t in have.values() if t is not None]
         info["tiles"] += len(keys)
         info["tiles_cached"] += len(keys) - len(missing)
-    fids = np.concatenate([t.fids for t in tiles]) if tiles else np.empty(0, dtype=np.int64)
-    geoms = np.concatenate([t.geoms for t in tiles]) if tiles else np.empty(0, dtype=object)
-    ids = [i for t in tiles for i in t.ids]
-    parts = [p for t in tiles for p in t.parts]
-    # A feature on a tile edge is in both tiles: keep it once.
+    # Each tile's features that meet the area: through its tree, those whose boxes meet the cells
+    # (a quarter of a tile wide) that the area meets, and of them those that meet the area.  A
+    # long thin area (a sleeve round a path across a city) has a box over most of its tiles'
+    # features, and its cells only those along it.
+    shapely.prepare(area)
+    cells = np.concatenate([_cells(piece, d / CELLS) for piece in getattr(area, "geoms", [area])])
+    picked = []
+    for t in tiles:
+        near = np.unique(t.tree.query(cells)[1]) if len(t.fids) > TREE_FEATURES else np.arange(len(t.fids))
+        if len(near):
+            picked.append((t, near[shapely.intersects(area, t.geoms[near])]))
+    fids = np.concatenate([t.fids[k] for t, k in picked]) if picked else np.empty(0, dtype=np.int64)
+    # A feature on a tile edge is in both tiles: kept once.
     fids, first = np.unique(fids, return_index=True)
-    geoms = geoms[first]
-    hit = np.zeros(len(geoms), dtype=bool)
-    if len(geoms) > TREE_FEATURES:
-        # The same test, through a tree of the features' boxes: a few times faster over many small
-        # features than one prepared test each (a sleeve round a long path across 9 000 islands).
-        hit[shapely.STRtree(geoms).query(area, predicate="intersects")] = True
-    elif len(geoms):
-        hit = shapely.intersects(geoms, area)
-    info["features_fetched"] = int(hit.sum())
+    at = [(t, int(k)) for t, ks in picked for k in ks]
+    kept = [at[k] for k in first.tolist()]
+    geoms = np.empty(len(kept), dtype=object)
+    geoms[:] = [t.geoms[k] for t, k in kept]
+    info["features_fetched"] = len(kept)
     info["fetch_ms"] = round((time.perf_counter() - t0) * 1e3, 3)
-    kept = first[hit].tolist()
-    return Fetched(meta, fids[hit], [ids[k] for k in kept], geoms[hit], [parts[k] for k in kept], info)
+    return Fetched(meta, fids, [t.ids[k] for t, k in kept], geoms, [t.parts[k] for t, k in kept], info)
 
 
 WARM_SHARE = 0.5  # a layer is read into the cache whole only when it takes at most this share of it
@@ -233,6 +251,23 @@ def warm(store: Store, cache: TileCache, meta: LayerMeta) -> int:
         for ij, t in _fetch_tiles(store, meta, missing[at : at + WARM_TILES]).items():
             cache.put(keys[ij], t)
     return len(missing)
+
+
+CELLS = 4  # a region's area is tested against the features in cells of a tile's side over this
+
+
+def _cells(area: Any, side: float) -> NDArray[np.object_]:
+    """The cells of a grid of ``side`` that ``area`` (a polygon) meets, as boxes: a feature that
+    meets the area has a box that meets one of them."""
+    x0, y0, x1, y1 = area.bounds
+    i = np.arange(math.floor(x0 / side), math.floor(x1 / side) + 1)
+    j = np.arange(math.floor(y0 / side), math.floor(y1 / side) + 1)
+    if len(i) * len(j) > 64 * MAX_TILES:  # the cells would cost more than the tree saves
+        return np.array([shapely.box(x0, y0, x1, y1)], dtype=object)
+    ii, jj = (a.ravel() for a in np.meshgrid(i, j))
+    cells = shapely.box(ii * side, jj * side, (ii + 1) * side, (jj + 1) * side)
+    shapely.prepare(area)
+    return cells[shapely.intersects(area, cells)]
 
 
 def _count(tiles: list[Tile], box: Box) -> int:

@@ -3,19 +3,23 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+import shapely
 
 from service.layers.cache import Tile, TileCache
 
 
 def _tile(nbytes: int) -> Tile:
+    geoms = np.array([shapely.Point(0, 0)], dtype=object)
     return Tile(
         np.zeros(1, dtype=np.int64),
         [b"1"],
-        np.empty(1, dtype=object),
+        geoms,
         [[]],
         nbytes,
         np.zeros((1, 4)),
         np.ones(1, np.int64),
+        shapely.STRtree(geoms),
     )
 
 
@@ -54,8 +58,6 @@ def test_a_region_whose_tiles_are_cached_is_counted_from_them_and_bounded_alike(
     """The vertex bound of a region is the store index's count until its tiles are cached, then
     theirs, read without the store: the same count over real footprints, the same refusal above
     the limit, and no store query for it."""
-    import pytest
-    import shapely
     from pyproj import Transformer
 
     from service.errors import TooMuchData
@@ -85,3 +87,37 @@ def test_a_region_whose_tiles_are_cached_is_counted_from_them_and_bounded_alike(
     fresh = TileCache(64 << 20)
     with pytest.raises(TooMuchData, match=f"^{want} vertices"):
         region(store, fresh, meta, area, max_vertices=want - 1)
+
+
+@pytest.mark.parametrize("tree", [4, 256])
+def test_a_region_is_every_feature_that_meets_its_area_and_no_other(store, tree, monkeypatch):
+    """Through the tiles' trees and the area's cells (above ``tree`` features a tile), or feature by
+    feature: a thin sleeve across the map, a wide box and a point's neighbourhood fetch exactly
+    the features that meet them, each once, cached or not."""
+    from pyproj import Transformer
+
+    from service.layers import cache as tiles
+    from service.layers.cache import region
+
+    monkeypatch.setattr(tiles, "TREE_FEATURES", tree)
+    from service.layers.model import Prepared
+
+    from .. import datasets
+
+    buildings, _ = datasets.bubenec()
+    to = Transformer.from_crs(3857, 4326, always_xy=True).transform
+    geoms = np.array([shapely.transform(b, to, interleaved=False) for b in buildings], dtype=object)
+    meta, _ = store.put("town", Prepared(geoms, list(range(len(geoms))), [b"{}"] * len(geoms)))
+    x0, y0, x1, y1 = shapely.total_bounds(geoms)
+    areas = [
+        shapely.LineString([(x0, y0), (x1, y1)]).buffer(2e-5),
+        shapely.box(x0, y0, (x0 + x1) / 2, y1),
+        shapely.Point((x0 + x1) / 2, (y0 + y1) / 2).buffer(3e-4),
+    ]
+    cache = TileCache(64 << 20)
+    for area in areas:
+        want = np.flatnonzero(shapely.intersects(geoms, area))
+        for _ in range(2):  # read through the store, then from the cache
+            got = region(store, cache, meta, area)
+            assert sorted(got.ids) == sorted(str(k).encode() for k in want)
+            assert len(set(got.fids.tolist())) == len(got.fids) == len(got.geoms) == len(got.parts)
