@@ -93,14 +93,12 @@ STOP_EVERY = 256  # prefixes expanded between two askings whether to stop (a few
 @dataclass(frozen=True)
 class Channel:
     """A channel: its triangles, its funnel (the shortest path within it) and that path's length,
-    a guide route inside it, off every obstacle, and how far at most the guide lies from the
-    funnel (``apart``: no point of either is farther than that from the other)."""
+    and a guide route inside it, off every obstacle, a few vertices a bend of the funnel."""
 
     triangles: tuple[int, ...]
     path: NDArray[np.float64]
     length: float
     guide: NDArray[np.float64]
-    apart: float
 
 
 @dataclass
@@ -518,7 +516,7 @@ def _take(
         if share > MAX_SHARED:
             return None
         shared.append(share)
-    found.append(Channel(tuple(path), line, length, *_guide(portals, gp, line)))
+    found.append(Channel(tuple(path), line, length, _guide(portals, gp, line)))
     return geom
 
 
@@ -585,12 +583,9 @@ HUG = 0.05  # a guide point's share of the way from the funnel's crossing of an 
 RUN = 4096  # the most edges one straight piece of a guide crosses (the pull's work is their square)
 
 
-def _guide(
-    portals: list[tuple[Pt, Pt]], g: Pt, funnel: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], float]:
+def _guide(portals: list[tuple[Pt, Pt]], g: Pt, funnel: NDArray[np.float64]) -> NDArray[np.float64]:
     """A route inside the channel from the start to the goal, off every obstacle and close to the
-    funnel (the shortest path in the channel), with few vertices; and how far at most it lies
-    from the funnel.
+    funnel (the shortest path in the channel), with few vertices.
 
     First a point inside every edge the channel crosses: where the funnel crosses the edge,
     moved :data:`HUG` of the way to the edge's middle, so at least half that share of the edge
@@ -598,35 +593,25 @@ def _guide(
     crosses every edge between its ends in order, and as far from their ends.  A piece between
     two points of the channel that crosses each edge between them lies inside the triangles
     between them, so the route stays in the channel and off every obstacle, and the string the
-    core tightens from it has a few processors a bend, not one an edge.  It and the funnel cross
-    each edge once, and are straight in each triangle between two edges, so neither is farther
-    from the other than the farthest of their two crossings of one edge."""
+    core tightens from it has a few processors a bend, not one an edge."""
     edges = np.array(portals[1:], dtype=float).reshape(-1, 2, 2)
     start = np.array(portals[0][0], dtype=float)
     if not len(edges):
-        return np.array([start, g]), 0.0  # one triangle: the funnel is the straight way, as is the guide
+        return np.array([start, g])
     mids = edges.mean(axis=1)
     at, hit = _crossings(np.ascontiguousarray(funnel, dtype=np.float64), edges)
     dense = np.vstack([start, np.where(hit[:, None], at + HUG * (mids - at), mids), g])
-    keep, cross = _pull(dense, edges, HUG / 2)
-    far = np.hypot(*(cross - at).T)
-    if not hit.all():  # an edge the funnel met nowhere (rounding): the crossing's way to the funnel
-        miss = ~hit
-        far[miss] = shapely.distance(shapely.points(cross[miss]), shapely.LineString(funnel))
-    return dense[keep], float(far.max(initial=0.0))
+    return dense[_pull(dense, edges, HUG / 2)]
 
 
 @njit(cache=True)
 def _pull(dense, edges, margin):
     """Which of the points of ``dense`` (the start, a point inside each of ``edges`` in order,
-    the goal) a route keeps, and where it crosses each edge.
-
-    From each point kept, the next is the farthest one the straight way to which crosses
-    every edge between them, in order, within ``margin`` of its length from either end (the
-    points themselves are no nearer), up to :data:`RUN` edges on."""
+    the goal) a route keeps: from each point kept, the next is the farthest one the straight
+    way to which crosses every edge between them, in order, within ``margin`` of its length
+    from either end (the points themselves are no nearer), up to :data:`RUN` edges on."""
     m = len(edges)
     keep = np.zeros(m + 2, dtype=np.bool_)
-    cross = np.zeros((m, 2))
     keep[0] = keep[m + 1] = True
     i = 0
     while i < m + 1:
@@ -635,19 +620,9 @@ def _pull(dense, edges, margin):
             if not _straight(dense, edges, margin, i, j):
                 break
             best = j
-        px, py = dense[i, 0], dense[i, 1]
-        qx, qy = dense[best, 0], dense[best, 1]
-        for k in range(i, best - 1):
-            ax, ay, bx, by = edges[k, 0, 0], edges[k, 0, 1], edges[k, 1, 0], edges[k, 1, 1]
-            d1 = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
-            d2 = (bx - ax) * (qy - ay) - (by - ay) * (qx - ax)
-            t = d1 / (d1 - d2)
-            cross[k, 0], cross[k, 1] = px + t * (qx - px), py + t * (qy - py)
-        if best - 1 < m:
-            cross[best - 1, 0], cross[best - 1, 1] = qx, qy
         keep[best] = True
         i = best
-    return np.nonzero(keep)[0], cross
+    return np.nonzero(keep)[0]
 
 
 @njit(cache=True)

@@ -306,8 +306,14 @@ def _on_mesh(
     guides_ll = [lm.lonlat(ch.guide) for ch in search.found]
     for gl in guides_ll:
         gl[0], gl[-1] = ends_ll[0], ends_ll[1]
-    apart = [ch.apart for ch in search.found]
-    planned = _Planned(search, guides_ll, [from_lonlat(crs, gl) for gl in guides_ll], apart)
+    # The sleeves' lines: each guide and its funnel, in pieces short enough that a straight piece in
+    # lon/lat keeps within a few centimetres of the plane's (a geodesic).
+    lines = [
+        lm.lonlat(shapely.get_coordinates(shapely.segmentize(shapely.LineString(xy), SLEEVE_STEP_M)))
+        for ch in search.found
+        for xy in (ch.guide, ch.path)
+    ]
+    planned = _Planned(search, guides_ll, [from_lonlat(crs, gl) for gl in guides_ll], lines)
     ring = np.vstack(planned.guides_xy).tolist()
     pin = {"layer": lm.name, "version": lm.version}
     pinned = {**doc, "obstacles": [pin] if isinstance(doc["obstacles"], list) else pin}
@@ -334,33 +340,35 @@ def _on_mesh(
 @dataclass(frozen=True)
 class _Planned:
     """A search done on a layer's mesh, handed to the tightening: each path's guide in lon/lat and
-    in the request's CRS, and how far at most it lies from its funnel (metres in the mesh's plane)."""
+    in the request's CRS, and the lines the obstacles are fetched round (:func:`_sleeves`)."""
 
     search: ston_plan.Search
     guides_ll: list[NDArray[np.float64]]
     guides_xy: list[NDArray[np.float64]]
-    apart: list[float]
+    lines_ll: list[NDArray[np.float64]]
 
 
-SLEEVE_M = 1.0  # the sleeves round a mesh's paths reach this much farther than their funnels
+SLEEVE_M = 1.0  # the sleeves round a mesh's paths reach this much farther than their guides and funnels
+SLEEVE_STEP_M = 500.0  # their lines' pieces, in the mesh's plane, are no longer than this
 
 
-def _sleeves(guides_ll: list[NDArray[np.float64]], apart: list[float]) -> Any:
-    """The lon/lat area within which each guide (as far as ``apart`` from its funnel, in the mesh's
-    plane, whose lengths are never shorter than the ground's) and its funnel lie, and
-    :data:`SLEEVE_M` more.  Every obstacle either can touch is in it: a path made taut from the
-    guide bends only at vertices of its funnel, and the shortest path of its homotopy class among
-    these obstacles is the one among all of them, so no obstacle outside changes the answer.  A
-    circle of so many metres is drawn as a circle of degrees of latitude or of longitude at the
-    paths' farthest latitude, whichever is longer, and 5% more for the buffer's chords.  None
-    (the guides' hull, as for any route) when a guide crosses the antimeridian."""
-    if any(float(np.ptp(gl[:, 0])) > 180 for gl in guides_ll):
+def _sleeves(lines_ll: list[NDArray[np.float64]]) -> Any:
+    """The lon/lat area within :data:`SLEEVE_M` of each path's guide and of its funnel
+    (``lines_ll``).  Every obstacle the tightening needs is in it: the guide and the funnel lie in
+    the same channel, so no obstacle lies between them; the funnel is the shortest path of its
+    homotopy class, and taut at every obstacle it touches, so among the obstacles round it, it is
+    the shortest of its class too (a path taut at every obstacle it bends round is the only
+    shortest one of its class), and the core made taut from the guide answers it.  A circle of
+    so many metres is drawn as a circle of degrees of latitude or of longitude at the lines'
+    farthest latitude, whichever is longer, and 5% more for the buffer's chords.  None (the
+    guides' hull, as for any route) when a line crosses the antimeridian."""
+    if any(float(np.ptp(ll[:, 0])) > 180 for ll in lines_ll):
         return None
     parts = []
-    for gl, d in zip(guides_ll, apart, strict=True):
-        top = min(float(np.abs(gl[:, 1]).max()), 89.0)
+    for ll in lines_ll:
+        top = min(float(np.abs(ll[:, 1]).max()), 89.0)
         per_deg = min(M_PER_DEG_LAT, M_PER_DEG_LON * math.cos(math.radians(top)))
-        parts.append(shapely.LineString(gl).buffer((d + SLEEVE_M) / per_deg * 1.05, quad_segs=4))
+        parts.append(shapely.LineString(ll).buffer(SLEEVE_M / per_deg * 1.05, quad_segs=4))
     return shapely.union_all(parts)
 
 
@@ -525,7 +533,7 @@ def _attempt(
             stop=call.stop,
             crs=crs,
             within=call.within,
-            area_ll=None if planned is None else _sleeves(planned.guides_ll, planned.apart),
+            area_ll=None if planned is None else _sleeves(planned.lines_ll),
             subject=mistakes.ENDS,
         )
         call.clock.lap("parse")

@@ -490,8 +490,7 @@ def test_one_path_by_intervals_or_the_graph_is_the_channel_searchs(seed):
 @given(st.integers(0, 2**32 - 1))
 def test_a_guide_is_a_few_points_inside_its_channel_and_as_near_its_funnel_as_it_says(seed):
     """Each path's guide (the route the core tightens) runs from the start to the goal inside its
-    channel's triangles and off every wall, with no more vertices than the edges it crosses, and
-    no point of it or of the funnel is farther from the other than its ``apart``."""
+    channel's triangles and off every wall, with no more vertices than the edges it crosses."""
     rng = np.random.default_rng(seed)
     c = _polygons.city(rng, 5, 4)
     free = ston_plan.free_space(_city_box(5, 4), c.polygons)
@@ -502,13 +501,12 @@ def test_a_guide_is_a_few_points_inside_its_channel_and_as_near_its_funnel_as_it
     search = _search.channels(m, s, g, 3)
     assume(search.found)
     for ch in search.found:
-        guide, path = shapely.LineString(ch.guide), shapely.LineString(ch.path)
+        guide = shapely.LineString(ch.guide)
         assert np.array_equal(ch.guide[0], s) and np.array_equal(ch.guide[-1], g)
         sleeve = shapely.union_all(shapely.polygons(m.verts[m.tris[list(ch.triangles)]]))
         assert sleeve.buffer(1e-9).covers(guide)
         assert shapely.distance(guide, shapely.union_all(c.polygons)) > 0
         assert len(ch.guide) <= len(ch.triangles) + 1
-        assert shapely.hausdorff_distance(guide, path, densify=0.01) <= ch.apart * (1 + 1e-9) + 1e-9
 
 
 def test_guides_have_a_vertex_or_two_a_bend_not_one_an_edge():
@@ -534,7 +532,7 @@ def test_guides_have_a_vertex_or_two_a_bend_not_one_an_edge():
 
 def test_a_guide_straight_along_a_street_is_its_two_ends():
     """From one end of a street to the other, across every triangle between its blocks, the guide
-    is the straight way, and lies on the funnel."""
+    is the straight way."""
     c = _polygons.city(np.random.default_rng(0), 5, 1)
     free = ston_plan.free_space(_city_box(5, 1), c.polygons)
     m = _mesh.mesh(free)
@@ -544,4 +542,4 @@ def test_a_guide_straight_along_a_street_is_its_two_ends():
     )
     ch = _search.channels(m, s, g, 1).found[0]
     assert len(ch.triangles) > 5
-    assert np.array_equal(ch.guide, [s, g]) and ch.apart == pytest.approx(0.0, abs=1e-9)
+    assert np.array_equal(ch.guide, [s, g])
