@@ -1,4 +1,4 @@
-"""``ston``: tighten, smooth and hull GeoJSON files from the command line, plot them, or serve.
+"""``ston``: tighten, smooth and hull GeoJSON (or any file GDAL reads) from the command line, plot them, or serve.
 
 The commands run the same pipeline as the web service (parsing, CRS
 handling, obstacle sampling and checks), in process.  Errors in the input
@@ -37,7 +37,15 @@ class CliError(Exception):
 
 
 # The service's messages name its endpoints; a CLI user is told the command that does the same.
-def _read(path: str, what: str) -> Any:
+JSON_SUFFIXES = (".json", ".geojson")  # read as JSON; any other file through GDAL
+
+
+def _read(path: str, what: str, crs: str = LONLAT_CRS, quiet: bool = True) -> Any:
+    """The GeoJSON of ``path`` (``-``: stdin) as the request takes it: a ``.json`` or
+    ``.geojson`` file as it is, in ``crs``; any other file GDAL reads (GPX, GeoPackage, a
+    shapefile, KML, ...) as its features, taken from its own CRS into ``crs``."""
+    if path != "-" and not path.lower().endswith(JSON_SUFFIXES):
+        return _read_gdal(path, what, crs, quiet)
     try:
         text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
     except OSError as e:
@@ -48,6 +56,75 @@ def _read(path: str, what: str) -> Any:
         return json.loads(text, parse_constant=_reject_constant)
     except ValueError as e:
         raise CliError(f"{what} {path!r} is not valid JSON: {e}") from None
+
+
+def _read_gdal(path: str, what: str, crs: str, quiet: bool) -> Any:
+    """A file GDAL reads, as GeoJSON in ``crs``: one feature for a route file that holds one (a
+    FeatureCollection otherwise), each feature's id its FID.  A GPX route file is read from its
+    tracks, or else its routes; a GPX obstacles file from its waypoints; any other file from its
+    one layer (an OpenStreetMap extract from its ``multipolygons``)."""
+    import numpy as np
+    import pyogrio
+    import pyogrio.raw
+    import shapely
+    from pyproj import Transformer
+    from pyproj.exceptions import CRSError
+
+    from ..geo.projection import parse_crs
+    from ..pipeline.imports import READ_ERRORS
+    from ..problems import Problem
+
+    route = what.startswith("route")
+    try:
+        names = [str(n) for n, _ in pyogrio.list_layers(path)]
+        if path.lower().endswith(".gpx"):
+            if route:
+                counts = {
+                    n: pyogrio.read_info(path, layer=n, force_feature_count=True)["features"]
+                    for n in ("tracks", "routes")
+                }
+                name: str | None = "tracks" if counts["tracks"] > 0 else "routes"
+            else:
+                name = "waypoints"
+        elif len(names) <= 1:
+            name = None
+        elif "multipolygons" in names and "points" in names:
+            name = "multipolygons"
+        else:
+            raise CliError(
+                f"{what} {path!r} has {len(names)} layers ({', '.join(names[:10])}); give a file of one "
+                "(ogr2ogr -sql, or QGIS's export of one layer)"
+            )
+        info = pyogrio.read_info(path, layer=name)
+        _, fids, wkb, _ = pyogrio.raw.read(path, layer=name, read_geometry=True, return_fids=True)
+    except READ_ERRORS as e:
+        raise CliError(f"cannot read {what} {path!r}: {e}") from None
+    try:
+        source = parse_crs(info.get("crs") or LONLAT_CRS)
+        target = parse_crs(crs)
+    except (Problem, CRSError) as e:
+        raise CliError(f"{what} {path!r}: its CRS cannot be read: {e}") from None
+    geoms = shapely.from_wkb(wkb)
+    if not source.equals(target):
+        t = Transformer.from_crs(source, target, always_xy=True)
+
+        def move(xyz: Any) -> Any:
+            x, y = t.transform(xyz[:, 0], xyz[:, 1])
+            return np.column_stack([x, y, *([xyz[:, 2]] if xyz.shape[1] > 2 else [])])
+
+        geoms = shapely.transform(geoms, move, include_z=bool(shapely.has_z(geoms).any()))
+        if not quiet:
+            print(
+                f"ston: note: {what} {path!r} is in {source.to_string()}: taken into {crs}", file=sys.stderr
+            )
+    feats = [
+        {"type": "Feature", "id": int(fid), "properties": {}, "geometry": json.loads(shapely.to_geojson(g))}
+        for fid, g in zip(fids.tolist(), geoms, strict=True)
+        if g is not None
+    ]
+    if route and len(feats) == 1:
+        return feats[0]
+    return {"type": "FeatureCollection", "features": feats}
 
 
 def _reject_constant(name: str) -> float:
@@ -101,13 +178,15 @@ def _body(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
         return {
             "from": _position(args.start, "FROM"),
             "to": _position(args.goal, "TO"),
-            "obstacles": {"layer": args.layer} if args.layer else _read(args.obstacles, "obstacles file"),
+            "obstacles": {"layer": args.layer}
+            if args.layer
+            else _read(args.obstacles, "obstacles file", args.crs, args.quiet),
             "crs": args.crs,
             "options": _options(args, ("alternatives", "clearance_m", "deadline_ms", "max_sweeps", "verify")),
         }
     if args.command == "hull":
         return {
-            "points": _read(args.points, "points file"),
+            "points": _read(args.points, "points file", args.crs, args.quiet),
             "crs": args.crs,
             "options": _options(args, ("deadline_ms", "max_sweeps")),
         }
@@ -115,8 +194,10 @@ def _body(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
     if (args.obstacles is None) == (name is None):
         raise CliError("give an OBSTACLES file or --layer NAME, not both and not neither")
     return {
-        "route": _read(args.route, "route file"),
-        "obstacles": {"layer": name} if name else _read(args.obstacles, "obstacles file"),
+        "route": _read(args.route, "route file", args.crs, getattr(args, "quiet", True)),
+        "obstacles": {"layer": name}
+        if name
+        else _read(args.obstacles, "obstacles file", args.crs, getattr(args, "quiet", True)),
         "crs": args.crs,
         "options": _options(args, names),
     }
@@ -251,10 +332,16 @@ def _parser() -> argparse.ArgumentParser:
 
     def path_opts(p: argparse.ArgumentParser, smooth: bool) -> None:
         p.add_argument(
-            "route", metavar="ROUTE.geojson", help="a LineString, or a Feature holding one ('-' for stdin)"
+            "route",
+            metavar="ROUTE",
+            help="a LineString, or a Feature holding one, as GeoJSON ('-' for stdin) or any file GDAL "
+            "reads (a GPX track, a GeoPackage, ...: taken from its own CRS into --crs)",
         )
         p.add_argument(
-            "obstacles", metavar="OBSTACLES.geojson", nargs="?", help="any GeoJSON: points, lines, polygons"
+            "obstacles",
+            metavar="OBSTACLES",
+            nargs="?",
+            help="points, lines and polygons, as GeoJSON or any file GDAL reads",
         )
         p.add_argument("--layer", help="a stored obstacle layer in place of OBSTACLES (see `ston layer`)")
         layer.store_arguments(p)

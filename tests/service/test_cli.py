@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 EX = Path(__file__).resolve().parents[2] / "examples"
@@ -367,3 +368,66 @@ def test_plot_draws_a_core_result_on_the_callers_axes():
         ring.get_xydata()[-1], hull.vertices[0]
     )
     plt.close("all")
+
+
+def test_tighten_reads_what_gdal_reads_from_its_own_crs(tmp_path):
+    """A route as a GPX track and the obstacles as a GeoPackage in Web Mercator (the way QGIS writes
+    them) are tightened as the same GeoJSON files are: each taken from its own CRS into --crs,
+    saying so.  A file of several layers is refused, naming them."""
+    import pyogrio.raw
+    import shapely
+    from pyproj import Transformer
+
+    route = json.loads((EX / "buildings/route.geojson").read_text())
+    obstacles = json.loads((EX / "buildings/obstacles.geojson").read_text())
+    line = shapely.geometry.shape(route["geometry"])
+    track = tmp_path / "route.gpx"
+    pyogrio.raw.write(
+        str(track),
+        np.array([shapely.to_wkb(shapely.MultiLineString([line]))], dtype=object),
+        [],
+        [],
+        geometry_type="MultiLineString",
+        crs="EPSG:4326",
+        driver="GPX",
+    )
+    to = Transformer.from_crs(4326, 3857, always_xy=True).transform
+    polys = [
+        shapely.transform(shapely.geometry.shape(f["geometry"]), to, interleaved=False)
+        for f in obstacles["features"]
+    ]
+    gpkg = tmp_path / "obstacles.gpkg"
+    kinds = sorted({p.geom_type for p in polys})
+    assert kinds == ["Polygon"]
+    pyogrio.raw.write(
+        str(gpkg),
+        np.array(shapely.to_wkb(polys), dtype=object),
+        [],
+        [],
+        geometry_type="Polygon",
+        crs="EPSG:3857",
+        driver="GPKG",
+        layer="buildings",
+    )
+    want = ston("tighten", str(EX / "buildings/route.geojson"), str(EX / "buildings/obstacles.geojson"), "-q")
+    got = ston("tighten", str(track), str(gpkg))
+    assert want.returncode == 0 and got.returncode == 0, got.stderr
+    a, b = json.loads(want.stdout)["properties"]["length_m"], json.loads(got.stdout)["properties"]["length_m"]
+    assert b == pytest.approx(a, rel=1e-9)
+    assert f"obstacles file {str(gpkg)!r} is in EPSG:3857: taken into EPSG:4326" in got.stderr
+    pyogrio.raw.write(
+        str(gpkg),
+        np.array(shapely.to_wkb(polys[:3]), dtype=object),
+        [],
+        [],
+        geometry_type="Polygon",
+        crs="EPSG:3857",
+        driver="GPKG",
+        layer="more",
+    )
+    two = ston("tighten", str(track), str(gpkg))
+    assert (
+        two.returncode == 2
+        and "has 2 layers (buildings, more)" in two.stderr
+        and "Traceback" not in two.stderr
+    )
