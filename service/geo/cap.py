@@ -27,7 +27,7 @@ import math
 import numpy as np
 import shapely
 from numpy.typing import NDArray
-from pyproj import Transformer
+from pyproj import Geod, Transformer
 
 from ..units import EARTH_LEAST_RADIUS_M
 from . import geojson
@@ -83,9 +83,10 @@ def cut(
             continue
         if _wholly_outside(ll[id(a)], lat0, lon0, radius_deg):
             continue
-        flat = _fwd(aeqd, ll[id(a)])
+        line = _dense(ll[id(a)])
+        flat = _fwd(aeqd, line)
         for part in _parts(shapely.intersection(shapely.linestrings(flat), disk), (1,)):
-            xy = _back(aeqd, shapely.get_coordinates(part), ll[id(a)], flat)
+            xy = _back(aeqd, shapely.get_coordinates(part), line, flat)
             out.lines.append((fid, xy))
             out.sources.append(geojson.Source(xy, src[id(a)].ptr, True, lonlat=True))
     for fid, rings in layer.polygons:
@@ -101,8 +102,9 @@ def cut(
                 out.polygons.append((fid, [ring]))
                 out.sources.append(geojson.Source(ring, src[id(rings[0])].ptr, True, lonlat=True))
             continue
-        planar = [_fwd(aeqd, ll[id(r)]) for r in rings]
-        orig, orig_xy = np.vstack([ll[id(r)] for r in rings]), np.vstack(planar)
+        dense = [_dense(ll[id(r)]) for r in rings]
+        planar = [_fwd(aeqd, r) for r in dense]
+        orig, orig_xy = np.vstack(dense), np.vstack(planar)
         poly = shapely.make_valid(shapely.Polygon(planar[0], planar[1:]))
         for part in _parts(shapely.intersection(poly, disk), (3,)):
             new = [_back(aeqd, np.asarray(g.coords), orig, orig_xy) for g in (part.exterior, *part.interiors)]
@@ -116,6 +118,33 @@ def _wholly_outside(ll: NDArray[np.float64], lat0: float, lon0: float, radius_de
     antipode the azimuthal plane wraps it round, and its straight edges there would cross the
     disk."""
     return bool((angles(ll, lat0, lon0) > radius_deg).all())
+
+
+STEP_DEG = 1.0  # a cut feature's edges are drawn in the plane in geodesic steps of at most this
+_GEOD = Geod(ellps="WGS84")
+
+
+def _dense(ll: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rows of ``ll`` with points along each geodesic edge longer than :data:`STEP_DEG` at most
+    so far apart.  The azimuthal plane bends geodesics far from its centre: a straight edge there
+    between two vertices 30 degrees apart (a band of latitude all round the world) cuts across
+    the disk, and the cap would hold ground the feature does not."""
+    a, b = ll[:-1], ll[1:]
+    if not len(a):
+        return ll
+    (x0, y0), (x1, y1) = np.radians(a).T, np.radians(b).T
+    c = np.sin(y0) * np.sin(y1) + np.cos(y0) * np.cos(y1) * np.cos(x1 - x0)
+    deg = np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))  # each edge's spherical angle
+    if float(deg.max(initial=0.0)) <= STEP_DEG:
+        return ll
+    out = [ll[:1]]
+    for k in range(len(a)):
+        n = math.ceil(float(deg[k]) / STEP_DEG) - 1
+        if n > 0:
+            mid = _GEOD.npts(float(a[k, 0]), float(a[k, 1]), float(b[k, 0]), float(b[k, 1]), n)
+            out.append(np.asarray(mid, dtype=float).reshape(-1, 2))
+        out.append(ll[k + 1 : k + 2])
+    return np.vstack(out)
 
 
 def _aeqd(lat0: float, lon0: float) -> Transformer:
