@@ -23,6 +23,7 @@ message names them by feature, never by a row that is no longer theirs.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import shapely
@@ -62,6 +63,7 @@ def cut(
     src = {id(s.arr): s for s in layer.sources}
     aeqd = _aeqd(lat0, lon0)
     disk = _disk(radius_deg)
+    box = _box(lat0, lon0, radius_deg)
 
     for fids, a in layer.points:
         if id(a) not in out_of:
@@ -84,11 +86,13 @@ def cut(
         if _wholly_outside(ll[id(a)], lat0, lon0, radius_deg):
             continue
         line = _dense(ll[id(a)])
-        flat = _fwd(aeqd, line)
-        for part in _parts(shapely.intersection(shapely.linestrings(flat), disk), (1,)):
-            xy = _back(aeqd, shapely.get_coordinates(part), line, flat)
-            out.lines.append((fid, xy))
-            out.sources.append(geojson.Source(xy, src[id(a)].ptr, True, lonlat=True))
+        for near in _parts(shapely.intersection(shapely.linestrings(line), box), (1,)):
+            near_ll = shapely.get_coordinates(near)
+            flat = _fwd(aeqd, near_ll)
+            for part in _parts(shapely.intersection(shapely.linestrings(flat), disk), (1,)):
+                xy = _back(aeqd, shapely.get_coordinates(part), near_ll, flat)
+                out.lines.append((fid, xy))
+                out.sources.append(geojson.Source(xy, src[id(a)].ptr, True, lonlat=True))
     for fid, rings in layer.polygons:
         if not any(id(r) in out_of for r in rings):
             out.polygons.append((fid, rings))
@@ -103,13 +107,18 @@ def cut(
                 out.sources.append(geojson.Source(ring, src[id(rings[0])].ptr, True, lonlat=True))
             continue
         dense = [_dense(ll[id(r)]) for r in rings]
-        planar = [_fwd(aeqd, r) for r in dense]
-        orig, orig_xy = np.vstack(dense), np.vstack(planar)
-        poly = shapely.make_valid(shapely.Polygon(planar[0], planar[1:]))
-        for part in _parts(shapely.intersection(poly, disk), (3,)):
-            new = [_back(aeqd, np.asarray(g.coords), orig, orig_xy) for g in (part.exterior, *part.interiors)]
-            out.polygons.append((fid, new))
-            out.sources += [geojson.Source(r, src[id(rings[0])].ptr, True, lonlat=True) for r in new]
+        shape = shapely.make_valid(shapely.Polygon(dense[0], dense[1:]))
+        for near in _parts(shapely.intersection(shape, box), (3,)):
+            near_ll = [np.asarray(g.coords) for g in (near.exterior, *near.interiors)]
+            planar = [_fwd(aeqd, r) for r in near_ll]
+            orig, orig_xy = np.vstack(near_ll), np.vstack(planar)
+            poly = shapely.make_valid(shapely.Polygon(planar[0], planar[1:]))
+            for part in _parts(shapely.intersection(poly, disk), (3,)):
+                new = [
+                    _back(aeqd, np.asarray(g.coords), orig, orig_xy) for g in (part.exterior, *part.interiors)
+                ]
+                out.polygons.append((fid, new))
+                out.sources += [geojson.Source(r, src[id(rings[0])].ptr, True, lonlat=True) for r in new]
     return out
 
 
@@ -145,6 +154,38 @@ def _dense(ll: NDArray[np.float64]) -> NDArray[np.float64]:
             out.append(np.asarray(mid, dtype=float).reshape(-1, 2))
         out.append(ll[k + 1 : k + 2])
     return np.vstack(out)
+
+
+def _box(lat0: float, lon0: float, radius_deg: float) -> Any:
+    """The lon/lat box (two, across the antimeridian) round the cap, a degree wider, less a box
+    round the cap's antipode: a feature is cut to it in lon/lat before it goes to the azimuthal
+    plane, where the antipode has no one place, and an edge near it (a band's ring up the
+    antimeridian) would cross the disk."""
+    r = radius_deg + 1.0
+    lat_lo, lat_hi = max(lat0 - r, -90.0), min(lat0 + r, 90.0)
+    if lat_lo <= -90.0 or lat_hi >= 90.0 or r >= 90.0 - abs(lat0):  # a pole in the cap: every longitude
+        around = _boxes(-180.0, 180.0, lat_lo, lat_hi)
+    else:
+        half = math.degrees(math.asin(min(1.0, math.sin(math.radians(r)) / math.cos(math.radians(lat0)))))
+        around = _boxes(lon0 - half, lon0 + half, lat_lo, lat_hi)
+    # Within 180 - r degrees of the antipode is beyond the cap; a box of half that over the square
+    # root of two, in degrees of latitude and longitude, lies within it.
+    d = (180.0 - r) / math.sqrt(2.0)
+    if d <= 0.0:
+        return around
+    alon = lon0 + 180.0 if lon0 <= 0.0 else lon0 - 180.0
+    far = _boxes(alon - d, alon + d, max(-lat0 - d, -90.0), min(-lat0 + d, 90.0))
+    return shapely.difference(around, far)
+
+
+def _boxes(lon_lo: float, lon_hi: float, lat_lo: float, lat_hi: float) -> Any:
+    """The lon/lat box from ``lon_lo`` to ``lon_hi`` (either past ±180: its part beyond, wrapped)."""
+    boxes = [shapely.box(max(lon_lo, -180.0), lat_lo, min(lon_hi, 180.0), lat_hi)]
+    if lon_lo < -180.0:
+        boxes.append(shapely.box(lon_lo + 360.0, lat_lo, 180.0, lat_hi))
+    if lon_hi > 180.0:
+        boxes.append(shapely.box(-180.0, lat_lo, lon_hi - 360.0, lat_hi))
+    return shapely.union_all(boxes)
 
 
 def _aeqd(lat0: float, lon0: float) -> Transformer:

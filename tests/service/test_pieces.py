@@ -167,20 +167,20 @@ def test_a_bend_goes_on_to_the_next_pass_moved_off_the_corner_it_turns_round():
     assert moved[1, 1] > ll[1, 1] and not square.intersects(shapely.Point(moved[1]))
 
 
-def test_a_band_of_latitude_round_the_world_is_cut_to_each_cap_along_its_geodesics(client):
+@pytest.mark.parametrize(("lat", "span"), [(0.5, 200), (-5, 100), (-5, 300), (-30, 200)])
+def test_a_band_of_latitude_round_the_world_is_cut_to_each_cap_along_its_geodesics(client, lat, span):
     """A polygon all round the world between latitudes 1 and 89, its vertices 30 degrees apart,
-    and a route south of it across 200 degrees (in pieces): each piece's cap holds only the band's
-    own ground.  Drawn with straight edges in the azimuthal plane, an edge far from its centre cut
-    across the cap, and the route was refused as entering the band.  Pulled taut, the path rises
-    against the band's geodesic edges, and no higher."""
+    and a route south of it across ``span`` degrees: each cap holds only the band's own ground.
+    Drawn with straight edges in the azimuthal plane, an edge far from its centre cut across the
+    cap, and so did the band's ring up the antimeridian, through the cap's antipode: the route was
+    refused as entering the band, or as ending inside it.  Pulled taut, the path may rise against
+    the band's geodesic edges, and no higher."""
     south = [[x, 1] for x in range(-180, 181, 30)]
     north = [[x, 89] for x in range(180, -181, -30)]
     band = {"type": "Polygon", "coordinates": [[*south, *north, south[0]]]}
-    route = {"type": "LineString", "coordinates": [[-100 + 20 * i, 0.5] for i in range(11)]}
+    route = {"type": "LineString", "coordinates": [[-span / 2 + span * i / 10, lat] for i in range(11)]}
     r = client.post("/v1/tighten", json={"route": route, "obstacles": band})
     assert r.status_code == 200, r.text[:400]
-    d = r.json()["properties"]["diagnostics"]
-    assert len(d["pieces"]) > 1
-    lat = shapely.get_coordinates(shapely.geometry.shape(r.json()["geometry"]))[:, 1]
+    path = shapely.get_coordinates(shapely.geometry.shape(r.json()["geometry"]))
     edge = np.array(Geod(ellps="WGS84").npts(0, 1, 30, 1, 999))[:, 1]
-    assert lat.min() >= 0.5 - 1e-9 and 1.0 <= lat.max() <= edge.max() + 1e-9
+    assert path[:, 1].max() <= edge.max() + 1e-9
