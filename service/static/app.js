@@ -241,9 +241,52 @@
       credit("example", null);
       Object.assign(state, { route: [], points: [], polygons: [], layerGeo: null, draft: [] });
       resetOptions("tighten");
-      try { load(JSON.parse(t)); }
-      catch (err) { $("err-general").textContent = `${file.name}: not valid GeoJSON (${err.message})`; }
+      let obj;
+      try { obj = JSON.parse(t); }
+      catch (err) { $("err-general").textContent = `${file.name}: not valid GeoJSON (${err.message})`; return; }
+      const why = inLonLat(obj);
+      if (why) { $("err-general").textContent = `${file.name}: ${why}`; return; }
+      load(obj);
     });
+  }
+  // A dropped file in lon/lat, as the page draws and sends it: GeoJSON is WGS 84 (RFC 7946), but
+  // QGIS and GDAL write other CRSs with the 2008 "crs" member.  Web Mercator is taken to lon/lat
+  // here (Leaflet's own projection); any other CRS is refused, named.  Undefined when done, else why not.
+  const MERCATOR = /^(urn:ogc:def:crs:EPSG::|EPSG:)(3857|900913|3785|102100|102113)$/i;
+  const LONLAT = /^(urn:ogc:def:crs:OGC:1\.3:CRS84|urn:ogc:def:crs:EPSG::4326|EPSG:4326|CRS84|OGC:CRS84)$/i;
+  function eachPosition(g, fn) {
+    if (!g || typeof g !== "object") return;
+    if (g.type === "FeatureCollection") (g.features || []).forEach((f) => eachPosition(f, fn));
+    else if (g.type === "Feature") eachPosition(g.geometry, fn);
+    else if (g.type === "GeometryCollection") (g.geometries || []).forEach((x) => eachPosition(x, fn));
+    else if (Array.isArray(g.coordinates)) {
+      const walk = (c) => (typeof c[0] === "number" ? fn(c) : c.forEach(walk));
+      walk(g.coordinates);
+    }
+  }
+  function inLonLat(obj) {
+    const name = obj && obj.crs && obj.crs.properties && String(obj.crs.properties.name || "");
+    if (name && MERCATOR.test(name)) {
+      eachPosition(obj, (c) => {
+        const ll = L.Projection.SphericalMercator.unproject(L.point(c[0], c[1]));
+        c[0] = ll.lng;
+        c[1] = ll.lat;
+      });
+      delete obj.crs;
+      return undefined;
+    }
+    if (name && !LONLAT.test(name)) {
+      return `its crs is ${name}, and the page draws WGS 84 lon/lat (or Web Mercator, EPSG:3857): ` +
+        "save it in one of them (ogr2ogr -t_srs EPSG:4326), or send it to the API with its crs";
+    }
+    let far = null;
+    eachPosition(obj, (c) => { if (!far && (Math.abs(c[0]) > 180 || Math.abs(c[1]) > 90)) far = c; });
+    if (far) {
+      return `the position [${far[0]}, ${far[1]}] is not longitude and latitude, and the file names no crs: ` +
+        "GeoJSON is WGS 84 lon/lat; save it so (ogr2ogr -t_srs EPSG:4326), or send it to the API with its crs";
+    }
+    if (name) delete obj.crs;
+    return undefined;
   }
   $("file").addEventListener("change", (e) => e.target.files[0] && readFile(e.target.files[0]));
   const drop = $("drop");

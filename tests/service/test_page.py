@@ -533,3 +533,62 @@ def test_plan_from_two_clicks_and_pick_an_alternative(browser):
         assert _refused(browser) == []
     finally:
         srv.stop()
+
+
+def test_a_dropped_file_in_web_mercator_is_drawn_where_it_lies_and_another_crs_is_named(browser, tmp_path):
+    """A GeoJSON in EPSG:3857 with the 2008 crs member (as GDAL and QGIS write it) is taken to
+    lon/lat and answered as the same file in lon/lat is; a file in another CRS, or in metres with
+    no crs member, is refused by name before anything is drawn."""
+    import json
+
+    from pyproj import Transformer
+
+    ex = Path(__file__).resolve().parents[2] / "examples" / "buildings"
+    route = json.loads((ex / "route.geojson").read_text())
+    obstacles = json.loads((ex / "obstacles.geojson").read_text())
+    both = {"type": "FeatureCollection", "features": [route, *obstacles["features"]]}
+    to = Transformer.from_crs(4326, 3857, always_xy=True).transform
+
+    def moved(c):
+        return list(to(*c[:2])) if isinstance(c[0], (int, float)) else [moved(x) for x in c]
+
+    merc = json.loads(json.dumps(both))
+    for f in merc["features"]:
+        f["geometry"]["coordinates"] = moved(f["geometry"]["coordinates"])
+    merc["crs"] = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::3857"}}
+    files = {"lonlat": both, "merc": merc}
+    for name, doc in files.items():
+        (tmp_path / f"{name}.geojson").write_text(json.dumps(doc))
+    utm = {
+        **json.loads(json.dumps(merc)),
+        "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::32633"}},
+    }
+    (tmp_path / "utm.geojson").write_text(json.dumps(utm))
+    bare = {k: v for k, v in merc.items() if k != "crs"}
+    (tmp_path / "bare.geojson").write_text(json.dumps(bare))
+    srv = start()
+    try:
+        browser.get(srv.base + "/")
+        wait = WebDriverWait(browser, 60)
+        wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, ".leaflet-container")))
+        lengths = {}
+        for name in files:
+            browser.find_element(By.ID, "clear").click()
+            browser.find_element(By.ID, "file").send_keys(str(tmp_path / f"{name}.geojson"))
+            wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-input-route")))
+            browser.find_element(By.ID, "run").click()
+            wait.until(EC.presence_of_element_located((By.CSS_SELECTOR, "path.ston-result")))
+            lengths[name] = browser.find_element(By.ID, "d-after").text
+        assert lengths["merc"] == lengths["lonlat"] and lengths["merc"].endswith(" m")
+        for name, says in (
+            ("utm", "its crs is urn:ogc:def:crs:EPSG::32633"),
+            ("bare", "is not longitude and latitude"),
+        ):
+            browser.find_element(By.ID, "clear").click()
+            browser.find_element(By.ID, "file").send_keys(str(tmp_path / f"{name}.geojson"))
+            wait.until(lambda b: b.find_element(By.ID, "err-general").text)
+            text = browser.find_element(By.ID, "err-general").text
+            assert text.startswith(f"{name}.geojson: ") and says in text, text
+            assert not browser.find_elements(By.CSS_SELECTOR, "path.ston-input-route")
+    finally:
+        srv.stop()
