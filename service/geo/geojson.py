@@ -315,12 +315,23 @@ def check_feature(f: dict[str, Any], ptr: str) -> Any:
     return fid
 
 
-def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES, first: int = 0) -> Features:
+CHECK_EVERY = 4096  # features of a collection read between two calls of a layer's ``check``
+
+
+def layer(
+    obj: Any,
+    ptr: str,
+    allowed: tuple[str, ...] = GEOMETRY_TYPES,
+    first: int = 0,
+    check: Callable[[], None] | None = None,
+) -> Features:
     """Any GeoJSON object: FeatureCollection, Feature, GeometryCollection or a geometry.
 
     The features of a collection are numbered from ``first`` (a chunk of a
     larger collection).  A CRS is named once, for the whole request: a
-    feature or geometry of its own with a ``crs`` member is refused at it."""
+    feature or geometry of its own with a ``crs`` member is refused at it.
+    ``check()`` is called every :data:`CHECK_EVERY` features of a collection,
+    and may raise to stop the read (the request's deadline passed)."""
     out = Features(ptr)
     if not isinstance(obj, dict):
         raise invalid(ptr, "must be a GeoJSON object")
@@ -336,6 +347,8 @@ def layer(obj: Any, ptr: str, allowed: tuple[str, ...] = GEOMETRY_TYPES, first: 
         fids: list[int] = []
         coords: list[list[float]] = []
         for i, f in enumerate(feats, first):
+            if check is not None and i % CHECK_EVERY == CHECK_EVERY - 1:
+                check()
             if bulk and type(f) is dict:
                 g = f.get("geometry")
                 if (

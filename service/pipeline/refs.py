@@ -20,6 +20,7 @@ import shapely.affinity
 from numpy.typing import NDArray
 from pyproj import CRS
 
+from ..errors import Deadline
 from ..geo import geojson
 from ..geo.mistakes import Box
 from ..layers import Layers, check_name
@@ -79,7 +80,7 @@ def obstacles(
             # Inline obstacles as a layer's: only the features near the route.
             local = shared.get(p) if shared is not None else None
             if local is None:
-                local = Local(geojson.layer(item, p), crs)
+                local = Local(geojson.layer(item, p, check=_in_time(expired, p)), crs)
                 if shared is not None:
                     shared[p] = local
             if near_area is None:
@@ -107,6 +108,21 @@ def obstacles(
             bx = f.meta.bbox
             missed.append((f"layer {f.meta.name!r}", (bx[0], bx[1], bx[2], bx[3])))
     return geojson.join(parts, ptr), fetched, missed
+
+
+def _in_time(expired: Callable[[], bool] | None, ptr: str) -> Callable[[], None] | None:
+    """What a read of inline obstacles at ``ptr`` calls as it goes: Deadline once ``expired()``."""
+    if expired is None:
+        return None
+
+    def check() -> None:
+        if expired():
+            raise Deadline(
+                f"the deadline passed while the obstacles of {ptr} were read; send a longer "
+                "options.deadline_ms, or fewer obstacles"
+            )
+
+    return check
 
 
 def _fetch(

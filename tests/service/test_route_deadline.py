@@ -42,3 +42,16 @@ def test_the_same_plan_with_time_enough_is_answered(server):
     r = _plan(server, 600_000)
     assert r.status_code == 200, r.text
     assert r.json()["features"][0]["properties"]["length_m"] > 0
+
+
+def test_the_deadline_stops_the_reading_of_many_inline_obstacles_itself(server):
+    """The osm-finland buildings sent 40 times over (11 040 features): with a deadline of 1 ms the
+    plan stops while they are read, every 4 096 features asked, rather than once all are in."""
+    obstacles = json.loads((FINLAND / "obstacles.geojson").read_text())
+    many = {"type": "FeatureCollection", "features": obstacles["features"] * 40}
+    route = json.loads((FINLAND / "route.geojson").read_text())
+    xy = route["geometry"]["coordinates"] if route.get("type") == "Feature" else route["coordinates"]
+    body = {"from": xy[0], "to": xy[-1], "obstacles": many, "options": {"deadline_ms": 1}}
+    r = httpx.post(server.base + "/v1/route", json=body, timeout=600)
+    assert r.status_code == 503 and r.headers["retry-after"] == "1", r.text
+    assert r.json()["detail"].startswith("the deadline passed while the obstacles of /obstacles were read")
