@@ -460,7 +460,9 @@ def test_the_obstacles_fetched_hold_the_corridor_in_the_plane(lon, lat, bearing,
     ll = np.array([[lon, lat], [b_lon, b_lat]])
     reach = factor * dist_m + plan.REACH_M
     for crs in (plan.CRS.from_epsg(4326), plan.CRS.from_epsg(3857)):
-        if crs.is_projected and abs(lat) > 75:
+        # In a projected CRS, x = ±20 037 508 m are two places: two points either side of the
+        # antimeridian are a route round the world there, not the short one this draws.
+        if crs.is_projected and (abs(lat) > 75 or abs(b_lon - lon) > 180):
             continue
         ends = (
             ll
