@@ -43,6 +43,22 @@ def test_request_id_is_echoed_and_logged_with_stage_timings(client, access_log):
     assert r.headers["server-timing"].startswith("read;dur=")
 
 
+def test_a_plan_is_logged_and_timed_as_every_solver_is(client, access_log):
+    """``/v1/route`` has its own runner; its stages reach the access line and the Server-Timing
+    header all the same, and its sweeps are its best path's."""
+    line = EXAMPLE_TIGHTEN["route"]["coordinates"]
+    body = {"from": line[0], "to": line[-1], "obstacles": EXAMPLE_TIGHTEN["obstacles"]}
+    r = client.post("/v1/route", json=body)
+    assert r.status_code == 200, r.text
+    log = access_log[-1]
+    assert log["path"] == "/v1/route" and log["status"] == 200
+    d = r.json()["diagnostics"]
+    assert log["stages_ms"] == d["elapsed_ms"] and {"search", "tighten", "total"} <= set(d["elapsed_ms"])
+    assert log["sweeps"] == r.json()["features"][0]["properties"]["diagnostics"]["sweeps"] >= 1
+    timing = dict(part.split(";dur=") for part in r.headers["server-timing"].split(", "))
+    assert {k: float(v) for k, v in timing.items()} == d["elapsed_ms"]
+
+
 @pytest.mark.parametrize("sent", [None, "", "has spaces", "x" * 129, "ünïcode"])
 def test_missing_or_invalid_request_id_is_replaced(client, access_log, sent):
     headers = {} if sent is None else {"X-Request-ID": sent.encode("utf-8")}

@@ -70,7 +70,10 @@ async def route(request: Request) -> Response:
     if failed is not None:
         raise failed
     doc = answer[0]
-    doc["diagnostics"]["elapsed_ms"] = {k: round(v, 3) for k, v in clock.marks.items()} | doc["diagnostics"][
-        "elapsed_ms"
-    ]
-    return Response(orjson.dumps(doc), media_type=GEOJSON)
+    timings = {k: round(v, 3) for k, v in clock.marks.items()} | doc["diagnostics"]["elapsed_ms"]
+    doc["diagnostics"]["elapsed_ms"] = timings
+    # As every solver's answer: the stages in the Server-Timing header and in the access line.
+    best = doc["features"][0]["properties"]["diagnostics"] if doc["features"] else {}
+    request.state.diagnostics = {"sweeps": best.get("sweeps"), "elapsed_ms": timings}
+    server_timing = ", ".join(f"{k};dur={v}" for k, v in timings.items())
+    return Response(orjson.dumps(doc), media_type=GEOJSON, headers={"Server-Timing": server_timing})
