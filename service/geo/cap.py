@@ -86,7 +86,8 @@ def cut(
         if _wholly_outside(ll[id(a)], lat0, lon0, radius_deg):
             continue
         line = _dense(ll[id(a)])
-        for near in _parts(shapely.intersection(shapely.linestrings(line), box), (1,)):
+        whole = shapely.linestrings(line)
+        for near in [whole] if _wraps(line) else _parts(shapely.intersection(whole, box), (1,)):
             near_ll = shapely.get_coordinates(near)
             flat = _fwd(aeqd, near_ll)
             for part in _parts(shapely.intersection(shapely.linestrings(flat), disk), (1,)):
@@ -107,8 +108,12 @@ def cut(
                 out.sources.append(geojson.Source(ring, src[id(rings[0])].ptr, True, lonlat=True))
             continue
         dense = [_dense(ll[id(r)]) for r in rings]
-        shape = shapely.make_valid(shapely.Polygon(dense[0], dense[1:]))
-        for near in _parts(shapely.intersection(shape, box), (3,)):
+        shape = shapely.Polygon(dense[0], dense[1:])
+        if any(_wraps(r) for r in dense):  # its edges cross the antimeridian: cut in the plane alone
+            nears = [shape]
+        else:
+            nears = _parts(shapely.intersection(shapely.make_valid(shape), box), (3,))
+        for near in nears:
             near_ll = [np.asarray(g.coords) for g in (near.exterior, *near.interiors)]
             planar = [_fwd(aeqd, r) for r in near_ll]
             orig, orig_xy = np.vstack(near_ll), np.vstack(planar)
@@ -176,6 +181,12 @@ def _box(lat0: float, lon0: float, radius_deg: float) -> Any:
     alon = lon0 + 180.0 if lon0 <= 0.0 else lon0 - 180.0
     far = _boxes(alon - d, alon + d, max(-lat0 - d, -90.0), min(-lat0 + d, 90.0))
     return shapely.difference(around, far)
+
+
+def _wraps(ll: NDArray[np.float64]) -> bool:
+    """Whether an edge of ``ll`` crosses the antimeridian (its ends more than 180 degrees of
+    longitude apart: the short way round is across ±180), which a lon/lat box cannot cut."""
+    return bool(len(ll) > 1 and (np.abs(np.diff(ll[:, 0])) > 180.0).any())
 
 
 def _boxes(lon_lo: float, lon_hi: float, lat_lo: float, lat_hi: float) -> Any:
