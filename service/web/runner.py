@@ -144,9 +144,16 @@ async def solve(request: Request, work: Work) -> Response:
     timings = {k: round(v, 3) for k, v in clock.marks.items()}
     props["diagnostics"]["elapsed_ms"] = timings
     body = _dump_timed(feature, timings, t)
-    request.state.diagnostics = {"sweeps": props["diagnostics"].get("sweeps"), "elapsed_ms": timings}
-    server_timing = ", ".join(f"{k};dur={v}" for k, v in timings.items())
-    return Response(body, media_type=GEOJSON, headers={"Server-Timing": server_timing})
+    return Response(
+        body, media_type=GEOJSON, headers=timed(request, timings, props["diagnostics"].get("sweeps"))
+    )
+
+
+def timed(request: Request, timings: dict[str, float], sweeps: int | None) -> dict[str, str]:
+    """An answer's stages where operators read them: its access line (with its sweeps) and, the
+    headers returned, the Server-Timing header browser dev tools show."""
+    request.state.diagnostics = {"sweeps": sweeps, "elapsed_ms": timings}
+    return {"Server-Timing": ", ".join(f"{k};dur={v}" for k, v in timings.items())}
 
 
 Emit = Callable[[Any], None]

@@ -16,7 +16,7 @@ from ...pipeline.clock import Clock
 from ...settings import Settings
 from .. import schemas
 from ..body import parse_json
-from ..runner import GEOJSON, read_body, watch
+from ..runner import GEOJSON, read_body, timed, watch
 from ._docs import problem_spec, ref, request_body
 
 router = APIRouter(tags=["paths"])
@@ -72,8 +72,7 @@ async def route(request: Request) -> Response:
     doc = answer[0]
     timings = {k: round(v, 3) for k, v in clock.marks.items()} | doc["diagnostics"]["elapsed_ms"]
     doc["diagnostics"]["elapsed_ms"] = timings
-    # As every solver's answer: the stages in the Server-Timing header and in the access line.
     best = doc["features"][0]["properties"]["diagnostics"] if doc["features"] else {}
-    request.state.diagnostics = {"sweeps": best.get("sweeps"), "elapsed_ms": timings}
-    server_timing = ", ".join(f"{k};dur={v}" for k, v in timings.items())
-    return Response(orjson.dumps(doc), media_type=GEOJSON, headers={"Server-Timing": server_timing})
+    return Response(
+        orjson.dumps(doc), media_type=GEOJSON, headers=timed(request, timings, best.get("sweeps"))
+    )
