@@ -143,17 +143,19 @@ def add_parser(sub: Any) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 
+def gpx_routes(path: str) -> str:
+    """The layer of a GPX file that holds its routes: a GPS device writes tracks, a route planner
+    routes; the tracks when there are any."""
+    tracks = pyogrio.read_info(path, layer="tracks", force_feature_count=True)["features"]
+    return "tracks" if tracks > 0 else "routes"
+
+
 def _read_routes(path: str, layer: str | None, *, plans: bool = False) -> Routes:
     """``plans``: the routes are from/to pairs (their first and last positions), and a
     MultiPoint is read as the line through its points, so that every row fits one layer."""
     try:
         if layer is None and path.lower().endswith(".gpx"):
-            # A GPS device writes tracks; a route planner, routes.
-            counts = {
-                n: pyogrio.read_info(path, layer=n, force_feature_count=True)["features"]
-                for n in ("tracks", "routes")
-            }
-            layer = "tracks" if counts["tracks"] > 0 else "routes"
+            layer = gpx_routes(path)
         info = pyogrio.read_info(path, layer=layer)
         _, fids, wkb, data = pyogrio.raw.read(path, layer=layer, force_2d=True, return_fids=True)
         tracks = _track_points(path, fids) if path.lower().endswith(".gpx") and layer == "tracks" else {}

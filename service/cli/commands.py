@@ -71,34 +71,21 @@ def _read_gdal(path: str, what: str, crs: str, quiet: bool) -> Any:
     from pyproj.exceptions import CRSError
 
     from ..geo.projection import parse_crs
-    from ..pipeline.imports import READ_ERRORS
+    from ..pipeline.imports import READ_ERRORS, only_layer
     from ..problems import Problem
 
     route = what.startswith("route")
     try:
-        names = [str(n) for n, _ in pyogrio.list_layers(path)]
         if path.lower().endswith(".gpx"):
-            if route:
-                counts = {
-                    n: pyogrio.read_info(path, layer=n, force_feature_count=True)["features"]
-                    for n in ("tracks", "routes")
-                }
-                name: str | None = "tracks" if counts["tracks"] > 0 else "routes"
-            else:
-                name = "waypoints"
-        elif len(names) <= 1:
-            name = None
-        elif "multipolygons" in names and "points" in names:
-            name = "multipolygons"
+            name: str | None = batch.gpx_routes(path) if route else "waypoints"
         else:
-            raise CliError(
-                f"{what} {path!r} has {len(names)} layers ({', '.join(names[:10])}); give a file of one "
-                "(ogr2ogr -sql, or QGIS's export of one layer)"
-            )
+            name = only_layer(path, "give a file of one (ogr2ogr -sql, or QGIS's export of one layer)")
         info = pyogrio.read_info(path, layer=name)
         _, fids, wkb, _ = pyogrio.raw.read(path, layer=name, read_geometry=True, return_fids=True)
     except READ_ERRORS as e:
         raise CliError(f"cannot read {what} {path!r}: {e}") from None
+    except Problem as p:  # several layers
+        raise CliError(f"{what} {for_cli(p.detail)}") from None
     try:
         source = parse_crs(info.get("crs") or LONLAT_CRS)
         target = parse_crs(crs)

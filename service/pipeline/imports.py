@@ -182,7 +182,7 @@ def file_importer(
             return geojson_importer(body, limit)
     try:
         if layer is None:
-            layer = _only_layer(src)
+            layer = only_layer(src)
         info = pyogrio.read_info(src, layer=layer)
     except READ_ERRORS as e:
         raise problem("Unreadable file", f"{src}: {e}") from None
@@ -202,11 +202,11 @@ def file_importer(
     return imp
 
 
-def _only_layer(src: str) -> str | None:
+def only_layer(src: str, hint: str = "name one with --source-layer") -> str | None:
     """The layer to read when none is named: the file's one layer, or an OpenStreetMap
     extract's ``multipolygons`` (its buildings and areas, the obstacles it holds).
-    Any other file of several layers is refused, naming them, rather than read from
-    whichever GDAL lists first."""
+    Any other file of several layers is refused, naming them and saying what to do
+    (``hint``), rather than read from whichever GDAL lists first."""
     names = [str(n) for n, _ in pyogrio.list_layers(src)]
     if len(names) <= 1:
         return None
@@ -214,8 +214,7 @@ def _only_layer(src: str) -> str | None:
         return "multipolygons"
     raise problem(
         "Several layers",
-        f"{src} has {len(names)} layers ({', '.join(names[:10])}{', ...' if len(names) > 10 else ''}); "
-        "name one with --source-layer",
+        f"{src} has {len(names)} layers ({', '.join(names[:10])}{', ...' if len(names) > 10 else ''}); {hint}",
     )
 
 
