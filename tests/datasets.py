@@ -103,6 +103,15 @@ def bubenec() -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(shapely.from_wkb(b)), np.asarray(shapely.from_wkb(s))
 
 
+def bubenec_lonlat() -> np.ndarray:
+    """Bubeneč's 144 building footprints in WGS 84 lon/lat, as a layer stores them."""
+    import shapely
+    from pyproj import Transformer
+
+    to = Transformer.from_crs(3857, 4326, always_xy=True).transform
+    return np.array([shapely.transform(b, to, interleaved=False) for b in bubenec()[0]], dtype=object)
+
+
 @cache
 def bubenec_route(vertices: int = 50) -> np.ndarray:
     """A route along Bubeneč's streets, by the shortest way through the street

@@ -58,7 +58,6 @@ def test_a_region_whose_tiles_are_cached_is_counted_from_them_and_bounded_alike(
     """The vertex bound of a region is the store index's count until its tiles are cached, then
     theirs, read without the store: the same count over real footprints, the same refusal above
     the limit, and no store query for it."""
-    from pyproj import Transformer
 
     from service.errors import TooMuchData
     from service.layers.cache import region
@@ -66,9 +65,7 @@ def test_a_region_whose_tiles_are_cached_is_counted_from_them_and_bounded_alike(
 
     from .. import datasets
 
-    buildings, _ = datasets.bubenec()
-    to = Transformer.from_crs(3857, 4326, always_xy=True).transform
-    geoms = np.array([shapely.transform(b, to, interleaved=False) for b in buildings], dtype=object)
+    geoms = datasets.bubenec_lonlat()
     meta, _ = store.put("town", Prepared(geoms, list(range(len(geoms))), [b"{}"] * len(geoms)))
     x0, y0, x1, y1 = shapely.total_bounds(geoms)
     area = shapely.box(x0, y0, (x0 + x1) / 2, (y0 + y1) / 2)
@@ -94,7 +91,6 @@ def test_a_region_is_every_feature_that_meets_its_area_and_no_other(store, tree,
     """Through the tiles' trees and the area's cells (above ``tree`` features a tile), or feature by
     feature: a thin sleeve across the map, a wide box and a point's neighbourhood fetch exactly
     the features that meet them, each once, cached or not."""
-    from pyproj import Transformer
 
     from service.layers import cache as tiles
     from service.layers.cache import region
@@ -104,9 +100,7 @@ def test_a_region_is_every_feature_that_meets_its_area_and_no_other(store, tree,
 
     from .. import datasets
 
-    buildings, _ = datasets.bubenec()
-    to = Transformer.from_crs(3857, 4326, always_xy=True).transform
-    geoms = np.array([shapely.transform(b, to, interleaved=False) for b in buildings], dtype=object)
+    geoms = datasets.bubenec_lonlat()
     meta, _ = store.put("town", Prepared(geoms, list(range(len(geoms))), [b"{}"] * len(geoms)))
     x0, y0, x1, y1 = shapely.total_bounds(geoms)
     areas = [

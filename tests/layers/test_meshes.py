@@ -8,7 +8,6 @@ import threading
 import numpy as np
 import pytest
 import shapely
-from pyproj import Transformer
 
 from service.layers import Layers
 from service.layers.model import Prepared
@@ -20,12 +19,6 @@ from service.settings import Settings
 from .. import datasets
 
 SETTINGS = Settings(max_deadline_ms=600_000, default_deadline_ms=600_000)
-
-
-def _bubenec_ll() -> np.ndarray:
-    buildings, _ = datasets.bubenec()
-    to = Transformer.from_crs(3857, 4326, always_xy=True).transform
-    return np.array([shapely.transform(b, to, interleaved=False) for b in buildings], dtype=object)
 
 
 def _put(store, name: str, geoms: np.ndarray):
@@ -59,7 +52,7 @@ def _route(layers: Layers, a, b, name: str = "town", **options):
 def test_plans_on_a_layers_mesh_are_its_corridors_plans(store):
     """On Bubeneč's 144 real footprints, stored: once the mesh is built, each plan is made on it
     (no corridor), and its paths are the corridors' to 1e-9 of their length, alternatives too."""
-    geoms = _bubenec_ll()
+    geoms = datasets.bubenec_lonlat()
     meta = _put(store, "town", geoms)
     meshed = Layers(store, 64 << 20)
     cornered = Layers(store, 64 << 20, mesh_bytes=0)  # a mesh too large for its cache: corridors
@@ -84,7 +77,7 @@ def test_a_mesh_is_built_once_in_the_background_and_never_used_for_another_versi
     """The first plan through a new version is answered by corridors while its mesh is built, in
     the background, once however many ask at the same time; a layer replaced by one with a wall
     across the way is planned round the wall, never on the old version's mesh."""
-    geoms = _bubenec_ll()
+    geoms = datasets.bubenec_lonlat()
     meta = _put(store, "town", geoms)
     layers = Layers(store, 64 << 20)
     (a, b), *_ = _pairs(geoms, 1, 2)
@@ -123,7 +116,7 @@ def test_a_mesh_is_built_once_in_the_background_and_never_used_for_another_versi
 def test_the_meshes_a_worker_keeps_are_bounded_by_their_bytes(store):
     """Filled past its limit, the cache drops the least recently used meshes and never holds more
     bytes than it may; a mesh larger than the whole cache is refused, and says why."""
-    geoms = _bubenec_ll()
+    geoms = datasets.bubenec_lonlat()
     metas = [_put(store, f"town-{i}", geoms[i * 30 : (i + 1) * 30]) for i in range(4)]
     probe = Layers(store, 64 << 20)
     sizes = [probe.meshes.get(m, wait=120).nbytes for m in metas]
@@ -164,7 +157,7 @@ def test_a_mesh_search_the_deadline_stops_answers_what_it_found_and_says_so(stor
 
     import ston_plan
 
-    geoms = _bubenec_ll()
+    geoms = datasets.bubenec_lonlat()
     meta = _put(store, "town", geoms)
     layers = Layers(store, 64 << 20)
     assert layers.meshes.get(meta, wait=120) is not None
@@ -190,7 +183,7 @@ def test_the_versions_a_worker_refused_to_mesh_are_bounded(store, monkeypatch):
     from service.layers import meshes
 
     monkeypatch.setattr(meshes, "REMEMBER", 2)
-    geoms = _bubenec_ll()
+    geoms = datasets.bubenec_lonlat()
     metas = [_put(store, f"town-{i}", geoms[i * 10 : (i + 1) * 10]) for i in range(3)]
     layers = Layers(store, 64 << 20, mesh_bytes=1)  # every mesh is larger than the cache
     for m in metas:
@@ -210,7 +203,7 @@ def test_a_second_worker_plans_on_the_mesh_another_built_without_building_it(mak
 
     from .conftest import TOKEN
 
-    geoms = _bubenec_ll()
+    geoms = datasets.bubenec_lonlat()
     fc = {
         "type": "FeatureCollection",
         "features": [
@@ -247,7 +240,7 @@ def test_a_stored_mesh_goes_with_its_version_and_is_never_used_for_another(store
     from the store; and a stored mesh offered for another version is refused."""
     from service.layers import meshes
 
-    geoms = _bubenec_ll()
+    geoms = datasets.bubenec_lonlat()
     v1 = _put(store, "town", geoms)
     lm = Layers(store, 64 << 20).meshes.get(v1, wait=120)
     assert lm is not None and store.mesh(v1) is not None
@@ -269,7 +262,7 @@ def test_no_path_on_a_mesh_names_the_end_a_courtyard_walls_in(store):
     the street: no path, and the answer says which end the buildings wall in."""
     from service.problems import Problem
 
-    geoms = _bubenec_ll()
+    geoms = datasets.bubenec_lonlat()
     meta = _put(store, "town", geoms)
     layers = Layers(store, 64 << 20)
     assert layers.meshes.get(meta, wait=120) is not None
@@ -336,7 +329,7 @@ def test_a_put_begins_the_mesh_unless_told_not_to(make_app):
 
     from .conftest import TOKEN
 
-    geoms = _bubenec_ll()[:20]
+    geoms = datasets.bubenec_lonlat()[:20]
     fc = {
         "type": "FeatureCollection",
         "features": [
@@ -388,7 +381,7 @@ def test_a_meshed_layer_is_read_into_the_tile_cache_so_its_first_plans_read_no_s
     """Once a version's mesh is ready, its tiles are in the worker's cache (when the layer takes at
     most half of it): plans anywhere on the layer find every obstacle tile there, none missed.  A
     cache too small to hold it well is left to fill as plans go."""
-    geoms = _bubenec_ll()
+    geoms = datasets.bubenec_lonlat()
     meta = _put(store, "town", geoms)
     layers = Layers(store, 64 << 20)
     assert layers.meshes.get(meta, wait=120) is not None
