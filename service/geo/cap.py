@@ -32,7 +32,7 @@ from pyproj import Geod, Transformer
 
 from ..units import EARTH_LEAST_RADIUS_M
 from . import geojson
-from .projection import angles
+from .projection import angles, wrapped
 
 MARGIN_DEG = 1.0  # the cap's radius beyond the route's farthest point from its centre
 DISK_SIDES = 256  # of the disk's polygon, drawn around the cap
@@ -191,12 +191,7 @@ def _wraps(ll: NDArray[np.float64]) -> bool:
 
 def _boxes(lon_lo: float, lon_hi: float, lat_lo: float, lat_hi: float) -> Any:
     """The lon/lat box from ``lon_lo`` to ``lon_hi`` (either past ±180: its part beyond, wrapped)."""
-    boxes = [shapely.box(max(lon_lo, -180.0), lat_lo, min(lon_hi, 180.0), lat_hi)]
-    if lon_lo < -180.0:
-        boxes.append(shapely.box(lon_lo + 360.0, lat_lo, 180.0, lat_hi))
-    if lon_hi > 180.0:
-        boxes.append(shapely.box(-180.0, lat_lo, lon_hi - 360.0, lat_hi))
-    return shapely.union_all(boxes)
+    return wrapped(shapely.box(lon_lo, lat_lo, lon_hi, lat_hi))
 
 
 def _aeqd(lat0: float, lon0: float) -> Transformer:

@@ -35,6 +35,7 @@ from typing import Any, TypeVar, cast
 
 import numpy as np
 import shapely
+import shapely.affinity
 from numpy.typing import NDArray
 from pyproj import CRS, Geod, Proj, Transformer
 from pyproj.exceptions import CRSError
@@ -373,6 +374,20 @@ def gnomonic_stretch(reach_deg: float) -> float:
     it is widened by that radius's ratio to the mean one first."""
     c = min(math.radians(reach_deg) * (EARTH_MEAN_RADIUS_M / EARTH_LEAST_RADIUS_M), math.radians(89.0))
     return (1.0 + 0.01 * math.sin(c) ** 2) / math.cos(c) ** 2 * (1.0 + 1e-9)
+
+
+def wrapped(area: Any) -> Any:
+    """A lon/lat area (a shapely polygon) that may reach past ±180 degrees of longitude, as it is
+    when it does not, else as its pieces either side, each taken back into [-180, 180]."""
+    x0, _, x1, _ = (float(v) for v in area.bounds)
+    if x0 >= -180 and x1 <= 180:
+        return area
+    pieces = []
+    for k in (-1, 0, 1):
+        part = shapely.intersection(area, shapely.box(-180 + 360 * k, -90, 180 + 360 * k, 90))
+        if not part.is_empty:
+            pieces.extend(shapely.get_parts(shapely.affinity.translate(part, xoff=-360.0 * k)))
+    return shapely.MultiPolygon([p for p in pieces if p.geom_type == "Polygon"])
 
 
 def angles(ll: NDArray[np.float64], lat0: float, lon0: float) -> NDArray[np.float64]:

@@ -16,13 +16,13 @@ from typing import Any
 
 import numpy as np
 import shapely
-import shapely.affinity
 from numpy.typing import NDArray
 from pyproj import CRS
 
 from ..errors import Deadline
 from ..geo import geojson
 from ..geo.mistakes import Box
+from ..geo.projection import wrapped
 from ..layers import Layers, check_name
 from ..layers.cache import Fetched
 from ..layers.parts import layer_of_parts
@@ -219,14 +219,7 @@ def area(route_ll: NDArray[np.float64], grow_m: float) -> Any:
     area = shapely.MultiPoint(np.column_stack([lon, lat])).convex_hull.buffer(
         (grow_m + margin) / metres_per_deg * 1.05, quad_segs=4
     )
-    if not wraps and float(area.bounds[2]) <= 180 and float(area.bounds[0]) >= -180:
-        return area
-    pieces = []
-    for k in (-1, 0, 1):
-        part = shapely.intersection(area, shapely.box(-180 + 360 * k, -90, 180 + 360 * k, 90))
-        if not part.is_empty:
-            pieces.extend(shapely.get_parts(shapely.affinity.translate(part, xoff=-360.0 * k)))
-    return shapely.MultiPolygon([p for p in pieces if p.geom_type == "Polygon"])
+    return wrapped(area)
 
 
 def _part(f: Fetched, ptr: str) -> geojson.Features:
