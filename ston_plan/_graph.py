@@ -9,8 +9,8 @@ Wesley's visibility graph, less the pieces no shortest path uses).  It is
 built once per mesh, a corner at a time: what a corner sees is swept over
 the mesh by the interval search without bends (:mod:`._interval`).
 
-A query sweeps what its two ends see (a few hundred triangles in a city),
-then searches the graph best first (A*, bounded by the straight way to the
+A query sweeps what its two ends see, as far as a way through them could
+be the shortest (:func:`query`), then searches the graph best first (A*, bounded by the straight way to the
 goal and by 16 landmarks' ways, see :func:`astar`) and only along *taut*
 turns: a path that turns at a corner the way its obstacle does not lie can
 be pulled shorter, so it is never followed.  The first time the goal comes
@@ -28,6 +28,7 @@ import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any, ClassVar
 
 import numpy as np
 from numba import njit
@@ -58,6 +59,16 @@ class Graph:
     landmarks: NDArray[np.int64]  # corner indices
     dist: NDArray[np.float64]  # (landmarks, corners): the shortest way from each landmark to each corner
     wedges: int  # the mesh's
+    xy: NDArray[np.float64]  # the corners' coordinates, the mesh's vertices at them
+
+    # The arrays that are the graph; the rest is its mesh's (:meth:`of`).
+    STORED: ClassVar[tuple[str, ...]] = ("corners", "indptr", "nbr", "w1", "w2", "landmarks", "dist")
+
+    @classmethod
+    def of(cls, mesh: Mesh, **stored: NDArray[Any]) -> Graph:
+        """The graph of ``mesh`` whose :data:`STORED` arrays are ``stored``."""
+        w = mesh.wedges
+        return cls(**stored, wedges=len(w), xy=mesh.verts[w.vertex[stored["corners"]]])
 
     @cached_property
     def index(self) -> NDArray[np.int64]:
@@ -68,7 +79,7 @@ class Graph:
 
     @property
     def nbytes(self) -> int:
-        held = (self.corners, self.indptr, self.nbr, self.w1, self.w2, self.landmarks, self.dist, self.index)
+        held = (*(getattr(self, name) for name in self.STORED), self.xy, self.index)
         return sum(a.nbytes for a in held)
 
     @property
@@ -158,7 +169,7 @@ def build(mesh: Mesh, workers: int | None = None) -> Graph:
     with ThreadPoolExecutor(workers) as pool:
         rows = list(pool.map(lambda k: _dijkstra(indptr, nbr, xy_c, int(k), seeds[int(k)]), marks.tolist()))
     dist = np.array(rows).reshape(len(marks), n)
-    return Graph(ids, indptr, nbr, w1, w2, marks, dist, nw)
+    return Graph(ids, indptr, nbr, w1, w2, marks, dist, nw, xy_c)
 
 
 LANDMARKS = 16  # corners whose ways to every corner bound the search (ALT: Goldberg and Harrelson)
@@ -360,19 +371,52 @@ def astar(xy, indptr, nbr, w1, w2, dist, lg, from_s, to_g, sx, sy, gx, gy, budge
     return np.inf, parent, expanded
 
 
+# A query first sweeps its two ends only as far as ways up to REACH times the straight one reach
+# (most ways across a city are within a few percent of it), and again as far as the way found,
+# or everywhere, when that bound does not hold the shortest way.
+REACH = 1.5
+
+
 def query(
     mesh: Mesh, graph: Graph, s: NDArray[np.float64], g: NDArray[np.float64], t0: int, t1: int, budget: int
 ) -> tuple[float, NDArray[np.float64] | None, int, bool]:
     """The shortest path from ``s`` (in triangle ``t0``) to ``g`` (in ``t1``): its length, its
     bends from ``s`` to ``g`` (None when there is no path), the corners expanded, and whether the
-    budget ran out first."""
-    index = graph.index
-    xy = mesh.verts[mesh.wedges.vertex[graph.corners]]
-    status, st = _interval.search(mesh, s, t0, g, t1, turn=False)
+    budget ran out first.
+
+    The ends' sweeps are bounded by a length ``limit``: the start keeps the corners ``c`` it sees
+    with ``|s c| + |c g|`` within it, the goal likewise.  A path that bends first (or last) at a
+    corner left out is longer than the limit, so a path found within it is the shortest; else
+    the search is made again with the limit at the length found, or with none."""
+    limit = REACH * math.hypot(*(g - s).tolist())
+    length, bends, expanded, cut = _bounded(mesh, graph, s, g, t0, t1, budget, limit)
+    if cut or length <= limit:
+        return length, bends, expanded, cut
+    # The shortest way is no longer than the one found: a corner it bends at first or last is
+    # within that length.
+    again = _bounded(mesh, graph, s, g, t0, t1, budget - expanded, length)
+    return again[0], again[1], expanded + again[2], again[3]
+
+
+def _bounded(
+    mesh: Mesh,
+    graph: Graph,
+    s: NDArray[np.float64],
+    g: NDArray[np.float64],
+    t0: int,
+    t1: int,
+    budget: int,
+    limit: float,
+) -> tuple[float, NDArray[np.float64] | None, int, bool]:
+    """:func:`query`'s search with its ends' sweeps bounded by ``limit``: the shortest path that
+    bends first and last at corners within it, as :func:`query` answers."""
+    index, xy = graph.index, graph.xy
+    reach = limit * (1 + 1e-9) if math.isfinite(limit) else math.inf
+    status, st = _interval.search(mesh, s, t0, g, t1, turn=False, limit=reach)
     if status == _interval.FOUND:  # the start sees the goal
         return float(st.out[0]), np.array([s, g], dtype=np.float64), 0, False
     seen, ends = [], []
-    for p, sweep in ((s, st), (g, _interval.search(mesh, g, t1, NOWHERE, -1, turn=False)[1])):
+    for p, sweep in ((s, st), (g, _interval.search(mesh, g, t1, s, -1, turn=False, limit=reach)[1])):
         js = index[_seen(mesh, sweep)]
         js = js[js >= 0]
         seen.append(js)

@@ -142,7 +142,7 @@ def _goal(hf, hc, hn, hd, cnt, n, f):
 
 @njit(cache=True, nogil=True)
 def run(verts, tris, across, back, wedge, wv, turns, allowed, ends, t1, ni, nf, hf, hc, hn, hd, best, known, cnt,
-        out, stop_every, tie, turn):  # fmt: skip
+        out, stop_every, tie, turn, limit):  # fmt: skip
     """Go on with the search until it must hand over (see the module's opening).  ``ends``: the
     start and the goal; ``t1`` the goal's triangle; ``back[t, e]`` the side of ``across[t, e]``
     that is side ``e`` of ``t``; ``wedge[t, k]`` the wedge (:class:`~._mesh.Wedges`) corner ``k``
@@ -151,7 +151,8 @@ def run(verts, tris, across, back, wedge, wv, turns, allowed, ends, t1, ni, nf, 
     and ``known``; the search enters only the triangles ``allowed``; ``best``
     the shortest length found to each root (the vertices, then the start), infinite where none;
     ``out[0]`` the path's length once the goal is found.  With ``turn`` false no path bends: the
-    search sweeps what the start sees, and ``best`` says how far each corner it sees is."""
+    search sweeps what the start sees, and ``best`` says how far each corner it sees is.  A node
+    valued above ``limit`` ends the search (``DONE``): every node left is valued above it."""
     nw = len(wv)
     sx, sy, gx, gy = ends[0, 0], ends[0, 1], ends[1, 0], ends[1, 1]
     while True:
@@ -167,6 +168,9 @@ def run(verts, tris, across, back, wedge, wv, turns, allowed, ends, t1, ni, nf, 
             if done:
                 cnt[C_OUT], out[0] = n, f
                 return FOUND
+            if f > limit:
+                cnt[C_HEAP] = 0
+                return DONE
             if nf[n, F_G] > best[ni[n, I_ROOT]] * tie:
                 continue  # its root was reached by a shorter way since
             cnt[C_EXPANDED] += 1
@@ -335,11 +339,14 @@ def search(
     tie: float = 1 + 1e-12,
     state=None,
     allowed=None,
+    limit: float = math.inf,
 ):
     """Run the search from ``s`` (in triangle ``t0``) to ``g`` (in ``t1``; ``t1 = -1`` and ``g``
-    NaN: to everywhere) to its end, and answer its status and :class:`State` (``state``'s arrays
-    when given, their lengths to roots all infinite).  ``allowed``: the triangles it may enter
-    (default: all)."""
+    NaN: to everywhere; ``t1 = -1`` and ``g`` a point: to everywhere, nearest ``g`` first) to its
+    end, and answer its status and :class:`State` (``state``'s arrays when given, their lengths to
+    roots all infinite).  ``allowed``: the triangles it may enter (default: all).  ``limit``: no
+    node valued above it is expanded (a node's value bounds every way through it from ``s`` to
+    ``g`` from below)."""
     verts, tris, wedges = mesh.verts, mesh.tris, mesh.wedges
     nw = len(wedges)
     sp = (float(s[0]), float(s[1]))
@@ -362,7 +369,7 @@ def search(
         status = run(
             verts, tris, mesh.across, back, wedges.of, wedges.vertex, wedges.turns,
             mesh.everywhere if allowed is None else allowed, ends, t1, st.ni, st.nf, st.hf, st.hc, st.hn, st.hd,
-            st.best, st.known, cnt, st.out, every, tie, turn,
+            st.best, st.known, cnt, st.out, every, tie, turn, limit,
         )  # fmt: skip
         if status == GROW:
             st.grow()

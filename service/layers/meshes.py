@@ -26,7 +26,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -118,9 +118,8 @@ def _remember(d: dict[Any, Any], key: Any, value: Any) -> None:
         d.pop(next(iter(d)))
 
 
-# The tangent graph's arrays, as a stored mesh keeps them (beside the mesh's, each as ``g_<name>``):
-# every field of it but its wedge count, which is the mesh's own.
-GRAPH_ARRAYS = tuple(f.name for f in fields(ston_plan.Graph) if f.name != "wedges")
+# The tangent graph's arrays, as a stored mesh keeps them (beside the mesh's, each as ``g_<name>``).
+GRAPH_ARRAYS = ston_plan.Graph.STORED
 
 
 def dump(lm: LayerMesh) -> bytes:
@@ -153,7 +152,7 @@ def load(blob: bytes, meta: LayerMeta) -> LayerMesh:
             mesh = ston_plan.Mesh(
                 z["verts"], z["tris"], z["across"], (ox, oy), cell, (nx, ny), z["starts"], z["items"]
             )
-            graph = ston_plan.Graph(**{n: z[f"g_{n}"] for n in GRAPH_ARRAYS}, wedges=len(mesh.wedges))
+            graph = ston_plan.Graph.of(mesh, **{n: z[f"g_{n}"] for n in GRAPH_ARRAYS})
     except (OSError, EOFError, KeyError, ValueError) as e:
         raise ValueError(f"the stored mesh is unreadable ({e})") from None
     if (name, version) != (meta.name, meta.version):

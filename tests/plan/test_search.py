@@ -446,16 +446,7 @@ def test_the_tangent_graph_is_stored_as_it_was_built():
     """A graph's arrays are all it is: one rebuilt from them answers as the one built."""
     m, s, g = _city_ends(7)
     graph = ston_plan.graph(m)
-    again = ston_plan.Graph(
-        graph.corners.copy(),
-        graph.indptr.copy(),
-        graph.nbr.copy(),
-        graph.w1.copy(),
-        graph.w2.copy(),
-        graph.landmarks.copy(),
-        graph.dist.copy(),
-        graph.wedges,
-    )
+    again = ston_plan.Graph.of(m, **{name: getattr(graph, name).copy() for name in ston_plan.Graph.STORED})
     a, b = _search.channels(m, s, g, 1, graph=graph), _search.channels(m, s, g, 1, graph=again)
     assert a.found[0].length == b.found[0].length and a.expanded == b.expanded
     # Every corner's ways go to corners, and each landmark's lengths are a way's: finite, and no
@@ -467,6 +458,34 @@ def test_the_tangent_graph_is_stored_as_it_was_built():
         straight = np.hypot(*(xy - xy[c]).T)
         ok = np.isfinite(d)
         assert (d[ok] >= straight[ok] * (1 - 1e-12)).all() and ok.mean() > 0.9
+
+
+@pytest.mark.parametrize("wall", [1.0, 40.0])
+def test_a_query_whose_way_round_is_longer_than_its_first_reach_is_searched_again(wall, monkeypatch):
+    """A query first sweeps its ends only as far as :data:`~ston_plan._graph.REACH` times the
+    straight way; two points either side of a wall, whose way round it is longer than that,
+    are searched again as far as the way found, and answer the visibility graph's length.  A
+    short wall's way round is within the first reach, and searched once."""
+    free = shapely.box(-60.0, -60.0, 60.0, 60.0).difference(shapely.box(-wall, -0.5, wall, 0.5))
+    m = _mesh.mesh(free)
+    s, g = np.array([0.0, -2.0]), np.array([0.0, 2.0])
+    limits: list[float] = []
+    real = _graph._bounded
+
+    def bounded(*args):
+        limits.append(args[-1])
+        return real(*args)
+
+    monkeypatch.setattr(_graph, "_bounded", bounded)
+    found = _search.channels(m, s, g, 1, graph=ston_plan.graph(m))
+    want = _visibility_length(free, s, g)
+    assert found.found[0].length == pytest.approx(want, rel=1e-12)
+    assert limits[0] == pytest.approx(_graph.REACH * 4.0)
+    if want > limits[0]:
+        assert len(limits) == 2 and limits[1] >= want * (1 - 1e-12)
+    else:
+        assert len(limits) == 1
+    assert (want > limits[0]) == (wall == 40.0)
 
 
 @given(st.integers(0, 2**32 - 1))
