@@ -102,7 +102,7 @@ def serve(host: str, port: int, workers: int) -> None:
 
 
 def _listener(host: str, port: int) -> socket.socket:
-    """A listening socket of one worker's own, beside its siblings' on the same port.
+    """A listening socket for one worker, beside its siblings' on the same port.
 
     With SO_REUSEPORT the kernel spreads new connections over the workers'
     sockets.  With one socket shared by every worker, as uvicorn's own
@@ -149,29 +149,35 @@ def _claim(host: str, port: int) -> None:
         probe.close()
 
 
-def _worker(host: str, port: int, config: dict[str, Any]) -> None:  # pragma: no cover - a child process
+def _worker(sock: socket.socket, config: dict[str, Any]) -> None:  # pragma: no cover - a child process
     import uvicorn
 
-    uvicorn.Server(uvicorn.Config("service.main:app", **config)).run(sockets=[_listener(host, port)])
+    uvicorn.Server(uvicorn.Config("service.main:app", **config)).run(sockets=[sock])
 
 
 def _supervise(host: str, port: int, workers: int, config: dict[str, Any]) -> None:
     """``workers`` processes, each with its own socket on the port; one that exits (a
     recycled worker, or a crash) is started again; SIGTERM and SIGINT stop them all,
-    each finishing the requests it has."""
+    each finishing the requests it has.
+
+    The sockets are made here and handed to the workers, and this process keeps each open
+    while its worker lives and between one worker and the next.  So the connections waiting
+    in a socket's queue when its worker dies, even by kill -9, are not reset with it: the
+    kernel goes on queueing there, and the worker started in its place accepts them."""
     import multiprocessing
     import signal
     import sys
 
     ctx = multiprocessing.get_context("spawn")
     stopping = threading.Event()
+    socks = [_listener(host, port) for _ in range(workers)]
 
-    def spawn() -> Any:
-        p = ctx.Process(target=_worker, args=(host, port, config), daemon=False)
+    def spawn(k: int) -> Any:
+        p = ctx.Process(target=_worker, args=(socks[k], config), daemon=False)
         p.start()
         return p
 
-    procs = [spawn() for _ in range(workers)]
+    procs = [spawn(k) for k in range(workers)]
 
     def stop(signum: int, _frame: Any) -> None:
         stopping.set()
@@ -185,8 +191,12 @@ def _supervise(host: str, port: int, workers: int, config: dict[str, Any]) -> No
     while not stopping.is_set():
         for k, p in enumerate(procs):
             if not p.is_alive() and not stopping.is_set():
-                procs[k] = spawn()
+                procs[k] = spawn(k)
         stopping.wait(0.2)
+    # Each worker holds its socket until it has stopped listening; once they all have, new
+    # connections are refused rather than left waiting for a worker that is not coming.
+    for sock in socks:
+        sock.close()
     for p in procs:
         p.join(config["timeout_graceful_shutdown"] + 5)
         if p.is_alive():
