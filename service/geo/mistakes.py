@@ -9,7 +9,8 @@ the warnings to add (an empty list when nothing looks wrong):
 - :func:`far`: obstacles nowhere near the route, with a hint when the
   route's axes swapped would put it among them (latitude first);
 - :func:`swapped_bbox`: a box that misses a layer while its swap meets it;
-- :data:`ELEVATION_DROPPED`: a route whose positions carry elevations, which the answer cannot.
+- :data:`ELEVATION_DROPPED`: a route whose positions carry elevations, which the answer cannot;
+  :func:`elevation_dropped`: a plan's from or to that carries one.
 """
 
 from __future__ import annotations
@@ -35,6 +36,17 @@ ELEVATION_DROPPED = (
     "the route's positions carry a third number (an elevation), which the answer does not: it is a "
     "path on the ground, and its bends are new points with no elevation of their own"
 )
+
+
+def elevation_dropped(ends: list[str]) -> str:
+    """The warning of a plan whose ``ends`` (``["from"]``, ``["to"]`` or both) carry an elevation."""
+    said = f"{ends[0]} carries" if len(ends) == 1 else f"{' and '.join(ends)} carry"
+    return (
+        f"{said} a third number (an elevation), which the answer does not: its paths are on the "
+        "ground, and their bends are new points with no elevation of their own"
+    )
+
+
 ROUTE = "route"
 ENDS = "from and to"  # a plan's two points: what its warnings speak of
 

@@ -70,10 +70,8 @@ GROWTH = 1.6
 MAX_REACH, MAX_REACH_M = 5.0, 100.0
 
 
-def _point(doc: dict[str, Any], key: str) -> list[float]:
-    """``from`` or ``to``: a position, a GeoJSON Point, or a Feature holding one (as a map client's
-    marker gives it), in the request's crs."""
-    v, ptr = doc.get(key), f"/{key}"
+def _position(v: Any, ptr: str = "") -> tuple[Any, str]:
+    """What ``from`` or ``to`` holds as its position (a Point's, or a Point Feature's), and where."""
     if isinstance(v, dict) and v.get("type") == "Feature":
         geojson.check_feature(v, ptr)
         v, ptr = v.get("geometry"), f"{ptr}/geometry"
@@ -81,6 +79,13 @@ def _point(doc: dict[str, Any], key: str) -> list[float]:
         if v.get("type") != "Point":
             raise invalid(f"{ptr}/type", "must be Point: from and to are points")
         v, ptr = v.get("coordinates"), f"{ptr}/coordinates"
+    return v, ptr
+
+
+def _point(doc: dict[str, Any], key: str) -> list[float]:
+    """``from`` or ``to``: a position, a GeoJSON Point, or a Feature holding one (as a map client's
+    marker gives it), in the request's crs."""
+    v, ptr = _position(doc.get(key), f"/{key}")
     if not (
         isinstance(v, list)
         and len(v) in (2, 3)
@@ -90,6 +95,16 @@ def _point(doc: dict[str, Any], key: str) -> list[float]:
             ptr, "must be a position [x, y] in the request's crs (or a GeoJSON Point, or a Feature of one)"
         )
     return [float(v[0]), float(v[1])]
+
+
+def _said_of_ends(answer: dict[str, Any], raised: list[str]) -> None:
+    """The warning that ``raised`` (from, to, or both) carried an elevation the answer drops, on the
+    answer and on each of its paths."""
+    if not raised:
+        return
+    said = mistakes.elevation_dropped(raised)
+    for d in (answer["diagnostics"], *(f["properties"]["diagnostics"] for f in answer["features"])):
+        d["warnings"] = [said, *d["warnings"]]
 
 
 ALTERNATIVE_KEYS = ("rank", "length_m", "longer_than_best_m", "ratio_to_best", "shared_with_shorter")
@@ -169,6 +184,7 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
         if key not in doc:
             raise invalid(f"/{key}", "is required")
     a, b = _point(doc, "from"), _point(doc, "to")
+    raised = [key for key in ("from", "to") if len(_position(doc[key])[0]) == 3]
     if a == b:
         raise invalid("/to", "is the same point as from")
     options = dict(doc.get("options") or {}) if isinstance(doc.get("options"), dict) else doc.get("options")
@@ -192,6 +208,7 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     if lm is not None:
         answer = _on_mesh(doc, a, b, options, k, crs, ends_ll, lm, call)
         if answer is not None:
+            _said_of_ends(answer, raised)
             answer["diagnostics"]["planner"] = {"by": "mesh", "mesh": "ready"}
             answer["diagnostics"]["corridors"] = 0
             answer["diagnostics"]["elapsed_ms"] = {"total": round((time.monotonic() - t0) * 1e3, 3)}
@@ -224,6 +241,7 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
             reach_m = max(e.reach_m, reach_m * (GROWTH if e.for_alternatives else 1.0))
             continue
         break
+    _said_of_ends(answer, raised)
     answer["diagnostics"]["corridors"] = corridors
     answer["diagnostics"]["planner"] = {"by": "corridors", "mesh": why}
     answer["diagnostics"]["elapsed_ms"] = {"total": round((time.monotonic() - t0) * 1e3, 3)}

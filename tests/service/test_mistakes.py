@@ -115,6 +115,7 @@ def test_every_entry_point_warns_of_the_same_mistakes(client, entry):
         ("degrees in metres", ROUTE["coordinates"], {"obstacles": OBSTACLES, "crs": "EPSG:3857"}),
         ("latitude first", SWAPPED, {"obstacles": OBSTACLES}),
         ("none", ROUTE["coordinates"], {"obstacles": OBSTACLES}),
+        ("elevations", [[x, y, 30.0] for x, y in ROUTE["coordinates"]], {"obstacles": OBSTACLES}),
     ):
         r = client.post(path, json=body(coords, extra))
         assert r.status_code == 200, (entry, mistake, r.text[:400])
@@ -126,6 +127,9 @@ def test_every_entry_point_warns_of_the_same_mistakes(client, entry):
     (w,) = said["latitude first"]
     assert f"none of the obstacles of /obstacles is near {'the route' if what == 'route' else what}" in w
     assert "are they in the order longitude, latitude" in w
+    (w,) = said["elevations"]
+    assert "a third number (an elevation), which the answer does not" in w
+    assert w.startswith("from and to carry" if what != "route" else "the route's positions carry")
 
 
 def test_the_cli_says_the_same_warnings(tmp_path, capsys):
