@@ -130,7 +130,8 @@ def _peak_while(fn: Any) -> tuple[Any, float, float]:
 
 def measure(spec: dict[str, Any]) -> dict[str, Any]:
     """One case with this process's code (this tree's, or a worktree's): the layer stored, the mesh
-    built when the code has meshes, each query timed once after one warm-up of each kind."""
+    built when the code has meshes, each query timed ``repeat`` times (the median kept) after one
+    warm-up of each kind."""
     from service.layers import Layers
     from service.layers.gpkg import GeoPackageStore
     from service.layers.model import Prepared
@@ -171,12 +172,15 @@ def measure(spec: dict[str, Any]) -> dict[str, Any]:
         rows = []
         for i, (a, b) in enumerate(pairs):
             doc = {"from": a, "to": b, "obstacles": {"layer": "map"}, "options": {"alternatives": spec["k"]}}
-            for _ in range(2 if i == 0 else 1):  # the first query of a kind once more, warm
+            times = []
+            # The first query of a kind once more, warm; each ``repeat`` times, its median kept.
+            for _ in range((2 if i == 0 else 1) + spec.get("repeat", 1) - 1):
                 t = time.perf_counter()
                 try:
                     fc = plan.route(doc, Call(settings, Clock(), layers=layers))
+                    times.append((time.perf_counter() - t) * 1e3)
                     row = {
-                        "ms": (time.perf_counter() - t) * 1e3,
+                        "ms": float(np.median(times[1:] if i == 0 else times)),
                         "length_m": fc["features"][0]["properties"]["length_m"],
                         "found": len(fc["features"]),
                         "by": fc["diagnostics"].get("planner", {}).get("by", "corridors"),
@@ -235,7 +239,8 @@ def _http(spec: dict[str, Any]) -> dict[str, Any]:
             post(*pairs[0])
             rows = []
             for a, b in pairs:
-                ms, doc = post(a, b)
+                runs = [post(a, b) for _ in range(spec.get("repeat", 1))]
+                ms, doc = float(np.median([r[0] for r in runs])), runs[-1][1]
                 row = {"ms": ms, "by": doc.get("diagnostics", {}).get("planner", {}).get("by")}
                 if "error" in doc:
                     row["error"] = doc["error"]
@@ -349,6 +354,7 @@ def main() -> None:
     ap.add_argument("--before-deadline", type=float, default=60.0, help="seconds a query may take at REV")
     ap.add_argument("--before-queries", type=int, default=None, help="queries of each kind run at REV")
     ap.add_argument("--http", action="store_true", help="also through a real server on loopback")
+    ap.add_argument("--repeat", type=int, default=1, help="times each query is run; its median is kept")
     ap.add_argument("--seed", type=int, default=37)
     ap.add_argument("--out", default="mesh")
     ap.add_argument("--report", action="store_true", help="print the table of the results file, run nothing")
@@ -367,6 +373,7 @@ def main() -> None:
             "pairs": pairs,
             "k": args.alternatives,
             "deadline_s": 600.0,
+            "repeat": args.repeat,
         }
         res: dict[str, Any] = {
             "vertices": int(shapely.get_num_coordinates(polys).sum()),
