@@ -38,9 +38,10 @@ browser:
 # packages, taken out once into .venv/datasets (tests/datasets.py).
 # The package was named `ston` before it was published as ston-route: a .venv
 # made then holds both, and the old one's `ston` script would shadow the new.
-# The planner's kernels are compiled once at install into numba's cache (beside their modules), as
-# the image compiles them at its build: a server then starts in about a second, not half a minute.
-WARM = $(BIN)/python -c "import ston_plan; print(f'planner kernels compiled in {ston_plan.warm():.1f} s')"
+# The planner's and the core's kernels are compiled once at install into numba's cache (beside
+# their modules), as the image compiles them at its build: a server then starts in about a second,
+# not half a minute.
+WARM = $(BIN)/python -c "import ston_core, ston_plan; print(f'kernels compiled in {ston_plan.warm() + ston_core.warm():.1f} s')"
 $(STAMP): pyproject.toml requirements.lock $(LEAFLET) tests/datasets.py | $(BIN)/python
 	@$(BIN)/python -m pip uninstall --quiet --yes ston 2>/dev/null || true
 	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[dev,bench]'

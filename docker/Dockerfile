@@ -28,9 +28,10 @@ COPY --from=assets /vendor service/static/vendor
 RUN pip install --quiet hatchling==1.29.0 \
     && pip wheel --quiet --no-deps --no-build-isolation --wheel-dir /wheels . \
     && /opt/ston/bin/pip install --quiet --no-deps /wheels/*.whl
-# The planner's kernels compiled here, at build time, into numba's cache: no start pays for it.
+# The planner's and the core's kernels compiled here, at build time, into numba's cache: no start
+# pays for it.
 ENV NUMBA_CACHE_DIR=/opt/ston/numba-cache
-RUN /opt/ston/bin/python -c "import ston_plan; print(f'kernels compiled in {ston_plan.warm():.1f} s')"
+RUN /opt/ston/bin/python -c "import ston_core, ston_plan; print(f'kernels compiled in {ston_plan.warm() + ston_core.warm():.1f} s')"
 
 FROM python:3.11-slim
 COPY --from=build /opt/ston /opt/ston

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _compiled
 from ._predicates import in_closed_triangle, orient
 from ._validate import as_points
 
@@ -131,7 +132,32 @@ class ObstacleIndex:
 
         ``a``, ``b`` and ``c`` are (t, 2) arrays of triangle vertices.  The
         result is sorted by triangle.  Degenerate triangles are segments.
+        Compiled (:mod:`._compiled`): the pairs and the order of
+        :meth:`query_triangles_numpy`.
         """
+        t = a.shape[0]
+        if t == 0 or len(self) == 0:
+            return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+        tri, ids, status = _compiled.query(
+            np.ascontiguousarray(a, dtype=np.float64),
+            np.ascontiguousarray(b, dtype=np.float64),
+            np.ascontiguousarray(c, dtype=np.float64),
+            self.points,
+            t * len(self) <= _BRUTE_PAIRS,
+            self.x0, self.y0, self.h, self.nx, self.ny, self.start, self.sorted_ids, self.sorted_pts,
+        )  # fmt: skip
+        unsure = np.flatnonzero(status == _compiled.UNSURE)
+        if len(unsure):  # within rounding of an edge, or a flat triangle: the exact test decides
+            k = tri[unsure]
+            status[unsure] = in_closed_triangle(a[k], b[k], c[k], self.points[ids[unsure]])
+        keep = status == _compiled.IN
+        return tri[keep].astype(np.intp), ids[keep].astype(np.intp)
+
+    def query_triangles_numpy(
+        self, a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """:meth:`query_triangles` in numpy, every pair decided by the exact predicate: the
+        reference the compiled query is tested against."""
         empty = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp))
         t = a.shape[0]
         if t == 0 or len(self) == 0:
@@ -208,3 +234,19 @@ class ObstacleIndex:
             return tri.astype(np.intp), obs.astype(np.intp)
         inside = in_closed_triangle(a[tri], b[tri], c[tri], P[obs], orient(a, b, c)[tri])
         return tri[inside].astype(np.intp), obs[inside].astype(np.intp)
+
+
+def warm() -> float:
+    """Compile the index's kernels (or load them from numba's cache) by a query of each kind on a
+    tiny index, so that no request pays for it; its seconds."""
+    import time
+
+    t = time.perf_counter()
+    idx = ObstacleIndex([[0.25, 0.25], [2.0, 2.0]])
+    a, b, c = np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]])
+    for brute in (True, False):  # as query_triangles passes them: the compiled types are the same
+        _compiled.query(
+            a, b, c, idx.points, brute, idx.x0, idx.y0, idx.h, idx.nx, idx.ny, idx.start, idx.sorted_ids,
+            idx.sorted_pts,
+        )  # fmt: skip
+    return time.perf_counter() - t

@@ -11,6 +11,7 @@ from typing import Any
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 
+import ston_core
 import ston_plan
 
 from .. import DISTRIBUTION
@@ -31,8 +32,10 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     # the collector's sight, so the full collections that a large request's
     # many small objects trigger do not walk numpy, scipy and pydantic too
     # (they cost up to 0.2 s at 10k features before this).
-    # The planner's compiled search, compiled (or loaded from numba's cache) before the first request.
+    # The compiled kernels (the planner's search, the core's index), compiled or loaded from numba's
+    # cache before the first request.
     ston_plan.warm()
+    ston_core.warm()
     gc.collect()
     gc.freeze()
     yield

@@ -65,3 +65,52 @@ def test_empty_and_single_point_index():
     assert len(ObstacleIndex(np.zeros((0, 2))).query_triangles(a, b, c)[0]) == 0
     tri, obs = ObstacleIndex([[0.2, 0.2]]).query_triangles(a, b, c)
     assert tri.tolist() == [0] and obs.tolist() == [0]
+
+
+@pytest.mark.parametrize("path", ["grid", "all_pairs"])
+@given(st.integers(0, 2**32 - 1), st.integers(1, 300), st.sampled_from(["lattice", "near edges"]))
+def test_the_compiled_query_is_the_numpy_query_pair_for_pair_in_order(path, seed, n, kind):
+    """The compiled query leaves to the exact predicate only what its filter cannot decide: the
+    pairs it answers, and their order, are the numpy query's, for obstacles on the triangles'
+    vertices and edges and within a few ulps of their lines, and for flat triangles."""
+    rng = np.random.default_rng(seed)
+    t = 40
+    a = rng.integers(0, 5, (t, 2)) / 4.0
+    b = rng.random((t, 2)) * 1.2 - 0.1
+    c = np.where(rng.random((t, 1)) < 0.2, a, rng.integers(0, 5, (t, 2)) / 4.0)  # some flat
+    if kind == "lattice":
+        pts = rng.integers(0, 5, (n, 2)) / 4.0
+    else:  # on the triangles' sides, nudged by up to 4 ulps
+        k = rng.integers(0, t, n)
+        u = rng.random((n, 1))
+        pts = a[k] + u * (b[k] - a[k])
+        pts = pts + rng.integers(-4, 5, (n, 2)) * np.spacing(pts)
+    idx = ObstacleIndex(pts)
+    _index._BRUTE_PAIRS = 0 if path == "grid" else 10**9
+    try:
+        got, want = idx.query_triangles(a, b, c), idx.query_triangles_numpy(a, b, c)
+    finally:
+        _index._BRUTE_PAIRS = BRUTE_DEFAULT
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    assert got[0].dtype == want[0].dtype == np.intp
+
+
+def test_warming_compiles_the_query_a_request_makes():
+    """After :func:`ston_core.warm`, a query of either kind finds its kernel compiled for the very
+    types it passes: no request compiles it again."""
+    import ston_core
+    from ston_core import _compiled
+
+    ston_core.warm()
+    compiled = list(_compiled.query.signatures)
+    assert compiled
+    rng = np.random.default_rng(3)
+    idx = ObstacleIndex(rng.random((500, 2)))
+    a, b, c = rng.random((3, 60, 2))
+    for brute in (0, 10**9):
+        _index._BRUTE_PAIRS = brute
+        try:
+            idx.query_triangles(a, b, c)
+        finally:
+            _index._BRUTE_PAIRS = BRUTE_DEFAULT
+    assert list(_compiled.query.signatures) == compiled
