@@ -35,36 +35,70 @@ def originals(layer: geojson.Features, work: Work, shapes: list[tuple[int, Any]]
     return out + shapes
 
 
+def by_feature(parts: list[tuple[int, Any]]) -> dict[int, Any]:
+    """Each feature's geometry by its index, its parts joined (a repaired polygon can come in
+    parts)."""
+    out: dict[int, Any] = {}
+    for fid, g in parts:
+        out[fid] = out[fid].union(g) if fid in out else g
+    return out
+
+
 def open_ends(
     grown: list[tuple[int, Any]],
     route: NDArray[np.float64],
     clearance: float,
     describe: Callable[[int], str],
-) -> tuple[list[tuple[int, Any]], list[str]]:
-    """Grown features with a disc cut out around each route end inside them.
+    plain: dict[int, Any],
+) -> tuple[list[tuple[int, Any]], list[str], dict[int, NDArray[np.float64]]]:
+    """Grown features with a disc cut out around each route end inside them; the warnings that
+    say so; and for each such end (0: the start, -1: the end), its way out: the nearest point
+    outside the features it lies in, a margin beyond.
 
     An end point cannot move, so where it lies within the clearance of a
     feature (a door in a wall) the clearance gives way within that distance
-    of it, and the path leaves through the gap.
+    of it, and the path leaves through the gap: the straight way out, which
+    lies in the disc, is where a string starts from (:func:`leave_by`).  The
+    clearance gives way, not the feature: a polygon's own ground (``plain``,
+    each feature's geometry by its index) is kept whole, so the path leaves
+    along its wall and never through it.
     """
     warnings = []
     out = []
-    discs = {}
-    for k, which in ((0, "start"), (-1, "end")):
-        discs[k] = (
-            Point(route[k]).buffer(clearance * CHORD * (1 + 2 * _MARGIN), quad_segs=QUAD_SEGS),
-            which,
-        )
+    radius = clearance * CHORD * (1 + 2 * _MARGIN)
+    inside: dict[int, list[Any]] = {0: [], -1: []}
+    names = {0: "start", -1: "end"}
+    discs = {k: Point(route[k]).buffer(radius, quad_segs=QUAD_SEGS) for k in names}
     for fid, g in grown:
-        for k, (disc, which) in discs.items():
+        cut = False
+        for k, disc in discs.items():
             if g.contains(Point(route[k])):
-                g = g.difference(disc)
+                inside[k].append(g)
+                g, cut = g.difference(disc), True
                 warnings.append(
-                    f"the route's {which} lies within the clearance of {describe(fid)}; "
+                    f"the route's {names[k]} lies within the clearance of {describe(fid)}; "
                     f"the clearance gives way within {clearance:.3g} m of it"
                 )
+        own = plain.get(fid)
+        if cut and own is not None and own.geom_type in ("Polygon", "MultiPolygon"):
+            g = g.union(own)
         out.append((fid, g))
-    return out, warnings
+    exits = {}
+    for k, around in inside.items():
+        if around:
+            end = Point(route[k])
+            edge = shapely.union_all(around).boundary
+            near = np.asarray(edge.interpolate(edge.project(end)).coords[0])
+            away = near - route[k]
+            exits[k] = near + away / max(float(np.hypot(*away)), 1e-300) * clearance * _MARGIN
+    return out, warnings, exits
+
+
+def leave_by(route: NDArray[np.float64], exits: dict[int, NDArray[np.float64]]) -> NDArray[np.float64]:
+    """``route`` with each end's way out (:func:`open_ends`) next to it."""
+    head = [route[:1], exits[0][None]] if 0 in exits else [route[:1]]
+    tail = [exits[-1][None], route[-1:]] if -1 in exits else [route[-1:]]
+    return np.vstack([*head, route[1:-1], *tail])
 
 
 def push_out(

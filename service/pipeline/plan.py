@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+import shapely.ops
 from numpy.typing import NDArray
 from pyproj import CRS, Geod
 
@@ -49,7 +50,7 @@ import ston_plan
 
 from ..errors import Deadline
 from ..geo import geojson, mistakes, obstacles, plane
-from ..geo.clearance import originals
+from ..geo.clearance import by_feature, open_ends, originals
 from ..geo.projection import from_lonlat, gnomonic_stretch, to_lonlat
 from ..geo.repair import REQUEST_CROSSINGS, Budget
 from ..layers.meshes import LayerMesh
@@ -572,7 +573,7 @@ def _attempt(
         return _answer(
             req, pl, outlines, a, b, options, k, planned.search, guides, list(warnings), call, math.inf, None
         )
-    walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices)
+    walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices, np.array([s, g]))
     focal = reach_m * pl.w.stretch
     cor = ston_plan.corridor(s, g, focal)
     if check and not refs.covers(req.reach_ll, pl.w.lonlat(shapely.get_coordinates(cor))):
@@ -580,16 +581,27 @@ def _attempt(
     _in_time(req.budget, "the corridor's obstacles were read")
     free = ston_plan.free_space(cor, walls)
     _in_time(req.budget, "the corridor's free space was made")
+    # The points the search starts and ends at: from and to, or where one lies a rounding error
+    # inside a wall (on it, in the request's CRS), just off the wall on the free side.
+    touch = obstacles.TOUCH_M * pl.w.stretch
+    ends = []
     for end, point in (("from", s), ("to", g)):
-        if not shapely.covers(free, shapely.Point(point)):
+        at = shapely.Point(point)
+        if shapely.covers(free, at):
+            ends.append(point)
+            continue
+        if shapely.distance(free, at) > touch:
             raise _end_inside(pl, outlines, end, point, req.clearance_m)
+        near = np.array(shapely.ops.nearest_points(free, at)[0].coords[0])
+        out = near - point
+        ends.append(near + out / max(float(np.hypot(*out)), 1e-300) * touch / 2)
     call.clock.lap("project")
 
     def stop() -> bool:
         return req.budget.expired() or (call.stop is not None and call.stop())
 
     try:
-        search = ston_plan.channels(ston_plan.mesh(free), s, g, k, stop=stop)
+        search = ston_plan.channels(ston_plan.mesh(free), ends[0], ends[1], k, stop=stop)
     except ston_plan.OffMesh as e:
         raise invalid("/from" if e.end == "start" else "/to", "lies on no free ground") from None
     if search.stopped and call.stop is not None and call.stop():
@@ -612,6 +624,8 @@ def _attempt(
         if len(search.found) < k and not room and not search.exhausted:
             raise _Grow(0.0, True)
     guides = [ch.guide.copy() for ch in search.found]
+    for guide in guides:  # from and to themselves, where the search had to start beside them
+        guide[0], guide[-1] = s, g
     return _answer(req, pl, outlines, a, b, options, k, search, guides, warnings, call, bound, focal)
 
 
@@ -689,14 +703,20 @@ def _answer(
     }
 
 
-def _walls(pl: plane.Plane, outlines: obstacles.Outlines, clearance_m: float, limit: int) -> list[Any]:
+def _walls(
+    pl: plane.Plane, outlines: obstacles.Outlines, clearance_m: float, limit: int, ends: NDArray[np.float64]
+) -> list[Any]:
     """The walls of the free space: the obstacles as they are (points and lines as thin squares and
-    strips), or with a clearance every obstacle grown by it, as the tightening grows them."""
+    strips), or with a clearance every obstacle grown by it, as the tightening grows them; where
+    from or to (``ends``) lies within the clearance of a feature, the clearance gives way round
+    it, as the tightening's does (:func:`~service.geo.clearance.open_ends`)."""
+    plain = originals(pl.layer, pl.arrays, outlines.pairs())
     if clearance_m <= 0:
-        shapes = [geom for _fid, geom in originals(pl.layer, pl.arrays, outlines.pairs())]
-        return [ston_plan.wall(geom) for geom in shapes]
+        return [ston_plan.wall(geom) for _fid, geom in plain]
     r = clearance_m * pl.w.stretch * (1 + 1e-6)  # as the solve grows them (solve._solver_shapes)
-    return [geom for _fid, geom in obstacles.grow(pl.layer, pl.arrays, outlines, r, limit)]
+    grown = obstacles.grow(pl.layer, pl.arrays, outlines, r, limit)
+    grown, _, _ = open_ends(grown, ends, r, pl.layer.describe, by_feature(plain))  # the tightening says so
+    return [geom for _fid, geom in grown]
 
 
 def _ends_lonlat(doc: dict[str, Any], a: list[float], b: list[float], crs: CRS | None) -> tuple[CRS, Any]:

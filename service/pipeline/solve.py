@@ -85,13 +85,11 @@ def _solver_shapes(
     # A part per million more, so that no rounding between planes puts the
     # path a nanometre inside the clearance on the ground.
     r = clearance_m * w.stretch * (1 + 1e-6)
-    shapes = outlines.pairs()
+    plain = clearance.originals(layer, pl.arrays, outlines.pairs())
+    geoms = clearance.by_feature(plain)
     grown = obstacles.grow(layer, pl.arrays, outlines, r, limit)
-    grown, warnings = clearance.open_ends(grown, routes[0], r, layer.describe)
-    plain = clearance.originals(layer, pl.arrays, shapes)
-    geoms: dict[int, Any] = {}
-    for fid, g in plain:  # a repaired polygon can come in parts: the gap is to the whole feature
-        geoms[fid] = geoms[fid].union(g) if fid in geoms else g
+    grown, warnings, exits = clearance.open_ends(grown, routes[0], r, layer.describe, geoms)
+    routes = [clearance.leave_by(route, exits) for route in routes]
 
     def explain(fa: int, fb: int, p: NDArray[np.float64]) -> Problem:
         width = float(geoms[fa].distance(geoms[fb])) / w.stretch if fa != fb else 0.0

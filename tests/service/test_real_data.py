@@ -387,6 +387,48 @@ def test_smooth_pushes_a_route_out_to_the_clearance(client, crs):
     assert any("pushed out" in w for w in doc["properties"]["diagnostics"]["warnings"])
 
 
+@pytest.mark.parametrize("crs", ["EPSG:4326", "EPSG:3857"])
+@pytest.mark.parametrize(("off", "clearance"), [(0.0, 2.0), (0.7, 2.0), (0.0, 0.0)])
+def test_an_end_at_a_wall_lets_the_clearance_give_way_and_the_path_keeps_out_of_the_house(
+    client, crs, off, clearance
+):
+    """A door: smooth and a plan start on a house's wall, or 0.7 m from it, with 2 m asked.  The
+    start stays where it is, the clearance gives way near it (said), and the path leaves along
+    the wall, never through the house, and keeps the clearance once it is 2.5 m from the start.
+    (Smooth used to leave through the house and withhold its answer with a 500; a plan from the
+    wall, which the plane puts a rounding error inside the house, was refused, with or without a
+    clearance.)"""
+    house = _house(0, 0, 20, 12, "way/1")
+    start = _ll([[-off, 6]])[0]
+    end = _ll([[-8, 25]])[0]
+    feats = {"type": "FeatureCollection", "features": [house]}
+    bodies = {
+        "/v1/smooth": {"route": {"type": "LineString", "coordinates": [start, _ll([[-3, 20]])[0], end]}},
+        "/v1/route": {"from": start, "to": _ll([[30, 6]])[0]},
+    }
+    ruler = _local(13.40, 52.52)
+    walls = Polygon(np.c_[ruler.transform(*np.asarray(house["geometry"]["coordinates"][0]).T)])
+    for path, body in bodies.items():
+        body = {
+            **_in(body, crs),
+            "obstacles": _in(feats, crs),
+            "crs": crs,
+            "options": {"clearance_m": clearance},
+        }
+        doc = _ok(_post(client, path, body))
+        feature = doc["features"][0] if path == "/v1/route" else doc
+        coords = lonlat(feature["geometry"]["coordinates"], crs)
+        assert np.allclose(coords[0], start, atol=1e-9)
+        said = feature["properties"]["diagnostics"]["warnings"]
+        gives = [w for w in said if "start lies within the clearance of obstacle feature 0 (id 'way/1')" in w]
+        assert len(gives) == (1 if clearance else 0), said
+        line = LineString(np.c_[ruler.transform(*np.asarray(coords).T)])
+        assert line.intersection(walls).length < 1e-6, path  # along the wall at most, never in
+        p0 = np.asarray(line.coords[0])
+        far = [q for q in line.coords if np.hypot(*(np.asarray(q) - p0)) > 2.5]
+        assert far and min(walls.distance(shapely.Point(q)) for q in far) >= clearance * (1 - 1e-6), path
+
+
 def test_smooth_refuses_a_gap_narrower_than_twice_the_clearance(client):
     feats = [_house(0, 0, 20, 12, "way/1"), _house(23, 0, 20, 12, "way/2")]
     route = {"type": "LineString", "coordinates": _ll([[21.5, -20], [21.5, 30]])}

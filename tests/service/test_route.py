@@ -311,12 +311,20 @@ def test_a_gap_narrower_than_twice_the_clearance_is_not_taken(client):
     round_ = r.json()["features"][0]
     assert not shapely.LineString(round_["geometry"]["coordinates"]).intersects(gap)
     assert round_["properties"]["length_m"] > through["properties"]["length_m"] + 40
+    # From 1 m short of the gap, within the clearance of both walls: the clearance gives way round
+    # from alone, and the path still goes round, not through the gap.
     near = client.post(
         "/v1/route", json={**body, "from": [500_042, 5_799_999], "options": {"clearance_m": 2.5}}
     )
-    assert near.status_code == 422
-    e = near.json()["errors"][0]
-    assert e["pointer"] == "/from" and "within clearance_m" in e["message"]
+    assert near.status_code == 200, near.text
+    path = near.json()["features"][0]
+    assert path["geometry"]["coordinates"][0] == [500_042, 5_799_999]
+    assert not shapely.LineString(path["geometry"]["coordinates"]).intersects(
+        shapely.box(500_040, 5_800_005, 500_044, 5_800_060)
+    )
+    said = path["properties"]["diagnostics"]["warnings"]
+    gives = [w for w in said if "start lies within the clearance of" in w and "gives way within 2.5 m" in w]
+    assert gives, said
 
 
 def test_a_batch_of_plans_answers_each_as_v1_route_does(client, town):
@@ -611,7 +619,8 @@ def test_an_end_inside_a_building_names_it_and_far_ends_are_said_of_from_and_to(
     assert doc["errors"][0]["pointer"] == "/from"
     assert "lies inside obstacle feature 1 (id 'B7')" in doc["errors"][0]["message"]
     assert doc["errors"][1]["pointer"] == "/obstacles/features/1"
-    # With a clearance, an end near a wall is within the clearance of that feature.
+    # With a clearance, an end near a wall is within the clearance of that feature: the clearance
+    # gives way round it, saying so in the feature's terms.
     r = client.post(
         "/v1/route",
         json={
@@ -621,8 +630,9 @@ def test_an_end_inside_a_building_names_it_and_far_ends_are_said_of_from_and_to(
             "options": {"clearance_m": 30},
         },
     )
-    assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/to"
-    assert "within clearance_m of obstacle feature 1 (id 'B7')" in r.json()["errors"][0]["message"]
+    assert r.status_code == 200, r.text
+    (said,) = r.json()["features"][0]["properties"]["diagnostics"]["warnings"]
+    assert said.startswith("the route's end lies within the clearance of obstacle feature 1 (id 'B7')")
     # Ends a quarter of the globe apart: said of from or to, never of /route/coordinates/N.
     r = client.post(
         "/v1/route",
