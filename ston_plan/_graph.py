@@ -154,7 +154,10 @@ def build(mesh: Mesh, workers: int | None = None) -> Graph:
     def work(part: int) -> None:
         st = _interval.State(nw + 1)
         for i in range(part, n, workers):
-            js = index[_sweep(mesh, st, xy_c[i], int(incident[ids[i]]))]
+            # A landmark's ways start from it in every direction; another corner's pieces are
+            # tangent there, and its sweep keeps to the ways that are.
+            cone = None if i in mark_set else np.concatenate((w1[i], w2[i]))
+            js = index[_sweep(mesh, st, xy_c[i], int(incident[ids[i]]), cone)]
             js = js[(js >= 0) & (js != i)]
             d = xy_c[js] - xy_c[i]
             out[i] = js[_tangent_both(w1, w2, i, js, d)].astype(np.int32)
@@ -262,10 +265,13 @@ def _touched(mesh: Mesh, st: _interval.State) -> NDArray[np.int64]:
     return np.unique(mesh.wedges.of[st.ni[:n, _interval.I_TRI]])
 
 
-def _sweep(mesh: Mesh, st: _interval.State, p: NDArray[np.float64], t0: int) -> NDArray[np.int64]:
+def _sweep(
+    mesh: Mesh, st: _interval.State, p: NDArray[np.float64], t0: int, cone: NDArray[np.float64] | None = None
+) -> NDArray[np.int64]:
     """The wedges in straight sight of ``p`` (in triangle ``t0``), by the interval search with no
-    bends, reusing ``st``'s arrays (left as they were found)."""
-    _, st = _interval.search(mesh, p, t0, NOWHERE, -1, turn=False, state=st)
+    bends, reusing ``st``'s arrays (left as they were found); with ``cone`` (a corner's walls'
+    directions), only those the ways tangent at the corner reach, and perhaps some more."""
+    _, st = _interval.search(mesh, p, t0, NOWHERE, -1, turn=False, state=st, cone=cone)
     touched = _touched(mesh, st)
     seen = touched[np.isfinite(st.best[touched])]
     for lengths in (st.best, st.known):  # all a sweep sets: the wedges of its triangles, the start's

@@ -133,6 +133,24 @@ def _add(ni, nf, hf, hc, hn, hd, cnt, known, root, g, rx, ry, tri, side, parent,
     cnt[C_COUNTER] += 1
 
 
+@njit(cache=True, inline="always")
+def _into(w1x, w1y, w2x, w2y, dx, dy):
+    """Whether direction d points strictly into the wedge from w1 to w2 (under a half-turn)."""
+    s = w1x * w2y - w1y * w2x
+    return (w1x * dy - w1y * dx) * s > 0.0 and (dx * w2y - dy * w2x) * s > 0.0
+
+
+@njit(cache=True)
+def _off_tangents(w1x, w1y, w2x, w2y, ax, ay, bx, by):
+    """Whether every way from a corner (walls w1, w2) to an interval (its ends a and b, seen from
+    the corner) cuts into the obstacle there, or out of the side opposite it: the line of no such
+    way is tangent at the corner, and no piece of the tangent graph leaves the corner so.  Both
+    cones are under a half-turn, so an interval whose two ends lie in one lies in it whole."""
+    if _into(w1x, w1y, w2x, w2y, ax, ay) and _into(w1x, w1y, w2x, w2y, bx, by):
+        return True
+    return _into(w1x, w1y, w2x, w2y, -ax, -ay) and _into(w1x, w1y, w2x, w2y, -bx, -by)
+
+
 @njit(cache=True)
 def _goal(hf, hc, hn, hd, cnt, n, f):
     """The goal reached in node ``n``'s triangle, at length ``f``."""
@@ -142,7 +160,7 @@ def _goal(hf, hc, hn, hd, cnt, n, f):
 
 @njit(cache=True, nogil=True)
 def run(verts, tris, across, back, wedge, wv, turns, allowed, ends, t1, ni, nf, hf, hc, hn, hd, best, known, cnt,
-        out, stop_every, tie, turn, limit):  # fmt: skip
+        out, stop_every, tie, turn, limit, cone):  # fmt: skip
     """Go on with the search until it must hand over (see the module's opening).  ``ends``: the
     start and the goal; ``t1`` the goal's triangle; ``back[t, e]`` the side of ``across[t, e]``
     that is side ``e`` of ``t``; ``wedge[t, k]`` the wedge (:class:`~._mesh.Wedges`) corner ``k``
@@ -152,9 +170,13 @@ def run(verts, tris, across, back, wedge, wv, turns, allowed, ends, t1, ni, nf, 
     the shortest length found to each root (the vertices, then the start), infinite where none;
     ``out[0]`` the path's length once the goal is found.  With ``turn`` false no path bends: the
     search sweeps what the start sees, and ``best`` says how far each corner it sees is.  A node
-    valued above ``limit`` ends the search (``DONE``): every node left is valued above it."""
+    valued above ``limit`` ends the search (``DONE``): every node left is valued above it.
+    ``cone``: the walls' directions (w1, w2) at a start on a corner, whose sweep keeps only the
+    ways tangent there (:func:`_off_tangents`); zeros for every way."""
     nw = len(wv)
     sx, sy, gx, gy = ends[0, 0], ends[0, 1], ends[1, 0], ends[1, 1]
+    w1x, w1y, w2x, w2y = cone[0], cone[1], cone[2], cone[3]
+    coned = not turn and (w1x != 0.0 or w1y != 0.0)
     while True:
         if cnt[C_PENDING] < 0 and cnt[C_HEAP] == 0:
             return DONE
@@ -173,6 +195,10 @@ def run(verts, tris, across, back, wedge, wv, turns, allowed, ends, t1, ni, nf, 
                 return DONE
             if nf[n, F_G] > best[ni[n, I_ROOT]] * tie:
                 continue  # its root was reached by a shorter way since
+            if coned and _off_tangents(
+                w1x, w1y, w2x, w2y, nf[n, F_LX] - sx, nf[n, F_LY] - sy, nf[n, F_RX] - sx, nf[n, F_RY] - sy
+            ):
+                continue
             cnt[C_EXPANDED] += 1
             if cnt[C_EXPANDED] > cnt[C_BUDGET]:
                 return BUDGET
@@ -287,6 +313,7 @@ def _behind(ni, nf, hf, hc, hn, hd, cnt, known, best, turn, cw, g2, cx, cy, n, a
 
 
 START = 1024  # nodes (and queue entries) the search starts with room for; it doubles them
+EVERY_WAY = np.zeros(4)  # no cone: a sweep of every way
 
 
 class State:
@@ -340,13 +367,15 @@ def search(
     state=None,
     allowed=None,
     limit: float = math.inf,
+    cone=None,
 ):
     """Run the search from ``s`` (in triangle ``t0``) to ``g`` (in ``t1``; ``t1 = -1`` and ``g``
     NaN: to everywhere; ``t1 = -1`` and ``g`` a point: to everywhere, nearest ``g`` first) to its
     end, and answer its status and :class:`State` (``state``'s arrays when given, their lengths to
     roots all infinite).  ``allowed``: the triangles it may enter (default: all).  ``limit``: no
     node valued above it is expanded (a node's value bounds every way through it from ``s`` to
-    ``g`` from below)."""
+    ``g`` from below).  ``cone``: at a start on a corner, the directions (w1, w2) its walls leave
+    it in, for a sweep (``turn`` false) of the ways tangent there alone."""
     verts, tris, wedges = mesh.verts, mesh.tris, mesh.wedges
     nw = len(wedges)
     sp = (float(s[0]), float(s[1]))
@@ -369,7 +398,7 @@ def search(
         status = run(
             verts, tris, mesh.across, back, wedges.of, wedges.vertex, wedges.turns,
             mesh.everywhere if allowed is None else allowed, ends, t1, st.ni, st.nf, st.hf, st.hc, st.hn, st.hd,
-            st.best, st.known, cnt, st.out, every, tie, turn, limit,
+            st.best, st.known, cnt, st.out, every, tie, turn, limit, EVERY_WAY if cone is None else cone,
         )  # fmt: skip
         if status == GROW:
             st.grow()

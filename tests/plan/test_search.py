@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import shapely
 import shapely.affinity
-from hypothesis import assume, given
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import ston_plan
 from ston_core import reference
-from ston_plan import _funnel, _graph, _mesh, _search
+from ston_plan import _funnel, _graph, _interval, _mesh, _search
 from tests.service import _polygons
 
 
@@ -563,3 +563,25 @@ def test_a_guide_straight_along_a_street_is_its_two_ends():
     ch = _search.channels(m, s, g, 1).found[0]
     assert len(ch.triangles) > 5
     assert np.array_equal(ch.guide, [s, g])
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_a_corners_sweep_kept_to_its_tangent_ways_gives_the_graph_of_every_way(seed):
+    """A piece of the tangent graph is tangent at both its corners, so a corner's sweep skips what
+    lies only in the obstacle's wedge or the one opposite it: the graph is the very one the sweeps
+    of every way give, piece for piece."""
+    m, _, _ = _city_ends(seed % 1000)
+    coned = ston_plan.graph(m)
+    real = _interval.search
+
+    def every_way(*args, cone=None, **kw):
+        return real(*args, **kw)
+
+    _interval.search = every_way
+    try:
+        full = ston_plan.graph(m)
+    finally:
+        _interval.search = real
+    for name in ston_plan.Graph.STORED:
+        assert np.array_equal(getattr(coned, name), getattr(full, name)), name
