@@ -299,7 +299,7 @@ def _taut(px, py, cx, cy, qx, qy, w1x, w1y, w2x, w2y):
 
 
 @njit(cache=True)
-def astar(xy, indptr, nbr, w1, w2, dist, lg, from_s, to_g, sx, sy, gx, gy, budget):
+def astar(xy, indptr, nbr, w1, w2, dist, lg, from_s, to_g, sx, sy, gx, gy, budget, limit):
     """A* over the corners (``xy``, their graph ``indptr``/``nbr``) from the start, which sees the
     corners ``from_s``, to the goal, seen from each corner ``i`` at ``to_g[i]`` (infinite where not),
     along taut turns only.  Answers the goal's length (infinite: no path), the parents (the start
@@ -309,7 +309,8 @@ def astar(xy, indptr, nbr, w1, w2, dist, lg, from_s, to_g, sx, sy, gx, gy, budge
     landmarks' bound (ALT's, one way round): the way from a landmark to the goal (``lg``) is at
     most its way to the corner (``dist``) and on from there, the paths this search follows being
     among those the landmark's lengths range over.  Both bounds are consistent, so a corner's
-    first length off the queue is its shortest."""
+    first length off the queue is its shortest.  A corner valued above ``limit`` is left off the
+    queue: the search answers only a path no longer than that, or none."""
     n = len(xy)
     s_id, g_id = n, n + 1
     g = np.full(n + 2, np.inf)
@@ -372,15 +373,17 @@ def astar(xy, indptr, nbr, w1, w2, dist, lg, from_s, to_g, sx, sy, gx, gy, budge
                             if lg[j] < np.inf:
                                 h = max(h, lg[j] - dist[j, v])
                     bound[v] = h
+                if d + h > limit:
+                    continue
                 size = heap_push(hf, hc, hn, hd, size, d + h, counter, v, False)
                 counter += 1
     return np.inf, parent, expanded
 
 
-# A query first sweeps its two ends only as far as ways up to REACH times the straight one reach
-# (most ways across a city are within a few percent of it), and again as far as the way found,
-# or everywhere, when that bound does not hold the shortest way.
-REACH = 1.5
+# A query first searches only as far as ways up to REACH times the straight one reach (most ways
+# across a city are within a few percent of it), then GROW times as far each time it finds none
+# there, ROUNDS times at most, and then everywhere.
+REACH, GROW, ROUNDS = 1.5, 4.0, 3
 
 
 def query(
@@ -390,18 +393,22 @@ def query(
     bends from ``s`` to ``g`` (None when there is no path), the corners expanded, and whether the
     budget ran out first.
 
-    The ends' sweeps are bounded by a length ``limit``: the start keeps the corners ``c`` it sees
-    with ``|s c| + |c g|`` within it, the goal likewise.  A path that bends first (or last) at a
-    corner left out is longer than the limit, so a path found within it is the shortest; else
-    the search is made again with the limit at the length found, or with none."""
+    Each search is bounded by a length ``limit``: the start's sweep keeps the corners ``c`` it
+    sees with ``|s c| + |c g|`` within it, the goal's likewise, and the graph's search every
+    corner whose bound is.  A path that bends first or last at a corner left out, or passes one,
+    is longer than the limit, so a path found within it is the shortest; with none found, the
+    search is made again farther."""
     limit = REACH * math.hypot(*(g - s).tolist())
-    length, bends, expanded, cut = _bounded(mesh, graph, s, g, t0, t1, budget, limit)
-    if cut or length <= limit:
-        return length, bends, expanded, cut
-    # The shortest way is no longer than the one found: a corner it bends at first or last is
-    # within that length.
-    again = _bounded(mesh, graph, s, g, t0, t1, budget - expanded, length)
-    return again[0], again[1], expanded + again[2], again[3]
+    spent = 0
+    for k in range(ROUNDS + 1):
+        if k == ROUNDS:
+            limit = math.inf
+        length, bends, expanded, cut = _bounded(mesh, graph, s, g, t0, t1, budget - spent, limit)
+        spent += expanded
+        if cut or bends is not None:
+            break
+        limit *= GROW
+    return length, bends, spent, cut
 
 
 def _bounded(
@@ -414,8 +421,8 @@ def _bounded(
     budget: int,
     limit: float,
 ) -> tuple[float, NDArray[np.float64] | None, int, bool]:
-    """:func:`query`'s search with its ends' sweeps bounded by ``limit``: the shortest path that
-    bends first and last at corners within it, as :func:`query` answers."""
+    """:func:`query`'s search bounded by ``limit``: the shortest path no longer than it, as
+    :func:`query` answers, or none."""
     index, xy = graph.index, graph.xy
     reach = limit * (1 + 1e-9) if math.isfinite(limit) else math.inf
     status, st = _interval.search(mesh, s, t0, g, t1, turn=False, limit=reach)
@@ -438,7 +445,7 @@ def _bounded(
     lg[direct] = np.minimum(lg[direct], np.hypot(*(xy[graph.landmarks[direct]] - g).T))
     length, parent, expanded = astar(
         xy, graph.indptr, graph.nbr, graph.w1, graph.w2, graph.dist, lg, ends[0].astype(np.int64), to_g,
-        float(s[0]), float(s[1]), float(g[0]), float(g[1]), budget,
+        float(s[0]), float(s[1]), float(g[0]), float(g[1]), budget, reach,
     )  # fmt: skip
     if not math.isfinite(length):
         return math.inf, None, abs(expanded), expanded < 0

@@ -462,10 +462,11 @@ def test_the_tangent_graph_is_stored_as_it_was_built():
 
 @pytest.mark.parametrize("wall", [1.0, 40.0])
 def test_a_query_whose_way_round_is_longer_than_its_first_reach_is_searched_again(wall, monkeypatch):
-    """A query first sweeps its ends only as far as :data:`~ston_plan._graph.REACH` times the
-    straight way; two points either side of a wall, whose way round it is longer than that,
-    are searched again as far as the way found, and answer the visibility graph's length.  A
-    short wall's way round is within the first reach, and searched once."""
+    """A query first searches only as far as :data:`~ston_plan._graph.REACH` times the straight
+    way; two points either side of a wall, whose way round it is longer than that, are searched
+    again, :data:`~ston_plan._graph.GROW` times farther each time, until the way is within
+    reach, and answer the visibility graph's length.  A short wall's way round is within the
+    first reach, and searched once."""
     free = shapely.box(-60.0, -60.0, 60.0, 60.0).difference(shapely.box(-wall, -0.5, wall, 0.5))
     m = _mesh.mesh(free)
     s, g = np.array([0.0, -2.0]), np.array([0.0, 2.0])
@@ -480,12 +481,9 @@ def test_a_query_whose_way_round_is_longer_than_its_first_reach_is_searched_agai
     found = _search.channels(m, s, g, 1, graph=ston_plan.graph(m))
     want = _visibility_length(free, s, g)
     assert found.found[0].length == pytest.approx(want, rel=1e-12)
-    assert limits[0] == pytest.approx(_graph.REACH * 4.0)
-    if want > limits[0]:
-        assert len(limits) == 2 and limits[1] >= want * (1 - 1e-12)
-    else:
-        assert len(limits) == 1
-    assert (want > limits[0]) == (wall == 40.0)
+    assert limits == pytest.approx([_graph.REACH * 4.0 * _graph.GROW**i for i in range(len(limits))])
+    assert limits[-1] >= want and (len(limits) == 1 or limits[-2] < want)
+    assert (len(limits) > 1) == (wall == 40.0)
 
 
 @given(st.integers(0, 2**32 - 1))
