@@ -8,7 +8,8 @@ features it fetched by tile (:mod:`.cache`).
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from ..errors import LayerChanged, ServiceError, StoreUnavailable, VersionGone
 from ..problems import from_service
@@ -16,6 +17,8 @@ from .cache import Fetched, TileCache, region, warm
 from .meshes import LayerMesh, Meshes
 from .model import LayerMeta, check_name
 from .store import Store
+
+T = TypeVar("T")
 
 
 class Layers:
@@ -46,18 +49,34 @@ class Layers:
         return self.call(self.store.meta, name)
 
     def region(self, meta: LayerMeta, area: Any, **bounds: Any) -> Fetched:
-        """``bounds``: ``max_vertices``, ``expired`` and ``ptr``, as :func:`.cache.region` takes them."""
-        """The features of ``area``; a version replaced meanwhile is read again, once."""
+        """The features of ``area``; a version replaced meanwhile is read again, once.
+        ``bounds``: ``max_vertices``, ``expired`` and ``ptr``, as :func:`.cache.region` takes them."""
+        return self.read_again(
+            meta, lambda m: self.call_raw(region, self.store, self.cache, m, area, **bounds)
+        )
+
+    def read_again(
+        self,
+        meta: LayerMeta,
+        read: Callable[[LayerMeta], T],
+        *,
+        fresh: Callable[[], LayerMeta | None] | None = None,
+        pinned: bool = False,
+    ) -> T:
+        """``read(meta)``; should its version be replaced while it is read (VersionGone), once more
+        with the version ``fresh()`` gives (by default the current one), unless the caller is
+        ``pinned`` to that version.  Then 409 "Layer changed": the client may retry."""
+        name = meta.name
         for attempt in range(2):
             try:
-                return self.call_raw(region, self.store, self.cache, meta, area, **bounds)
+                return read(meta)
             except VersionGone:
-                fresh = self.current(meta.name)
-                if fresh is None or attempt:
+                now = None if attempt or pinned else fresh() if fresh else self.current(name)
+                if now is None:
                     raise from_service(
-                        LayerChanged(f"layer {meta.name!r} was replaced or removed while it was read; retry")
+                        LayerChanged(f"layer {name!r} was replaced or removed while it was read; retry")
                     ) from None
-                meta = fresh
+                meta = now
         raise AssertionError("unreachable")
 
     def call_raw(self, fn: Any, *args: Any, **kw: Any) -> Any:

@@ -16,7 +16,7 @@ import shapely
 from fastapi import APIRouter, Query, Request
 from starlette.responses import Response
 
-from ...errors import LayerChanged, PreconditionFailed, VersionGone
+from ...errors import LayerChanged, PreconditionFailed
 from ...geo import mistakes
 from ...layers import LayerMeta, Layers, check_name
 from ...layers.model import MAX_ATTRIBUTION, Attributed
@@ -238,18 +238,14 @@ async def layer_features(
         box = _bbox(bbox, meta)
         if version is not None and version != meta.version:
             meta = _pinned(layers, meta, version)
-        for attempt in range(2):
-            try:
-                hints = mistakes.swapped_bbox(box, _pages.extent(meta), name, _V1_ORDER) if box else []
-                return _page(layers.store, meta, box, after, limit, bbox, hints), meta.version
-            except VersionGone:
-                fresh = _meta_or_404(layers, name)
-                if attempt or version is not None:
-                    raise from_service(
-                        LayerChanged(f"layer {name!r} was replaced while it was read; retry")
-                    ) from None
-                meta = fresh
-        raise AssertionError("unreachable")
+
+        def read(meta: LayerMeta) -> tuple[bytes, str]:
+            hints = mistakes.swapped_bbox(box, _pages.extent(meta), name, _V1_ORDER) if box else []
+            return _page(layers.store, meta, box, after, limit, bbox, hints), meta.version
+
+        return layers.read_again(
+            meta, read, fresh=lambda: _meta_or_404(layers, name), pinned=version is not None
+        )
 
     async with request.app.state.admission.slot():
         body, v = await anyio.to_thread.run_sync(layers.call, work)

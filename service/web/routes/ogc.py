@@ -35,11 +35,10 @@ from numpy.typing import NDArray
 from pyproj import Transformer
 from starlette.responses import Response
 
-from ...errors import LayerChanged, VersionGone
 from ...geo import mistakes
 from ...layers import LayerMeta, Layers
 from ...layers.store import MAX_ROW, Box, Rows
-from ...problems import Problem, from_service, problem
+from ...problems import Problem, problem
 from .. import schemas
 from ..processes import CONFORMANCE as PROCESSES_CONFORMANCE
 from ..runner import GEOJSON
@@ -494,20 +493,17 @@ async def items(request: Request, name: schemas.LayerName) -> Response:
         meta = _meta_or_404(layers, name)
         if version is not None and version != meta.version:
             meta = _pinned(layers, meta, version)
-        for attempt in range(2):
-            try:
-                store = _pages.Either(layers.store, boxes) if boxes and len(boxes) > 1 else layers.store
-                page = _pages.read(
-                    store, meta, box, after=after, before=before, limit=limit, encode=_encoder(crs)
-                )
-                return page, meta
-            except VersionGone:
-                if attempt or version is not None:
-                    raise from_service(
-                        LayerChanged(f"layer {name!r} was replaced while it was read; retry")
-                    ) from None
-                meta = _meta_or_404(layers, name)
-        raise AssertionError("unreachable")
+
+        def read(meta: LayerMeta) -> tuple[_pages.Page, LayerMeta]:
+            store = _pages.Either(layers.store, boxes) if boxes and len(boxes) > 1 else layers.store
+            page = _pages.read(
+                store, meta, box, after=after, before=before, limit=limit, encode=_encoder(crs)
+            )
+            return page, meta
+
+        return layers.read_again(
+            meta, read, fresh=lambda: _meta_or_404(layers, name), pinned=version is not None
+        )
 
     async with request.app.state.admission.slot():
         page, meta = await anyio.to_thread.run_sync(layers.call, work)
