@@ -1,5 +1,4 @@
-"""The core's compiled kernels (numba): the orientation test's floating-point filter, and the
-index's triangle query, which gives the same pairs as the numpy query, in the same order.
+"""The index's triangle query, compiled (numba): the same pairs as the numpy query, in the same order.
 
 A query is many small numpy calls on short arrays, and in a tightening most
 of its time was their overhead: 3 of 5 ms on the 144 Bubeneč footprints.
@@ -18,11 +17,10 @@ import math
 import numpy as np
 from numba import njit
 
-_EPS = float(np.finfo(float).eps)
-# Shewchuk, "Adaptive Precision Floating-Point Arithmetic and Fast Robust Geometric Predicates"
-# (1997): ccwerrboundA = (3 + 16 eps) eps, eps the unit roundoff 2**-53.
-ERRBOUND = (3.0 + 16.0 * (_EPS / 2.0)) * (_EPS / 2.0)
+from ._predicates import ERRBOUND
+
 OUT, IN, UNSURE = 0, 1, 2
+_EPS = float(np.finfo(float).eps)
 
 
 @njit(cache=True, inline="always")
@@ -38,16 +36,6 @@ def _sign(ax, ay, bx, by, cx, cy):
     if ((bx == ax or cy == ay) and (by == ay or cx == ax)) or (bx == cx and by == cy):
         return 0
     return 2
-
-
-@njit(cache=True)
-def signs(a, b, c):
-    """:func:`_sign` of each row of the (n, 2) arrays ``a``, ``b`` and ``c``: -1, 0 or 1 where the
-    filter is sure, 2 where the exact test must decide."""
-    out = np.empty(len(a), np.int8)
-    for i in range(len(a)):
-        out[i] = _sign(a[i, 0], a[i, 1], b[i, 0], b[i, 1], c[i, 0], c[i, 1])
-    return out
 
 
 @njit(cache=True, inline="always")

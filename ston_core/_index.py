@@ -237,14 +237,13 @@ class ObstacleIndex:
 
 
 def warm() -> float:
-    """Compile the core's kernels (or load them from numba's cache): the orientation filter, and
-    the index's query of each kind on a tiny index, so that no request pays for it; its seconds."""
+    """Compile the index's kernels (or load them from numba's cache) by a query of each kind on a
+    tiny index, so that no request pays for it; its seconds."""
     import time
 
     t = time.perf_counter()
     idx = ObstacleIndex([[0.25, 0.25], [2.0, 2.0]])
     a, b, c = np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]])
-    orient(a, b, c)
     for brute in (True, False):  # as query_triangles passes them: the compiled types are the same
         _compiled.query(
             a, b, c, idx.points, brute, idx.x0, idx.y0, idx.h, idx.nx, idx.ny, idx.start, idx.sorted_ids,

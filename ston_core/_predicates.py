@@ -13,7 +13,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._compiled import ERRBOUND, signs
+_EPS = np.finfo(float).eps / 2.0  # unit roundoff, 2**-53
+# Shewchuk, "Adaptive Precision Floating-Point Arithmetic and Fast Robust
+# Geometric Predicates" (1997): ccwerrboundA = (3 + 16 eps) eps.
+ERRBOUND = (3.0 + 16.0 * _EPS) * _EPS
 
 
 def _exact_sign(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> int:
@@ -40,11 +43,6 @@ def orient(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.int8]:
     c = np.asarray(c, dtype=float)
     if not a.shape == b.shape == c.shape:
         a, b, c = np.broadcast_arrays(a, b, c)
-    if a.ndim == 2 and a.shape[1] == 2:  # compiled: the filter, then the exact test where it is unsure
-        sign = signs(*(np.ascontiguousarray(v) for v in (a, b, c)))
-        for i in np.flatnonzero(sign == 2).tolist():
-            sign[i] = _exact_sign(*a[i].tolist(), *b[i].tolist(), *c[i].tolist())
-        return sign
     if a.ndim != 2 or len(a) <= _CHUNK:
         return _orient(a, b, c)
     out = np.empty(len(a), dtype=np.int8)

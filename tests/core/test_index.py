@@ -96,14 +96,14 @@ def test_the_compiled_query_is_the_numpy_query_pair_for_pair_in_order(path, seed
 
 
 def test_warming_compiles_the_query_a_request_makes():
-    """After :func:`ston_core.warm`, a query of either kind and a tightening find the kernels
-    compiled for the very types they pass: no request compiles them again."""
+    """After :func:`ston_core.warm`, a query of either kind finds its kernel compiled for the very
+    types it passes: no request compiles it again."""
     import ston_core
     from ston_core import _compiled
 
     ston_core.warm()
-    compiled = [list(k.signatures) for k in (_compiled.query, _compiled.signs)]
-    assert all(compiled)
+    compiled = list(_compiled.query.signatures)
+    assert compiled
     rng = np.random.default_rng(3)
     idx = ObstacleIndex(rng.random((500, 2)))
     a, b, c = rng.random((3, 60, 2))
@@ -113,5 +113,4 @@ def test_warming_compiles_the_query_a_request_makes():
             idx.query_triangles(a, b, c)
         finally:
             _index._BRUTE_PAIRS = BRUTE_DEFAULT
-    ston_core.tighten([[0.0, 0.0], [0.5, 0.9], [1.0, 0.0]], rng.random((50, 2)))
-    assert [list(k.signatures) for k in (_compiled.query, _compiled.signs)] == compiled
+    assert list(_compiled.query.signatures) == compiled
