@@ -37,11 +37,11 @@ def originals(layer: geojson.Features, work: Work, shapes: list[tuple[int, Any]]
 
 def by_feature(parts: list[tuple[int, Any]]) -> dict[int, Any]:
     """Each feature's geometry by its index, its parts joined (a repaired polygon can come in
-    parts)."""
-    out: dict[int, Any] = {}
+    parts; a MultiPoint feature comes as a part a point), each feature's in one union."""
+    groups: dict[int, list[Any]] = {}
     for fid, g in parts:
-        out[fid] = out[fid].union(g) if fid in out else g
-    return out
+        groups.setdefault(fid, []).append(g)
+    return {fid: gs[0] if len(gs) == 1 else shapely.union_all(gs) for fid, gs in groups.items()}
 
 
 def open_ends(

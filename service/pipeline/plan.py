@@ -710,12 +710,12 @@ def _walls(
     strips), or with a clearance every obstacle grown by it, as the tightening grows them; where
     from or to (``ends``) lies within the clearance of a feature, the clearance gives way round
     it, as the tightening's does (:func:`~service.geo.clearance.open_ends`)."""
-    plain = originals(pl.layer, pl.arrays, outlines.pairs())
     if clearance_m <= 0:
-        return [ston_plan.wall(geom) for _fid, geom in plain]
+        return [ston_plan.wall(geom) for _fid, geom in originals(pl.layer, pl.arrays, outlines.pairs())]
     r = clearance_m * pl.w.stretch * (1 + 1e-6)  # as the solve grows them (solve._solver_shapes)
-    grown = obstacles.grow(pl.layer, pl.arrays, outlines, r, limit)
-    grown, _, _ = open_ends(grown, ends, r, pl.layer.describe, by_feature(plain))  # the tightening says so
+    grown = obstacles.grow(pl.layer, pl.arrays, outlines, r, limit)  # first: it refuses too many vertices
+    plain = by_feature(originals(pl.layer, pl.arrays, outlines.pairs()))
+    grown, _, _ = open_ends(grown, ends, r, pl.layer.describe, plain)  # the tightening says so
     return [geom for _fid, geom in grown]
 
 

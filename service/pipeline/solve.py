@@ -85,9 +85,9 @@ def _solver_shapes(
     # A part per million more, so that no rounding between planes puts the
     # path a nanometre inside the clearance on the ground.
     r = clearance_m * w.stretch * (1 + 1e-6)
+    grown = obstacles.grow(layer, pl.arrays, outlines, r, limit)  # first: it refuses too many vertices
     plain = clearance.originals(layer, pl.arrays, outlines.pairs())
     geoms = clearance.by_feature(plain)
-    grown = obstacles.grow(layer, pl.arrays, outlines, r, limit)
     grown, warnings, exits = clearance.open_ends(grown, routes[0], r, layer.describe, geoms)
     routes = [clearance.leave_by(route, exits) for route in routes]
 
