@@ -50,6 +50,7 @@ def open_ends(
     clearance: float,
     describe: Callable[[int], str],
     plain: dict[int, Any],
+    names: tuple[str, str] = ("the route's start", "the route's end"),
 ) -> tuple[list[tuple[int, Any]], list[str], dict[int, NDArray[np.float64]]]:
     """Grown features with a disc cut out around each route end inside them; the warnings that
     say so; and for each such end (0: the start, -1: the end), its way out: the nearest point
@@ -61,14 +62,14 @@ def open_ends(
     lies in the disc, is where a string starts from (:func:`leave_by`).  The
     clearance gives way, not the feature: a polygon's own ground (``plain``,
     each feature's geometry by its index) is kept whole, so the path leaves
-    along its wall and never through it.
+    along its wall and never through it.  ``names``: what the request calls the two ends.
     """
     warnings = []
     out = []
     radius = clearance * CHORD * (1 + 2 * _MARGIN)
     inside: dict[int, list[Any]] = {0: [], -1: []}
-    names = {0: "start", -1: "end"}
-    discs = {k: Point(route[k]).buffer(radius, quad_segs=QUAD_SEGS) for k in names}
+    called = {0: names[0], -1: names[1]}
+    discs = {k: Point(route[k]).buffer(radius, quad_segs=QUAD_SEGS) for k in called}
     for fid, g in grown:
         cut = False
         for k, disc in discs.items():
@@ -76,7 +77,7 @@ def open_ends(
                 inside[k].append(g)
                 g, cut = g.difference(disc), True
                 warnings.append(
-                    f"the route's {names[k]} lies within the clearance of {describe(fid)}; "
+                    f"{called[k]} lies within the clearance of {describe(fid)}; "
                     f"the clearance gives way within {clearance:.3g} m of it"
                 )
         own = plain.get(fid)

@@ -43,6 +43,7 @@ class PathRecord:
     budget: TimeBudget  # set when the body is parsed; covers every stage after it
     reach_ll: NDArray[np.float64]  # lon/lat points whose grown hull the obstacles were taken for
     warnings: list[str] = field(default_factory=list)  # likely mistakes (service.geo.mistakes)
+    subject: str = mistakes.ROUTE  # what the request calls the route: a plan's is ``from and to``
 
 
 def read_path(
@@ -123,7 +124,7 @@ def read_path(
     )
     if route.z and subject == mistakes.ROUTE:
         warnings.append(mistakes.ELEVATION_DROPPED)
-    return PathRecord(opts, crs, route, lonlat, layer, fetched, clearance_m, budget, reach, warnings)
+    return PathRecord(opts, crs, route, lonlat, layer, fetched, clearance_m, budget, reach, warnings, subject)
 
 
 @dataclass(frozen=True)

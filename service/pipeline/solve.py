@@ -17,7 +17,7 @@ import ston_core
 from ston_core.errors import StonError
 
 from ..errors import Deadline
-from ..geo import certify, clearance, detour, obstacles
+from ..geo import certify, clearance, detour, mistakes, obstacles
 from ..geo.plane import Plane, place_of
 from ..geo.projection import Working
 from ..geo.repair import REQUEST_CROSSINGS, Budget
@@ -88,7 +88,8 @@ def _solver_shapes(
     grown = obstacles.grow(layer, pl.arrays, outlines, r, limit)  # first: it refuses too many vertices
     plain = clearance.originals(layer, pl.arrays, outlines.pairs())
     geoms = clearance.by_feature(plain)
-    grown, warnings, exits = clearance.open_ends(grown, routes[0], r, layer.describe, geoms)
+    names = ("from", "to") if req.subject == mistakes.ENDS else ("the route's start", "the route's end")
+    grown, warnings, exits = clearance.open_ends(grown, routes[0], r, layer.describe, geoms, names)
     routes = [clearance.leave_by(route, exits) for route in routes]
 
     def explain(fa: int, fb: int, p: NDArray[np.float64]) -> Problem:

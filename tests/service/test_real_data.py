@@ -420,7 +420,12 @@ def test_an_end_at_a_wall_lets_the_clearance_give_way_and_the_path_keeps_out_of_
         coords = lonlat(feature["geometry"]["coordinates"], crs)
         assert np.allclose(coords[0], start, atol=1e-9)
         said = feature["properties"]["diagnostics"]["warnings"]
-        gives = [w for w in said if "start lies within the clearance of obstacle feature 0 (id 'way/1')" in w]
+        end = "from" if path == "/v1/route" else "the route's start"  # each in the request's terms
+        gives = [
+            w
+            for w in said
+            if w.startswith(f"{end} lies within the clearance of obstacle feature 0 (id 'way/1')")
+        ]
         assert len(gives) == (1 if clearance else 0), said
         line = LineString(np.c_[ruler.transform(*np.asarray(coords).T)])
         assert line.intersection(walls).length < 1e-6, path  # along the wall at most, never in

@@ -323,7 +323,9 @@ def test_a_gap_narrower_than_twice_the_clearance_is_not_taken(client):
         shapely.box(500_040, 5_800_005, 500_044, 5_800_060)
     )
     said = path["properties"]["diagnostics"]["warnings"]
-    gives = [w for w in said if "start lies within the clearance of" in w and "gives way within 2.5 m" in w]
+    gives = [
+        w for w in said if w.startswith("from lies within the clearance of") and "gives way within 2.5 m" in w
+    ]
     assert gives, said
 
 
@@ -632,7 +634,7 @@ def test_an_end_inside_a_building_names_it_and_far_ends_are_said_of_from_and_to(
     )
     assert r.status_code == 200, r.text
     (said,) = r.json()["features"][0]["properties"]["diagnostics"]["warnings"]
-    assert said.startswith("the route's end lies within the clearance of obstacle feature 1 (id 'B7')")
+    assert said.startswith("to lies within the clearance of obstacle feature 1 (id 'B7')")
     # Ends a quarter of the globe apart: said of from or to, never of /route/coordinates/N.
     r = client.post(
         "/v1/route",
