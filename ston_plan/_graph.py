@@ -97,15 +97,9 @@ def _corners(mesh: Mesh) -> NDArray[np.int64]:
 def _tangent(w1x, w1y, w2x, w2y, dx, dy):
     """Whether the line in direction d through a corner whose walls leave it in directions w1 and
     w2 keeps out of the obstacle there (its wedge is under a half-turn): neither d nor -d points
-    strictly into the wedge.  True where the walls are not known (zero)."""
-    s = w1x * w2y - w1y * w2x
-    if s == 0.0:
-        return True
-    for sign in (1.0, -1.0):
-        ex, ey = sign * dx, sign * dy
-        if (w1x * ey - w1y * ex) * s > 0.0 and (ex * w2y - ey * w2x) * s > 0.0:
-            return False
-    return True
+    strictly into the wedge (:func:`~._interval._into`).  True where the walls are not known
+    (zero)."""
+    return not (_interval._into(w1x, w1y, w2x, w2y, dx, dy) or _interval._into(w1x, w1y, w2x, w2y, -dx, -dy))
 
 
 @njit(cache=True)
