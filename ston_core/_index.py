@@ -138,20 +138,24 @@ class ObstacleIndex:
         t = a.shape[0]
         if t == 0 or len(self) == 0:
             return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
-        tri, ids, status = _compiled.query(
-            np.ascontiguousarray(a, dtype=np.float64),
-            np.ascontiguousarray(b, dtype=np.float64),
-            np.ascontiguousarray(c, dtype=np.float64),
-            self.points,
-            t * len(self) <= _BRUTE_PAIRS,
-            self.x0, self.y0, self.h, self.nx, self.ny, self.start, self.sorted_ids, self.sorted_pts,
-        )  # fmt: skip
+        tri, ids, status = self._pairs(a, b, c, t * len(self) <= _BRUTE_PAIRS)
         unsure = np.flatnonzero(status == _compiled.UNSURE)
         if len(unsure):  # within rounding of an edge, or a flat triangle: the exact test decides
             k = tri[unsure]
             status[unsure] = in_closed_triangle(a[k], b[k], c[k], self.points[ids[unsure]])
         keep = status == _compiled.IN
         return tri[keep].astype(np.intp), ids[keep].astype(np.intp)
+
+    def _pairs(
+        self, a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], brute: bool
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int8]]:
+        """:func:`._compiled.query` on this index: every obstacle of the triangles' boxes with
+        ``brute``, else the grid's candidates."""
+        a, b, c = (np.ascontiguousarray(v, dtype=np.float64) for v in (a, b, c))
+        return _compiled.query(
+            a, b, c, self.points, brute, self.x0, self.y0, self.h, self.nx, self.ny, self.start, self.sorted_ids,
+            self.sorted_pts,
+        )  # fmt: skip
 
     def query_triangles_numpy(
         self, a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]
@@ -244,9 +248,6 @@ def warm() -> float:
     t = time.perf_counter()
     idx = ObstacleIndex([[0.25, 0.25], [2.0, 2.0]])
     a, b, c = np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]])
-    for brute in (True, False):  # as query_triangles passes them: the compiled types are the same
-        _compiled.query(
-            a, b, c, idx.points, brute, idx.x0, idx.y0, idx.h, idx.nx, idx.ny, idx.start, idx.sorted_ids,
-            idx.sorted_pts,
-        )  # fmt: skip
+    for brute in (True, False):
+        idx._pairs(a, b, c, brute)
     return time.perf_counter() - t
