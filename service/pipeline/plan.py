@@ -71,8 +71,10 @@ GROWTH = 1.6
 MAX_REACH, MAX_REACH_M = 5.0, 100.0
 
 
-def _position(v: Any, ptr: str = "") -> tuple[Any, str]:
-    """What ``from`` or ``to`` holds as its position (a Point's, or a Point Feature's), and where."""
+def _point(doc: dict[str, Any], key: str) -> tuple[list[float], bool]:
+    """``from`` or ``to``: a position, a GeoJSON Point, or a Feature holding one (as a map client's
+    marker gives it), in the request's crs; and whether it carried an elevation."""
+    v, ptr = doc.get(key), f"/{key}"
     if isinstance(v, dict) and v.get("type") == "Feature":
         geojson.check_feature(v, ptr)
         v, ptr = v.get("geometry"), f"{ptr}/geometry"
@@ -80,13 +82,6 @@ def _position(v: Any, ptr: str = "") -> tuple[Any, str]:
         if v.get("type") != "Point":
             raise invalid(f"{ptr}/type", "must be Point: from and to are points")
         v, ptr = v.get("coordinates"), f"{ptr}/coordinates"
-    return v, ptr
-
-
-def _point(doc: dict[str, Any], key: str) -> list[float]:
-    """``from`` or ``to``: a position, a GeoJSON Point, or a Feature holding one (as a map client's
-    marker gives it), in the request's crs."""
-    v, ptr = _position(doc.get(key), f"/{key}")
     if not (
         isinstance(v, list)
         and len(v) in (2, 3)
@@ -95,7 +90,7 @@ def _point(doc: dict[str, Any], key: str) -> list[float]:
         raise invalid(
             ptr, "must be a position [x, y] in the request's crs (or a GeoJSON Point, or a Feature of one)"
         )
-    return [float(v[0]), float(v[1])]
+    return [float(v[0]), float(v[1])], len(v) == 3
 
 
 def _said_of_ends(answer: dict[str, Any], raised: list[str]) -> None:
@@ -184,8 +179,8 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     for key in ("from", "to", "obstacles"):
         if key not in doc:
             raise invalid(f"/{key}", "is required")
-    a, b = _point(doc, "from"), _point(doc, "to")
-    raised = [key for key in ("from", "to") if len(_position(doc[key])[0]) == 3]
+    (a, a_z), (b, b_z) = _point(doc, "from"), _point(doc, "to")
+    raised = [key for key, z in (("from", a_z), ("to", b_z)) if z]
     if a == b:
         raise invalid("/to", "is the same point as from")
     options = dict(doc.get("options") or {}) if isinstance(doc.get("options"), dict) else doc.get("options")
