@@ -172,23 +172,28 @@ def measure(spec: dict[str, Any]) -> dict[str, Any]:
         rows = []
         for i, (a, b) in enumerate(pairs):
             doc = {"from": a, "to": b, "obstacles": {"layer": "map"}, "options": {"alternatives": spec["k"]}}
-            times = []
-            # The first query of a kind once more, warm; each ``repeat`` times, its median kept.
+            runs: list[tuple[float, Any]] = []  # each run's ms, and its answer or what it raised
             for _ in range((2 if i == 0 else 1) + spec.get("repeat", 1) - 1):
                 t = time.perf_counter()
                 try:
-                    fc = plan.route(doc, Call(settings, Clock(), layers=layers))
-                    times.append((time.perf_counter() - t) * 1e3)
-                    row = {
-                        "ms": float(np.median(times[1:] if i == 0 else times)),
-                        "length_m": fc["features"][0]["properties"]["length_m"],
-                        "found": len(fc["features"]),
-                        "by": fc["diagnostics"].get("planner", {}).get("by", "corridors"),
-                        "prefixes": fc["diagnostics"]["prefixes_expanded"],
-                    }
+                    got: Any = plan.route(doc, Call(settings, Clock(), layers=layers))
                 except Exception as e:  # a deadline passed, or no path: said, and timed
-                    row = {"ms": (time.perf_counter() - t) * 1e3, "error": f"{type(e).__name__}: {e}"[:160]}
-            rows.append(row)  # the last run's
+                    got = e
+                runs.append(((time.perf_counter() - t) * 1e3, got))
+            timed = runs[1:] if i == 0 else runs  # the first query of a kind once more, warm
+            ms, last = float(np.median([r[0] for r in timed])), timed[-1][1]
+            if isinstance(last, Exception):
+                rows.append({"ms": ms, "error": f"{type(last).__name__}: {last}"[:160]})
+            else:
+                rows.append(
+                    {
+                        "ms": ms,
+                        "length_m": last["features"][0]["properties"]["length_m"],
+                        "found": len(last["features"]),
+                        "by": last["diagnostics"].get("planner", {}).get("by", "corridors"),
+                        "prefixes": last["diagnostics"]["prefixes_expanded"],
+                    }
+                )
         out[kind] = rows
     return out
 
