@@ -9,7 +9,9 @@ row per set of answers, in process (the app without HTTP):
 - ``bubenec route``: the paths (three alternatives each) of 7 plans between street vertices;
 - ``examples``: the repository's five examples, in lon/lat;
 - ``ocean``: the Pacific (cut at the antimeridian) and the Atlantic (drawn dense) among
-  Natural Earth's land.
+  Natural Earth's land;
+- ``sea routes``: when searoute is installed (``make searoute``), the answers to its voyages of
+  ``bench_searoute.py``, each tightened with ``on_crossing: "detour"`` and sent back as drawn.
 
 Each answer goes back to ``/v1/tighten`` as the route, with the same obstacles and CRS: a
 refusal is counted, and an accepted one gives the relative change of its length.
@@ -17,6 +19,7 @@ refusal is counted, and an accepted one gives the relative change of its length.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -112,6 +115,21 @@ def main() -> None:
         got = ok("/v1/tighten", {"route": {"type": "LineString", "coordinates": coords}, "obstacles": land})
         answers += [(got, land, None)] if got is not None else []
     trip("ocean", answers)
+
+    if importlib.util.find_spec("searoute") is None:
+        print("searoute is not installed (make searoute): no sea routes")
+    else:
+        import bench_searoute
+
+        wet = shapely.union_all(shapely.from_wkb(wkb))
+        shapely.prepare(wet)
+        answers = []
+        for a, b in bench_searoute.VOYAGES.values():
+            coords, _ = bench_searoute.searoute_route(a, b, wet)
+            route = {"type": "LineString", "coordinates": coords}
+            got = ok("/v1/tighten", {"route": route, "obstacles": land, "options": {"on_crossing": "detour"}})
+            answers += [(got, land, None)] if got is not None else []
+        trip("sea routes", answers)
 
     columns = ["answers", "sent back", "refused", "largest length change"]
     print(table(rows, columns))

@@ -188,6 +188,41 @@ def check(
     return bad, None if ok else coarse
 
 
+RECHECKED = 8  # features a route is found in, in the plane, that are judged again one by one on its geodesics
+
+
+def entered(
+    w: Working, route: NDArray[np.float64], outlines: obstacles.Outlines
+) -> list[obstacles.Violation]:
+    """The features a route sent in (in the plane) enters or crosses, as the certificate judges an answer.
+
+    The plane's straight lines are judged first (:func:`service.geo.obstacles.violations`).  In a
+    plane whose chords bow from their geodesics, a route that runs along an obstacle's edge, as
+    an answer drawn in another plane does, can seem to enter it by the bow (a millimetre, 750 km
+    from the centre).  So what the plane finds is judged again on the geodesics of the route and
+    of the features found, and only what is inside there too is kept: every answer the
+    certificate passes is taken back.  An end inside a feature is a point, and is kept as found."""
+    found = obstacles.violations(route, outlines, ends=True)
+    if not found or w.plane is None:
+        return found
+    ends = [v for v in found if v.how == "has an end point inside"]
+    rest = [v for v in found if v.how != "has an end point inside"]
+    if not rest:
+        return found
+    confirmed: dict[int, obstacles.Violation] = {}
+    left = {v.fid for v in rest}
+    for _ in range(min(len(rest), RECHECKED)):
+        keep = np.isin(outlines.fids, list(left))
+        bad, _ = check(w, route, obstacles.Outlines(outlines.geoms[keep], outlines.fids[keep]))
+        if bad is None:
+            break
+        confirmed[bad.fid] = bad
+        left.discard(bad.fid)
+    else:
+        confirmed.update((v.fid, v) for v in rest if v.fid in left)  # past RECHECKED: as the plane found them
+    return [*ends, *(confirmed[v.fid] for v in rest if v.fid in confirmed)]
+
+
 def _bent(w: Working, pxy: NDArray[np.float64], tol: float) -> bool:
     """Whether some segment of the plane chain ``pxy`` strays from its geodesic by more than ``tol``."""
     if w.plane is None or len(pxy) < 2:

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 import ston_plan
 
-from .obstacles import Outlines, violations
+from .obstacles import Outlines, Violation, violations
 
 GROWTHS = 4  # times a run's corridor may double when no way round is found in it
 
@@ -72,6 +72,7 @@ def around(
     margin: float,
     wall: float,
     stop: Callable[[], bool] | None = None,
+    bad: list[Violation] | None = None,
 ) -> tuple[NDArray[np.float64], list[Detour]]:
     """``route`` with every run through obstacles replaced by the shortest way round it.
 
@@ -85,8 +86,10 @@ def around(
 
     The walls are the features' parts (a city sent as one MultiPolygon is its
     houses), and a run's corridor is grown round the parts it crosses, not
-    round the whole of every feature it enters."""
-    bad = violations(route, outlines, ends=True)
+    round the whole of every feature it enters.  ``bad``: what the route enters, when the caller
+    judged it already (on the geodesics); else it is judged in the plane."""
+    if bad is None:
+        bad = violations(route, outlines, ends=True)
     if not bad:
         return route, []
     for v in bad:

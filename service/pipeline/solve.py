@@ -124,8 +124,9 @@ def _detour(
         return budget.expired() or (stop is not None and stop())
 
     try:
+        bad = certify.entered(w, pl.route, outlines)
         route, found = detour.around(
-            pl.route, outlines, DETOUR_MARGIN_M * w.stretch, DETOUR_WALL_M * w.stretch, halt
+            pl.route, outlines, DETOUR_MARGIN_M * w.stretch, DETOUR_WALL_M * w.stretch, halt, bad
         )
     except detour.Stopped:
         if stop is not None and stop():
@@ -262,9 +263,9 @@ def _solve(
         return Obstacle(layer.pointer(fid), layer.describe(fid), place_of(pl.w, at))
 
     for route_w in routes:
-        bad = obstacles.violation(route_w, outlines, ends=True)
-        if bad is not None:
-            raise crosses(named(bad.fid, bad.at), bad.how)
+        bad = certify.entered(pl.w, route_w, outlines)
+        if bad:
+            raise crosses(named(bad[0].fid, bad[0].at), bad[0].how)
     grown, starts, more = _solver_shapes(req, pl, outlines, settings.max_obstacle_vertices, routes)
     warnings = [*warnings, *more]
     if grown is None:

@@ -154,6 +154,95 @@ def test_an_ocean_answer_cut_at_the_antimeridian_comes_back(client):
     assert again["geometry"]["type"] == "MultiLineString"
 
 
+# searoute 1.6.0's Marseille to Istanbul (bench/bench_searoute.py), its ends on land dropped: a
+# sea route no one here drew, whose answer runs 135 km along one edge of the Aegean coast.
+MARSEILLE_ISTANBUL = [
+    [5.2125, 43.1864],
+    [6.0, 42.8],
+    [6.656168, 42.493788],
+    [7.314443, 42.186593],
+    [7.591367, 42.057362],
+    [8.422264, 41.66961],
+    [8.967599, 41.295864],
+    [9.262161, 41.309277],
+    [9.409103, 41.384537],
+    [9.713429, 41.353249],
+    [9.887388, 41.335001],
+    [10.257853, 41.296606],
+    [10.780158, 41.184653],
+    [10.977761, 40.96642],
+    [11.071546, 40.862668],
+    [11.478923, 40.411998],
+    [12.425716, 40.022761],
+    [12.608274, 39.94771],
+    [12.689901, 39.914152],
+    [13.743651, 39.480943],
+    [14.008272, 39.338809],
+    [14.946978, 38.807879],
+    [15.727668, 38.366322],
+    [15.711882, 38.273843],
+    [15.608743, 38.230867],
+    [15.557174, 38.032185],
+    [15.6982, 37.892786],
+    [16.152761, 37.900531],
+    [16.419052, 37.905068],
+    [18.393028, 37.938699],
+    [20.319182, 37.971516],
+    [20.680488, 37.977089],
+    [20.98035, 38.076305],
+    [21.158505, 38.131249],
+    [21.353302, 38.219841],
+    [21.9041, 38.3486],
+    [22.828287, 38.02424],
+    [22.947178, 37.960508],
+    [23.020113, 37.909026],
+    [23.175353, 37.880707],
+    [23.401569, 37.850922],
+    [23.505426, 37.837248],
+    [23.6425, 37.8192],
+    [23.885914, 37.616154],
+    [23.888901, 37.615875],
+    [24.063647, 37.621498],
+    [24.083063, 37.715634],
+    [24.114615, 37.769372],
+    [24.372282, 37.856919],
+    [24.520041, 37.90673],
+    [24.657285, 38.115863],
+    [25.337942, 39.153055],
+    [25.5, 39.4],
+    [25.700208, 39.600208],
+    [25.766724, 39.666724],
+    [26.2, 40.1],
+    [26.768188, 40.440676],
+    [27.277634, 40.60495],
+    [28.449481, 40.805825],
+    [28.501542, 40.82216],
+    [28.977708, 40.971568],
+    [28.995, 41.027893],
+]
+
+
+def test_a_sea_answer_along_a_coast_drawn_in_another_plane_comes_back(client):
+    """Sent back, the drawn answer is solved in a plane of its own, not the one it was drawn from, and
+    that plane's chords bow from the coast's geodesics by a millimetre there: the plane alone
+    saw the answer enter the coast it runs along (422 before).  Judged on the geodesics, as
+    the certificate judges an answer, it touches the coast and is taken back as it is."""
+    obstacles = {"type": "FeatureCollection", "features": land()}
+    route = {"type": "LineString", "coordinates": MARSEILLE_ISTANBUL}
+    answer = _post(
+        client, "/v1/tighten", {"route": route, "obstacles": obstacles, "options": {"on_crossing": "detour"}}
+    )
+    assert len(answer["geometry"]["coordinates"]) > 10 * len(
+        answer["properties"]["bends"]
+    )  # drawn, not bends only
+    again = _back(client, "/v1/tighten", answer, obstacles)
+    assert (
+        again["properties"]["diagnostics"]["warnings"] == answer["properties"]["diagnostics"]["warnings"][1:]
+    )
+    detoured = _back(client, "/v1/tighten", answer, obstacles, on_crossing="detour")
+    assert detoured["properties"]["diagnostics"].get("detours", []) == []
+
+
 def test_a_cut_at_180_is_one_place_only_in_longitude(client):
     parts = [[[170.0, 10.0], [180.0, 10.0]], [[-180.0, 10.0], [-170.0, 10.0]]]
     route = {"type": "MultiLineString", "coordinates": parts}
