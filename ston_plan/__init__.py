@@ -37,7 +37,7 @@ from ._search import (
     Search,
     channels,
 )
-from .errors import OffMesh, PlanError
+from .errors import OffMesh, PlanError, Stopped
 
 
 def warm() -> float:
@@ -74,6 +74,7 @@ __all__ = [
     "OffMesh",
     "PlanError",
     "Search",
+    "Stopped",
     "channels",
     "corridor",
     "exit_bound",

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -21,6 +22,8 @@ import numpy as np
 import shapely
 from numba import njit
 from numpy.typing import NDArray
+
+from .errors import Stopped
 
 # The grid's cells hold about this many triangles each, on average over the mesh's box.
 CELL_TRIANGLES = 2.0
@@ -193,9 +196,12 @@ def _join(tris, across, back):
     return parent
 
 
-def mesh(free: Any, *, strips: bool = True) -> Mesh:
-    """The mesh of the free space ``free`` (a polygon or multipolygon), with its grid."""
-    verts, tris, across = _triangulate(free, strips=strips)
+def mesh(free: Any, *, strips: bool = True, stop: Callable[[], bool] | None = None) -> Mesh:
+    """The mesh of the free space ``free`` (a polygon or multipolygon), with its grid.
+
+    ``stop()`` is asked before each strip is triangulated (a strip holds about
+    :data:`STRIP_HOLES` holes) and after the last: :class:`~.errors.Stopped` when it says so."""
+    verts, tris, across = _triangulate(free, strips=strips, stop=stop)
     return of_triangles(verts, tris, across)
 
 
@@ -234,7 +240,7 @@ STRIP_HOLES = 1024
 
 
 def _triangulate(
-    free: Any, *, strips: bool = True
+    free: Any, *, strips: bool = True, stop: Callable[[], bool] | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
     """The free space's constrained triangles, each counter-clockwise as vertex indices, and their
     neighbours: ``across[t, e]`` is the triangle beyond side ``e`` of ``t`` (from its corner ``e``
@@ -251,7 +257,17 @@ def _triangulate(
     nothing beyond it, or one side had by three triangles), the whole is triangulated at once
     instead, as ``strips=False`` does."""
     pieces, axis, cuts = _strips(free) if strips else (np.array([free], dtype=object), 0, np.zeros(0))
-    tris = shapely.get_parts(shapely.constrained_delaunay_triangles(pieces))
+    if stop is None:
+        tris = shapely.get_parts(shapely.constrained_delaunay_triangles(pieces))
+    else:  # a strip at a time, asking between them
+        done = []
+        for piece in pieces:
+            if stop():
+                raise Stopped
+            done.append(shapely.constrained_delaunay_triangles(piece))
+        if stop():  # and once more before the triangles are joined into the mesh
+            raise Stopped
+        tris = shapely.get_parts(np.array(done, dtype=object))
     xy = shapely.get_coordinates(tris).reshape(len(tris), 4, 2)[:, :3].reshape(-1, 2)
     for c in cuts:
         _snap_along(xy, axis, c)
@@ -277,7 +293,7 @@ def _triangulate(
         ends = verts[np.stack([a.ravel(), b.ravel()], axis=1)][:, :, axis]
         along = (ends[:, 0] == ends[:, 1]) & np.isin(ends[:, 0], cuts)
         if (along & (across < 0)).any() or (same[1:] & same[:-1]).any():
-            return _triangulate(free, strips=False)
+            return _triangulate(free, strips=False, stop=stop)
     return verts, t, across.reshape(-1, 3)
 
 

@@ -15,3 +15,7 @@ class OffMesh(PlanError):
     def __init__(self, end: str) -> None:
         super().__init__(f"the {end} lies in no triangle of the mesh")
         self.end = end
+
+
+class Stopped(PlanError):
+    """``stop()`` said to stop (a deadline passed, a client left) before the work was done."""

@@ -201,7 +201,10 @@ def _way_round(
             return None, box  # s or g is on no free ground: a run's end in an obstacle it does not cross
         common = sorted(set(on[0]) & set(on[1]))
         if common:
-            search = ston_plan.channels(ston_plan.mesh(pieces[common[0]]), s, g, 1, stop=stop)
+            try:
+                search = ston_plan.channels(ston_plan.mesh(pieces[common[0]], stop=stop), s, g, 1, stop=stop)
+            except ston_plan.Stopped:
+                raise Stopped from None
             if search.found:
                 return np.asarray(search.found[0].guide, dtype=float), box
             if search.stopped:

@@ -12,6 +12,7 @@ class Clock:
 
     marks: dict[str, float] = field(default_factory=dict)
     t: float = field(default_factory=time.perf_counter)
+    since: float = field(default_factory=time.monotonic)  # when the body was in: the time budget runs from it
 
     def lap(self, stage: str) -> None:
         now = time.perf_counter()
@@ -31,20 +32,27 @@ COVERS = "fetching stored obstacles, placing the request in the working plane, s
 class TimeBudget:
     """A request's time budget, set once when its body is parsed.
 
-    It runs from ``start`` (a ``time.monotonic()`` instant) for ``ms``
-    milliseconds, and covers every stage after the parse (:data:`COVERS`);
-    the core's sweep loop stops at :attr:`deadline`."""
+    It runs from ``start`` (a ``time.monotonic()`` instant: when the body was
+    in, so that its JSON parse is spent from it too) for ``ms`` milliseconds,
+    and covers every stage (:data:`COVERS`); the core's sweep loop stops at
+    :attr:`deadline`."""
 
     start: float
     ms: int
 
     @classmethod
     def asked(
-        cls, ms: int | None, default_ms: int, max_ms: int, within: TimeBudget | None = None
+        cls,
+        ms: int | None,
+        default_ms: int,
+        max_ms: int,
+        within: TimeBudget | None = None,
+        since: float | None = None,
     ) -> TimeBudget:
-        """The budget of a request that asked for ``ms`` (None: the default), capped by the
-        maximum and, for a batch's route, by what is left of the batch's own budget."""
-        now = time.monotonic()
+        """The budget of a request that asked for ``ms`` (None: the default), from ``since`` (its
+        body in; None: now), capped by the maximum and, for a batch's route, by what is left of
+        the batch's own budget."""
+        now = time.monotonic() if since is None else since
         ms = min(default_ms if ms is None else ms, max_ms)
         if within is not None:
             ms = max(1, min(ms, within.left_ms(now)))

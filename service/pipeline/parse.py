@@ -57,6 +57,7 @@ def read_path(
     stop: Callable[[], bool] | None = None,
     crs: CRS | None = None,
     within: TimeBudget | None = None,
+    since: float | None = None,
     reach_ll: NDArray[np.float64] | None = None,
     area_ll: Any = None,
     subject: str = mistakes.ROUTE,
@@ -64,8 +65,9 @@ def read_path(
     """``layers`` resolves references to stored obstacle layers; ``shared`` and
     ``route_ptr`` serve a batch: its inline obstacles parsed once, and where
     its route sits, the batch's CRS (parsed once for all its routes) and
-    what is left of the batch's budget.  The time budget is set here, once:
-    it covers fetching the obstacles as well as the solve; ``stop()`` (the
+    what is left of the batch's budget.  The time budget is set here, once,
+    from ``since`` (when the body was in, so the JSON parse is spent from it;
+    None: now): it covers fetching the obstacles as well as the solve; ``stop()`` (the
     client gone) ends a fetch.  ``reach_ll``: lon/lat points beyond the
     route the path may reach (a detour's), whose hull the obstacles are
     taken for as well.  ``area_ll``: the lon/lat area whose obstacles are
@@ -73,7 +75,7 @@ def read_path(
     warnings about the coordinates speak of; a plan's (``from and to``) are its route's ends."""
     body = request.body(doc, ("route", "obstacles"))
     opts = request.options(model, body.get("options"))
-    budget = request.budget(opts, settings, within)
+    budget = request.budget(opts, settings, within, since)
 
     def expired() -> bool:
         return budget.expired() or (stop is not None and stop())
@@ -138,10 +140,10 @@ class HullRecord:
     points: NDArray[np.float64]  # every vertex, stacked in the layer's source order
 
 
-def read_hull(doc: Any, settings: Settings) -> HullRecord:
+def read_hull(doc: Any, settings: Settings, since: float | None = None) -> HullRecord:
     body = request.body(doc, ("points",))
     opts = request.options(HullOptions, body.get("options"))
-    budget = request.budget(opts, settings)
+    budget = request.budget(opts, settings, since=since)
     layer = geojson.layer(body["points"], "/points")
     nv = layer.vertex_count()
     if nv > settings.max_obstacle_vertices:

@@ -195,7 +195,8 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     ms = whole(options.get("deadline_ms")) if isinstance(options, dict) else None
     ms = ms if type(ms) is int and ms >= 1 else None
     st = call.settings
-    call = replace(call, within=TimeBudget.asked(ms, st.default_deadline_ms, st.max_deadline_ms, call.within))
+    within = TimeBudget.asked(ms, st.default_deadline_ms, st.max_deadline_ms, call.within, call.clock.since)
+    call = replace(call, within=within)
     crs, ends_ll = _ends_lonlat(doc, a, b, None if "crs" in doc else call.crs)
     dist_m = float(_GEOD.inv(*ends_ll[0], *ends_ll[1])[2])
     reach_m = REACH * dist_m + REACH_M
@@ -465,10 +466,14 @@ def _fewer(search: ston_plan.Search, k: int, n: int) -> str:
 def _in_time(budget: TimeBudget, done: str) -> None:
     """503 once the plan's deadline has passed, between its stages."""
     if budget.expired():
-        raise Deadline(
-            f"the deadline of {budget.ms} ms passed before the search began ({done}); send a longer "
-            "options.deadline_ms, or plan between nearer points"
-        )
+        raise _past(budget, done)
+
+
+def _past(budget: TimeBudget, done: str) -> Deadline:
+    return Deadline(
+        f"the deadline of {budget.ms} ms passed before the search began ({done}); send a longer "
+        "options.deadline_ms, or plan between nearer points"
+    )
 
 
 def _none_found(search: ston_plan.Search, budget_ms: int) -> None:
@@ -551,17 +556,21 @@ def _attempt(
             subject=mistakes.ENDS,
         )
         call.clock.lap("parse")
+        budget = req.budget if call.within is None else call.within  # the plan's, as it asked
+        _in_time(budget, "the obstacles were read")
         pl = plane.place(req.crs, req.route, req.layer, lonlat=req.lonlat)
     except Problem as p:
         _to_the_ends(p, len(ring) + 1)
         raise
+    _in_time(budget, "the obstacles were placed in the plane")
     s, g = pl.route[0].copy(), pl.route[-1].copy()
     outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
+    _in_time(budget, "the obstacles' outlines were made")
     warnings = [*req.warnings, *warnings]  # the likely mistakes in from and to come first
     if planned is not None:
         call.clock.lap("project")
         if planned.search.stopped:
-            warnings = [*warnings, _cut_short(planned.search, k, req.budget.ms, " on the layer's mesh")]
+            warnings = [*warnings, _cut_short(planned.search, k, budget.ms, " on the layer's mesh")]
         guides = [
             pl.w.forward(xy, ll=gl) for xy, gl in zip(planned.guides_xy, planned.guides_ll, strict=True)
         ]
@@ -573,9 +582,9 @@ def _attempt(
     cor = ston_plan.corridor(s, g, focal)
     if check and not refs.covers(req.reach_ll, pl.w.lonlat(shapely.get_coordinates(cor))):
         raise _Uncovered
-    _in_time(req.budget, "the corridor's obstacles were read")
+    _in_time(budget, "the corridor's obstacles were read")
     free = ston_plan.free_space(cor, walls)
-    _in_time(req.budget, "the corridor's free space was made")
+    _in_time(budget, "the corridor's free space was made")
     # The points the search starts and ends at: from and to, or where one lies a rounding error
     # inside a wall (on it, in the request's CRS), just off the wall on the free side.
     touch = obstacles.TOUCH_M * pl.w.stretch
@@ -593,22 +602,26 @@ def _attempt(
     call.clock.lap("project")
 
     def stop() -> bool:
-        return req.budget.expired() or (call.stop is not None and call.stop())
+        return budget.expired() or (call.stop is not None and call.stop())
 
     try:
-        search = ston_plan.channels(ston_plan.mesh(free), ends[0], ends[1], k, stop=stop)
+        search = ston_plan.channels(ston_plan.mesh(free, stop=stop), ends[0], ends[1], k, stop=stop)
     except ston_plan.OffMesh as e:
         raise invalid("/from" if e.end == "start" else "/to", "lies on no free ground") from None
+    except ston_plan.Stopped:
+        if call.stop is not None and call.stop():
+            raise CANCELLED from None
+        raise _past(budget, "while the corridor's free space was triangulated") from None
     if search.stopped and call.stop is not None and call.stop():
         raise CANCELLED
     if not search.found:
-        _none_found(search, req.budget.ms)
+        _none_found(search, budget.ms)
         raise _Walled
     call.clock.lap("search")
     if search.stopped:
         warnings = [
             *warnings,
-            _cut_short(search, k, req.budget.ms, ", and the corridor was not grown to prove them"),
+            _cut_short(search, k, budget.ms, ", and the corridor was not grown to prove them"),
         ]
     bound = ston_plan.exit_bound(s, g, cor)
     longest = max(ch.length for ch in search.found)

@@ -38,9 +38,13 @@ def body(doc: Any, keys: tuple[str, ...]) -> dict[str, Any]:
     return doc
 
 
-def budget(opts: Any, settings: Settings, within: TimeBudget | None = None) -> TimeBudget:
-    """The request's time budget, from now: its ``deadline_ms`` or the default, capped."""
-    return TimeBudget.asked(opts.deadline_ms, settings.default_deadline_ms, settings.max_deadline_ms, within)
+def budget(
+    opts: Any, settings: Settings, within: TimeBudget | None = None, since: float | None = None
+) -> TimeBudget:
+    """The request's time budget, from ``since`` (None: now): its ``deadline_ms`` or the default, capped."""
+    return TimeBudget.asked(
+        opts.deadline_ms, settings.default_deadline_ms, settings.max_deadline_ms, within, since
+    )
 
 
 def crs(body: dict[str, Any], members: tuple[str, ...]) -> CRS:

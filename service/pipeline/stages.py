@@ -45,6 +45,7 @@ def _path(
             stop=call.stop,
             crs=call.crs,
             within=within,
+            since=call.clock.since if reach is None else None,
             reach_ll=reach,
         )
         call.clock.lap("parse")
@@ -89,7 +90,7 @@ def smooth(doc: Any, call: Call) -> dict[str, Any]:
 
 def hull(doc: Any, call: Call) -> dict[str, Any]:
     """``POST /v1/hull``: the convex hull of every vertex; ``progress`` follows the band's perimeter."""
-    req = parse.read_hull(doc, call.settings)
+    req = parse.read_hull(doc, call.settings, call.clock.since)
     call.clock.lap("parse")
     w, pts_w, _ = plane.project(req.crs, req.layer.sources)
     call.clock.lap("project")

@@ -583,3 +583,33 @@ def test_a_corners_sweep_kept_to_its_tangent_ways_gives_the_graph_of_every_way(s
         _interval.search = real
     for name in ston_plan.Graph.STORED:
         assert np.array_equal(getattr(coned, name), getattr(full, name)), name
+
+
+def _many_holes(n: int = 2 * _mesh.STRIP_HOLES + 100) -> shapely.Polygon:
+    """A square of ground with ``n`` square holes in rows: free space cut into three strips."""
+    k = int(np.ceil(np.sqrt(n)))
+    i, j = np.divmod(np.arange(n), k)
+    holes = [
+        [(x, y), (x + 1, y), (x + 1, y + 1), (x, y + 1)]
+        for x, y in zip(2 * i + 1.0, 2 * j + 1.0, strict=True)
+    ]
+    return shapely.Polygon([(0, 0), (2 * k + 1, 0), (2 * k + 1, 2 * k + 1), (0, 2 * k + 1)], holes)
+
+
+def test_a_mesh_asked_to_stop_stops_between_strips_and_is_else_the_same():
+    free = _many_holes()
+    strips = len(_mesh._strips(free)[0])
+    assert strips >= 3
+    for answer_at in (2, strips + 1):  # after the first strip, and after the last
+        asked: list[int] = []
+
+        def stop(at: int = answer_at, asked: list[int] = asked) -> bool:
+            asked.append(1)
+            return len(asked) == at
+
+        with pytest.raises(ston_plan.Stopped):
+            ston_plan.mesh(free, stop=stop)
+        assert len(asked) == answer_at
+    plain, asking = ston_plan.mesh(free), ston_plan.mesh(free, stop=lambda: False)
+    for a, b in ((plain.verts, asking.verts), (plain.tris, asking.tris), (plain.across, asking.across)):
+        assert np.array_equal(a, b)

@@ -526,6 +526,8 @@ def test_a_search_past_its_deadline_says_so(client, town, monkeypatch):
     # The stages before the search ask the deadline too (tests/service/test_route_deadline.py);
     # here they let it pass, so that the search is the first to find it gone.
     monkeypatch.setattr(plan, "_in_time", lambda budget, done: None)
+    mesh = ston_plan.mesh
+    monkeypatch.setattr(ston_plan, "mesh", lambda free, stop=None: mesh(free))
     r = client.post("/v1/route", json={**body, "options": {"deadline_ms": 1}})
     assert r.status_code == 503, r.text
     assert r.json()["title"] == "Deadline passed" and "channels between from and to" in r.json()["detail"]
@@ -644,3 +646,46 @@ def test_an_end_inside_a_building_names_it_and_far_ends_are_said_of_from_and_to(
     pointers = [e["pointer"] for e in r.json()["errors"]]
     assert all(not p.startswith("/route") for p in pointers) and pointers[0] in ("/from", "/to", "")
     assert "plan between nearer points" in r.json()["detail"]
+
+
+def test_a_deadline_that_passes_while_the_corridor_is_triangulated_stops_it(client, monkeypatch):
+    """3 000 inline houses in rows: their corridor's free space is triangulated a strip at a time,
+    and the deadline is asked between strips.  The clock is faked: the deadline passes as the
+    first strip is triangulated, and the plan answers 503 there, not after every strip."""
+    from service.pipeline import clock
+
+    n = 3_000
+    k = int(np.ceil(np.sqrt(n)))
+    i, j = np.divmod(np.arange(n), k)
+    x0, y0 = 13.30 + i * 2e-4, 52.40 + j * 2e-4
+    houses = [
+        {
+            "type": "Feature",
+            "properties": {},
+            "geometry": {
+                "type": "Polygon",
+                "coordinates": [[[a, b], [a + 1e-4, b], [a + 1e-4, b + 1e-4], [a, b + 1e-4], [a, b]]],
+            },
+        }
+        for a, b in zip(x0.tolist(), y0.tolist(), strict=True)
+    ]
+    span = k * 2e-4
+    body = {
+        "from": [13.30 - 5e-5, 52.40 - 5e-5],
+        "to": [13.30 + span, 52.40 + span],
+        "obstacles": {"type": "FeatureCollection", "features": houses},
+    }
+    strips, spent = [], [False]
+    triangulate = shapely.constrained_delaunay_triangles
+
+    def one_strip(piece, **kw):
+        strips.append(1)
+        spent[0] = True
+        return triangulate(piece, **kw)
+
+    monkeypatch.setattr(shapely, "constrained_delaunay_triangles", one_strip)
+    monkeypatch.setattr(clock.TimeBudget, "expired", lambda self: spent[0])
+    r = client.post("/v1/route", json=body)
+    assert r.status_code == 503, r.text
+    assert "(while the corridor's free space was triangulated)" in r.json()["detail"]
+    assert strips == [1]
