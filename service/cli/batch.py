@@ -4,7 +4,8 @@ Routes and results go through pyogrio, so any format GDAL writes works: GPX
 tracks and routes, GeoPackage, FlatGeobuf, GeoJSON, GeoJSONSeq, Shapefile.
 Each result keeps the route's attributes and adds ``ston_index`` (its row
 in the input), ``length_before_m``, ``length_m``, ``sweeps``,
-``stop_reason`` and ``error``; a failed route keeps its own geometry, has
+``stop_reason`` and ``error`` (a file ston batch wrote has its own replaced,
+so its answers can be sent back); a failed route keeps its own geometry, has
 nulls where it has no answer, and goes to the error report as well.  The
 output layer has the geometry type of the routes (LineString, or
 MultiLineString when a route has several parts or crosses the
@@ -162,14 +163,17 @@ def _read_routes(path: str, layer: str | None, *, plans: bool = False) -> Routes
     except READ_ERRORS as e:
         raise BatchCliError(f"cannot read routes {path!r}: {e}") from None
     crs = parse_crs(info.get("crs") or LONLAT_CRS)
-    fields = [str(f) for f in info["fields"]]
+    every = [str(f) for f in info["fields"]]
+    # A file ston batch wrote, sent back: its results' columns (GPX extensions read as ogr_...)
+    # are this run's to write again, not attributes to keep beside them.
+    fields = [f for f in every if f.removeprefix("ogr_") not in _OUT_FIELDS]
     geoms = shapely.from_wkb(wkb)
     geoms = shapes_to_lonlat(geoms, crs)
     if plans:
         for i, g in enumerate(geoms):
             if g is not None and g.geom_type == "MultiPoint" and shapely.get_num_geometries(g) >= 2:
                 geoms[i] = shapely.LineString(shapely.get_coordinates(g))
-    columns = {f: list(data[k]) for k, f in enumerate(fields)}
+    columns = {f: list(data[k]) for k, f in enumerate(every)}
     items: list[Item] = []
     for i, g in enumerate(geoms):
         props = {f: _plain(columns[f][i]) for f in fields}

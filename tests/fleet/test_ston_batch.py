@@ -641,3 +641,21 @@ def test_on_crossing_detour_takes_a_crossing_route_round(tmp_path, capsys):
         == 2
     )
     assert "--on-crossing is tighten's and smooth's" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("out", ["out.gpkg", "out.gpx", "out.geojson", "out.fgb"])
+def test_a_batchs_file_sent_back_to_ston_batch_comes_back_the_same(tmp_path, out):
+    """What ston batch writes, it reads back: the answers, sent again as routes, come back with
+    their lengths to 1e-9, and the file's result columns are replaced by the new run's, not
+    kept beside them (a GeoPackage sent back was a traceback: its ston_index twice)."""
+    _write(tmp_path / "in.gpkg", _routes(3), "GPKG")
+    first, again = tmp_path / out, tmp_path / f"again-{out}"
+    for src, dest in ((tmp_path / "in.gpkg", first), (first, again)):
+        assert main(["batch", "tighten", str(src), str(dest), "--obstacles", OBSTACLES, "-q"]) == 0
+    layer = "routes" if out.endswith(".gpx") else None
+    a, b = _read(first, layer), _read(again, layer)
+    assert [int(v) for v in b["ston_index"]] == [0, 1, 2]
+    assert list(b["stop_reason"]) == ["converged"] * 3
+    for x, y in zip(a["length_m"], b["length_m"], strict=True):
+        assert abs(float(y) - float(x)) <= 1e-9 * float(x)
+    assert sorted(b) == sorted(a)  # the same columns: none twice, none added
