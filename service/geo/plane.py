@@ -15,7 +15,7 @@ from pyproj import CRS
 
 from ..problems import Place
 from . import cap, geojson
-from .projection import Around, Working, around, check_finite, choose, crs_name, to_lonlat, to_wgs84
+from .projection import Around, Working, angles, around, check_finite, choose, crs_name, to_lonlat, to_wgs84
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,23 @@ class Plane:
     route: NDArray[np.float64]
     arrays: dict[int, NDArray[np.float64]]
     layer: geojson.Features  # the request's obstacles, cut to the route's cap (see :mod:`service.geo.cap`)
+    cap: Cap | None = None  # the cap they were cut to, when some reached out of it
+
+    def beyond_cap(self, ll: NDArray[np.float64]) -> bool:
+        """Whether some of the lon/lat points ``ll`` come within half the cap's margin of its
+        edge, where obstacles were cut or dropped: a way round that went there is not known
+        to be clear."""
+        c = self.cap
+        return c is not None and bool(np.any(angles(ll, c.lat0, c.lon0) > c.radius - cap.MARGIN_DEG / 2))
+
+
+@dataclass(frozen=True)
+class Cap:
+    """The cap of the globe, centred on (lat0, lon0), of ``radius`` degrees, obstacles were cut to."""
+
+    lat0: float
+    lon0: float
+    radius: float
 
 
 def place_of(w: Working, pw: NDArray[np.float64]) -> Place:
@@ -121,19 +138,24 @@ def place(
     layer: geojson.Features,
     grow_m: float = 0.0,
     lonlat: dict[int, NDArray[np.float64]] | None = None,
+    reach_ll: NDArray[np.float64] | None = None,
 ) -> Plane:
     """The route and every array of the layer in one working plane, centred on the route.
 
     Obstacles reaching out of the cap the path can reach (the route's, grown
     by a degree and ``grow_m``) are cut to it first (:mod:`service.geo.cap`).
     Arrays in ``lonlat`` (by id(): those the parse took to lon/lat already)
-    are not taken there again; nor is anything after the cut."""
+    are not taken there again; nor is anything after the cut.  ``reach_ll``:
+    lon/lat points the path may reach beyond the route (a detour's), which
+    the cap holds too."""
     srcs = [route, *layer.sources]
     st = stack(crs, srcs, lonlat)
     n = len(route.arr)
     on = around(st.ll, n)
-    rad = cap.radius(on.own, grow_m)
+    own = on.own if reach_ll is None else max(on.own, float(angles(reach_ll, on.lat0, on.lon0).max()))
+    rad = cap.radius(own, grow_m)
     far = on.angles[n:] > rad
+    held = Cap(on.lat0, on.lon0, rad) if far.any() else None
     cut = 0
     if far.any():
         rows = st.starts
@@ -160,4 +182,4 @@ def place(
             f"cap ({on.own:.1f} degrees and a margin) {'were' if cut > 1 else 'was'} cut to it",
         )
     arrays = {id(s.arr): proj[starts[i] : starts[i + 1]] for i, s in enumerate(srcs)}
-    return Plane(w, arrays[id(route.arr)], arrays, layer)
+    return Plane(w, arrays[id(route.arr)], arrays, layer, held)

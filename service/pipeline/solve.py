@@ -204,9 +204,10 @@ def path(
     if req.opts.on_crossing == "detour":
         route_w, detours, searched = _detour(pl, outlines, named, req.budget, stop)
         if detours:
-            # The obstacles must be known wherever a way round was searched, not only where it runs.
+            # The obstacles must be known, and not cut to the cap, wherever a way round was
+            # searched, not only where it runs.
             ll = pl.w.lonlat(np.vstack([route_w, searched]))
-            if not refs.covers(req.reach_ll, ll):
+            if not refs.covers(req.reach_ll, ll) or pl.beyond_cap(ll):
                 raise Reaches(ll)
             n = len(detours)
             warnings.append(

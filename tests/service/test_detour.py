@@ -189,3 +189,36 @@ def test_through_a_stored_layer_the_detour_fetches_what_its_way_round_reaches(tm
     assert fetch["name"] == "bubenec" and fetch["features_fetched"] > 19  # more than the chord crosses
     names = [f["name"] for d in a["diagnostics"]["detours"] for f in d["features"]]
     assert names and all("of layer 'bubenec'" in n for n in names)
+
+
+# searoute 1.6.0's Piraeus to Jeddah (bench/bench_searoute.py's searoute_route), through the Suez
+# Canal, which Natural Earth's land closes: the route crosses Africa-Asia at Port Said.
+PIRAEUS_JEDDAH = [
+    [23.885914, 37.616154], [23.9657, 37.5496], [24.159791, 37.356151], [24.236675, 37.27952],
+    [24.457626, 37.276785], [24.636616, 37.152415], [24.917963, 36.941755], [25.090282, 36.883539],
+    [25.257671, 36.849342], [25.395483, 36.821188], [25.507264, 36.798352], [26.054742, 36.512579],
+    [26.587212, 36.251066], [26.918874, 36.101606], [27.051888, 36.047808], [27.337183, 35.931621],
+    [27.548237, 35.88019], [28.180712, 35.299346], [28.881234, 34.656009], [28.964326, 34.5797],
+    [29.595152, 34.000371], [29.703004, 33.901323], [30.699385, 32.986279], [30.765996, 32.925106],
+    [32.1, 31.7], [32.359877, 31.336373], [32.310104, 31.102922], [32.382202, 30.318359],
+    [32.557983, 30.213982], [32.6, 29.7], [33.233643, 28.444544], [34.5, 27.0], [37.0, 23.6],
+    [37.786499, 22.210682], [39.001465, 21.473518],
+]  # fmt: skip
+
+
+def test_a_way_round_never_runs_along_the_edge_of_the_cap_a_continent_was_cut_to(client):
+    """Africa-Asia reaches far out of the route's cap, and is cut to it.  The way round it ran
+    along the cut, across the Sahara, where the cut had taken the land away: a 6 308 km answer
+    through Libya, Chad and Sudan, which its own check passed.  Now a way round that comes near
+    the cap's edge has the obstacles taken again for a cap that holds it, and here no way round
+    is found near the crossing: a 422 that says so, not a path across the land."""
+    from .test_drawing import land
+
+    body = {
+        "route": {"type": "LineString", "coordinates": PIRAEUS_JEDDAH},
+        "obstacles": {"type": "FeatureCollection", "features": land()},
+        "options": {"on_crossing": "detour", "deadline_ms": 600_000},
+    }
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 422, r.text[:300]
+    assert "no way round it was found near the crossing" in r.json()["detail"]
