@@ -179,7 +179,7 @@ def place(
         w = replace(
             w,
             reason=f"{w.reason}; {cut} obstacle feature{'s' if cut > 1 else ''} reaching beyond the route's "
-            f"cap ({on.own:.1f} degrees and a margin) {'were' if cut > 1 else 'was'} cut to it",
+            f"cap ({own:.1f} degrees and a margin) {'were' if cut > 1 else 'was'} cut to it",
         )
     arrays = {id(s.arr): proj[starts[i] : starts[i + 1]] for i, s in enumerate(srcs)}
     return Plane(w, arrays[id(route.arr)], arrays, layer, held)
