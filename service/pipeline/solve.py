@@ -204,10 +204,11 @@ def path(
     if req.opts.on_crossing == "detour":
         route_w, detours, searched = _detour(pl, outlines, named, req.budget, stop)
         if detours:
-            # The obstacles must be known, and not cut to the cap, wherever a way round was
-            # searched, not only where it runs.
+            # The obstacles must be known wherever a way round was searched, not only where it
+            # runs; and not cut to the cap where it runs (a path that keeps off the cut is as
+            # short among the whole obstacles as among the cut ones).
             ll = pl.w.lonlat(np.vstack([route_w, searched]))
-            if not refs.covers(req.reach_ll, ll) or pl.beyond_cap(ll):
+            if not refs.covers(req.reach_ll, ll) or pl.beyond_cap(ll[: len(route_w)]):
                 raise Reaches(ll)
             n = len(detours)
             warnings.append(
