@@ -399,13 +399,19 @@ def _cut_short(search: ston_plan.Search, k: int, budget_ms: int, how: str) -> st
 def _to_the_ends(p: Problem, last: int) -> None:
     """A problem found in the corridor's route (never the user's: its first position is from,
     its ``last`` to, the rest the corridor round them) said of from, to, or the corridor."""
+    far = p.title == "Coordinates cannot be projected"  # the corridor's reach, not a point's
     for e in p.errors:
         ptr = e["pointer"]
         if not ptr.startswith("/route/coordinates/"):
+            if far:  # an obstacle the plane round the corridor must hold as well: still its reach
+                e["message"] = (
+                    "from and to, with the corridor searched round them, reach too far for one plane "
+                    f"with the obstacles round them: {e['message']}; plan between nearer points"
+                )
             continue
         k = ptr.removeprefix("/route/coordinates/").split("/")[0]
         e["pointer"] = "/from" if k == "0" else "/to" if k == str(last) else ""
-        if p.title == "Coordinates cannot be projected":  # the corridor's reach, not a point's
+        if far:
             e["message"] = (
                 "from and to, with the corridor searched round them, reach too far for one plane: "
                 f"{'the corridor reaches a point where ' if e['pointer'] == '' else ''}{e['message']}; "

@@ -689,3 +689,27 @@ def test_a_deadline_that_passes_while_the_corridor_is_triangulated_stops_it(clie
     assert r.status_code == 503, r.text
     assert "(while the corridor's free space was triangulated)" in r.json()["detail"]
     assert strips == [1]
+
+
+def test_a_plan_too_long_for_one_plane_with_whole_continents_says_it_is_the_plans_reach(client):
+    """Natural Earth's land sent whole, and a plan from the East China Sea to Los Angeles: the
+    corridor round them reaches beyond one gnomonic plane, and the plane that would hold it must
+    hold the continents round it too.  The 422 names the obstacle coordinate that lies too far,
+    and says why in the plan's terms (it said only how far that coordinate lay)."""
+    from .test_drawing import land
+
+    body = {
+        "from": [123.0, 30.5],
+        "to": [-119.0, 33.5],
+        "obstacles": {"type": "FeatureCollection", "features": land()},
+    }
+    r = client.post("/v1/route", json=body)
+    assert r.status_code == 422, r.text[:300]
+    doc = r.json()
+    assert doc["title"] == "Coordinates cannot be projected"
+    assert doc["errors"][0]["pointer"].startswith("/obstacles/features/")
+    message = doc["errors"][0]["message"]
+    assert message.startswith(
+        "from and to, with the corridor searched round them, reach too far for one plane"
+    )
+    assert message.endswith("plan between nearer points")
