@@ -19,6 +19,7 @@ refused, as without the option.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -33,6 +34,7 @@ import ston_plan
 from .obstacles import Outlines, Violation, violations
 
 GROWTHS = 4  # times a run's corridor may double when no way round is found in it
+WIDE = 8.0  # features crossed wider than this many times their run: the search starts round the run
 
 
 @dataclass(frozen=True)
@@ -123,8 +125,8 @@ def around(
             s, g = (np.asarray(line.interpolate(d).coords[0]) for d in (a, b))
             run = shapely.ops.substring(line, a, b)
             crossed = [k for k in tree.query(run, predicate="intersects").tolist() if part_fid[k] in fids]
-            lo, hi = _bounds([s, g, *(walls[k] for k in crossed)])
-            way, box = _way_round(s, g, lo, hi, walls, tree, asked)
+            near, whole = _bounds([s, g, run]), _bounds([s, g, *(walls[k] for k in crossed)])
+            way, box = _way_round(s, g, near, whole, walls, tree, asked)
             if way is not None:
                 break
         if way is None:
@@ -177,37 +179,98 @@ def _bounds(things: list[Any]) -> tuple[NDArray[np.float64], NDArray[np.float64]
 def _way_round(
     s: NDArray[np.float64],
     g: NDArray[np.float64],
-    lo: NDArray[np.float64],
-    hi: NDArray[np.float64],
+    near: tuple[NDArray[np.float64], NDArray[np.float64]],
+    whole: tuple[NDArray[np.float64], NDArray[np.float64]],
     walls: list[Any],
     tree: shapely.STRtree,
     stop: Callable[[], bool],
 ) -> tuple[NDArray[np.float64] | None, Any]:
-    """The guide route of the best channel from ``s`` to ``g`` among ``walls``, in a corridor
-    round the box ``lo``-``hi`` (the run's ends and the features it crossed) grown until one
-    is found, and that corridor; None for the route when none is.  :class:`Stopped` when
-    ``stop()`` says so, between growths or within the search."""
+    """The guide route of the best channel from ``s`` to ``g`` among ``walls``, and the box it
+    was found in; None for the route when none is.
+
+    The box starts round ``whole`` (the run's ends and the features it crossed, as lo and hi),
+    a quarter of its diagonal wider, and doubles until a way round is found.  Where those
+    features are more than :data:`WIDE` times the run's own extent ``near``, it starts round
+    ``near`` instead and takes in ``whole`` by the time it is as large: a route that cuts the
+    tip of a cape is taken round the tip, not searched round the continent.  A way of length L
+    found so is the shortest once the box holds the ellipse of every way from ``s`` to ``g`` no
+    longer than L; until it does, the box grows to hold it and is searched once more.
+    :class:`Stopped` when ``stop()`` says so, between growths or within the search."""
+    lo, hi = near
+    local = np.hypot(*(whole[1] - whole[0])) > WIDE * np.hypot(*(hi - lo))
+    if not local:
+        lo, hi = whole  # the features crossed are about the run's size: the box starts round them
     reach = max(float(np.hypot(*(hi - lo))) / 4, 1e-9)
-    for _ in range(GROWTHS + 1):
+    far = max(float(np.max(np.r_[lo - whole[0], whole[1] - hi])), 0.0)  # how much wider whole is
+    box_lo, box_hi = lo - reach, hi + reach
+    for _ in range(GROWTHS + 1 + _doublings(reach, far)):
         if stop():
             raise Stopped
-        box = shapely.box(*(lo - reach), *(hi + reach))
-        near = [walls[i] for i in tree.query(box).tolist()]
-        # Only the piece of free ground both ends are on is searched; when they are on different
-        # pieces (a courtyard's wall between them), no channel joins them in this box.
-        pieces = shapely.get_parts(ston_plan.free_space(box, near))
-        on = [[k for k, p in enumerate(pieces) if p.covers(shapely.Point(e))] for e in (s, g)]
-        if not on[0] or not on[1]:
+        box = shapely.box(*box_lo, *box_hi)
+        way = _in_box(s, g, box, walls, tree, stop)
+        if way is _OFF:
             return None, box  # s or g is on no free ground: a run's end in an obstacle it does not cross
-        common = sorted(set(on[0]) & set(on[1]))
-        if common:
-            try:
-                search = ston_plan.channels(ston_plan.mesh(pieces[common[0]], stop=stop), s, g, 1, stop=stop)
-            except ston_plan.Stopped:
-                raise Stopped from None
-            if search.found:
-                return np.asarray(search.found[0].guide, dtype=float), box
-            if search.stopped:
-                raise Stopped
+        if isinstance(way, ston_plan.Channel):
+            e_lo, e_hi = _ellipse_box(s, g, way.length)
+            if not local or (np.all(e_lo >= box_lo) and np.all(e_hi <= box_hi)):
+                return np.asarray(way.guide, dtype=float), box
+            # A shorter way may leave the box: search once more in one that holds every way
+            # no longer than this one, where the best way is the shortest.
+            box = shapely.box(*np.minimum(box_lo, e_lo), *np.maximum(box_hi, e_hi))
+            again = _in_box(s, g, box, walls, tree, stop)
+            best = again if isinstance(again, ston_plan.Channel) and again.length <= way.length else way
+            return np.asarray(best.guide, dtype=float), box
         reach *= 2
+        box_lo, box_hi = lo - reach, hi + reach
     return None, box
+
+
+_OFF = object()  # an end on no free ground in the box
+
+
+def _doublings(reach: float, far: float) -> int:
+    """How many doublings of ``reach`` take it past ``far``."""
+    return max(0, math.ceil(math.log2(far / reach))) if far > reach else 0
+
+
+def _ellipse_box(
+    s: NDArray[np.float64], g: NDArray[np.float64], length: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The box round every point p with |sp| + |pg| <= ``length`` (an ellipse of foci s and g)."""
+    c, d = (s + g) / 2, g - s
+    a = length / 2
+    b = math.sqrt(max(a * a - float(d @ d) / 4, 0.0))
+    cos, sin = (d / max(float(np.hypot(*d)), 1e-300)).tolist()
+    half = np.array([math.hypot(a * cos, b * sin), math.hypot(a * sin, b * cos)]) * (1 + 1e-9)
+    return c - half, c + half
+
+
+def _in_box(
+    s: NDArray[np.float64],
+    g: NDArray[np.float64],
+    box: Any,
+    walls: list[Any],
+    tree: shapely.STRtree,
+    stop: Callable[[], bool],
+) -> Any:
+    """The best channel from ``s`` to ``g`` in the free space of ``box``; None when the two are on
+    different pieces of it (a courtyard's wall between them) or the search finds none;
+    :data:`_OFF` when one is on no free ground."""
+    near = [walls[i] for i in tree.query(box).tolist()]
+    # Only the piece of free ground both ends are on is searched.
+    pieces = shapely.get_parts(ston_plan.free_space(box, near))
+    on = [[k for k, p in enumerate(pieces) if p.covers(shapely.Point(e))] for e in (s, g)]
+    if not on[0] or not on[1]:
+        return _OFF
+    common = sorted(set(on[0]) & set(on[1]))
+    if not common:
+        return None
+    try:
+        search = ston_plan.channels(ston_plan.mesh(pieces[common[0]], stop=stop), s, g, 1, stop=stop)
+    except ston_plan.Stopped:
+        raise Stopped from None
+    if search.found:
+        return search.found[0]
+    if search.stopped:
+        raise Stopped
+    return None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import orjson
 import pytest
 import shapely
 from pyproj import Transformer
@@ -222,3 +223,51 @@ def test_a_way_round_never_runs_along_the_edge_of_the_cap_a_continent_was_cut_to
     r = client.post("/v1/tighten", json=body)
     assert r.status_code == 422, r.text[:300]
     assert "no way round it was found near the crossing" in r.json()["detail"]
+
+
+# searoute 1.6.0's Hamburg to New York, its ends on land dropped: it cuts Cape Cod's tip, which
+# Natural Earth's United States holds.
+HAMBURG_NEW_YORK = [
+    [8.25, 53.9], [7.14885, 54.28797], [5.795345, 54.764853], [5.240728, 54.960262],
+    [4.26265, 55.304869], [3.875166, 55.441392], [3.121767, 55.706838], [2.727554, 55.845732],
+    [1.351983, 56.330389], [-1.4, 57.3], [-1.746, 57.664], [-2.874305, 58.649909],
+    [-3.397818, 58.762202], [-4.799483, 58.7], [-5.2, 58.7], [-5.720463, 58.67623],
+    [-5.722863, 58.67612], [-5.723212, 58.676105], [-6.489458, 58.64111], [-10.1362, 58.47456],
+    [-11.841927, 58.396659], [-16.516959, 57.946839], [-17.704327, 57.823884], [-18.941948, 57.695725],
+    [-19.4569, 57.6424], [-20.002106, 57.552768], [-23.465597, 56.983365], [-26.35425, 56.494332],
+    [-30.003737, 55.657007], [-32.387, 55.1102], [-34.342459, 54.524551], [-36.435655, 53.89765],
+    [-36.736047, 53.807684], [-38.1634, 53.3802], [-40.002313, 52.690451], [-41.89827, 51.979306],
+    [-43.459, 51.3939], [-46.515249, 50.0], [-48.293, 49.1892], [-48.828117, 48.899093],
+    [-50.001043, 48.263206], [-52.7, 46.8], [-54.0, 46.1], [-55.0, 45.0],
+    [-62.183924, 44.501586], [-65.4, 43.2], [-68.3705, 42.119818], [-69.25, 41.8],
+    [-69.5275, 41.5917], [-70.0641, 41.4823], [-70.2305, 41.4442], [-70.2864, 41.4528],
+    [-70.5527, 41.4794], [-70.6342, 41.5038], [-70.6704, 41.4908], [-70.8432, 41.4056],
+    [-70.8921, 41.3891], [-71.1677, 41.325], [-71.3569, 41.1171], [-71.4738, 41.0726],
+    [-72.4247, 40.7393], [-73.027658, 40.535177], [-73.3345, 40.4313], [-73.8129, 40.4456],
+]  # fmt: skip
+
+
+def test_a_route_that_cuts_a_capes_tip_is_taken_round_the_tip_not_searched_round_the_continent(client):
+    """The run through the United States is four points at Cape Cod.  Its way round was searched
+    in a box round the whole feature, cut to the cap, so the box's corners lay beyond the
+    obstacles taken; taken again for them, the feature was cut to a larger cap, and the box grew
+    with it: 422 "Detour too wide" after four rounds.  The box now starts round the run and
+    grows until it holds every way no longer than the one it found."""
+    from .test_drawing import land
+
+    feats = land()
+    body = {
+        "route": {"type": "LineString", "coordinates": HAMBURG_NEW_YORK},
+        "obstacles": {"type": "FeatureCollection", "features": feats},
+        "options": {"on_crossing": "detour", "deadline_ms": 600_000},
+    }
+    r = client.post("/v1/tighten", json=body)
+    assert r.status_code == 200, r.text[:300]
+    doc = r.json()
+    assert [d["features"][0]["pointer"] for d in doc["properties"]["diagnostics"]["detours"]] == [
+        "/obstacles/features/4"
+    ]
+    xy = np.asarray(doc["geometry"]["coordinates"])
+    ground = shapely.union_all([shapely.from_geojson(orjson.dumps(f["geometry"])) for f in feats])
+    assert not shapely.contains_xy(ground, xy[:, 0], xy[:, 1]).any()
+    assert doc["properties"]["length_m"] < doc["properties"]["diagnostics"]["length_history_m"][0]
