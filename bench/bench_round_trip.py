@@ -10,8 +10,11 @@ row per set of answers, in process (the app without HTTP):
 - ``examples``: the repository's five examples, in lon/lat;
 - ``ocean``: the Pacific (cut at the antimeridian) and the Atlantic (drawn dense) among
   Natural Earth's land;
-- ``sea routes``: when searoute is installed (``make searoute``), the answers to its voyages of
-  ``bench_searoute.py``, each tightened with ``on_crossing: "detour"`` and sent back as drawn.
+- ``sea routes`` and ``port pairs``: when searoute is installed (``make searoute``), the answers
+  to its voyages of ``bench_searoute.py`` and to 26 voyages between 29 ports, each tightened with
+  ``on_crossing: "detour"`` and sent back as drawn; ``not answered`` counts the voyages whose
+  first request was refused (a way round the service did not find: the Suez Canal, which
+  Natural Earth's land closes, say).
 
 Each answer goes back to ``/v1/tighten`` as the route, with the same obstacles and CRS: a
 refusal is counted, and an accepted one gives the relative change of its length.
@@ -45,6 +48,30 @@ def _fc(geoms: Any) -> dict[str, Any]:
             for g in geoms
         ],
     }
+
+
+# Ports, a little offshore (searoute takes each to its network), and 26 voyages between them.
+PORTS = {
+    "Shanghai": (122.5, 30.8), "Singapore": (103.85, 1.2), "Rotterdam": (3.9, 52.0),
+    "Los Angeles": (-118.3, 33.6), "Santos": (-46.3, -24.1), "Durban": (31.1, -29.9),
+    "Mumbai": (72.7, 18.9), "Sydney": (151.4, -33.9), "Valparaiso": (-71.7, -33.0),
+    "Vancouver": (-125.0, 48.5), "Dubai": (55.2, 25.3), "Cape Town": (18.3, -33.9),
+    "Lagos": (3.4, 6.3), "Hamburg": (8.3, 54.0), "New York": (-73.8, 40.4), "Colon": (-79.9, 9.4),
+    "Tokyo": (139.8, 35.0), "Busan": (129.1, 35.0), "Auckland": (175.0, -36.7),
+    "Buenos Aires": (-56.5, -35.0), "Houston": (-94.7, 29.3), "Lisbon": (-9.4, 38.6),
+    "Piraeus": (23.5, 37.8), "Jeddah": (39.0, 21.4), "Colombo": (79.8, 6.9),
+    "Honolulu": (-157.9, 21.2), "Manila": (120.8, 14.5), "Perth": (115.6, -32.0),
+    "St John's": (-52.6, 47.6),
+}  # fmt: skip
+PORT_PAIRS = [
+    ("Shanghai", "Los Angeles"), ("Singapore", "Rotterdam"), ("Santos", "Durban"), ("Mumbai", "Dubai"),
+    ("Sydney", "Valparaiso"), ("Vancouver", "Tokyo"), ("Cape Town", "Lagos"), ("Hamburg", "New York"),
+    ("Houston", "Colon"), ("Busan", "Honolulu"), ("Auckland", "Sydney"), ("Buenos Aires", "Cape Town"),
+    ("Lisbon", "Piraeus"), ("Jeddah", "Colombo"), ("Manila", "Perth"), ("St John's", "Lisbon"),
+    ("Tokyo", "Singapore"), ("Dubai", "Durban"), ("Rotterdam", "Lagos"), ("Los Angeles", "Honolulu"),
+    ("Houston", "Rotterdam"), ("New York", "Santos"), ("Colombo", "Singapore"), ("Perth", "Durban"),
+    ("Manila", "Busan"), ("Piraeus", "Jeddah"),
+]  # fmt: skip
 
 
 def main() -> None:
@@ -123,15 +150,23 @@ def main() -> None:
 
         wet = shapely.union_all(shapely.from_wkb(wkb))
         shapely.prepare(wet)
-        answers = []
-        for a, b in bench_searoute.VOYAGES.values():
-            coords, _ = bench_searoute.searoute_route(a, b, wet)
-            route = {"type": "LineString", "coordinates": coords}
-            got = ok("/v1/tighten", {"route": route, "obstacles": land, "options": {"on_crossing": "detour"}})
-            answers += [(got, land, None)] if got is not None else []
-        trip("sea routes", answers)
+        for name, voyages in (
+            ("sea routes", list(bench_searoute.VOYAGES.values())),
+            ("port pairs", [(list(PORTS[a]), list(PORTS[b])) for a, b in PORT_PAIRS]),
+        ):
+            answers, unanswered = [], 0
+            for a, b in voyages:
+                coords, _ = bench_searoute.searoute_route(a, b, wet)
+                route = {"type": "LineString", "coordinates": coords}
+                got = ok(
+                    "/v1/tighten", {"route": route, "obstacles": land, "options": {"on_crossing": "detour"}}
+                )
+                answers += [(got, land, None)] if got is not None else []
+                unanswered += got is None
+            trip(name, answers)
+            rows[-1]["not answered"] = unanswered
 
-    columns = ["answers", "sent back", "refused", "largest length change"]
+    columns = ["answers", "sent back", "refused", "largest length change", "not answered"]
     print(table(rows, columns))
     print("wrote", write("round_trip", rows))
 
