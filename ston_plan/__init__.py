@@ -55,6 +55,12 @@ def warm() -> float:
     for k in (1, 3):
         channels(m, a, b, k, stop=lambda: False)
     channels(m, a, b, graph=graph(m), stop=lambda: False)
+    # Where a graph's path is not walked into its channel, the interval search finds the channel.
+    from . import _graph, _search
+
+    t0, t1 = m.locate(a), m.locate(b)
+    assert t0 is not None and t1 is not None
+    _search.shortest(m, a, b, t0, t1, allowed=_graph.along(m, np.array([a, b])))
     return time.perf_counter() - t
 
 

@@ -16,9 +16,13 @@ turns: a path that turns at a corner the way its obstacle does not lie can
 be pulled shorter, so it is never followed.  The first time the goal comes
 off the queue its path is the shortest.
 
-The path found is then handed on as a channel: the interval search, let
-into the triangles the path touches alone (:func:`along`), gives its
-triangles, funnel and guide, which the service draws and checks.
+The path found is then handed on as a channel: walked along the path
+through the triangles it crosses and round the corners it bends at
+(:func:`walk`), a few hundred microseconds across a city of 10^5
+footprints.  Should rounding lose the walk its way, the interval search,
+let into the triangles the path touches alone (:func:`along`), finds the
+channel instead.  Either gives the triangles whose funnel is the path, and
+its guide, which the service draws and checks.
 """
 
 from __future__ import annotations
@@ -523,3 +527,142 @@ def _near(verts, tris, t, ax, ay, bx, by, eps):
         if hi < min(sa, sb) - eps or lo > max(sa, sb) + eps:
             return False
     return True
+
+
+def walk(mesh: Mesh, bends: NDArray[np.float64], t0: int) -> tuple[list[int], list[int]] | None:
+    """The channel of the path through ``bends`` (from ``s`` in triangle ``t0`` to ``g``, every
+    other bend a corner of the mesh), walked along the path: the triangles it crosses, in order,
+    and round each corner it bends at or runs through, the fan of triangles between the way in
+    and the way out, the free side's; it ends in the first triangle that holds ``g`` (on a side
+    or a corner, perhaps not the one ``g`` was located in).  As :meth:`_interval.State.channel`
+    answers: the triangles, and the side by which each was entered (-1 for ``t0``).  None when
+    the walk meets a wall or loses its way (an orientation that rounding decides otherwise than
+    the graph did); the caller then searches the channel instead."""
+    cap = 2 * len(mesh.tris) + 16
+    out_t = np.empty(cap, dtype=np.int64)
+    out_s = np.empty(cap, dtype=np.int64)
+    n = _walk(
+        mesh.verts, mesh.tris, mesh.across, mesh.back, np.ascontiguousarray(bends, dtype=np.float64),
+        t0, out_t, out_s,
+    )  # fmt: skip
+    if n < 0:
+        return None
+    return out_t[:n].tolist(), out_s[:n].tolist()
+
+
+@njit(cache=True)
+def _corner_at(verts, tris, t, px, py):
+    """The corner of triangle ``t`` at the point (px, py), or -1."""
+    for c in range(3):
+        v = tris[t, c]
+        if verts[v, 0] == px and verts[v, 1] == py:
+            return c
+    return -1
+
+
+@njit(cache=True)
+def _walk(verts, tris, across, back, bends, t0, out_t, out_s):
+    """:func:`walk`'s channel into ``out_t`` and ``out_s``; its length, or -1."""
+    cap = len(out_t)
+    out_t[0], out_s[0] = t0, -1
+    n = 1
+    t = t0
+    steps = 0
+    last = len(bends) - 2
+    for i in range(last + 1):
+        px, py = bends[i, 0], bends[i, 1]
+        qx, qy = bends[i + 1, 0], bends[i + 1, 1]
+        while True:
+            steps += 1
+            if steps > cap or n >= cap:
+                return -1
+            if i == last:  # the goal: in t, or on its side or corner
+                inside = True
+                for j in range(3):
+                    a, b = tris[t, j], tris[t, (j + 1) % 3]
+                    if _cross(verts[a, 0], verts[a, 1], verts[b, 0], verts[b, 1], qx, qy) < 0.0:
+                        inside = False
+                if inside:
+                    return n
+            elif _corner_at(verts, tris, t, qx, qy) >= 0:
+                break  # at the next bend
+            dx, dy = qx - px, qy - py
+            c = _corner_at(verts, tris, t, px, py)
+            if c >= 0:  # on a corner of t: out by the far side, on through a corner, or round
+                v1, v2 = tris[t, (c + 1) % 3], tris[t, (c + 2) % 3]
+                u1x, u1y = verts[v1, 0] - px, verts[v1, 1] - py
+                u2x, u2y = verts[v2, 0] - px, verts[v2, 1] - py
+                o1 = dx * u1y - dy * u1x  # > 0: the first far corner lies left of the way on
+                o2 = dx * u2y - dy * u2x
+                if o1 < 0.0 < o2:
+                    e = (c + 1) % 3
+                elif o1 == 0.0 and dx * u1x + dy * u1y > 0.0:
+                    px, py = verts[v1, 0], verts[v1, 1]  # straight through that corner
+                    continue
+                elif o2 == 0.0 and dx * u2x + dy * u2y > 0.0:
+                    px, py = verts[v2, 0], verts[v2, 1]
+                    continue
+                else:
+                    m = _round(verts, tris, across, back, t, tris[t, c], dx, dy, out_t, out_s, n)
+                    if m < 0:
+                        return -1
+                    n = m
+                    t = out_t[n - 1]
+                    continue
+            else:  # inside t or on a side: out by the side the way crosses, or through a corner
+                e = -1
+                for j in range(3):
+                    a, b = tris[t, j], tris[t, (j + 1) % 3]
+                    oa = dx * (verts[a, 1] - py) - dy * (verts[a, 0] - px)
+                    ob = dx * (verts[b, 1] - py) - dy * (verts[b, 0] - px)
+                    if oa < 0.0 < ob:
+                        e = j
+                        break
+                    if oa == 0.0 and dx * (verts[a, 0] - px) + dy * (verts[a, 1] - py) > 0.0:
+                        px, py = verts[a, 0], verts[a, 1]
+                        e = -2
+                        break
+                if e == -2:
+                    continue
+                if e < 0:
+                    return -1
+            nt = across[t, e]
+            if nt < 0:
+                return -1
+            out_t[n], out_s[n] = nt, back[t, e]
+            n += 1
+            t = nt
+    return -1
+
+
+@njit(cache=True)
+def _round(verts, tris, across, back, t, v, dx, dy, out_t, out_s, n):
+    """From triangle ``t`` round its corner ``v`` to the triangle whose corner there holds the
+    direction (dx, dy), the triangles passed appended to ``out_t``/``out_s`` from ``n``: clockwise,
+    or, when that meets a wall first, counter-clockwise.  The new length, or -1."""
+    px, py = verts[v, 0], verts[v, 1]
+    for way in range(2):
+        m, at = n, t
+        for _ in range(len(out_t)):
+            c = 0
+            while tris[at, c] != v:
+                c += 1
+            v1, v2 = tris[at, (c + 1) % 3], tris[at, (c + 2) % 3]
+            c1 = (verts[v1, 0] - px) * dy - (verts[v1, 1] - py) * dx  # cross(u1, d) >= 0 ...
+            c2 = dx * (verts[v2, 1] - py) - dy * (verts[v2, 0] - px)  # ... and cross(d, u2) >= 0
+            if at != t and c1 >= 0.0 and c2 >= 0.0:
+                return m
+            e = c if way == 0 else (c + 2) % 3  # the side from v (clockwise), or to v
+            nt = across[at, e]
+            if nt < 0 or nt == t or m >= len(out_t):
+                break
+            out_t[m], out_s[m] = nt, back[at, e]
+            m += 1
+            at = nt
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _cross(ax, ay, bx, by, px, py):
+    """Twice the signed area of a, b, p: positive when p lies left of a -> b."""
+    return (bx - ax) * (py - ay) - (by - ay) * (px - ax)

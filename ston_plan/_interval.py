@@ -39,9 +39,10 @@ about twice as fast (it expands more nodes, each cheaper); across a city of
 10^5 footprints both run out of budget, which is why a layer's mesh is
 searched over its tangent graph (:mod:`._graph`) instead.  The graph uses
 this search too, with no bends, to sweep what a point sees (``turn=False``),
-and to hand its path on as a channel: let into the triangles the path
-touches alone (``allowed``), the triangles the nodes entered from the start
-to the goal are a channel whose funnel is the path.
+and, where walking the graph's path through the mesh loses its way, to hand
+the path on as a channel: let into the triangles the path touches alone
+(``allowed``), the triangles the nodes entered from the start to the goal
+are a channel whose funnel is the path.
 
 The search runs compiled (numba) in :func:`run`, which goes on from where
 it stopped until it must hand over: its arrays are full (``GROW``), it is

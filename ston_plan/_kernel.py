@@ -128,6 +128,83 @@ def _push(verts, ends, pool, at, apex, length, ls, ll, rs, rl, pl, pr):
 
 
 @njit(cache=True)
+def funnel(verts, ends, lefts, rights):
+    """The bends of the shortest path from the start (id ``len(verts)``) through the portals
+    (``lefts[i]``, ``rights[i]``: ids, the last the goal's twice), as ``_funnel._funnel`` answers
+    of the same portals: each new apex in turn, from the start.  The chains are runs of one array
+    each, cut at their tail or their head (a chain that starts afresh starts where it stood), so
+    a channel costs the points its chains take and drop, not a copy of them at every portal."""
+    m = len(lefts)
+    lbuf = np.empty(m + 2, dtype=np.int64)
+    rbuf = np.empty(m + 2, dtype=np.int64)
+    lh = ln = rh = rn = 0
+    apex = len(verts)
+    bends = np.empty(2 * m + 2, dtype=np.int64)
+    bends[0] = apex
+    nb = 1
+    for i in range(m):
+        pl, pr = lefts[i], rights[i]
+        ax, ay = _x(verts, ends, apex), _y(verts, ends, apex)
+        if pr != apex and (rn == 0 or pr != rbuf[rh + rn - 1]):
+            px, py = _x(verts, ends, pr), _y(verts, ends, pr)
+            n = rn
+            while n:
+                q = rbuf[rh + n - 2] if n > 1 else apex
+                t = rbuf[rh + n - 1]
+                qx, qy = _x(verts, ends, q), _y(verts, ends, q)
+                tx, ty = _x(verts, ends, t), _y(verts, ends, t)
+                if (tx - qx) * (py - qy) - (ty - qy) * (px - qx) < 0:
+                    break
+                n -= 1
+            if n or rn == 0:
+                rbuf[rh + n] = pr
+                rn = n + 1
+            else:
+                k = 0
+                while k < ln:
+                    v = lbuf[lh + k]
+                    lx, ly = _x(verts, ends, v), _y(verts, ends, v)
+                    if (lx - ax) * (py - ay) - (ly - ay) * (px - ax) < 0:
+                        break
+                    apex = v
+                    ax, ay = lx, ly
+                    bends[nb] = v
+                    nb += 1
+                    k += 1
+                lh, ln = lh + k, ln - k
+                rbuf[rh], rn = pr, 1
+        if pl != apex and (ln == 0 or pl != lbuf[lh + ln - 1]):
+            px, py = _x(verts, ends, pl), _y(verts, ends, pl)
+            n = ln
+            while n:
+                q = lbuf[lh + n - 2] if n > 1 else apex
+                t = lbuf[lh + n - 1]
+                qx, qy = _x(verts, ends, q), _y(verts, ends, q)
+                tx, ty = _x(verts, ends, t), _y(verts, ends, t)
+                if (tx - qx) * (py - qy) - (ty - qy) * (px - qx) > 0:
+                    break
+                n -= 1
+            if n or ln == 0:
+                lbuf[lh + n] = pl
+                ln = n + 1
+            else:
+                k = 0
+                while k < rn:
+                    v = rbuf[rh + k]
+                    rx, ry = _x(verts, ends, v), _y(verts, ends, v)
+                    if (rx - ax) * (py - ay) - (ry - ay) * (px - ax) > 0:
+                        break
+                    apex = v
+                    ax, ay = rx, ry
+                    bends[nb] = v
+                    nb += 1
+                    k += 1
+                rh, rn = rh + k, rn - k
+                lbuf[lh], ln = pl, 1
+    return bends[:nb]
+
+
+@njit(cache=True)
 def _chain_length(verts, ends, pool, apex, st, ln):
     x, y = _x(verts, ends, apex), _y(verts, ends, apex)
     total = 0.0

@@ -327,12 +327,19 @@ def by_graph(
     budget: int = BUDGET,
     stop: Callable[[], bool] | None = None,
 ) -> Search | None:
-    """The shortest path over ``mesh``'s tangent ``graph``, handed on as the channel it runs in:
-    the interval search, let into the triangles the path touches alone, gives the channel, its
-    funnel and guide.  None when that channel's path is not the graph's, to within 1e-9."""
+    """The shortest path over ``mesh``'s tangent ``graph``, handed on as the channel it runs in,
+    with its funnel and guide: walked along the path (:func:`._graph.walk`), or, should the walk
+    lose its way or its funnel not be the graph's path, found by the interval search let into
+    the triangles the path touches alone.  None when that channel's path is not the graph's
+    either, to within 1e-9."""
     length, bends, expanded, cut = _graph.query(mesh, graph, s, g, t0, t1, budget)
     if bends is None:
         return Search([], expanded, 0, cut, len(mesh))
+    walked = _graph.walk(mesh, bends, t0)
+    if walked is not None:
+        found = _channel(mesh, s, g, *walked)
+        if abs(found.length - length) <= 1e-9 * max(length, 1.0):
+            return Search([found], expanded, 1, False, len(mesh))
     allowed = _graph.along(mesh, bends)
     allowed[t0] = allowed[t1] = True
     one = shortest(mesh, s, g, t0, t1, budget=budget, stop=stop, allowed=allowed)
@@ -356,9 +363,7 @@ def shortest(
     search, as a :class:`Search` of one channel at most: the triangles its nodes entered, whose
     funnel is the path; through the triangles ``allowed`` alone when given.  None when that
     funnel's length is not the search's, to within 1e-9."""
-    verts, tris, n_tri = mesh.verts, mesh.tris, len(mesh)
-    sp: Pt = (float(s[0]), float(s[1]))
-    gp: Pt = (float(g[0]), float(g[1]))
+    n_tri = len(mesh)
     status, st = _interval.search(
         mesh,
         s,
@@ -381,19 +386,36 @@ def shortest(
         return searched([], True)
     if status == _interval.DONE:
         return searched([], False)
-    path, sides = st.channel(int(st.cnt[_interval.C_OUT]))
-    portals: list[tuple[Pt, Pt]] = [(sp, sp)]
-    for t, e in zip(path[1:], sides[1:], strict=True):
-        left, right = tris[t, e], tris[t, (e + 1) % 3]
-        portals.append(
-            ((float(verts[left, 0]), float(verts[left, 1])), (float(verts[right, 0]), float(verts[right, 1])))
-        )
-    found: list[Channel] = []
-    _take(portals, path, gp, found, [], [])
+    found = _channel(mesh, s, g, *st.channel(int(st.cnt[_interval.C_OUT])))
     length = float(st.out[0])
-    if abs(found[0].length - length) > 1e-9 * max(length, 1.0):
+    if abs(found.length - length) > 1e-9 * max(length, 1.0):
         return None
-    return searched(found, False)
+    return searched([found], False)
+
+
+def _channel(
+    mesh: Mesh, s: NDArray[np.float64], g: NDArray[np.float64], path: list[int], sides: list[int]
+) -> Channel:
+    """The channel of the triangles ``path`` from ``s`` to ``g``, each entered by its side in
+    ``sides`` (the first, ``s``'s own, by none): its funnel (compiled, as :func:`_take` pulls
+    it) and guide."""
+    verts, tris = mesh.verts, mesh.tris
+    nv = len(verts)
+    t, e = np.asarray(path[1:], dtype=np.int64), np.asarray(sides[1:], dtype=np.int64)
+    lefts, rights = tris[t, e], tris[t, (e + 1) % 3]
+    ends = np.array([s, g], dtype=np.float64)
+    ids = _kernel.funnel(verts, ends, np.append(lefts, nv + 1), np.append(rights, nv + 1))
+    pulled = [
+        (float(verts[i, 0]), float(verts[i, 1]))
+        if i < nv
+        else (float(ends[i - nv, 0]), float(ends[i - nv, 1]))
+        for i in [*ids.tolist(), nv + 1]
+    ]
+    bends = [p for i, p in enumerate(pulled) if i == 0 or p != pulled[i - 1]]
+    line = np.array(bends)
+    edges = np.stack([verts[lefts], verts[rights]], axis=1)
+    guide = _guide_of(ends[0], edges, ends[1], line)
+    return Channel(tuple(path), line, _chain_length(bends[0], bends[1:]), guide)
 
 
 def _by_channels(
@@ -595,7 +617,17 @@ def _guide(portals: list[tuple[Pt, Pt]], g: Pt, funnel: NDArray[np.float64]) -> 
     between them, so the route stays in the channel and off every obstacle, and the string the
     core tightens from it has a few processors a bend, not one an edge."""
     edges = np.array(portals[1:], dtype=float).reshape(-1, 2, 2)
-    start = np.array(portals[0][0], dtype=float)
+    return _guide_of(np.array(portals[0][0], dtype=float), edges, np.array(g, dtype=float), funnel)
+
+
+def _guide_of(
+    start: NDArray[np.float64],
+    edges: NDArray[np.float64],
+    g: NDArray[np.float64],
+    funnel: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """:func:`_guide` of the channel from ``start`` across ``edges`` (each an edge's two ends, in
+    the order crossed) to ``g``."""
     if not len(edges):
         return np.array([start, g])
     mids = edges.mean(axis=1)

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 import ston_plan
 from ston_core import reference
-from ston_plan import _funnel, _graph, _interval, _mesh, _search
+from ston_plan import _funnel, _graph, _interval, _kernel, _mesh, _search
 from tests.service import _polygons
 
 
@@ -613,3 +613,72 @@ def test_a_mesh_asked_to_stop_stops_between_strips_and_is_else_the_same():
     plain, asking = ston_plan.mesh(free), ston_plan.mesh(free, stop=lambda: False)
     for a, b in ((plain.verts, asking.verts), (plain.tris, asking.tris), (plain.across, asking.across)):
         assert np.array_equal(a, b)
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_the_compiled_funnel_of_a_whole_channel_is_the_python_funnel(seed):
+    """The funnel a walked channel is pulled by (its portals as vertex ids, the chains cut in place)
+    bends where :func:`_funnel._funnel` bends, point for point, through a goal in the last portal."""
+    portals = _walk(seed)
+    assume(len(portals) > 1)
+    (lx, ly), (rx, ry) = portals[-1]
+    goal = ((lx + rx) / 2, (ly + ry) / 2)
+    want = _funnel._funnel([*portals, (goal, goal)])
+    pts = sorted({p for portal in portals[1:] for p in portal})
+    ids = {p: i for i, p in enumerate(pts)}
+    verts, ends = np.array(pts, dtype=np.float64), np.array([portals[0][0], goal], dtype=np.float64)
+    n = len(pts)
+    lefts = np.array([ids[a] for a, _ in portals[1:]] + [n + 1], dtype=np.int64)
+    rights = np.array([ids[b] for _, b in portals[1:]] + [n + 1], dtype=np.int64)
+    got = [
+        tuple(verts[i]) if i < n else tuple(ends[i - n]) for i in _kernel.funnel(verts, ends, lefts, rights)
+    ]
+    assert got == want
+
+
+def _chain_holds(m: ston_plan.Mesh, triangles: tuple[int, ...], sides: list[int]) -> None:
+    """Each triangle of a walked channel is its predecessor's neighbour across the side it says it
+    was entered by."""
+    for prev, t, e in zip(triangles, triangles[1:], sides[1:], strict=False):
+        k = int(np.flatnonzero(m.across[prev] == t)[0])
+        assert m.back[prev, k] == e
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.booleans())
+def test_a_graph_path_walked_through_the_mesh_is_a_channel_whose_funnel_is_that_path(seed, on_corner):
+    """The tangent graph's path, walked through the mesh (across the sides it crosses, round the
+    corners it bends at or runs straight through, past corners touching at a point), gives a chain
+    of neighbouring triangles whose funnel is as long as the graph's path: in random cities of
+    every kind of block, whose walls line up along streets, from street points and from corners."""
+    rng = np.random.default_rng(seed)
+    m, _, _ = _city_ends(int(rng.integers(2**31)))
+    s = (
+        m.verts[int(rng.integers(len(m.verts)))].copy()
+        if on_corner
+        else _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4)))
+        + rng.uniform(-1.5, 1.5, 2)
+    )
+    g = _polygons.street_point(int(rng.integers(0, 5)), int(rng.integers(0, 4))) + rng.uniform(-1.5, 1.5, 2)
+    t0, t1 = m.locate(s), m.locate(g)
+    assume(t0 is not None and t1 is not None)
+    length, bends, _, _ = _graph.query(m, ston_plan.graph(m), s, g, t0, t1, 10**7)
+    assume(bends is not None)
+    walked = _graph.walk(m, bends, t0)
+    assert walked is not None
+    path, sides = walked
+    assert path[0] == t0 and sides[0] == -1
+    _chain_holds(m, tuple(path), sides)
+    assert _search._channel(m, s, g, path, sides).length == pytest.approx(length, rel=1e-9)
+
+
+def test_a_graph_path_the_walk_loses_is_handed_on_by_the_interval_search(monkeypatch):
+    """Should the walk lose its way, the interval search let into the triangles the path touches
+    finds the channel: the same length, with the intervals it expanded counted."""
+    m, s, g = _city_ends(5)
+    graph = ston_plan.graph(m)
+    walked = _search.channels(m, s, g, 1, graph=graph)
+    monkeypatch.setattr(_graph, "walk", lambda *args: None)
+    searched = _search.channels(m, s, g, 1, graph=graph)
+    assert searched.found[0].length == pytest.approx(walked.found[0].length, rel=1e-12)
+    assert searched.expanded > walked.expanded
