@@ -153,6 +153,11 @@ def region(
     Before any geometry is read, the features whose boxes meet the area's box
     are counted from the index: above ``max_vertices`` of them is TooMuchData,
     and what is read for the tiles around is bounded to a few times that.
+    With every tile cached, nothing is read, and the count is of the features
+    that meet the area itself: a thin sleeve across a map (a plan's path on its
+    mesh) is bounded by the footprints along it, not by all those in its box.
+    Their shapes are tested against the area first, work bounded by the cache's
+    own size.
     ``expired()`` (the deadline, the client gone) is asked before each read."""
     t0 = time.perf_counter()
     d = meta.tile_deg
@@ -160,22 +165,25 @@ def region(
     tiles: list[Tile] = []
     info["tiles"] = info["tiles_cached"] = 0
 
-    def bounded(box: Box, cap: int | None, what: str, cached: list[Tile] | None = None) -> None:
-        """TooMuchData when the features whose boxes meet ``box`` have more than ``cap`` vertices:
-        counted from the ``cached`` tiles when they hold the box, else from the store's index."""
+    def in_time() -> None:
+        if expired is not None and expired():
+            raise Deadline(
+                f"the deadline passed while layer {meta.name!r} was read; send a longer deadline_ms"
+            )
+
+    def bounded(box: Box, cap: int | None, what: str) -> None:
+        """TooMuchData when the features whose boxes meet ``box`` have more than ``cap`` vertices,
+        counted from the store's index."""
         if cap is None:
             return
-        v = _count(cached, box) if cached is not None else store.count(meta, box)[1]
+        v = store.count(meta, box)[1]
         if v > cap:
             raise TooMuchData(
                 f"{v} vertices of layer {meta.name!r} lie {what} (counted from its index), above the limit of "
                 f"{max_vertices} (STON_MAX_OBSTACLE_VERTICES); send a shorter route",
                 ptr,
             )
-        if expired is not None and expired():
-            raise Deadline(
-                f"the deadline passed while layer {meta.name!r} was read; send a longer deadline_ms"
-            )
+        in_time()
 
     for piece in getattr(area, "geoms", [area]):
         x0, y0, x1, y1 = (float(v) for v in piece.bounds)
@@ -188,12 +196,9 @@ def region(
         keys = {(i, j): (store.kind, meta.name, meta.version, i, j) for i in ix for j in iy}
         have = {ij: cache.get(k) for ij, k in keys.items()}
         missing = [ij for ij, t in have.items() if t is None]
-        # The tiles hold every feature that meets the box, so with all of them cached the count
-        # needs no store: it is theirs, of the features whose boxes meet the box (one whose box
-        # meets it but whose shape meets none of its tiles is never read, and not counted).
-        cached = None if missing else [t for t in have.values() if t is not None]
-        bounded((x0, y0, x1, y1), max_vertices, "near the route", cached)
+        # With every tile cached nothing is read, and the count is of what the area meets (below).
         if missing:
+            bounded((x0, y0, x1, y1), max_vertices, "near the route")
             box = _box_of(missing, d)
             bounded(
                 box,
@@ -206,17 +211,18 @@ def region(
         tiles += [t for t in have.values() if t is not None]
         info["tiles"] += len(keys)
         info["tiles_cached"] += len(keys) - len(missing)
+    in_time()
     # Each tile's features that meet the area: through its tree, those whose boxes meet the cells
     # (a quarter of a tile wide) that the area meets, and of them those that meet the area.  A
     # long thin area (a sleeve round a path across a city) has a box over most of its tiles'
     # features, and its cells only those along it.
     shapely.prepare(area)
     cells = np.concatenate([_cells(piece, d / CELLS) for piece in getattr(area, "geoms", [area])])
-    picked = []
-    for t in tiles:
-        near = np.unique(t.tree.query(cells)[1]) if len(t.fids) > TREE_FEATURES else np.arange(len(t.fids))
-        if len(near):
-            picked.append((t, near[shapely.intersects(area, t.geoms[near])]))
+    nears = [
+        (t, np.unique(t.tree.query(cells)[1]) if len(t.fids) > TREE_FEATURES else np.arange(len(t.fids)))
+        for t in tiles
+    ]
+    picked = [(t, near[shapely.intersects(area, t.geoms[near])]) for t, near in nears if len(near)]
     fids = np.concatenate([t.fids[k] for t, k in picked]) if picked else np.empty(0, dtype=np.int64)
     # A feature on a tile edge is in both tiles: kept once.
     fids, first = np.unique(fids, return_index=True)
@@ -224,6 +230,14 @@ def region(
     kept = [at[k] for k in first.tolist()]
     geoms = np.empty(len(kept), dtype=object)
     geoms[:] = [t.geoms[k] for t, k in kept]
+    if max_vertices is not None:
+        v = sum(int(t.vertices[k]) for t, k in kept)
+        if v > max_vertices:
+            raise TooMuchData(
+                f"{v} vertices of layer {meta.name!r} lie near the route, above the limit of {max_vertices} "
+                "(STON_MAX_OBSTACLE_VERTICES); send a shorter route",
+                ptr,
+            )
     info["features_fetched"] = len(kept)
     info["fetch_ms"] = round((time.perf_counter() - t0) * 1e3, 3)
     return Fetched(meta, fids, [t.ids[k] for t, k in kept], geoms, [t.parts[k] for t, k in kept], info)
@@ -268,17 +282,6 @@ def _cells(area: Any, side: float) -> NDArray[np.object_]:
     cells = shapely.box(ii * side, jj * side, (ii + 1) * side, (jj + 1) * side)
     shapely.prepare(area)
     return cells[shapely.intersects(area, cells)]
-
-
-def _count(tiles: list[Tile], box: Box) -> int:
-    """The vertices of the features of ``tiles`` whose boxes meet ``box``, each feature once."""
-    boxes = np.concatenate([t.boxes for t in tiles])
-    vertices = np.concatenate([t.vertices for t in tiles])
-    fids = np.concatenate([t.fids for t in tiles])
-    x0, y0, x1, y1 = box
-    meet = (boxes[:, 2] >= x0) & (boxes[:, 0] <= x1) & (boxes[:, 3] >= y0) & (boxes[:, 1] <= y1)
-    _, first = np.unique(fids[meet], return_index=True)
-    return int(vertices[meet][first].sum())
 
 
 def _box_of(tiles: list[tuple[int, int]], d: float) -> Box:

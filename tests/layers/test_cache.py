@@ -56,8 +56,8 @@ def test_replacing_a_key_keeps_the_count_right():
 
 def test_a_region_whose_tiles_are_cached_is_counted_from_them_and_bounded_alike(store):
     """The vertex bound of a region is the store index's count until its tiles are cached, then
-    theirs, read without the store: the same count over real footprints, the same refusal above
-    the limit, and no store query for it."""
+    that of the features that meet the area, read without the store: over real footprints, the
+    same features fetched, refused above the limit, and no store query for it."""
 
     from service.errors import TooMuchData
     from service.layers.cache import region
@@ -70,20 +70,52 @@ def test_a_region_whose_tiles_are_cached_is_counted_from_them_and_bounded_alike(
     x0, y0, x1, y1 = shapely.total_bounds(geoms)
     area = shapely.box(x0, y0, (x0 + x1) / 2, (y0 + y1) / 2)
     cache = TileCache(64 << 20)
-    want = store.count(meta, area.bounds)[1]
-    first = region(store, cache, meta, area, max_vertices=want)  # read through the store, and cached
+    indexed = store.count(meta, area.bounds)[1]
+    first = region(store, cache, meta, area, max_vertices=indexed)  # read through the store, and cached
+    meeting = int(shapely.get_num_coordinates(first.geoms).sum())
+    assert meeting <= indexed
     counted = []
     real = store.count
     store.count = lambda m, box: counted.append(box) or real(m, box)
-    again = region(store, cache, meta, area, max_vertices=want)
+    again = region(store, cache, meta, area, max_vertices=meeting)
     assert counted == [] and np.array_equal(again.fids, first.fids)
-    with pytest.raises(TooMuchData, match=f"^{want} vertices"):
-        region(store, cache, meta, area, max_vertices=want - 1)
+    with pytest.raises(TooMuchData, match=f"^{meeting} vertices"):
+        region(store, cache, meta, area, max_vertices=meeting - 1)
     assert counted == []
     store.count = real
     fresh = TileCache(64 << 20)
-    with pytest.raises(TooMuchData, match=f"^{want} vertices"):
-        region(store, fresh, meta, area, max_vertices=want - 1)
+    with pytest.raises(TooMuchData, match=f"^{indexed} vertices .*counted from its index"):
+        region(store, fresh, meta, area, max_vertices=indexed - 1)
+
+
+def test_a_thin_sleeve_across_a_cached_layer_is_bounded_by_what_it_meets_not_its_box(store):
+    """A sleeve a few metres wide corner to corner across real footprints (a plan's path on the
+    layer's mesh) meets a few of them, though its box holds them all: once the tiles are cached it
+    is fetched within a limit of what it meets, and refused one vertex below that.  Uncached, the
+    index counts its box, and refuses it."""
+
+    from service.errors import TooMuchData
+    from service.layers.cache import region
+    from service.layers.model import Prepared
+
+    from .. import datasets
+
+    geoms = datasets.bubenec_lonlat()
+    meta, _ = store.put("town", Prepared(geoms, list(range(len(geoms))), [b"{}"] * len(geoms)))
+    x0, y0, x1, y1 = shapely.total_bounds(geoms)
+    sleeve = shapely.LineString([(x0, y0), (x1, y1)]).buffer(3e-5)
+    meets = shapely.intersects(geoms, sleeve)
+    meeting = int(shapely.get_num_coordinates(geoms[meets]).sum())
+    boxed = store.count(meta, sleeve.bounds)[1]
+    assert 0 < meeting < boxed / 3
+    with pytest.raises(TooMuchData, match=f"^{boxed} vertices .*counted from its index"):
+        region(store, TileCache(64 << 20), meta, sleeve, max_vertices=meeting)
+    cache = TileCache(64 << 20)
+    region(store, cache, meta, sleeve)  # the tiles read, and cached
+    got = region(store, cache, meta, sleeve, max_vertices=meeting)
+    assert sorted(got.ids) == sorted(str(k).encode() for k in np.flatnonzero(meets))
+    with pytest.raises(TooMuchData, match=f"^{meeting} vertices .*near the route"):
+        region(store, cache, meta, sleeve, max_vertices=meeting - 1)
 
 
 @pytest.mark.parametrize("tree", [4, 256])
