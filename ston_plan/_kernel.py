@@ -61,6 +61,36 @@ def _push(verts, ends, pool, at, apex, length, ls, ll, rs, rl, pl, pr):
     """The funnel of (apex, left chain, right chain, length) on through the portal (pl, pr), as
     ``_funnel._push``: its chains copied to ``pool[at:]`` first (left, then right, each with room
     for one more), then worked on there.  Returns the new apex, length, and chains."""
+    apex, length, ls, ll, rs, rl, _ = _push_bends(
+        verts, ends, pool, at, apex, length, ls, ll, rs, rl, pl, pr, pool, -1
+    )  # no bends kept: the pool stands in for their array, never written
+    return apex, length, ls, ll, rs, rl
+
+
+@njit(cache=True)
+def funnel(verts, ends, lefts, rights):
+    """The bends of the shortest path from the start (id ``len(verts)``) through the portals
+    (``lefts[i]``, ``rights[i]``: ids, the last the goal's twice), as ``_funnel._funnel`` answers
+    of the same portals: each new apex in turn, from the start.  The chains are worked on in
+    two halves of one pool, in turn."""
+    m = len(lefts)
+    half = 2 * m + 4
+    pool = np.empty(2 * half, dtype=np.int64)
+    bends = np.empty(2 * m + 2, dtype=np.int64)
+    bends[0] = len(verts)
+    nb = 1
+    apex, length, ls, ll, rs, rl = len(verts), 0.0, 0, 0, 0, 0
+    for i in range(m):
+        apex, length, ls, ll, rs, rl, nb = _push_bends(
+            verts, ends, pool, half * (i % 2), apex, length, ls, ll, rs, rl, lefts[i], rights[i], bends, nb
+        )
+    return bends[:nb]
+
+
+@njit(cache=True, inline="always")
+def _push_bends(verts, ends, pool, at, apex, length, ls, ll, rs, rl, pl, pr, bends, nb):
+    """:func:`_push`, each new apex put on ``bends`` at ``nb`` on (unless ``nb`` is negative);
+    returns ``nb`` after them too."""
     nl0, nr0 = at, at + ll + 1
     for i in range(ll):
         pool[nl0 + i] = pool[ls + i]
@@ -92,6 +122,9 @@ def _push(verts, ends, pool, at, apex, length, ls, ll, rs, rl, pl, pr):
                 length += math.hypot(lx - ax, ly - ay)
                 apex = v
                 ax, ay = lx, ly
+                if nb >= 0:
+                    bends[nb] = v
+                    nb += 1
                 k += 1
             lst, lln = lst + k, lln - k
             pool[rst] = pr
@@ -120,88 +153,14 @@ def _push(verts, ends, pool, at, apex, length, ls, ll, rs, rl, pl, pr):
                 length += math.hypot(rx - ax, ry - ay)
                 apex = v
                 ax, ay = rx, ry
+                if nb >= 0:
+                    bends[nb] = v
+                    nb += 1
                 k += 1
             rst, rln = rst + k, rln - k
             pool[nl0] = pl  # the left chain starts afresh at its copy's place
             lst, lln = nl0, 1
-    return apex, length, lst, lln, rst, rln
-
-
-@njit(cache=True)
-def funnel(verts, ends, lefts, rights):
-    """The bends of the shortest path from the start (id ``len(verts)``) through the portals
-    (``lefts[i]``, ``rights[i]``: ids, the last the goal's twice), as ``_funnel._funnel`` answers
-    of the same portals: each new apex in turn, from the start.  The chains are runs of one array
-    each, cut at their tail or their head (a chain that starts afresh starts where it stood), so
-    a channel costs the points its chains take and drop, not a copy of them at every portal."""
-    m = len(lefts)
-    lbuf = np.empty(m + 2, dtype=np.int64)
-    rbuf = np.empty(m + 2, dtype=np.int64)
-    lh = ln = rh = rn = 0
-    apex = len(verts)
-    bends = np.empty(2 * m + 2, dtype=np.int64)
-    bends[0] = apex
-    nb = 1
-    for i in range(m):
-        pl, pr = lefts[i], rights[i]
-        ax, ay = _x(verts, ends, apex), _y(verts, ends, apex)
-        if pr != apex and (rn == 0 or pr != rbuf[rh + rn - 1]):
-            px, py = _x(verts, ends, pr), _y(verts, ends, pr)
-            n = rn
-            while n:
-                q = rbuf[rh + n - 2] if n > 1 else apex
-                t = rbuf[rh + n - 1]
-                qx, qy = _x(verts, ends, q), _y(verts, ends, q)
-                tx, ty = _x(verts, ends, t), _y(verts, ends, t)
-                if (tx - qx) * (py - qy) - (ty - qy) * (px - qx) < 0:
-                    break
-                n -= 1
-            if n or rn == 0:
-                rbuf[rh + n] = pr
-                rn = n + 1
-            else:
-                k = 0
-                while k < ln:
-                    v = lbuf[lh + k]
-                    lx, ly = _x(verts, ends, v), _y(verts, ends, v)
-                    if (lx - ax) * (py - ay) - (ly - ay) * (px - ax) < 0:
-                        break
-                    apex = v
-                    ax, ay = lx, ly
-                    bends[nb] = v
-                    nb += 1
-                    k += 1
-                lh, ln = lh + k, ln - k
-                rbuf[rh], rn = pr, 1
-        if pl != apex and (ln == 0 or pl != lbuf[lh + ln - 1]):
-            px, py = _x(verts, ends, pl), _y(verts, ends, pl)
-            n = ln
-            while n:
-                q = lbuf[lh + n - 2] if n > 1 else apex
-                t = lbuf[lh + n - 1]
-                qx, qy = _x(verts, ends, q), _y(verts, ends, q)
-                tx, ty = _x(verts, ends, t), _y(verts, ends, t)
-                if (tx - qx) * (py - qy) - (ty - qy) * (px - qx) > 0:
-                    break
-                n -= 1
-            if n or ln == 0:
-                lbuf[lh + n] = pl
-                ln = n + 1
-            else:
-                k = 0
-                while k < rn:
-                    v = rbuf[rh + k]
-                    rx, ry = _x(verts, ends, v), _y(verts, ends, v)
-                    if (rx - ax) * (py - ay) - (ry - ay) * (px - ax) > 0:
-                        break
-                    apex = v
-                    ax, ay = rx, ry
-                    bends[nb] = v
-                    nb += 1
-                    k += 1
-                rh, rn = rh + k, rn - k
-                lbuf[lh], ln = pl, 1
-    return bends[:nb]
+    return apex, length, lst, lln, rst, rln, nb
 
 
 @njit(cache=True)
