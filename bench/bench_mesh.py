@@ -20,7 +20,9 @@ case it reports:
   every 5 ms, above what it held before), and the time another worker on the
   same store takes to load it instead;
 - per query kind, the p50 and p95 of ``POST /v1/route`` through the layer
-  in process (``plan.route``, the stages without HTTP), with the mesh built;
+  in process (``plan.route``, the stages without HTTP), with the mesh built
+  and the layer's tiles read into the cache, as a server has them once its
+  mesh is ready;
   with ``--http`` the same through a real server (uvicorn on loopback, one
   worker, keep-alive), HTTP included; ``--alternatives 3`` one path against
   three;
@@ -128,6 +130,26 @@ def _peak_while(fn: Any) -> tuple[Any, float, float]:
     return value, dt, max(0, peak[0] - base)
 
 
+def _quiet() -> None:
+    """Wait for this process's other threads (a loaded mesh's warm-up of the tiles) to end."""
+    for t in threading.enumerate():
+        if t is not threading.current_thread() and t.daemon:
+            t.join(timeout=600)
+
+
+def _tiles_cached(doc: dict[str, Any]) -> bool:
+    """Whether every tile an answer's obstacles were fetched from was in the worker's cache."""
+    fetched = [
+        f
+        for d in (
+            doc.get("diagnostics", {}),
+            *(x["properties"].get("diagnostics", {}) for x in doc.get("features", [])),
+        )
+        for f in d.get("layers", []) or []
+    ]
+    return bool(fetched) and all(f["tiles_cached"] == f["tiles"] for f in fetched)
+
+
 def measure(spec: dict[str, Any]) -> dict[str, Any]:
     """One case with this process's code (this tree's, or a worktree's): the layer stored, the mesh
     built when the code has meshes, each query timed ``repeat`` times (the median kept) after one
@@ -155,6 +177,7 @@ def measure(spec: dict[str, Any]) -> dict[str, Any]:
         t = time.perf_counter()
         loaded = fresh.meshes.get(meta)
         out["mesh_load_s"] = round(time.perf_counter() - t, 3) if loaded is not None else None
+        _quiet()  # that worker reads the layer's tiles into its cache meanwhile: not while queries are timed
         out["mesh"] = {
             "build_s": round(dt, 3),
             "peak_rss_mb": round(peak / 2**20, 1),
@@ -240,6 +263,12 @@ def _http(spec: dict[str, Any]) -> dict[str, Any]:
                 break
             time.sleep(0.2)
         out["mesh_ready_s"] = round(time.monotonic() - t0, 2)
+        # The server reads the layer's tiles into its cache once the mesh is ready, while it
+        # already plans on it: a long query across the map waits for them, not the timings.
+        a, b = spec["pairs"]["long"][0]
+        while time.monotonic() - t0 < 600 and not _tiles_cached(post(a, b)[1]):
+            time.sleep(0.2)
+        out["tiles_cached_s"] = round(time.monotonic() - t0, 2)
         for kind, pairs in spec["pairs"].items():
             post(*pairs[0])
             rows = []
