@@ -114,6 +114,28 @@ def test_warming_compiles_every_kernel_a_search_calls_from_python():
         assert kernel.signatures, kernel
 
 
+def test_a_plan_over_a_graph_compiles_nothing_after_warming():
+    """A plan over a mesh's tangent graph (its query, the walk of its path into a channel, the
+    channel's funnel and guide, and the interval search that stands in for a lost walk) runs on
+    the kernels :func:`ston_plan.warm` compiled, with no new signature."""
+    from ston_plan import _graph, _interval, _kernel
+
+    ston_plan.warm()
+    kernels = (
+        _graph.astar, _graph._walk, _graph._touch, _interval.run, _kernel.funnel, _search._crossings,
+        _search._pull,
+    )  # fmt: skip
+    before = [list(k.signatures) for k in kernels]
+    assert all(before)
+    m, s, g = _case(3)
+    graph = ston_plan.graph(m)
+    t0, t1 = m.locate(s), m.locate(g)
+    assert t0 is not None and t1 is not None
+    assert _search.channels(m, s, g, 1, graph=graph).found
+    _search.shortest(m, s, g, t0, t1, allowed=_graph.along(m, np.array([s, g])))
+    assert [list(k.signatures) for k in kernels] == before
+
+
 def test_the_end_a_hollow_obstacle_walls_in_is_named():
     """A square ring of wall: the ground inside it is a piece of the mesh that never reaches the
     box, and that end is the one walled in, whichever it is; two ends outside share one piece."""
