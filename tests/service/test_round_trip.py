@@ -90,6 +90,41 @@ def test_route_paths_between_walls_come_back_the_same(client, bubenec):
         _back(client, "/v1/tighten", path, obstacles, "EPSG:3857")
 
 
+@pytest.mark.parametrize("path", ["/v1/tighten/batch", "/ogc/processes/tighten-batch/execution"])
+def test_a_batchs_answers_come_back_the_same_one_by_one_and_as_a_batch(client, bubenec, path):
+    """The answers of a tighten batch (``/v1/tighten/batch``, or OGC's ``tighten-batch`` process)
+    among Bubeneč's footprints: each sent back to /v1/tighten, and all of them as the next batch,
+    come back with the same lengths."""
+    obstacles, streets = bubenec
+    lines = [datasets.bubenec_route(50), *(shapely.get_coordinates(s) for s in streets[:12])]
+    routes = {
+        "type": "FeatureCollection",
+        "features": [
+            {
+                "type": "Feature",
+                "properties": {"name": f"r{k}"},
+                "geometry": {"type": "LineString", "coordinates": xy.tolist()},
+            }
+            for k, xy in enumerate(lines)
+        ],
+    }
+
+    def batch(fc: dict) -> list[dict]:
+        body = {"routes": fc, "obstacles": obstacles, "crs": "EPSG:3857"}
+        answer = _post(client, path, {"inputs": body} if path.startswith("/ogc") else body)
+        return answer["features"]
+
+    first = batch(routes)
+    answered = [f for f in first if f.get("geometry") and "length_m" in f["properties"]]
+    assert len(answered) >= 8  # a street drawn through a building is an error item, not an answer
+    for f in answered:
+        _back(client, "/v1/tighten", f, obstacles, "EPSG:3857")
+    again = {f["properties"]["name"]: f for f in batch({"type": "FeatureCollection", "features": answered})}
+    for f in answered:
+        back = again[f["properties"]["name"]]["properties"]["length_m"]
+        assert math.isclose(back, f["properties"]["length_m"], rel_tol=REL), (f["properties"]["name"], back)
+
+
 @pytest.mark.parametrize("name", ["buildings", "scattered", "winding", "terrace", "osm-finland"])
 def test_answers_on_every_example_come_back_the_same(client, name):
     route = json.loads((EXAMPLES / name / "route.geojson").read_text())
