@@ -379,9 +379,13 @@ def astar(xy, indptr, nbr, w1, w2, dist, lg, from_s, to_g, sx, sy, gx, gy, budge
 
 
 # A query first searches only as far as ways up to REACH times the straight one reach (most ways
-# across a city are within a few percent of it), then GROW times as far each time it finds none
-# there, ROUNDS times at most, and then everywhere.
+# across a city are within a third of it), then GROW times as far each time it finds none there,
+# ROUNDS times at most, and then everywhere.  Before that, when the landmarks' lengths between the
+# corners at its two ends guess the way's stretch below REACH, a round within GUESS_SLACK times
+# that guess (and at least GUESS_MIN times the straight way) comes first: ways at sea are within a
+# few per cent of straight, and the ends' sweeps over open water cost as the area they may reach.
 REACH, GROW, ROUNDS = 1.5, 4.0, 3
+GUESS_SLACK, GUESS_MIN = 1.05, 1.05
 
 
 def query(
@@ -395,18 +399,56 @@ def query(
     sees with ``|s c| + |c g|`` within it, the goal's likewise, and the graph's search every
     corner whose bound is.  A path that bends first or last at a corner left out, or passes one,
     is longer than the limit, so a path found within it is the shortest; with none found, the
-    search is made again farther."""
-    limit = REACH * math.hypot(*(g - s).tolist())
+    search is made again farther (:func:`limits`)."""
     spent = 0
-    for k in range(ROUNDS + 1):
-        if k == ROUNDS:
-            limit = math.inf
+    for limit in limits(mesh, graph, s, g, t0, t1):
         length, bends, expanded, cut = _bounded(mesh, graph, s, g, t0, t1, budget - spent, limit)
         spent += expanded
         if cut or bends is not None:
             break
-        limit *= GROW
     return length, bends, spent, cut
+
+
+def limits(
+    mesh: Mesh, graph: Graph, s: NDArray[np.float64], g: NDArray[np.float64], t0: int, t1: int
+) -> list[float]:
+    """The lengths a query from ``s`` to ``g`` is bounded by, round after round: a guess of its
+    way's length when :func:`stretch` gives one under :data:`REACH`, then :data:`REACH` times the
+    straight way, :data:`GROW` times farther each round after, and at last none.  Whatever the
+    guess, each round answers only a shortest path, so a poor guess costs only its round."""
+    straight = math.hypot(*(g - s).tolist())
+    out = [REACH * straight * GROW**k for k in range(ROUNDS)] + [math.inf]
+    guess = stretch(mesh, graph, s, g, t0, t1)
+    if guess > 0.0:
+        first = max(GUESS_MIN, GUESS_SLACK * guess)
+        if first < REACH:
+            out.insert(0, first * straight)
+    return out
+
+
+def stretch(
+    mesh: Mesh, graph: Graph, s: NDArray[np.float64], g: NDArray[np.float64], t0: int, t1: int
+) -> float:
+    """A guess of how many times the straight way from ``s`` to ``g`` their shortest way is: the
+    landmarks' largest difference of lengths between a convex corner of ``t0`` and one of ``t1``
+    (ALT's bound between them), less the ways from the ends to those corners, over the straight
+    way; 0 when either triangle has no convex corner.  A guess, not a bound: a landmark's length
+    to a corner is over ways that leave it tangent, and the shortest way to the corner's point
+    need not."""
+    straight = math.hypot(*(g - s).tolist())
+    ends = []
+    for t, p in ((t0, s), (t1, g)):
+        c = graph.index[mesh.wedges.of[t]]
+        c = c[c >= 0]
+        ends.append((c, np.hypot(*(graph.xy[c] - p).T)))
+    (cs, ds), (cg, dg) = ends
+    if not len(cs) or not len(cg) or straight <= 0.0:
+        return 0.0
+    a, b = graph.dist[:, cs][:, :, None], graph.dist[:, cg][:, None, :]
+    known = np.isfinite(a) & np.isfinite(b)  # a landmark with no way to one of them says nothing
+    diff = np.where(known, np.abs(np.where(known, a, 0.0) - np.where(known, b, 0.0)), -np.inf)
+    best = diff.max(axis=0) - ds[:, None] - dg[None, :]
+    return max(0.0, float(best.max()) / straight)
 
 
 def _bounded(

@@ -3,6 +3,8 @@ same bends and length as the exact reference's funnel; and its corridor's exit b
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import shapely
@@ -462,11 +464,12 @@ def test_the_tangent_graph_is_stored_as_it_was_built():
 
 @pytest.mark.parametrize("wall", [1.0, 40.0])
 def test_a_query_whose_way_round_is_longer_than_its_first_reach_is_searched_again(wall, monkeypatch):
-    """A query first searches only as far as :data:`~ston_plan._graph.REACH` times the straight
+    """A query first searches only as far as its guess of the way (when it has one below
+    :data:`~ston_plan._graph.REACH`), then :data:`~ston_plan._graph.REACH` times the straight
     way; two points either side of a wall, whose way round it is longer than that, are searched
     again, :data:`~ston_plan._graph.GROW` times farther each time, until the way is within
-    reach, and answer the visibility graph's length.  A short wall's way round is within the
-    first reach, and searched once."""
+    reach, and answer the visibility graph's length.  A short wall's way round is within
+    REACH, and searched once past the guess."""
     free = shapely.box(-60.0, -60.0, 60.0, 60.0).difference(shapely.box(-wall, -0.5, wall, 0.5))
     m = _mesh.mesh(free)
     s, g = np.array([0.0, -2.0]), np.array([0.0, 2.0])
@@ -478,12 +481,41 @@ def test_a_query_whose_way_round_is_longer_than_its_first_reach_is_searched_agai
         return real(*args)
 
     monkeypatch.setattr(_graph, "_bounded", bounded)
-    found = _search.channels(m, s, g, 1, graph=ston_plan.graph(m))
+    graph = ston_plan.graph(m)
+    found = _search.channels(m, s, g, 1, graph=graph)
     want = _visibility_length(free, s, g)
     assert found.found[0].length == pytest.approx(want, rel=1e-12)
-    assert limits == pytest.approx([_graph.REACH * 4.0 * _graph.GROW**i for i in range(len(limits))])
+    rounds = _graph.limits(m, graph, s, g, m.locate(s), m.locate(g))
+    guessed = rounds[0] < _graph.REACH * 4.0
+    assert rounds[guessed:] == pytest.approx(
+        [*(_graph.REACH * 4.0 * _graph.GROW**i for i in range(_graph.ROUNDS)), math.inf]
+    )
+    assert limits == pytest.approx(rounds[: len(limits)])
     assert limits[-1] >= want and (len(limits) == 1 or limits[-2] < want)
-    assert (len(limits) > 1) == (wall == 40.0)
+    assert (len(limits) > 1 + guessed) == (wall == 40.0)
+
+
+def test_a_way_near_the_straight_one_is_found_within_the_guess_of_its_stretch():
+    """Among small islands the way is within a few per cent of the straight one, and the
+    landmarks guess as much: the query's first round reaches only a little beyond the straight
+    way, far short of :data:`~ston_plan._graph.REACH` times it, and finds the visibility graph's
+    way there, in one round."""
+    rng = np.random.default_rng(4)
+    islands = [shapely.Point(x, y).buffer(r, quad_segs=3) for x, y, r in zip(
+        rng.uniform(-90, 90, 40), rng.uniform(-90, 90, 40), rng.uniform(1, 4, 40), strict=True
+    )]  # fmt: skip
+    free = ston_plan.free_space(shapely.box(-100, -100, 100, 100), islands)
+    if free.geom_type == "MultiPolygon":
+        free = max(free.geoms, key=lambda p: p.area)
+    m = _mesh.mesh(free)
+    graph = ston_plan.graph(m)
+    s, g = np.array([-95.0, -93.0]), np.array([94.0, 92.0])
+    rounds = _graph.limits(m, graph, s, g, m.locate(s), m.locate(g))
+    straight = float(np.hypot(*(g - s)))
+    assert rounds[0] < 1.2 * straight
+    length, bends, _, _ = _graph.query(m, graph, s, g, m.locate(s), m.locate(g), 10**7)
+    assert bends is not None and length <= rounds[0]
+    assert length == pytest.approx(_visibility_length(free, s, g), rel=1e-9)
 
 
 @given(st.integers(0, 2**32 - 1))
