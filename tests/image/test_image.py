@@ -92,7 +92,9 @@ def server(container):
             stderr=subprocess.STDOUT,
         )
     base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
+    # Ample room: each worker imports the stack and loads its compiled kernels before it answers,
+    # a few seconds alone, and on a machine busy with other work it took over a minute.
+    deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
         try:
             if httpx.get(base + "/healthz", timeout=1).status_code == 200:
