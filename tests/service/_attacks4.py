@@ -51,9 +51,8 @@ def idle_flood(base: str, port: int, pid: int, n: int = 1100, probes: int = 30) 
     return _measured(f"H3: /healthz past {n} idle connections", base, pid, run)
 
 
-def plan_deadline(base: str, pid: int, houses: int = 20_000, deadline_ms: int = 500) -> Outcome:
-    """M1: a plan across ``houses`` inline squares with ``deadline_ms`` (the review: 8 MB and
-    500 ms, answered after 9.6 s)."""
+def houses_plan(houses: int) -> dict:
+    """A plan from corner to corner across ``houses`` inline squares in rows, in lon/lat."""
     k = int(np.ceil(np.sqrt(houses)))
     i, j = np.divmod(np.arange(houses), k)
     x0, y0 = 13.30 + i * 2e-4, 52.40 + j * 2e-4
@@ -69,12 +68,17 @@ def plan_deadline(base: str, pid: int, houses: int = 20_000, deadline_ms: int = 
         for a, b in zip(x0.tolist(), y0.tolist(), strict=True)
     ]
     span = k * 2e-4
-    body = {
+    return {
         "from": [13.30 - 5e-5, 52.40 - 5e-5],
         "to": [13.30 + span, 52.40 + span],
         "obstacles": {"type": "FeatureCollection", "features": feats},
-        "options": {"deadline_ms": deadline_ms},
     }
+
+
+def plan_deadline(base: str, pid: int, houses: int = 20_000, deadline_ms: int = 500) -> Outcome:
+    """M1: a plan across ``houses`` inline squares with ``deadline_ms`` (the review: 8 MB and
+    500 ms, answered after 9.6 s)."""
+    body = {**houses_plan(houses), "options": {"deadline_ms": deadline_ms}}
     raw = json.dumps(body).encode()
 
     def run() -> tuple[int | str, float, str]:

@@ -654,27 +654,9 @@ def test_a_deadline_that_passes_while_the_corridor_is_triangulated_stops_it(clie
     first strip is triangulated, and the plan answers 503 there, not after every strip."""
     from service.pipeline import clock
 
-    n = 3_000
-    k = int(np.ceil(np.sqrt(n)))
-    i, j = np.divmod(np.arange(n), k)
-    x0, y0 = 13.30 + i * 2e-4, 52.40 + j * 2e-4
-    houses = [
-        {
-            "type": "Feature",
-            "properties": {},
-            "geometry": {
-                "type": "Polygon",
-                "coordinates": [[[a, b], [a + 1e-4, b], [a + 1e-4, b + 1e-4], [a, b + 1e-4], [a, b]]],
-            },
-        }
-        for a, b in zip(x0.tolist(), y0.tolist(), strict=True)
-    ]
-    span = k * 2e-4
-    body = {
-        "from": [13.30 - 5e-5, 52.40 - 5e-5],
-        "to": [13.30 + span, 52.40 + span],
-        "obstacles": {"type": "FeatureCollection", "features": houses},
-    }
+    from ._attacks4 import houses_plan
+
+    body = houses_plan(3_000)
     strips, spent = [], [False]
     triangulate = shapely.constrained_delaunay_triangles
 
