@@ -266,6 +266,10 @@ def test_vertices_are_taken_once_per_cached_tile(make_app, monkeypatch):
     body = {"route": _route(), "obstacles": {"layer": "city"}}
     first = c.post("/v1/tighten", json=body)
     assert first.status_code == 200 and calls, first.text
+    # The PUT began the layer's mesh, whose build warms the other tiles in its own thread before
+    # it is ready: counted only once that is over, the calls are the requests' own.
+    layers = c.app.state.layers
+    layers.meshes.get(layers.store.meta("city"), wait=120)
     calls.clear()
     for _ in range(3):
         assert c.post("/v1/tighten", json=body).json()["geometry"] == first.json()["geometry"]
