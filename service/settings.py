@@ -104,6 +104,12 @@ class Settings(BaseSettings):
     mesh_cache_bytes: int = Field(
         512 * 1024 * 1024, ge=0, description="each worker's navigation meshes of layers, one per version"
     )
+    recent_mesh_bytes: int = Field(
+        64 * 1024 * 1024,
+        ge=0,
+        description="each worker's navigation meshes of inline obstacles that a plan sends again as "
+        "they were (a map client at every drag), built when they come the second time; 0: none",
+    )
     mesh_on_write: bool = Field(
         True,
         description="begin a version's navigation mesh in the background when a PUT writes it; "

@@ -11,6 +11,10 @@ os.environ.setdefault("STON_DATA_DIR", tempfile.mkdtemp(prefix="ston-test-data-"
 # the suite starts, is far beyond any solve, so a busy machine only makes it slower.
 os.environ.setdefault("STON_DEFAULT_DEADLINE_MS", "600000")
 os.environ.setdefault("STON_MAX_DEADLINE_MS", "600000")
+# The suite's apps plan inline obstacles by corridors, whatever the tests before sent: a test that
+# sends the same ones again sees what it asks of the corridors.  tests/service/test_recent_meshes.py
+# plans on their meshes.
+os.environ.setdefault("STON_RECENT_MESH_BYTES", "0")
 
 # CI runs are derandomised so a failure reproduces; locally, explore more.
 settings.register_profile(

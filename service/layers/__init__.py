@@ -31,12 +31,16 @@ class Layers:
         cache_bytes: int,
         mesh_bytes: int = 512 * 1024 * 1024,
         mesh_vertices: int = 2_000_000,
+        recent_bytes: int = 64 * 1024 * 1024,
     ) -> None:
         self.store = store
         self.cache = TileCache(cache_bytes)
         # A meshed layer's tiles are read in once its mesh is ready (when they fit the cache well):
         # a plan on the mesh reads its obstacles from memory, not the store, even the first time.
         self.meshes = Meshes(store, mesh_bytes, mesh_vertices, on_ready=lambda m: warm(store, self.cache, m))
+        # The meshes of inline obstacles sent again (Meshes.recent), in a bound of their own: a
+        # flood of them never pushes out a layer's.
+        self.recent = Meshes(store, recent_bytes, mesh_vertices)
 
     def call(self, fn: Any, *args: Any, **kw: Any) -> Any:
         """A store call whose failures are answered from the error table (503, 507, 412, ...)."""
@@ -99,7 +103,11 @@ def open_layers(data_dir: str | None, database_url: str | None) -> Layers:
     s = Settings()
     url = database_url or (s.database_url.get_secret_value() if s.database_url else None)
     return Layers(
-        open_store(data_dir or s.data_dir, url), s.layer_cache_bytes, s.mesh_cache_bytes, s.max_mesh_vertices
+        open_store(data_dir or s.data_dir, url),
+        s.layer_cache_bytes,
+        s.mesh_cache_bytes,
+        s.max_mesh_vertices,
+        s.recent_mesh_bytes,
     )
 
 

@@ -16,6 +16,11 @@ replaced layer's mesh is never used again and ages out of the LRU, as the
 tile cache's tiles do.  A layer that one gnomonic plane does not hold well
 (a world coastline) is not meshed: :meth:`Meshes.state` says why, and plans
 through it keep their corridors.
+
+Inline obstacles that plans send again as they were (a map client at every
+drag) get a mesh too (:meth:`Meshes.recent`), in the same way but never
+stored: built in the background the second time they come, kept with what
+they were parsed into, in a bound of their own.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -50,6 +55,10 @@ MARGIN, MARGIN_M = 0.25, 100.0
 WGS84 = CRS.from_epsg(4326)
 RETRY_S = 60.0  # a build that failed (the store unreachable, say) is not tried again for so long
 REMEMBER = 1024  # versions refused or failed kept in mind at most, the oldest forgotten first
+INLINE = ""  # the name a mesh of inline obstacles is kept under (a layer's name is never empty)
+PARSED_PER_VERTEX = (
+    48  # bytes a parsed inline vertex holds: its row in the request's CRS, in lon/lat, and more
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,10 +71,14 @@ class LayerMesh:
     mesh: ston_plan.Mesh
     graph: ston_plan.Graph  # the mesh's tangent graph, which one path is searched over
     build_s: float
+    # Inline obstacles' (:meth:`Meshes.recent`): what they were parsed into, by pointer, which the
+    # requests that send them again take as they are, and its bytes, about.
+    parsed: Any = None
+    parsed_bytes: int = 0
 
     @property
     def nbytes(self) -> int:
-        return self.mesh.nbytes + self.graph.nbytes
+        return self.mesh.nbytes + self.graph.nbytes + self.parsed_bytes
 
     def forward(self, ll: NDArray[np.float64]) -> NDArray[np.float64]:
         """Lon/lat to the mesh's plane."""
@@ -82,11 +95,7 @@ class NotMeshed(Exception):
 
 def build(store: Store, meta: LayerMeta, max_vertices: int) -> LayerMesh:
     """The mesh of ``meta``'s version, from every one of its features; :class:`NotMeshed` when the
-    layer is not to be meshed.
-
-    Data within :data:`MESH_REACH_DEG` of their centre are within the gnomonic's reach, so
-    :func:`choose` draws them in a gnomonic plane centred on them, its scale at most
-    ``gnomonic_stretch(MESH_REACH_DEG)``."""
+    layer is not to be meshed."""
     t0 = time.perf_counter()
     if meta.vertices > max_vertices:
         raise NotMeshed(f"{meta.vertices} vertices, above the mesh limit of {max_vertices}")
@@ -94,7 +103,17 @@ def build(store: Store, meta: LayerMeta, max_vertices: int) -> LayerMesh:
         raise NotMeshed("the layer is empty")
     x0, y0, x1, y1 = meta.bbox
     rows = store.rows(meta, (x0, y0, x1, y1))
-    geoms = rows.shapes()
+    return mesh_of(meta.name, meta.version, rows.shapes(), t0)
+
+
+def mesh_of(name: str, version: str, geoms: NDArray[np.object_], t0: float | None = None) -> LayerMesh:
+    """The mesh of the free space round ``geoms`` (lon/lat shapely geometries); :class:`NotMeshed`
+    when they reach too far for one plane.  ``t0``: when the build began (now when None).
+
+    Data within :data:`MESH_REACH_DEG` of their centre are within the gnomonic's reach, so
+    :func:`choose` draws them in a gnomonic plane centred on them, its scale at most
+    ``gnomonic_stretch(MESH_REACH_DEG)``."""
+    t0 = time.perf_counter() if t0 is None else t0
     ll = shapely.get_coordinates(geoms)
     on = around(ll)
     if on.reach > MESH_REACH_DEG:
@@ -107,7 +126,7 @@ def build(store: Store, meta: LayerMeta, max_vertices: int) -> LayerMesh:
     box = shapely.box(bx0 - grow, by0 - grow, bx1 + grow, by1 + grow)
     mesh = ston_plan.mesh(ston_plan.free_space(box, walls))
     graph = ston_plan.graph(mesh)
-    return LayerMesh(meta.name, meta.version, w, mesh, graph, time.perf_counter() - t0)
+    return LayerMesh(name, version, w, mesh, graph, time.perf_counter() - t0)
 
 
 def _remember(d: dict[Any, Any], key: Any, value: Any) -> None:
@@ -178,13 +197,52 @@ class Meshes:
         self._building: dict[tuple[str, str], threading.Event] = {}
         self._refused: dict[tuple[str, str], str] = {}
         self._failed: dict[tuple[str, str], tuple[float, str]] = {}
+        self._sent: dict[tuple[str, str], None] = {}  # inline obstacles sent once (:meth:`recent`)
         self._lock = threading.Lock()
         self.bytes = self.built = self.loaded = self.hits = self.misses = 0
 
     def get(self, meta: LayerMeta, wait: float = 0.0) -> LayerMesh | None:
         """The mesh of ``meta``'s version when it is ready (after up to ``wait`` seconds); else
         None, its build begun in the background unless it is under way or refused already."""
-        key = (meta.name, meta.version)
+        return self._get(
+            (meta.name, meta.version), lambda: build(self.store, meta, self.max_vertices), meta, wait
+        )
+
+    def recent(
+        self, digest: str, shapes: Callable[[], tuple[NDArray[np.object_], Any]], wait: float = 0.0
+    ) -> LayerMesh | None:
+        """As :meth:`get`, for inline obstacles: the mesh of those a request sent, ``digest`` their
+        values' and their CRS's, built in the background from ``shapes()`` (their lon/lat shapely
+        geometries, and what they were parsed into, kept with the mesh) on their first use, so that a client
+        that sends them again (a map at every drag) plans on it.  Never stored.  Obstacles sent once
+        are only remembered, their build begun when they come again: a client whose every request
+        brings other obstacles costs no build."""
+        key = (INLINE, digest)
+        with self._lock:
+            if key not in self._ready and key not in self._building and key not in self._sent:
+                _remember(self._sent, key, None)
+                return None
+
+        def make() -> LayerMesh:
+            try:
+                geoms, parsed = shapes()
+            except Exception as e:  # what the plan's own parse refuses, or mends (a polygon not valid)
+                raise NotMeshed(f"its obstacles are not meshed as they are: {e}"[:200]) from None
+            if not len(geoms):
+                raise NotMeshed("no obstacles")
+            n = int(shapely.get_num_coordinates(geoms).sum())
+            if n > self.max_vertices:
+                raise NotMeshed(f"{n} vertices, above the mesh limit of {self.max_vertices}")
+            lm = mesh_of(INLINE, digest, geoms)
+            return replace(lm, parsed=parsed, parsed_bytes=PARSED_PER_VERTEX * n)
+
+        return self._get(key, make, None, wait)
+
+    def _get(
+        self, key: tuple[str, str], make: Callable[[], LayerMesh], meta: LayerMeta | None, wait: float
+    ) -> LayerMesh | None:
+        """The mesh kept under ``key``, else its build by ``make()`` begun; a layer's (``meta``)
+        is loaded from the store first, and stored once built."""
         with self._lock:
             m = self._ready.get(key)
             if m is not None:
@@ -202,8 +260,9 @@ class Meshes:
                 done = self._building[key] = threading.Event()
         if mine:
             assert done is not None
-            stored = self._stored(meta)  # a mesh another worker built: loaded here, not built again
+            stored = None if meta is None else self._stored(meta)  # another worker's: loaded, not built
             if stored is not None:
+                assert meta is not None
                 self._put(key, stored, loaded=True)
                 with self._lock:
                     self._building.pop(key, None)
@@ -213,16 +272,31 @@ class Meshes:
                     threading.Thread(target=self._ready_hook, args=(meta,), daemon=True).start()
                 return kept
             threading.Thread(
-                target=self._build, args=(meta, done), name=f"mesh-{meta.name}", daemon=True
+                target=self._build, args=(key, make, meta, done), name=f"mesh-{key[0]}", daemon=True
             ).start()
         if done is not None and wait > 0 and done.wait(wait):
             with self._lock:
                 return self._ready.get(key)
         return None
 
+    def settle(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` seconds for the builds under way here; whether they are over."""
+        end = time.monotonic() + timeout
+        while True:
+            with self._lock:
+                under_way = list(self._building.values())
+            if not under_way:
+                return True
+            for done in under_way:
+                if not done.wait(max(0.0, end - time.monotonic())):
+                    return False
+
     def state(self, meta: LayerMeta) -> str:
         """``ready``, ``building``, ``not built`` or ``not meshed: <why>``, for the diagnostics."""
-        key = (meta.name, meta.version)
+        return self.state_of((meta.name, meta.version))
+
+    def state_of(self, key: tuple[str, str]) -> str:
+        """:meth:`state` of the mesh kept under ``key`` (``(INLINE, digest)`` for inline obstacles)."""
         with self._lock:
             if key in self._ready:
                 return "ready"
@@ -234,21 +308,30 @@ class Meshes:
                 return (
                     f"not built: its build failed ({self._failed[key][1]}), tried again within {RETRY_S:g} s"
                 )
+            if key in self._sent:
+                return "not built: these obstacles were sent once; built when they are sent again"
         return "not built"
 
-    def _build(self, meta: LayerMeta, done: threading.Event) -> None:
-        """Build and keep one mesh.  A layer not to be meshed is remembered as refused; any other
+    def _build(
+        self,
+        key: tuple[str, str],
+        make: Callable[[], LayerMesh],
+        meta: LayerMeta | None,
+        done: threading.Event,
+    ) -> None:
+        """Build and keep one mesh.  One not to be meshed is remembered as refused; any other
         failure (the store unreachable, the version replaced while it was read) for
         :data:`RETRY_S`, after which a use tries again."""
-        key = (meta.name, meta.version)
         try:
-            lm = build(self.store, meta, self.max_vertices)
+            lm = make()
             # Stored before it is used here, so that a mesh this worker plans on is one the other
             # workers and replicas on the store can load (a store that cannot keep it: they build theirs).
-            with contextlib.suppress(Exception):
-                self.store.put_mesh(meta, dump(lm))
+            if meta is not None:
+                with contextlib.suppress(Exception):
+                    self.store.put_mesh(meta, dump(lm))
             self._put(key, lm)
-            self._ready_hook(meta)
+            if meta is not None:
+                self._ready_hook(meta)
         except NotMeshed as e:
             with self._lock:
                 _remember(self._refused, key, str(e))

@@ -128,3 +128,22 @@ class Local:
                 (id(s.arr), self.lonlat[id(s.arr)]) for s in out.sources if id(s.arr) in self.lonlat
             )
         return out
+
+    def shapes(self) -> NDArray[np.object_]:
+        """Every feature's parts as lon/lat shapely geometries (the points of a FeatureCollection's
+        bulk as one MultiPoint), for a navigation mesh of them; ValueError naming the first polygon
+        that is not valid (the plans' corridors mend it, a mesh is not made of it)."""
+        ll, src = self.lonlat, self.layer
+        out: list[Any] = [shapely.multipoints(ll[id(a)]) for _, a in src.points if len(a)]
+        out += [shapely.linestrings(ll[id(a)]) for _, a in src.lines]
+        polys = [
+            shapely.Polygon(ll[id(rings[0])], [ll[id(r)] for r in rings[1:]]) for _, rings in src.polygons
+        ]
+        bad = (
+            np.flatnonzero(~shapely.is_valid(np.asarray(polys, dtype=object))) if polys else np.zeros(0, int)
+        )
+        if len(bad):
+            raise ValueError(f"{src.pointer(src.polygons[int(bad[0])][0])} is not a valid polygon")
+        geoms = np.empty(len(out) + len(polys), dtype=object)
+        geoms[:] = out + polys
+        return geoms

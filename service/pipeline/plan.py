@@ -35,12 +35,14 @@ many corridors were searched.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+import orjson
 import shapely
 import shapely.ops
 from numpy.typing import NDArray
@@ -53,13 +55,15 @@ from ..geo import geojson, mistakes, obstacles, plane
 from ..geo.clearance import by_feature, open_ends, originals
 from ..geo.projection import from_lonlat, gnomonic_stretch, to_lonlat
 from ..geo.repair import REQUEST_CROSSINGS, Budget
-from ..layers.meshes import LayerMesh
+from ..layers import Layers
+from ..layers.meshes import INLINE, LayerMesh
 from ..layers.model import NAME as LAYER_NAME
 from ..problems import CANCELLED, Problem, invalid, problem
 from ..units import EARTH_MEAN_RADIUS_M, M_PER_DEG_LAT, M_PER_DEG_LON
 from . import output, parse, refs, request, solve
 from .call import Call
 from .clock import TimeBudget
+from .local import Local
 from .options import RouteOptions, whole
 
 _GEOD = Geod(ellps="WGS84")
@@ -201,12 +205,15 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     dist_m = float(_GEOD.inv(*ends_ll[0], *ends_ll[1])[2])
     reach_m = REACH * dist_m + REACH_M
     most_m = MAX_REACH * dist_m + MAX_REACH_M
-    lm, why = _layer_mesh(doc, options, call)
+    lm, why = _layer_mesh(doc, options, crs, call)
     if lm is not None:
+        # Inline obstacles sent before: parsed then, and taken as they are (a batch's are parsed already).
+        if lm.parsed is not None and call.shared is None:
+            call = replace(call, shared=dict(lm.parsed))
         answer = _on_mesh(doc, a, b, options, k, crs, ends_ll, lm, call)
         if answer is not None:
             _said_of_ends(answer, raised)
-            answer["diagnostics"]["planner"] = {"by": "mesh", "mesh": "ready"}
+            answer["diagnostics"]["planner"] = {"by": "mesh", "mesh": why}
             answer["diagnostics"]["corridors"] = 0
             answer["diagnostics"]["elapsed_ms"] = {"total": round((time.monotonic() - t0) * 1e3, 3)}
             return answer
@@ -245,19 +252,25 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     return answer
 
 
-def _layer_mesh(doc: dict[str, Any], options: Any, call: Call) -> tuple[LayerMesh | None, str]:
-    """The mesh of the one stored layer the request plans through, when it is ready; else None,
-    and why not (for ``diagnostics.planner.mesh``).  A layer's mesh is of its obstacles as they
-    are: a plan with a clearance, or through inline obstacles or several sources, takes its
-    corridors."""
+def _layer_mesh(doc: dict[str, Any], options: Any, crs: CRS, call: Call) -> tuple[LayerMesh | None, str]:
+    """The mesh of the one stored layer the request plans through, or of its inline obstacles
+    when a recent request sent them too (:meth:`Meshes.recent`), when it is ready; else None,
+    and why not (for ``diagnostics.planner.mesh``).  A mesh is of the obstacles as they are: a
+    plan with a clearance, or through stored layers with inline obstacles or several layers,
+    takes its corridors."""
     ref = doc["obstacles"]
     if isinstance(ref, list) and len(ref) == 1:
         ref = ref[0]
-    if call.layers is None or not refs.is_reference(ref) or set(ref) - {"layer", "version"}:
-        return None, "not used: the obstacles are not one stored layer"
+    if call.layers is None:
+        return None, "not used: no meshes are kept here"
     clearance = options.get("clearance_m", 0) if isinstance(options, dict) else 0
     if not isinstance(clearance, (int, float)) or clearance != 0:
         return None, "not used: a mesh is of the obstacles without a clearance"
+    items = ref if isinstance(ref, list) else [ref]
+    if not any(refs.is_reference(item) for item in items):
+        return _recent(doc["obstacles"], crs, call.layers)
+    if not refs.is_reference(ref) or set(ref) - {"layer", "version"}:
+        return None, "not used: the obstacles are not one stored layer"
     name = ref.get("layer")
     if not isinstance(name, str) or not LAYER_NAME.fullmatch(name):
         return None, "not used: no such layer"
@@ -266,6 +279,30 @@ def _layer_mesh(doc: dict[str, Any], options: Any, call: Call) -> tuple[LayerMes
         return None, "not used: no such layer version"
     lm = call.layers.meshes.get(meta)
     return lm, "ready" if lm is not None else call.layers.meshes.state(meta)
+
+
+RECENT = "ready: of the same inline obstacles as a recent request"
+
+
+def _recent(value: Any, crs: CRS, layers: Layers) -> tuple[LayerMesh | None, str]:
+    """The mesh of the inline obstacles ``value`` (in ``crs``), kept when a recent request sent the
+    same ones (the same JSON values, in the same order, in the same CRS)."""
+    if layers.recent.max_bytes == 0:
+        return None, "not used: inline obstacles are not meshed here (STON_RECENT_MESH_BYTES is 0)"
+    try:
+        digest = hashlib.blake2b(orjson.dumps([crs.srs, value]), digest_size=16).hexdigest()
+    except (TypeError, orjson.JSONEncodeError):  # not JSON's values (a caller's own objects)
+        return None, "not used: the obstacles are not JSON"
+
+    def shapes() -> tuple[NDArray[np.object_], dict[str, Local]]:
+        items = value if isinstance(value, list) else [value]
+        ptrs = [f"/obstacles/{k}" for k in range(len(items))] if isinstance(value, list) else ["/obstacles"]
+        parsed = {p: Local(geojson.layer(item, p), crs) for item, p in zip(items, ptrs, strict=True)}
+        parts = [local.shapes() for local in parsed.values()]
+        return (np.concatenate(parts) if parts else np.empty(0, dtype=object)), parsed
+
+    lm = layers.recent.recent(digest, shapes)
+    return lm, RECENT if lm is not None else layers.recent.state_of((INLINE, digest))
 
 
 # A plan on a mesh gives way to its corridors when the tightening finds a guide on an obstacle (its
@@ -312,9 +349,10 @@ def _on_mesh(
         assert t0 is not None and t1 is not None  # the search found both
         start_in, goal_in = ston_plan.walled_in(lm.mesh, t0, t1)
         end = "from" if start_in else "to" if goal_in else "one of them"
+        whose = "the obstacles" if lm.name == INLINE else f"the obstacles of layer {lm.name!r}"
         raise problem(
             "No path",
-            f"no path joins from and to: the obstacles of layer {lm.name!r} wall {end} in "
+            f"no path joins from and to: {whose} wall {end} in "
             "(a courtyard, or a yard closed by touching buildings)",
         )
     call.clock.lap("search")
@@ -331,7 +369,12 @@ def _on_mesh(
     planned = _Planned(search, guides_ll, [from_lonlat(crs, gl) for gl in guides_ll], lines)
     ring = np.vstack(planned.guides_xy).tolist()
     pin = {"layer": lm.name, "version": lm.version}
-    pinned = {**doc, "obstacles": [pin] if isinstance(doc["obstacles"], list) else pin}
+    # A layer's obstacles are fetched at the mesh's version; inline ones are the request's own.
+    pinned = (
+        doc
+        if lm.name == INLINE
+        else {**doc, "obstacles": [pin] if isinstance(doc["obstacles"], list) else pin}
+    )
     try:
         return _attempt(
             pinned,

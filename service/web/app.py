@@ -66,6 +66,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         settings.layer_cache_bytes,
         settings.mesh_cache_bytes,
         settings.max_mesh_vertices,
+        settings.recent_mesh_bytes,
     )
     app.state.jobs = open_jobs(app.state.layers.store, settings.data_dir)
     app.state.runner = Runner(app.state.jobs, settings, app.state.admission, app.state.layers)

@@ -565,12 +565,13 @@ class RouteRequest(BaseModel):
 
 class RoutePlanner(BaseModel):
     by: Literal["mesh", "corridors"] = Field(
-        description="mesh: searched on the stored layer's navigation mesh, built once per layer version; "
+        description="mesh: searched on the stored layer's navigation mesh, built once per layer version, "
+        "or on that of inline obstacles a recent request sent as they are; "
         "corridors: the free space of ellipses round the two points triangulated for this request"
     )
     mesh: str = Field(
-        description="the layer's mesh: ready, building (corridors answer meanwhile), not built, "
-        "not meshed (and why), or not used (and why)"
+        description="the layer's mesh, or the inline obstacles': ready, building (corridors answer "
+        "meanwhile), not built (inline obstacles sent once, say), not meshed (and why), or not used (and why)"
     )
 
 
