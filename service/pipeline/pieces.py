@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import Deadline
 from ..geo import geojson, plane
 from ..geo.projection import GEOD, GNOMONIC_REACH_DEG, around, crs_name, from_lonlat
 from ..problems import Problem, invalid
@@ -129,6 +130,10 @@ class _Pieces:
         self.final: list[tuple[PathRecord, plane.Plane, solve.SolvedPath]] = []
         self.sweeps = 0
         self.solved = False  # the positions are an answer's, not the route as sent
+        self.cut_short = False  # the deadline ended a pass, or the straightening, part way
+        # The positions and anchors before the last cut, while no pass has solved its pieces: the
+        # path the last pass's pieces (``final``) describe.
+        self.uncut: tuple[NDArray[np.float64], NDArray[np.float64], list[int]] | None = None
 
     def nudged(self, rows: NDArray[np.intp] | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The positions (``rows`` of them, or all) with every bend of an answer, but the ends and
@@ -161,16 +166,32 @@ class _Pieces:
         step = total / count
         at = [(k + shift) * step for k in range(count + 1)]
         at = [d for d in at if 0.01 * step < d < total - 0.01 * step]
+        if self.solved and self.uncut is None:
+            self.uncut = (self.ll, self.xy, self.rows)
         self.ll, self.xy, self.rows = _cut(self.ll, self.xy, at, self.req.crs)
 
     def solve(self) -> None:
-        """Every piece between two anchors (or an end) solved with its ends held."""
+        """Every piece between two anchors (or an end) solved with its ends held.
+
+        The deadline is asked before each piece.  Past it in the first pass, :class:`Deadline`:
+        a piece not solved is not known to be clear of the obstacles, and there is no answer
+        yet.  Past it in a later pass, the pass is left, and the path stays as the pass before
+        left it (``cut_short``)."""
         bounds = [0, *self.rows, len(self.ll) - 1]
         parts_ll: list[NDArray[np.float64]] = []
         parts_xy: list[NDArray[np.float64]] = []
-        self.final, rows = [], []
+        final, rows = [], []
         route_ll, route_xy = self.nudged()
-        for i0, i1 in itertools.pairwise(bounds):
+        for k, (i0, i1) in enumerate(itertools.pairwise(bounds)):
+            if self.req.budget.expired():
+                if not self.solved:
+                    raise Deadline(
+                        f"the deadline of {self.req.budget.ms} ms passed when {k} of the route's "
+                        f"{len(bounds) - 1} pieces were solved; a route in pieces is answered once "
+                        "each piece is; send a longer options.deadline_ms"
+                    )
+                self.cut_short = True
+                return
             sub_ll = route_ll[i0 : i1 + 1]
             rec, pl, solved = _solve(
                 self.req, route_xy[i0 : i1 + 1], sub_ll, self.settings, self.solver, self.stop
@@ -182,10 +203,12 @@ class _Pieces:
             piece_ll[0], piece_ll[-1] = sub_ll[0], sub_ll[-1]  # the anchors, bit for bit
             parts_xy.append(piece_xy if not parts_xy else piece_xy[1:])
             parts_ll.append(piece_ll if not parts_ll else piece_ll[1:])
-            self.final.append((rec, pl, solved))
+            final.append((rec, pl, solved))
             rows.append(sum(len(p) for p in parts_ll) - 1)
         self.ll, self.xy, self.rows = np.vstack(parts_ll), np.vstack(parts_xy), rows[:-1]
+        self.final = final
         self.solved = True
+        self.uncut = None
 
     def straighten(self) -> tuple[float, int]:
         """Anchors moved onto the geodesic between the positions either side of them, where that
@@ -201,6 +224,9 @@ class _Pieces:
             else:
                 runs.append([r])
         for run in runs:
+            if self.req.budget.expired():  # each anchor moved is checked, so the path holds as it is
+                self.cut_short = True
+                break
             tries = [run] if len(run) == 1 else [run, *([r] for r in run)]
             for k, rows in enumerate(tries):
                 off = self._onto_geodesic(rows[0] - 1, rows[-1] + 1)
@@ -271,7 +297,7 @@ def path(
         work.solve()
         work.cut(0.5)
         work.solve()
-        passes, settled = 2, True
+        passes, settled = 1 if work.cut_short else 2, True
     else:
         settled, passes, shift = False, 0, 0.0
         # Past the deadline no pass is begun: each would stop its pieces at once, and the path,
@@ -279,7 +305,12 @@ def path(
         while not settled and passes < MAX_PASSES and not (passes and req.budget.expired()):
             passes += 1
             work.solve()
+            if work.cut_short:  # the pass was left: the path is the last one's
+                passes -= 1
+                break
             moved, blocked = work.straighten()
+            if work.cut_short:
+                break
             # Settled when every piece is taut and the way through every anchor straight.
             settled = not blocked and not moved
             if blocked:
@@ -288,7 +319,12 @@ def path(
                 shift = 0.5 - shift
                 work.cut(shift)
     length = _length(work.ll)
-    return _feature(req, work.ll, work.xy, work.final, before, work.sweeps, passes, settled, length, smooth)
+    if work.uncut is not None:  # cut for a pass the deadline did not let run
+        work.ll, work.xy, work.rows = work.uncut
+    late = work.cut_short or (not settled and req.budget.expired())
+    return _feature(
+        req, work.ll, work.xy, work.final, before, work.sweeps, passes, settled, length, smooth, late
+    )
 
 
 def _turns(ll: NDArray[np.float64], k: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -312,7 +348,9 @@ def _feature(
     settled: bool,
     length_m: float,
     smooth: bool,
+    late: bool = False,
 ) -> dict[str, Any]:
+    """``late``: the deadline passed before the pieces settled."""
     opts = req.opts
     w = final[0][1].w  # any piece's: the drawing and the cut work in the request's CRS
     warnings = list(req.warnings)
@@ -323,11 +361,16 @@ def _feature(
     reasons = {r.stop_reason for r in results} - {"converged"}
     if converged:
         stop_reason = "converged"
-    elif "deadline" in reasons:
+    elif late or "deadline" in reasons:
         stop_reason = "deadline"
     else:  # a piece's sweeps, or the passes, ran out
         stop_reason = "max_sweeps"
-    if not settled:
+    if late:
+        warnings.append(
+            f"the deadline of {req.budget.ms} ms passed before the pieces settled, after {passes} "
+            f"pass{'es' if passes > 1 else ''} over them"
+        )
+    elif not settled:
         warnings.append(f"the pieces had not settled after {MAX_PASSES} passes")
     geometry, bends = output.drawn(w, xy, opts, warnings)
     # The anchors of the last pass are positions, but bends only where the path turns there.
