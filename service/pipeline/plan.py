@@ -422,12 +422,11 @@ def _sleeves(lines_ll: list[NDArray[np.float64]]) -> Any:
     guides' hull, as for any route) when a line crosses the antimeridian."""
     if any(float(np.ptp(ll[:, 0])) > 180 for ll in lines_ll):
         return None
-    parts = []
-    for ll in lines_ll:
-        top = min(float(np.abs(ll[:, 1]).max()), 89.0)
-        per_deg = min(M_PER_DEG_LAT, M_PER_DEG_LON * math.cos(math.radians(top)))
-        parts.append(shapely.LineString(ll).buffer(SLEEVE_M / per_deg * 1.05, quad_segs=4))
-    return shapely.union_all(parts)
+    top = min(max(float(np.abs(ll[:, 1]).max()) for ll in lines_ll), 89.0)
+    per_deg = min(M_PER_DEG_LAT, M_PER_DEG_LON * math.cos(math.radians(top)))
+    # One buffer of all the lines together: a third of the time of a buffer each and their union.
+    lines = shapely.multilinestrings([shapely.linestrings(ll) for ll in lines_ll])
+    return shapely.buffer(lines, SLEEVE_M / per_deg * 1.05, quad_segs=4)
 
 
 def _cut_short(search: ston_plan.Search, k: int, budget_ms: int, how: str) -> str:
