@@ -168,3 +168,30 @@ def test_no_mesh_is_kept_above_its_bound(tmp_path, bubenec):
         planner = r.json()["diagnostics"]["planner"]
         assert planner["by"] == "corridors" and "above the cache's 1024" in planner["mesh"], planner
         assert c.app.state.layers.recent.stats()["bytes"] == 0
+
+
+def test_a_batch_plans_on_the_mesh_of_obstacles_sent_before(apps, bubenec):
+    """A route batch among inline obstacles a plan sent before plans its pairs on their mesh, to the
+    lengths the corridors give."""
+    meshing, _ = apps
+    _, fc, pairs = bubenec
+    assert _meshed(meshing, *pairs[0], fc).json()["diagnostics"]["planner"]["by"] == "mesh"
+    routes = {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "properties": {}, "geometry": {"type": "MultiPoint", "coordinates": [a, b]}}
+            for a, b in pairs
+        ],
+    }
+    got, want = (c.post("/v1/route/batch", json={"routes": routes, "obstacles": fc}) for c in apps)
+    assert got.status_code == want.status_code == 200, (got.text, want.text)
+    answered = 0
+    for g, w in zip(got.json()["features"], want.json()["features"], strict=True):
+        assert ("problem" in g["properties"]) == ("problem" in w["properties"])
+        if "problem" in w["properties"]:
+            continue
+        answered += 1
+        assert g["properties"]["diagnostics"]["planning"]["planner"]["by"] == "mesh"
+        assert w["properties"]["diagnostics"]["planning"]["planner"]["by"] == "corridors"
+        assert g["properties"]["length_m"] == pytest.approx(w["properties"]["length_m"], rel=1e-9)
+    assert answered >= 4
