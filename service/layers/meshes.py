@@ -56,9 +56,8 @@ WGS84 = CRS.from_epsg(4326)
 RETRY_S = 60.0  # a build that failed (the store unreachable, say) is not tried again for so long
 REMEMBER = 1024  # versions refused or failed kept in mind at most, the oldest forgotten first
 INLINE = ""  # the name a mesh of inline obstacles is kept under (a layer's name is never empty)
-PARSED_PER_VERTEX = (
-    48  # bytes a parsed inline vertex holds: its row in the request's CRS, in lon/lat, and more
-)
+# The bytes a parsed inline vertex holds, about: its row in the request's CRS, in lon/lat, and more.
+PARSED_PER_VERTEX = 48
 
 
 @dataclass(frozen=True, eq=False)
