@@ -69,6 +69,9 @@ def test_a_wide_fetch_is_counted_and_refused_before_it_is_read(server):
 
 
 def test_a_big_import_streams(server):
+    # A first small PUT of the same kind loads what any write loads once (the import's modules, the
+    # store's driver), so that the growth measured is the big import's own, whatever ran before.
+    assert A.put(server.base, "points-first", A._points(100)).status_code in (200, 201)
     o = A.import_points(server.base, server.proc.pid)
     assert o.status in (200, 201), o
     _bounded(o, 60.0)
