@@ -195,3 +195,31 @@ def test_a_batch_plans_on_the_mesh_of_obstacles_sent_before(apps, bubenec):
         assert w["properties"]["diagnostics"]["planning"]["planner"]["by"] == "corridors"
         assert g["properties"]["length_m"] == pytest.approx(w["properties"]["length_m"], rel=1e-9)
     assert answered >= 4
+
+
+def test_a_real_server_plans_on_the_mesh_of_obstacles_sent_again(tmp_path, bubenec):
+    """Through uvicorn on loopback, as a map client would: the same footprints at every drag, the
+    answer on their mesh once it is ready, to the corridors' length."""
+    import time
+
+    import httpx
+
+    from ._server import start
+
+    _, fc, pairs = bubenec
+    a, b = pairs[1]
+    body = {"from": a, "to": b, "obstacles": fc}
+    srv = start({"STON_DATA_DIR": str(tmp_path), "STON_RECENT_MESH_BYTES": str(64 << 20)})
+    try:
+        with httpx.Client(base_url=srv.base, timeout=120) as c:
+            first = c.post("/v1/route", json=body).json()
+            assert first["diagnostics"]["planner"]["by"] == "corridors"
+            got, deadline = first, time.monotonic() + WAIT_S
+            while got["diagnostics"]["planner"]["by"] != "mesh" and time.monotonic() < deadline:
+                time.sleep(0.05)
+                got = c.post("/v1/route", json=body).json()
+    finally:
+        srv.stop()
+    assert got["diagnostics"]["planner"]["mesh"] == "ready: of the same inline obstacles as a recent request"
+    want = first["features"][0]["properties"]["length_m"]
+    assert got["features"][0]["properties"]["length_m"] == pytest.approx(want, rel=1e-9)
