@@ -295,9 +295,10 @@ def _recent(value: Any, crs: CRS, layers: Layers) -> tuple[LayerMesh | None, str
         return None, "not used: the obstacles are not JSON"
 
     def shapes() -> tuple[NDArray[np.object_], dict[str, Local]]:
-        items = value if isinstance(value, list) else [value]
-        ptrs = [f"/obstacles/{k}" for k in range(len(items))] if isinstance(value, list) else ["/obstacles"]
-        parsed = {p: Local(geojson.layer(item, p), crs) for item, p in zip(items, ptrs, strict=True)}
+        parsed = {
+            p: Local(geojson.layer(item, p), crs)
+            for item, p in zip(*refs.items(value, "/obstacles"), strict=True)
+        }
         parts = [local.shapes() for local in parsed.values()]
         return (np.concatenate(parts) if parts else np.empty(0, dtype=object)), parsed
 

@@ -37,6 +37,14 @@ def is_reference(item: Any) -> bool:
     return isinstance(item, dict) and "layer" in item and "type" not in item
 
 
+def items(value: Any, ptr: str) -> tuple[list[Any], list[str]]:
+    """The items of an ``obstacles`` member at ``ptr`` (one, or a list of them) and the pointer of
+    each."""
+    if isinstance(value, list):
+        return value, [f"{ptr}/{k}" for k in range(len(value))]
+    return [value], [ptr]
+
+
 def obstacles(
     value: Any,
     ptr: str,
@@ -66,16 +74,13 @@ def obstacles(
     ``near``: the lon/lat area to take the features of instead of the route's
     grown hull (a plan's sleeves round the paths it found on a mesh)."""
     check_items(value, ptr)
-    if not isinstance(value, list):
-        items, ptrs = [value], [ptr]
-    else:
-        items, ptrs = value, [f"{ptr}/{k}" for k in range(len(value))]
+    members, ptrs = items(value, ptr)
     parts: list[geojson.Features] = []
     fetched: list[dict[str, Any]] = []
     missed: list[tuple[str, Box]] = []
     seen: set[tuple[Any, Any]] = set()
     near_area = near
-    for item, p in zip(items, ptrs, strict=True):
+    for item, p in zip(members, ptrs, strict=True):
         if not is_reference(item):
             # Inline obstacles as a layer's: only the features near the route.
             local = shared.get(p) if shared is not None else None
@@ -176,9 +181,9 @@ def check_items(value: Any, ptr: str) -> None:
             raise invalid(ptr, "must hold at least one layer reference or GeoJSON object")
         if len(value) > MAX_ITEMS:
             raise invalid(ptr, f"holds {len(value)} items, above the limit of {MAX_ITEMS}")
-    for k, item in enumerate(value if isinstance(value, list) else [value]):
+    for item, p in zip(*items(value, ptr), strict=True):
         if is_reference(item):
-            check_reference(item, f"{ptr}/{k}" if isinstance(value, list) else ptr)
+            check_reference(item, p)
 
 
 def check_reference(ref: dict[str, Any], ptr: str) -> None:
