@@ -369,13 +369,11 @@ def _on_mesh(
     ]
     planned = _Planned(search, guides_ll, [from_lonlat(crs, gl) for gl in guides_ll], lines)
     ring = np.vstack(planned.guides_xy).tolist()
-    pin = {"layer": lm.name, "version": lm.version}
     # A layer's obstacles are fetched at the mesh's version; inline ones are the request's own.
-    pinned = (
-        doc
-        if lm.name == INLINE
-        else {**doc, "obstacles": [pin] if isinstance(doc["obstacles"], list) else pin}
-    )
+    pinned = doc
+    if lm.name != INLINE:
+        pin = {"layer": lm.name, "version": lm.version}
+        pinned = {**doc, "obstacles": [pin] if isinstance(doc["obstacles"], list) else pin}
     try:
         return _attempt(
             pinned,
