@@ -215,7 +215,9 @@ class Meshes:
         geometries, and what they were parsed into, kept with the mesh) on their first use, so that a client
         that sends them again (a map at every drag) plans on it.  Never stored.  Obstacles sent once
         are only remembered, their build begun when they come again: a client whose every request
-        brings other obstacles costs no build."""
+        brings other obstacles costs no build.  One such build runs at a time: obstacles sent again
+        while another's is under way are built when they come once it is over, so that many sets
+        of obstacles each sent twice cost one build's CPU and memory at a time, not all at once."""
         key = (INLINE, digest)
         with self._lock:
             if key not in self._ready and key not in self._building and key not in self._sent:
@@ -235,13 +237,19 @@ class Meshes:
             lm = mesh_of(INLINE, digest, geoms)
             return replace(lm, parsed=parsed, parsed_bytes=PARSED_PER_VERTEX * n)
 
-        return self._get(key, make, None, wait)
+        return self._get(key, make, None, wait, alone=True)
 
     def _get(
-        self, key: tuple[str, str], make: Callable[[], LayerMesh], meta: LayerMeta | None, wait: float
+        self,
+        key: tuple[str, str],
+        make: Callable[[], LayerMesh],
+        meta: LayerMeta | None,
+        wait: float,
+        alone: bool = False,
     ) -> LayerMesh | None:
         """The mesh kept under ``key``, else its build by ``make()`` begun; a layer's (``meta``)
-        is loaded from the store first, and stored once built."""
+        is loaded from the store first, and stored once built.  ``alone``: not begun while
+        another build of the same kind (``key[0]``) is under way."""
         with self._lock:
             m = self._ready.get(key)
             if m is not None:
@@ -255,6 +263,8 @@ class Meshes:
                 del self._failed[key]
                 failed = None
             mine = done is None and key not in self._refused and failed is None
+            if mine and alone and any(k[0] == key[0] for k in self._building):
+                return None  # its turn comes when it is sent again after that build
             if mine:
                 done = self._building[key] = threading.Event()
         if mine:
@@ -308,6 +318,11 @@ class Meshes:
                     f"not built: its build failed ({self._failed[key][1]}), tried again within {RETRY_S:g} s"
                 )
             if key in self._sent:
+                if any(k[0] == key[0] for k in self._building):
+                    return (
+                        "not built: other inline obstacles are being meshed here, one set at a time; "
+                        "built when these are sent again after that"
+                    )
                 return "not built: these obstacles were sent once; built when they are sent again"
         return "not built"
 

@@ -223,3 +223,41 @@ def test_a_real_server_plans_on_the_mesh_of_obstacles_sent_again(tmp_path, buben
     assert got["diagnostics"]["planner"]["mesh"] == "ready: of the same inline obstacles as a recent request"
     want = first["features"][0]["properties"]["length_m"]
     assert got["features"][0]["properties"]["length_m"] == pytest.approx(want, rel=1e-9)
+
+
+def test_one_set_of_inline_obstacles_is_meshed_at_a_time(tmp_path, bubenec):
+    """Many sets of obstacles each sent twice are meshed one after another, not all at once: a set
+    sent again while another's build is under way waits for its next request, and says so."""
+    import threading
+
+    from service.layers.gpkg import GeoPackageStore
+    from service.layers.meshes import INLINE, Meshes
+
+    polys, _, _ = bubenec
+    meshes = Meshes(GeoPackageStore(str(tmp_path)), 64 << 20, 1_000_000)
+    hold, begun = threading.Event(), []
+
+    def shapes(name, geoms):
+        def make():
+            begun.append(name)
+            if name == "first":
+                assert hold.wait(WAIT_S)
+            return np.asarray(geoms, dtype=object), None
+
+        return make
+
+    first, second = shapes("first", polys[:40]), shapes("second", polys[40:80])
+    for _ in range(2):
+        assert meshes.recent("first", first) is None
+    for _ in range(3):  # sent again and again while the first is built
+        assert meshes.recent("second", second) is None
+    assert "one set at a time" in meshes.state_of((INLINE, "second"))
+    assert meshes.state_of((INLINE, "first")) == "building"
+    hold.set()
+    assert meshes.settle(WAIT_S)
+    assert begun == ["first"]
+    assert meshes.recent("first", first) is not None
+    assert meshes.recent("second", second) is None  # sent again: its build begins now
+    assert meshes.settle(WAIT_S)
+    assert begun == ["first", "second"]
+    assert meshes.recent("second", second) is not None
