@@ -85,7 +85,17 @@ def obstacles(
             # Inline obstacles as a layer's: only the features near the route.
             local = shared.get(p) if shared is not None else None
             if local is None:
-                local = Local(geojson.layer(item, p, check=_in_time(expired, p)), crs)
+                check = _in_time(expired, p)
+                read = geojson.layer(item, p, check=check)
+                # Many features: the clock again after the walk, their positions made arrays, and
+                # after their index, each a step over them all (a few, read in a blink, are not
+                # stopped, so that a tighten's deadline still leaves the route as it was sent).
+                many = len(read.sources) >= geojson.CHECK_EVERY
+                if check is not None and many:
+                    check()
+                local = Local(read, crs)
+                if check is not None and many:
+                    check()
                 if shared is not None:
                     shared[p] = local
             if near_area is None:

@@ -520,12 +520,13 @@ def test_a_search_past_its_deadline_says_so(client, town, monkeypatch):
     polys, pairs, _ = town
     a, b = pairs[0]
     body = {"from": a.tolist(), "to": b.tolist(), "obstacles": _fc(polys), "crs": "EPSG:32633"}
-    from service.pipeline import plan
+    from service.pipeline import plan, refs
 
     monkeypatch.setattr(_search, "STOP_EVERY", 1)
     # The stages before the search ask the deadline too (tests/service/test_route_deadline.py);
     # here they let it pass, so that the search is the first to find it gone.
     monkeypatch.setattr(plan, "_in_time", lambda budget, done: None)
+    monkeypatch.setattr(refs, "_in_time", lambda expired, ptr: None)
     mesh = ston_plan.mesh
     monkeypatch.setattr(ston_plan, "mesh", lambda free, stop=None: mesh(free))
     r = client.post("/v1/route", json={**body, "options": {"deadline_ms": 1}})

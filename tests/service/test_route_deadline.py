@@ -55,3 +55,38 @@ def test_the_deadline_stops_the_reading_of_many_inline_obstacles_itself(server):
     r = httpx.post(server.base + "/v1/route", json=body, timeout=600)
     assert r.status_code == 503 and r.headers["retry-after"] == "1", r.text
     assert r.json()["detail"].startswith("the deadline passed while the obstacles of /obstacles were read")
+
+
+def test_after_the_walk_over_many_obstacles_the_deadline_is_asked_again():
+    """The walk asks the deadline every 4 096 features; the steps over them all after it (their
+    positions made arrays, their lon/lat and index) are each followed by another look, so a
+    deadline that passes during them stops the read there."""
+    import numpy as np
+    from pyproj import CRS
+
+    from service.errors import Deadline
+    from service.geo import geojson
+    from service.pipeline import refs
+
+    n = geojson.CHECK_EVERY + 100
+    square = [[0, 0], [1e-5, 0], [1e-5, 1e-5], [0, 1e-5], [0, 0]]
+    feats = [
+        {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates": [square]}}
+    ] * n
+    asked = []
+
+    def expired() -> bool:
+        asked.append(1)
+        return len(asked) >= 2  # the walk's own look passes; the next one finds it gone
+
+    with pytest.raises(Deadline, match="while the obstacles of /obstacles were read"):
+        refs.obstacles(
+            {"type": "FeatureCollection", "features": feats},
+            "/obstacles",
+            crs=CRS.from_epsg(4326),
+            route_ll=np.array([[0.0, 0.0], [1e-4, 1e-4]]),
+            grow_m=0.0,
+            layers=None,
+            expired=expired,
+        )
+    assert len(asked) == 2  # the walk's look, then the one after it
