@@ -5,14 +5,26 @@ the limit, whether the client sent a Content-Length or chunked it, so a huge
 upload never sits in memory.  JSON is parsed by orjson, which rejects NaN,
 Infinity and numbers that overflow a double; those get a 422 that points at
 the value, everything else unparseable gets a 400.
+
+A parsed body is a great many small objects, none of them in a reference
+cycle.  Python's cyclic collector walked them again and again while they were
+made and read: 85% of the parse of a 19 MiB body of houses (1.1 of 1.3 s), and
+most of what a plan's deadline could not stop.  So a body is parsed, and a
+single request's whole work is done, with the collector paused
+(:func:`collector_paused`, :func:`paused`).  Their objects are freed by their
+counts as ever; the collector runs again once no such work is under way.
 """
 
 from __future__ import annotations
 
+import gc
 import json
 import math
-from collections.abc import AsyncIterator
-from typing import Any
+import threading
+import traceback
+from collections.abc import AsyncIterator, Callable, Iterator
+from contextlib import contextmanager
+from typing import Any, TypeVar
 
 import orjson
 from starlette.requests import ClientDisconnect, Request
@@ -53,11 +65,49 @@ class _NonFinite(float):
     """Marks a NaN, Infinity or overflowing number while locating it."""
 
 
+_pause = threading.Lock()
+_pausing = [0, False]  # works under way with the collector paused; whether it ran before them
+
+
+@contextmanager
+def collector_paused() -> Iterator[None]:
+    """The cyclic collector paused for the block, in this whole process (it has no other
+    scope), until the last of the blocks under way in any thread ends; left as it was found."""
+    with _pause:
+        if _pausing[0] == 0:
+            _pausing[1] = gc.isenabled()
+            gc.disable()
+        _pausing[0] += 1
+    try:
+        yield
+    finally:
+        with _pause:
+            _pausing[0] -= 1
+            if _pausing[0] == 0 and _pausing[1]:
+                gc.enable()
+
+
+T = TypeVar("T")
+
+
+def paused(fn: Callable[..., T], *args: Any) -> T:
+    """``fn(*args)`` with the collector paused.  What it raises leaves with its frames' locals
+    cleared (the traceback still says where it was raised), so that the parsed body those frames
+    held is freed before the collector runs again, not walked by it."""
+    with collector_paused():
+        try:
+            return fn(*args)
+        except BaseException as e:
+            traceback.clear_frames(e.__traceback__)
+            raise
+
+
 def parse_json(raw: bytes) -> Any:
     if not raw.strip():
         raise problem("Malformed JSON", "the request body is empty")
     try:
-        return orjson.loads(raw)
+        with collector_paused():
+            return orjson.loads(raw)
     except orjson.JSONDecodeError as e:
         # Only a number where orjson stopped is worth a second, slower parse
         # to find its pointer; anything else (a lone surrogate, say) is a 400.

@@ -20,7 +20,7 @@ from ..problems import CANCELLED, Problem, problem
 from ..settings import Settings
 from ..units import CLIENT_CLOSED
 from .admission import Admission
-from .body import parse_json, read_limited
+from .body import parse_json, paused, read_limited
 
 GEOJSON = "application/geo+json"
 GEOJSON_SEQ = "application/geo+json-seq"  # RFC 8142
@@ -63,8 +63,13 @@ def _parse_and_work(
     work: Work, box: list[bytes], settings: Settings, clock: Clock, gone: threading.Event
 ) -> dict[str, Any]:
     clock.lap("read")  # the body read, a solve slot taken, and the hand-over to this thread
-    doc = parse_json(box.pop())
-    return work(doc, settings, clock, gone.is_set)
+    return paused(_work, work, box, settings, clock, gone)
+
+
+def _work(
+    work: Work, box: list[bytes], settings: Settings, clock: Clock, gone: threading.Event
+) -> dict[str, Any]:
+    return work(parse_json(box.pop()), settings, clock, gone.is_set)
 
 
 async def watch(request: Request, gone: threading.Event) -> None:

@@ -21,7 +21,7 @@ from ...pipeline import batch
 from ...settings import Settings
 from .. import schemas
 from ..admission import Admission
-from ..body import parse_json
+from ..body import parse_json, paused
 from ..runner import GEOJSON, GEOJSON_SEQ, Relay, dump, read_body, wants_stream
 from ._docs import problem_spec, ref, request_body
 
@@ -52,7 +52,7 @@ async def _batch(request: Request, mode: str) -> Response:
     admission: Admission = request.app.state.admission
     raw = [await read_body(request, settings.max_body_bytes)]
     async with admission.slot("batch"):  # parsing the obstacles is work too
-        b = await anyio.to_thread.run_sync(lambda: batch.parse(parse_json(raw.pop()), mode, settings))
+        b = await anyio.to_thread.run_sync(paused, lambda: batch.parse(parse_json(raw.pop()), mode, settings))
     gone = threading.Event()
 
     def slot() -> AbstractContextManager[bool]:

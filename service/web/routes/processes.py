@@ -27,7 +27,7 @@ from ...pipeline import batch
 from ...problems import CANCELLED, Problem, problem
 from ...settings import Settings
 from .. import auth
-from ..body import parse_json
+from ..body import parse_json, paused
 from ..jobs import Job, Jobs, now
 from ..processes import (
     PROCESSES,
@@ -177,7 +177,7 @@ async def execute(request: Request, name: str) -> Response:
             raise within_inputs(e) from None
 
     async with admission.slot("batch"):
-        b, response = await anyio.to_thread.run_sync(parse)
+        b, response = await anyio.to_thread.run_sync(paused, parse)
     gone = threading.Event()
 
     def slot(kind: str, until: float) -> Any:

@@ -15,7 +15,7 @@ from ...pipeline.call import Call
 from ...pipeline.clock import Clock
 from ...settings import Settings
 from .. import schemas
-from ..body import parse_json
+from ..body import parse_json, paused
 from ..runner import GEOJSON, read_body, timed, watch
 from ._docs import problem_spec, ref, request_body
 
@@ -63,7 +63,7 @@ async def route(request: Request) -> Response:
         async with anyio.create_task_group() as tg:
             tg.start_soon(watch, request, gone)
             try:
-                await anyio.to_thread.run_sync(work)
+                await anyio.to_thread.run_sync(paused, work)
             except Exception as e:  # raised below, outside the group, so it is not wrapped in a group
                 failed = e
             tg.cancel_scope.cancel()
