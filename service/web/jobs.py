@@ -13,7 +13,10 @@ loses none of them:
 The worker running a job touches it every :data:`HEARTBEAT_S`.  A job left
 ``accepted`` or ``running`` without a touch for ``stale_s`` belonged to a
 worker that stopped (a restart, a crash): whoever reads it next says so,
-and marks it failed, rather than keep it running forever.
+and marks it failed, rather than keep it running forever.  A worker the
+launcher starts in place of one that exited does so at once for every job
+untouched for :data:`DEAD_AFTER_S` (a few missed heartbeats), so that the
+jobs of a worker killed with SIGKILL hold no client's cap for ``stale_s``.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from typing import Any, Protocol
 import orjson
 
 HEARTBEAT_S = 2.0
+DEAD_AFTER_S = 3 * HEARTBEAT_S  # untouched this long, after a worker was seen to exit: its job
 ACTIVE = ("accepted", "running")
 DONE = ("successful", "failed", "dismissed")
 
@@ -137,6 +141,9 @@ class Jobs(Protocol):
     def touch(self, ids: list[str]) -> None:
         """A running worker's heartbeat for its jobs."""
 
+    def untouched(self, before: float, limit: int) -> list[Job]:
+        """Jobs accepted or running whose heartbeat stopped before ``before``, oldest first."""
+
 
 _FIELDS = ("status", "message", "progress", "started", "finished", "updated", "media", "problem", "response")
 
@@ -240,6 +247,14 @@ class _SqlJobs:
             "DELETE FROM {t} WHERE status IN ('successful', 'failed', 'dismissed') AND finished < ?",
             (before,),
         )
+
+    def untouched(self, before: float, limit: int) -> list[Job]:
+        rows = self._fetch(
+            f"SELECT {self._NAMES} FROM {{t}} WHERE status IN ('accepted', 'running') AND updated < ? "
+            "ORDER BY updated LIMIT ?",
+            (before, limit),
+        )
+        return [self._job_of(r) for r in rows]
 
     def touch(self, ids: list[str]) -> None:
         if ids:

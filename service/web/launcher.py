@@ -149,16 +149,22 @@ def _claim(host: str, port: int) -> None:
         probe.close()
 
 
-def _worker(sock: socket.socket, config: dict[str, Any]) -> None:  # pragma: no cover - a child process
+def _worker(
+    sock: socket.socket, config: dict[str, Any], replaces: bool = False
+) -> None:  # pragma: no cover - a child process
     import uvicorn
 
+    if replaces:
+        from .processes import replacing_a_worker
+
+        replacing_a_worker()
     uvicorn.Server(uvicorn.Config("service.main:app", **config)).run(sockets=[sock])
 
 
 def _supervise(host: str, port: int, workers: int, config: dict[str, Any]) -> None:
     """``workers`` processes, each with its own socket on the port; one that exits (a
-    recycled worker, or a crash) is started again; SIGTERM and SIGINT stop them all,
-    each finishing the requests it has.
+    recycled worker, or a crash) is started again, and settles the jobs it left; SIGTERM and
+    SIGINT stop them all, each finishing the requests it has.
 
     The sockets are made here and handed to the workers, and this process keeps each open
     while its worker lives and between one worker and the next.  So the connections waiting
@@ -172,8 +178,8 @@ def _supervise(host: str, port: int, workers: int, config: dict[str, Any]) -> No
     stopping = threading.Event()
     socks = [_listener(host, port) for _ in range(workers)]
 
-    def spawn(k: int) -> Any:
-        p = ctx.Process(target=_worker, args=(socks[k], config), daemon=False)
+    def spawn(k: int, replaces: bool = False) -> Any:
+        p = ctx.Process(target=_worker, args=(socks[k], config, replaces), daemon=False)
         p.start()
         return p
 
@@ -191,7 +197,7 @@ def _supervise(host: str, port: int, workers: int, config: dict[str, Any]) -> No
     while not stopping.is_set():
         for k, p in enumerate(procs):
             if not p.is_alive() and not stopping.is_set():
-                procs[k] = spawn(k)
+                procs[k] = spawn(k, replaces=True)  # it settles the jobs the one before left
         stopping.wait(0.2)
     # Each worker holds its socket until it has stopped listening; once they all have, new
     # connections are refused rather than left waiting for a worker that is not coming.

@@ -32,7 +32,7 @@ from ..settings import Settings
 from ..units import LONLAT_CRS
 from . import schemas
 from .admission import Admission
-from .jobs import ACTIVE, HEARTBEAT_S, Job, Jobs, now
+from .jobs import ACTIVE, DEAD_AFTER_S, HEARTBEAT_S, Job, Jobs, now
 
 log = logging.getLogger("ston.jobs")
 CONFORMANCE = (
@@ -354,8 +354,20 @@ def _run_dask(
     ), "application/geo+json"
 
 
+_REPLACES = [False]  # this process was started in place of a worker that exited
+MAX_SETTLED = 10_000  # jobs settled at once by such a worker; any beyond, by whoever reads them
+
+
+def replacing_a_worker() -> None:
+    """Said by the launcher in a worker it starts in place of one that exited (a crash, a kill,
+    a recycle), before the app is made: the jobs that worker left are settled at start-up."""
+    _REPLACES[0] = True
+
+
 class Runner:
-    """One worker's jobs: a bounded pool, a heartbeat for the running ones, and their stop flags."""
+    """One worker's jobs: a bounded pool, a heartbeat for the running ones, and their stop flags.
+    In a worker started in place of one that exited, the jobs that one left are settled as lost
+    once they have missed their heartbeats (:data:`~service.web.jobs.DEAD_AFTER_S`)."""
 
     def __init__(self, jobs: Jobs, settings: Settings, admission: Admission, layers: Any) -> None:
         self.jobs, self.settings, self.admission, self.layers = jobs, settings, admission, layers
@@ -365,6 +377,19 @@ class Runner:
         self._beat = threading.Thread(target=self._heartbeat, daemon=True, name="ston-job-heartbeat")
         self._closed = threading.Event()
         self._beat.start()
+        if _REPLACES[0]:
+            threading.Thread(target=self._settle_the_dead, daemon=True, name="ston-job-settle").start()
+
+    def _settle_the_dead(self) -> None:
+        """Every job untouched for DEAD_AFTER_S, once this worker has been up that long: a live
+        worker, here or on another replica, touches its own every HEARTBEAT_S."""
+        if self._closed.wait(DEAD_AFTER_S + HEARTBEAT_S / 2):
+            return
+        try:
+            for job in self.jobs.untouched(now() - DEAD_AFTER_S, MAX_SETTLED):
+                settle(job, self.jobs, DEAD_AFTER_S)
+        except Exception:
+            log.warning("settling the jobs of a worker that exited failed", exc_info=True)
 
     def close(self) -> None:
         self._closed.set()

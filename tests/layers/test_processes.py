@@ -383,6 +383,66 @@ def test_jobs_a_killed_worker_left_do_not_hold_the_cap(request):
         srv.stop()
 
 
+def test_a_worker_started_in_place_of_a_killed_one_settles_the_jobs_it_left(tmp_path):
+    """Two workers under the launcher, both killed with SIGKILL while a client's one job runs: the
+    workers started in their place settle it as lost once it has missed its heartbeats, though
+    STON_JOB_STALE_S (an hour here) is far off, so the client's next job is accepted (issue 42,
+    L1: jobs of dead workers settled when the worker dies)."""
+    import os
+    import signal
+
+    from tests.service._attacks4 import workers
+
+    env = {
+        "STON_DATA_DIR": str(tmp_path),
+        "STON_WORKERS": "2",
+        "STON_JOB_STALE_S": "3600",
+        "STON_MAX_JOBS_PER_CLIENT": "1",
+    }
+    srv = start(env)
+    try:
+        slow = {**WINDING, "options": {"schedule": "paper", "epsilon": 1e-12, "max_sweeps": 10**6}}
+        job = _async(srv.base + "/ogc", "tighten", slow).json()
+        _wait(f"{srv.base}/ogc/jobs/{job['jobID']}", until=("running",))
+        assert _async(srv.base + "/ogc", "hull", {"points": OBSTACLES}).status_code == 429
+        for w in workers(srv.proc.pid):
+            os.kill(w, signal.SIGKILL)
+        deadline = time.monotonic() + 120  # ample: settled some 7 s after a replacement is up
+        while True:
+            try:
+                r = _async(srv.base + "/ogc", "hull", {"points": OBSTACLES})
+                if r.status_code != 429 or time.monotonic() > deadline:
+                    break
+            except httpx.HTTPError:  # the replacements are starting
+                pass
+            time.sleep(0.5)
+        assert r.status_code == 201, r.text[:300]
+        lost = httpx.get(f"{srv.base}/ogc/jobs/{job['jobID']}", timeout=30).json()
+        assert lost["status"] == "failed" and "submit it again" in lost["message"]
+    finally:
+        srv.stop()
+
+
+def test_untouched_jobs_are_those_whose_heartbeat_stopped(store, tmp_path):
+    from service.web.jobs import Job, open_jobs
+
+    jobs = open_jobs(store, str(tmp_path))
+    beating, stopped, done = (
+        Job.new("tighten", "addr:a"),
+        Job.new("tighten", "addr:b"),
+        Job.new("hull", "addr:c"),
+    )
+    for j in (beating, stopped, done):
+        jobs.create(j)
+    stopped.updated = time.time() - 60
+    jobs.save(stopped)
+    done.status, done.finished, done.updated = "successful", time.time() - 60, time.time() - 60
+    jobs.finish(done, b"{}")
+    assert [j.id for j in jobs.untouched(time.time() - 30, 10)] == [stopped.id]
+    jobs.touch([stopped.id])
+    assert jobs.untouched(time.time() - 30, 10) == []
+
+
 @pytest.mark.parametrize("trusted", ["", "127.0.0.1"])
 def test_x_forwarded_for_names_the_client_only_from_a_trusted_proxy(trusted):
     """Without STON_TRUSTED_PROXIES a client is the address that connected, whatever its
