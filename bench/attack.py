@@ -9,8 +9,9 @@ attacker waits at most ``--client-timeout`` seconds for an answer.
 streams and batches, ``tests/service/_attacks3.py``), on the GeoPackage
 store or, with ``--postgis``, on a throwaway PostGIS cluster.  ``--round 4``
 runs the fourth's (``tests/service/_attacks4.py``: connection floods, a
-plan's deadline, jobs' owners and bounds, paging cursors), one line per
-finding with the figure the review measured.
+plan's deadline, jobs' owners and bounds, paging cursors, work left behind
+by its client, routes in pieces, killed workers, a second server on the
+port), one line per finding with the figure the review measured.
 
 Run ``python bench/attack.py [--repo DIR] [--name before] [--round 3|4]``; writes
 ``bench/results/attack-NAME.json``.
@@ -89,6 +90,20 @@ def _round4() -> list[tuple[dict[str, str], object]]:
         (own(), lambda s: A4.forwarded_for(s.base, s.proc.pid)),
         (own(STON_MAX_JOB_BYTES_PER_CLIENT="2000000"), lambda s: A4.kept_results(s.base, s.proc.pid)),
         (own(STON_ADMIN_TOKEN=A4.TOKEN), lambda s: A4.large_cursor(s.base, s.proc.pid)),
+        (own(STON_MAX_IN_FLIGHT="1"), lambda s: A4.detour_left_behind(s.base, s.proc.pid)),
+        (
+            own(STON_MAX_IN_FLIGHT="1", STON_DEFAULT_BATCH_DEADLINE_MS="300000"),
+            lambda s: A4.sync_batch_left_behind(s.base, s.proc.pid),
+        ),
+        (own(), lambda s: A4.pieces_deadline(s.base, s.proc.pid)),
+        (own(STON_WORKERS="2"), lambda s: A4.killed_jobs(s.base, s.proc.pid)),
+        (own(), lambda s: A4.band_round_the_world(s.base, s.proc.pid)),
+        (own(), lambda s: A4.far_ends_pointer(s.base, s.proc.pid)),
+        (
+            own(STON_WORKERS="2", STON_ADMIN_TOKEN=A4.TOKEN),
+            lambda s: A4.second_server(s.base, s.port, s.proc.pid),
+        ),
+        (own(STON_WORKERS="2"), lambda s: A4.killed_worker_queue(s.base, s.proc.pid)),
     ]
 
 
