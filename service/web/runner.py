@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import logging
 import queue
 import threading
@@ -72,13 +74,16 @@ def _work(
     return work(parse_json(box.pop()), settings, clock, gone.is_set)
 
 
+WATCH_EVERY_S = 0.05  # how often a client is asked whether it is still there
+
+
 async def watch(request: Request, gone: threading.Event) -> None:
     """Set ``gone`` when the client hangs up, so the solve stops."""
     while not gone.is_set():
         if await request.is_disconnected():
             gone.set()
             return
-        await anyio.sleep(0.05)
+        await anyio.sleep(WATCH_EVERY_S)
 
 
 T = TypeVar("T")
@@ -86,19 +91,26 @@ T = TypeVar("T")
 
 async def watched(request: Request, gone: threading.Event, fn: Callable[..., T], *args: Any) -> T:
     """``fn(*args)`` in a worker thread, with ``gone`` set meanwhile if the client hangs up.
-    What ``fn`` raises is raised here, outside the task group, so it is never wrapped in one."""
-    failed: BaseException | None = None
-    out: Any = None
-    async with anyio.create_task_group() as tg:
-        tg.start_soon(watch, request, gone)
-        try:
-            out = await anyio.to_thread.run_sync(fn, *args)
-        except BaseException as e:
-            failed = e
-        tg.cancel_scope.cancel()
-    if failed is not None:
-        raise failed
-    return out
+
+    The watch begins after :data:`WATCH_EVERY_S`, when it would first have slept: most answers
+    are ready before, and then no watch was begun, nor ended, at all (a task and its
+    cancellation cost about a third of a millisecond of the event loop a request)."""
+    loop = asyncio.get_running_loop()
+    task: asyncio.Task[None] | None = None
+
+    def begin() -> None:
+        nonlocal task
+        task = loop.create_task(watch(request, gone))
+
+    later = loop.call_later(WATCH_EVERY_S, begin)
+    try:
+        return await anyio.to_thread.run_sync(fn, *args)
+    finally:
+        later.cancel()
+        if task is not None:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
 
 
 JSON_TYPES = ("application/json", "application/geo+json")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-import anyio
 import orjson
 from fastapi import APIRouter, Request
 from starlette.responses import Response
@@ -16,7 +15,7 @@ from ...pipeline.clock import Clock
 from ...settings import Settings
 from .. import schemas
 from ..body import parse_json, paused
-from ..runner import GEOJSON, read_body, timed, watch
+from ..runner import GEOJSON, read_body, timed, watched
 from ._docs import problem_spec, ref, request_body
 
 router = APIRouter(tags=["paths"])
@@ -58,17 +57,8 @@ async def route(request: Request) -> Response:
     def work() -> None:
         answer.append(plan.route(parse_json(raw.pop()), Call(settings, clock, None, gone.is_set, layers)))
 
-    failed: Exception | None = None
     async with request.app.state.admission.slot():
-        async with anyio.create_task_group() as tg:
-            tg.start_soon(watch, request, gone)
-            try:
-                await anyio.to_thread.run_sync(paused, work)
-            except Exception as e:  # raised below, outside the group, so it is not wrapped in a group
-                failed = e
-            tg.cancel_scope.cancel()
-    if failed is not None:
-        raise failed
+        await watched(request, gone, paused, work)
     doc = answer[0]
     timings = {k: round(v, 3) for k, v in clock.marks.items()} | doc["diagnostics"]["elapsed_ms"]
     doc["diagnostics"]["elapsed_ms"] = timings
