@@ -52,7 +52,8 @@ def _plane_stray(w: Working) -> drawing.Stray:
 
     def stray(a_ll: NDArray[np.float64], b_ll: NDArray[np.float64]) -> NDArray[np.float64]:
         mid = drawing.geodesic_mid(a_ll, b_ll)
-        pa, pb, pm = (w.forward(x, ll=x) for x in (a_ll, b_ll, mid))
+        ends = np.concatenate([a_ll, b_ll, mid])
+        pa, pb, pm = np.split(w.forward(ends, ll=ends), 3)  # one transform, not three
         d, r = pb - pa, pm - pa
         cross = np.abs(d[:, 0] * r[:, 1] - d[:, 1] * r[:, 0])
         return np.asarray(cross / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-300))

@@ -74,12 +74,14 @@ def _stray(w: Working, a_ll: NDArray[np.float64], b_ll: NDArray[np.float64]) -> 
         merc[beyond] = mid[beyond]
         chords.append(merc)
     else:  # straight in the request's projected CRS
-        chords = [w.request_lonlat((w.request_from_lonlat(a_ll) + w.request_from_lonlat(b_ll)) / 2.0)]
-    worst = np.zeros(len(a_ll))
-    for c in chords:
-        _, _, d = GEOD.inv(mid[:, 0], mid[:, 1], c[:, 0], c[:, 1])
-        worst = np.maximum(worst, np.nan_to_num(np.asarray(d, dtype=float), nan=np.inf))
-    return worst
+        pa, pb = np.split(w.request_from_lonlat(np.concatenate([a_ll, b_ll])), 2)
+        chords = [w.request_lonlat((pa + pb) / 2.0)]
+    # Every chord's midpoint against the geodesic's, in one call.
+    c = np.concatenate(chords)
+    m = np.tile(mid, (len(chords), 1))
+    _, _, d = GEOD.inv(m[:, 0], m[:, 1], c[:, 0], c[:, 1])
+    d = np.nan_to_num(np.asarray(d, dtype=float), nan=np.inf).reshape(len(chords), len(a_ll))
+    return np.asarray(d.max(axis=0))
 
 
 Stray = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
