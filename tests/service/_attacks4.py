@@ -226,7 +226,7 @@ def _left_behind(
 
     t = time.monotonic()
     try:
-        first = str(httpx.post(base + path, json=body, timeout=leave_s).status_code)
+        first = f"{httpx.post(base + path, json=body, timeout=leave_s).status_code} after {time.monotonic() - t:.1f} s"
     except httpx.TimeoutException:
         first = f"client left at {leave_s:g} s"
     c0, end = cpu_seconds(pid), time.monotonic() + window_s
@@ -297,9 +297,10 @@ def sync_batch_left_behind(base: str, pid: int, window_s: float = 20.0) -> Outco
     )
 
 
-def pieces_deadline(base: str, pid: int, vertices: int = 20_000, deadline_ms: int = 500) -> Outcome:
+def pieces_deadline(base: str, pid: int, vertices: int = 20_000, deadline_ms: int = 200) -> Outcome:
     """M2: a route twice round the world in ``vertices`` vertices, weaving 20 degrees either side
-    of the equator, with ``deadline_ms`` (the review: 795 KB, 500 ms, answered after 47.3 s)."""
+    of the equator, with ``deadline_ms`` (the review: 795 KB and 500 ms, answered after 47.3 s; at
+    200 ms the code from before the review's fixes still overran it)."""
     lon = np.linspace(-180, 540, vertices)
     route = np.column_stack([(lon + 180) % 360 - 180, 20 * np.sin(lon / 7)]).tolist()
     body = {
