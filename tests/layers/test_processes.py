@@ -370,17 +370,26 @@ def test_jobs_a_killed_worker_left_do_not_hold_the_cap(request):
         doomed.stop()
     srv = start(env)
     try:
-        deadline = time.monotonic() + 120  # ample: the heartbeat is stale 3 s after the kill
-        while True:
-            r = _async(srv.base + "/ogc", "hull", {"points": OBSTACLES})
-            if r.status_code != 429 or time.monotonic() > deadline:
-                break
-            time.sleep(0.5)
-        assert r.status_code == 201, r.text[:300]
-        lost = httpx.get(f"{srv.base}/ogc/jobs/{job['jobID']}", timeout=30).json()
-        assert lost["status"] == "failed" and "submit it again" in lost["message"]
+        _accepted_once_lost(srv.base, job["jobID"])  # the heartbeat is stale 3 s after the kill
     finally:
         srv.stop()
+
+
+def _accepted_once_lost(base: str, job_id: str, within_s: float = 120.0) -> None:
+    """The client at its cap asks for another job until it is not refused for the cap (within an
+    ample ``within_s``), and the job it lost says so."""
+    deadline, r = time.monotonic() + within_s, None
+    while time.monotonic() < deadline:
+        try:
+            r = _async(base + "/ogc", "hull", {"points": OBSTACLES})
+            if r.status_code != 429:
+                break
+        except httpx.HTTPError:  # the workers are being started
+            pass
+        time.sleep(0.5)
+    assert r is not None and r.status_code == 201, None if r is None else r.text[:300]
+    lost = httpx.get(f"{base}/ogc/jobs/{job_id}", timeout=30).json()
+    assert lost["status"] == "failed" and "submit it again" in lost["message"]
 
 
 def test_a_worker_started_in_place_of_a_killed_one_settles_the_jobs_it_left(tmp_path):
@@ -407,18 +416,7 @@ def test_a_worker_started_in_place_of_a_killed_one_settles_the_jobs_it_left(tmp_
         assert _async(srv.base + "/ogc", "hull", {"points": OBSTACLES}).status_code == 429
         for w in workers(srv.proc.pid):
             os.kill(w, signal.SIGKILL)
-        deadline = time.monotonic() + 120  # ample: settled some 7 s after a replacement is up
-        while True:
-            try:
-                r = _async(srv.base + "/ogc", "hull", {"points": OBSTACLES})
-                if r.status_code != 429 or time.monotonic() > deadline:
-                    break
-            except httpx.HTTPError:  # the replacements are starting
-                pass
-            time.sleep(0.5)
-        assert r.status_code == 201, r.text[:300]
-        lost = httpx.get(f"{srv.base}/ogc/jobs/{job['jobID']}", timeout=30).json()
-        assert lost["status"] == "failed" and "submit it again" in lost["message"]
+        _accepted_once_lost(srv.base, job["jobID"])  # settled some 7 s after a replacement is up
     finally:
         srv.stop()
 

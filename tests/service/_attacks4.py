@@ -80,15 +80,20 @@ def plan_deadline(base: str, pid: int, houses: int = 20_000, deadline_ms: int = 
     500 ms, answered after 9.6 s)."""
     body = {**houses_plan(houses), "options": {"deadline_ms": deadline_ms}}
     raw = json.dumps(body).encode()
+    note = f"{len(raw) / 2**20:.1f} MB, deadline {deadline_ms} ms"
+    return _measured(
+        f"M1: /v1/route of {houses} houses, deadline {deadline_ms} ms",
+        base,
+        pid,
+        lambda: _timed_post(base + "/v1/route", raw, note),
+    )
 
-    def run() -> tuple[int | str, float, str]:
-        t = time.monotonic()
-        r = httpx.post(
-            base + "/v1/route", content=raw, headers={"content-type": "application/json"}, timeout=300
-        )
-        return r.status_code, time.monotonic() - t, f"{len(raw) / 2**20:.1f} MB, deadline {deadline_ms} ms"
 
-    return _measured(f"M1: /v1/route of {houses} houses, deadline {deadline_ms} ms", base, pid, run)
+def _timed_post(url: str, raw: bytes, note: str) -> tuple[int | str, float, str]:
+    """``raw`` POSTed as JSON: the status and the seconds to the answer, and ``note``."""
+    t = time.monotonic()
+    r = httpx.post(url, content=raw, headers={"content-type": "application/json"}, timeout=300)
+    return r.status_code, time.monotonic() - t, note
 
 
 def _job(base: str, inputs: dict, **headers: str) -> httpx.Response:
@@ -309,15 +314,13 @@ def pieces_deadline(base: str, pid: int, vertices: int = 20_000, deadline_ms: in
         "options": {"deadline_ms": deadline_ms},
     }
     raw = json.dumps(body).encode()
-
-    def run() -> tuple[int | str, float, str]:
-        t = time.monotonic()
-        r = httpx.post(
-            base + "/v1/tighten", content=raw, headers={"content-type": "application/json"}, timeout=300
-        )
-        return r.status_code, time.monotonic() - t, f"{len(raw) / 1e3:.0f} KB, deadline {deadline_ms} ms"
-
-    return _measured(f"M2: twice round the world, deadline {deadline_ms} ms", base, pid, run)
+    note = f"{len(raw) / 1e3:.0f} KB, deadline {deadline_ms} ms"
+    return _measured(
+        f"M2: twice round the world, deadline {deadline_ms} ms",
+        base,
+        pid,
+        lambda: _timed_post(base + "/v1/tighten", raw, note),
+    )
 
 
 def workers(pid: int) -> list[int]:
