@@ -90,7 +90,8 @@ def obstacles(
                 # Many features: the clock again after the walk, their positions made arrays, and
                 # after their index, each a step over them all (a few, read in a blink, are not
                 # stopped, so that a tighten's deadline still leaves the route as it was sent).
-                many = len(read.sources) >= geojson.CHECK_EVERY
+                feats = item.get("features") if isinstance(item, dict) else None
+                many = isinstance(feats, list) and len(feats) >= geojson.CHECK_EVERY
                 if check is not None and many:
                     check()
                 local = Local(read, crs)

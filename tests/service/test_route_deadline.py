@@ -57,7 +57,14 @@ def test_the_deadline_stops_the_reading_of_many_inline_obstacles_itself(server):
     assert r.json()["detail"].startswith("the deadline passed while the obstacles of /obstacles were read")
 
 
-def test_after_the_walk_over_many_obstacles_the_deadline_is_asked_again():
+@pytest.mark.parametrize(
+    "geometry",
+    [
+        {"type": "Polygon", "coordinates": [[[0, 0], [1e-5, 0], [1e-5, 1e-5], [0, 1e-5], [0, 0]]]},
+        {"type": "Point", "coordinates": [5e-5, 5e-5]},  # read in bulk, all as one array
+    ],
+)
+def test_after_the_walk_over_many_obstacles_the_deadline_is_asked_again(geometry):
     """The walk asks the deadline every 4 096 features; the steps over them all after it (their
     positions made arrays, their lon/lat and index) are each followed by another look, so a
     deadline that passes during them stops the read there."""
@@ -68,11 +75,7 @@ def test_after_the_walk_over_many_obstacles_the_deadline_is_asked_again():
     from service.geo import geojson
     from service.pipeline import refs
 
-    n = geojson.CHECK_EVERY + 100
-    square = [[0, 0], [1e-5, 0], [1e-5, 1e-5], [0, 1e-5], [0, 0]]
-    feats = [
-        {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates": [square]}}
-    ] * n
+    feats = [{"type": "Feature", "properties": {}, "geometry": geometry}] * (geojson.CHECK_EVERY + 100)
     asked = []
 
     def expired() -> bool:
