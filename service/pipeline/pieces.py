@@ -318,9 +318,9 @@ def path(
                 # that the next pass lets the bend go free inside a piece.
                 shift = 0.5 - shift
                 work.cut(shift)
-    length = _length(work.ll)
     if work.uncut is not None:  # cut for a pass the deadline did not let run
         work.ll, work.xy, work.rows = work.uncut
+    length = _length(work.ll)  # of the path answered
     late = work.cut_short or (not settled and req.budget.expired())
     return _feature(
         req, work.ll, work.xy, work.final, before, work.sweeps, passes, settled, length, smooth, late
