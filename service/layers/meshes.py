@@ -249,7 +249,7 @@ class Meshes:
     ) -> LayerMesh | None:
         """The mesh kept under ``key``, else its build by ``make()`` begun; a layer's (``meta``)
         is loaded from the store first, and stored once built.  ``alone``: not begun while
-        another build of the same kind (``key[0]``) is under way."""
+        another build here is under way."""
         with self._lock:
             m = self._ready.get(key)
             if m is not None:
@@ -263,7 +263,7 @@ class Meshes:
                 del self._failed[key]
                 failed = None
             mine = done is None and key not in self._refused and failed is None
-            if mine and alone and any(k[0] == key[0] for k in self._building):
+            if mine and alone and self._building:
                 return None  # its turn comes when it is sent again after that build
             if mine:
                 done = self._building[key] = threading.Event()
@@ -318,7 +318,7 @@ class Meshes:
                     f"not built: its build failed ({self._failed[key][1]}), tried again within {RETRY_S:g} s"
                 )
             if key in self._sent:
-                if any(k[0] == key[0] for k in self._building):
+                if self._building:  # one set at a time (:meth:`recent`)
                     return (
                         "not built: other inline obstacles are being meshed here, one set at a time; "
                         "built when these are sent again after that"
