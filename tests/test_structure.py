@@ -221,3 +221,27 @@ def test_every_problem_the_code_names_has_one_row_of_the_table():
     unused = sorted(set(KINDS) - set(named))
     assert not unused, unused
     assert all(400 <= s < 600 for s in KINDS.values())
+
+
+def _identity_lookups(source: str) -> list[int]:
+    """The lines that call the builtin ``id()``: arrays found again by their identity."""
+    return [
+        n.lineno
+        for n in ast.walk(ast.parse(source))
+        if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "id"
+    ]
+
+
+def test_no_array_is_found_again_by_its_identity():
+    # Coordinates travel with their source (``Source.ll``) and a layer's plane
+    # rows by source index (``Plane.xy``): no stage looks an array up by id().
+    found = {
+        str(path.relative_to(ROOT)): lines
+        for path in (ROOT / "service").rglob("*.py")
+        if (lines := _identity_lookups(path.read_text()))
+    }
+    assert found == {}
+
+
+def test_the_identity_check_sees_a_lookup():
+    assert _identity_lookups("ll = {id(a): a for a in arrays}\nx = ll[id(b)]\nobj.id(3)\n") == [1, 2]

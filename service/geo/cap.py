@@ -45,7 +45,7 @@ def radius(route_reach_deg: float, grow_m: float) -> float:
 
 def cut(
     layer: geojson.Features,
-    ll: dict[int, NDArray[np.float64]],
+    ll: list[NDArray[np.float64]],
     out_of: set[int],
     lat0: float,
     lon0: float,
@@ -53,61 +53,56 @@ def cut(
 ) -> geojson.Features:
     """``layer`` with every feature cut to the cap of ``radius_deg`` around (lat0, lon0).
 
-    ``ll`` maps ``id()`` of each source array to its rows in lon/lat, and
-    ``out_of`` holds ``id()`` of the arrays with a row outside the cap.  A
-    feature wholly inside stays as it is (the same arrays); one wholly
-    outside is dropped."""
-    out = geojson.Features(layer.ptr, layer.collection, ids=layer.ids, names=layer.names)
+    ``ll[k]`` holds the rows of the layer's source ``k`` in lon/lat, and
+    ``out_of`` the sources with a row outside the cap.  A feature wholly
+    inside stays as it is (the same sources); one wholly outside is dropped."""
+    out = layer.like()
     if layer.names is None:
         out.names = lambda fid: (layer.pointer(fid), layer.describe(fid))
-    src = {id(s.arr): s for s in layer.sources}
+    src = layer.sources
     aeqd = _aeqd(lat0, lon0)
     disk = _disk(radius_deg)
     box = _box(lat0, lon0, radius_deg)
 
-    for fids, a in layer.points:
-        if id(a) not in out_of:
-            out.points.append((fids, a))
-            out.sources.append(src[id(a)])
+    for fids, k in layer.points:
+        if k not in out_of:
+            out.add_points(fids, src[k])
             continue
-        keep = angles(ll[id(a)], lat0, lon0) <= radius_deg
+        keep = angles(ll[k], lat0, lon0) <= radius_deg
         if keep.any():
-            sub = np.ascontiguousarray(ll[id(a)][keep])
-            s = src[id(a)]
-            out.points.append((fids[keep], sub))
-            out.sources.append(
-                geojson.Source(sub, s.ptr, s.single, None if s.fids is None else s.fids[keep], lonlat=True)
+            s = src[k]
+            sub = np.ascontiguousarray(ll[k][keep])
+            out.add_points(
+                fids[keep],
+                geojson.Source(sub, s.ptr, s.single, None if s.fids is None else s.fids[keep], lonlat=True),
             )
-    for fid, a in layer.lines:
-        if id(a) not in out_of:
-            out.lines.append((fid, a))
-            out.sources.append(src[id(a)])
+    for fid, k in layer.lines:
+        if k not in out_of:
+            out.add_line(fid, src[k])
             continue
-        if _wholly_outside(ll[id(a)], lat0, lon0, radius_deg):
+        if _wholly_outside(ll[k], lat0, lon0, radius_deg):
             continue
-        line = _dense(ll[id(a)])
+        line = _dense(ll[k])
         whole = shapely.linestrings(line)
         for near in [whole] if _wraps(line) else _parts(shapely.intersection(whole, box), (1,)):
             near_ll = shapely.get_coordinates(near)
             flat = _fwd(aeqd, near_ll)
             for part in _parts(shapely.intersection(shapely.linestrings(flat), disk), (1,)):
                 xy = _back(aeqd, shapely.get_coordinates(part), near_ll, flat)
-                out.lines.append((fid, xy))
-                out.sources.append(geojson.Source(xy, src[id(a)].ptr, True, lonlat=True))
+                out.add_line(fid, geojson.Source(xy, src[k].ptr, True, lonlat=True))
     for fid, rings in layer.polygons:
-        if not any(id(r) in out_of for r in rings):
-            out.polygons.append((fid, rings))
-            out.sources += [src[id(r)] for r in rings]
+        if not any(r in out_of for r in rings):
+            out.add_polygon(fid, [src[r] for r in rings])
             continue
-        every = np.vstack([ll[id(r)] for r in rings])
+        ptr = src[rings[0]].ptr
+        every = np.vstack([ll[r] for r in rings])
         if _wholly_outside(every, lat0, lon0, radius_deg):
             # Dropped, unless it holds the whole cap: then the cap is all obstacle.
-            if shapely.contains_xy(shapely.Polygon(ll[id(rings[0])]), lon0, lat0):
+            if shapely.contains_xy(shapely.Polygon(ll[rings[0]]), lon0, lat0):
                 ring = _back(aeqd, shapely.get_coordinates(disk.exterior), every, _fwd(aeqd, every))
-                out.polygons.append((fid, [ring]))
-                out.sources.append(geojson.Source(ring, src[id(rings[0])].ptr, True, lonlat=True))
+                out.add_polygon(fid, [geojson.Source(ring, ptr, True, lonlat=True)])
             continue
-        dense = [_dense(ll[id(r)]) for r in rings]
+        dense = [_dense(ll[r]) for r in rings]
         shape = shapely.Polygon(dense[0], dense[1:])
         if any(_wraps(r) for r in dense):  # its edges cross the antimeridian: cut in the plane alone
             nears = [shape]
@@ -122,8 +117,7 @@ def cut(
                 new = [
                     _back(aeqd, np.asarray(g.coords), orig, orig_xy) for g in (part.exterior, *part.interiors)
                 ]
-                out.polygons.append((fid, new))
-                out.sources += [geojson.Source(r, src[id(rings[0])].ptr, True, lonlat=True) for r in new]
+                out.add_polygon(fid, [geojson.Source(r, ptr, True, lonlat=True) for r in new])
     return out
 
 

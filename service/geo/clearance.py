@@ -30,8 +30,8 @@ _MARGIN = 0.02  # pushed points land this fraction of the clearance outside
 def originals(layer: geojson.Features, work: Work, shapes: list[tuple[int, Any]]) -> list[tuple[int, Any]]:
     """Every feature as a shapely geometry in the working plane, points included."""
     out: list[tuple[int, Any]] = []
-    for fids, a in layer.points:
-        out.extend(zip(fids.tolist(), shapely.points(work[id(a)]).tolist(), strict=True))
+    for fids, k in layer.points:
+        out.extend(zip(fids.tolist(), shapely.points(work[k]).tolist(), strict=True))
     return out + shapes
 
 

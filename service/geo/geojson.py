@@ -27,14 +27,16 @@ _DIMS = {2, 3}
 GEOMETRY_TYPES = ("Point", "MultiPoint", "LineString", "MultiLineString", "Polygon", "MultiPolygon")
 
 
-@dataclass(frozen=True)
+@dataclass(eq=False)
 class Source:
     """One coordinate array of the body and where its positions sit in it.
 
     ``ptr`` is the pointer of an array of positions; with ``single`` it is the
     pointer of the one position itself (a Point).  A bulk source gathers the
     Point features of a FeatureCollection: ``fids`` holds each row's feature
-    index and ``ptr`` is a template with ``{}`` for it.
+    index and ``ptr`` is a template with ``{}`` for it.  ``ll`` is filled once,
+    where the rows are first taken to WGS 84 lon/lat, so that no later stage
+    takes them there again.
     """
 
     arr: NDArray[np.float64]
@@ -50,6 +52,7 @@ class Source:
     # ``arr`` holds WGS 84 lon/lat whatever the request's CRS: a stored layer's
     # features, which go from lon/lat straight to the working plane.
     lonlat: bool = False
+    ll: NDArray[np.float64] | None = None  # the rows in WGS 84 lon/lat, once taken there
 
     def pointer(self, i: int) -> str:
         if self.fids is not None:
@@ -60,11 +63,22 @@ class Source:
             return f"{self.ptr}/{k}/{i - int(self.parts[k]) + (k > 0)}"
         return self.ptr if self.single else f"{self.ptr}/{i}"
 
+    def lonlat_rows(self) -> NDArray[np.float64]:
+        """The rows in lon/lat: as they are, or as taken there (which must have been done)."""
+        if self.lonlat:
+            return self.arr
+        assert self.ll is not None, f"{self.ptr}: not yet taken to lon/lat"
+        return self.ll
+
 
 @dataclass
 class Features:
-    """Obstacles by kind, each coordinate array tagged with its feature index.
+    """Obstacles as a table of coordinate arrays, by kind, each tagged with its feature index.
 
+    ``sources`` are the rows of the table: each coordinate array with its
+    pointer and, once taken there, its lon/lat.  ``points``, ``lines`` and
+    ``polygons`` name their arrays by their index in ``sources``, and the
+    working plane's coordinates of source ``k`` are ``Plane.xy[k]``.
     ``ptr`` is where the layer sits in the body; ``collection`` says whether
     it is a FeatureCollection, so that feature ``i`` is
     ``{ptr}/features/{i}``; ``ids`` holds the ``id`` of features that have one.
@@ -72,9 +86,9 @@ class Features:
 
     ptr: str = ""
     collection: bool = False
-    points: list[tuple[NDArray[np.intp], NDArray[np.float64]]] = field(default_factory=list)
-    lines: list[tuple[int, NDArray[np.float64]]] = field(default_factory=list)
-    polygons: list[tuple[int, list[NDArray[np.float64]]]] = field(default_factory=list)
+    points: list[tuple[NDArray[np.intp], int]] = field(default_factory=list)  # (each row's feature, source)
+    lines: list[tuple[int, int]] = field(default_factory=list)  # (feature, source)
+    polygons: list[tuple[int, list[int]]] = field(default_factory=list)  # (feature, its rings' sources)
     sources: list[Source] = field(default_factory=list)
     ids: dict[int, Any] = field(default_factory=dict)
     # Features that are not this body's own (a stored layer's, or several
@@ -99,19 +113,32 @@ class Features:
             name += f" (id {quote(self.ids[fid])})"
         return name
 
+    def like(self) -> Features:
+        """An empty layer whose features are numbered and named as this one's."""
+        return Features(self.ptr, self.collection, ids=self.ids, names=self.names)
+
     def span(self) -> int:
         """One past the largest feature index."""
         fids = [int(f.max()) for f, _ in self.points if len(f)]
         fids += [f for f, _ in self.lines] + [f for f, _ in self.polygons]
         return max(fids, default=-1) + 1
 
-    def add(self, kind: str, fid: int, arr: NDArray[np.float64], ptr: str) -> NDArray[np.float64]:
-        self.sources.append(Source(arr, ptr, kind == "Point"))
-        if kind in ("Point", "MultiPoint"):
-            self.points.append((np.full(len(arr), fid, dtype=np.intp), arr))
-        elif kind == "line":
-            self.lines.append((fid, arr))
-        return arr
+    def _row(self, s: Source) -> int:
+        self.sources.append(s)
+        return len(self.sources) - 1
+
+    def add_points(self, fids: NDArray[np.intp], s: Source) -> None:
+        self.points.append((fids, self._row(s)))
+
+    def add_line(self, fid: int, s: Source) -> None:
+        self.lines.append((fid, self._row(s)))
+
+    def add_polygon(self, fid: int, rings: list[Source]) -> None:
+        self.polygons.append((fid, [self._row(r) for r in rings]))
+
+    def add_point(self, fid: int, arr: NDArray[np.float64], ptr: str) -> None:
+        """A Point geometry's one position."""
+        self.add_points(np.full(len(arr), fid, dtype=np.intp), Source(arr, ptr, True))
 
     def defer(self, kind: str, fid: int, value: Any, ptr: str, min_len: int) -> int:
         """A list of positions to convert later, with all the others at once; its number."""
@@ -157,10 +184,16 @@ class Features:
                     pend[int(open_[0])][3],
                     "a polygon ring must be closed: its first and last positions must be equal",
                 )
+        rows = []  # each deferred array's source, in the order they were sent
         for a, (kind, fid, _, ptr, _) in zip(arrays, pend, strict=True):
-            self.add(kind, fid, a, ptr)
+            k = self._row(Source(a, ptr))
+            if kind == "MultiPoint":
+                self.points.append((np.full(len(a), fid, dtype=np.intp), k))
+            elif kind == "line":
+                self.lines.append((fid, k))
+            rows.append(k)
         for fid, rings in self._rings_of:
-            self.polygons.append((fid, [arrays[k] for k in rings]))
+            self.polygons.append((fid, [rows[k] for k in rings]))
         self._pending, self._rings_of = [], []
 
     def add_bulk_points(self, fids: list[int], coords: list[list[float]], template: str) -> None:
@@ -168,17 +201,10 @@ class Features:
             return
         arr = np.array(coords, dtype=float).reshape(-1, 2)
         f = np.asarray(fids, dtype=np.intp)
-        self.sources.append(Source(arr, template, True, f))
-        self.points.append((f, arr))
-
-    def arrays(self) -> list[NDArray[np.float64]]:
-        out = [a for _, a in self.points] + [a for _, a in self.lines]
-        for _, rings in self.polygons:
-            out.extend(rings)
-        return out
+        self.add_points(f, Source(arr, template, True, f))
 
     def vertex_count(self) -> int:
-        return sum(len(a) for a in self.arrays())
+        return sum(len(s.arr) for s in self.sources)
 
 
 def positions(value: Any, ptr: str, min_len: int = 1) -> NDArray[np.float64]:
@@ -269,7 +295,7 @@ def _geometry(
     if c is None:
         raise invalid(cp, "is required")
     if t == "Point":
-        layer.add("Point", fid, _point(c, cp), cp)
+        layer.add_point(fid, _point(c, cp), cp)
     elif t == "MultiPoint":
         layer.defer("MultiPoint", fid, c, cp, 0)
     elif t == "LineString":
@@ -410,9 +436,10 @@ def join(parts: list[Features], ptr: str) -> Features:
     at = 0
     for part in parts:
         starts.append(at)
-        out.points += [(f + at, a) for f, a in part.points]
-        out.lines += [(f + at, a) for f, a in part.lines]
-        out.polygons += [(f + at, r) for f, r in part.polygons]
+        n = len(out.sources)
+        out.points += [(f + at, k + n) for f, k in part.points]
+        out.lines += [(f + at, k + n) for f, k in part.lines]
+        out.polygons += [(f + at, [k + n for k in r]) for f, r in part.polygons]
         out.sources += part.sources
         at += max(part.span(), 1)
 

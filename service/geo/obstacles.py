@@ -102,7 +102,7 @@ QUAD_SEGS = 8  # buffer segments per quarter circle
 # dipped 0.6% inside the clearance (measured on 3000 random polygons).
 CHORD = 1.0 / math.cos(3 * math.pi / (8 * QUAD_SEGS))
 
-Work = dict[int, NDArray[np.float64]]
+Work = list[NDArray[np.float64]]  # the rows of each of a layer's sources in the working plane
 
 
 @dataclass
@@ -152,11 +152,11 @@ def features(layer: geojson.Features, work: Work, budget: Budget | None = None) 
     collapsed (A, A, B, A) is repaired into the line it really is.
     """
     budget = budget or Budget(REQUEST_CROSSINGS)
-    geoms: list[Any] = [shapely.linestrings(work[id(a)]) for _, a in layer.lines]
+    geoms: list[Any] = [shapely.linestrings(work[k]) for _, k in layer.lines]
     fids: list[int] = [f for f, _ in layer.lines]
     warnings: list[str] = []
     if layer.polygons:
-        rings = [work[id(r)] for _, rs in layer.polygons for r in rs]
+        rings = [work[r] for _, rs in layer.polygons for r in rs]
         ring_of = np.repeat(np.arange(len(layer.polygons)), [len(rs) for _, rs in layer.polygons])
         lengths = [len(r) for r in rings]
         lr = shapely.linearrings(np.concatenate(rings), indices=np.repeat(np.arange(len(rings)), lengths))
@@ -199,7 +199,7 @@ def vertices(points: list[tuple[NDArray[np.intp], NDArray[np.float64]]], outline
 def grown_vertex_estimate(layer: geojson.Features, outlines: Outlines, clearance: float) -> float:
     """About how many vertices the features grown by ``clearance`` will have, before any is grown."""
     per_disc = 4 * QUAD_SEGS + 1
-    n = float(sum(len(a) for _, a in layer.points) * per_disc)
+    n = float(sum(len(f) for f, _ in layer.points) * per_disc)
     if len(outlines.geoms):
         n += float(shapely.get_num_coordinates(outlines.geoms).sum()) * (QUAD_SEGS + 1) + per_disc * len(
             outlines.geoms
@@ -226,8 +226,8 @@ def grow(
         )
     radius = clearance * CHORD
     grown: list[tuple[int, Any]] = []
-    for fids, a in layer.points:
-        discs = shapely.buffer(shapely.points(work[id(a)]), radius, quad_segs=QUAD_SEGS)
+    for fids, k in layer.points:
+        discs = shapely.buffer(shapely.points(work[k]), radius, quad_segs=QUAD_SEGS)
         grown.extend(zip(fids.tolist(), discs.tolist(), strict=True))
     if len(outlines.geoms):
         buffers = shapely.buffer(outlines.geoms, radius, quad_segs=QUAD_SEGS)

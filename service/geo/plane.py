@@ -22,13 +22,12 @@ from .projection import Around, Working, angles, around, check_finite, choose, c
 class Plane:
     """The route and the obstacle layer in the working plane ``w``.
 
-    ``arrays`` maps ``id()`` of every source array, the route's and each of
-    the layer's, to its rows in the plane, which is how the obstacle modules
-    look them up."""
+    ``xy[k]`` holds the rows of the layer's source ``k`` in the plane: the
+    layer's table and its plane coordinates side by side."""
 
     w: Working
     route: NDArray[np.float64]
-    arrays: dict[int, NDArray[np.float64]]
+    xy: list[NDArray[np.float64]]
     layer: geojson.Features  # the request's obstacles, cut to the route's cap (see :mod:`service.geo.cap`)
     cap: Cap | None = None  # the cap they were cut to, when some reached out of it
 
@@ -73,27 +72,22 @@ class Stacked:
     ll: NDArray[np.float64]  # every row in lon/lat
 
 
-def stack(
-    crs: CRS, srcs: list[geojson.Source], known: dict[int, NDArray[np.float64]] | None = None
-) -> Stacked:
+def stack(crs: CRS, srcs: list[geojson.Source]) -> Stacked:
     """The sources stacked; rows in the request's CRS range-checked (when it is lon/lat) and taken
-    to lon/lat once, rows that hold lon/lat already (a stored layer's) as they are.
-
-    ``known`` maps ``id()`` of source arrays already taken to lon/lat (the
-    route and inline obstacles, at their parse) to their lon/lat rows, which
-    are used as they are."""
+    to lon/lat once, and kept with their source; rows whose lon/lat is known already (a stored
+    layer's, or taken there at the parse) as they are."""
     lens = np.fromiter((len(s.arr) for s in srcs), dtype=np.intp, count=len(srcs))
     xy = np.vstack([s.arr for s in srcs])
     starts = np.r_[0, np.cumsum(lens)].astype(np.intp)
     where = geojson.locator(srcs, starts)
     stored = np.repeat(np.fromiter((s.lonlat for s in srcs), dtype=bool, count=len(srcs)), lens)
     ll = xy.copy()
-    done = np.zeros(len(xy), dtype=bool)
+    done = stored.copy()
     for i, s in enumerate(srcs):
-        if known and not s.lonlat and id(s.arr) in known:
-            ll[starts[i] : starts[i + 1]] = known[id(s.arr)]
+        if not s.lonlat and s.ll is not None:
+            ll[starts[i] : starts[i + 1]] = s.ll
             done[starts[i] : starts[i + 1]] = True
-    mine = np.nonzero(~stored & ~done)[0]
+    mine = np.nonzero(~done)[0]
 
     def mine_where(i: int) -> str:
         return where(int(mine[i]))
@@ -102,6 +96,9 @@ def stack(
         if crs.is_geographic:
             geojson.check_lonlat(xy[mine], mine_where)
         ll[mine] = to_lonlat(crs, xy[mine], mine_where)
+    for i, s in enumerate(srcs):
+        if not s.lonlat and s.ll is None:
+            s.ll = ll[starts[i] : starts[i + 1]]
     return Stacked(xy, starts, where, stored, ll)
 
 
@@ -137,19 +134,17 @@ def place(
     route: geojson.Source,
     layer: geojson.Features,
     grow_m: float = 0.0,
-    lonlat: dict[int, NDArray[np.float64]] | None = None,
     reach_ll: NDArray[np.float64] | None = None,
 ) -> Plane:
     """The route and every array of the layer in one working plane, centred on the route.
 
     Obstacles reaching out of the cap the path can reach (the route's, grown
     by a degree and ``grow_m``) are cut to it first (:mod:`service.geo.cap`).
-    Arrays in ``lonlat`` (by id(): those the parse took to lon/lat already)
-    are not taken there again; nor is anything after the cut.  ``reach_ll``:
-    lon/lat points the path may reach beyond the route (a detour's), which
-    the cap holds too."""
+    Sources whose lon/lat is known (taken there at the parse) are not taken
+    there again; nor is anything after the cut.  ``reach_ll``: lon/lat points
+    the path may reach beyond the route (a detour's), which the cap holds too."""
     srcs = [route, *layer.sources]
-    st = stack(crs, srcs, lonlat)
+    st = stack(crs, srcs)
     n = len(route.arr)
     on = around(st.ll, n)
     own = on.own if reach_ll is None else max(on.own, float(angles(reach_ll, on.lat0, on.lon0).max()))
@@ -158,21 +153,17 @@ def place(
     held = Cap(on.lat0, on.lon0, rad) if far.any() else None
     cut = 0
     if far.any():
-        rows = st.starts
-        out_of = {
-            id(s.arr)
-            for i, s in enumerate(srcs[1:], start=1)
-            if rows[i + 1] > rows[i] and far[rows[i] - n : rows[i + 1] - n].any()
-        }
-        ll = {id(s.arr): st.ll[rows[i] : rows[i + 1]] for i, s in enumerate(srcs)}
+        rows = st.starts[1:] - n  # each of the layer's sources' first row in ``far``, then the total
+        out_of = {k for k in range(len(layer.sources)) if far[rows[k] : rows[k + 1]].any()}
+        ll = [st.ll[n + rows[k] : n + rows[k + 1]] for k in range(len(layer.sources))]
         cut = len(
-            {f for f, a in layer.lines if id(a) in out_of}
-            | {f for f, rs in layer.polygons if any(id(r) in out_of for r in rs)}
-            | {int(f) for fs, a in layer.points if id(a) in out_of for f in fs}
+            {f for f, k in layer.lines if k in out_of}
+            | {f for f, rs in layer.polygons if any(k in out_of for k in rs)}
+            | {int(f) for fs, k in layer.points if k in out_of for f in fs}
         )
         layer = cap.cut(layer, ll, out_of, on.lat0, on.lon0, rad)
         srcs = [route, *layer.sources]
-        st = stack(crs, srcs, ll)
+        st = stack(crs, srcs)
         on = around(st.ll, n)
     w, proj, starts = _project(crs, st, n, on)
     if cut:
@@ -181,5 +172,5 @@ def place(
             reason=f"{w.reason}; {cut} obstacle feature{'s' if cut > 1 else ''} reaching beyond the route's "
             f"cap ({own:.1f} degrees and a margin) {'were' if cut > 1 else 'was'} cut to it",
         )
-    arrays = {id(s.arr): proj[starts[i] : starts[i + 1]] for i, s in enumerate(srcs)}
-    return Plane(w, arrays[id(route.arr)], arrays, layer, held)
+    xy = [proj[starts[i] : starts[i + 1]] for i in range(1, len(srcs))]
+    return Plane(w, proj[: starts[1]], xy, layer, held)

@@ -71,15 +71,12 @@ def layer_of_parts(
                 pf.append(k)
                 pxy.append(value)
             elif kind == "line":
-                out.lines.append((k, value))
-                out.sources.append(geojson.Source(value, ptr, True, lonlat=True))
+                out.add_line(k, geojson.Source(value, ptr, True, lonlat=True))
             else:
-                out.polygons.append((k, value))
-                out.sources += [geojson.Source(r, ptr, True, lonlat=True) for r in value]
+                out.add_polygon(k, [geojson.Source(r, ptr, True, lonlat=True) for r in value])
     if pf:
         arr = np.vstack(pxy)
-        out.points.append((np.asarray(pf, dtype=np.intp), arr))
-        out.sources.append(geojson.Source(arr, ptr, True, lonlat=True))
+        out.add_points(np.asarray(pf, dtype=np.intp), geojson.Source(arr, ptr, True, lonlat=True))
 
     def names(fid: int) -> tuple[str, str]:
         # The one id the layer's features and its OGC items give it (feature_id).

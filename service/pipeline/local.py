@@ -31,33 +31,29 @@ class Local:
     def __init__(self, layer: geojson.Features, crs: CRS) -> None:
         self.layer = layer
         srcs = layer.sources
-        self._source = {id(s.arr): s for s in srcs}
-        # (kind, index): ("bulk", (array, row)), ("points", array), ("line", k), ("polygon", k)
+        # (kind, index): ("bulk", (k, row)), ("points", k), ("line", k), ("polygon", k), k the
+        # index of an entry of the layer's kind
         self._parts: list[tuple[str, Any]] = []
-        # Each source array's lon/lat rows by id(), taken there once, here: the plane reuses them.
-        self.lonlat: dict[int, NDArray[np.float64]] = {}
         if not srcs:
             self._lo = self._hi = np.zeros((0, 2))
             return
-        st = stack(crs, srcs)
+        st = stack(crs, srcs)  # each source's lon/lat, taken there once, here: the plane reuses them
         starts, ll = st.starts[:-1], st.ll
-        self.lonlat = {id(s.arr): ll[st.starts[i] : st.starts[i + 1]] for i, s in enumerate(srcs)}
-        at = {id(s.arr): int(starts[i]) for i, s in enumerate(srcs)}
         spans: list[tuple[int, int]] = []  # rows of ``ll`` whose box is each part's
-        for k, (_, a) in enumerate(layer.points):
-            s0 = at[id(a)]
-            if self._source[id(a)].fids is not None:  # one part per Point feature
-                self._parts += [("bulk", (k, r)) for r in range(len(a))]
-                spans += [(s0 + r, s0 + r + 1) for r in range(len(a))]
-            elif len(a):
+        for k, (_, j) in enumerate(layer.points):
+            s0, m = int(starts[j]), len(srcs[j].arr)
+            if srcs[j].fids is not None:  # one part per Point feature
+                self._parts += [("bulk", (k, r)) for r in range(m)]
+                spans += [(s0 + r, s0 + r + 1) for r in range(m)]
+            elif m:
                 self._parts.append(("points", k))
-                spans.append((s0, s0 + len(a)))
-        for k, (_, a) in enumerate(layer.lines):
+                spans.append((s0, s0 + m))
+        for k, (_, j) in enumerate(layer.lines):
             self._parts.append(("line", k))
-            spans.append((at[id(a)], at[id(a)] + len(a)))
+            spans.append((int(starts[j]), int(starts[j]) + len(srcs[j].arr)))
         for k, (_, rings) in enumerate(layer.polygons):
             self._parts.append(("polygon", k))
-            spans.append((at[id(rings[0])], at[id(rings[0])] + len(rings[0])))
+            spans.append((int(starts[rings[0]]), int(starts[rings[0]]) + len(srcs[rings[0]].arr)))
         if not spans:
             self._lo = self._hi = np.zeros((0, 2))
             return
@@ -83,11 +79,11 @@ class Local:
         lo, hi = self._lo.min(axis=0), self._hi.max(axis=0)
         return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
-    def near(self, area: Any, lonlat: dict[int, NDArray[np.float64]] | None = None) -> geojson.Features:
-        """The features whose parts' boxes meet ``area`` (lon/lat), numbered and named as in the body;
-        their lon/lat rows go into ``lonlat``, by id() of their arrays, when it is given."""
+    def near(self, area: Any) -> geojson.Features:
+        """The features whose parts' boxes meet ``area`` (lon/lat), numbered and named as in the body,
+        their sources with their lon/lat."""
         src = self.layer
-        out = geojson.Features(src.ptr, src.collection, ids=src.ids, names=src.names)
+        out = src.like()
         if not self._parts:
             return out
         x0, y0, x1, y1 = area.bounds
@@ -97,48 +93,40 @@ class Local:
             boxes = shapely.box(lo[cand, 0], lo[cand, 1], hi[cand, 0], hi[cand, 1])
             cand = cand[shapely.intersects(boxes, area)]
         bulk: dict[int, list[int]] = {}
+        srcs = src.sources
         for j in cand.tolist():
             kind, ix = self._parts[j]
             if kind == "bulk":
                 bulk.setdefault(ix[0], []).append(ix[1])
             elif kind == "points":
-                f, a = src.points[ix]
-                out.points.append((f, a))
-                out.sources.append(self._source[id(a)])
+                f, k = src.points[ix]
+                out.add_points(f, srcs[k])
             elif kind == "line":
-                f, a = src.lines[ix]
-                out.lines.append((f, a))
-                out.sources.append(self._source[id(a)])
+                f, k = src.lines[ix]
+                out.add_line(f, srcs[k])
             else:
                 f, rings = src.polygons[ix]
-                out.polygons.append((f, rings))
-                out.sources += [self._source[id(r)] for r in rings]
+                out.add_polygon(f, [srcs[r] for r in rings])
         for k, rows in bulk.items():
-            f, a = src.points[k]
-            whole = self._source[id(a)]
-            r = np.asarray(rows, dtype=np.intp)
-            sub = np.ascontiguousarray(a[r])
-            out.points.append((f[r], sub))
+            f, j = src.points[k]
+            whole = srcs[j]
             assert whole.fids is not None
-            out.sources.append(geojson.Source(sub, whole.ptr, True, whole.fids[r]))
-            if lonlat is not None:
-                lonlat[id(sub)] = self.lonlat[id(a)][r]
-        if lonlat is not None:
-            lonlat.update(
-                (id(s.arr), self.lonlat[id(s.arr)]) for s in out.sources if id(s.arr) in self.lonlat
+            r = np.asarray(rows, dtype=np.intp)
+            sub = geojson.Source(
+                np.ascontiguousarray(whole.arr[r]), whole.ptr, True, whole.fids[r], ll=whole.lonlat_rows()[r]
             )
+            out.add_points(f[r], sub)
         return out
 
     def shapes(self) -> NDArray[np.object_]:
         """Every feature's parts as lon/lat shapely geometries (the points of a FeatureCollection's
         bulk as one MultiPoint), for a navigation mesh of them; ValueError naming the first polygon
         that is not valid (the plans' corridors mend it, a mesh is not made of it)."""
-        ll, src = self.lonlat, self.layer
-        out: list[Any] = [shapely.multipoints(ll[id(a)]) for _, a in src.points if len(a)]
-        out += [shapely.linestrings(ll[id(a)]) for _, a in src.lines]
-        polys = [
-            shapely.Polygon(ll[id(rings[0])], [ll[id(r)] for r in rings[1:]]) for _, rings in src.polygons
-        ]
+        src = self.layer
+        ll = [s.lonlat_rows() for s in src.sources]
+        out: list[Any] = [shapely.multipoints(ll[k]) for _, k in src.points if len(ll[k])]
+        out += [shapely.linestrings(ll[k]) for _, k in src.lines]
+        polys = [shapely.Polygon(ll[rings[0]], [ll[r] for r in rings[1:]]) for _, rings in src.polygons]
         bad = (
             np.flatnonzero(~shapely.is_valid(np.asarray(polys, dtype=object))) if polys else np.zeros(0, int)
         )

@@ -33,10 +33,7 @@ class PathRecord:
 
     opts: Any  # the endpoint's option model
     crs: CRS  # parsed once, here; ``crs.srs`` is the name the request gave
-    route: geojson.Source
-    lonlat: dict[
-        int, NDArray[np.float64]
-    ]  # by id(): the route's and inline obstacles' arrays in lon/lat, taken there once, here
+    route: geojson.Source  # with its lon/lat, taken there once, here
     layer: geojson.Features
     fetched: list[dict[str, Any]]  # what each stored layer gave, for diagnostics.layers
     clearance_m: float  # smooth's clearance on the ground; 0 for tighten
@@ -100,8 +97,7 @@ def read_path(
         crs = request.crs(body, ("route", "obstacles"))
     geojson.check_seams(route, crs.is_geographic)
     clearance_m = float(getattr(opts, "clearance_m", 0.0))
-    ll = plane.lonlat(crs, route)
-    lonlat = {id(route.arr): ll}
+    ll = route.ll = plane.lonlat(crs, route)
     reach = ll if reach_ll is None else np.vstack([ll, reach_ll])
     layer, fetched, missed = refs.obstacles(
         body["obstacles"],
@@ -113,7 +109,6 @@ def read_path(
         shared=shared,
         max_vertices=settings.max_obstacle_vertices,
         expired=expired,
-        lonlat=lonlat,
         near=area_ll,
     )
     nv = layer.vertex_count()
@@ -126,7 +121,7 @@ def read_path(
     )
     if route.z and subject == mistakes.ROUTE:
         warnings.append(mistakes.ELEVATION_DROPPED)
-    return PathRecord(opts, crs, route, lonlat, layer, fetched, clearance_m, budget, reach, warnings, subject)
+    return PathRecord(opts, crs, route, layer, fetched, clearance_m, budget, reach, warnings, subject)
 
 
 @dataclass(frozen=True)

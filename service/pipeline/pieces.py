@@ -56,7 +56,8 @@ NUDGE_M = 0.01  # how far a bend is moved off its obstacle before it is solved a
 
 def needed(req: PathRecord) -> bool:
     """Whether the route reaches beyond one gnomonic plane."""
-    ll = req.lonlat[id(req.route.arr)]
+    ll = req.route.ll
+    assert ll is not None
     return around(ll, len(ll)).own > GNOMONIC_REACH_DEG
 
 
@@ -105,9 +106,9 @@ def _solve(
 ) -> tuple[PathRecord, plane.Plane, solve.SolvedPath]:
     """One piece, its ends held, in the gnomonic plane centred on it."""
     sub_xy = np.ascontiguousarray(sub_xy)
-    src = geojson.Source(sub_xy, req.route.ptr)
-    rec = replace(req, route=src, lonlat={**req.lonlat, id(sub_xy): sub_ll}, warnings=[])
-    pl = plane.place(req.crs, src, req.layer, req.clearance_m, rec.lonlat)
+    src = geojson.Source(sub_xy, req.route.ptr, ll=sub_ll)
+    rec = replace(req, route=src, warnings=[])
+    pl = plane.place(req.crs, src, req.layer, req.clearance_m)
     try:
         return rec, pl, solve.path(rec, pl, settings, solver, None, stop)
     except solve.Reaches:
@@ -124,7 +125,8 @@ class _Pieces:
 
     def __init__(self, req: PathRecord, settings: Settings, solver: solve.Solver, stop: solve.Stop | None):
         self.req, self.settings, self.solver, self.stop = req, settings, solver, stop
-        self.ll = req.lonlat[id(req.route.arr)]
+        assert req.route.ll is not None
+        self.ll = req.route.ll
         self.xy = req.route.arr
         self.rows: list[int] = []
         self.final: list[tuple[PathRecord, plane.Plane, solve.SolvedPath]] = []
@@ -290,7 +292,8 @@ def path(
             f"the route reaches more than {GNOMONIC_REACH_DEG:g} degrees from its centre, so it is "
             "solved in pieces, each in its own plane, which have no sweeps in common to show",
         )
-    before = _length(req.lonlat[id(req.route.arr)])
+    assert req.route.ll is not None
+    before = _length(req.route.ll)
     work = _Pieces(req, settings, solver, stop)
     work.cut(0.0)
     if smooth:

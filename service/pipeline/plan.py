@@ -475,8 +475,8 @@ def _end_inside(
             # The one it lies deepest in: a polygon holding it before one it is merely near.
             fid = int(outlines.fids[near[int(np.argmin(shapely.distance(outlines.geoms[near], here)))]])
     if fid is None:
-        for fids, a in pl.layer.points:
-            d = np.hypot(*(pl.arrays[id(a)] - point).T)
+        for fids, k in pl.layer.points:
+            d = np.hypot(*(pl.xy[k] - point).T)
             if len(d) and float(d.min()) <= reach:
                 fid = int(fids[int(np.argmin(d))])
                 break
@@ -605,13 +605,13 @@ def _attempt(
         call.clock.lap("parse")
         budget = req.budget if call.within is None else call.within  # the plan's, as it asked
         _in_time(budget, "the obstacles were read")
-        pl = plane.place(req.crs, req.route, req.layer, lonlat=req.lonlat)
+        pl = plane.place(req.crs, req.route, req.layer)
     except Problem as p:
         _to_the_ends(p, len(ring) + 1)
         raise
     _in_time(budget, "the obstacles were placed in the plane")
     s, g = pl.route[0].copy(), pl.route[-1].copy()
-    outlines, warnings = obstacles.features(pl.layer, pl.arrays, Budget(REQUEST_CROSSINGS, call.stop))
+    outlines, warnings = obstacles.features(pl.layer, pl.xy, Budget(REQUEST_CROSSINGS, call.stop))
     _in_time(budget, "the obstacles' outlines were made")
     warnings = [*req.warnings, *warnings]  # the likely mistakes in from and to come first
     if planned is not None:
@@ -719,7 +719,7 @@ def _answer(
         guide_xy[0], guide_xy[-1] = a, b
         src = geojson.Source(np.asarray(guide_xy, dtype=float), "/route/coordinates")
         f = output.path_feature(
-            replace(r, route=src), plane.Plane(pl.w, guide, pl.arrays, pl.layer), one, call.settings
+            replace(r, route=src), plane.Plane(pl.w, guide, pl.xy, pl.layer), one, call.settings
         )
         p = f["properties"]
         p.pop("input_length_m", None)  # the guide route's length says nothing to a user
@@ -766,10 +766,10 @@ def _walls(
     from or to (``ends``) lies within the clearance of a feature, the clearance gives way round
     it, as the tightening's does (:func:`~service.geo.clearance.open_ends`)."""
     if clearance_m <= 0:
-        return [ston_plan.wall(geom) for _fid, geom in originals(pl.layer, pl.arrays, outlines.pairs())]
+        return [ston_plan.wall(geom) for _fid, geom in originals(pl.layer, pl.xy, outlines.pairs())]
     r = clearance_m * pl.w.stretch * (1 + 1e-6)  # as the solve grows them (solve._solver_shapes)
-    grown = obstacles.grow(pl.layer, pl.arrays, outlines, r, limit)  # first: it refuses too many vertices
-    plain = by_feature(originals(pl.layer, pl.arrays, outlines.pairs()))
+    grown = obstacles.grow(pl.layer, pl.xy, outlines, r, limit)  # first: it refuses too many vertices
+    plain = by_feature(originals(pl.layer, pl.xy, outlines.pairs()))
     grown, _, _ = open_ends(grown, ends, r, pl.layer.describe, plain)  # the tightening says so
     return [geom for _fid, geom in grown]
 

@@ -56,7 +56,6 @@ def obstacles(
     shared: dict[str, Local] | None = None,
     max_vertices: int | None = None,
     expired: Callable[[], bool] | None = None,
-    lonlat: dict[int, NDArray[np.float64]] | None = None,
     near: Any = None,
 ) -> tuple[geojson.Features, list[dict[str, Any]], list[tuple[str, Box]]]:
     """The obstacle layer of a request, in its CRS; what was fetched from each stored layer; and
@@ -70,8 +69,7 @@ def obstacles(
     before any is read, and refused above ``max_vertices``; the fetch
     stops when ``expired()`` (the deadline, or the client gone) says so.  A
     layer named twice in one request is fetched once.  The inline features'
-    lon/lat rows, taken there while they were parsed, go into ``lonlat``.
-    ``near``: the lon/lat area to take the features of instead of the route's
+    sources carry their lon/lat, taken there while they were parsed.  ``near``: the lon/lat area to take the features of instead of the route's
     grown hull (a plan's sleeves round the paths it found on a mesh)."""
     check_items(value, ptr)
     members, ptrs = items(value, ptr)
@@ -101,7 +99,7 @@ def obstacles(
                     shared[p] = local
             if near_area is None:
                 near_area = area(route_ll, grow_m)
-            near = local.near(near_area, lonlat)
+            near = local.near(near_area)
             extent = local.extent()
             if extent is not None and not near.sources:
                 missed.append((p, extent))

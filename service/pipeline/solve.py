@@ -85,8 +85,8 @@ def _solver_shapes(
     # A part per million more, so that no rounding between planes puts the
     # path a nanometre inside the clearance on the ground.
     r = clearance_m * w.stretch * (1 + 1e-6)
-    grown = obstacles.grow(layer, pl.arrays, outlines, r, limit)  # first: it refuses too many vertices
-    plain = clearance.originals(layer, pl.arrays, outlines.pairs())
+    grown = obstacles.grow(layer, pl.xy, outlines, r, limit)  # first: it refuses too many vertices
+    plain = clearance.originals(layer, pl.xy, outlines.pairs())
     geoms = clearance.by_feature(plain)
     names = ("from", "to") if req.subject == mistakes.ENDS else ("the route's start", "the route's end")
     grown, warnings, exits = clearance.open_ends(grown, routes[0], r, layer.describe, geoms, names)
@@ -193,7 +193,7 @@ def path(
     layer = pl.layer
     found: list[str] = []
     if outlines is None:
-        outlines, found = obstacles.features(layer, pl.arrays, Budget(REQUEST_CROSSINGS, stop))
+        outlines, found = obstacles.features(layer, pl.xy, Budget(REQUEST_CROSSINGS, stop))
     warnings = [*req.warnings, *found]
 
     def named(fid: int, at: NDArray[np.float64]) -> Obstacle:
@@ -271,7 +271,7 @@ def _solve(
     grown, starts, more = _solver_shapes(req, pl, outlines, settings.max_obstacle_vertices, routes)
     warnings = [*warnings, *more]
     if grown is None:
-        points = [(f, pl.arrays[id(a)]) for f, a in layer.points]
+        points = [(f, pl.xy[k]) for f, k in layer.points]
         obs = obstacles.vertices(points, outlines).without_near(routes[0][[0, -1]])
         keep_out = outlines
     else:

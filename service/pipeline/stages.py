@@ -55,7 +55,7 @@ def _path(
             )
             call.clock.lap("solve")
             return feature
-        pl = plane.place(req.crs, req.route, req.layer, req.clearance_m, req.lonlat, req.reach_ll)
+        pl = plane.place(req.crs, req.route, req.layer, req.clearance_m, req.reach_ll)
         call.clock.lap("project")
         try:
             solved = solve.path(req, pl, call.settings, solver(req.opts), call.progress, call.stop)

@@ -157,7 +157,7 @@ def test_a_bend_goes_on_to_the_next_pass_moved_off_the_corner_it_turns_round():
     # Over the top corner of a square, turning right: the square is inside the turn, below.
     square = shapely.box(0.9, 0.0, 1.0, 0.1)
     ll = np.array([[0.0, 0.0], [1.0, 0.1], [2.0, 0.0]])
-    req = SimpleNamespace(lonlat={id(ll): ll}, route=SimpleNamespace(arr=ll), crs=parse_crs("EPSG:4326"))
+    req = SimpleNamespace(route=SimpleNamespace(arr=ll, ll=ll), crs=parse_crs("EPSG:4326"))
     work = pieces._Pieces(req, None, None, None)  # type: ignore[arg-type]
     assert np.array_equal(work.nudged()[0], ll)  # the route as sent is never moved
     work.solved = True
