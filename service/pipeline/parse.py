@@ -56,28 +56,38 @@ def read_path(
     within: TimeBudget | None = None,
     since: float | None = None,
     reach_ll: NDArray[np.float64] | None = None,
-    area_ll: Any = None,
-    subject: str = mistakes.ROUTE,
 ) -> PathRecord:
-    """``layers`` resolves references to stored obstacle layers; ``shared`` and
-    ``route_ptr`` serve a batch: its inline obstacles parsed once, and where
-    its route sits, the batch's CRS (parsed once for all its routes) and
-    what is left of the batch's budget.  The time budget is set here, once,
-    from ``since`` (when the body was in, so the JSON parse is spent from it;
-    None: now): it covers fetching the obstacles as well as the solve; ``stop()`` (the
-    client gone) ends a fetch.  ``reach_ll``: lon/lat points beyond the
-    route the path may reach (a detour's), whose hull the obstacles are
-    taken for as well.  ``area_ll``: the lon/lat area whose obstacles are
-    taken instead of the route's hull's (see :func:`.refs.obstacles`).  ``subject``: what the
-    warnings about the coordinates speak of; a plan's (``from and to``) are its route's ends."""
+    """A tighten or smooth body read into its record.  ``layers`` resolves references to stored
+    obstacle layers; ``shared`` and ``route_ptr`` serve a batch: its inline obstacles parsed once,
+    and where its route sits, the batch's CRS (parsed once for all its routes) and what is left of
+    the batch's budget.  The time budget is set here, once, from ``since`` (when the body was in,
+    so the JSON parse is spent from it; None: now): it covers fetching the obstacles as well as
+    the solve; ``stop()`` (the client gone) ends a fetch.  ``reach_ll``: lon/lat points beyond
+    the route the path may reach (a detour's), whose hull the obstacles are taken for as well."""
     body = request.body(doc, ("route", "obstacles"))
     opts = request.options(model, body.get("options"))
     budget = request.budget(opts, settings, within, since)
-
-    def expired() -> bool:
-        return budget.expired() or (stop is not None and stop())
-
     route = geojson.route(body["route"], route_ptr)
+    check_route(route, opts, settings)
+    if crs is None:
+        crs = request.crs(body, ("route", "obstacles"))
+    geojson.check_seams(route, crs.is_geographic)
+    return path_record(
+        opts,
+        crs,
+        route,
+        body["obstacles"],
+        budget,
+        settings,
+        layers=layers,
+        shared=shared,
+        stop=stop,
+        reach_ll=reach_ll,
+    )
+
+
+def check_route(route: geojson.Source, opts: Any, settings: Settings) -> None:
+    """422 for a route above the vertex limit, or snapshots of it above theirs."""
     n = len(route.arr)
     if n > settings.max_route_vertices:
         raise invalid(
@@ -93,14 +103,39 @@ def read_path(
             f"{settings.max_snapshot_vertices}; ask for at most {fit}",
             "Response too large",
         )
-    if crs is None:
-        crs = request.crs(body, ("route", "obstacles"))
-    geojson.check_seams(route, crs.is_geographic)
+
+
+def path_record(
+    opts: Any,
+    crs: CRS,
+    route: geojson.Source,
+    obstacles: Any,
+    budget: TimeBudget,
+    settings: Settings,
+    *,
+    layers: Layers | None = None,
+    shared: dict[str, Local] | None = None,
+    stop: Callable[[], bool] | None = None,
+    reach_ll: NDArray[np.float64] | None = None,
+    area_ll: Any = None,
+    versions: dict[str, str] | None = None,
+    subject: str = mistakes.ROUTE,
+) -> PathRecord:
+    """A path's record from its parts, each parsed already: the route (in ``crs``) taken to lon/lat,
+    and the ``obstacles`` member's features near it fetched, within ``budget``.  ``area_ll``: the
+    lon/lat area whose obstacles are taken instead of the route's grown hull's (see
+    :func:`.refs.obstacles`); ``versions``: the version each named stored layer is read at (a
+    plan's mesh's), unless the request pins its own.  ``subject``: what the warnings about the
+    coordinates speak of; a plan's (``from and to``) are its route's ends."""
+
+    def expired() -> bool:
+        return budget.expired() or (stop is not None and stop())
+
     clearance_m = float(getattr(opts, "clearance_m", 0.0))
     ll = route.ll = plane.lonlat(crs, route)
     reach = ll if reach_ll is None else np.vstack([ll, reach_ll])
     layer, fetched, missed = refs.obstacles(
-        body["obstacles"],
+        obstacles,
         "/obstacles",
         crs=crs,
         route_ll=reach,
@@ -110,6 +145,7 @@ def read_path(
         max_vertices=settings.max_obstacle_vertices,
         expired=expired,
         near=area_ll,
+        versions=versions,
     )
     nv = layer.vertex_count()
     if nv > settings.max_obstacle_vertices:

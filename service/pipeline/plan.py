@@ -35,6 +35,7 @@ many corridors were searched.
 
 from __future__ import annotations
 
+import enum
 import hashlib
 import math
 import time
@@ -75,10 +76,9 @@ GROWTH = 1.6
 MAX_REACH, MAX_REACH_M = 5.0, 100.0
 
 
-def _point(doc: dict[str, Any], key: str) -> tuple[list[float], bool]:
-    """``from`` or ``to``: a position, a GeoJSON Point, or a Feature holding one (as a map client's
-    marker gives it), in the request's crs; and whether it carried an elevation."""
-    v, ptr = doc.get(key), f"/{key}"
+def _point(v: Any, ptr: str) -> tuple[list[float], bool]:
+    """``from`` or ``to`` (``v``, at ``ptr``): a position, a GeoJSON Point, or a Feature holding one
+    (as a map client's marker gives it), in the request's crs; and whether it carried an elevation."""
     if isinstance(v, dict) and v.get("type") == "Feature":
         geojson.check_feature(v, ptr)
         v, ptr = v.get("geometry"), f"{ptr}/geometry"
@@ -108,6 +108,27 @@ def _said_of_ends(answer: dict[str, Any], raised: list[str]) -> None:
 
 
 ALTERNATIVE_KEYS = ("rank", "length_m", "longer_than_best_m", "ratio_to_best", "shared_with_shorter")
+
+
+@dataclass(frozen=True)
+class Ends:
+    """A plan's request, read: from and to in its CRS and in lon/lat, its obstacles as sent (each
+    corridor takes its own of them), its options, and where from, to and the request itself sit
+    in the body (a batch item's are in its route feature)."""
+
+    a: list[float]
+    b: list[float]
+    ll: NDArray[np.float64]  # from and to in lon/lat
+    crs: CRS  # parsed once
+    obstacles: Any  # the obstacles member as sent
+    options: Any  # the options as sent, less ``alternatives``
+    opts: RouteOptions
+    k: int  # the paths asked for
+    at: tuple[str, str] = ("/from", "/to")
+    item: str = ""  # the request's own pointer, for what is said of the corridor round the two
+
+    def pointer(self, end: str) -> str:
+        return self.at[0] if end == "from" else self.at[1]
 
 
 def batch_item(doc: Any, call: Call) -> dict[str, Any]:
@@ -144,19 +165,8 @@ def batch_item(doc: Any, call: Call) -> dict[str, Any]:
             f"{at}/coordinates", "must hold at least 2 positions: the first is from, the last is to"
         )
     last = last or (len(coords) - 1,)
-    body = {"from": coords[0], "to": coords[-1], "obstacles": doc["obstacles"], "options": doc.get("options")}
-    if "crs" in doc:
-        body["crs"] = doc["crs"]
-    try:
-        fc = route(body, call)
-    except Problem as p:
-        # From and to are the item's first and last positions.
-        ends = {
-            "/from": f"{at}/coordinates/" + "/".join(map(str, first)),
-            "/to": f"{at}/coordinates/" + "/".join(map(str, last)),
-        }
-        p.repoint(lambda ptr: ends.get(ptr, ptr or at))  # the corridor: the item as a whole
-        raise
+    start, goal = (f"{at}/coordinates/" + "/".join(map(str, e)) for e in (first, last))
+    fc = _plan(doc, _point(coords[0], start), _point(coords[-1], goal), (start, goal), at, call)
     best = fc["features"][0]
     props = best["properties"]
     if len(fc["features"]) > 1:
@@ -183,10 +193,24 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     for key in ("from", "to", "obstacles"):
         if key not in doc:
             raise invalid(f"/{key}", "is required")
-    (a, a_z), (b, b_z) = _point(doc, "from"), _point(doc, "to")
+    return _plan(doc, _point(doc["from"], "/from"), _point(doc["to"], "/to"), ("/from", "/to"), "", call)
+
+
+def _plan(
+    doc: dict[str, Any],
+    start: tuple[list[float], bool],
+    goal: tuple[list[float], bool],
+    at: tuple[str, str],
+    item: str,
+    call: Call,
+) -> dict[str, Any]:
+    """The plan between ``start`` and ``goal`` (each a position, and whether it carried an
+    elevation), which sit in the body at ``at``, in the request at ``item`` (a batch's item); ``doc``
+    gives the obstacles, crs and options."""
+    (a, a_z), (b, b_z) = start, goal
     raised = [key for key, z in (("from", a_z), ("to", b_z)) if z]
     if a == b:
-        raise invalid("/to", "is the same point as from")
+        raise invalid(at[1], "is the same point as from")
     options = dict(doc.get("options") or {}) if isinstance(doc.get("options"), dict) else doc.get("options")
     k = 1
     if isinstance(options, dict):
@@ -201,16 +225,18 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     st = call.settings
     within = TimeBudget.asked(ms, st.default_deadline_ms, st.max_deadline_ms, call.within, call.clock.since)
     call = replace(call, within=within)
-    crs, ends_ll = _ends_lonlat(doc, a, b, None if "crs" in doc else call.crs)
+    crs, ends_ll = _ends_lonlat(doc, a, b, None if "crs" in doc else call.crs, at)
+    opts = request.options(RouteOptions, options)
+    ends = Ends(a, b, ends_ll, crs, doc["obstacles"], options, opts, k, at, item)
     dist_m = float(_GEOD.inv(*ends_ll[0], *ends_ll[1])[2])
     reach_m = REACH * dist_m + REACH_M
     most_m = MAX_REACH * dist_m + MAX_REACH_M
-    lm, why = _layer_mesh(doc, options, crs, call)
+    lm, why = _layer_mesh(ends, call)
     if lm is not None:
         # Inline obstacles sent before: parsed then, and taken as they are (a batch's are parsed already).
         if lm.parsed is not None and call.shared is None:
             call = replace(call, shared=dict(lm.parsed))
-        answer = _on_mesh(doc, a, b, options, k, crs, ends_ll, lm, call)
+        answer = _on_mesh(ends, lm, call)
         if answer is not None:
             _said_of_ends(answer, raised)
             answer["diagnostics"]["planner"] = {"by": "mesh", "mesh": why}
@@ -225,26 +251,23 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
         corridors += 1
         last = reach_m >= most_m
         reach = min(reach_m, most_m)
-        try:
-            try:
-                ring = _ellipse_in_request(crs, ends_ll, reach)
-                answer = _attempt(doc, a, b, options, k, crs, ring, reach, call, last=last, check=True)
-            except _Uncovered:
-                ring = _box_in_request(crs, ends_ll, reach)
-                answer = _attempt(doc, a, b, options, k, crs, ring, reach, call, last=last)
-        except _Walled:
+        got = _attempt(ends, _ellipse_in_request(crs, ends_ll, reach), reach, call, last=last, check=True)
+        if got is UNCOVERED:
+            got = _attempt(ends, _box_in_request(crs, ends_ll, reach), reach, call, last=last)
+        if isinstance(got, dict):
+            answer = got
+            break
+        if got is WALLED:
             if last:
                 raise problem(
                     "No path",
                     "no path joins from and to: the obstacles wall one of them off within the "
                     "largest corridor searched",
-                ) from None
+                )
             reach_m *= GROWTH
-            continue
-        except _Grow as e:
-            reach_m = max(e.reach_m, reach_m * (GROWTH if e.for_alternatives else 1.0))
-            continue
-        break
+        else:
+            assert isinstance(got, Grow)
+            reach_m = max(got.reach_m, reach_m * (GROWTH if got.for_alternatives else 1.0))
     _said_of_ends(answer, raised)
     answer["diagnostics"]["corridors"] = corridors
     answer["diagnostics"]["planner"] = {"by": "corridors", "mesh": why}
@@ -252,13 +275,13 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     return answer
 
 
-def _layer_mesh(doc: dict[str, Any], options: Any, crs: CRS, call: Call) -> tuple[LayerMesh | None, str]:
+def _layer_mesh(ends: Ends, call: Call) -> tuple[LayerMesh | None, str]:
     """The mesh of the one stored layer the request plans through, or of its inline obstacles
     when a recent request sent them too (:meth:`Meshes.recent`), when it is ready; else None,
     and why not (for ``diagnostics.planner.mesh``).  A mesh is of the obstacles as they are: a
     plan with a clearance, or through stored layers with inline obstacles or several layers,
     takes its corridors."""
-    ref = doc["obstacles"]
+    ref, options = ends.obstacles, ends.options
     if isinstance(ref, list) and len(ref) == 1:
         ref = ref[0]
     if call.layers is None:
@@ -268,7 +291,7 @@ def _layer_mesh(doc: dict[str, Any], options: Any, crs: CRS, call: Call) -> tupl
         return None, "not used: a mesh is of the obstacles without a clearance"
     items = ref if isinstance(ref, list) else [ref]
     if not any(refs.is_reference(item) for item in items):
-        return _recent(doc["obstacles"], crs, call.layers)
+        return _recent(ends.obstacles, ends.crs, call.layers)
     if not refs.is_reference(ref) or set(ref) - {"layer", "version"}:
         return None, "not used: the obstacles are not one stored layer"
     name = ref.get("layer")
@@ -316,30 +339,20 @@ GIVE_WAY = (
 )
 
 
-def _on_mesh(
-    doc: dict[str, Any],
-    a: list[float],
-    b: list[float],
-    options: Any,
-    k: int,
-    crs: CRS,
-    ends_ll: NDArray[np.float64],
-    lm: LayerMesh,
-    call: Call,
-) -> dict[str, Any] | None:
+def _on_mesh(ends: Ends, lm: LayerMesh, call: Call) -> dict[str, Any] | None:
     """The answer planned on the layer's mesh: its channels searched, then only the obstacles along
     the paths found fetched (at the mesh's version) and the paths tightened among them as in a
     corridor.  None when an end lies off the mesh's free ground, or the paths found do not hold
     (see :data:`GIVE_WAY`): the corridors then answer, or say what is wrong."""
-    opts = request.options(RouteOptions, options)
-    budget = request.budget(opts, call.settings, call.within)
+    budget = request.budget(ends.opts, call.settings, call.within)
+    ends_ll = ends.ll
 
     def stop() -> bool:
         return budget.expired() or (call.stop is not None and call.stop())
 
     s, g = lm.forward(ends_ll)
     try:
-        search = ston_plan.channels(lm.mesh, s, g, k, stop=stop, graph=lm.graph)
+        search = ston_plan.channels(lm.mesh, s, g, ends.k, stop=stop, graph=lm.graph)
     except ston_plan.OffMesh:
         return None
     if search.stopped and call.stop is not None and call.stop():
@@ -367,27 +380,16 @@ def _on_mesh(
         for ch in search.found
         for xy in (ch.guide, ch.path)
     ]
-    planned = _Planned(search, guides_ll, [from_lonlat(crs, gl) for gl in guides_ll], lines)
+    planned = _Planned(search, guides_ll, [from_lonlat(ends.crs, gl) for gl in guides_ll], lines)
     ring = np.vstack(planned.guides_xy).tolist()
     # A layer's obstacles are fetched at the mesh's version; inline ones are the request's own.
-    pinned = doc
-    if lm.name != INLINE:
-        pin = {"layer": lm.name, "version": lm.version}
-        pinned = {**doc, "obstacles": [pin] if isinstance(doc["obstacles"], list) else pin}
+    versions = None if lm.name == INLINE else {lm.name: lm.version}
     try:
-        return _attempt(
-            pinned,
-            a,
-            b,
-            options,
-            k,
-            crs,
-            ring,
-            0.0,
-            replace(call, within=budget),
-            last=True,
-            planned=planned,
+        got = _attempt(
+            ends, ring, 0.0, replace(call, within=budget), last=True, planned=planned, versions=versions
         )
+        assert isinstance(got, dict)  # planned: the search is done, the corridor never grows
+        return got
     except Problem as p:
         if p.title in GIVE_WAY:
             return None
@@ -437,7 +439,7 @@ def _cut_short(search: ston_plan.Search, k: int, budget_ms: int, how: str) -> st
     )
 
 
-def _to_the_ends(p: Problem, last: int) -> None:
+def _to_the_ends(p: Problem, last: int, ends: Ends) -> None:
     """A problem found in the corridor's route (never the user's: its first position is from,
     its ``last`` to, the rest the corridor round them) said of from, to, or the corridor."""
     far = p.title == "Coordinates cannot be projected"  # the corridor's reach, not a point's
@@ -451,18 +453,23 @@ def _to_the_ends(p: Problem, last: int) -> None:
                 )
             continue
         k = ptr.removeprefix("/route/coordinates/").split("/")[0]
-        e["pointer"] = "/from" if k == "0" else "/to" if k == str(last) else ""
+        e["pointer"] = ends.at[0] if k == "0" else ends.at[1] if k == str(last) else ends.item
         if far:
             e["message"] = (
                 "from and to, with the corridor searched round them, reach too far for one plane: "
-                f"{'the corridor reaches a point where ' if e['pointer'] == '' else ''}{e['message']}; "
+                f"{'the corridor reaches a point where ' if e['pointer'] == ends.item else ''}{e['message']}; "
                 "plan between nearer points"
             )
     p.repoint(lambda ptr: ptr)
 
 
 def _end_inside(
-    pl: plane.Plane, outlines: obstacles.Outlines, end: str, point: NDArray[np.float64], clearance_m: float
+    pl: plane.Plane,
+    outlines: obstacles.Outlines,
+    end: str,
+    at: str,
+    point: NDArray[np.float64],
+    clearance_m: float,
 ) -> Problem:
     """The 422 of an end on no free ground, naming the feature it lies in (or within the
     clearance of), in the request's terms."""
@@ -482,15 +489,15 @@ def _end_inside(
                 break
     how = "inside" if clearance_m <= 0 else "within clearance_m of"
     if fid is None:  # not found again: said without a name rather than not at all
-        return invalid(f"/{end}", f"lies {how} an obstacle: no path starts or ends there")
+        return invalid(at, f"lies {how} an obstacle: no path starts or ends there")
     name = pl.layer.describe(fid)
     message = f"lies {how} {name}: no path starts or ends there"
     return Problem(
         422,
         "Invalid request",
-        f"/{end}: {message}",
+        f"{at}: {message}",
         errors=[
-            {"pointer": f"/{end}", "message": message},
+            {"pointer": at, "message": message},
             {"pointer": pl.layer.pointer(fid), "message": f"{end} lies here"},
         ],
     )
@@ -539,20 +546,22 @@ def _none_found(search: ston_plan.Search, budget_ms: int) -> None:
         )
 
 
-class _Walled(Exception):
-    """No channel joins the two points within this corridor."""
+@dataclass(frozen=True)
+class Grow:
+    """A corridor that does not hold the answer: search one of at least ``reach_m`` (grown
+    :data:`GROWTH` times ``for_alternatives``)."""
+
+    reach_m: float
+    for_alternatives: bool
 
 
-class _Uncovered(Exception):
-    """The obstacles were fetched for an area that does not hold the corridor in the plane."""
+class _Outcome(enum.Enum):
+    WALLED = "no channel joins the two points within this corridor"
+    UNCOVERED = "the obstacles were fetched for an area that does not hold the corridor in the plane"
 
 
-class _Grow(Exception):
-    """This corridor does not hold the answer: search one of at least ``reach_m``."""
-
-    def __init__(self, reach_m: float, for_alternatives: bool) -> None:
-        super().__init__(f"grow the corridor to {reach_m:.1f} m")
-        self.reach_m, self.for_alternatives = reach_m, for_alternatives
+WALLED, UNCOVERED = _Outcome.WALLED, _Outcome.UNCOVERED
+Attempt = dict[str, Any] | Grow | _Outcome  # an answer, or why a corridor gave none
 
 
 # A corridor proves a path of length L once its reach is L / cos(pi / sides)^2, which its polygon's
@@ -561,12 +570,7 @@ PROOF = (1 + 1e-3) / math.cos(math.pi / ston_plan.ELLIPSE_SIDES) ** 2
 
 
 def _attempt(
-    doc: dict[str, Any],
-    a: list[float],
-    b: list[float],
-    options: Any,
-    k: int,
-    crs: CRS,
+    ends: Ends,
     ring: list[list[float]],
     reach_m: float,
     call: Call,
@@ -574,32 +578,33 @@ def _attempt(
     last: bool,
     check: bool = False,
     planned: _Planned | None = None,
-) -> dict[str, Any]:
+    versions: dict[str, str] | None = None,
+) -> Attempt:
     """The answer within the corridor of reach ``reach_m`` on the ground, its obstacles fetched
-    for the hull of ``ring`` (in ``crs``, the request's, parsed once); :class:`_Grow` when it
-    does not prove its paths the shortest (or holds too few alternatives) and is not the
-    ``last``.  With ``check``, :class:`_Uncovered` when that hull does not hold the corridor.
-    ``planned``: the search done already on a layer's mesh (:class:`_Planned`); the obstacles are
-    then fetched for the sleeves round its guides (:func:`_sleeves`), ``ring`` only their points."""
-    # The corridor as a route parse understands: from the start round the ring to the goal.
-    # It only chooses which obstacles are fetched; it is never solved.
-    body = {
-        "route": {"type": "LineString", "coordinates": [a, *ring, b]},
-        "obstacles": doc["obstacles"],
-        "options": options,
-        **({"crs": doc["crs"]} if "crs" in doc else {}),
-    }
+    for the hull of ``ring`` (in the request's CRS); :class:`Grow` when it does not prove its
+    paths the shortest (or holds too few alternatives) and is not the ``last``, :data:`WALLED`
+    when no channel joins the two.  With ``check``, :data:`UNCOVERED` when that hull does not
+    hold the corridor.  ``planned``: the search done already on a layer's mesh
+    (:class:`_Planned`); the obstacles are then fetched for the sleeves round its guides
+    (:func:`_sleeves`), ``ring`` only their points, each stored layer at ``versions``."""
+    a, b, k, crs = ends.a, ends.b, ends.k, ends.crs
+    # The corridor as a route: from the start round the ring to the goal.  It only chooses which
+    # obstacles are fetched and centres the plane; it is never solved.
+    route = geojson.Source(np.asarray([a, *ring, b], dtype=float), "/route/coordinates")
     try:
-        req = parse.read_path(
-            body,
-            RouteOptions,
+        parse.check_route(route, ends.opts, call.settings)
+        req = parse.path_record(
+            ends.opts,
+            crs,
+            route,
+            ends.obstacles,
+            request.budget(ends.opts, call.settings, call.within),
             call.settings,
             layers=call.layers,
             shared=call.shared,
             stop=call.stop,
-            crs=crs,
-            within=call.within,
             area_ll=None if planned is None else _sleeves(planned.lines_ll),
+            versions=versions,
             subject=mistakes.ENDS,
         )
         call.clock.lap("parse")
@@ -607,7 +612,7 @@ def _attempt(
         _in_time(budget, "the obstacles were read")
         pl = plane.place(req.crs, req.route, req.layer)
     except Problem as p:
-        _to_the_ends(p, len(ring) + 1)
+        _to_the_ends(p, len(ring) + 1, ends)
         raise
     _in_time(budget, "the obstacles were placed in the plane")
     s, g = pl.route[0].copy(), pl.route[-1].copy()
@@ -621,40 +626,38 @@ def _attempt(
         guides = [
             pl.w.forward(xy, ll=gl) for xy, gl in zip(planned.guides_xy, planned.guides_ll, strict=True)
         ]
-        return _answer(
-            req, pl, outlines, a, b, options, k, planned.search, guides, list(warnings), call, math.inf, None
-        )
+        return _answer(ends, req, pl, outlines, planned.search, guides, list(warnings), call, math.inf, None)
     walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices, np.array([s, g]))
     focal = reach_m * pl.w.stretch
     cor = ston_plan.corridor(s, g, focal)
     if check and not refs.covers(req.reach_ll, pl.w.lonlat(shapely.get_coordinates(cor))):
-        raise _Uncovered
+        return UNCOVERED
     _in_time(budget, "the corridor's obstacles were read")
     free = ston_plan.free_space(cor, walls)
     _in_time(budget, "the corridor's free space was made")
     # The points the search starts and ends at: from and to, or where one lies a rounding error
     # inside a wall (on it, in the request's CRS), just off the wall on the free side.
     touch = obstacles.TOUCH_M * pl.w.stretch
-    ends = []
+    points = []
     for end, point in (("from", s), ("to", g)):
         at = shapely.Point(point)
         if shapely.covers(free, at):
-            ends.append(point)
+            points.append(point)
             continue
         if shapely.distance(free, at) > touch:
-            raise _end_inside(pl, outlines, end, point, req.clearance_m)
+            raise _end_inside(pl, outlines, end, ends.pointer(end), point, req.clearance_m)
         near = np.array(shapely.ops.nearest_points(free, at)[0].coords[0])
         out = near - point
-        ends.append(near + out / max(float(np.hypot(*out)), 1e-300) * touch / 2)
+        points.append(near + out / max(float(np.hypot(*out)), 1e-300) * touch / 2)
     call.clock.lap("project")
 
     def stop() -> bool:
         return budget.expired() or (call.stop is not None and call.stop())
 
     try:
-        search = ston_plan.channels(ston_plan.mesh(free, stop=stop), ends[0], ends[1], k, stop=stop)
+        search = ston_plan.channels(ston_plan.mesh(free, stop=stop), points[0], points[1], k, stop=stop)
     except ston_plan.OffMesh as e:
-        raise invalid("/from" if e.end == "start" else "/to", "lies on no free ground") from None
+        raise invalid(ends.at[0] if e.end == "start" else ends.at[1], "lies on no free ground") from None
     except ston_plan.Stopped:
         if call.stop is not None and call.stop():
             raise CANCELLED from None
@@ -663,7 +666,7 @@ def _attempt(
         raise CANCELLED
     if not search.found:
         _none_found(search, budget.ms)
-        raise _Walled
+        return WALLED
     call.clock.lap("search")
     if search.stopped:
         warnings = [
@@ -674,24 +677,21 @@ def _attempt(
     longest = max(ch.length for ch in search.found)
     if not last and not search.stopped:
         if longest > bound:  # the longest way found is a real one: a corridor that proves it
-            raise _Grow(longest * PROOF / pl.w.stretch, False)
+            return Grow(longest * PROOF / pl.w.stretch, False)
         room = bound >= ston_plan.MAX_STRETCH * search.found[0].length  # no alternative lies outside
         if len(search.found) < k and not room and not search.exhausted:
-            raise _Grow(0.0, True)
+            return Grow(0.0, True)
     guides = [ch.guide.copy() for ch in search.found]
     for guide in guides:  # from and to themselves, where the search had to start beside them
         guide[0], guide[-1] = s, g
-    return _answer(req, pl, outlines, a, b, options, k, search, guides, warnings, call, bound, focal)
+    return _answer(ends, req, pl, outlines, search, guides, warnings, call, bound, focal)
 
 
 def _answer(
-    req: Any,
+    ends: Ends,
+    req: parse.PathRecord,
     pl: plane.Plane,
     outlines: obstacles.Outlines,
-    a: list[float],
-    b: list[float],
-    options: Any,
-    k: int,
     search: ston_plan.Search,
     guides: list[NDArray[np.float64]],
     warnings: list[str],
@@ -703,10 +703,10 @@ def _answer(
     as a FeatureCollection; ``bound`` the exit bound of the corridor searched (infinite on a
     layer's mesh, which holds every path), ``focal`` its reach in the plane (None on a mesh)."""
     longest = max(ch.length for ch in search.found)
-    opts = RouteOptions.model_validate(options or {})
+    a, b, k = ends.a, ends.b, ends.k
     if len(guides) < k and not search.stopped:  # a deadline's shortfall is said by _cut_short
         warnings = [*warnings, _fewer(search, k, len(guides))]
-    r = replace(req, opts=opts, warnings=list(warnings))
+    r = replace(req, warnings=list(warnings))
     for guide in guides:
         guide[0], guide[-1] = pl.route[0], pl.route[-1]
     t = time.perf_counter()
@@ -774,11 +774,14 @@ def _walls(
     return [geom for _fid, geom in grown]
 
 
-def _ends_lonlat(doc: dict[str, Any], a: list[float], b: list[float], crs: CRS | None) -> tuple[CRS, Any]:
-    """The request's CRS (``crs``, a batch's parsed once, or the body's), and from and to in lon/lat."""
+def _ends_lonlat(
+    doc: dict[str, Any], a: list[float], b: list[float], crs: CRS | None, at: tuple[str, str]
+) -> tuple[CRS, Any]:
+    """The request's CRS (``crs``, a batch's parsed once, or the body's), and from and to (at
+    ``at`` in the body) in lon/lat."""
     if crs is None:
         crs = request.crs(doc, ("obstacles",))
-    return crs, to_lonlat(crs, np.array([a, b], dtype=float), lambda i: "/from" if i == 0 else "/to")
+    return crs, to_lonlat(crs, np.array([a, b], dtype=float), lambda i: at[i])
 
 
 # The ground's lengths are the plane's to a part in 1e4 and 2 m more (the flat ellipse drawn round

@@ -57,6 +57,7 @@ def obstacles(
     max_vertices: int | None = None,
     expired: Callable[[], bool] | None = None,
     near: Any = None,
+    versions: dict[str, str] | None = None,
 ) -> tuple[geojson.Features, list[dict[str, Any]], list[tuple[str, Box]]]:
     """The obstacle layer of a request, in its CRS; what was fetched from each stored layer; and
     each source with features but none near the route, named, with the lon/lat box of them all.
@@ -70,7 +71,8 @@ def obstacles(
     stops when ``expired()`` (the deadline, or the client gone) says so.  A
     layer named twice in one request is fetched once.  The inline features'
     sources carry their lon/lat, taken there while they were parsed.  ``near``: the lon/lat area to take the features of instead of the route's
-    grown hull (a plan's sleeves round the paths it found on a mesh)."""
+    grown hull (a plan's sleeves round the paths it found on a mesh).  ``versions``: the version
+    each named layer is read at, where its reference pins none (a plan's mesh's)."""
     check_items(value, ptr)
     members, ptrs = items(value, ptr)
     parts: list[geojson.Features] = []
@@ -113,7 +115,7 @@ def obstacles(
         plain = isinstance(key[0], str) and (key[1] is None or isinstance(key[1], str))
         if plain and key in seen:
             continue  # the same layer again: its features are in already
-        f = _fetch(item, p, layers, near_area, max_vertices, expired)
+        f = _fetch(item, p, layers, near_area, max_vertices, expired, versions)
         if plain:
             seen.add(key)
         parts.append(_part(f, p))
@@ -146,9 +148,12 @@ def _fetch(
     area: Any,
     max_vertices: int | None,
     expired: Callable[[], bool] | None,
+    versions: dict[str, str] | None = None,
 ) -> Fetched:
     check_reference(ref, ptr)
     name, pinned = ref["layer"], ref.get("version")
+    if pinned is None and versions is not None:
+        pinned = versions.get(name)
     meta = layers.current(name)
     if meta is None:
         raise invalid(
