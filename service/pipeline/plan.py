@@ -644,7 +644,7 @@ def _attempt(
         if shapely.covers(free, at):
             points.append(point)
             continue
-        if shapely.distance(free, at) > touch:
+        if not shapely.distance(free, at) <= touch:  # NaN: no free ground at all in the corridor
             raise _end_inside(pl, outlines, end, ends.pointer(end), point, req.clearance_m)
         near = np.array(shapely.ops.nearest_points(free, at)[0].coords[0])
         out = near - point

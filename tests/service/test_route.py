@@ -595,6 +595,36 @@ def test_every_corridor_of_a_plan_takes_the_inline_obstacles_parsed_once(client,
     assert walks == ["/obstacles"]
 
 
+def test_ends_inside_one_obstacle_that_covers_the_whole_corridor_are_422_naming_it(client):
+    """A lake or a park sent whole, with both ends in it: the corridor has no free ground at all.
+    Said of from and the feature, single and as a batch's item, never a 500."""
+    lake = {
+        "type": "Feature",
+        "id": "lake",
+        "properties": {},
+        "geometry": {
+            "type": "Polygon",
+            "coordinates": [[[13.0, 52.0], [14.0, 52.0], [14.0, 53.0], [13.0, 52.0]]],
+        },
+    }
+    obstacles = {"type": "FeatureCollection", "features": [lake]}
+    a, b = [13.80, 52.10], [13.81, 52.11]
+    r = client.post("/v1/route", json={"from": a, "to": b, "obstacles": obstacles})
+    assert r.status_code == 422, r.text
+    errors = r.json()["errors"]
+    assert errors[0]["pointer"] == "/from" and "inside obstacle feature 0 (id 'lake')" in errors[0]["message"]
+    assert errors[1]["pointer"] == "/obstacles/features/0"
+    line = {"type": "Feature", "properties": {}, "geometry": {"type": "LineString", "coordinates": [a, b]}}
+    r = client.post(
+        "/v1/route/batch",
+        json={"routes": {"type": "FeatureCollection", "features": [line]}, "obstacles": obstacles},
+    )
+    assert r.status_code == 200, r.text
+    said = r.json()["features"][0]["properties"]["problem"]
+    assert said["status"] == 422
+    assert said["errors"][0]["pointer"] == "/routes/features/0/geometry/coordinates/0"
+
+
 def test_an_end_inside_a_building_names_it_and_far_ends_are_said_of_from_and_to(client):
     """Errors speak of what the request sent: the feature an end lies in (its index and id), and
     from or to, never the corridor route the planner builds round them."""
