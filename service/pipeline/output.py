@@ -4,6 +4,7 @@ with the diagnostics that say how they were found."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -126,38 +127,98 @@ def polygon_geometry(w: Working, ring: NDArray[np.float64]) -> dict[str, Any]:
     return {"type": "MultiPolygon", "coordinates": rings}
 
 
-def _run(
-    res: ston_core.TightenResult | ston_core.HullResult, w: Working, warnings: list[str]
-) -> dict[str, Any]:
-    """The diagnostics every solve reports: how the run went, and in which planes."""
-    p = res.processors
+@dataclass(frozen=True)
+class Run:
+    """How a solve went, as every answer says it: of one run of the core, or of a route's
+    pieces together."""
+
+    sweeps: int
+    converged: bool
+    stop_reason: str
+    processors: dict[str, int]  # initial, final, inserted, deleted
+    length_history_m: list[float]
+    working_crs: str
+    working_crs_reason: str
+
+    @classmethod
+    def of(cls, res: ston_core.TightenResult | ston_core.HullResult, w: Working) -> Run:
+        p = res.processors
+        return cls(
+            res.sweeps,
+            res.converged,
+            res.stop_reason,
+            {"initial": p.initial, "final": p.final, "inserted": p.inserted, "deleted": p.deleted},
+            res.length_history.tolist(),
+            w.label,
+            w.reason,
+        )
+
+    def diagnostics(self, crs: Any, warnings: list[str]) -> dict[str, Any]:
+        return {
+            "sweeps": self.sweeps,
+            "converged": self.converged,
+            "stop_reason": self.stop_reason,
+            "processors": self.processors,
+            "length_history_m": self.length_history_m,
+            "crs": crs_name(crs),
+            "working_crs": self.working_crs,
+            "working_crs_reason": self.working_crs_reason,
+            "warnings": warnings,
+        }
+
+
+def verified(res: ston_core.TightenResult) -> dict[str, Any]:
+    """What ``verify`` asked of a run: its gap to the exact shortest homotopic path, and whether
+    its homotopy class was checked."""
+    gap = res.optimality_gap
     return {
-        "sweeps": res.sweeps,
-        "converged": res.converged,
-        "stop_reason": res.stop_reason,
-        "processors": {"initial": p.initial, "final": p.final, "inserted": p.inserted, "deleted": p.deleted},
-        "length_history_m": res.length_history.tolist(),
-        "crs": crs_name(w.crs),
-        "working_crs": w.label,
-        "working_crs_reason": w.reason,
-        "warnings": warnings,
+        "optimality_gap": gap if gap is not None and math.isfinite(gap) else None,
+        "homotopy_verified": res.homotopy_verified,
+    }
+
+
+def path_answer(
+    req: PathRecord,
+    crs: Any,
+    run: Run,
+    geometry: dict[str, Any],
+    bends: list[int],
+    lengths_m: tuple[float, float],
+    warnings: list[str],
+    obstacle_points: int,
+    checked: dict[str, Any] | None,
+    **more: Any,
+) -> dict[str, Any]:
+    """The one answer of a path, tightened or smoothed, in one plane or in pieces (and each of a
+    plan's paths): its geometry, ``lengths_m`` (the path's and the route's) on the ground, its
+    ``bends``, and the diagnostics: the ``run``, ``more`` of the way it was solved, the stored
+    layers read, and what ``verify`` found (``checked``, None when it was not asked)."""
+    diagnostics = run.diagnostics(crs, warnings)
+    diagnostics["obstacle_points"] = obstacle_points
+    diagnostics["sample_spacing_m"] = None  # deprecated: nothing is sampled
+    diagnostics.update(more)
+    if req.fetched:
+        diagnostics["layers"] = req.fetched
+    if req.opts.verify and checked is not None:
+        diagnostics.update(checked)
+    return {
+        "type": "Feature",
+        "geometry": geometry,
+        "properties": {
+            "length_m": lengths_m[0],
+            "input_length_m": lengths_m[1],
+            "bends": bends,
+            "diagnostics": diagnostics,
+        },
     }
 
 
 def path_feature(req: PathRecord, pl: Plane, solved: SolvedPath, settings: Settings) -> dict[str, Any]:
     """The answer of tighten and smooth: the path as a Feature, lengths on the ground."""
     res, w, warnings = solved.result, pl.w, solved.warnings
-    diagnostics = _run(res, w, warnings)
-    diagnostics["obstacle_points"] = solved.obstacle_points
-    diagnostics["sample_spacing_m"] = None  # deprecated: nothing is sampled
+    more: dict[str, Any] = {}
     if solved.detours:
-        diagnostics["detours"] = solved.detours
-    if req.fetched:
-        diagnostics["layers"] = req.fetched
-    if req.opts.verify:
-        gap = res.optimality_gap
-        diagnostics["optimality_gap"] = gap if gap is not None and math.isfinite(gap) else None
-        diagnostics["homotopy_verified"] = res.homotopy_verified
+        more["detours"] = solved.detours
     if req.opts.snapshots:
         snaps = sorted(res.snapshots.items())
         total = sum(len(p) for _, p in snaps)
@@ -169,21 +230,23 @@ def path_feature(req: PathRecord, pl: Plane, solved: SolvedPath, settings: Setti
             warnings.append(
                 f"snapshots thinned to every {ordinal(step)} of those asked, to stay under the size limit"
             )
-        diagnostics["snapshots"] = [
+        more["snapshots"] = [
             {"sweep": s, "coordinates": back(w, p, pl.route, req.route.arr).tolist()} for s, p in snaps
         ]
     xy = back(w, res.path, pl.route, req.route.arr)
     geometry, bends = drawn(w, xy, req.opts, warnings)
-    return {
-        "type": "Feature",
-        "geometry": geometry,
-        "properties": {
-            "length_m": res.length,
-            "input_length_m": w.ground_length(pl.route),
-            "bends": bends,
-            "diagnostics": diagnostics,
-        },
-    }
+    return path_answer(
+        req,
+        w.crs,
+        Run.of(res, w),
+        geometry,
+        bends,
+        (res.length, w.ground_length(pl.route)),
+        warnings,
+        solved.obstacle_points,
+        verified(res),
+        **more,
+    )
 
 
 def drawn(
@@ -213,7 +276,7 @@ def drawn(
 def hull_feature(req: HullRecord, w: Working, solved: SolvedHull) -> dict[str, Any]:
     """The answer of hull: the polygon as a Feature, its area and perimeter on the ground."""
     h = solved.result
-    diagnostics = _run(h, w, solved.warnings)
+    diagnostics = Run.of(h, w).diagnostics(w.crs, solved.warnings)
     diagnostics["vertices"] = len(solved.ring)
     diagnostics["input_points"] = req.layer.vertex_count()
     if req.opts.snapshots:

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from ..errors import Deadline
 from ..geo import geojson, plane
-from ..geo.projection import GEOD, GNOMONIC_REACH_DEG, around, crs_name, from_lonlat
+from ..geo.projection import GEOD, GNOMONIC_REACH_DEG, around, from_lonlat
 from ..problems import Problem, invalid
 from ..settings import Settings
 from . import output, solve
@@ -393,54 +393,44 @@ def _feature(
             "obstacle_points": s.obstacle_points,
         }
         if opts.verify:
-            gap = r.optimality_gap
-            piece["optimality_gap"] = gap if gap is not None and math.isfinite(gap) else None
-            piece["homotopy_verified"] = r.homotopy_verified
+            piece.update(output.verified(r))
         pieces.append(piece)
-    diagnostics: dict[str, Any] = {
-        "sweeps": sweeps,
-        "converged": converged,
-        "stop_reason": stop_reason,
-        "processors": {
-            "initial": len(req.route.arr),
-            "final": len(ll),
-            "inserted": max(0, len(ll) - len(req.route.arr)),
-            "deleted": max(0, len(req.route.arr) - len(ll)),
-        },
-        "length_history_m": [before_m, length_m],
-        "crs": crs_name(w.crs),
-        "working_crs": f"{len(final)} gnomonic pieces",
-        "working_crs_reason": (
-            f"the route reaches more than {GNOMONIC_REACH_DEG:g} degrees from its centre, beyond any one "
-            f"gnomonic plane: it was {'smoothed' if smooth else 'tightened'} in pieces of up to "
-            f"{PIECE_M / 1e3:.0f} km, each in the gnomonic plane centred on it, over {passes} passes "
-            + (
-                "with the cuts moved half a piece for the second"
-                if smooth
-                else "with each cut moved onto the geodesic between its neighbours, or half a piece on"
-            )
-            + " (diagnostics.pieces)"
-        ),
-        "warnings": warnings,
-        "obstacle_points": sum(s.obstacle_points for _, _, s in final),
-        "sample_spacing_m": None,
-        "pieces": pieces,
-        "passes": passes,
-    }
-    if req.fetched:
-        diagnostics["layers"] = req.fetched
+    checked = None
     if opts.verify:
         gaps = [p["optimality_gap"] for p in pieces]
-        diagnostics["optimality_gap"] = None if None in gaps else max(gaps, key=abs)
         verified = [p["homotopy_verified"] for p in pieces]
-        diagnostics["homotopy_verified"] = None if None in verified else all(verified)
-    return {
-        "type": "Feature",
-        "geometry": geometry,
-        "properties": {
-            "length_m": length_m,
-            "input_length_m": before_m,
-            "bends": kept,
-            "diagnostics": diagnostics,
-        },
-    }
+        checked = {
+            "optimality_gap": None if None in gaps else max(gaps, key=abs),
+            "homotopy_verified": None if None in verified else all(verified),
+        }
+    n0, n1 = len(req.route.arr), len(ll)
+    run = output.Run(
+        sweeps,
+        converged,
+        stop_reason,
+        {"initial": n0, "final": n1, "inserted": max(0, n1 - n0), "deleted": max(0, n0 - n1)},
+        [before_m, length_m],
+        f"{len(final)} gnomonic pieces",
+        f"the route reaches more than {GNOMONIC_REACH_DEG:g} degrees from its centre, beyond any one "
+        f"gnomonic plane: it was {'smoothed' if smooth else 'tightened'} in pieces of up to "
+        f"{PIECE_M / 1e3:.0f} km, each in the gnomonic plane centred on it, over {passes} passes "
+        + (
+            "with the cuts moved half a piece for the second"
+            if smooth
+            else "with each cut moved onto the geodesic between its neighbours, or half a piece on"
+        )
+        + " (diagnostics.pieces)",
+    )
+    return output.path_answer(
+        req,
+        w.crs,
+        run,
+        geometry,
+        kept,
+        (length_m, before_m),
+        warnings,
+        sum(s.obstacle_points for _, _, s in final),
+        checked,
+        pieces=pieces,
+        passes=passes,
+    )
