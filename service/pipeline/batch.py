@@ -32,6 +32,7 @@ from . import refs, request, stages
 from .clock import Clock, TimeBudget
 from .local import Local
 from .options import MAX_DEADLINE_MS, whole
+from .parse import Item
 
 SUMMARY_FAILURES = 100  # failures listed in the summary; every one is in its own feature
 
@@ -170,26 +171,14 @@ def _one(
 ) -> dict[str, Any]:
     """Route ``i`` solved as a single request, or its problem."""
     try:
-        opts = _route_options(b, i, feature)
-        doc = {"route": feature, "obstacles": b.obstacles, "options": opts}
-        # The batch's CRS goes on parsed, unless the route names one of its own to check against it.
-        own_crs = isinstance(feature, dict) and "crs" in feature
-        if own_crs:
-            doc["crs"] = b.crs.srs
+        item = Item(feature, f"/routes/features/{i}", b.obstacles, _route_options(b, i, feature), b.crs)
         clock = Clock()
         # What is left of the batch's snapshot budget is this route's limit.
         here = settings.model_copy(update={"max_snapshot_vertices": max(1, snapshot_budget[0])})
-        call = stages.Call(
-            here,
-            clock,
-            stop=stop,
-            layers=layers,
-            shared=b.shared,
-            route_ptr=f"/routes/features/{i}",
-            crs=None if own_crs else b.crs,
-            within=b.budget,
-        )
-        result = stages.MODES[b.mode].work(doc, call)
+        call = stages.Call(here, clock, stop=stop, layers=layers, shared=b.shared, within=b.budget)
+        work = stages.MODES[b.mode].item
+        assert work is not None  # a batch's mode has its items' work (parse checks the mode)
+        result = work(item, call)
         result["properties"]["diagnostics"]["elapsed_ms"] = clock.elapsed_ms()
         for snap in result["properties"]["diagnostics"].get("snapshots") or []:
             snapshot_budget[0] -= len(snap["coordinates"])

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from pyproj import CRS
-
 from ..layers import Layers
 from ..settings import Settings
 from .clock import Clock, TimeBudget
@@ -23,6 +21,4 @@ class Call:
     stop: Stop | None = None  # true once the client hung up
     layers: Layers | None = None  # resolves references to stored obstacle layers
     shared: dict[str, Local] | None = None  # inline obstacles parsed once, for a batch or a plan
-    route_ptr: str = "/route"  # where the route sits in the body (a batch's routes sit elsewhere)
-    crs: CRS | None = None  # a batch's CRS, parsed once for all its routes
     within: TimeBudget | None = None  # what is left of a batch's budget bounds each route's

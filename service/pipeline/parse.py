@@ -19,7 +19,7 @@ from pyproj import CRS
 
 from ..geo import geojson, mistakes, plane
 from ..layers import Layers
-from ..problems import invalid
+from ..problems import invalid, problem
 from ..settings import Settings
 from . import refs, request
 from .clock import TimeBudget
@@ -43,40 +43,93 @@ class PathRecord:
     subject: str = mistakes.ROUTE  # what the request calls the route: a plan's is ``from and to``
 
 
-def read_path(
-    doc: Any,
+@dataclass(frozen=True)
+class Item:
+    """One route of a batch as its stages take it: the route as sent and where it sits in the
+    batch, the batch's obstacles and CRS, and the options (the batch's, and the route's own)."""
+
+    route: Any
+    ptr: str
+    obstacles: Any
+    options: dict[str, Any]
+    crs: CRS  # the batch's, parsed once for every route
+
+    def checked_crs(self) -> CRS:
+        """The batch's CRS, once a crs the route names of its own (GeoJSON 2008's) is found the same."""
+        own = geojson.legacy_crs(self.route, self.ptr)
+        if own is None:
+            return self.crs
+        crs = request.one_crs([(f"{self.ptr}/crs", own)])
+        if not crs.equals(self.crs, ignore_axis_order=True):
+            message = (
+                f"names {crs.to_string()}, but the batch's coordinates are in {self.crs.to_string()}; "
+                "every coordinate of a batch is in one CRS"
+            )
+            raise problem(
+                "Conflicting CRS",
+                f"{self.ptr}/crs: {message}",
+                errors=[{"pointer": f"{self.ptr}/crs", "message": message}],
+            )
+        return self.crs
+
+
+def read_path(doc: Any, model: type[BaseModel], settings: Settings, **how: Any) -> PathRecord:
+    """A tighten or smooth body read into its record (see :func:`read_route` for ``how``)."""
+    body = request.body(doc, ("route", "obstacles"))
+    return read_route(
+        body["route"],
+        "/route",
+        body["obstacles"],
+        body.get("options"),
+        lambda: request.crs(body, ("route", "obstacles")),
+        model,
+        settings,
+        **how,
+    )
+
+
+def read_item(item: Item, model: type[BaseModel], settings: Settings, **how: Any) -> PathRecord:
+    """A batch's route read into its record (see :func:`read_route` for ``how``)."""
+    return read_route(
+        item.route, item.ptr, item.obstacles, item.options, item.checked_crs, model, settings, **how
+    )
+
+
+def read_route(
+    route_value: Any,
+    route_ptr: str,
+    obstacles: Any,
+    options: Any,
+    crs_of: Callable[[], CRS],
     model: type[BaseModel],
     settings: Settings,
     *,
     layers: Layers | None = None,
     shared: dict[str, Local] | None = None,
-    route_ptr: str = "/route",
     stop: Callable[[], bool] | None = None,
-    crs: CRS | None = None,
     within: TimeBudget | None = None,
     since: float | None = None,
     reach_ll: NDArray[np.float64] | None = None,
 ) -> PathRecord:
-    """A tighten or smooth body read into its record.  ``layers`` resolves references to stored
-    obstacle layers; ``shared`` and ``route_ptr`` serve a batch: its inline obstacles parsed once,
-    and where its route sits, the batch's CRS (parsed once for all its routes) and what is left of
-    the batch's budget.  The time budget is set here, once, from ``since`` (when the body was in,
-    so the JSON parse is spent from it; None: now): it covers fetching the obstacles as well as
-    the solve; ``stop()`` (the client gone) ends a fetch.  ``reach_ll``: lon/lat points beyond
-    the route the path may reach (a detour's), whose hull the obstacles are taken for as well."""
-    body = request.body(doc, ("route", "obstacles"))
-    opts = request.options(model, body.get("options"))
+    """A path request's members read into its record: the route (at ``route_ptr``), its obstacles,
+    its options, and its CRS (``crs_of()``, once the route is read).  ``layers`` resolves references
+    to stored obstacle layers; ``shared`` holds inline obstacles parsed already (a batch's), and
+    ``within`` what is left of a batch's budget.  The time budget is set here, once, from
+    ``since`` (when the body was in, so the JSON parse is spent from it; None: now): it covers
+    fetching the obstacles as well as the solve; ``stop()`` (the client gone) ends a fetch.
+    ``reach_ll``: lon/lat points beyond the route the path may reach (a detour's), whose hull the
+    obstacles are taken for as well."""
+    opts = request.options(model, options)
     budget = request.budget(opts, settings, within, since)
-    route = geojson.route(body["route"], route_ptr)
+    route = geojson.route(route_value, route_ptr)
     check_route(route, opts, settings)
-    if crs is None:
-        crs = request.crs(body, ("route", "obstacles"))
+    crs = crs_of()
     geojson.check_seams(route, crs.is_geographic)
     return path_record(
         opts,
         crs,
         route,
-        body["obstacles"],
+        obstacles,
         budget,
         settings,
         layers=layers,

@@ -39,6 +39,7 @@ import enum
 import hashlib
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -131,12 +132,12 @@ class Ends:
         return self.at[0] if end == "from" else self.at[1]
 
 
-def batch_item(doc: Any, call: Call) -> dict[str, Any]:
+def batch_item(item: parse.Item, call: Call) -> dict[str, Any]:
     """One item of ``POST /v1/route/batch``: its route feature's first and last positions are
     from and to; the answer is the shortest path as a Feature, the alternatives in its
-    ``properties.alternatives``.  A problem points into the item (``call.route_ptr``)."""
-    ptr = call.route_ptr
-    feature = doc.get("route")
+    ``properties.alternatives``.  A problem points into the item (``item.ptr``)."""
+    ptr = item.ptr
+    feature = item.route
     geom = (
         feature.get("geometry") if isinstance(feature, dict) and feature.get("type") == "Feature" else feature
     )
@@ -166,7 +167,17 @@ def batch_item(doc: Any, call: Call) -> dict[str, Any]:
         )
     last = last or (len(coords) - 1,)
     start, goal = (f"{at}/coordinates/" + "/".join(map(str, e)) for e in (first, last))
-    fc = _plan(doc, _point(coords[0], start), _point(coords[-1], goal), (start, goal), at, call)
+    crs = item.checked_crs()
+    fc = _plan(
+        item.obstacles,
+        item.options,
+        lambda: crs,
+        _point(coords[0], start),
+        _point(coords[-1], goal),
+        (start, goal),
+        at,
+        call,
+    )
     best = fc["features"][0]
     props = best["properties"]
     if len(fc["features"]) > 1:
@@ -193,11 +204,22 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
     for key in ("from", "to", "obstacles"):
         if key not in doc:
             raise invalid(f"/{key}", "is required")
-    return _plan(doc, _point(doc["from"], "/from"), _point(doc["to"], "/to"), ("/from", "/to"), "", call)
+    return _plan(
+        doc["obstacles"],
+        doc.get("options"),
+        lambda: request.crs(doc, ("obstacles",)),
+        _point(doc["from"], "/from"),
+        _point(doc["to"], "/to"),
+        ("/from", "/to"),
+        "",
+        call,
+    )
 
 
 def _plan(
-    doc: dict[str, Any],
+    obstacles: Any,
+    options: Any,
+    crs_of: Callable[[], CRS],
     start: tuple[list[float], bool],
     goal: tuple[list[float], bool],
     at: tuple[str, str],
@@ -205,13 +227,13 @@ def _plan(
     call: Call,
 ) -> dict[str, Any]:
     """The plan between ``start`` and ``goal`` (each a position, and whether it carried an
-    elevation), which sit in the body at ``at``, in the request at ``item`` (a batch's item); ``doc``
-    gives the obstacles, crs and options."""
+    elevation), which sit in the body at ``at``, in the request at ``item`` (a batch's item), among
+    ``obstacles`` with ``options``, in the CRS ``crs_of()`` gives once they are read."""
     (a, a_z), (b, b_z) = start, goal
     raised = [key for key, z in (("from", a_z), ("to", b_z)) if z]
     if a == b:
         raise invalid(at[1], "is the same point as from")
-    options = dict(doc.get("options") or {}) if isinstance(doc.get("options"), dict) else doc.get("options")
+    options = dict(options or {}) if isinstance(options, dict) else options
     k = 1
     if isinstance(options, dict):
         k = whole(options.pop("alternatives", 1))  # 2.0 is the integer 2, as the document counts it
@@ -225,9 +247,10 @@ def _plan(
     st = call.settings
     within = TimeBudget.asked(ms, st.default_deadline_ms, st.max_deadline_ms, call.within, call.clock.since)
     call = replace(call, within=within)
-    crs, ends_ll = _ends_lonlat(doc, a, b, None if "crs" in doc else call.crs, at)
+    crs = crs_of()
+    ends_ll = to_lonlat(crs, np.array([a, b], dtype=float), lambda i: at[i])
     opts = request.options(RouteOptions, options)
-    ends = Ends(a, b, ends_ll, crs, doc["obstacles"], options, opts, k, at, item)
+    ends = Ends(a, b, ends_ll, crs, obstacles, options, opts, k, at, item)
     dist_m = float(_GEOD.inv(*ends_ll[0], *ends_ll[1])[2])
     reach_m = REACH * dist_m + REACH_M
     most_m = MAX_REACH * dist_m + MAX_REACH_M
@@ -772,16 +795,6 @@ def _walls(
     plain = by_feature(originals(pl.layer, pl.xy, outlines.pairs()))
     grown, _, _ = open_ends(grown, ends, r, pl.layer.describe, plain)  # the tightening says so
     return [geom for _fid, geom in grown]
-
-
-def _ends_lonlat(
-    doc: dict[str, Any], a: list[float], b: list[float], crs: CRS | None, at: tuple[str, str]
-) -> tuple[CRS, Any]:
-    """The request's CRS (``crs``, a batch's parsed once, or the body's), and from and to (at
-    ``at`` in the body) in lon/lat."""
-    if crs is None:
-        crs = request.crs(doc, ("obstacles",))
-    return crs, to_lonlat(crs, np.array([a, b], dtype=float), lambda i: at[i])
 
 
 # The ground's lengths are the plane's to a part in 1e4 and 2 m more (the flat ellipse drawn round

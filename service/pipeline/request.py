@@ -64,6 +64,12 @@ def crs(body: dict[str, Any], members: tuple[str, ...]) -> CRS:
         legacy = geojson.legacy_crs(body[m], f"/{m}")
         if legacy is not None:
             named.append((f"/{m}/crs", legacy))
+    return one_crs(named)
+
+
+def one_crs(named: list[tuple[str, str]]) -> CRS:
+    """The CRS each of ``named`` (pointer, CRS text) names, refused unless they are one; CRS84 when
+    there are none."""
     if not named:
         return parse_crs(LONLAT_CRS)
     first_ptr, first = named[0]

@@ -26,24 +26,26 @@ from .options import HullOptions, RouteOptions, SmoothOptions, TightenOptions
 
 
 def _path(
-    doc: Any, call: Call, model: type[TightenOptions], solver: Callable[[Any], solve.Solver]
+    read: Callable[..., parse.PathRecord],
+    call: Call,
+    model: type[TightenOptions],
+    solver: Callable[[Any], solve.Solver],
 ) -> dict[str, Any]:
-    """The stages of a path solve; ``solver(options)`` is the core function to run.
+    """The stages of a path solve; ``read(model, settings, ...)`` reads the request (a body, or a
+    batch's item: :func:`.parse.read_path`, :func:`.parse.read_item`), ``solver(options)`` is the
+    core function to run.
 
     A detour (``on_crossing: "detour"``) that runs beyond the area the
     obstacles were taken for has them taken again for its points too, within
     the same time budget, until they cover it."""
     reach, within = None, call.within
     for _ in range(MAX_REACH):
-        req = parse.read_path(
-            doc,
+        req = read(
             model,
             call.settings,
             layers=call.layers,
             shared=call.shared,
-            route_ptr=call.route_ptr,
             stop=call.stop,
-            crs=call.crs,
             within=within,
             since=call.clock.since if reach is None else None,
             reach_ll=reach,
@@ -75,9 +77,17 @@ def _path(
     return feature
 
 
+def _tightener(opts: Any) -> solve.Solver:
+    return partial(ston_core.tighten, schedule=opts.schedule)
+
+
+def _smoother(_opts: Any) -> solve.Solver:
+    return ston_core.smooth
+
+
 def tighten(doc: Any, call: Call) -> dict[str, Any]:
     """``POST /v1/tighten``: the shortest path homotopic to the route."""
-    return _path(doc, call, TightenOptions, lambda opts: partial(ston_core.tighten, schedule=opts.schedule))
+    return _path(partial(parse.read_path, doc), call, TightenOptions, _tightener)
 
 
 def smooth(doc: Any, call: Call) -> dict[str, Any]:
@@ -85,7 +95,7 @@ def smooth(doc: Any, call: Call) -> dict[str, Any]:
 
     The service grows the obstacles by the clearance on the ground itself, so
     the core smooths among the grown outlines with no clearance of its own."""
-    return _path(doc, call, SmoothOptions, lambda _opts: ston_core.smooth)
+    return _path(partial(parse.read_path, doc), call, SmoothOptions, _smoother)
 
 
 def hull(doc: Any, call: Call) -> dict[str, Any]:
@@ -104,18 +114,29 @@ MAX_REACH = 4  # times the obstacles are taken again for a detour that runs beyo
 
 @dataclass(frozen=True)
 class Mode:
-    """A mode's options model (with its defaults) and the work that answers it."""
+    """A mode's options model (with its defaults), the work that answers a body of it, and the
+    work that answers one route of a batch of it (None: the mode has no batches)."""
 
     options: type[BaseModel]
     work: Callable[[Any, Call], dict[str, Any]]
+    item: Callable[[parse.Item, Call], dict[str, Any]] | None = None
     is_path: bool = True  # a path from a route (tighten, smooth); the hull has no route, batch or layer
 
 
 # The one table of modes: the endpoints, batches, OGC processes and the CLI all look them up here.
 MODES: dict[str, Mode] = {
-    "tighten": Mode(TightenOptions, tighten),
-    "smooth": Mode(SmoothOptions, smooth),
+    "tighten": Mode(
+        TightenOptions,
+        tighten,
+        lambda it, call: _path(partial(parse.read_item, it), call, TightenOptions, _tightener),
+    ),
+    "smooth": Mode(
+        SmoothOptions,
+        smooth,
+        lambda it, call: _path(partial(parse.read_item, it), call, SmoothOptions, _smoother),
+    ),
     "hull": Mode(HullOptions, hull, is_path=False),
-    # Planning's batch items: each route's first and last positions are from and to.
-    "route": Mode(RouteOptions, plan.batch_item),
+    # Planning: a body is /v1/route's; a batch's item has its route's first and last positions as
+    # from and to.
+    "route": Mode(RouteOptions, plan.route, plan.batch_item),
 }

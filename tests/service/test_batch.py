@@ -93,6 +93,25 @@ def test_a_route_that_is_no_feature_gets_its_own_422_and_the_rest_are_solved(cli
     assert r.json()["summary"]["failed"] == 2
 
 
+@pytest.mark.parametrize("path", ["/v1/tighten/batch", "/v1/route/batch"])
+def test_a_route_naming_a_crs_of_its_own_is_checked_against_the_batchs(path, client):
+    """A route feature with a GeoJSON 2008 crs member: the same as the batch's is solved, another is
+    that route's 422 at its own crs member (a route batch took its coordinates as lon/lat)."""
+
+    def named(name):
+        return {**_route(name), "crs": {"type": "name", "properties": {"name": name}}}
+
+    r = client.post(
+        path, json=_batch(named("urn:ogc:def:crs:OGC:1.3:CRS84"), named("urn:ogc:def:crs:EPSG::32633"))
+    )
+    assert r.status_code == 200, r.text
+    same, other = r.json()["features"]
+    assert "problem" not in same["properties"]
+    p = other["properties"]["problem"]
+    assert p["title"] == "Conflicting CRS" and p["errors"][0]["pointer"] == "/routes/features/1/crs"
+    assert "EPSG:32633" in p["detail"] and "the batch's coordinates are in EPSG:4326" in p["detail"]
+
+
 def test_each_route_is_answered_as_a_single_request(client):
     body = _batch(_route("a"), _route("b"))
     batch = client.post("/v1/tighten/batch", json=body).json()["features"]
