@@ -400,3 +400,34 @@ def test_a_bbox_across_the_antimeridian(server):
     assert {"Fiji", "Russia"} <= names
     # The same box in EPSG:4326's order, latitude first.
     assert _ids(items, {"bbox": "-20,177,70,-178", "bbox-crs": EPSG_4326, "limit": 3}) == across
+
+
+def test_a_page_of_a_document_escapes_what_a_client_stored():
+    """The HTML of an OGC answer comes from a template, autoescaped: a layer's title, a feature's
+    id or properties are text on the page, never markup."""
+    from service.web.routes.ogc import MAX_COLUMNS, page
+
+    doc = {
+        "title": "<script>alert(1)</script>",
+        "description": "bike & walk",
+        "links": [{"href": '/x?a=1&b="2"', "rel": "self", "type": "application/json"}],
+        "collections": [{"id": "c<1>", "links": [{"rel": "self", "href": "/ogc/collections/c1"}]}],
+        "features": [
+            {
+                "type": "Feature",
+                "id": "<i>7</i>",
+                "geometry": {"type": "Point", "coordinates": [1, 2]},
+                "properties": {f"p{k}": f"<v{k}>" for k in range(MAX_COLUMNS + 3)},
+            }
+        ],
+    }
+    text = page("A <title>", doc)
+    assert "<script" not in text and "&lt;script&gt;alert(1)&lt;/script&gt;" in text
+    assert "<title>A &lt;title&gt;</title>" in text
+    assert "<p>bike &amp; walk</p>" in text
+    assert 'href="/x?a=1&amp;b=&#34;2&#34;"' in text
+    assert '<a href="/ogc/collections/c1">c&lt;1&gt;</a>' in text
+    head = text[text.index("<tr>") : text.index("</tr>")]
+    assert head.count("<th>") == 2 + MAX_COLUMNS  # id, geometry and the first properties
+    assert "<td>&lt;i&gt;7&lt;/i&gt;</td><td>Point</td><td>&lt;v0&gt;</td>" in text
+    assert "<i>" not in text

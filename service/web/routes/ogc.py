@@ -19,14 +19,15 @@ asks.  The solvers are OGC API – Processes beside these
 
 from __future__ import annotations
 
-import html
 import re
 from collections.abc import Callable
 from functools import cache
+from pathlib import Path
 from typing import Any
 from urllib.parse import urlencode
 
 import anyio
+import jinja2
 import numpy as np
 import orjson
 import shapely
@@ -182,59 +183,67 @@ def answer(request: Request, doc: Any, title: str, media: str = JSON, **headers:
     return Response(orjson.dumps(doc), media_type=media, headers=headers)
 
 
+_PAGES = jinja2.Environment(
+    loader=jinja2.FileSystemLoader(Path(__file__).resolve().parents[1] / "templates"),
+    autoescape=True,
+    keep_trailing_newline=True,
+)
+LISTS = ("collections", "processes", "jobs")  # the lists a page shows each item of, with its link
+MAX_COLUMNS = 12  # of a page's table of features: its properties beyond these are in the JSON
+
+
 def page(title: str, doc: Any) -> str:
-    """An HTML page of a JSON document: its title and description, its links, its lists, the rest."""
-    e = html.escape
-    parts = [f"<!doctype html><html lang=en><head><meta charset=utf-8><title>{e(title)}</title></head><body>"]
-    parts.append(f"<h1>{e(str(doc.get('title', title)) if isinstance(doc, dict) else title)}</h1>")
-    if isinstance(doc, dict):
-        if doc.get("description"):
-            parts.append(f"<p>{e(str(doc['description']))}</p>")
-        links = doc.get("links") or []
-        if links:
-            parts.append("<h2>Links</h2><ul>")
-            for ln in links:
-                href = e(str(ln.get("href", "")))
-                text = e(str(ln.get("title") or ln.get("rel") or href))
-                parts.append(
-                    f'<li><a href="{href}">{text}</a> ({e(str(ln.get("rel", "")))}, {e(str(ln.get("type", "")))})</li>'
-                )
-            parts.append("</ul>")
-        for key in ("collections", "processes", "jobs"):
-            items = doc.get(key)
-            if isinstance(items, list):
-                parts.append(f"<h2>{e(key.title())}</h2><ul>")
-                for it in items:
-                    self_link = next(
-                        (ln["href"] for ln in it.get("links", []) if ln.get("rel") == "self"), ""
-                    )
-                    name = it.get("title") or it.get("id") or it.get("jobID")
-                    more = it.get("description") or it.get("status") or ""
-                    parts.append(f'<li><a href="{e(self_link)}">{e(str(name))}</a> {e(str(more))}</li>')
-                parts.append("</ul>")
-        if isinstance(doc.get("features"), list):
-            parts.append(_features_table(doc["features"]))
-    parts.append("<h2>As JSON</h2><pre>")
-    parts.append(e(orjson.dumps(doc, option=orjson.OPT_INDENT_2).decode()))
-    parts.append("</pre></body></html>")
-    return "".join(parts)
+    """An HTML page of a JSON document: its title and description, its links, its lists, its
+    features as a table, and the document itself (``templates/page.html``, autoescaped)."""
+    d = doc if isinstance(doc, dict) else {}
+    links = [
+        {
+            "href": str(ln.get("href", "")),
+            "text": str(ln.get("title") or ln.get("rel") or ln.get("href", "")),
+            "rel": str(ln.get("rel", "")),
+            "type": str(ln.get("type", "")),
+        }
+        for ln in d.get("links") or []
+    ]
+    lists = [
+        {
+            "heading": key.title(),
+            "entries": [
+                {
+                    "href": next((ln["href"] for ln in it.get("links", []) if ln.get("rel") == "self"), ""),
+                    "name": str(it.get("title") or it.get("id") or it.get("jobID")),
+                    "more": str(it.get("description") or it.get("status") or ""),
+                }
+                for it in d[key]
+            ],
+        }
+        for key in LISTS
+        if isinstance(d.get(key), list)
+    ]
+    return _PAGES.get_template("page.html").render(
+        title=title,
+        heading=str(d.get("title", title)) if isinstance(doc, dict) else title,
+        description=str(d["description"]) if d.get("description") else None,
+        links=links,
+        lists=lists,
+        features=_features_table(d["features"]) if isinstance(d.get("features"), list) else None,
+        json=orjson.dumps(doc, option=orjson.OPT_INDENT_2).decode(),
+    )
 
 
-def _features_table(features: list[Any]) -> str:
-    e = html.escape
+def _features_table(features: list[Any]) -> dict[str, Any]:
+    """The head and rows of a table of features: id, geometry type, and their first properties."""
     keys: list[str] = []
     for f in features:
         for k in f.get("properties") or {}:
-            if k not in keys and len(keys) < 12:
+            if k not in keys and len(keys) < MAX_COLUMNS:
                 keys.append(k)
-    head = "".join(f"<th>{e(k)}</th>" for k in ["id", "geometry", *keys])
     rows = []
     for f in features:
         props = f.get("properties") or {}
         geom = (f.get("geometry") or {}).get("type", "")
-        cells = [str(f.get("id", "")), geom, *(str(props.get(k, "")) for k in keys)]
-        rows.append("<tr>" + "".join(f"<td>{e(c)}</td>" for c in cells) + "</tr>")
-    return f"<h2>Features</h2><table><tr>{head}</tr>{''.join(rows)}</table>"
+        rows.append([str(f.get("id", "")), geom, *(str(props.get(k, "")) for k in keys)])
+    return {"head": ["id", "geometry", *keys], "rows": rows}
 
 
 def _crs(text: str | None, parameter: str) -> str:

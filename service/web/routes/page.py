@@ -5,6 +5,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
+import jinja2
 from fastapi import APIRouter, Request
 from fastapi.staticfiles import StaticFiles
 from starlette.responses import HTMLResponse
@@ -23,14 +24,13 @@ def examples_dir() -> Path:
 router = APIRouter(include_in_schema=False)
 
 
-def _attr(text: str) -> str:
-    return text.replace("&", "&amp;").replace('"', "&quot;").replace("<", "&lt;")
-
-
 @lru_cache(maxsize=4)
 def _page(tile_url: str, attribution: str) -> str:
-    html = (STATIC / "index.html").read_text(encoding="utf-8")
-    return html.replace("{{TILE_URL}}", _attr(tile_url)).replace("{{TILE_ATTRIBUTION}}", _attr(attribution))
+    """``static/index.html`` with the server's tiles in it, autoescaped."""
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(STATIC), autoescape=True, keep_trailing_newline=True
+    )
+    return env.get_template("index.html").render(TILE_URL=tile_url, TILE_ATTRIBUTION=attribution)
 
 
 @router.get("/", response_class=HTMLResponse)
