@@ -50,5 +50,19 @@ class TooMuchData(ServiceError):
         self.pointer = pointer
 
 
+class BadCRS(ServiceError):
+    """A CRS text the service cannot read as a CRS: not a string, or empty."""
+
+
+class UnknownCRS(BadCRS):
+    """No CRS PROJ knows is named by the text (or the text is too long, or has too many parameters,
+    to be tried)."""
+
+
+class UnsupportedCRS(BadCRS):
+    """The text names something a path cannot be worked in: an operation (a PROJ pipeline), or a
+    CRS neither geographic nor projected."""
+
+
 class Deadline(ServiceError):
     """The request's deadline came before its obstacles were all read: nothing could be solved."""

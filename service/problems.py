@@ -17,6 +17,7 @@ from ston_core.errors import (
 )
 
 from .errors import (
+    BadCRS,
     Deadline,
     LayerChanged,
     PreconditionFailed,
@@ -25,6 +26,8 @@ from .errors import (
     StoreFull,
     StoreUnavailable,
     TooMuchData,
+    UnknownCRS,
+    UnsupportedCRS,
     VersionGone,
 )
 from .units import CLIENT_CLOSED
@@ -221,6 +224,9 @@ ERRORS: tuple[Row, ...] = (
     Row(LayerChanged, 409, "Layer changed"),
     Row(TooMuchData, 422, "Too many obstacle vertices", "/obstacles"),
     Row(Deadline, 503, "Deadline passed", retry_after=1),
+    Row(UnknownCRS, 422, "Unknown CRS"),
+    Row(UnsupportedCRS, 422, "Unsupported CRS"),
+    Row(BadCRS, 422, "Invalid request"),
 )
 
 
@@ -228,8 +234,9 @@ def row(e: Exception) -> Row:
     return next(r for r in ERRORS if isinstance(e, r.cls))
 
 
-def from_service(e: ServiceError) -> Problem:
-    """The problem answering a failure of the stores or of a bound on their work, from :data:`ERRORS`."""
+def from_service(e: ServiceError, pointer: str | None = None) -> Problem:
+    """The problem answering a failure of the stores, of a bound on their work, or of what a request
+    named (a CRS), from :data:`ERRORS`; ``pointer``: where in the body, for a 422."""
     r = row(e)
     headers = {"Retry-After": str(r.retry_after)} if r.retry_after is not None else {}
     detail = str(e)
@@ -237,7 +244,7 @@ def from_service(e: ServiceError) -> Problem:
         detail += "; requests with inline obstacles are not affected"
     if isinstance(e, PreconditionFailed) and e.current is not None:
         headers["ETag"] = f'"{e.current}"'
-    pointer = getattr(e, "pointer", None) or r.pointer
+    pointer = pointer or getattr(e, "pointer", None) or r.pointer
     if pointer is not None and r.status == 422:
         return Problem(
             r.status, r.title, f"{pointer}: {detail}", errors=[{"pointer": pointer, "message": detail}]

@@ -45,6 +45,7 @@ import shapely
 from pyproj import CRS
 
 from .. import DISTRIBUTION
+from ..errors import BadCRS
 from ..geo.projection import parse_crs, shapes_from_lonlat, shapes_to_lonlat
 from ..pipeline.fleet import Item, Spec, run_dask, run_local
 from ..pipeline.imports import READ_ERRORS
@@ -162,7 +163,10 @@ def _read_routes(path: str, layer: str | None, *, plans: bool = False) -> Routes
         tracks = _track_points(path, fids) if path.lower().endswith(".gpx") and layer == "tracks" else {}
     except READ_ERRORS as e:
         raise BatchCliError(f"cannot read routes {path!r}: {e}") from None
-    crs = parse_crs(info.get("crs") or LONLAT_CRS)
+    try:
+        crs = parse_crs(info.get("crs") or LONLAT_CRS)
+    except BadCRS as e:
+        raise BatchCliError(f"routes {path!r}: its CRS cannot be read: {e}") from None
     every = [str(f) for f in info["fields"]]
     # A file ston batch wrote, sent back: its results' columns (GPX extensions read as ogr_...)
     # are this run's to write again, not attributes to keep beside them.

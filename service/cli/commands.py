@@ -20,6 +20,7 @@ from typing import Any, get_args
 from ston_core.errors import EngineError
 
 from .. import DISTRIBUTION
+from ..errors import BadCRS
 from ..layers import open_layers
 from ..pipeline.options import SCHEDULES, RouteOptions, SmoothOptions, TightenOptions, describe
 from ..problems import from_core
@@ -89,7 +90,7 @@ def _read_gdal(path: str, what: str, crs: str, quiet: bool) -> Any:
     try:
         source = parse_crs(info.get("crs") or LONLAT_CRS)
         target = parse_crs(crs)
-    except (Problem, CRSError) as e:
+    except (BadCRS, CRSError) as e:
         raise CliError(f"{what} {path!r}: its CRS cannot be read: {e}") from None
     geoms = shapely.from_wkb(wkb)
     if not source.equals(target):

@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 from pyproj import CRS, Geod, Proj, Transformer
 from pyproj.exceptions import CRSError
 
+from ..errors import BadCRS, UnknownCRS, UnsupportedCRS
 from ..problems import invalid, quote
 from ..units import EARTH_LEAST_RADIUS_M, EARTH_MEAN_RADIUS_M, LONLAT_CRS
 from ._lru import Lru
@@ -123,21 +124,21 @@ class Working:
 
 
 def parse_crs(text: object) -> CRS:
+    """The CRS ``text`` names, parsed once per distinct text; :class:`~service.errors.BadCRS` (or
+    one of its kinds) saying what is wrong with it, in words a message puts after its place."""
     if not isinstance(text, str) or not text.strip():
-        raise invalid("/crs", "must be a CRS string such as 'EPSG:4326'")
+        raise BadCRS("must be a CRS string such as 'EPSG:4326'")
     if len(text) > MAX_CRS_CHARS:
-        raise invalid(
-            "/crs", f"is {len(text)} characters long, above the limit of {MAX_CRS_CHARS}", "Unknown CRS"
-        )
+        raise UnknownCRS(f"is {len(text)} characters long, above the limit of {MAX_CRS_CHARS}")
     if text.count("+") > MAX_PROJ_PARAMS:
-        raise invalid("/crs", f"has more than {MAX_PROJ_PARAMS} PROJ parameters", "Unknown CRS")
+        raise UnknownCRS(f"has more than {MAX_PROJ_PARAMS} PROJ parameters")
     if "pipeline" in text.lower() and "+proj" in text.lower():
-        raise invalid("/crs", "is a PROJ pipeline, an operation rather than a CRS", "Unsupported CRS")
+        raise UnsupportedCRS("is a PROJ pipeline, an operation rather than a CRS")
     crs = _crs(text)
     if crs is None:
-        raise invalid("/crs", f"unknown CRS {quote(text)}", "Unknown CRS")
+        raise UnknownCRS(f"unknown CRS {quote(text)}")
     if not (crs.is_geographic or crs.is_projected):
-        raise invalid("/crs", f"{quote(text)} is neither geographic nor projected", "Unsupported CRS")
+        raise UnsupportedCRS(f"{quote(text)} is neither geographic nor projected")
     return crs
 
 

@@ -24,12 +24,13 @@ import pyogrio.raw
 import shapely
 from pyproj import CRS
 
+from ..errors import BadCRS
 from ..geo import geojson
 from ..geo.projection import WGS84, check_finite, parse_crs, shapes_to_lonlat
 from ..geo.repair import IMPORT_CROSSINGS, Budget
 from ..jsonio import kept_json
 from ..layers.model import Importer, Raw
-from ..problems import CANCELLED, invalid, problem
+from ..problems import CANCELLED, invalid, problem, row
 from . import request
 
 Progress = Callable[[str, int, int], None]  # stage, done, total
@@ -189,7 +190,10 @@ def file_importer(
     file_crs = crs or info.get("crs")
     if not file_crs:
         raise problem("Unknown CRS", f"{src} does not say its CRS; name it with --crs")
-    target = parse_crs(file_crs)
+    try:
+        target = parse_crs(file_crs)
+    except BadCRS as e:
+        raise problem(row(e).title, f"{src}: its CRS {e}") from None
     total = int(info.get("features") or -1)
     if total > limit:
         raise problem("Layer too large", f"{src} has {total} features, above the layer limit of {limit}")

@@ -7,9 +7,10 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 from pyproj import CRS
 
+from ..errors import BadCRS
 from ..geo import geojson
 from ..geo.projection import parse_crs
-from ..problems import Problem, at_pointers, invalid, problem
+from ..problems import at_pointers, from_service, invalid, problem
 from ..settings import Settings
 from ..units import LONLAT_CRS
 from .clock import TimeBudget
@@ -73,7 +74,7 @@ def one_crs(named: list[tuple[str, str]]) -> CRS:
     if not named:
         return parse_crs(LONLAT_CRS)
     first_ptr, first = named[0]
-    crs = parse_crs(first) if first_ptr == "/crs" else _parse_at(first, first_ptr)
+    crs = _parse_at(first, first_ptr)
     for ptr, text in named[1:]:
         other = _parse_at(text, ptr)
         if not crs.equals(other, ignore_axis_order=True):
@@ -90,7 +91,8 @@ def one_crs(named: list[tuple[str, str]]) -> CRS:
 
 
 def _parse_at(text: str, ptr: str) -> CRS:
+    """The CRS ``text`` names, or the problem with it said at ``ptr``, where the body names it."""
     try:
         return parse_crs(text)
-    except Problem as p:
-        raise invalid(ptr, p.errors[0]["message"] if p.errors else p.detail, p.title) from None
+    except BadCRS as e:
+        raise from_service(e, ptr) from None

@@ -8,9 +8,9 @@ import threading
 import pytest
 from pyproj import CRS
 
+from service.errors import UnknownCRS
 from service.geo import projection
 from service.geo._lru import Lru
-from service.problems import Problem
 
 
 def _site(k: int) -> str:
@@ -78,6 +78,6 @@ def test_the_plane_cache_keeps_its_limit():
 def test_a_crs_text_above_the_limit_is_refused_before_it_is_parsed_or_kept():
     before = len(projection.CRS_CACHE)
     long = "+proj=tmerc " + " " * projection.MAX_CRS_CHARS + "+k=1"
-    with pytest.raises(Problem):
+    with pytest.raises(UnknownCRS, match="characters long, above the limit"):
         projection.parse_crs(long)
     assert len(projection.CRS_CACHE) == before and projection.CRS_CACHE.get(long) is None
