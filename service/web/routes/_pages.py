@@ -2,7 +2,8 @@
 
 Both ways of reading a layer page by page, ``/v1/layers/{name}/features``
 and OGC API – Features' ``/ogc/collections/{name}/items``, take their pages
-from here.  A page holds at most ``limit`` features and ``PAGE_VERTICES``
+from here, and the layer version they page through (:func:`meta_or_404`,
+:func:`pinned`).  A page holds at most ``limit`` features and ``PAGE_VERTICES``
 vertices, both counted from the store's index before a geometry is read, and
 about ``PAGE_BYTES`` of GeoJSON.  Pages are keyed on row numbers, so a page
 read forward (``after`` a row) or backward (``before`` one) is the same
@@ -11,17 +12,49 @@ whatever was read before it, and a replaced layer is noticed, not mixed in.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ...errors import LayerChanged
+from ...layers import LayerMeta, Layers, check_name
 from ...layers.store import Box, Rows
-from ...problems import problem
+from ...problems import from_service, problem
 
+MAX_FEATURES_LIMIT = 10_000  # the largest ``limit`` of features a page is asked for
 PAGE_BYTES = 4 * 1024 * 1024  # of GeoJSON in one page
 PAGE_VERTICES = 200_000  # of the features of one page, counted from the index before any is read
+
+
+def meta_or_404(layers: Layers, name: str) -> LayerMeta:
+    """The layer in force named ``name``, or 404."""
+    check_name(name)
+    meta = layers.current(name)
+    if meta is None:
+        raise problem("Unknown layer", f"no layer named {name!r} is stored")
+    return meta
+
+
+def pinned(layers: Layers, meta: LayerMeta, version: str) -> LayerMeta:
+    """The metadata of an earlier version that a next link pages through, while the store keeps it.
+
+    A version is the 16 hex digits of a hash; anything else names none (and never reaches a file
+    name or a table name)."""
+    if version == meta.version:
+        return meta
+    if not _VERSION.fullmatch(version):
+        raise from_service(
+            LayerChanged(
+                f"layer {meta.name!r} has no version {version[:20]!r}; start again from the first page"
+            )
+        )
+    return LayerMeta(**{**meta.__dict__, "version": version})
+
+
+_VERSION = re.compile(r"[0-9a-f]{16}")  # a version: 16 hex digits of a hash
 
 
 @dataclass

@@ -16,7 +16,7 @@ import shapely
 from fastapi import APIRouter, Query, Request
 from starlette.responses import Response
 
-from ...errors import LayerChanged, PreconditionFailed
+from ...errors import PreconditionFailed
 from ...geo import mistakes
 from ...layers import LayerMeta, Layers, check_name
 from ...layers.model import MAX_ATTRIBUTION, Attributed
@@ -30,9 +30,6 @@ from . import _conditional, _pages
 from ._docs import problem_spec, ref, request_body
 
 router = APIRouter(prefix="/layers", tags=["layers"])
-
-MAX_FEATURES_LIMIT = 10_000
-_VERSION = re.compile(r"[0-9a-f]{16}")
 
 
 def _layers(request: Request) -> Layers:
@@ -59,14 +56,6 @@ def _json(doc: Any, status: int = 200, etag: str | None = None, **headers: str) 
     if etag is not None:
         headers["ETag"] = f'"{etag}"'
     return Response(orjson.dumps(doc), status_code=status, media_type="application/json", headers=headers)
-
-
-def _meta_or_404(layers: Layers, name: str) -> LayerMeta:
-    check_name(name)
-    meta = layers.current(name)
-    if meta is None:
-        raise problem("Unknown layer", f"no layer named {name!r} is stored")
-    return meta
 
 
 _READ: dict[int | str, dict[str, Any]] = {
@@ -168,7 +157,7 @@ async def list_layers(request: Request) -> Response:
 async def get_layer(request: Request, name: schemas.LayerName) -> Response:
     layers = _layers(request)
     tags = _conditional.parse(request.headers.get("if-none-match"))
-    meta = await anyio.to_thread.run_sync(_meta_or_404, layers, name)
+    meta = await anyio.to_thread.run_sync(_pages.meta_or_404, layers, name)
     if _conditional.none_match(tags, meta):
         return Response(status_code=304, headers={"ETag": _conditional.etag(meta.version)})
     return _json(meta.doc(), etag=meta.version)
@@ -222,7 +211,7 @@ async def layer_features(
         description="minlon,minlat,maxlon,maxlat in WGS 84 degrees; the whole layer if absent",
         json_schema_extra={"pattern": schemas.BBOX_PATTERN},
     ),
-    limit: int = Query(1000, ge=1, le=MAX_FEATURES_LIMIT, description="at most this many features"),
+    limit: int = Query(1000, ge=1, le=_pages.MAX_FEATURES_LIMIT, description="at most this many features"),
     after: int | None = Query(
         None, ge=-1, le=MAX_ROW, description="the page after this row: what a next link gives"
     ),
@@ -234,38 +223,22 @@ async def layer_features(
     layers = _layers(request)
 
     def work() -> tuple[bytes, str]:
-        meta = _meta_or_404(layers, name)
+        meta = _pages.meta_or_404(layers, name)
         box = _bbox(bbox, meta)
         if version is not None and version != meta.version:
-            meta = _pinned(layers, meta, version)
+            meta = _pages.pinned(layers, meta, version)
 
         def read(meta: LayerMeta) -> tuple[bytes, str]:
             hints = mistakes.swapped_bbox(box, _pages.extent(meta), name, _V1_ORDER) if box else []
             return _page(layers.store, meta, box, after, limit, bbox, hints), meta.version
 
         return layers.read_again(
-            meta, read, fresh=lambda: _meta_or_404(layers, name), pinned=version is not None
+            meta, read, fresh=lambda: _pages.meta_or_404(layers, name), pinned=version is not None
         )
 
     async with request.app.state.admission.slot():
         body, v = await anyio.to_thread.run_sync(layers.call, work)
     return Response(body, media_type=GEOJSON, headers={"ETag": _conditional.etag(v)})
-
-
-def _pinned(layers: Layers, meta: LayerMeta, version: str) -> LayerMeta:
-    """The metadata of an earlier version that a next link pages through, while the store keeps it.
-
-    A version is the 16 hex digits of a hash; anything else names none (and never reaches a file
-    name or a table name)."""
-    if version == meta.version:
-        return meta
-    if not _VERSION.fullmatch(version):
-        raise from_service(
-            LayerChanged(
-                f"layer {meta.name!r} has no version {version[:20]!r}; start again from the first page"
-            )
-        )
-    return LayerMeta(**{**meta.__dict__, "version": version})
 
 
 def _encode(rows: Rows) -> list[bytes]:

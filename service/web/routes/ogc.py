@@ -45,7 +45,6 @@ from ..processes import CONFORMANCE as PROCESSES_CONFORMANCE
 from ..runner import GEOJSON
 from . import _conditional, _pages
 from ._docs import problem_spec
-from .layers import MAX_FEATURES_LIMIT, _meta_or_404, _pinned
 
 MAX_ID_CHARS = 1000  # longer than any id a layer holds is taken as none, unread
 
@@ -435,7 +434,7 @@ async def collections(request: Request) -> Response:
 async def collection(request: Request, name: schemas.LayerName) -> Response:
     query(request, F_ONLY)
     layers = _layers(request)
-    meta = await anyio.to_thread.run_sync(layers.call, _meta_or_404, layers, name)
+    meta = await anyio.to_thread.run_sync(layers.call, _pages.meta_or_404, layers, name)
     tags = _conditional.parse(request.headers.get("if-none-match"))
     if _conditional.none_match(tags, meta):
         return Response(status_code=304, headers={"ETag": _conditional.etag(meta.version)})
@@ -490,7 +489,7 @@ async def items(request: Request, name: schemas.LayerName) -> Response:
     crs = _crs(q.get("crs"), "crs")
     boxes = _bbox(q.get("bbox"), _crs(q.get("bbox-crs"), "bbox-crs"))
     box = boxes[0] if boxes else None
-    limit = min(whole_number(q, "limit", 1, MAX_ROW) or DEFAULT_LIMIT, MAX_FEATURES_LIMIT)
+    limit = min(whole_number(q, "limit", 1, MAX_ROW) or DEFAULT_LIMIT, _pages.MAX_FEATURES_LIMIT)
     after, before = whole_number(q, "after", -1, MAX_ROW), whole_number(q, "before", 0, MAX_ROW)
     if after is not None and before is not None:
         raise _bad("before", "a page is either after a row or before one, not both")
@@ -499,9 +498,9 @@ async def items(request: Request, name: schemas.LayerName) -> Response:
     base = base_url(request)
 
     def work() -> tuple[_pages.Page, LayerMeta]:
-        meta = _meta_or_404(layers, name)
+        meta = _pages.meta_or_404(layers, name)
         if version is not None and version != meta.version:
-            meta = _pinned(layers, meta, version)
+            meta = _pages.pinned(layers, meta, version)
 
         def read(meta: LayerMeta) -> tuple[_pages.Page, LayerMeta]:
             store = _pages.Either(layers.store, boxes) if boxes and len(boxes) > 1 else layers.store
@@ -511,7 +510,7 @@ async def items(request: Request, name: schemas.LayerName) -> Response:
             return page, meta
 
         return layers.read_again(
-            meta, read, fresh=lambda: _meta_or_404(layers, name), pinned=version is not None
+            meta, read, fresh=lambda: _pages.meta_or_404(layers, name), pinned=version is not None
         )
 
     async with request.app.state.admission.slot():
@@ -569,7 +568,7 @@ async def item(request: Request, name: schemas.LayerName, feature_id: str) -> Re
     layers = _layers(request)
 
     def work() -> tuple[bytes | None, LayerMeta]:
-        meta = _meta_or_404(layers, name)
+        meta = _pages.meta_or_404(layers, name)
         if len(feature_id) > MAX_ID_CHARS:
             return None, meta
         rows = layers.store.with_id(meta, feature_id)
