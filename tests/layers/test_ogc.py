@@ -405,7 +405,7 @@ def test_a_bbox_across_the_antimeridian(server):
 def test_a_page_of_a_document_escapes_what_a_client_stored():
     """The HTML of an OGC answer comes from a template, autoescaped: a layer's title, a feature's
     id or properties are text on the page, never markup."""
-    from service.web.routes.ogc import MAX_COLUMNS, page
+    from service.web.routes._ogc import MAX_COLUMNS, page
 
     doc = {
         "title": "<script>alert(1)</script>",

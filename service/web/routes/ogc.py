@@ -11,23 +11,20 @@ says which of them ``bbox`` is in.  Pages are bounded as
 vertices and bytes.  The layer's version is each answer's ETag.
 
 Every resource answers JSON, or HTML when ``f=html`` or a browser's
-``Accept`` asks for it.  Errors are the service's problem documents, with
-status 400 for a query parameter that is unknown or malformed, as Part 1
-asks.  The solvers are OGC API – Processes beside these
+``Accept`` asks for it, and a query parameter that is unknown or malformed
+is a 400, as Part 1 asks: both as :mod:`._ogc` does them for features and
+processes alike.  The solvers are OGC API – Processes beside these
 (:mod:`.processes`), on the same landing page.
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from functools import cache
-from pathlib import Path
 from typing import Any
 from urllib.parse import urlencode
 
 import anyio
-import jinja2
 import numpy as np
 import orjson
 import shapely
@@ -39,22 +36,37 @@ from starlette.responses import Response
 from ...geo import mistakes
 from ...layers import LayerMeta, Layers
 from ...layers.store import MAX_ROW, Box, Rows
-from ...problems import Problem, problem
+from ...problems import problem
 from .. import schemas
 from ..processes import CONFORMANCE as PROCESSES_CONFORMANCE
 from ..runner import GEOJSON
 from . import _conditional, _pages
 from ._docs import problem_spec
+from ._ogc import (
+    BAD,
+    BBOX,
+    CRS84,
+    CRSS,
+    EPSG_3857,
+    EPSG_4326,
+    F_ONLY,
+    FEATURE_PARAMS,
+    HTML,
+    ITEMS_PARAMS,
+    JSON,
+    SHORT,
+    answer,
+    bad,
+    base_url,
+    params,
+    query,
+    wants_html,
+    whole_number,
+)
 
 MAX_ID_CHARS = 1000  # longer than any id a layer holds is taken as none, unread
 
 router = APIRouter(prefix="/ogc", tags=["OGC API – Features"])
-
-CRS84 = "http://www.opengis.net/def/crs/OGC/1.3/CRS84"
-EPSG_4326 = "http://www.opengis.net/def/crs/EPSG/0/4326"
-EPSG_3857 = "http://www.opengis.net/def/crs/EPSG/0/3857"
-CRSS = (CRS84, EPSG_4326, EPSG_3857)
-_SHORT = {"OGC:CRS84": CRS84, "EPSG:4326": EPSG_4326, "EPSG:3857": EPSG_3857}
 
 CONFORMANCE = (
     "http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/core",
@@ -68,67 +80,6 @@ CONFORMANCE = (
 )
 DEFAULT_LIMIT = 10
 MERCATOR_LAT = 85.0511287798066  # where EPSG:3857's square world ends
-JSON = "application/json"
-_F = {"json", "geojson", "application/json", GEOJSON, "html", "text/html"}
-HTML = "text/html"
-WHOLE = re.compile(r"-?[0-9]{1,19}")  # a query's whole number: digits, no sign but minus, no spaces
-_NUMBER = r"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?"
-BBOX = re.compile(rf"{_NUMBER}(?:,{_NUMBER}){{3}}(?:,{_NUMBER},{_NUMBER})?")  # four numbers, or six
-_CRS_FORMS = sorted({*CRSS, *_SHORT, *(f"[{k}]" for k in _SHORT)})
-
-# Every query parameter a resource here takes, as the OpenAPI document gives it: one home for what
-# :func:`query` lets through and what the document says (``params`` makes the document's part).
-QUERY: dict[str, dict[str, Any]] = {
-    "f": {
-        "description": "the answer's format: json (the default) or html",
-        "schema": {"type": "string", "enum": sorted(_F)},
-    },
-    "limit": {
-        "description": "at most this many items (past the most a page holds, the most)",
-        "schema": {"type": "integer", "minimum": 1, "maximum": MAX_ROW},
-    },
-    "bbox": {
-        "description": "the items meeting this box: min x, min y, max x, max y (or six numbers, "
-        "with heights), in bbox-crs's axis order; west past east crosses the antimeridian",
-        "schema": {"type": "string", "pattern": f"^{BBOX.pattern}$"},
-    },
-    "bbox-crs": {
-        "description": "bbox's CRS (default CRS84)",
-        "schema": {"type": "string", "enum": _CRS_FORMS},
-    },
-    "crs": {
-        "description": "the answer's CRS (default CRS84)",
-        "schema": {"type": "string", "enum": _CRS_FORMS},
-    },
-    "datetime": {
-        "description": "accepted, and met by every item: layers have no time",
-        "schema": {"type": "string"},
-    },
-    "after": {
-        "description": "the page after this row (what a next link carries)",
-        "schema": {"type": "integer", "minimum": -1, "maximum": MAX_ROW},
-    },
-    "before": {
-        "description": "the page before this row (what a prev link carries)",
-        "schema": {"type": "integer", "minimum": 0, "maximum": MAX_ROW},
-    },
-    "version": {
-        "description": "the layer version paged (what next and prev links carry); 409 once it is gone",
-        "schema": {"type": "string"},
-    },
-}
-ITEMS_PARAMS = ("bbox", "bbox-crs", "crs", "limit", "after", "before", "version", "datetime", "f")
-F_ONLY = ("f",)
-FEATURE_PARAMS = ("crs", "f")
-LIST_PARAMS = ("f", "limit")
-
-
-def params(names: tuple[str, ...]) -> dict[str, Any]:
-    """The OpenAPI document's ``parameters`` for a resource taking the query parameters ``names``."""
-    return {"parameters": [{"name": n, "in": "query", "required": False, **QUERY[n]} for n in names]}
-
-
-BAD: dict[int | str, dict[str, Any]] = {400: problem_spec("An unknown or malformed query parameter, named")}
 _LAYER: dict[int | str, dict[str, Any]] = {
     **BAD,
     404: problem_spec("No such collection (layer), or no such feature"),
@@ -137,121 +88,13 @@ _LAYER: dict[int | str, dict[str, Any]] = {
 }
 
 
-def base_url(request: Request) -> str:
-    public = request.app.state.settings.public_url
-    return (public or str(request.base_url)).rstrip("/") + "/ogc"
-
-
-def _bad(parameter: str, message: str) -> Problem:
-    return problem(
-        "Invalid parameter",
-        f"{parameter}: {message}",
-        errors=[{"parameter": parameter, "message": message}],
-    )
-
-
-def query(request: Request, allowed: tuple[str, ...]) -> dict[str, str]:
-    """The query parameters, each once; 400 for one this resource does not know (Part 1,
-    /req/core/query-param-unknown)."""
-    out: dict[str, str] = {}
-    for k, v in request.query_params.multi_items():
-        if k not in allowed:
-            raise _bad(k, f"not a parameter of this resource; it takes {', '.join(sorted(allowed))}")
-        if k in out:
-            raise _bad(k, "given twice")
-        out[k] = v
-    if "f" in out and out["f"] not in _F:
-        raise _bad("f", f"{out['f'][:40]!r}: this service answers json or html (f=json, f=html)")
-    return out
-
-
-def wants_html(request: Request) -> bool:
-    """``f=html``, or no ``f`` and an Accept that puts HTML before any JSON (a browser's)."""
-    f = request.query_params.get("f")
-    if f is not None:
-        return f in ("html", HTML)
-    accept = request.headers.get("accept", "").lower()
-    at = accept.find("text/html")
-    return at >= 0 and all(not (0 <= accept.find(j) < at) for j in ("json",))
-
-
-def answer(request: Request, doc: Any, title: str, media: str = JSON, **headers: str) -> Response:
-    """``doc`` as JSON, or as a page for a browser."""
-    if wants_html(request):
-        return Response(page(title, doc), media_type=HTML, headers=headers)
-    return Response(orjson.dumps(doc), media_type=media, headers=headers)
-
-
-_PAGES = jinja2.Environment(
-    loader=jinja2.FileSystemLoader(Path(__file__).resolve().parents[1] / "templates"),
-    autoescape=True,
-    keep_trailing_newline=True,
-)
-LISTS = ("collections", "processes", "jobs")  # the lists a page shows each item of, with its link
-MAX_COLUMNS = 12  # of a page's table of features: its properties beyond these are in the JSON
-
-
-def page(title: str, doc: Any) -> str:
-    """An HTML page of a JSON document: its title and description, its links, its lists, its
-    features as a table, and the document itself (``templates/page.html``, autoescaped)."""
-    d = doc if isinstance(doc, dict) else {}
-    links = [
-        {
-            "href": str(ln.get("href", "")),
-            "text": str(ln.get("title") or ln.get("rel") or ln.get("href", "")),
-            "rel": str(ln.get("rel", "")),
-            "type": str(ln.get("type", "")),
-        }
-        for ln in d.get("links") or []
-    ]
-    lists = [
-        {
-            "heading": key.title(),
-            "entries": [
-                {
-                    "href": next((ln["href"] for ln in it.get("links", []) if ln.get("rel") == "self"), ""),
-                    "name": str(it.get("title") or it.get("id") or it.get("jobID")),
-                    "more": str(it.get("description") or it.get("status") or ""),
-                }
-                for it in d[key]
-            ],
-        }
-        for key in LISTS
-        if isinstance(d.get(key), list)
-    ]
-    return _PAGES.get_template("page.html").render(
-        title=title,
-        heading=str(d.get("title", title)) if isinstance(doc, dict) else title,
-        description=str(d["description"]) if d.get("description") else None,
-        links=links,
-        lists=lists,
-        features=_features_table(d["features"]) if isinstance(d.get("features"), list) else None,
-        json=orjson.dumps(doc, option=orjson.OPT_INDENT_2).decode(),
-    )
-
-
-def _features_table(features: list[Any]) -> dict[str, Any]:
-    """The head and rows of a table of features: id, geometry type, and their first properties."""
-    keys: list[str] = []
-    for f in features:
-        for k in f.get("properties") or {}:
-            if k not in keys and len(keys) < MAX_COLUMNS:
-                keys.append(k)
-    rows = []
-    for f in features:
-        props = f.get("properties") or {}
-        geom = (f.get("geometry") or {}).get("type", "")
-        rows.append([str(f.get("id", "")), geom, *(str(props.get(k, "")) for k in keys)])
-    return {"head": ["id", "geometry", *keys], "rows": rows}
-
-
 def _crs(text: str | None, parameter: str) -> str:
     if text is None:
         return CRS84
     bracketed = text.startswith("[") and text.endswith("]")  # a safe CURIE, [EPSG:4326]
-    uri = _SHORT.get(text[1:-1]) if bracketed else _SHORT.get(text, text)
+    uri = SHORT.get(text[1:-1]) if bracketed else SHORT.get(text, text)
     if uri not in CRSS:
-        raise _bad(parameter, f"{text[:120]!r} is not one this service gives; it gives {', '.join(CRSS)}")
+        raise bad(parameter, f"{text[:120]!r} is not one this service gives; it gives {', '.join(CRSS)}")
     return uri
 
 
@@ -291,20 +134,20 @@ def _bbox(text: str | None, crs: str) -> list[Box] | None:
     if len(v) == 6:  # with heights: min x, min y, min z, max x, max y, max z
         v = [v[0], v[1], v[3], v[4]]
     if len(v) != 4 or not all(np.isfinite(v)):
-        raise _bad("bbox", f"{text[:80]!r} is not four numbers (or six, with heights)")
+        raise bad("bbox", f"{text[:80]!r} is not four numbers (or six, with heights)")
     if crs == EPSG_4326:
         v = [v[1], v[0], v[3], v[2]]
     elif crs == EPSG_3857:
         lim = 20037508.342789244
         if not all(-lim * 1.0001 <= c <= lim * 1.0001 for c in v):
-            raise _bad("bbox", f"{text[:80]!r} lies outside EPSG:3857's world, ±{lim:.0f} m")
+            raise bad("bbox", f"{text[:80]!r} lies outside EPSG:3857's world, ±{lim:.0f} m")
         lon, lat = _mercator(True).transform([v[0], v[2]], [v[1], v[3]])
         v = [float(lon[0]), float(lat[0]), float(lon[1]), float(lat[1])]
     x0, y0, x1, y1 = v
     axes = "lat,lon" if crs == EPSG_4326 else "x,y"
     across = x0 > x1 and crs != EPSG_3857
     if not (-180 <= min(x0, x1) and max(x0, x1) <= 180 and -90 <= y0 <= y1 <= 90) or (x0 > x1 and not across):
-        raise _bad(
+        raise bad(
             "bbox", f"needs min before max for each axis ({axes}), inside -180..180 and -90..90 degrees"
         )
     if across:  # west of the antimeridian to 180, and from -180 on to the east edge
@@ -456,17 +299,6 @@ def _encoder(crs: str) -> Callable[[Rows], list[bytes]]:
     return encode
 
 
-def whole_number(q: dict[str, str], key: str, low: int, high: int) -> int | None:
-    if key not in q:
-        return None
-    if not WHOLE.fullmatch(q[key]):
-        raise _bad(key, f"{q[key][:40]!r} is not a whole number")
-    v = int(q[key])
-    if not low <= v <= high:
-        raise _bad(key, f"must be from {low} to {high}")
-    return v
-
-
 @router.get(
     "/collections/{name}/items",
     summary="A layer's features, a page at a time",
@@ -492,7 +324,7 @@ async def items(request: Request, name: schemas.LayerName) -> Response:
     limit = min(whole_number(q, "limit", 1, MAX_ROW) or DEFAULT_LIMIT, _pages.MAX_FEATURES_LIMIT)
     after, before = whole_number(q, "after", -1, MAX_ROW), whole_number(q, "before", 0, MAX_ROW)
     if after is not None and before is not None:
-        raise _bad("before", "a page is either after a row or before one, not both")
+        raise bad("before", "a page is either after a row or before one, not both")
     version = q.get("version")
     layers = _layers(request)
     base = base_url(request)

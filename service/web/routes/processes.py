@@ -43,7 +43,7 @@ from ..processes import (
     within_inputs,
 )
 from ..runner import GEOJSON, read_body, solve, watched
-from . import ogc
+from . import _ogc
 from ._docs import problem_spec
 
 router = APIRouter(prefix="/ogc", tags=["OGC API – Processes"])
@@ -92,30 +92,30 @@ def _json(doc: Any, status: int = 200, **headers: str) -> Response:
     "/processes",
     summary="The processes: tighten, smooth, hull and the batches",
     response_class=Response,
-    responses=ogc.BAD,
-    openapi_extra=ogc.params(ogc.LIST_PARAMS),
+    responses=_ogc.BAD,
+    openapi_extra=_ogc.params(_ogc.LIST_PARAMS),
 )
 async def processes(request: Request) -> Response:
-    q = ogc.query(request, ogc.LIST_PARAMS)
-    limit = ogc.whole_number(q, "limit", 1, ogc.MAX_ROW) or len(PROCESSES)
-    base = ogc.base_url(request)
+    q = _ogc.query(request, _ogc.LIST_PARAMS)
+    limit = _ogc.whole_number(q, "limit", 1, _ogc.MAX_ROW) or len(PROCESSES)
+    base = _ogc.base_url(request)
     doc = {
         "processes": [p.summary(base) for p in list(PROCESSES.values())[:limit]],
         "links": [{"rel": "self", "type": JSON, "href": f"{base}/processes", "title": "the processes"}],
     }
-    return ogc.answer(request, doc, "Processes")
+    return _ogc.answer(request, doc, "Processes")
 
 
 @router.get(
     "/processes/{name}",
     summary="One process's description: its inputs and output, from the /v1 models",
     response_class=Response,
-    responses={**ogc.BAD, 404: problem_spec("No such process")},
-    openapi_extra=ogc.params(ogc.F_ONLY),
+    responses={**_ogc.BAD, 404: problem_spec("No such process")},
+    openapi_extra=_ogc.params(_ogc.F_ONLY),
 )
 async def process(request: Request, name: str) -> Response:
-    ogc.query(request, ogc.F_ONLY)
-    return ogc.answer(request, _process(name).description_doc(ogc.base_url(request)), name)
+    _ogc.query(request, _ogc.F_ONLY)
+    return _ogc.answer(request, _process(name).description_doc(_ogc.base_url(request)), name)
 
 
 @router.post(
@@ -248,7 +248,7 @@ async def _execute_async(request: Request, p: Process, settings: Settings) -> Re
         return job
 
     job = await anyio.to_thread.run_sync(request.app.state.layers.call, create)
-    base = ogc.base_url(request)
+    base = _ogc.base_url(request)
     info = job.status_info(base)  # as accepted: the runner's thread changes the job from here on
     _runner(request).submit(job, p, inputs)
     return _json(info, 201, Location=f"{base}/jobs/{job.id}")
@@ -275,14 +275,14 @@ async def _job_or_404(request: Request, job_id: str) -> Job:
     "/jobs",
     summary="This client's jobs, newest first",
     response_class=Response,
-    responses=ogc.BAD,
-    openapi_extra=ogc.params(ogc.LIST_PARAMS),
+    responses=_ogc.BAD,
+    openapi_extra=_ogc.params(_ogc.LIST_PARAMS),
 )
 async def job_list(request: Request) -> Response:
-    q = ogc.query(request, ogc.LIST_PARAMS)
-    limit = min(ogc.whole_number(q, "limit", 1, ogc.MAX_ROW) or MAX_LISTED, MAX_LISTED)
+    q = _ogc.query(request, _ogc.LIST_PARAMS)
+    limit = min(_ogc.whole_number(q, "limit", 1, _ogc.MAX_ROW) or MAX_LISTED, MAX_LISTED)
     jobs, owner, settings = _jobs(request), _owner(request), request.app.state.settings
-    base = ogc.base_url(request)
+    base = _ogc.base_url(request)
 
     def listed() -> list[Job]:
         return [settle(j, jobs, settings.job_stale_s) for j in jobs.owned(owner, limit)]
@@ -292,20 +292,20 @@ async def job_list(request: Request) -> Response:
         "jobs": [j.status_info(base) for j in found if j.status != "dismissed"],
         "links": [{"rel": "self", "type": JSON, "href": f"{base}/jobs", "title": "your jobs"}],
     }
-    return ogc.answer(request, doc, "Jobs")
+    return _ogc.answer(request, doc, "Jobs")
 
 
 @router.get(
     "/jobs/{job_id}",
     summary="A job's status and progress",
     response_class=Response,
-    responses={**ogc.BAD, 404: problem_spec("No such job")},
-    openapi_extra=ogc.params(ogc.F_ONLY),
+    responses={**_ogc.BAD, 404: problem_spec("No such job")},
+    openapi_extra=_ogc.params(_ogc.F_ONLY),
 )
 async def job_status(request: Request, job_id: str) -> Response:
-    ogc.query(request, ogc.F_ONLY)
+    _ogc.query(request, _ogc.F_ONLY)
     job = await _job_or_404(request, job_id)
-    return ogc.answer(request, job.status_info(ogc.base_url(request)), f"Job {job.id}")
+    return _ogc.answer(request, job.status_info(_ogc.base_url(request)), f"Job {job.id}")
 
 
 @router.get(
@@ -313,14 +313,14 @@ async def job_status(request: Request, job_id: str) -> Response:
     summary="A job's result, once it has one",
     response_class=Response,
     responses={
-        **ogc.BAD,
+        **_ogc.BAD,
         200: {"description": "The result, as /v1 answers", "content": {GEOJSON: {}}},
         404: problem_spec("No such job, or its result is not ready"),
     },
-    openapi_extra=ogc.params(ogc.F_ONLY),
+    openapi_extra=_ogc.params(_ogc.F_ONLY),
 )
 async def job_results(request: Request, job_id: str) -> Response:
-    ogc.query(request, ogc.F_ONLY)
+    _ogc.query(request, _ogc.F_ONLY)
     job = await _job_or_404(request, job_id)
     if job.status == "failed":
         doc = job.problem or problem("Job failed", job.message).body()
@@ -364,6 +364,6 @@ async def dismiss(request: Request, job_id: str) -> Response:
     job.status, job.message, job.updated = "dismissed", "dismissed", now()
     job.finished = job.finished or job.updated
     await anyio.to_thread.run_sync(request.app.state.layers.call, jobs.finish, job, None)
-    info = job.status_info(ogc.base_url(request))
+    info = job.status_info(_ogc.base_url(request))
     await anyio.to_thread.run_sync(request.app.state.layers.call, jobs.delete, job.id)
     return _json(info)
