@@ -109,15 +109,15 @@ def _solve(
     src = geojson.Source(sub_xy, req.route.ptr, ll=sub_ll)
     rec = replace(req, route=src, warnings=[])
     pl = plane.place(req.crs, src, req.layer, req.clearance_m)
-    try:
-        return rec, pl, solve.path(rec, pl, settings, solver, None, stop)
-    except solve.Reaches:
+    solved = solve.path(rec, pl, settings, solver, None, stop)
+    if isinstance(solved, solve.Reaches):
         raise invalid(
             "/options/on_crossing",
             "a way round an obstacle ran beyond the obstacles taken for a route tightened in pieces; "
             "send a route nearer the path wanted",
             "Detour too wide",
-        ) from None
+        )
+    return rec, pl, solved
 
 
 class _Pieces:

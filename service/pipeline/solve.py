@@ -160,12 +160,12 @@ def _detour(
     return route, out, searched
 
 
-class Reaches(Exception):
-    """A detour runs beyond the area the obstacles were taken for: take them for its points too."""
+@dataclass(frozen=True)
+class Reaches:
+    """What :func:`path` gives for a detour that runs beyond the area the obstacles were taken
+    for: the lon/lat points (``ll``) to take them for too, before it is solved again."""
 
-    def __init__(self, ll: NDArray[np.float64]) -> None:
-        super().__init__("the detour reaches beyond the obstacles taken")
-        self.ll = ll
+    ll: NDArray[np.float64]
 
 
 DETOUR_MARGIN_M = 0.5  # how far before and after its crossings a detour leaves and rejoins the route
@@ -186,10 +186,11 @@ def path(
     progress: Progress | None = None,
     stop: Stop | None = None,
     outlines: obstacles.Outlines | None = None,
-) -> SolvedPath:
+) -> SolvedPath | Reaches:
     """The path among the obstacles: the core on the vertices of their outlines,
-    and the answer checked against the outlines themselves.  ``outlines``: the
-    layer's, when the caller built them already (and said their warnings)."""
+    and the answer checked against the outlines themselves; or :class:`Reaches`, when a detour
+    runs beyond the obstacles taken.  ``outlines``: the layer's, when the caller built them
+    already (and said their warnings)."""
     layer = pl.layer
     found: list[str] = []
     if outlines is None:
@@ -209,7 +210,7 @@ def path(
             # short among the whole obstacles as among the cut ones).
             ll = pl.w.lonlat(np.vstack([route_w, searched]))
             if not refs.covers(req.reach_ll, ll) or pl.beyond_cap(ll[: len(route_w)]):
-                raise Reaches(ll)
+                return Reaches(ll)
             n = len(detours)
             warnings.append(
                 f"the route crossed obstacles: {n} run{'s' if n > 1 else ''} of it through them "

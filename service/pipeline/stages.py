@@ -59,11 +59,10 @@ def _path(
             return feature
         pl = plane.place(req.crs, req.route, req.layer, req.clearance_m, req.reach_ll)
         call.clock.lap("project")
-        try:
-            solved = solve.path(req, pl, call.settings, solver(req.opts), call.progress, call.stop)
+        solved = solve.path(req, pl, call.settings, solver(req.opts), call.progress, call.stop)
+        if not isinstance(solved, solve.Reaches):
             break
-        except solve.Reaches as e:
-            reach, within = (e.ll if reach is None else np.vstack([reach, e.ll])), req.budget
+        reach, within = (solved.ll if reach is None else np.vstack([reach, solved.ll])), req.budget
     else:
         raise invalid(
             "/route",
