@@ -26,14 +26,11 @@ from ._graph import Graph
 from ._graph import build as graph
 from ._mesh import Mesh, mesh, of_triangles, walled_in
 from ._search import (
-    ALT_BUDGET,
     BUDGET,
-    MAX_SHARED,
-    MAX_STRETCH,
-    SHARE_WIDTH,
+    RULE,
     STOP_EVERY,
-    VISITS,
     Channel,
+    Rule,
     Search,
     channels,
 )
@@ -65,20 +62,17 @@ def warm() -> float:
 
 
 __all__ = [
-    "ALT_BUDGET",
     "BUDGET",
     "ELLIPSE_SIDES",
-    "MAX_SHARED",
-    "MAX_STRETCH",
     "POINT_WALL",
-    "SHARE_WIDTH",
+    "RULE",
     "STOP_EVERY",
-    "VISITS",
     "Channel",
     "Graph",
     "Mesh",
     "OffMesh",
     "PlanError",
+    "Rule",
     "Search",
     "Stopped",
     "channels",

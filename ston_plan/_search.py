@@ -11,10 +11,10 @@ apex of its funnel plus the straight way on from there through its last
 edge to the goal, a lower bound of every channel that extends it; the first
 complete channel taken is the shortest of all.  The search goes on for the
 alternatives, taking each next complete channel in order of length that
-shares at most :data:`MAX_SHARED` of its length with every one taken before
+shares at most ``rule.max_shared`` of its length with every one taken before
 (alternatives, not the best path nudged past one more obstacle), up to
-:data:`MAX_STRETCH` times the best length, and within :data:`ALT_BUDGET`
-times the work the best path took (a grid of streets has many channels of
+``rule.max_stretch`` times the best length, and within ``rule.alt_budget``
+times the work the best path took (:class:`Rule`) (a grid of streets has many channels of
 nearly one length: past that budget fewer alternatives are answered, and
 the answer says the search was cut short).
 
@@ -75,18 +75,29 @@ from ._funnel import Pt, State, _chain_length, _funnel, _push, _start, _to_segme
 from ._mesh import Mesh
 from .errors import OffMesh
 
-MAX_SHARED = 0.5  # of an alternative's length, within SHARE_WIDTH of a shorter one
-SHARE_WIDTH = 0.02  # of the straight distance between the ends (at least 1 m)
-MAX_STRETCH = 2.0  # alternatives are at most this many times the best length
-# Prefixes kept per (triangle, entry edge) once the best path is found: bounds the search for
-# alternatives.  Before, every prefix the prunings keep is searched: a cap there could drop the best.
-VISITS = 8
+
+@dataclass(frozen=True)
+class Rule:
+    """What makes a channel an alternative to those found before it, and how far the search for
+    alternatives may look; a keyword option of :func:`channels`, passed whole.
+
+    ``visits`` bounds the prefixes kept per (triangle, entry edge) once the best path is found, the
+    alternatives' search alone: before, every prefix the prunings keep is searched, since a cap
+    there could drop the best."""
+
+    max_shared: float = 0.5  # of an alternative's length, within share_width of a shorter one
+    share_width: float = 0.02  # of the straight distance between the ends (at least 1 m)
+    max_stretch: float = 2.0  # alternatives are at most this many times the best length
+    alt_budget: int = 4  # the alternatives may expand this many times what the best path took (and 500 more)
+    visits: int = 8
+
+
+RULE = Rule()  # the service's rule, said in every plan's diagnostics
 BUDGET = 200_000  # prefixes expanded per search
 CHECKPOINT = 32  # a node in so many keeps the set of triangles its channel has passed
 # A prefix is dropped only when it is longer by more than rounding could make it: two ways of one
 # length found through different channels, a few units in the last place apart, both stay.
 TIE = 1 + 1e-12
-ALT_BUDGET = 4  # the alternatives may expand this many times what the best path took (and 500 more)
 STOP_EVERY = 256  # prefixes expanded between two askings whether to stop (a few milliseconds)
 
 
@@ -123,8 +134,10 @@ def channels_python(
     budget: int = BUDGET,
     prune: bool = True,
     stop: Callable[[], bool] | None = None,
+    rule: Rule = RULE,
 ) -> Search:
-    """The shortest channel from ``s`` to ``g`` through ``mesh``, then up to ``k - 1`` alternatives.
+    """The shortest channel from ``s`` to ``g`` through ``mesh``, then up to ``k - 1`` alternatives
+    by ``rule``.
     ``prune=False`` keeps the prefixes the long way to their apex or their last edge (to check
     the pruning).  ``stop()``, asked every :data:`STOP_EVERY` prefixes, ends the search with
     what it found so far.
@@ -136,7 +149,7 @@ def channels_python(
     tris, across = mesh.tris.tolist(), mesh.across.tolist()
     sp: Pt = (float(s[0]), float(s[1]))
     gp: Pt = (float(g[0]), float(g[1]))
-    width = max(1.0, SHARE_WIDTH * float(math.hypot(*(g - s))))
+    width = max(1.0, rule.share_width * float(math.hypot(*(g - s))))
     # A node: (triangle, parent node, portal as (left vertex, right vertex)); beside it, its depth
     # (its portal's index: the start is portal 0) and its funnel's state through that portal.
     nodes: list[tuple[int, int, tuple[int, int] | None]] = [(t0, -1, None)]
@@ -184,19 +197,19 @@ def channels_python(
 
     while queue and len(found) < k:
         f, _, n, done = heapq.heappop(queue)
-        if found and f > MAX_STRETCH * found[0].length:
+        if found and f > rule.max_stretch * found[0].length:
             break
         t = nodes[n][0]
         if done:
             complete += 1
             portals, path = portals_of(n)
-            geom = _take(portals, path, gp, found, shared, zones)
+            geom = _take(portals, path, gp, found, shared, zones, rule.max_shared)
             if geom is None:
                 continue
-            if len(found) < k:  # the ground within SHARE_WIDTH of it, for the alternatives' shares
+            if len(found) < k:  # the ground within share_width of it, for the alternatives' shares
                 zones.append(geom.buffer(width))
             if len(found) == 1:  # the alternatives get a share of the work the best path took
-                budget = min(budget, expanded * (1 + ALT_BUDGET) + 500)
+                budget = min(budget, expanded * (1 + rule.alt_budget) + 500)
                 for entry in waiting:
                     heapq.heappush(queue, entry)
                 waiting.clear()
@@ -220,7 +233,7 @@ def channels_python(
             # Crossing side e of a counter-clockwise triangle, its first end is on the right.
             right, left = corner[e], corner[e - 2]
             seen = (nxt, left, right) if left < right else (nxt, right, left)
-            if found and visits.get(seen, 0) >= VISITS:  # the alternatives only: see VISITS
+            if found and visits.get(seen, 0) >= rule.visits:  # the alternatives only: see Rule
                 continue
             nodes.append((nxt, n, (left, right)))
             m = len(nodes) - 1
@@ -280,6 +293,7 @@ def channels(
     prune: bool = True,
     stop: Callable[[], bool] | None = None,
     graph: _graph.Graph | None = None,
+    rule: Rule = RULE,
 ) -> Search:
     """As :func:`channels_python`, with the search compiled (:mod:`._kernel`): the same prefixes in
     the same order, and the same answer, 5 to 50 times faster (about 3 us a prefix on a city's
@@ -297,7 +311,7 @@ def channels(
             one = shortest(mesh, s, g, t0, t1, budget=budget, stop=stop)
         if one is not None:
             return one
-    return _by_channels(mesh, s, g, t0, t1, k, budget=budget, prune=prune, stop=stop)
+    return _by_channels(mesh, s, g, t0, t1, k, budget=budget, prune=prune, stop=stop, rule=rule)
 
 
 def by_channels(
@@ -309,11 +323,12 @@ def by_channels(
     budget: int = BUDGET,
     prune: bool = True,
     stop: Callable[[], bool] | None = None,
+    rule: Rule = RULE,
 ) -> Search:
     """The compiled channel search alone, for every ``k``: :func:`channels_python`'s prefixes in
     the same order."""
     t0, t1 = _located(mesh, s, g)
-    return _by_channels(mesh, s, g, t0, t1, k, budget=budget, prune=prune, stop=stop)
+    return _by_channels(mesh, s, g, t0, t1, k, budget=budget, prune=prune, stop=stop, rule=rule)
 
 
 def by_graph(
@@ -429,6 +444,7 @@ def _by_channels(
     budget: int,
     prune: bool,
     stop: Callable[[], bool] | None,
+    rule: Rule,
 ) -> Search:
     """The channel search of :func:`channels`, compiled."""
     verts, tris, across = mesh.verts, mesh.tris, mesh.across
@@ -457,7 +473,7 @@ def _by_channels(
     cnt[_kernel.C_HEAP] = _kernel.heap_push(st.hf, st.hc, st.hn, st.hd, 0, straight, 0, 0, False)
     if t0 == t1:
         cnt[_kernel.C_HEAP] = _kernel.heap_push(st.hf, st.hc, st.hn, st.hd, 1, straight, -1, 0, True)
-    width = max(1.0, SHARE_WIDTH * float(math.hypot(*(g - s))))
+    width = max(1.0, rule.share_width * float(math.hypot(*(g - s))))
     found: list[Channel] = []
     shared: list[float] = []
     zones: list[Any] = []
@@ -479,7 +495,7 @@ def _by_channels(
         status = _kernel.run(
             verts, tris, across, ends, t1, gid, k == 1, prune, every, stretch_of,
             st.nodes, st.nlen, st.pool, st.sets, st.hf, st.hc, st.hn, st.hd, st.wf, st.wc, st.wn, st.wd,
-            st.roots, st.known, st.visits, cnt, VISITS, TIE,
+            st.roots, st.known, st.visits, cnt, rule.visits, TIE,
         )  # fmt: skip
         if status == _kernel.GROW:
             st.grow()
@@ -493,16 +509,16 @@ def _by_channels(
         if status != _kernel.COMPLETE:
             break
         portals, path = st.portals(int(cnt[_kernel.C_OUT]), verts, sp)
-        geom = _take(portals, path, gp, found, shared, zones)
+        geom = _take(portals, path, gp, found, shared, zones, rule.max_shared)
         if geom is None:
             continue
         if len(found) >= k:
             break
         zones.append(geom.buffer(width))
         if len(found) == 1:
-            cnt[_kernel.C_BUDGET] = min(budget, int(cnt[_kernel.C_EXPANDED]) * (1 + ALT_BUDGET) + 500)
+            cnt[_kernel.C_BUDGET] = min(budget, int(cnt[_kernel.C_EXPANDED]) * (1 + rule.alt_budget) + 500)
             st.release()
-            stretch_of = MAX_STRETCH * found[0].length
+            stretch_of = rule.max_stretch * found[0].length
         cnt[_kernel.C_FOUND] = len(found)
     return searched(False)
 
@@ -522,9 +538,10 @@ def _take(
     found: list[Channel],
     shared: list[float],
     zones: list[Any],
+    max_shared: float,
 ) -> Any:
     """A complete channel off the queue: its funnel, and whether it is an answer.  The first always
-    is; each next one when it shares at most :data:`MAX_SHARED` of its length with the ``zones``
+    is; each next one when it shares at most ``max_shared`` of its length with the ``zones``
     round those found before.  Taken, it goes on ``found`` (its share on ``shared``) and its line
     is returned; else None."""
     pulled = [*_funnel([*portals, (gp, gp)]), gp]
@@ -535,7 +552,7 @@ def _take(
     geom = shapely.LineString(line)
     if found:
         share = max(float(shapely.intersection(geom, z).length) for z in zones) / max(length, 1e-12)
-        if share > MAX_SHARED:
+        if share > max_shared:
             return None
         shared.append(share)
     found.append(Channel(tuple(path), line, length, _guide(portals, gp, line)))

@@ -26,7 +26,7 @@ found is a real way between the two points, so no shorter one reaches
 farther than it: the next corridor is made just big enough to prove that,
 and holds the proof.  A corridor that walls the two points apart, or holds
 fewer alternatives than asked for while a path up to
-:data:`~ston_plan.MAX_STRETCH` times the best could still lie
+:data:`~ston_plan.RULE.max_stretch` times the best could still lie
 outside it, grows :data:`GROWTH` times, up to :data:`MAX_REACH` times the
 distance.  Only the corridor that holds the proof is tightened in;
 ``diagnostics.proven`` says whether it held, ``diagnostics.corridors`` how
@@ -535,8 +535,8 @@ def _fewer(search: ston_plan.Search, k: int, n: int) -> str:
             "plan between nearer points for more"
         )
     return (
-        f"{found}: every other way between from and to is more than {ston_plan.MAX_STRETCH:g} times "
-        f"the best, or shares more than {ston_plan.MAX_SHARED:.0%} of its length with a shorter path"
+        f"{found}: every other way between from and to is more than {ston_plan.RULE.max_stretch:g} times "
+        f"the best, or shares more than {ston_plan.RULE.max_shared:.0%} of its length with a shorter path"
     )
 
 
@@ -701,7 +701,7 @@ def _attempt(
     if not last and not search.stopped:
         if longest > bound:  # the longest way found is a real one: a corridor that proves it
             return Grow(longest * PROOF / pl.w.stretch, False)
-        room = bound >= ston_plan.MAX_STRETCH * search.found[0].length  # no alternative lies outside
+        room = bound >= ston_plan.RULE.max_stretch * search.found[0].length  # no alternative lies outside
         if len(search.found) < k and not room and not search.exhausted:
             return Grow(0.0, True)
     guides = [ch.guide.copy() for ch in search.found]
@@ -772,8 +772,8 @@ def _answer(
             "prefixes_expanded": search.expanded,
             "channels_considered": search.complete,
             "search_exhausted": search.exhausted,
-            "rule": f"alternatives share at most {ston_plan.MAX_SHARED:.0%} of their length with a shorter one "
-            f"and are at most {ston_plan.MAX_STRETCH:g} times the best",
+            "rule": f"alternatives share at most {ston_plan.RULE.max_shared:.0%} of their length with a shorter one "
+            f"and are at most {ston_plan.RULE.max_stretch:g} times the best",
             "crs": req.crs.srs,
             "working_crs": features[0]["properties"]["diagnostics"]["working_crs"],
             "warnings": warnings,

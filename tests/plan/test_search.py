@@ -212,12 +212,12 @@ def test_the_search_finds_the_visibility_graphs_shortest_path(how, seed):
 
 
 @pytest.mark.parametrize("seed", [10, 23, 30, 45, 46, 47])
-def test_the_cap_on_visits_bounds_the_alternatives_only(seed, monkeypatch):
+def test_the_cap_on_visits_bounds_the_alternatives_only(seed):
     """However few prefixes may cross one edge into one triangle (the cap that bounds the search
     for alternatives), the best path is still the visibility graph's: the cap applies only once
     it is found.  With a cap of one applied from the start, seeds 10, 23, 30 and 45 (6 x 5 blocks
     of every kind but the pinch) lost the best path for one up to 0.5% longer."""
-    monkeypatch.setattr(_search, "VISITS", 1)
+    one = _search.Rule(visits=1)
     rng = np.random.default_rng(seed)
     nx, ny = 6, 5
     polys = _pinchless(rng, nx, ny)
@@ -228,7 +228,7 @@ def test_the_cap_on_visits_bounds_the_alternatives_only(seed, monkeypatch):
     )
     box = _city_box(nx, ny)
     free = ston_plan.free_space(box, polys)
-    search = _search.by_channels(_mesh.mesh(free), s, g, 1)
+    search = _search.by_channels(_mesh.mesh(free), s, g, 1, rule=one)
     assert search.found[0].length == pytest.approx(_visibility_from(free, s, g), rel=1e-9)
 
 
@@ -714,3 +714,16 @@ def test_a_graph_path_the_walk_loses_is_handed_on_by_the_interval_search(monkeyp
     searched = _search.channels(m, s, g, 1, graph=graph)
     assert searched.found[0].length == pytest.approx(walked.found[0].length, rel=1e-12)
     assert searched.expanded > walked.expanded
+
+
+def test_the_alternatives_rule_is_a_keyword_option_passed_whole():
+    """Round one block, north and south are two paths; asked for paths no longer than the best, or
+    sharing nothing with it near the ends, the search answers the best alone, compiled and not."""
+    free = ston_plan.free_space(shapely.box(0, 0, 10, 6), [shapely.box(4, 2, 6, 4.2)])
+    m = _mesh.mesh(free)
+    s, g = np.array([1.0, 3.0]), np.array([9.0, 3.0])
+    assert len(ston_plan.channels(m, s, g, 2).found) == 2
+    assert ston_plan.RULE == ston_plan.Rule()  # the default, said in every plan's diagnostics
+    for search in (ston_plan.channels, _search.channels_python):
+        assert len(search(m, s, g, 2, rule=ston_plan.Rule(max_stretch=1.0)).found) == 1
+        assert len(search(m, s, g, 2, rule=ston_plan.Rule(max_shared=0.0, share_width=0.5)).found) == 1
