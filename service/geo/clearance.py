@@ -224,9 +224,16 @@ def _crossing(
 
 
 def gap_problem(
-    fid_a: int, fid_b: int, width_m: float, clearance_m: float, describe: Callable[[int], str], where: Place
+    fid_a: int,
+    fid_b: int,
+    width_m: float,
+    clearance_m: float,
+    describe: Callable[[int], str],
+    where: Place,
+    at: str,
 ) -> Problem:
-    """422 for a route that threads a gap too narrow for the clearance."""
+    """422 for a route that threads a gap too narrow for the clearance, said at ``at`` (where the
+    clearance sits in the body)."""
     if fid_a == fid_b:
         what = f"passes closer than the clearance to {describe(fid_a)} on both sides"
     else:
@@ -235,5 +242,5 @@ def gap_problem(
             f"narrower than twice clearance_m ({2 * clearance_m:.3g} m)"
         )
     message = f"near {where} the route {what}; no path homotopic to it keeps the clearance"
-    errors = [{"pointer": "/options/clearance_m", "message": message} | where.entry()]
-    return problem("Clearance cannot be kept", f"/options/clearance_m: {message}", errors=errors)
+    errors = [{"pointer": at, "message": message} | where.entry()]
+    return problem("Clearance cannot be kept", f"{at}: {message}", errors=errors)

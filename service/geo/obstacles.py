@@ -208,18 +208,18 @@ def grown_vertex_estimate(layer: geojson.Features, outlines: Outlines, clearance
 
 
 def grow(
-    layer: geojson.Features, work: Work, outlines: Outlines, clearance: float, limit: int
+    layer: geojson.Features, work: Work, outlines: Outlines, clearance: float, limit: int, at: str
 ) -> list[tuple[int, Any]]:
     """Every feature, points included, grown by ``clearance`` (working-plane metres).
 
-    Refused with 422 before growing anything when the grown shapes would have
-    more than ``limit`` vertices: a disc per point feature multiplies them by
-    about 33.
+    Refused with 422 at ``at`` (where the clearance sits in the body) before growing anything
+    when the grown shapes would have more than ``limit`` vertices: a disc per point feature
+    multiplies them by about 33.
     """
     n = grown_vertex_estimate(layer, outlines, clearance)
     if n > limit:
         raise invalid(
-            "/options/clearance_m",
+            at,
             f"obstacles grown by the clearance would have about {n:.3g} vertices, above the limit of "
             f"{limit}; send fewer features",
             "Too many obstacle vertices",

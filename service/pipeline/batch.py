@@ -171,7 +171,15 @@ def _one(
 ) -> dict[str, Any]:
     """Route ``i`` solved as a single request, or its problem."""
     try:
-        item = Item(feature, f"/routes/features/{i}", b.obstacles, _route_options(b, i, feature), b.crs)
+        own = props.get("ston_options")
+        item = Item(
+            feature,
+            f"/routes/features/{i}",
+            b.obstacles,
+            _route_options(b, i, feature),
+            b.crs,
+            tuple(str(k) for k in own) if isinstance(own, dict) else (),
+        )
         clock = Clock()
         # What is left of the batch's snapshot budget is this route's limit.
         here = settings.model_copy(update={"max_snapshot_vertices": max(1, snapshot_budget[0])})

@@ -27,6 +27,11 @@ from .local import Local
 from .options import HullOptions
 
 
+def at_options(name: str) -> str:
+    """Where option ``name`` sits in a single request's body."""
+    return f"/options/{name}"
+
+
 @dataclass(frozen=True)
 class PathRecord:
     """A tighten or smooth request: its options, route and obstacles, in its CRS."""
@@ -41,6 +46,7 @@ class PathRecord:
     reach_ll: NDArray[np.float64]  # lon/lat points whose grown hull the obstacles were taken for
     warnings: list[str] = field(default_factory=list)  # likely mistakes (service.geo.mistakes)
     subject: str = mistakes.ROUTE  # what the request calls the route: a plan's is ``from and to``
+    option_at: Callable[[str], str] = at_options  # where each option sits in the body
 
 
 @dataclass(frozen=True)
@@ -53,6 +59,11 @@ class Item:
     obstacles: Any
     options: dict[str, Any]
     crs: CRS  # the batch's, parsed once for every route
+    own: tuple[str, ...] = ()  # the options the route gives of its own (its properties.ston_options)
+
+    def option_at(self, name: str) -> str:
+        """Where option ``name`` sits in the batch: the route's own, or the batch's."""
+        return f"{self.ptr}/properties/ston_options/{name}" if name in self.own else f"/options/{name}"
 
     def checked_crs(self) -> CRS:
         """The batch's CRS, once a crs the route names of its own (GeoJSON 2008's) is found the same."""
@@ -91,7 +102,15 @@ def read_path(doc: Any, model: type[BaseModel], settings: Settings, **how: Any) 
 def read_item(item: Item, model: type[BaseModel], settings: Settings, **how: Any) -> PathRecord:
     """A batch's route read into its record (see :func:`read_route` for ``how``)."""
     return read_route(
-        item.route, item.ptr, item.obstacles, item.options, item.checked_crs, model, settings, **how
+        item.route,
+        item.ptr,
+        item.obstacles,
+        item.options,
+        item.checked_crs,
+        model,
+        settings,
+        option_at=item.option_at,
+        **how,
     )
 
 
@@ -110,6 +129,7 @@ def read_route(
     within: TimeBudget | None = None,
     since: float | None = None,
     reach_ll: NDArray[np.float64] | None = None,
+    option_at: Callable[[str], str] = at_options,
 ) -> PathRecord:
     """A path request's members read into its record: the route (at ``route_ptr``), its obstacles,
     its options, and its CRS (``crs_of()``, once the route is read).  ``layers`` resolves references
@@ -118,11 +138,11 @@ def read_route(
     ``since`` (when the body was in, so the JSON parse is spent from it; None: now): it covers
     fetching the obstacles as well as the solve; ``stop()`` (the client gone) ends a fetch.
     ``reach_ll``: lon/lat points beyond the route the path may reach (a detour's), whose hull the
-    obstacles are taken for as well."""
+    obstacles are taken for as well.  ``option_at(name)``: where option ``name`` sits in the body."""
     opts = request.options(model, options)
     budget = request.budget(opts, settings, within, since)
     route = geojson.route(route_value, route_ptr)
-    check_route(route, opts, settings)
+    check_route(route, opts, settings, option_at)
     crs = crs_of()
     geojson.check_seams(route, crs.is_geographic)
     return path_record(
@@ -136,10 +156,13 @@ def read_route(
         shared=shared,
         stop=stop,
         reach_ll=reach_ll,
+        option_at=option_at,
     )
 
 
-def check_route(route: geojson.Source, opts: Any, settings: Settings) -> None:
+def check_route(
+    route: geojson.Source, opts: Any, settings: Settings, option_at: Callable[[str], str] = at_options
+) -> None:
     """422 for a route above the vertex limit, or snapshots of it above theirs."""
     n = len(route.arr)
     if n > settings.max_route_vertices:
@@ -150,7 +173,7 @@ def check_route(route: geojson.Source, opts: Any, settings: Settings) -> None:
     if len(opts.snapshots) * n > settings.max_snapshot_vertices:
         fit = max(0, settings.max_snapshot_vertices // n)
         raise invalid(
-            "/options/snapshots",
+            option_at("snapshots"),
             f"{len(opts.snapshots)} snapshots of a {n}-vertex route would be "
             f"{len(opts.snapshots) * n} vertices, above the limit of "
             f"{settings.max_snapshot_vertices}; ask for at most {fit}",
@@ -173,6 +196,7 @@ def path_record(
     area_ll: Any = None,
     versions: dict[str, str] | None = None,
     subject: str = mistakes.ROUTE,
+    option_at: Callable[[str], str] = at_options,
 ) -> PathRecord:
     """A path's record from its parts, each parsed already: the route (in ``crs``) taken to lon/lat,
     and the ``obstacles`` member's features near it fetched, within ``budget``.  ``area_ll``: the
@@ -210,7 +234,9 @@ def path_record(
     )
     if route.z and subject == mistakes.ROUTE:
         warnings.append(mistakes.ELEVATION_DROPPED)
-    return PathRecord(opts, crs, route, layer, fetched, clearance_m, budget, reach, warnings, subject)
+    return PathRecord(
+        opts, crs, route, layer, fetched, clearance_m, budget, reach, warnings, subject, option_at
+    )
 
 
 @dataclass(frozen=True)

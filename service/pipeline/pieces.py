@@ -112,7 +112,7 @@ def _solve(
     solved = solve.path(rec, pl, settings, solver, None, stop)
     if isinstance(solved, solve.Reaches):
         raise invalid(
-            "/options/on_crossing",
+            req.option_at("on_crossing"),
             "a way round an obstacle ran beyond the obstacles taken for a route tightened in pieces; "
             "send a route nearer the path wanted",
             "Detour too wide",
@@ -288,7 +288,7 @@ def path(
     the first lies inside a piece of the second and is smoothed there."""
     if req.opts.snapshots:
         raise invalid(
-            "/options/snapshots",
+            req.option_at("snapshots"),
             f"the route reaches more than {GNOMONIC_REACH_DEG:g} degrees from its centre, so it is "
             "solved in pieces, each in its own plane, which have no sweeps in common to show",
         )

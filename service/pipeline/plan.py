@@ -127,6 +127,7 @@ class Ends:
     k: int  # the paths asked for
     at: tuple[str, str] = ("/from", "/to")
     item: str = ""  # the request's own pointer, for what is said of the corridor round the two
+    option_at: Callable[[str], str] = parse.at_options  # where each option sits in the body
 
     def pointer(self, end: str) -> str:
         return self.at[0] if end == "from" else self.at[1]
@@ -176,6 +177,7 @@ def batch_item(item: parse.Item, call: Call) -> dict[str, Any]:
         _point(coords[-1], goal),
         (start, goal),
         at,
+        item.option_at,
         call,
     )
     best = fc["features"][0]
@@ -212,6 +214,7 @@ def route(doc: Any, call: Call) -> dict[str, Any]:
         _point(doc["to"], "/to"),
         ("/from", "/to"),
         "",
+        parse.at_options,
         call,
     )
 
@@ -224,6 +227,7 @@ def _plan(
     goal: tuple[list[float], bool],
     at: tuple[str, str],
     item: str,
+    option_at: Callable[[str], str],
     call: Call,
 ) -> dict[str, Any]:
     """The plan between ``start`` and ``goal`` (each a position, and whether it carried an
@@ -238,7 +242,7 @@ def _plan(
     if isinstance(options, dict):
         k = whole(options.pop("alternatives", 1))  # 2.0 is the integer 2, as the document counts it
         if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 5):
-            raise invalid("/options/alternatives", "must be a whole number from 1 to 5")
+            raise invalid(option_at("alternatives"), "must be a whole number from 1 to 5")
     t0 = time.monotonic()
     # One budget for the whole plan, from here: every corridor tried, with its parse and its
     # triangulation, spends from it (the options are checked in full where they are parsed).
@@ -250,7 +254,7 @@ def _plan(
     crs = crs_of()
     ends_ll = to_lonlat(crs, np.array([a, b], dtype=float), lambda i: at[i])
     opts = request.options(RouteOptions, options)
-    ends = Ends(a, b, ends_ll, crs, obstacles, options, opts, k, at, item)
+    ends = Ends(a, b, ends_ll, crs, obstacles, options, opts, k, at, item, option_at)
     dist_m = float(_GEOD.inv(*ends_ll[0], *ends_ll[1])[2])
     reach_m = REACH * dist_m + REACH_M
     most_m = MAX_REACH * dist_m + MAX_REACH_M
@@ -615,7 +619,7 @@ def _attempt(
     # obstacles are fetched and centres the plane; it is never solved.
     route = geojson.Source(np.asarray([a, *ring, b], dtype=float), "/route/coordinates")
     try:
-        parse.check_route(route, ends.opts, call.settings)
+        parse.check_route(route, ends.opts, call.settings, ends.option_at)
         req = parse.path_record(
             ends.opts,
             crs,
@@ -629,6 +633,7 @@ def _attempt(
             area_ll=None if planned is None else _sleeves(planned.lines_ll),
             versions=versions,
             subject=mistakes.ENDS,
+            option_at=ends.option_at,
         )
         call.clock.lap("parse")
         budget = req.budget if call.within is None else call.within  # the plan's, as it asked
@@ -650,7 +655,8 @@ def _attempt(
             pl.w.forward(xy, ll=gl) for xy, gl in zip(planned.guides_xy, planned.guides_ll, strict=True)
         ]
         return _answer(ends, req, pl, outlines, planned.search, guides, list(warnings), call, math.inf, None)
-    walls = _walls(pl, outlines, req.clearance_m, call.settings.max_obstacle_vertices, np.array([s, g]))
+    limit = call.settings.max_obstacle_vertices
+    walls = _walls(pl, outlines, req.clearance_m, limit, np.array([s, g]), req.option_at("clearance_m"))
     focal = reach_m * pl.w.stretch
     cor = ston_plan.corridor(s, g, focal)
     if check and not refs.covers(req.reach_ll, pl.w.lonlat(shapely.get_coordinates(cor))):
@@ -782,16 +788,22 @@ def _answer(
 
 
 def _walls(
-    pl: plane.Plane, outlines: obstacles.Outlines, clearance_m: float, limit: int, ends: NDArray[np.float64]
+    pl: plane.Plane,
+    outlines: obstacles.Outlines,
+    clearance_m: float,
+    limit: int,
+    ends: NDArray[np.float64],
+    at: str,
 ) -> list[Any]:
     """The walls of the free space: the obstacles as they are (points and lines as thin squares and
     strips), or with a clearance every obstacle grown by it, as the tightening grows them; where
     from or to (``ends``) lies within the clearance of a feature, the clearance gives way round
-    it, as the tightening's does (:func:`~service.geo.clearance.open_ends`)."""
+    it, as the tightening's does (:func:`~service.geo.clearance.open_ends`).  ``at``: where the
+    clearance sits in the body."""
     if clearance_m <= 0:
         return [ston_plan.wall(geom) for _fid, geom in originals(pl.layer, pl.xy, outlines.pairs())]
     r = clearance_m * pl.w.stretch * (1 + 1e-6)  # as the solve grows them (solve._solver_shapes)
-    grown = obstacles.grow(pl.layer, pl.xy, outlines, r, limit)  # first: it refuses too many vertices
+    grown = obstacles.grow(pl.layer, pl.xy, outlines, r, limit, at)  # first: it refuses too many vertices
     plain = by_feature(originals(pl.layer, pl.xy, outlines.pairs()))
     grown, _, _ = open_ends(grown, ends, r, pl.layer.describe, plain)  # the tightening says so
     return [geom for _fid, geom in grown]

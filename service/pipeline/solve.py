@@ -85,7 +85,8 @@ def _solver_shapes(
     # A part per million more, so that no rounding between planes puts the
     # path a nanometre inside the clearance on the ground.
     r = clearance_m * w.stretch * (1 + 1e-6)
-    grown = obstacles.grow(layer, pl.xy, outlines, r, limit)  # first: it refuses too many vertices
+    at = req.option_at("clearance_m")
+    grown = obstacles.grow(layer, pl.xy, outlines, r, limit, at)  # first: it refuses too many vertices
     plain = clearance.originals(layer, pl.xy, outlines.pairs())
     geoms = clearance.by_feature(plain)
     names = ("from", "to") if req.subject == mistakes.ENDS else ("the route's start", "the route's end")
@@ -94,7 +95,7 @@ def _solver_shapes(
 
     def explain(fa: int, fb: int, p: NDArray[np.float64]) -> Problem:
         width = float(geoms[fa].distance(geoms[fb])) / w.stretch if fa != fb else 0.0
-        return clearance.gap_problem(fa, fb, width, clearance_m, layer.describe, place_of(w, p))
+        return clearance.gap_problem(fa, fb, width, clearance_m, layer.describe, place_of(w, p), at)
 
     starts = []
     for route in routes:

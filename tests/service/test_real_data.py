@@ -450,6 +450,25 @@ def test_smooth_refuses_a_gap_narrower_than_twice_the_clearance(client):
     assert r.json()["errors"][0]["pointer"] == "/options/clearance_m"
 
 
+def test_a_batch_says_a_clearance_that_cannot_be_kept_where_the_route_or_the_batch_gave_it(client):
+    """A route's own ston_options clearance is pointed at there; the batch's, at the batch's options."""
+    feats = [_house(0, 0, 20, 12, "way/1"), _house(23, 0, 20, 12, "way/2")]
+    line = {"type": "LineString", "coordinates": _ll([[21.5, -20], [21.5, 30]])}
+    own = {"type": "Feature", "properties": {"ston_options": {"clearance_m": 2.0}}, "geometry": line}
+    shared = {"type": "Feature", "properties": {}, "geometry": line}
+    body = {
+        "routes": {"type": "FeatureCollection", "features": [own, shared]},
+        "obstacles": {"type": "FeatureCollection", "features": feats},
+        "options": {"clearance_m": 1.8},
+    }
+    r = _post(client, "/v1/smooth/batch", body)
+    assert r.status_code == 200, r.text
+    first, second = (f["properties"]["problem"] for f in r.json()["features"])
+    assert first["title"] == second["title"] == "Clearance cannot be kept"
+    assert first["errors"][0]["pointer"] == "/routes/features/0/properties/ston_options/clearance_m"
+    assert second["errors"][0]["pointer"] == "/options/clearance_m"
+
+
 def test_the_legacy_crs_member_names_the_hull_points_crs_too(client):
     pts = _in({"type": "MultiPoint", "coordinates": np.vstack(_polygons(OBSTACLES)).tolist()}, "EPSG:32633")
     legacy = {**pts, "crs": _gdal_crs("urn:ogc:def:crs:EPSG::32633")}
