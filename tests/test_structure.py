@@ -245,3 +245,31 @@ def test_no_array_is_found_again_by_its_identity():
 
 def test_the_identity_check_sees_a_lookup():
     assert _identity_lookups("ll = {id(a): a for a in arrays}\nx = ll[id(b)]\nobj.id(3)\n") == [1, 2]
+
+
+def _member_pointers(source: str) -> list[str]:
+    """String constants that are pointers to a request's own members (its options, CRS, from or
+    to); not the parts of an f-string, which are pointers below one the caller gave."""
+    tree = ast.parse(source)
+    parts = {id(v) for n in ast.walk(tree) if isinstance(n, ast.JoinedStr) for v in n.values}
+    return [
+        n.value
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Constant)
+        and id(n) not in parts
+        and isinstance(n.value, str)
+        and (n.value.startswith("/options") or n.value in ("/crs", "/from", "/to"))
+    ]
+
+
+def test_geometry_names_no_member_of_a_request():
+    """Geometry says what is wrong; the reader of the request, which knows where each member sits
+    (a batch route's own options are not the batch's), says where."""
+    found = {
+        str(path.relative_to(ROOT)): ptrs
+        for path in (ROOT / "service" / "geo").rglob("*.py")
+        if (ptrs := _member_pointers(path.read_text()))
+    }
+    assert found == {}
+    sample = 'raise invalid("/options/clearance_m", "m")\nx = "/crs"\ny = f"{p}/crs"'
+    assert sorted(_member_pointers(sample)) == ["/crs", "/options/clearance_m"]
