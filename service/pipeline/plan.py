@@ -126,7 +126,7 @@ class Ends:
     opts: RouteOptions
     k: int  # the paths asked for
     at: tuple[str, str] = ("/from", "/to")
-    item: str = ""  # the request's own pointer, for what is said of the corridor round the two
+    whole_at: str = ""  # the request's own pointer, for what is said of the corridor round the two
     option_at: Callable[[str], str] = parse.at_options  # where each option sits in the body
 
     def pointer(self, end: str) -> str:
@@ -168,11 +168,10 @@ def batch_item(item: parse.Item, call: Call) -> dict[str, Any]:
         )
     last = last or (len(coords) - 1,)
     start, goal = (f"{at}/coordinates/" + "/".join(map(str, e)) for e in (first, last))
-    crs = item.checked_crs()
     fc = _plan(
         item.obstacles,
         item.options,
-        lambda: crs,
+        item.checked_crs,
         _point(coords[0], start),
         _point(coords[-1], goal),
         (start, goal),
@@ -226,12 +225,12 @@ def _plan(
     start: tuple[list[float], bool],
     goal: tuple[list[float], bool],
     at: tuple[str, str],
-    item: str,
+    whole_at: str,
     option_at: Callable[[str], str],
     call: Call,
 ) -> dict[str, Any]:
     """The plan between ``start`` and ``goal`` (each a position, and whether it carried an
-    elevation), which sit in the body at ``at``, in the request at ``item`` (a batch's item), among
+    elevation), which sit in the body at ``at``, in a request at ``whole_at`` (a batch's item), among
     ``obstacles`` with ``options``, in the CRS ``crs_of()`` gives once they are read."""
     (a, a_z), (b, b_z) = start, goal
     raised = [key for key, z in (("from", a_z), ("to", b_z)) if z]
@@ -254,7 +253,7 @@ def _plan(
     crs = crs_of()
     ends_ll = to_lonlat(crs, np.array([a, b], dtype=float), lambda i: at[i])
     opts = request.options(RouteOptions, options)
-    ends = Ends(a, b, ends_ll, crs, obstacles, options, opts, k, at, item, option_at)
+    ends = Ends(a, b, ends_ll, crs, obstacles, options, opts, k, at, whole_at, option_at)
     dist_m = float(_GEOD.inv(*ends_ll[0], *ends_ll[1])[2])
     reach_m = REACH * dist_m + REACH_M
     most_m = MAX_REACH * dist_m + MAX_REACH_M
@@ -480,11 +479,11 @@ def _to_the_ends(p: Problem, last: int, ends: Ends) -> None:
                 )
             continue
         k = ptr.removeprefix("/route/coordinates/").split("/")[0]
-        e["pointer"] = ends.at[0] if k == "0" else ends.at[1] if k == str(last) else ends.item
+        e["pointer"] = ends.at[0] if k == "0" else ends.at[1] if k == str(last) else ends.whole_at
         if far:
             e["message"] = (
                 "from and to, with the corridor searched round them, reach too far for one plane: "
-                f"{'the corridor reaches a point where ' if e['pointer'] == ends.item else ''}{e['message']}; "
+                f"{'the corridor reaches a point where ' if e['pointer'] == ends.whole_at else ''}{e['message']}; "
                 "plan between nearer points"
             )
     p.repoint(lambda ptr: ptr)
