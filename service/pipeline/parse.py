@@ -47,6 +47,7 @@ class PathRecord:
     warnings: list[str] = field(default_factory=list)  # likely mistakes (service.geo.mistakes)
     subject: str = mistakes.ROUTE  # what the request calls the route: a plan's is ``from and to``
     option_at: Callable[[str], str] = at_options  # where each option sits in the body
+    route_at: str = "/route"  # where the route sits in the body (a batch's: its feature)
 
 
 @dataclass(frozen=True)
@@ -157,6 +158,7 @@ def read_route(
         stop=stop,
         reach_ll=reach_ll,
         option_at=option_at,
+        route_at=route_ptr,
     )
 
 
@@ -197,6 +199,7 @@ def path_record(
     versions: dict[str, str] | None = None,
     subject: str = mistakes.ROUTE,
     option_at: Callable[[str], str] = at_options,
+    route_at: str = "/route",
 ) -> PathRecord:
     """A path's record from its parts, each parsed already: the route (in ``crs``) taken to lon/lat,
     and the ``obstacles`` member's features near it fetched, within ``budget``.  ``area_ll``: the
@@ -235,7 +238,7 @@ def path_record(
     if route.z and subject == mistakes.ROUTE:
         warnings.append(mistakes.ELEVATION_DROPPED)
     return PathRecord(
-        opts, crs, route, layer, fetched, clearance_m, budget, reach, warnings, subject, option_at
+        opts, crs, route, layer, fetched, clearance_m, budget, reach, warnings, subject, option_at, route_at
     )
 
 

@@ -65,7 +65,7 @@ def _path(
         reach, within = (solved.ll if reach is None else np.vstack([reach, solved.ll])), req.budget
     else:
         raise invalid(
-            "/route",
+            req.route_at,
             f"the way round the obstacles it crosses kept reaching new ones, {MAX_REACH} times; send a route "
             "nearer the path wanted",
             "Detour too wide",
