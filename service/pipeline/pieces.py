@@ -56,8 +56,7 @@ NUDGE_M = 0.01  # how far a bend is moved off its obstacle before it is solved a
 
 def needed(req: PathRecord) -> bool:
     """Whether the route reaches beyond one gnomonic plane."""
-    ll = req.route.ll
-    assert ll is not None
+    ll = req.route.lonlat_rows()
     return around(ll, len(ll)).own > GNOMONIC_REACH_DEG
 
 
@@ -125,8 +124,7 @@ class _Pieces:
 
     def __init__(self, req: PathRecord, settings: Settings, solver: solve.Solver, stop: solve.Stop | None):
         self.req, self.settings, self.solver, self.stop = req, settings, solver, stop
-        assert req.route.ll is not None
-        self.ll = req.route.ll
+        self.ll = req.route.lonlat_rows()
         self.xy = req.route.arr
         self.rows: list[int] = []
         self.final: list[tuple[PathRecord, plane.Plane, solve.SolvedPath]] = []
@@ -292,8 +290,7 @@ def path(
             f"the route reaches more than {GNOMONIC_REACH_DEG:g} degrees from its centre, so it is "
             "solved in pieces, each in its own plane, which have no sweeps in common to show",
         )
-    assert req.route.ll is not None
-    before = _length(req.route.ll)
+    before = _length(req.route.lonlat_rows())
     work = _Pieces(req, settings, solver, stop)
     work.cut(0.0)
     if smooth:

@@ -151,13 +151,14 @@ def test_smoothed_in_pieces_it_is_shorter_than_sent_and_no_shorter_than_taut(cli
 def test_a_bend_goes_on_to_the_next_pass_moved_off_the_corner_it_turns_round():
     from types import SimpleNamespace
 
+    from service.geo.geojson import Source
     from service.geo.projection import parse_crs
     from service.pipeline import pieces
 
     # Over the top corner of a square, turning right: the square is inside the turn, below.
     square = shapely.box(0.9, 0.0, 1.0, 0.1)
     ll = np.array([[0.0, 0.0], [1.0, 0.1], [2.0, 0.0]])
-    req = SimpleNamespace(route=SimpleNamespace(arr=ll, ll=ll), crs=parse_crs("EPSG:4326"))
+    req = SimpleNamespace(route=Source(ll, "/route/coordinates", ll=ll), crs=parse_crs("EPSG:4326"))
     work = pieces._Pieces(req, None, None, None)  # type: ignore[arg-type]
     assert np.array_equal(work.nudged()[0], ll)  # the route as sent is never moved
     work.solved = True
