@@ -112,6 +112,32 @@ def test_a_route_naming_a_crs_of_its_own_is_checked_against_the_batchs(path, cli
     assert "EPSG:32633" in p["detail"] and "the batch's coordinates are in EPSG:4326" in p["detail"]
 
 
+def test_a_route_whose_detour_keeps_reaching_new_obstacles_is_refused_at_its_own_place(client, monkeypatch):
+    """Each time a detour runs beyond the obstacles taken, they are taken again for it; past
+    MAX_REACH rounds the route is refused, at the route itself: in a batch, its feature (a real
+    detour that does so is a continent's; here the solve is made to say so every time)."""
+    import numpy as np
+
+    from service.pipeline import solve, stages
+
+    rounds = []
+
+    def reaches(req, pl, *args, **kw):
+        rounds.append(1)
+        return solve.Reaches(np.array([[13.3878, 52.5159]]))
+
+    monkeypatch.setattr(solve, "path", reaches)
+    body = {**_batch(_route("a")), "options": {"on_crossing": "detour"}}
+    (item,) = client.post("/v1/tighten/batch", json=body).json()["features"]
+    p = item["properties"]["problem"]
+    assert p["title"] == "Detour too wide" and p["errors"][0]["pointer"] == "/routes/features/0"
+    assert len(rounds) == stages.MAX_REACH
+    single = client.post(
+        "/v1/tighten", json={"route": ROUTE, "obstacles": OBSTACLES, "options": body["options"]}
+    )
+    assert single.status_code == 422 and single.json()["errors"][0]["pointer"] == "/route"
+
+
 def test_each_route_is_answered_as_a_single_request(client):
     body = _batch(_route("a"), _route("b"))
     batch = client.post("/v1/tighten/batch", json=body).json()["features"]
