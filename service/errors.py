@@ -1,5 +1,7 @@
-"""The service's own failures below the web layer: the layer stores', and the
-limits of their work.  None of them is the request's fault as written.
+"""The failures raised below the web layer by name: the layer stores' and the
+limits of their work, which are not the request's fault as written, and what
+is wrong with a CRS a request named (:class:`BadCRS`), which the reader of
+the request says at the member that named it.
 
 Each class has its row in the one error table, :data:`service.problems.ERRORS`,
 which turns it into a problem document wherever it is raised: in a
