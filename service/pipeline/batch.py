@@ -106,27 +106,32 @@ def parse(doc: Any, mode: str, settings: Settings) -> Batch:
     return b
 
 
-def _route_options(b: Batch, i: int, feature: dict[str, Any]) -> dict[str, Any]:
+def _item(b: Batch, i: int, feature: dict[str, Any]) -> Item:
+    """Route ``i`` as its stages take it, with the batch's options and its own (its
+    ``properties.ston_options``) merged and checked; a problem with one it gave of its own is
+    said there."""
     props = feature.get("properties") if isinstance(feature, dict) else None
     own = props.get("ston_options") if isinstance(props, dict) else None
+    ptr = f"/routes/features/{i}"
     if own is None:
-        return b.options
+        return Item(feature, ptr, b.obstacles, b.options, b.crs)
     if not isinstance(own, dict):
-        raise invalid(f"/routes/features/{i}/properties/ston_options", "must be an object")
-    merged = {**b.options, **own}
+        raise invalid(f"{ptr}/properties/ston_options", "must be an object")
+    item = Item(feature, ptr, b.obstacles, {**b.options, **own}, b.crs, tuple(str(k) for k in own))
     try:
-        request.options(stages.MODES[b.mode].options, merged)
+        request.options(stages.MODES[b.mode].options, item.options)
     except Problem as p:
-        # Point at the member where it was given: this route's own options.
-        here = f"/routes/features/{i}/properties/ston_options"
 
-        def own_member(ptr: str) -> str:
-            key = ptr.removeprefix("/options/").split("/")[0]
-            return here + ptr.removeprefix("/options") if key in own else ptr
+        def where(at: str) -> str:  # the member where it was given: the batch's, or the route's own
+            if not at.startswith("/options/"):
+                return at
+            rest = at.removeprefix("/options/")
+            key = rest.split("/")[0]
+            return item.option_at(key) + rest[len(key) :]
 
-        p.repoint(own_member)
+        p.repoint(where)
         raise
-    return merged
+    return item
 
 
 def _answer(
@@ -171,15 +176,7 @@ def _one(
 ) -> dict[str, Any]:
     """Route ``i`` solved as a single request, or its problem."""
     try:
-        own = props.get("ston_options")
-        item = Item(
-            feature,
-            f"/routes/features/{i}",
-            b.obstacles,
-            _route_options(b, i, feature),
-            b.crs,
-            tuple(str(k) for k in own) if isinstance(own, dict) else (),
-        )
+        item = _item(b, i, feature)
         clock = Clock()
         # What is left of the batch's snapshot budget is this route's limit.
         here = settings.model_copy(update={"max_snapshot_vertices": max(1, snapshot_budget[0])})
